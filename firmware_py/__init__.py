@@ -1,0 +1,1 @@
+"""Flight controller: sensor intake, estimation, control, mixing, commander and links."""

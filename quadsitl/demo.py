@@ -1,0 +1,76 @@
+"""An open-loop flight of the plant: hover, a collective step, a roll pulse, landing.
+
+No controller is involved: rotor commands are scheduled by hand around the hover speed,
+which shows the plant's physics (thrust, drag, roll coupling into lateral motion, the
+ground) on its own.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from simulator.airframe import get_airframe
+from simulator.plant import Plant
+
+
+def open_loop_demo(out_dir: Path, airframe: str = "report", duration_s: float = 6.0) -> Path:
+    """Simulate and write ``timeseries.csv`` and ``open_loop.png`` into ``out_dir``."""
+    frame = get_airframe(airframe)
+    plant = Plant(frame)
+    w_hover = frame.hover_rotor_speed_rad_s
+    plant.hover(altitude_m=2.0)
+    rows = []
+    n = round(duration_s / plant.dt_s)
+    left = [r.position_frd_m[1] < 0 for r in frame.rotors]
+    for k in range(n):
+        t = k * plant.dt_s
+        if t < 1.0:
+            w = [w_hover] * len(left)
+        elif t < 2.0:
+            w = [1.05 * w_hover] * len(left)
+        elif t < 2.1:
+            w = [w_hover * (1.02 if is_left else 0.98) for is_left in left]
+        elif t < 2.2:
+            w = [w_hover * (0.98 if is_left else 1.02) for is_left in left]
+        else:
+            w = [0.97 * w_hover] * len(left)
+        plant.step(plant.dt_s, rotor_speed_commands=w)
+        if k % 10 == 0:
+            roll, pitch, yaw = plant.euler_rad
+            pos = plant.position_ned_m
+            rows.append((plant.time_s, pos[0], pos[1], -pos[2], roll, pitch, yaw))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with (out_dir / "timeseries.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["time_s", "north_m", "east_m", "altitude_m", "roll_rad", "pitch_rad",
+                         "yaw_rad"])
+        writer.writerows(rows)
+    _plot(rows, out_dir / "open_loop.png", frame.name)
+    return out_dir
+
+
+def _plot(rows, path: Path, name: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    data = np.array(rows)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    axes[0].plot(data[:, 0], data[:, 3])
+    axes[0].set_ylabel("altitude [m]")
+    axes[1].plot(data[:, 0], data[:, 1], label="north")
+    axes[1].plot(data[:, 0], data[:, 2], label="east")
+    axes[1].set_ylabel("position [m]")
+    axes[1].legend()
+    axes[2].plot(data[:, 0], np.degrees(data[:, 4]), label="roll")
+    axes[2].plot(data[:, 0], np.degrees(data[:, 5]), label="pitch")
+    axes[2].set_ylabel("angle [deg]")
+    axes[2].set_xlabel("time [s]")
+    axes[2].legend()
+    fig.suptitle(f"open-loop plant, airframe '{name}'")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,391 @@
+"""The quadrotor plant: rigid body + rotors + battery + environment + sensors.
+
+``Plant.step(dt_s, esc_commands=...)`` (or ``rotor_speed_commands=...``) advances the
+vehicle by one fixed RK4 step. The motors' first-order lag is solved exactly over the
+step (set-points held), so the rotor speeds, thrusts and torques are evaluated at the
+RK4 stage times t, t + h/2 and t + h in closed form and the whole step keeps fourth-order
+accuracy. ``Plant.advance(duration_s, ...)`` sub-steps at the configured physics rate.
+
+Ground contact (report 5.3): the ground is the plane at altitude 0 (NED z = 0). A vehicle
+that reaches it stops there: no sinking, no sliding, no bounce; its attitude settles
+level on its legs (yaw kept) and it stays landed until its thrust lifts it off.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .airframe import Airframe
+from .battery import Battery, BatteryState
+from .motors import MotorBank
+from .rigid_body import RigidBody, euler_to_quat, quat_to_euler, quat_to_rotmat
+
+__all__ = ["Plant", "PlantConfig"]
+
+GRAVITY_M_S2 = 9.80665
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Options of the plant that are not properties of the airframe.
+
+    Attributes
+    ----------
+    physics_rate_hz : float
+        Rate of ``advance`` sub-steps [Hz].
+    gravity_m_s2 : float
+        Gravitational acceleration [m/s^2].
+    ground : bool
+        Model ground contact at altitude 0.
+    ground_effect : bool
+        Thrust gain near the ground (Cheeseman-Bennett).
+    battery : bool
+        Model the airframe's battery (an ideal supply if False or the airframe has none).
+    initial_state_of_charge : float
+        Battery charge at reset, 0..1.
+    """
+
+    physics_rate_hz: float = field(default=1000.0, metadata={"unit": "Hz"})
+    gravity_m_s2: float = field(default=GRAVITY_M_S2, metadata={"unit": "m/s^2"})
+    ground: bool = True
+    ground_effect: bool = False
+    battery: bool = True
+    initial_state_of_charge: float = field(default=1.0, metadata={"unit": "1"})
+
+    def __post_init__(self) -> None:
+        for name in ("physics_rate_hz", "gravity_m_s2"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"PlantConfig.{name} must be a positive finite number: {v!r}")
+        soc = self.initial_state_of_charge
+        if not (math.isfinite(soc) and 0.0 <= soc <= 1.0):
+            raise ValueError(f"PlantConfig.initial_state_of_charge must be in [0, 1]: {soc}")
+
+
+def _vector(name: str, value, n: int) -> tuple[float, ...]:
+    """A tuple of ``n`` finite floats, or ValueError naming ``name``."""
+    try:
+        out = tuple(float(v) for v in value)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of {n} numbers, got {value!r}") from None
+    if len(out) != n:
+        raise ValueError(f"{name} needs {n} values, got {len(out)}")
+    for v in out:
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {out}")
+    return out
+
+
+class Plant:
+    """A quadrotor (or any multirotor) flying over flat ground.
+
+    Parameters
+    ----------
+    airframe : Airframe
+    config : PlantConfig, optional
+    wind : object with ``update(dt_s, altitude_m, airspeed_m_s) -> (n, e, d)``, optional
+        Air velocity NED [m/s]; None for still air.
+    ground_effect_gain : callable ``(height_m, rotor_radius_m) -> float``, optional
+        Used when ``config.ground_effect`` is set.
+    """
+
+    def __init__(
+        self,
+        airframe: Airframe,
+        config: PlantConfig | None = None,
+        wind=None,
+        ground_effect_gain=None,
+    ) -> None:
+        self.airframe = airframe
+        self.config = config or PlantConfig()
+        cfg = self.config
+        self.body = RigidBody(
+            airframe.mass_kg,
+            airframe.inertia_kg_m2,
+            airframe.drag_linear_n_s_m,
+            airframe.drag_quadratic_n_s2_m2,
+            cfg.gravity_m_s2,
+        )
+        self._derivative = self.body.derivative
+        self.n_rotors = len(airframe.rotors)
+        self.motors = MotorBank(
+            self.n_rotors,
+            airframe.motor_time_constant_s,
+            airframe.rotor_speed_min_rad_s,
+            airframe.rotor_speed_max_rad_s,
+            airframe.thrust_linear_esc,
+        )
+        b = airframe.thrust_coeff_n_s2
+        d = airframe.torque_coeff_n_m_s2
+        jr = airframe.rotor_inertia_kg_m2
+        # Per-rotor coefficients: roll and pitch torque per w^2, yaw per w^2, spin * Jr.
+        self._rotor_coeffs = tuple(
+            (-b * r.position_frd_m[1], b * r.position_frd_m[0], r.spin * d, r.spin * jr)
+            for r in airframe.rotors
+        )
+        self._b = b
+        self._d = d
+        self.battery = (
+            Battery(airframe.battery, cfg.initial_state_of_charge)
+            if cfg.battery and airframe.battery is not None
+            else None
+        )
+        self.wind = wind
+        if cfg.ground_effect and ground_effect_gain is None:
+            raise ValueError("PlantConfig.ground_effect is set but no ground_effect_gain given")
+        self._ge = ground_effect_gain if cfg.ground_effect else None
+        self._rotor_radius = airframe.rotor_radius_m
+        self.dt_s = 1.0 / cfg.physics_rate_hz
+        self.reset()
+
+    # State ---------------------------------------------------------------------------
+    def reset(
+        self,
+        position_ned_m: Sequence[float] = (0.0, 0.0, 0.0),
+        velocity_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
+        attitude: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+        body_rates_frd_rad_s: Sequence[float] = (0.0, 0.0, 0.0),
+        rotor_speeds_rad_s: Sequence[float] | None = None,
+        time_s: float = 0.0,
+    ) -> None:
+        """Set the state.
+
+        ``attitude`` is a quaternion (w, x, y, z) (normalised here) or Euler angles
+        (roll, pitch, yaw) [rad]. ``rotor_speeds_rad_s`` defaults to stopped rotors.
+        """
+        pos = _vector("position_ned_m", position_ned_m, 3)
+        vel = _vector("velocity_ned_m_s", velocity_ned_m_s, 3)
+        att = tuple(float(v) for v in attitude)
+        if len(att) == 3:
+            quat = euler_to_quat(*_vector("attitude (roll, pitch, yaw)", att, 3))
+        else:
+            quat = _vector("attitude quaternion", att, 4)
+            norm = math.sqrt(sum(v * v for v in quat))
+            if norm < 1e-9:
+                raise ValueError("attitude quaternion must not be zero")
+            quat = tuple(v / norm for v in quat)
+        rates = _vector("body_rates_frd_rad_s", body_rates_frd_rad_s, 3)
+        if rotor_speeds_rad_s is None:
+            speeds = (0.0,) * self.n_rotors
+        else:
+            speeds = _vector("rotor_speeds_rad_s", rotor_speeds_rad_s, self.n_rotors)
+            if min(speeds) < 0.0:
+                raise ValueError("rotor_speeds_rad_s must not be negative")
+        if not math.isfinite(time_s):
+            raise ValueError(f"time_s must be finite, got {time_s}")
+        self._s = pos + vel + quat + rates
+        self._w = list(speeds)
+        self._w_set = list(speeds)
+        self.time_s = float(time_s)
+        self.landed = self.config.ground and pos[2] >= 0.0
+        self.impact_speed_m_s = 0.0
+        self.motors_enabled = True
+        if self.battery is not None:
+            self.battery.reset()
+        self._wind_ned = (0.0, 0.0, 0.0)
+
+    def hover(self, altitude_m: float = 0.0) -> None:
+        """Reset to a hover at ``altitude_m`` with every rotor at the hover speed."""
+        w = self.airframe.hover_rotor_speed_rad_s
+        self.reset(position_ned_m=(0.0, 0.0, -altitude_m), rotor_speeds_rad_s=[w] * self.n_rotors)
+
+    # Stepping ------------------------------------------------------------------------
+    def step(
+        self,
+        dt_s: float,
+        esc_commands: Sequence[float] | None = None,
+        rotor_speed_commands: Sequence[float] | None = None,
+    ) -> None:
+        """Advance by ``dt_s`` seconds with one RK4 step.
+
+        Exactly one of ``esc_commands`` (normalised, [0, 1], command order) or
+        ``rotor_speed_commands`` [rad/s] may be given; with neither, the last set-points
+        are held. While ``motors_enabled`` is False the rotors are commanded to stop.
+        """
+        if not (dt_s > 0.0 and math.isfinite(dt_s)):
+            raise ValueError(f"dt_s must be positive and finite, got {dt_s}")
+        ratio = self.battery.voltage_ratio if self.battery is not None else 1.0
+        if esc_commands is not None:
+            if rotor_speed_commands is not None:
+                raise ValueError("give esc_commands or rotor_speed_commands, not both")
+            self._w_set = self.motors.setpoints_from_esc(esc_commands, ratio)
+        elif rotor_speed_commands is not None:
+            self._w_set = self.motors.saturate_speeds(rotor_speed_commands, ratio)
+        if not self.motors_enabled:
+            self._w_set = [0.0] * self.n_rotors
+        if self.wind is not None:
+            speed = math.sqrt(self._s[3] ** 2 + self._s[4] ** 2 + self._s[5] ** 2)
+            self._wind_ned = tuple(self.wind.update(dt_s, -self._s[2], speed))
+        self._rk4(dt_s)
+        if self.battery is not None:
+            d = self._d
+            self.battery.update(dt_s, sum(d * w * w * w for w in self._w))
+        if self.config.ground:
+            self._ground_contact()
+        self.time_s += dt_s
+
+    def advance(
+        self,
+        duration_s: float,
+        esc_commands: Sequence[float] | None = None,
+        rotor_speed_commands: Sequence[float] | None = None,
+    ) -> None:
+        """Advance by ``duration_s`` in steps of the physics period, commands held."""
+        if not (duration_s >= 0.0 and math.isfinite(duration_s)):
+            raise ValueError(f"duration_s must be non-negative and finite, got {duration_s}")
+        n = round(duration_s / self.dt_s)
+        if n and abs(n * self.dt_s - duration_s) > 1e-9 * max(1.0, duration_s):
+            raise ValueError(
+                f"duration_s={duration_s} is not a multiple of the physics period {self.dt_s}"
+            )
+        if n:
+            self.step(self.dt_s, esc_commands, rotor_speed_commands)
+        for _ in range(n - 1):
+            self.step(self.dt_s)
+
+    def _rotor_terms(self, speeds, rates):
+        """(thrust, tau_x, tau_y, tau_z, h_rotor_z) for rotor speeds and accelerations."""
+        t = tx = ty = tz = hr = 0.0
+        for w, wdot, (cx, cy, cz, cj) in zip(speeds, rates, self._rotor_coeffs, strict=True):
+            w2 = w * w
+            t += w2
+            tx += cx * w2
+            ty += cy * w2
+            tz += cz * w2 + cj * wdot
+            hr -= cj * w
+        return t * self._b, tx, ty, tz, hr
+
+    def _rk4(self, h: float) -> None:
+        e_half, e_full = self.motors.decay(h)
+        inv_tau = 1.0 / self.motors.tau_s
+        w0, ws = self._w, self._w_set
+        w_half = [c + (a - c) * e_half for a, c in zip(w0, ws, strict=True)]
+        w_end = [c + (a - c) * e_full for a, c in zip(w0, ws, strict=True)]
+        f0 = self._rotor_terms(w0, [(c - a) * inv_tau for a, c in zip(w0, ws, strict=True)])
+        fh = self._rotor_terms(w_half, [(c - a) * inv_tau for a, c in zip(w_half, ws, strict=True)])
+        f1 = self._rotor_terms(w_end, [(c - a) * inv_tau for a, c in zip(w_end, ws, strict=True)])
+        wn, we, wd = self._wind_ned
+        f = self._derivative
+        ge = self._ge
+        s = self._s
+        h2 = 0.5 * h
+        k1 = f(s, *self._ge_scale(ge, s, f0), wn, we, wd)
+        s2 = tuple([a + h2 * b for a, b in zip(s, k1)])
+        k2 = f(s2, *self._ge_scale(ge, s2, fh), wn, we, wd)
+        s3 = tuple([a + h2 * b for a, b in zip(s, k2)])
+        k3 = f(s3, *self._ge_scale(ge, s3, fh), wn, we, wd)
+        s4 = tuple([a + h * b for a, b in zip(s, k3)])
+        k4 = f(s4, *self._ge_scale(ge, s4, f1), wn, we, wd)
+        h6 = h / 6.0
+        out = [
+            a + h6 * (b + 2.0 * (c + d) + e)
+            for a, b, c, d, e in zip(s, k1, k2, k3, k4)
+        ]
+        self._s = self._post_rk4(out)
+        self._w = w_end
+        self._terms_end = f1
+
+    def _post_rk4(self, out: list[float]) -> tuple[float, ...]:
+        """The integrated state with its quaternion renormalised."""
+        qw, qx, qy, qz = out[6:10]
+        n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        out[6:10] = (qw * n, qx * n, qy * n, qz * n)
+        return tuple(out)
+
+    def _ge_scale(self, ge, s, terms):
+        if ge is None:
+            return terms
+        gain = ge(-s[2], self._rotor_radius)
+        t, tx, ty, tz, hr = terms
+        return t * gain, tx * gain, ty * gain, tz, hr
+
+    def _ground_contact(self) -> None:
+        s = self._s
+        if s[2] < 0.0:
+            self.landed = False
+            return
+        if not self.landed:
+            self.impact_speed_m_s = math.sqrt(s[3] ** 2 + s[4] ** 2 + s[5] ** 2)
+        _, _, yaw = quat_to_euler(s[6:10])
+        self._s = (s[0], s[1], 0.0, 0.0, 0.0, 0.0, *euler_to_quat(0.0, 0.0, yaw), 0.0, 0.0, 0.0)
+        self.landed = True
+
+    # Readings ------------------------------------------------------------------------
+    @property
+    def state(self) -> tuple[float, ...]:
+        """The 13-float rigid-body state (position, velocity, quaternion, rates)."""
+        return self._s
+
+    @property
+    def position_ned_m(self) -> np.ndarray:
+        return np.array(self._s[0:3])
+
+    @property
+    def velocity_ned_m_s(self) -> np.ndarray:
+        return np.array(self._s[3:6])
+
+    @property
+    def quaternion_wxyz(self) -> np.ndarray:
+        return np.array(self._s[6:10])
+
+    @property
+    def euler_rad(self) -> np.ndarray:
+        """Roll, pitch, yaw [rad], each wrapped to [-pi, pi]."""
+        return np.array(quat_to_euler(self._s[6:10]))
+
+    @property
+    def rotation_ned_from_frd(self) -> tuple[tuple[float, float, float], ...]:
+        return quat_to_rotmat(self._s[6:10])
+
+    @property
+    def body_rates_frd_rad_s(self) -> np.ndarray:
+        return np.array(self._s[10:13])
+
+    @property
+    def rotor_speeds_rad_s(self) -> np.ndarray:
+        return np.array(self._w)
+
+    @property
+    def altitude_m(self) -> float:
+        return -self._s[2]
+
+    @property
+    def wind_ned_m_s(self) -> tuple[float, float, float]:
+        return self._wind_ned
+
+    @property
+    def battery_state(self) -> BatteryState | None:
+        return self.battery.reading() if self.battery is not None else None
+
+    def specific_force_frd_m_s2(self) -> tuple[float, float, float]:
+        """What an ideal accelerometer at the centre of mass reads [m/s^2, FRD].
+
+        Non-gravitational force per mass: thrust and drag in flight; on the ground the
+        contact force balances gravity, so a landed vehicle reads ``-g`` along body z.
+        """
+        s = self._s
+        r = quat_to_rotmat(s[6:10])
+        g = self.config.gravity_m_s2
+        if self.landed:
+            return (-g * r[2][0], -g * r[2][1], -g * r[2][2])
+        terms = self._terms_end if hasattr(self, "_terms_end") else self._rotor_terms(
+            self._w, [0.0] * self.n_rotors
+        )
+        thrust = terms[0]
+        if self._ge is not None:
+            thrust *= self._ge(-s[2], self._rotor_radius)
+        wn, we, wd = self._wind_ned
+        a = (s[3] - wn, s[4] - we, s[5] - wd)
+        m = self.airframe.mass_kg
+        out = []
+        for axis in range(3):
+            vb = r[0][axis] * a[0] + r[1][axis] * a[1] + r[2][axis] * a[2]
+            lin = self.airframe.drag_linear_n_s_m[axis]
+            quad = self.airframe.drag_quadratic_n_s2_m2[axis]
+            out.append((-lin * vb - quad * vb * abs(vb)) / m)
+        out[2] -= thrust / m
+        return (out[0], out[1], out[2])
