@@ -70,7 +70,9 @@ class LocalProjection:
         self._sin_lat0 = math.sin(lat0)
         self._cos_lat0 = math.cos(lat0)
 
-    def to_geodetic(self, north_m: float, east_m: float, down_m: float) -> tuple[float, float, float]:
+    def to_geodetic(
+        self, north_m: float, east_m: float, down_m: float
+    ) -> tuple[float, float, float]:
         """Latitude [deg], longitude [deg, in [-180, 180)] and altitude AMSL [m] of a NED point.
 
         Raises

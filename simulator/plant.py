@@ -180,6 +180,7 @@ class Plant:
         self._s = pos + vel + quat + rates
         self._w = list(speeds)
         self._w_set = list(speeds)
+        self._esc: tuple[float, ...] | None = None
         self.time_s = float(time_s)
         self.landed = self.config.ground and pos[2] >= 0.0
         self.impact_speed_m_s = 0.0
@@ -213,8 +214,13 @@ class Plant:
             if rotor_speed_commands is not None:
                 raise ValueError("give esc_commands or rotor_speed_commands, not both")
             self._w_set = self.motors.setpoints_from_esc(esc_commands, ratio)
+            self._esc = tuple(esc_commands)
         elif rotor_speed_commands is not None:
             self._w_set = self.motors.saturate_speeds(rotor_speed_commands, ratio)
+            self._esc = None
+        elif self._esc is not None and self.battery is not None:
+            # A held ESC command reaches a lower speed as the battery voltage sags.
+            self._w_set = self.motors.setpoints_from_esc(self._esc, ratio)
         if not self.motors_enabled:
             self._w_set = [0.0] * self.n_rotors
         if self.wind is not None:
@@ -250,7 +256,7 @@ class Plant:
     def _rotor_terms(self, speeds, rates):
         """(thrust, tau_x, tau_y, tau_z, h_rotor_z) for rotor speeds and accelerations."""
         t = tx = ty = tz = hr = 0.0
-        for w, wdot, (cx, cy, cz, cj) in zip(speeds, rates, self._rotor_coeffs, strict=True):
+        for w, wdot, (cx, cy, cz, cj) in zip(speeds, rates, self._rotor_coeffs):
             w2 = w * w
             t += w2
             tx += cx * w2
@@ -263,11 +269,11 @@ class Plant:
         e_half, e_full = self.motors.decay(h)
         inv_tau = 1.0 / self.motors.tau_s
         w0, ws = self._w, self._w_set
-        w_half = [c + (a - c) * e_half for a, c in zip(w0, ws, strict=True)]
-        w_end = [c + (a - c) * e_full for a, c in zip(w0, ws, strict=True)]
-        f0 = self._rotor_terms(w0, [(c - a) * inv_tau for a, c in zip(w0, ws, strict=True)])
-        fh = self._rotor_terms(w_half, [(c - a) * inv_tau for a, c in zip(w_half, ws, strict=True)])
-        f1 = self._rotor_terms(w_end, [(c - a) * inv_tau for a, c in zip(w_end, ws, strict=True)])
+        w_half = [c + (a - c) * e_half for a, c in zip(w0, ws)]
+        w_end = [c + (a - c) * e_full for a, c in zip(w0, ws)]
+        f0 = self._rotor_terms(w0, [(c - a) * inv_tau for a, c in zip(w0, ws)])
+        fh = self._rotor_terms(w_half, [(c - a) * inv_tau for a, c in zip(w_half, ws)])
+        f1 = self._rotor_terms(w_end, [(c - a) * inv_tau for a, c in zip(w_end, ws)])
         wn, we, wd = self._wind_ned
         f = self._derivative
         ge = self._ge

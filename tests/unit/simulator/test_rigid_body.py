@@ -1,0 +1,178 @@
+"""Rigid-body physics against analytic results: hover, free fall, thrust steps with
+drag, torque-free rotation, rotor gyroscopics and the RK4 order of accuracy."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from simulator.airframe import PRESETS, Rotor
+from simulator.plant import Plant, PlantConfig
+from simulator.rigid_body import euler_to_quat, quat_to_euler, quat_to_rotmat
+
+G = 9.80665
+NO_BATTERY = PlantConfig(battery=False)
+NO_GROUND = PlantConfig(battery=False, ground=False)
+
+
+def _frame(name="report", **changes):
+    return PRESETS[name].with_changes(**changes)
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_hover_at_exact_hover_speed_does_not_drift(name):
+    plant = Plant(PRESETS[name], NO_BATTERY)
+    plant.hover(altitude_m=10.0)
+    plant.advance(10.0)
+    drift = np.linalg.norm(plant.position_ned_m - np.array([0.0, 0.0, -10.0]))
+    assert drift <= 1e-9
+    assert np.abs(plant.euler_rad).max() <= 1e-9
+
+
+def test_free_fall_without_drag_follows_half_g_t_squared():
+    plant = Plant(_frame(drag_linear_n_s_m=(0.0, 0.0, 0.0)), NO_GROUND)
+    plant.reset(position_ned_m=(0.0, 0.0, -100.0))
+    plant.advance(3.0)
+    fallen = plant.position_ned_m[2] + 100.0
+    assert fallen == pytest.approx(0.5 * G * 3.0**2, rel=1e-12)
+    assert plant.velocity_ned_m_s[2] == pytest.approx(G * 3.0, rel=1e-12)
+
+
+def test_free_fall_with_linear_drag_matches_closed_form():
+    frame = _frame()
+    k = frame.drag_linear_n_s_m[2] / frame.mass_kg
+    plant = Plant(frame, NO_GROUND)
+    plant.reset(position_ned_m=(0.0, 0.0, -500.0))
+    t = 5.0
+    plant.advance(t)
+    v_exact = G / k * (1.0 - math.exp(-k * t))
+    z_exact = G / k * t - G / k**2 * (1.0 - math.exp(-k * t))
+    assert plant.velocity_ned_m_s[2] == pytest.approx(v_exact, rel=1e-10)
+    assert plant.position_ned_m[2] + 500.0 == pytest.approx(z_exact, rel=1e-10)
+
+
+def test_vertical_thrust_step_with_linear_drag_matches_closed_form():
+    """Rotors held at 1.2x hover speed (thrust 1.44 W): v(t) = v_inf (1 - exp(-k t))."""
+    frame = _frame()
+    plant = Plant(frame, NO_BATTERY)
+    w = 1.2 * frame.hover_rotor_speed_rad_s
+    plant.reset(position_ned_m=(0.0, 0.0, -1.0), rotor_speeds_rad_s=[w] * 4)
+    k = frame.drag_linear_n_s_m[2] / frame.mass_kg
+    a0 = (4 * frame.thrust_coeff_n_s2 * w * w) / frame.mass_kg - G  # upward
+    t = 2.0
+    plant.advance(t)
+    climb = a0 / k * (1.0 - math.exp(-k * t))
+    rise = a0 / k * t - a0 / k**2 * (1.0 - math.exp(-k * t))
+    assert -plant.velocity_ned_m_s[2] == pytest.approx(climb, rel=1e-10)
+    assert plant.altitude_m - 1.0 == pytest.approx(rise, rel=1e-10)
+
+
+def _torque_free_plant(rotor_speed=0.0, spins=(1, 1, 1, 1)):
+    """An asymmetric body with no torques: rotors at equal speed, symmetric layout."""
+    inertia = ((0.010, 0.0, 0.0), (0.0, 0.015, 0.0), (0.0, 0.0, 0.025))
+    a = 0.2
+    rotors = tuple(
+        Rotor(pos, s)
+        for pos, s in zip(((a, a, 0.0), (-a, -a, 0.0), (a, -a, 0.0), (-a, a, 0.0)), spins)
+    )
+    frame = _frame(
+        inertia_kg_m2=inertia,
+        rotors=rotors,
+        rotor_inertia_kg_m2=2e-4,
+        torque_coeff_n_m_s2=1e-30,
+        drag_linear_n_s_m=(0.0, 0.0, 0.0),
+    )
+    plant = Plant(frame, NO_GROUND)
+    plant.reset(
+        position_ned_m=(0.0, 0.0, -1000.0),
+        attitude=(0.3, -0.2, 1.0),
+        body_rates_frd_rad_s=(0.4, -1.1, 0.7),
+        rotor_speeds_rad_s=[rotor_speed] * 4,
+    )
+    return plant, np.array(inertia)
+
+
+def _world_angular_momentum(plant, inertia, rotor_h_z=0.0):
+    r = np.array(quat_to_rotmat(plant.quaternion_wxyz))
+    h_body = inertia @ plant.body_rates_frd_rad_s + np.array([0.0, 0.0, rotor_h_z])
+    return r @ h_body
+
+
+def test_torque_free_rotation_conserves_angular_momentum_and_energy():
+    plant, inertia = _torque_free_plant()
+    l0 = _world_angular_momentum(plant, inertia)
+    w0 = plant.body_rates_frd_rad_s
+    e0 = 0.5 * w0 @ inertia @ w0
+    plant.advance(10.0)
+    l1 = _world_angular_momentum(plant, inertia)
+    w1 = plant.body_rates_frd_rad_s
+    e1 = 0.5 * w1 @ inertia @ w1
+    assert np.linalg.norm(l1 - l0) / np.linalg.norm(l0) <= 1e-9
+    assert abs(e1 - e0) / e0 <= 1e-9
+    # The motion is not trivial: the rates changed a lot (intermediate-axis tumbling).
+    assert np.linalg.norm(w1 - w0) > 0.1
+
+
+def test_spinning_rotors_precess_the_body_and_conserve_total_angular_momentum():
+    """With net rotor momentum h, total H = R (I w + h) is conserved (gyroscopics)."""
+    speed = 400.0
+    plant, inertia = _torque_free_plant(rotor_speed=speed, spins=(1, 1, 1, 1))
+    h_z = -plant.airframe.rotor_inertia_kg_m2 * 4 * speed  # CCW rotors: momentum up (-z)
+    l0 = _world_angular_momentum(plant, inertia, h_z)
+    plant.advance(5.0)
+    l1 = _world_angular_momentum(plant, inertia, h_z)
+    assert np.linalg.norm(l1 - l0) / np.linalg.norm(l0) <= 1e-9
+
+
+def test_gyroscopic_torque_sign_pitch_up_with_ccw_rotors_rolls_right():
+    """Rotor momentum up (CCW); pitching nose-up tilts it back, the reaction rolls right."""
+    plant, _ = _torque_free_plant(rotor_speed=400.0, spins=(1, 1, 1, 1))
+    plant.reset(
+        position_ned_m=(0.0, 0.0, -1000.0),
+        body_rates_frd_rad_s=(0.0, 0.5, 0.0),
+        rotor_speeds_rad_s=[400.0] * 4,
+    )
+    plant.advance(0.01)
+    assert plant.body_rates_frd_rad_s[0] > 0.0
+    # Reversed rotors reverse the effect.
+    plant, _ = _torque_free_plant(rotor_speed=400.0, spins=(-1, -1, -1, -1))
+    plant.reset(
+        position_ned_m=(0.0, 0.0, -1000.0),
+        body_rates_frd_rad_s=(0.0, 0.5, 0.0),
+        rotor_speeds_rad_s=[400.0] * 4,
+    )
+    plant.advance(0.01)
+    assert plant.body_rates_frd_rad_s[0] < 0.0
+
+
+def _final_state(dt: float) -> np.ndarray:
+    """A demanding 1 s flight: tumbling, motor set-point changes, drag; fixed dt."""
+    frame = _frame()
+    plant = Plant(frame, PlantConfig(battery=False, ground=False, physics_rate_hz=1.0 / dt))
+    w = frame.hover_rotor_speed_rad_s
+    plant.reset(
+        position_ned_m=(0.0, 0.0, -50.0),
+        velocity_ned_m_s=(2.0, -1.0, 0.5),
+        attitude=(0.2, -0.1, 0.5),
+        body_rates_frd_rad_s=(1.0, -0.5, 0.8),
+        rotor_speeds_rad_s=[w] * 4,
+    )
+    plant.advance(0.5, rotor_speed_commands=[1.2 * w, 0.9 * w, 1.1 * w, 0.8 * w])
+    plant.advance(0.5, rotor_speed_commands=[0.9 * w, 1.1 * w, 1.0 * w, 1.2 * w])
+    return np.concatenate([plant.state, plant.rotor_speeds_rad_s])
+
+
+def test_rk4_error_drops_sixteen_fold_when_dt_halves():
+    reference = _final_state(1.0 / 16000)
+    err_coarse = np.abs(_final_state(1.0 / 250) - reference).max()
+    err_fine = np.abs(_final_state(1.0 / 500) - reference).max()
+    ratio = err_coarse / err_fine
+    assert 12.0 <= ratio <= 20.0, ratio
+
+
+def test_euler_quaternion_round_trip():
+    for roll, pitch, yaw in [(0.1, -0.2, 0.3), (-3.0, 1.2, 3.1), (2.0, -1.5, -2.5)]:
+        back = quat_to_euler(euler_to_quat(roll, pitch, yaw))
+        assert back == pytest.approx((roll, pitch, yaw), abs=1e-12)
