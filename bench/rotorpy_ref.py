@@ -35,9 +35,11 @@ Conventions found in RotorPy 3.0 (``rotorpy/vehicles/multirotor.py``):
   ``enable_ground=True``; wind is zero unless a wind profile writes ``state['wind']``.
 
 For the benchmark our linear body drag ``c`` (N s/m) is expressed through RotorPy's rotor
-drag at hover speed (``w_hover`` at standard gravity, as our plant hovers), ``k_d = c_xy / (n w_hover)`` and ``k_z = c_z / (n w_hover)``, which
-gives exactly ``-c v`` for translation at hover rotor speed; quadratic drag, translational
-lift and flapping are zero. Rotor inertia has no counterpart in RotorPy and is only
+drag at hover speed ``w_hover`` (at standard gravity, as our plant hovers):
+``k_d = c_xy / (n w_hover)`` and ``k_z = c_z / (n w_hover)`` give exactly ``-c v`` for
+translation at hover rotor speed (plus a small rate damping from the hubs' ``w x r``
+airspeed, which our plant lacks); quadratic drag, translational lift and flapping are
+zero. Rotor inertia has no counterpart in RotorPy and is only
 validated.
 
 Timing caveat: at an *exact* equilibrium (all derivatives zero) ``solve_ivp``'s initial
@@ -65,6 +67,7 @@ __all__ = [
     "rotorpy_body_rates_frd",
     "rotorpy_hover_drift",
     "rotorpy_params",
+    "rotorpy_params_from_airframe",
     "rotorpy_state",
     "time_rotorpy_step",
 ]
@@ -239,6 +242,32 @@ def rotorpy_params(
     }
 
 
+def rotorpy_params_from_airframe(airframe) -> dict:
+    """:func:`rotorpy_params` for a ``simulator.airframe.Airframe`` (4 rotors).
+
+    Raises ``ValueError`` for what RotorPy cannot represent here: products of inertia,
+    quadratic drag, or unequal x/y linear drag.
+    """
+    inertia = np.asarray(airframe.inertia_kg_m2, dtype=float)
+    if np.any(inertia != np.diag(np.diag(inertia))):
+        raise ValueError("airframe.inertia_kg_m2 must be diagonal for RotorPy")
+    if any(v != 0.0 for v in airframe.drag_quadratic_n_s2_m2):
+        raise ValueError("airframe.drag_quadratic_n_s2_m2 must be zero for RotorPy")
+    return rotorpy_params(
+        mass_kg=airframe.mass_kg,
+        inertia_diag_kg_m2=np.diag(inertia),
+        rotor_positions_frd_m=[r.position_frd_m for r in airframe.rotors],
+        rotor_spins=[r.spin for r in airframe.rotors],
+        thrust_coeff_n_s2=airframe.thrust_coeff_n_s2,
+        torque_coeff_n_m_s2=airframe.torque_coeff_n_m_s2,
+        motor_time_constant_s=airframe.motor_time_constant_s,
+        rotor_speed_min_rad_s=airframe.rotor_speed_min_rad_s,
+        rotor_speed_max_rad_s=airframe.rotor_speed_max_rad_s,
+        rotor_inertia_kg_m2=airframe.rotor_inertia_kg_m2,
+        linear_drag_n_s_m=airframe.drag_linear_n_s_m,
+    )
+
+
 def rotorpy_state(
     params: dict,
     position_ned_m: Sequence[float] = (0.0, 0.0, 0.0),
@@ -354,9 +383,12 @@ def time_rotorpy_step(
     """Median wall time of one ``Multirotor.step`` [microseconds].
 
     The vehicle starts at hover with standard-gravity hover speed commands (see the
-    module docstring for why not RotorPy's own g); ``warmup_steps`` steps are run untimed, then ``repeats`` batches of ``n_steps`` closed-loop steps (each step
-    fed the state the previous one returned) are timed with ``time.perf_counter``. The
-    median over batches of the mean step time is returned.
+    module docstring for why not RotorPy's own g). ``warmup_steps`` steps are run
+    untimed, then ``repeats`` batches of ``n_steps`` closed-loop steps (each step fed
+    the state the previous one returned) are timed with ``time.perf_counter``; the
+    median over batches of the mean step time is returned. ``aero=True`` is the fair
+    setting when our plant has body drag (RotorPy computes drag only on that path);
+    ``integrator_kwargs`` go to ``solve_ivp`` (None: RotorPy's default, RK45).
     """
     dt = _number("dt_s", dt_s, positive=True)
     n = _positive_int("n_steps", n_steps)

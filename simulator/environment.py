@@ -21,10 +21,13 @@ Wind
     noise and is discretised exactly for the step (matrix exponential, Van Loan's method
     for the noise covariance, its Cholesky factor). The state is kept in coordinates whose
     stationary covariance is the identity, so the output variance is sigma^2 for any dt,
-    and a change of (dt, V, altitude) keeps the state statistically stationary. The
-    discretisation is cached on a logarithmic grid of V and altitude (steps of
-    `DRYDEN_GRID_STEP`, i.e. V and altitude are used to within +-0.5 %), and exactly for
-    dt; a cache hit costs a few float operations.
+    and a change of (dt, V, altitude) keeps the state statistically stationary. In those
+    coordinates a filter depends on dt V / L alone, so discretisations are cached on a
+    logarithmic grid of dt V / L (cells 1 % wide) shared by all `Wind` objects; one is
+    reused while dt, V and altitude stay within `DRYDEN_TOLERANCE` (0.5 %) of the values
+    it was made for. The correlation time is thus honoured to within 0.5 % at constant
+    (dt, V, altitude) and 2 % at worst; sigma is exact at the last re-discretisation.
+    Between re-discretisations a step costs a few float operations.
 
 Ground effect
     `ground_effect_gain` is the Cheeseman-Bennett ratio T_IGE/T_OGE = 1/(1 - (R/(4z))^2)
@@ -43,7 +46,7 @@ import numpy as np
 from scipy import linalg
 
 __all__ = [
-    "DRYDEN_GRID_STEP",
+    "DRYDEN_TOLERANCE",
     "DRYDEN_NOISE_INTENSITY",
     "FOOT_M",
     "GRAVITY_M_S2",
@@ -84,8 +87,13 @@ The MIL spectra Phi(Omega) are one-sided (sigma^2 = integral of Phi over 0..inf)
 Phi = |H(j Omega)|^2: the filters H are driven by noise of unit one-sided spectral
 density, which is a Wiener increment of intensity pi.
 """
-DRYDEN_GRID_STEP = 0.01
-"""Relative step of the logarithmic grid of V and altitude for the cached discretisation."""
+DRYDEN_TOLERANCE = 0.005
+"""Relative tolerance of the cached discretisation.
+
+A discretisation is reused while dt, V and the altitude stay within this factor of the
+values it was made for; it is looked up on a logarithmic grid of dt V / L whose cells
+are 2 * DRYDEN_TOLERANCE wide.
+"""
 
 TurbulenceLevel = Literal["none", "light", "moderate", "severe", "explicit"]
 GustShape = Literal["step", "1-cos"]
@@ -247,12 +255,13 @@ def dryden_discrete(
     return _discretise(a, b, c, DRYDEN_NOISE_INTENSITY, dt)
 
 
-@lru_cache(maxsize=4096)
-def _unit_filter(axis: str, step_ratio: float) -> tuple[float, ...]:
-    """Flat (phi, g, c) of a unit-sigma filter for a step of ``step_ratio`` = dt V / L.
+@lru_cache(maxsize=8192)
+def _unit_filter(axis: str, grid_index: int) -> tuple[float, ...]:
+    """Flat (phi, g, c) of a unit-sigma filter for dt V / L = (1 + 2 tol)^grid_index.
 
-    In normalised coordinates the filter depends on dt V / L only; sigma scales c.
+    In normalised coordinates a filter depends on dt V / L only; sigma scales c.
     """
+    step_ratio = math.exp(grid_index * math.log1p(2.0 * DRYDEN_TOLERANCE))
     phi, g, c = dryden_discrete(axis, 1.0, 1.0, 1.0, step_ratio)
     return tuple(phi.ravel().tolist() + g.ravel().tolist() + c.tolist())
 
@@ -354,8 +363,8 @@ class Wind:
         self._altitude_dependent = not (
             params.turbulence == "explicit" and params.scale_length_uvw_m is not None
         )
-        self._dt = math.nan  # no discretisation yet: the first update computes one
-        self._v_lo = self._v_hi = self._h_lo = self._h_hi = 0.0
+        # Empty window of reuse: the first update discretises.
+        self._dt_lo = self._dt_hi = self._v_lo = self._v_hi = self._h_lo = self._h_hi = 0.0
         self._coef = (0.0,) * 22
         self.reset()
 
@@ -389,9 +398,10 @@ class Wind:
         """Inject a gust (fault injection) added to the wind by the following updates.
 
         ``shape='step'``: ``velocity_ned_m_s`` [m/s] for ``duration_s`` [s] (inf: until
-        `clear_gusts`). ``'1-cos'``: the MIL-F-8785C discrete-gust profile
-        v (1 - cos(2 pi t / duration)) / 2, rising from 0 to ``v`` at half the duration and
-        back to 0. Time t counts from the call, at the end of each update's step.
+        `clear_gusts`). ``'1-cos'``: the 1 - cosine shape of the MIL-F-8785C discrete
+        gust as a full wave, v (1 - cos(2 pi t / duration)) / 2, rising from 0 to ``v`` at
+        half the duration and back to 0. Time t counts from the call, at the end of each
+        update's step.
         """
         velocity = _vector3("velocity_ned_m_s", velocity_ned_m_s)
         duration = float(duration_s)
@@ -447,7 +457,7 @@ class Wind:
         v_min = self.params.min_airspeed_m_s
         speed = airspeed if airspeed > v_min else v_min
         if not (
-            dt == self._dt
+            self._dt_lo <= dt < self._dt_hi
             and self._v_lo <= speed < self._v_hi
             and self._h_lo <= altitude < self._h_hi
         ):
@@ -467,37 +477,34 @@ class Wind:
         return un * gu_ - ue * gv_, ue * gu_ + un * gv_, wc1 * w1 + wc2 * w2
 
     def _retune(self, dt: float, speed: float, altitude: float) -> None:
-        """Discretise the filters for the grid cell of (speed, altitude) and this dt."""
+        """Discretise the filters for (dt, speed, altitude) and set the window of reuse."""
         p = self.params
-        step = math.log1p(DRYDEN_GRID_STEP)
-        k = round(math.log(speed) / step)
-        v_q = math.exp(k * step)
-        self._v_lo = min(math.exp((k - 0.5) * step), speed)
-        self._v_hi = max(math.exp((k + 0.5) * step), math.nextafter(speed, math.inf))
-        h_q = 0.0
+        tol = 1.0 + DRYDEN_TOLERANCE
+        self._dt_lo, self._dt_hi = dt / tol, dt * tol
+        self._v_lo, self._v_hi = speed / tol, speed * tol
+        h = 0.0
         self._h_lo, self._h_hi = -math.inf, math.inf
         if self._altitude_dependent:
             floor_m, ceil_m = LOW_ALTITUDE_FLOOR_FT * FOOT_M, LOW_ALTITUDE_CEILING_FT * FOOT_M
             h = min(max(altitude, floor_m), ceil_m)
-            k = round(math.log(h) / step)
-            h_q = min(max(math.exp(k * step), floor_m), ceil_m)
-            lo, hi = math.exp((k - 0.5) * step), math.exp((k + 0.5) * step)
-            self._h_lo = -math.inf if lo <= floor_m else min(lo, altitude)
-            self._h_hi = math.inf if hi > ceil_m else max(hi, math.nextafter(altitude, math.inf))
+            if h / tol > floor_m:
+                self._h_lo = h / tol
+            if h * tol < ceil_m:
+                self._h_hi = h * tol
         if p.sigma_uvw_m_s is not None:
             sigmas = p.sigma_uvw_m_s
         else:
-            sigmas = low_altitude_sigmas_m_s(h_q, turbulence_sigma_w_m_s(p.turbulence))
-        lengths = p.scale_length_uvw_m or low_altitude_scale_lengths_m(h_q)
-        au, gu, cu = _unit_filter("u", dt * v_q / lengths[0])
-        fv = _unit_filter("v", dt * v_q / lengths[1])
-        fw = _unit_filter("v", dt * v_q / lengths[2])
+            sigmas = low_altitude_sigmas_m_s(h, turbulence_sigma_w_m_s(p.turbulence))
+        lengths = p.scale_length_uvw_m or low_altitude_scale_lengths_m(h)
+        step = math.log1p(2.0 * DRYDEN_TOLERANCE)
+        au, gu, cu = _unit_filter("u", round(math.log(dt * speed / lengths[0]) / step))
+        fv = _unit_filter("v", round(math.log(dt * speed / lengths[1]) / step))
+        fw = _unit_filter("v", round(math.log(dt * speed / lengths[2]) / step))
         self._coef = (
             au, gu, cu * sigmas[0],
             *fv[:8], fv[8] * sigmas[1], fv[9] * sigmas[1],
             *fw[:4], fw[4], fw[6], fw[7], fw[8] * sigmas[2], fw[9] * sigmas[2],
         )  # fmt: skip
-        self._dt = dt
 
     def _gust_sum(self, dt: float) -> tuple[float, float, float]:
         xn = xe = xd = 0.0

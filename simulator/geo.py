@@ -108,21 +108,17 @@ class LocalProjection:
         dlon = math.radians(_finite("lon_deg", lon_deg)) - self._lon0
         down = self.home_alt_m - _finite("alt_m", alt_m)
         sin_lat, cos_lat = math.sin(lat), math.cos(lat)
-        # Angular distance by the haversine formula (accurate for small distances).
-        hav = math.sin(0.5 * (lat - self._lat0)) ** 2 + (
-            self._cos_lat0 * cos_lat * math.sin(0.5 * dlon) ** 2
-        )
-        c = 2.0 * math.asin(min(1.0, math.sqrt(hav)))
-        sin_c = math.sin(c)
-        if c == 0.0:
-            k = 1.0
-        elif sin_c <= 1e-12:
-            raise ValueError("lat_deg/lon_deg: the antipode of home has no defined direction")
-        else:
-            k = c / sin_c
         cos_dlon = math.cos(dlon)
-        north = k * (self._cos_lat0 * sin_lat - self._sin_lat0 * cos_lat * cos_dlon)
-        east = k * cos_lat * math.sin(dlon)
+        # (sin c cos az, sin c sin az) with c the angular distance from home, az the bearing.
+        north = self._cos_lat0 * sin_lat - self._sin_lat0 * cos_lat * cos_dlon
+        east = cos_lat * math.sin(dlon)
+        sin_c = math.hypot(north, east)
+        cos_c = self._sin_lat0 * sin_lat + self._cos_lat0 * cos_lat * cos_dlon
+        if sin_c < 1e-9 and cos_c < 0.0:
+            raise ValueError("lat_deg/lon_deg: the antipode of home has no defined direction")
+        if sin_c > 0.0:
+            k = math.atan2(sin_c, cos_c) / sin_c  # c / sin c, accurate for small and large c
+            north, east = k * north, k * east
         return north * EARTH_RADIUS_M, east * EARTH_RADIUS_M, down
 
 

@@ -51,32 +51,34 @@ class MotorBank:
         self.thrust_linear = bool(thrust_linear)
         self._decay_cache: tuple[float, float, float] = (-1.0, 0.0, 0.0)
 
-    def setpoints_from_esc(self, commands, voltage_ratio: float = 1.0) -> list[float]:
-        """Rotor speed set-points [rad/s] for ESC commands in [0, 1].
+    def check_esc(self, commands) -> tuple[float, ...]:
+        """Validated ESC commands, saturated to [0, 1]; NaN raises ValueError.
 
-        ``voltage_ratio`` is battery voltage over full-charge voltage; it scales the
-        reachable maximum speed. Commands outside [0, 1] are saturated; a NaN command
-        raises ValueError (it is never turned into a speed).
+        A NaN command is refused, never turned into a speed.
         """
         if len(commands) != self.n:
             raise ValueError(f"esc commands need {self.n} values, got {len(commands)}")
-        w_min = self.w_min
-        w_top = max(w_min, self.w_max * voltage_ratio)
         out = []
         for c in commands:
             c = float(c)
             if c != c:
                 raise ValueError("esc command is NaN")
-            if c <= 0.0:
-                out.append(0.0)
-                continue
-            if c > 1.0:
-                c = 1.0
-            if self.thrust_linear:
-                out.append(math.sqrt(w_min * w_min + c * (w_top * w_top - w_min * w_min)))
-            else:
-                out.append(w_min + c * (w_top - w_min))
-        return out
+            out.append(0.0 if c <= 0.0 else (1.0 if c > 1.0 else c))
+        return tuple(out)
+
+    def setpoints_from_esc(self, commands, voltage_ratio: float = 1.0) -> list[float]:
+        """Rotor speed set-points [rad/s] for checked ESC commands (see :meth:`check_esc`).
+
+        ``voltage_ratio`` is battery voltage over full-charge voltage; it scales the
+        reachable maximum speed. A command of 0 stops the rotor.
+        """
+        w_min = self.w_min
+        w_top = max(w_min, self.w_max * voltage_ratio)
+        if self.thrust_linear:
+            lo, span = w_min * w_min, w_top * w_top - w_min * w_min
+            return [math.sqrt(lo + c * span) if c > 0.0 else 0.0 for c in commands]
+        span = w_top - w_min
+        return [w_min + c * span if c > 0.0 else 0.0 for c in commands]
 
     def saturate_speeds(self, speeds, voltage_ratio: float = 1.0) -> list[float]:
         """Direct rotor-speed commands [rad/s], saturated to [w_min, w_max_eff].

@@ -21,12 +21,11 @@ import numpy as np
 
 from .airframe import Airframe
 from .battery import Battery, BatteryState
+from .environment import GRAVITY_M_S2
 from .motors import MotorBank
 from .rigid_body import RigidBody, euler_to_quat, quat_to_euler, quat_to_rotmat
 
 __all__ = ["Plant", "PlantConfig"]
-
-GRAVITY_M_S2 = 9.80665
 
 
 @dataclass(frozen=True)
@@ -90,7 +89,10 @@ class Plant:
     wind : object with ``update(dt_s, altitude_m, airspeed_m_s) -> (n, e, d)``, optional
         Air velocity NED [m/s]; None for still air.
     ground_effect_gain : callable ``(height_m, rotor_radius_m) -> float``, optional
-        Used when ``config.ground_effect`` is set.
+        Used when ``config.ground_effect`` is set
+        (:func:`simulator.environment.ground_effect_gain`).
+    sensors : SensorSuite, optional
+        Sampled by :meth:`read_sensors`.
     """
 
     def __init__(
@@ -99,8 +101,10 @@ class Plant:
         config: PlantConfig | None = None,
         wind=None,
         ground_effect_gain=None,
+        sensors=None,
     ) -> None:
         self.airframe = airframe
+        self.sensors = sensors
         self.config = config or PlantConfig()
         cfg = self.config
         self.body = RigidBody(
@@ -187,6 +191,10 @@ class Plant:
         self.motors_enabled = True
         if self.battery is not None:
             self.battery.reset()
+        if self.sensors is not None:
+            self.sensors.reset()
+        if self.wind is not None:
+            self.wind.reset()
         self._wind_ned = (0.0, 0.0, 0.0)
 
     def hover(self, altitude_m: float = 0.0) -> None:
@@ -213,8 +221,8 @@ class Plant:
         if esc_commands is not None:
             if rotor_speed_commands is not None:
                 raise ValueError("give esc_commands or rotor_speed_commands, not both")
-            self._w_set = self.motors.setpoints_from_esc(esc_commands, ratio)
-            self._esc = tuple(esc_commands)
+            self._esc = self.motors.check_esc(esc_commands)
+            self._w_set = self.motors.setpoints_from_esc(self._esc, ratio)
         elif rotor_speed_commands is not None:
             self._w_set = self.motors.saturate_speeds(rotor_speed_commands, ratio)
             self._esc = None
@@ -224,8 +232,9 @@ class Plant:
         if not self.motors_enabled:
             self._w_set = [0.0] * self.n_rotors
         if self.wind is not None:
-            speed = math.sqrt(self._s[3] ** 2 + self._s[4] ** 2 + self._s[5] ** 2)
-            self._wind_ned = tuple(self.wind.update(dt_s, -self._s[2], speed))
+            s, (wn, we, wd) = self._s, self._wind_ned
+            airspeed = math.sqrt((s[3] - wn) ** 2 + (s[4] - we) ** 2 + (s[5] - wd) ** 2)
+            self._wind_ned = tuple(self.wind.update(dt_s, -s[2], airspeed))
         self._rk4(dt_s)
         if self.battery is not None:
             d = self._d
@@ -366,6 +375,25 @@ class Plant:
     @property
     def battery_state(self) -> BatteryState | None:
         return self.battery.reading() if self.battery is not None else None
+
+    def read_sensors(self, dt_s: float):
+        """Sample the sensor suite at the current state (``dt_s`` since the last call).
+
+        Returns :class:`simulator.sensor_suite.SensorReadings`; a sensor whose rate has
+        not come round yet reads None.
+        """
+        if self.sensors is None:
+            raise ValueError("this plant has no sensor suite")
+        s = self._s
+        return self.sensors.update(
+            self.time_s,
+            dt_s,
+            specific_force_frd_m_s2=self.specific_force_frd_m_s2(),
+            omega_frd_rad_s=s[10:13],
+            q_ned_from_frd_wxyz=s[6:10],
+            pos_ned_m=s[0:3],
+            vel_ned_m_s=s[3:6],
+        )
 
     def specific_force_frd_m_s2(self) -> tuple[float, float, float]:
         """What an ideal accelerometer at the centre of mass reads [m/s^2, FRD].

@@ -47,8 +47,8 @@ class ReportModel(Plant):
     part of the report's model.
     """
 
-    def __init__(self, airframe, config=None, wind=None, ground_effect_gain=None) -> None:
-        super().__init__(airframe, config, wind, ground_effect_gain)
+    def __init__(self, airframe, config=None, **kwargs) -> None:
+        super().__init__(airframe, config, **kwargs)
         inertia = airframe.inertia_kg_m2
         self._ixx, self._iyy, self._izz = inertia[0][0], inertia[1][1], inertia[2][2]
         self._drag = sum(airframe.drag_linear_n_s_m) / 3.0

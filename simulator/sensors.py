@@ -15,17 +15,18 @@ pressure in hPa, temperature in degC (the units of MAVLink's HIL_SENSOR).
 
 Default figures (sources)
 -------------------------
-IMU: PX4's Gazebo-classic IMU plugin as configured in its ``iris`` model (itself from
-the ETH RotorS ADIS16448 defaults): gyro noise density 3.394e-4 rad/s/sqrt(Hz)
-(the plugin's ADIS16448 default), gyro bias random walk 3.8785e-5 rad/s^2/sqrt(Hz),
-gyro turn-on bias 0.0087 rad/s, accel noise density 1.86e-3 m/s^2/sqrt(Hz), accel
-bias random walk 6e-3 m/s^3/sqrt(Hz), accel turn-on bias 0.196 m/s^2. PX4's plugin
-makes the biases first-order Gauss-Markov with 1000 s / 300 s correlation times; here
-they are pure random walks (identical for runs much shorter than those times).
+IMU: PX4's Gazebo-classic IMU plugin (from ETH RotorS; ADIS16448 figures) and the values
+PX4's ``iris`` model gives it: gyro noise density 3.394e-4 rad/s/sqrt(Hz) (the plugin's
+ADIS16448 default; ``iris`` sets 1.8665e-4), gyro bias random walk 3.8785e-5
+rad/s^2/sqrt(Hz), gyro turn-on bias 0.0087 rad/s, accel noise density 1.86e-3
+m/s^2/sqrt(Hz) (``iris``; the plugin default is 4e-3), accel bias random walk 6e-3
+m/s^3/sqrt(Hz), accel turn-on bias 0.196 m/s^2. PX4's plugin makes the biases
+first-order Gauss-Markov with 1000 s / 300 s correlation times; here they are pure random
+walks (the same for runs much shorter than those times).
 Magnetometer: PX4's Gazebo magnetometer plugin noise density 0.4 mgauss/sqrt(Hz) at its
 100 Hz rate, i.e. 4 mgauss per sample; earth field at PX4's default home (Zurich,
-47.397742 N, 8.545594 E, 488 m) from the World Magnetic Model (WMM2020), rounded:
-0.48 gauss, inclination 63.3 deg, declination 2.9 deg east.
+47.397742 N, 8.545594 E, 488 m), approximately, from the World Magnetic Model for the
+early 2020s: 0.48 gauss, inclination 63.3 deg, declination 2.9 deg east.
 Barometer: 1 Pa RMS white noise, as PX4's Gazebo barometer plugin; ISA troposphere.
 GPS: 10 Hz, 110 ms latency (PX4's EKF2_GPS_DELAY default), u-blox-class accuracy.
 """
@@ -39,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .environment import GRAVITY_M_S2
 from .geo import LocalProjection
 
 __all__ = [
@@ -58,7 +60,6 @@ __all__ = [
     "isa_pressure_hpa",
 ]
 
-GRAVITY_M_S2 = 9.80665
 ISA_SEA_LEVEL_PRESSURE_HPA = 1013.25
 ISA_SEA_LEVEL_TEMPERATURE_K = 288.15
 ISA_LAPSE_RATE_K_M = 0.0065
@@ -436,7 +437,8 @@ class Magnetometer:
 def isa_pressure_hpa(altitude_amsl_m: float) -> float:
     """ISA troposphere static pressure [hPa] at an altitude AMSL [m] (valid up to 11 km).
 
-    ``p = 1013.25 * (1 - 0.0065 h / 288.15) ** 5.25588``.
+    ``p = 1013.25 * (1 - 0.0065 h / 288.15) ** 5.25588``. ``h`` is taken as geopotential
+    altitude; treating geometric altitude as such errs by < 0.3 hPa below 5 km.
     """
     base = 1.0 - ISA_LAPSE_RATE_K_M * altitude_amsl_m / ISA_SEA_LEVEL_TEMPERATURE_K
     if not base > 0.0:
@@ -553,6 +555,11 @@ class GpsParams:
             value = getattr(self, name)
             if value is not None and not _finite(name, value) >= 0.0:
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
+        if not (isinstance(self.fix_type, int) and 0 <= self.fix_type <= 8):
+            raise ValueError(f"fix_type must be a MAVLink GPS_FIX_TYPE 0..8, got {self.fix_type!r}")
+        if not (isinstance(self.satellites_visible, int) and 0 <= self.satellites_visible <= 255):
+            raise ValueError(
+                f"satellites_visible must be an int in 0..255, got {self.satellites_visible!r}")
         LocalProjection(self.home_lat_deg, self.home_lon_deg, self.home_alt_amsl_m)
 
 
