@@ -34,7 +34,7 @@ STANDARD_GRAVITY_M_S2 = 9.80665
 """Standard gravity [m/s^2] (CGPM 1901, ISO 80000-3)."""
 
 
-def _param(unit: str, doc: str, default: Any = MISSING) -> Any:
+def _param(default: Any, unit: str, doc: str) -> Any:
     """Declare a dataclass field with its unit and meaning next to it."""
     return field(default=default, metadata={"unit": unit, "doc": doc})
 
@@ -63,8 +63,8 @@ class RotorConfig:
         -1 clockwise (negative yaw reaction moment).
     """
 
-    position_frd_m: tuple[float, float, float] = _param("m", "hub position, body FRD")
-    spin: int = _param("-", "+1 CCW seen from above (positive yaw moment), -1 CW")
+    position_frd_m: tuple[float, float, float] = _param(MISSING, "m", "hub position, body FRD")
+    spin: int = _param(MISSING, "-", "+1 CCW seen from above (positive yaw moment), -1 CW")
 
     def __post_init__(self) -> None:
         pos = tuple(self.position_frd_m)
@@ -105,13 +105,19 @@ class VehicleConfig:
         gravity.
     """
 
-    mass_kg: float = _param("kg", "take-off mass")
-    rotors: tuple[RotorConfig, ...] = _param("-", "rotors in output (ESC) order")
-    max_thrust_per_rotor_n: float = _param("N", "thrust of one rotor at command 1")
-    yaw_moment_per_thrust_m: float = _param("m", "rotor reaction torque / thrust (d/b)")
-    thrust_model_factor: float = _param("-", "THR_MDL_FAC: rel. thrust = f c^2 + (1-f) c", 1.0)
-    idle_command: float = _param("-", "minimum motor command while armed", 0.05)
-    gravity_m_s2: float = _param("m/s^2", "gravity magnitude", STANDARD_GRAVITY_M_S2)
+    mass_kg: float = _param(MISSING, "kg", "take-off mass")
+    rotors: tuple[RotorConfig, ...] = _param(MISSING, "-", "rotors in output (ESC) order")
+    max_thrust_per_rotor_n: float = _param(MISSING, "N", "thrust of one rotor at command 1")
+    yaw_moment_per_thrust_m: float = _param(MISSING, "m", "rotor reaction torque / thrust (d/b)")
+    thrust_model_factor: float = _param(1.0, "-", "THR_MDL_FAC: rel. thrust = f c^2 + (1-f) c")
+    idle_command: float = _param(0.05, "-", "minimum motor command while armed")
+    gravity_m_s2: float = _param(STANDARD_GRAVITY_M_S2, "m/s^2", "gravity magnitude")
+    inertia_diag_kg_m2: tuple[float, float, float] | None = _param(
+        None,
+        "kg m^2",
+        "Ixx, Iyy, Izz (scales the attitude gains); None: estimated as 0.25/0.25/0.45 "
+        "m r^2 from the mass and the mean rotor distance r",
+    )
 
     def __post_init__(self) -> None:
         _require_finite("mass_kg", self.mass_kg, positive=True)
@@ -133,6 +139,17 @@ class VehicleConfig:
             if not isinstance(rotor, RotorConfig):
                 raise ValueError(f"rotors[{i}]: expected a RotorConfig, got {rotor!r}")
         object.__setattr__(self, "rotors", rotors)
+        inertia = self.inertia_diag_kg_m2
+        if inertia is None:
+            r2 = sum(r.position_frd_m[0] ** 2 + r.position_frd_m[1] ** 2 for r in rotors)
+            mr2 = self.mass_kg * r2 / len(rotors)
+            inertia = (0.25 * mr2, 0.25 * mr2, 0.45 * mr2)
+        inertia = tuple(float(v) for v in inertia)
+        if len(inertia) != 3:
+            raise ValueError("inertia_diag_kg_m2: needs 3 values")
+        for name, v in zip(("Ixx", "Iyy", "Izz"), inertia):
+            _require_finite(f"inertia_diag_kg_m2 {name}", v, positive=True)
+        object.__setattr__(self, "inertia_diag_kg_m2", inertia)
 
     @property
     def hover_thrust_n(self) -> float:
@@ -151,10 +168,13 @@ class VehicleConfig:
         data = dict(data)
         frame = data.pop("frame", None)
         arm = data.pop("arm_length_m", None)
-        allowed = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - allowed)
+        unknown = sorted(set(data) - {f.name for f in fields(cls)})
         if unknown:
             raise ValueError(f"vehicle config: unknown key(s) {unknown}")
+        required = {f.name for f in fields(cls) if f.default is MISSING} - {"rotors"}
+        missing = sorted(required - set(data))
+        if missing:
+            raise ValueError(f"vehicle config: missing key(s) {missing}")
         if frame is not None:
             if "rotors" in data:
                 raise ValueError("frame: give either 'frame' with 'arm_length_m' or 'rotors'")
@@ -170,10 +190,9 @@ class VehicleConfig:
             raise ValueError("rotors: required (or give 'frame' and 'arm_length_m')")
         rotors = []
         for i, rotor in enumerate(data["rotors"]):
-            try:
-                rotors.append(RotorConfig(tuple(rotor["position_frd_m"]), rotor["spin"]))
-            except (KeyError, TypeError) as exc:
-                raise ValueError(f"rotors[{i}]: needs 'position_frd_m' and 'spin'") from exc
+            if not isinstance(rotor, Mapping) or set(rotor) != {"position_frd_m", "spin"}:
+                raise ValueError(f"rotors[{i}]: needs exactly 'position_frd_m' and 'spin'")
+            rotors.append(RotorConfig(tuple(rotor["position_frd_m"]), rotor["spin"]))
         data["rotors"] = tuple(rotors)
         return cls(**data)
 
@@ -192,7 +211,9 @@ class VehicleConfig:
         return data
 
 
-def _quad(arm_length_m: float, layout: tuple[tuple[float, int], ...], **vehicle: Any) -> VehicleConfig:
+def _quad(
+    arm_length_m: float, layout: tuple[tuple[float, int], ...], **vehicle: Any
+) -> VehicleConfig:
     """Rotors on a circle of radius ``arm_length_m`` at (azimuth deg from forward, spin)."""
     _require_finite("arm_length_m", arm_length_m, positive=True)
     rotors = tuple(

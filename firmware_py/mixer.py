@@ -13,12 +13,17 @@ CCW rotor. Its pseudo-inverse gives the thrusts for a demand; they are then norm
 by the rotor's maximum thrust and mapped to an ESC command through the inverse of the
 thrust model (see :mod:`firmware_py.config`).
 
-Saturation, with priority roll/pitch > collective thrust > yaw:
+A demand whose pseudo-inverse thrusts all lie between idle and full thrust is delivered
+exactly (with four rotors the solution is unique, so that is every demand the rotors
+can produce; with more, the minimum-norm split is used, as in PX4). Otherwise it is
+desaturated with the priority roll/pitch > collective thrust > yaw:
 
-1. roll and pitch are scaled down together only if their differential cannot fit in
-   the [idle, full] thrust range at any collective;
-2. the collective is shifted (up or down) as little as needed for roll/pitch to fit;
-3. yaw is scaled down until it fits around that, without moving the collective.
+1. yaw is scaled down until everything fits at the demanded collective; if no amount
+   of yaw fits there,
+2. the collective is shifted (up or down) as little as needed for roll and pitch to
+   fit, and yaw is scaled down until it fits at that collective;
+3. if roll and pitch fit at no collective, both are scaled down by the same factor
+   (keeping the direction of the tilt torque) until they just fit.
 
 Each axis that was reduced gets a limit flag in the direction it fell short (``upper``:
 less than the positive demand was delivered), which the rate and thrust controllers
@@ -35,6 +40,8 @@ import numpy as np
 from firmware_py.config import VehicleConfig
 
 _isfinite = math.isfinite
+_FIT_TOL = 1e-12
+"""Relative-thrust slack for rounding when testing whether yaw fits [-]."""
 
 
 def relative_thrust(command: float, thrust_model_factor: float) -> float:
@@ -72,11 +79,11 @@ def effectiveness_matrix(vehicle: VehicleConfig) -> np.ndarray:
 
 @dataclass(frozen=True, slots=True)
 class SaturationFlags:
-    """Which demands the mixer could not deliver, per axis and direction.
+    """Which demands the mixer could not fully deliver, per axis and direction.
 
-    ``<axis>_upper``: the axis got less than its positive demand (or more of a negative
-    one was impossible to deliver upwards): integrators must not increase.
-    ``<axis>_lower``: the same downwards: integrators must not decrease.
+    ``<axis>_upper``: a positive demand was reduced, so more of it is not available:
+    an integrator feeding that axis must not increase. ``<axis>_lower``: a negative
+    demand was reduced: the integrator must not decrease.
     """
 
     roll_upper: bool = False
@@ -88,16 +95,14 @@ class SaturationFlags:
     thrust_upper: bool = False
     thrust_lower: bool = False
 
-    @property
-    def any(self) -> bool:
-        """True if any axis is limited."""
-        return (self.roll_upper or self.roll_lower or self.pitch_upper or self.pitch_lower
-                or self.yaw_upper or self.yaw_lower or self.thrust_upper
-                or self.thrust_lower)
 
-
-NO_SATURATION = SaturationFlags()
-ALL_SATURATED = SaturationFlags(True, True, True, True, True, True, True, True)
+# Every combination, built once: creating a frozen dataclass costs ~1 us, a lookup
+# ~0.1 us. Bit b of the index is the b-th field in declaration order.
+_FLAGS_BY_BITS = tuple(
+    SaturationFlags(*(bool(bits >> b & 1) for b in range(8))) for bits in range(256)
+)
+NO_SATURATION = _FLAGS_BY_BITS[0]
+ALL_SATURATED = _FLAGS_BY_BITS[255]
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,13 +114,13 @@ class MixerOutput:
     commands : tuple of float
         Normalized ESC commands in [0, 1], in output order (N values).
     thrust_n : tuple of float
-        Per-rotor thrust those commands produce by the configured model [N].
+        Per-rotor thrust those commands give under the configured thrust model [N].
     allocated : tuple of 4 float
-        (U1 [N], U2, U3, U4 [N m]) actually delivered after desaturation.
+        (U1 [N], U2, U3, U4 [N m]) delivered after desaturation.
     limits : SaturationFlags
         Axes that were reduced.
     input_valid : bool
-        False if a demand was NaN/inf: every motor is then at idle and every axis
+        False if a demand was NaN or inf: every motor is then at idle and every axis
         flagged.
     """
 
@@ -127,14 +132,14 @@ class MixerOutput:
 
 
 class Mixer:
-    """Allocator for one vehicle; :meth:`update` each control cycle.
+    """Allocator for one vehicle; call :meth:`update` each control cycle.
 
     Parameters
     ----------
     vehicle : VehicleConfig
-        Rotor geometry, thrust and thrust model. The geometry must be able to produce
-        independent thrust, roll, pitch and yaw (``B`` of rank 4) and raising the
-        collective must raise every rotor's thrust.
+        Rotor geometry, thrust and thrust model. The geometry must produce independent
+        thrust, roll, pitch and yaw (``B`` of rank 4), and raising the collective must
+        raise every rotor's thrust.
 
     Raises
     ------
@@ -142,8 +147,8 @@ class Mixer:
         If the geometry cannot be allocated (see above).
     """
 
-    __slots__ = ("vehicle", "_n", "_ia", "_a", "_mr", "_mp", "_my", "_lo", "_tmax", "_f",
-                 "_idle", "_idle_output", "_disarmed_output")
+    __slots__ = ("vehicle", "_coef", "_ia", "_lo", "_tmax", "_f", "_idle_output",
+                 "_disarmed_output")
 
     def __init__(self, vehicle: VehicleConfig) -> None:
         b = effectiveness_matrix(vehicle)
@@ -152,29 +157,26 @@ class Mixer:
                 "vehicle.rotors: geometry cannot produce independent thrust, roll, pitch "
                 "and yaw (effectiveness matrix rank < 4)"
             )
-        # Columns of pinv(B), divided by max thrust: relative thrust per unit demand.
+        # Rows of pinv(B) / max thrust: each rotor's relative thrust per unit demand.
         m = np.linalg.pinv(b) / vehicle.max_thrust_per_rotor_n
         if np.any(m[:, 0] <= 0.0):
             raise ValueError("vehicle.rotors: collective thrust does not raise every rotor")
         self.vehicle = vehicle
-        self._n = len(vehicle.rotors)
-        self._a = tuple(float(v) for v in m[:, 0])
-        self._ia = tuple(1.0 / v for v in self._a)
-        self._mr = tuple(float(v) for v in m[:, 1])
-        self._mp = tuple(float(v) for v in m[:, 2])
-        self._my = tuple(float(v) for v in m[:, 3])
+        # Per rotor (per U1, 1 / per U1, per U2, per U3, per U4) as Python floats.
+        self._coef = tuple(
+            (float(r[0]), float(1.0 / r[0]), float(r[1]), float(r[2]), float(r[3])) for r in m
+        )
+        self._ia = tuple(c[1] for c in self._coef)
         self._tmax = float(vehicle.max_thrust_per_rotor_n)
         self._f = float(vehicle.thrust_model_factor)
-        self._idle = float(vehicle.idle_command)
-        self._lo = relative_thrust(self._idle, self._f)
-        idle_thrust = self._lo * self._tmax
+        self._lo = relative_thrust(vehicle.idle_command, self._f)
+        n = len(vehicle.rotors)
+        idle_thrust = (self._lo * self._tmax,) * n
         self._idle_output = MixerOutput(
-            (self._idle,) * self._n, (idle_thrust,) * self._n,
-            (idle_thrust * self._n, 0.0, 0.0, 0.0), ALL_SATURATED, False,
+            (float(vehicle.idle_command),) * n, idle_thrust,
+            tuple(float(v) for v in b @ np.array(idle_thrust)), ALL_SATURATED, False,
         )
-        self._disarmed_output = MixerOutput(
-            (0.0,) * self._n, (0.0,) * self._n, (0.0, 0.0, 0.0, 0.0), ALL_SATURATED,
-        )
+        self._disarmed_output = MixerOutput((0.0,) * n, (0.0,) * n, (0.0,) * 4, ALL_SATURATED)
 
     def reset(self) -> None:
         """No state to reset (present for the block interface)."""
@@ -199,81 +201,152 @@ class Mixer:
         Returns
         -------
         MixerOutput
-            Commands in [idle_command, 1] while armed; never NaN.
+            Commands in [idle_command, 1] while armed, never NaN. A NaN or inf demand
+            gives the idle output with ``input_valid`` False.
         """
         if not armed:
             return self._disarmed_output
         if not (_isfinite(u1_n) and _isfinite(u2_nm) and _isfinite(u3_nm)
                 and _isfinite(u4_nm)):
             return self._idle_output
-        lo, a, ia = self._lo, self._a, self._ia
+        # Fast path: the demand is feasible as it is.
+        lo = self._lo
+        rel = []
+        for per_u1, _, per_u2, per_u3, per_u4 in self._coef:
+            t = per_u1 * u1_n + per_u2 * u2_nm + per_u3 * u3_nm + per_u4 * u4_nm
+            if not lo <= t <= 1.0:
+                return self._desaturate(u1_n, u2_nm, u3_nm, u4_nm)
+            rel.append(t)
+        return self._output(rel, (u1_n, u2_nm, u3_nm, u4_nm), NO_SATURATION)
 
-        # 1. roll/pitch differential; scale it only if no collective can hold it.
-        rp = [r * u2_nm + p * u3_nm for r, p in zip(self._mr, self._mp)]
-        s_rp = _scale_to_fit_with_collective(rp, ia, lo)
-        if s_rp < 1.0:
-            rp = [s_rp * v for v in rp]
-        # 2. collective: the demand, moved into the window that holds roll/pitch.
-        low_u1 = max([(lo - v) * w for v, w in zip(rp, ia)])
-        high_u1 = min([(1.0 - v) * w for v, w in zip(rp, ia)])
-        u1 = min(max(u1_n, low_u1), high_u1)
-        base = [v + w * u1 for v, w in zip(rp, a)]
-        # 3. yaw around that, collective fixed.
-        yaw = [m * u4_nm for m in self._my]
-        s_yaw = _scale_to_fit_fixed(base, yaw, lo)
+    def _desaturate(self, u1_n: float, u2_nm: float, u3_nm: float,
+                    u4_nm: float) -> MixerOutput:
+        """Allocate an infeasible demand by the priorities in the module docstring."""
+        lo, coef = self._lo, self._coef
+        rp, low_u1, high_u1 = _roll_pitch(coef, u2_nm, u3_nm, 1.0, lo)
+        # 1. the demanded collective with as much yaw as fits.
+        u1, s_rp = u1_n, 1.0
+        base, yaw, s_yaw = _yaw_fit(coef, rp, u1, u4_nm, lo)
+        if s_yaw < 0.0:
+            if low_u1 > high_u1:  # 3. roll/pitch fit at no collective: scale them
+                s_rp = _roll_pitch_scale(rp, self._ia, lo)
+                rp, low_u1, high_u1 = _roll_pitch(coef, u2_nm, u3_nm, s_rp, lo)
+            # 2. the nearest collective that holds roll/pitch, and yaw around it.
+            u1 = min(max(u1_n, low_u1), high_u1)
+            base, yaw, s_yaw = _yaw_fit(coef, rp, u1, u4_nm, lo)
+            s_yaw = max(s_yaw, 0.0)
+        rel = []
+        for b, y in zip(base, yaw):
+            t = b + s_yaw * y
+            rel.append(lo if t < lo else 1.0 if t > 1.0 else t)  # guards rounding
+        rp_cut, yaw_cut = s_rp < 1.0, s_yaw < 1.0
+        limits = _FLAGS_BY_BITS[
+            (rp_cut and u2_nm > 0.0)  # roll_upper
+            | (rp_cut and u2_nm < 0.0) << 1  # roll_lower
+            | (rp_cut and u3_nm > 0.0) << 2  # pitch_upper
+            | (rp_cut and u3_nm < 0.0) << 3  # pitch_lower
+            | (yaw_cut and u4_nm > 0.0) << 4  # yaw_upper
+            | (yaw_cut and u4_nm < 0.0) << 5  # yaw_lower
+            | (u1 < u1_n) << 6  # thrust_upper
+            | (u1 > u1_n) << 7  # thrust_lower
+        ]
+        return self._output(rel, (u1, s_rp * u2_nm, s_rp * u3_nm, s_yaw * u4_nm), limits)
 
-        rel = [min(max(b + s_yaw * y, lo), 1.0) for b, y in zip(base, yaw)]
-        if not all(map(_isfinite, rel)):  # finite but huge demands overflowed
+    def _output(self, rel: list[float], allocated: tuple[float, float, float, float],
+                limits: SaturationFlags) -> MixerOutput:
+        """Output for relative thrusts in [idle thrust, 1]: commands by the inverse
+        thrust model (:func:`command_for_relative_thrust`, inlined for speed)."""
+        f4, lin, tmax = 4.0 * self._f, 1.0 - self._f, self._tmax
+        lin2 = lin * lin
+        commands = []
+        thrusts = []
+        for t in rel:
+            commands.append(2.0 * t / (lin + math.sqrt(lin2 + f4 * t)) if t > 0.0 else 0.0)
+            thrusts.append(t * tmax)
+        if not _isfinite(sum(thrusts)):  # finite but huge demands overflowed
             return self._idle_output
-        f, idle = self._f, self._idle
-        commands = tuple(max(command_for_relative_thrust(t, f), idle) for t in rel)
-        if s_rp == 1.0 and s_yaw == 1.0 and u1 == u1_n:
-            limits = NO_SATURATION
-        else:
-            limits = SaturationFlags(
-                roll_upper=s_rp < 1.0 and u2_nm > 0.0,
-                roll_lower=s_rp < 1.0 and u2_nm < 0.0,
-                pitch_upper=s_rp < 1.0 and u3_nm > 0.0,
-                pitch_lower=s_rp < 1.0 and u3_nm < 0.0,
-                yaw_upper=s_yaw < 1.0 and u4_nm > 0.0,
-                yaw_lower=s_yaw < 1.0 and u4_nm < 0.0,
-                thrust_upper=u1 < u1_n,
-                thrust_lower=u1 > u1_n,
-            )
-        tmax = self._tmax
-        return MixerOutput(
-            commands,
-            tuple(t * tmax for t in rel),
-            (u1, s_rp * u2_nm, s_rp * u3_nm, s_yaw * u4_nm),
-            limits,
-        )
+        return MixerOutput(tuple(commands), tuple(thrusts), allocated, limits)
 
 
-def _scale_to_fit_with_collective(d: list[float], ia: tuple[float, ...], lo: float) -> float:
-    """Largest s in [0, 1] such that some collective c puts every s*d_i + a_i*c in [lo, 1].
+# The helpers use explicit loops rather than comprehensions: in CPython 3.11 each
+# comprehension is a function call, and those calls were most of the mixer's cost.
 
-    With ``ia_i = 1/a_i``, rotor i admits c in [(lo - s d_i) ia_i, (1 - s d_i) ia_i]; all
-    intervals overlap iff every pair (i, j) satisfies
-    ``s (d_j ia_j - d_i ia_i) <= ia_j - lo ia_i``.
+def _roll_pitch(coef: tuple[tuple[float, ...], ...], u2: float, u3: float, scale: float,
+                lo: float) -> tuple[list[float], float, float]:
+    """Relative thrust differential for scale*(u2, u3) and the collective window [N].
+
+    The window [low, high] holds every U1 that keeps all rotors in [lo, 1]; it is
+    empty (low > high) when the differential is wider than that range.
     """
-    p = [v * w for v, w in zip(d, ia)]
-    if max([lo * w - v for v, w in zip(p, ia)]) <= min([w - v for v, w in zip(p, ia)]):
-        return 1.0
+    u2 *= scale
+    u3 *= scale
+    rp = []
+    low = -math.inf
+    high = math.inf
+    for _, ia, per_u2, per_u3, _ in coef:
+        v = per_u2 * u2 + per_u3 * u3
+        rp.append(v)
+        bound = (lo - v) * ia
+        if bound > low:
+            low = bound
+        bound = (1.0 - v) * ia
+        if bound < high:
+            high = bound
+    return rp, low, high
+
+
+def _roll_pitch_scale(rp: list[float], ia: tuple[float, ...], lo: float) -> float:
+    """Largest s in [0, 1] for which some collective holds s*rp within [lo, 1].
+
+    Rotor i admits U1 in [(lo - s rp_i) ia_i, (1 - s rp_i) ia_i] (ia_i = 1/a_i). The
+    intervals overlap iff for every pair (i, j): s (q_j - q_i) <= ia_j - lo ia_i with
+    q = rp * ia. For equal a_i this is s = (1 - lo) / (max rp - min rp).
+    """
+    q = []
+    for v, w in zip(rp, ia):
+        q.append(v * w)
     s = 1.0
-    for p_i, ia_i in zip(p, ia):
-        for p_j, ia_j in zip(p, ia):
-            slope = p_j - p_i
+    for q_i, ia_i in zip(q, ia):
+        for q_j, ia_j in zip(q, ia):
+            slope = q_j - q_i
             if slope > 0.0:
-                s = min(s, max(0.0, (ia_j - lo * ia_i) / slope))
-    return s
+                limit = (ia_j - lo * ia_i) / slope
+                if limit < s:
+                    s = limit
+    return s if s > 0.0 else 0.0
 
 
-def _scale_to_fit_fixed(base: list[float], d: list[float], lo: float) -> float:
-    """Largest s in [0, 1] with every base_i + s*d_i in [lo, 1] (0 if base is outside)."""
-    s = 1.0
-    for b, v in zip(base, d):
-        if v > 0.0 and b + v > 1.0:
-            s = min(s, max(0.0, (1.0 - b) / v))
-        elif v < 0.0 and b + v < lo:
-            s = min(s, max(0.0, (lo - b) / v))
-    return s
+def _yaw_fit(coef: tuple[tuple[float, ...], ...], rp: list[float], u1: float, u4: float,
+             lo: float) -> tuple[list[float], list[float], float]:
+    """Relative thrusts without yaw, relative thrusts of u4, and the yaw scale.
+
+    The scale is the largest k in [0, 1] with every rotor's base + k*yaw in [lo, 1],
+    or -1 if no such k exists at this collective.
+    """
+    base = []
+    yaw = []
+    fits = True
+    for (per_u1, _, _, _, per_u4), v in zip(coef, rp):
+        b = v + per_u1 * u1
+        y = per_u4 * u4
+        base.append(b)
+        yaw.append(y)
+        if not lo <= b + y <= 1.0:
+            fits = False
+    if fits:
+        return base, yaw, 1.0
+    k_low, k_high = 0.0, 1.0
+    lo_tol, hi_tol = lo - _FIT_TOL, 1.0 + _FIT_TOL  # admit rounding at a window edge
+    for b, y in zip(base, yaw):
+        if y == 0.0:
+            if not lo_tol <= b <= hi_tol:
+                return base, yaw, -1.0
+            continue
+        k_a, k_b = (lo_tol - b) / y, (hi_tol - b) / y
+        if k_a > k_b:
+            k_a, k_b = k_b, k_a
+        if k_a > k_low:
+            k_low = k_a
+        if k_b < k_high:
+            k_high = k_b
+    return base, yaw, (k_high if k_low <= k_high else -1.0)

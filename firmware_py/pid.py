@@ -11,6 +11,10 @@ Crazyflie pid.c), written from the textbook form::
     out = clamp(P + I + D + FF, output_min, output_max)
 
 The integrator is kept in output units, so changing ``ki`` does not make the output jump.
+The derivative low-pass is ``y += dt / (dt + tau) * (x - y)`` with
+``tau = 1 / (2 pi d_cutoff_hz)``, started at the first derivative sample. While the
+unclamped output is beyond a limit, or the matching ``limit_upper``/``limit_lower`` flag
+is set, the integrator may only move away from that limit.
 
 Invalid input (a non-finite set-point, measurement, measured rate or dt, or dt <= 0)
 leaves the state untouched and returns the last good output (0 after :meth:`Pid.reset`).
@@ -22,18 +26,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 _isfinite = math.isfinite
 _TWO_PI = 2.0 * math.pi
 
 
-def _param(unit: str, doc: str, default: float | bool) -> float:
-    return field(default=default, metadata={"unit": unit, "doc": doc})  # type: ignore[return-value]
-
-
-def wrap_pi(angle_rad: float) -> float:
-    """Wrap an angle to [-pi, pi] [rad]."""
-    return math.remainder(angle_rad, _TWO_PI)
+def _param(default: Any, unit: str, doc: str) -> Any:
+    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)
@@ -64,15 +64,15 @@ class PidParams:
         difference are wrapped to [-pi, pi] (yaw). Default False.
     """
 
-    kp: float = _param("out/in", "proportional gain", 0.0)
-    ki: float = _param("out/(in s)", "integral gain", 0.0)
-    kd: float = _param("out s/in", "derivative gain on the measurement rate", 0.0)
-    d_cutoff_hz: float = _param("Hz", "derivative low-pass cut-off, 0 = off", 0.0)
-    integral_limit: float = _param("out", "bound on |I term|", math.inf)
-    output_min: float = _param("out", "lower output clamp", -math.inf)
-    output_max: float = _param("out", "upper output clamp", math.inf)
-    ff_gain: float = _param("out/in", "feed-forward gain on the set-point", 0.0)
-    wrap_angle: bool = _param("-", "wrap angle error to [-pi, pi]", False)
+    kp: float = _param(0.0, "out/in", "proportional gain")
+    ki: float = _param(0.0, "out/(in s)", "integral gain")
+    kd: float = _param(0.0, "out s/in", "derivative gain on the measurement rate")
+    d_cutoff_hz: float = _param(0.0, "Hz", "derivative low-pass cut-off, 0 = off")
+    integral_limit: float = _param(math.inf, "out", "bound on |I term|")
+    output_min: float = _param(-math.inf, "out", "lower output clamp")
+    output_max: float = _param(math.inf, "out", "upper output clamp")
+    ff_gain: float = _param(0.0, "out/in", "feed-forward gain on the set-point")
+    wrap_angle: bool = _param(False, "-", "wrap angle error to [-pi, pi]")
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd", "d_cutoff_hz", "integral_limit"):
@@ -185,7 +185,7 @@ class Pid:
 
         error = setpoint - measurement
         if self._wrap:
-            error = math.remainder(error, _TWO_PI)
+            error = math.remainder(error, _TWO_PI)  # in [-pi, pi]
         rate, rate_state = self._filtered_rate(measurement, measurement_rate, dt_s)
 
         p = self._kp * error

@@ -274,35 +274,89 @@ class Plant:
             hr -= cj * w
         return t * self._b, tx, ty, tz, hr
 
+    def _rotor_polynomials(self, w0, ws):
+        """Rotor terms as functions of the lag factor e = exp(-t/tau) inside the step.
+
+        With w_i(e) = ws_i + d_i e (d_i = w0_i - ws_i) every thrust and torque term is a
+        quadratic in e and the gyroscopic momentum is linear, so one pass over the rotors
+        gives the coefficients and each stage time costs a few multiplications.
+        """
+        a = [0.0] * 4  # sum of w_s^2 weighted by (1, cx, cy, cz)
+        b = [0.0] * 4  # ... of 2 w_s d
+        c = [0.0] * 4  # ... of d^2
+        j0 = j1 = 0.0  # sum cj ws, sum cj d
+        for w_0, w_s, (cx, cy, cz, cj) in zip(w0, ws, self._rotor_coeffs):
+            d = w_0 - w_s
+            s2, sd, dd = w_s * w_s, 2.0 * w_s * d, d * d
+            a[0] += s2
+            b[0] += sd
+            c[0] += dd
+            a[1] += cx * s2
+            b[1] += cx * sd
+            c[1] += cx * dd
+            a[2] += cy * s2
+            b[2] += cy * sd
+            c[2] += cy * dd
+            a[3] += cz * s2
+            b[3] += cz * sd
+            c[3] += cz * dd
+            j0 += cj * w_s
+            j1 += cj * d
+        return a, b, c, j0, j1
+
+    def _terms_at(self, poly, e: float, inv_tau: float):
+        a, b, c, j0, j1 = poly
+        ee = e * e
+        return (
+            (a[0] + b[0] * e + c[0] * ee) * self._b,
+            a[1] + b[1] * e + c[1] * ee,
+            a[2] + b[2] * e + c[2] * ee,
+            a[3] + b[3] * e + c[3] * ee - j1 * e * inv_tau,
+            -(j0 + j1 * e),
+        )
+
     def _rk4(self, h: float) -> None:
         e_half, e_full = self.motors.decay(h)
         inv_tau = 1.0 / self.motors.tau_s
         w0, ws = self._w, self._w_set
-        w_half = [c + (a - c) * e_half for a, c in zip(w0, ws)]
-        w_end = [c + (a - c) * e_full for a, c in zip(w0, ws)]
-        f0 = self._rotor_terms(w0, [(c - a) * inv_tau for a, c in zip(w0, ws)])
-        fh = self._rotor_terms(w_half, [(c - a) * inv_tau for a, c in zip(w_half, ws)])
-        f1 = self._rotor_terms(w_end, [(c - a) * inv_tau for a, c in zip(w_end, ws)])
+        poly = self._rotor_polynomials(w0, ws)
+        f0 = self._terms_at(poly, 1.0, inv_tau)
+        fh = self._terms_at(poly, e_half, inv_tau)
+        f1 = self._terms_at(poly, e_full, inv_tau)
         wn, we, wd = self._wind_ned
         f = self._derivative
-        ge = self._ge
         s = self._s
         h2 = 0.5 * h
-        k1 = f(s, *self._ge_scale(ge, s, f0), wn, we, wd)
-        s2 = tuple([a + h2 * b for a, b in zip(s, k1)])
-        k2 = f(s2, *self._ge_scale(ge, s2, fh), wn, we, wd)
-        s3 = tuple([a + h2 * b for a, b in zip(s, k2)])
-        k3 = f(s3, *self._ge_scale(ge, s3, fh), wn, we, wd)
-        s4 = tuple([a + h * b for a, b in zip(s, k3)])
-        k4 = f(s4, *self._ge_scale(ge, s4, f1), wn, we, wd)
+        if self._ge is None:
+            k1 = f(s, *f0, wn, we, wd)
+            s2 = tuple([a + h2 * b for a, b in zip(s, k1)])
+            k2 = f(s2, *fh, wn, we, wd)
+            s3 = tuple([a + h2 * b for a, b in zip(s, k2)])
+            k3 = f(s3, *fh, wn, we, wd)
+            s4 = tuple([a + h * b for a, b in zip(s, k3)])
+            k4 = f(s4, *f1, wn, we, wd)
+        else:
+            ge = self._ge_scale
+            k1 = f(s, *ge(s, f0), wn, we, wd)
+            s2 = tuple([a + h2 * b for a, b in zip(s, k1)])
+            k2 = f(s2, *ge(s2, fh), wn, we, wd)
+            s3 = tuple([a + h2 * b for a, b in zip(s, k2)])
+            k3 = f(s3, *ge(s3, fh), wn, we, wd)
+            s4 = tuple([a + h * b for a, b in zip(s, k3)])
+            k4 = f(s4, *ge(s4, f1), wn, we, wd)
         h6 = h / 6.0
         out = [
             a + h6 * (b + 2.0 * (c + d) + e)
             for a, b, c, d, e in zip(s, k1, k2, k3, k4)
         ]
         self._s = self._post_rk4(out)
-        self._w = w_end
+        self._w = [c + (a - c) * e_full for a, c in zip(w0, ws)]
         self._terms_end = f1
+
+    def _ge_scale(self, s, terms):
+        gain = self._ge(-s[2], self._rotor_radius)
+        t, tx, ty, tz, hr = terms
+        return t * gain, tx * gain, ty * gain, tz, hr
 
     def _post_rk4(self, out: list[float]) -> tuple[float, ...]:
         """The integrated state with its quaternion renormalised."""
@@ -310,13 +364,6 @@ class Plant:
         n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         out[6:10] = (qw * n, qx * n, qy * n, qz * n)
         return tuple(out)
-
-    def _ge_scale(self, ge, s, terms):
-        if ge is None:
-            return terms
-        gain = ge(-s[2], self._rotor_radius)
-        t, tx, ty, tz, hr = terms
-        return t * gain, tx * gain, ty * gain, tz, hr
 
     def _ground_contact(self) -> None:
         s = self._s

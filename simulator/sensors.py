@@ -20,7 +20,8 @@ PX4's ``iris`` model gives it: gyro noise density 3.394e-4 rad/s/sqrt(Hz) (the p
 ADIS16448 default; ``iris`` sets 1.8665e-4), gyro bias random walk 3.8785e-5
 rad/s^2/sqrt(Hz), gyro turn-on bias 0.0087 rad/s, accel noise density 1.86e-3
 m/s^2/sqrt(Hz) (``iris``; the plugin default is 4e-3), accel bias random walk 6e-3
-m/s^3/sqrt(Hz), accel turn-on bias 0.196 m/s^2. PX4's plugin makes the biases
+m/s^3/sqrt(Hz), accel turn-on bias 0.196 m/s^2 raw (0.02 m/s^2 here: what is left after
+the accelerometer calibration every set-up does). PX4's plugin makes the biases
 first-order Gauss-Markov with 1000 s / 300 s correlation times; here they are pure random
 walks (the same for runs much shorter than those times).
 Magnetometer: PX4's Gazebo magnetometer plugin noise density 0.4 mgauss/sqrt(Hz) at its
@@ -183,7 +184,9 @@ class ImuParams:
     gyro_bias_random_walk_rad_s2_sqrt_hz: float = _p(
         3.8785e-5, "rad/s^2/sqrt(Hz)", "gyroscope bias random-walk density")
     accel_turn_on_bias_std_m_s2: float = _p(
-        0.196, "m/s^2", "std of the accelerometer bias drawn at power-on, per axis")
+        0.02, "m/s^2", "std of the accelerometer bias drawn at power-on, per axis: the "
+        "residual after the accelerometer calibration every PX4 or ArduPilot set-up does "
+        "(the raw 0.196 m/s^2 of PX4's Gazebo IMU plugin is what calibration removes)")
     gyro_turn_on_bias_std_rad_s: float = _p(
         0.0087, "rad/s", "std of the gyroscope bias drawn at power-on, per axis")
     accel_range_m_s2: float | None = _p(

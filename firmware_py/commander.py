@@ -1,0 +1,828 @@
+"""Commander: arming, flight modes, takeoff/landing detection and failsafes.
+
+A pure state machine. It never reads a clock: time comes in as ``time_us`` of the
+sensor samples (any time base; only differences are used), once per control cycle
+through :meth:`Commander.update`. Requests from a ground station or scenario
+(:meth:`Commander.request_arm`, ``request_disarm``, ``request_mode``,
+``request_takeoff``, ``request_land``) are answered at once with a
+:class:`CommandResult` whose :class:`MavResult` has MAVLink ``MAV_RESULT`` values; the
+status texts they cause come out with the next :meth:`Commander.update`.
+
+Vehicle states and transitions (see ``_TRANSITIONS``)::
+
+    DISARMED --arm--------------------------------------> ARMED (on ground, idle)
+    DISARMED --arm in TAKEOFF mode-----> ARMED, then at once FLYING (default altitude)
+    ARMED    --takeoff request / TAKEOFF mode-----------> FLYING (mode TAKEOFF)
+    ARMED    --liftoff detected (thrust up, height)-----> FLYING, or LANDING in LAND
+    ARMED    --disarm / auto-disarm delay / RC lost-----> DISARMED
+    FLYING   --land request / LAND mode / failsafe------> LANDING (mode LAND)
+    LANDING  --mode change away from LAND---------------> FLYING
+    FLYING, LANDING --landed detected-------------------> ARMED (landed)
+    FLYING, LANDING --forced disarm---------------------> DISARMED
+    FLYING in TAKEOFF --within tolerance of target------> FLYING in ``hold_mode``
+
+Decisions (PX4-like where PX4 has an answer):
+
+- Result codes follow ``MAV_RESULT`` semantics: a refusal that can clear by itself or
+  after another command (estimator converging, arming first, landing first) is
+  ``TEMPORARILY_REJECTED``; invalid parameters (a NaN or out-of-range takeoff
+  altitude) are ``DENIED``; an unknown mode is ``UNSUPPORTED``. ``FAILED`` is not
+  produced by the commander (it is left to the shell, e.g. a malformed command).
+- Arming checks: estimator converged, sensors healthy, tilt below the limit, no low
+  battery and, in the manual modes (STABILIZE, ALT_HOLD) with RC present, throttle
+  low. STABILIZE (direct throttle) needs RC; ALT_HOLD without RC treats the sticks as
+  centred (hold) so a GCS-only user can arm and take off. ``force`` bypasses the checks
+  (PX4's magic 21196) but not the need for one sensor sample (the ground altitude).
+- GUIDED can be selected in any state (ArduCopter-like: select, arm, take off).
+  TAKEOFF can be selected while disarmed (arming then takes off to the default
+  altitude, as in PX4) or armed on the ground (takes off at once); it is refused while
+  flying in another mode. LAND needs an armed vehicle; on the ground it makes the
+  vehicle disarm after ``land_disarm_delay_s``. On disarm, TAKEOFF and LAND fall back
+  to ``default_mode``, so a disarmed vehicle is never in LAND.
+- A takeoff request sets FLYING at once (motors are commanded up, so a plain disarm
+  is refused); landed detection is held off in TAKEOFF mode until liftoff.
+- Landed detection (PX4's land detector, simplified): climb rate below
+  ``landed_climb_rate_max_m_s`` and thrust below ``landed_thrust_ratio`` of the hover
+  thrust (and, optionally, height above the ground reference below
+  ``landed_max_height_m``) for ``landed_time_s``. Touchdown gives ARMED; in LAND the
+  vehicle disarms after ``land_disarm_delay_s`` (PX4 COM_DISARM_LAND, 2 s), in other
+  modes after ``ground_idle_disarm_delay_s`` of idle thrust (PX4 COM_DISARM_PRFLT,
+  10 s), which also applies after arming without taking off.
+- RC loss (detected elsewhere, in wall time) lands a flying vehicle unless its mode is
+  in ``rc_loss_exempt_modes`` (PX4 COM_RCL_EXCEPT, none by default) and disarms an
+  armed vehicle on the ground. The failsafe stays latched until RC returns; the
+  operator may still switch to GUIDED or ALT_HOLD (STABILIZE needs RC).
+- Altitudes are positive up in the estimator's frame; the ground reference is the
+  altitude tracked while on the ground with idle thrust and re-learnt at touchdown.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any
+
+_US_PER_S = 1_000_000
+
+
+class FlightMode(IntEnum):
+    """Flight modes; the value is the MAVLink ``custom_mode`` number, the name its label.
+
+    The numbers are ArduCopter's where ArduCopter has the mode (so tools that read a
+    generic autopilot with ArduCopter's mode map show the right name); TAKEOFF, which
+    ArduCopter lacks, takes the unused number 12.
+    """
+
+    STABILIZE = 0
+    """Sticks -> attitude set-point, throttle stick -> collective thrust."""
+    ALT_HOLD = 2
+    """Sticks -> attitude; throttle stick -> climb rate, altitude hold when centred."""
+    GUIDED = 4
+    """Altitude and attitude set-points from a companion computer or scenario."""
+    LAND = 9
+    """Automatic descent at ``land_descent_rate_m_s``, touchdown, auto-disarm."""
+    TAKEOFF = 12
+    """Automatic climb to the takeoff target, then switch to ``hold_mode``."""
+
+    @classmethod
+    def parse(cls, mode: Any) -> FlightMode | None:
+        """Return the mode for a member, number or (case-insensitive) name, else None."""
+        if isinstance(mode, cls):
+            return mode
+        if isinstance(mode, numbers.Integral) and not isinstance(mode, bool):
+            try:
+                return cls(int(mode))
+            except ValueError:
+                return None
+        if isinstance(mode, str):
+            return cls.__members__.get(mode.strip().upper())
+        return None
+
+
+_MANUAL_MODES = frozenset({FlightMode.STABILIZE, FlightMode.ALT_HOLD})
+_TASK_MODES = frozenset({FlightMode.TAKEOFF, FlightMode.LAND})
+
+
+class VehicleState(IntEnum):
+    """Coarse vehicle state."""
+
+    DISARMED = 0
+    ARMED = 1
+    """Armed on the ground, motors at idle (landed)."""
+    FLYING = 2
+    LANDING = 3
+    """Flying in LAND mode, descending towards touchdown."""
+
+    @property
+    def mav_state(self) -> int:
+        """MAVLink ``MAV_STATE`` for the heartbeat: STANDBY (3) disarmed, else ACTIVE (4)."""
+        return 3 if self is VehicleState.DISARMED else 4
+
+
+_TRANSITIONS = frozenset({
+    (VehicleState.DISARMED, VehicleState.ARMED),
+    (VehicleState.ARMED, VehicleState.FLYING),
+    (VehicleState.ARMED, VehicleState.LANDING),
+    (VehicleState.ARMED, VehicleState.DISARMED),
+    (VehicleState.FLYING, VehicleState.LANDING),
+    (VehicleState.LANDING, VehicleState.FLYING),
+    (VehicleState.FLYING, VehicleState.ARMED),
+    (VehicleState.LANDING, VehicleState.ARMED),
+    (VehicleState.FLYING, VehicleState.DISARMED),
+    (VehicleState.LANDING, VehicleState.DISARMED),
+})
+"""Allowed (from, to) state changes; anything else is a programming error."""
+
+
+class MavResult(IntEnum):
+    """Outcome of a request, with MAVLink ``MAV_RESULT`` values."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+
+
+class Severity(IntEnum):
+    """Status text severity, with MAVLink ``MAV_SEVERITY`` values."""
+
+    EMERGENCY = 0
+    ALERT = 1
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+    DEBUG = 7
+
+
+Event = tuple[Severity, str]
+"""A status text to send (STATUSTEXT): severity and text."""
+
+
+@dataclass(frozen=True, slots=True)
+class CommandResult:
+    """Answer to a request (the COMMAND_ACK the shell sends).
+
+    Attributes
+    ----------
+    accepted : bool
+        True exactly when ``result`` is ACCEPTED.
+    reason : str
+        Human-readable reason, e.g. "Arming denied: estimator not converged".
+    result : MavResult
+        MAVLink result code.
+    """
+
+    accepted: bool
+    reason: str
+    result: MavResult
+
+    def __post_init__(self) -> None:
+        if self.accepted != (self.result is MavResult.ACCEPTED):
+            raise ValueError(f"accepted: {self.accepted} contradicts result {self.result.name}")
+
+
+def _ok(reason: str) -> CommandResult:
+    return CommandResult(True, reason, MavResult.ACCEPTED)
+
+
+def _no(result: MavResult, reason: str) -> CommandResult:
+    return CommandResult(False, reason, result)
+
+
+def _param(default: Any, unit: str, doc: str) -> Any:
+    """Declare a dataclass field with its unit and meaning next to it."""
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class CommanderParams:
+    """Commander limits and timings (see the field metadata for unit and meaning).
+
+    Parameters
+    ----------
+    max_arming_tilt_rad : float
+        Largest tilt (angle of body z from vertical) at which arming is allowed [rad].
+    arm_throttle_max_norm : float
+        Throttle stick must be at or below this to arm in a manual mode [0..1].
+    hover_thrust_norm : float
+        Approximate hover collective thrust command [0..1].
+    landed_thrust_ratio : float
+        Thrust below this fraction of the hover thrust counts as low [-].
+    landed_climb_rate_max_m_s : float
+        |climb rate| below this counts as not moving vertically [m/s].
+    landed_time_s : float
+        Landed conditions must hold this long to detect touchdown [s].
+    landed_max_height_m : float
+        Touchdown only below this height above the ground reference [m]; inf = no gate.
+    liftoff_height_m : float
+        Height above the ground reference (with thrust not low) that counts as liftoff [m].
+    land_disarm_delay_s : float
+        Auto-disarm delay after touchdown in LAND [s]; inf = never.
+    ground_idle_disarm_delay_s : float
+        Auto-disarm delay when armed on the ground with idle thrust, other modes [s].
+    takeoff_altitude_default_m : float
+        Takeoff height above ground when none is given (TAKEOFF mode selected) [m].
+    takeoff_altitude_min_m, takeoff_altitude_max_m : float
+        Accepted range of takeoff heights above ground [m].
+    takeoff_tolerance_m : float
+        Takeoff is complete within this distance below the target [m].
+    land_descent_rate_m_s : float
+        Descent speed set-point in LAND for the control layer [m/s], > 0.
+    hold_mode : FlightMode
+        Mode entered when a takeoff completes (ALT_HOLD or GUIDED).
+    default_mode : FlightMode
+        Mode at start-up and after a disarm in TAKEOFF or LAND (not TAKEOFF/LAND).
+    rc_loss_exempt_modes : tuple of FlightMode
+        Modes in which RC loss does not trigger the LAND failsafe.
+    battery_low_lands : bool
+        Whether a low battery in flight triggers a LAND failsafe (else only a warning).
+    """
+
+    max_arming_tilt_rad: float = _param(math.radians(20.0), "rad", "max tilt to arm")
+    arm_throttle_max_norm: float = _param(0.1, "stick 0..1", "max throttle stick to arm")
+    hover_thrust_norm: float = _param(0.5, "0..1", "approximate hover thrust command")
+    landed_thrust_ratio: float = _param(0.3, "-", "low-thrust fraction of hover thrust")
+    landed_climb_rate_max_m_s: float = _param(0.2, "m/s", "max |climb rate| when landed")
+    landed_time_s: float = _param(1.0, "s", "landed conditions hold time")
+    landed_max_height_m: float = _param(math.inf, "m", "max height above ground when landed")
+    liftoff_height_m: float = _param(0.5, "m", "height above ground that is liftoff")
+    land_disarm_delay_s: float = _param(2.0, "s", "auto-disarm delay after LAND")
+    ground_idle_disarm_delay_s: float = _param(10.0, "s", "auto-disarm delay when idle")
+    takeoff_altitude_default_m: float = _param(2.5, "m", "default takeoff height")
+    takeoff_altitude_min_m: float = _param(0.5, "m", "min takeoff height")
+    takeoff_altitude_max_m: float = _param(100.0, "m", "max takeoff height")
+    takeoff_tolerance_m: float = _param(0.3, "m", "takeoff done within this")
+    land_descent_rate_m_s: float = _param(0.5, "m/s", "LAND descent speed set-point")
+    hold_mode: FlightMode = _param(FlightMode.ALT_HOLD, "-", "mode after takeoff")
+    default_mode: FlightMode = _param(FlightMode.ALT_HOLD, "-", "start-up mode")
+    rc_loss_exempt_modes: tuple[FlightMode, ...] = _param((), "-", "no RC failsafe here")
+    battery_low_lands: bool = _param(False, "-", "low battery triggers LAND")
+
+    def __post_init__(self) -> None:
+        for name in ("max_arming_tilt_rad", "arm_throttle_max_norm", "hover_thrust_norm",
+                     "landed_thrust_ratio", "landed_climb_rate_max_m_s", "landed_time_s",
+                     "liftoff_height_m", "takeoff_altitude_min_m", "takeoff_tolerance_m",
+                     "land_descent_rate_m_s"):
+            _require(name, getattr(self, name), finite=True)
+        for name in ("landed_max_height_m", "land_disarm_delay_s",
+                     "ground_idle_disarm_delay_s", "takeoff_altitude_max_m"):
+            _require(name, getattr(self, name), finite=False)
+        lo, hi = self.takeoff_altitude_min_m, self.takeoff_altitude_max_m
+        if not lo <= self.takeoff_altitude_default_m <= hi:
+            raise ValueError(f"takeoff_altitude_default_m: must lie in [{lo}, {hi}], got "
+                             f"{self.takeoff_altitude_default_m!r}")
+        if not isinstance(self.hold_mode, FlightMode) or self.hold_mode not in (
+                FlightMode.ALT_HOLD, FlightMode.GUIDED):
+            raise ValueError(f"hold_mode: must be ALT_HOLD or GUIDED, got {self.hold_mode!r}")
+        if not isinstance(self.default_mode, FlightMode) or self.default_mode in _TASK_MODES:
+            raise ValueError(f"default_mode: must not be TAKEOFF/LAND, got {self.default_mode!r}")
+        if not all(isinstance(m, FlightMode) for m in self.rc_loss_exempt_modes):
+            raise ValueError("rc_loss_exempt_modes: must be a tuple of FlightMode")
+
+    @property
+    def landed_thrust_max_norm(self) -> float:
+        """Thrust command below which thrust counts as low [0..1]."""
+        return self.landed_thrust_ratio * self.hover_thrust_norm
+
+
+def _require(name: str, value: Any, *, finite: bool) -> None:
+    """Raise ValueError unless ``value`` is a number > 0 (and finite if asked)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value > 0:
+        raise ValueError(f"{name}: must be a number > 0, got {value!r}")
+    if finite and not math.isfinite(value):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class CommanderInputs:
+    """What the commander sees of the vehicle in one control cycle.
+
+    Attributes
+    ----------
+    time_us : int
+        Sensor timestamp [us], >= 0, non-decreasing from cycle to cycle.
+    estimator_converged : bool
+        Attitude/altitude estimate is usable.
+    roll_rad, pitch_rad : float
+        Estimated attitude [rad], finite.
+    sensors_healthy : bool
+        All required sensors deliver fresh, plausible data.
+    altitude_m : float
+        Estimated altitude, positive up, in the estimator's frame [m], finite.
+    climb_rate_m_s : float
+        Estimated vertical speed, positive up [m/s], finite.
+    thrust_cmd_norm : float
+        Collective thrust command of the last control cycle [0..1].
+    throttle_stick_norm : float or None
+        RC throttle stick [0..1]; None without RC input.
+    rc_lost : bool
+        RC was present and has timed out (decided by the shell, in wall time).
+    battery_low : bool
+        Battery below its low threshold.
+    sensors_reason : str
+        Why sensors are unhealthy (e.g. "baro timeout"); empty if unknown/healthy.
+    """
+
+    time_us: int
+    estimator_converged: bool
+    roll_rad: float
+    pitch_rad: float
+    sensors_healthy: bool
+    altitude_m: float
+    climb_rate_m_s: float
+    thrust_cmd_norm: float
+    throttle_stick_norm: float | None = None
+    rc_lost: bool = False
+    battery_low: bool = False
+    sensors_reason: str = ""
+
+    def __post_init__(self) -> None:
+        t = self.time_us
+        if isinstance(t, bool) or not isinstance(t, numbers.Integral) or t < 0:
+            raise ValueError(f"time_us: must be an int >= 0, got {t!r}")
+        for name in ("roll_rad", "pitch_rad", "altitude_m", "climb_rate_m_s"):
+            if not _is_finite_number(getattr(self, name)):
+                raise ValueError(f"{name}: must be a finite number, got {getattr(self, name)!r}")
+        _require_unit_interval("thrust_cmd_norm", self.thrust_cmd_norm)
+        if self.throttle_stick_norm is not None:
+            _require_unit_interval("throttle_stick_norm", self.throttle_stick_norm)
+        if not isinstance(self.sensors_reason, str):
+            raise ValueError(f"sensors_reason: must be a str, got {self.sensors_reason!r}")
+
+    @property
+    def tilt_rad(self) -> float:
+        """Angle between body z and vertical [rad]: cos(tilt) = cos(roll) cos(pitch)."""
+        c = math.cos(self.roll_rad) * math.cos(self.pitch_rad)
+        return math.acos(max(-1.0, min(1.0, c)))
+
+    @property
+    def rc_present(self) -> bool:
+        """RC input is available (a throttle stick and no RC loss)."""
+        return self.throttle_stick_norm is not None and not self.rc_lost
+
+
+def _is_finite_number(value: Any) -> bool:
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+def _require_unit_interval(name: str, value: Any) -> None:
+    if not _is_finite_number(value) or not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name}: must be a number in [0, 1], got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class CommanderOutput:
+    """Commander state after one cycle.
+
+    Attributes
+    ----------
+    time_us : int
+        Timestamp of the inputs this answers [us].
+    state : VehicleState
+        Vehicle state.
+    mode : FlightMode
+        Active flight mode.
+    armed : bool
+        Motors may spin (state is not DISARMED).
+    landed : bool
+        On the ground (DISARMED or ARMED); the control layer keeps idle thrust while
+        landed unless asked to climb.
+    takeoff_target_m : float or None
+        Takeoff target altitude in the estimator's frame [m] while in TAKEOFF and in the
+        hold mode it led to (the hold's initial set-point); None otherwise.
+    ground_altitude_m : float
+        Ground reference altitude in the estimator's frame [m].
+    failsafe : bool
+        An RC-loss or low-battery condition is present.
+    events : tuple of (Severity, str)
+        Status texts raised since the previous cycle, oldest first.
+    """
+
+    time_us: int
+    state: VehicleState
+    mode: FlightMode
+    armed: bool
+    landed: bool
+    takeoff_target_m: float | None
+    ground_altitude_m: float
+    failsafe: bool
+    events: tuple[Event, ...]
+
+
+_AIR_STATES = frozenset({VehicleState.FLYING, VehicleState.LANDING})
+_SAME_ALTITUDE_M = 1e-3
+"""Takeoff altitudes closer than this are the same request (retransmission)."""
+
+
+class Commander:
+    """Arming, mode and failsafe state machine; call :meth:`update` every control cycle.
+
+    Parameters
+    ----------
+    params : CommanderParams, optional
+        Limits and timings; defaults to ``CommanderParams()``.
+    """
+
+    __slots__ = (
+        "_p", "_state", "_mode", "_last", "_ground_m", "_takeoff_rel_m", "_takeoff_target_m",
+        "_airborne", "_landed_since_us", "_ground_since_us", "_rc_latched",
+        "_battery_latched", "_sensors_latched", "_events",
+    )
+
+    def __init__(self, params: CommanderParams | None = None) -> None:
+        params = CommanderParams() if params is None else params
+        if not isinstance(params, CommanderParams):
+            raise ValueError(f"params: expected CommanderParams, got {type(params).__name__}")
+        self._p = params
+        self.reset()
+
+    def reset(self) -> None:
+        """Disarm, return to ``default_mode`` and forget all history and pending events."""
+        self._state = VehicleState.DISARMED
+        self._mode = self._p.default_mode
+        self._last: CommanderInputs | None = None
+        self._ground_m = 0.0
+        self._takeoff_rel_m: float | None = None
+        self._takeoff_target_m: float | None = None
+        self._airborne = False
+        self._landed_since_us: int | None = None
+        self._ground_since_us: int | None = None
+        self._rc_latched = self._battery_latched = self._sensors_latched = False
+        self._events: list[Event] = []
+
+    @property
+    def params(self) -> CommanderParams:
+        """Limits and timings in use."""
+        return self._p
+
+    @property
+    def state(self) -> VehicleState:
+        """Current vehicle state."""
+        return self._state
+
+    @property
+    def mode(self) -> FlightMode:
+        """Current flight mode."""
+        return self._mode
+
+    @property
+    def armed(self) -> bool:
+        """True unless DISARMED."""
+        return self._state is not VehicleState.DISARMED
+
+    # ----------------------------------------------------------------- cycle
+    def update(self, inputs: CommanderInputs) -> CommanderOutput:
+        """Advance the state machine by one control cycle.
+
+        Parameters
+        ----------
+        inputs : CommanderInputs
+            This cycle's vehicle data; ``time_us`` must not go backwards.
+
+        Returns
+        -------
+        CommanderOutput
+            State, mode and the status texts raised since the last call.
+        """
+        if not isinstance(inputs, CommanderInputs):
+            raise ValueError(f"inputs: expected CommanderInputs, got {type(inputs).__name__}")
+        if self._last is not None and inputs.time_us < self._last.time_us:
+            raise ValueError(f"time_us: went backwards from {self._last.time_us} to "
+                             f"{inputs.time_us}")
+        first = self._last is None
+        self._last = inputs
+        self._track_ground(inputs, first)
+        self._check_rc(inputs)
+        self._check_battery(inputs)
+        self._check_sensors(inputs)
+        if self._state is VehicleState.ARMED:
+            self._step_on_ground(inputs)
+        elif self._state in _AIR_STATES:
+            self._step_in_air(inputs)
+        return self._output(inputs)
+
+    def _track_ground(self, inp: CommanderInputs, first: bool) -> None:
+        idle = inp.thrust_cmd_norm < self._p.landed_thrust_max_norm
+        if first or self._state is VehicleState.DISARMED or (
+                self._state is VehicleState.ARMED and idle):
+            self._ground_m = inp.altitude_m
+
+    def _step_on_ground(self, inp: CommanderInputs) -> None:
+        p = self._p
+        if inp.thrust_cmd_norm >= p.landed_thrust_max_norm:
+            self._ground_since_us = inp.time_us
+            if inp.altitude_m - self._ground_m > p.liftoff_height_m:
+                self._set_state(VehicleState.LANDING if self._mode is FlightMode.LAND
+                                else VehicleState.FLYING)
+                self._airborne = True
+                self._emit(Severity.INFO, "Takeoff detected")
+            return
+        in_land = self._mode is FlightMode.LAND
+        delay_s = p.land_disarm_delay_s if in_land else p.ground_idle_disarm_delay_s
+        if _elapsed_s(self._ground_since_us, inp.time_us) >= delay_s:
+            self._disarm(Severity.INFO, "Disarmed: landed" if in_land
+                         else "Disarmed: idle on ground")
+
+    def _step_in_air(self, inp: CommanderInputs) -> None:
+        height_m = inp.altitude_m - self._ground_m
+        if height_m > self._p.liftoff_height_m:
+            self._airborne = True
+        if self._mode is FlightMode.TAKEOFF and self._takeoff_target_m is not None and (
+                inp.altitude_m >= self._takeoff_target_m - self._p.takeoff_tolerance_m):
+            self._mode = self._p.hold_mode  # keeps the target as the hold set-point
+            self._emit(Severity.INFO, f"Takeoff complete, {self._mode.name}")
+        if self._landed_for_long_enough(inp, height_m):
+            self._set_state(VehicleState.ARMED)
+            self._ground_m = inp.altitude_m
+            self._clear_takeoff()
+            self._emit(Severity.INFO, "Landing detected")
+
+    def _landed_for_long_enough(self, inp: CommanderInputs, height_m: float) -> bool:
+        p = self._p
+        waiting_for_liftoff = self._mode is FlightMode.TAKEOFF and not self._airborne
+        landed_now = (abs(inp.climb_rate_m_s) < p.landed_climb_rate_max_m_s
+                      and inp.thrust_cmd_norm < p.landed_thrust_max_norm
+                      and height_m < p.landed_max_height_m)
+        if waiting_for_liftoff or not landed_now:
+            self._landed_since_us = None
+            return False
+        if self._landed_since_us is None:
+            self._landed_since_us = inp.time_us
+        return _elapsed_s(self._landed_since_us, inp.time_us) >= p.landed_time_s
+
+    # ------------------------------------------------------------- failsafes
+    def _check_rc(self, inp: CommanderInputs) -> None:
+        if not inp.rc_lost:
+            if self._rc_latched:
+                self._rc_latched = False
+                self._emit(Severity.INFO, "RC regained")
+            return
+        if self._rc_latched:
+            return
+        self._rc_latched = True
+        exempt = self._mode in self._p.rc_loss_exempt_modes
+        if self._state in _AIR_STATES and not exempt and self._mode is not FlightMode.LAND:
+            self._enter_land()
+            self._emit(Severity.CRITICAL, "Failsafe: RC lost, landing")
+        elif self._state is VehicleState.ARMED and not exempt:
+            self._disarm(Severity.CRITICAL, "Failsafe: RC lost, disarming")
+        else:
+            self._emit(Severity.WARNING, "RC lost")
+
+    def _check_battery(self, inp: CommanderInputs) -> None:
+        if not inp.battery_low or self._battery_latched:
+            self._battery_latched = inp.battery_low
+            return
+        self._battery_latched = True
+        if (self._p.battery_low_lands and self._state in _AIR_STATES
+                and self._mode is not FlightMode.LAND):
+            self._enter_land()
+            self._emit(Severity.CRITICAL, "Failsafe: battery low, landing")
+        else:
+            self._emit(Severity.WARNING, "Battery low")
+
+    def _check_sensors(self, inp: CommanderInputs) -> None:
+        if inp.sensors_healthy or not self.armed:
+            self._sensors_latched = False
+        elif not self._sensors_latched:
+            self._sensors_latched = True
+            self._emit(Severity.CRITICAL, _sensors_text(inp, "Sensors unhealthy"))
+
+    # -------------------------------------------------------------- requests
+    def request_arm(self, force: bool = False) -> CommandResult:
+        """Arm if the pre-arm checks pass (or ``force``); idempotent when armed.
+
+        Parameters
+        ----------
+        force : bool
+            Bypass the checks (MAVLink's 21196); one sensor sample is still needed.
+
+        Returns
+        -------
+        CommandResult
+            ACCEPTED, or TEMPORARILY_REJECTED with "Arming denied: <why>".
+        """
+        if self.armed:
+            return _ok("Armed")
+        if self._last is None:
+            return _no(MavResult.TEMPORARILY_REJECTED, "Arming denied: no sensor data")
+        refusal = None if force else self._arming_refusal(self._last)
+        if refusal is not None:
+            return _no(MavResult.TEMPORARILY_REJECTED, f"Arming denied: {refusal}")
+        self._set_state(VehicleState.ARMED)
+        self._ground_m = self._last.altitude_m
+        if force:
+            self._emit(Severity.WARNING, "Armed: checks bypassed")
+        else:
+            self._emit(Severity.INFO, "Armed")
+        if self._mode is FlightMode.TAKEOFF:
+            self._start_takeoff(self._p.takeoff_altitude_default_m)
+        return _ok("Armed")
+
+    def _arming_refusal(self, inp: CommanderInputs) -> str | None:
+        max_tilt = self._p.max_arming_tilt_rad
+        if not inp.estimator_converged:
+            return "estimator not converged"
+        if not inp.sensors_healthy:
+            return _sensors_text(inp, "sensors unhealthy")
+        if inp.tilt_rad >= max_tilt:
+            return (f"vehicle not level (tilt {math.degrees(inp.tilt_rad):.1f} deg, "
+                    f"max {math.degrees(max_tilt):.1f} deg)")
+        if inp.battery_low:
+            return "battery low"
+        if self._mode in _MANUAL_MODES:
+            return self._manual_arming_refusal(inp)
+        return None
+
+    def _manual_arming_refusal(self, inp: CommanderInputs) -> str | None:
+        limit = self._p.arm_throttle_max_norm
+        if inp.rc_lost:
+            return "RC lost"
+        if inp.throttle_stick_norm is None:
+            return "STABILIZE needs RC" if self._mode is FlightMode.STABILIZE else None
+        if inp.throttle_stick_norm > limit:
+            return f"throttle not low ({inp.throttle_stick_norm:.2f} > {limit:.2f})"
+        return None
+
+    def request_disarm(self, force: bool = False) -> CommandResult:
+        """Disarm on the ground; in flight only with ``force`` (a motor kill).
+
+        Parameters
+        ----------
+        force : bool
+            Disarm even while FLYING or LANDING.
+
+        Returns
+        -------
+        CommandResult
+            ACCEPTED (also when already disarmed), or TEMPORARILY_REJECTED in flight.
+        """
+        if not self.armed:
+            return _ok("Disarmed")
+        if self._state in _AIR_STATES:
+            if not force:
+                return _no(MavResult.TEMPORARILY_REJECTED, "Disarm denied: vehicle is flying")
+            self._disarm(Severity.CRITICAL, "Disarmed: forced in flight")
+        else:
+            self._disarm(Severity.INFO, "Disarmed")
+        return _ok("Disarmed")
+
+    def request_mode(self, mode: Any) -> CommandResult:
+        """Switch flight mode (a :class:`FlightMode`, its number or its name).
+
+        Parameters
+        ----------
+        mode : FlightMode, int or str
+            Requested mode; anything else, or an unknown number/name, is UNSUPPORTED.
+
+        Returns
+        -------
+        CommandResult
+            ACCEPTED (also when already in the mode), UNSUPPORTED, or
+            TEMPORARILY_REJECTED (STABILIZE armed without RC; TAKEOFF while flying;
+            LAND while disarmed).
+        """
+        new = FlightMode.parse(mode)
+        if new is None:
+            return _no(MavResult.UNSUPPORTED, f"Mode change denied: unknown mode {mode!r}")
+        if new is FlightMode.LAND:
+            return self.request_land()
+        if new is FlightMode.TAKEOFF:
+            return self._request_takeoff_mode()
+        if new is self._mode:
+            return _ok(f"Mode {new.name}")
+        rc_ok = self._last is not None and self._last.rc_present
+        if new is FlightMode.STABILIZE and self.armed and not rc_ok:
+            return _no(MavResult.TEMPORARILY_REJECTED, "Mode change denied: STABILIZE needs RC")
+        self._set_mode(new)
+        return _ok(f"Mode {new.name}")
+
+    def _request_takeoff_mode(self) -> CommandResult:
+        if self._mode is FlightMode.TAKEOFF:
+            rel_m = self._takeoff_rel_m
+            return _ok("Mode TAKEOFF" if rel_m is None else f"Takeoff to {rel_m:g} m")
+        if not self.armed:
+            self._set_mode(FlightMode.TAKEOFF)
+            return _ok("Mode TAKEOFF")
+        return self.request_takeoff(self._p.takeoff_altitude_default_m)
+
+    def request_takeoff(self, altitude_m: float) -> CommandResult:
+        """Climb to ``altitude_m`` above the ground reference in TAKEOFF mode.
+
+        Parameters
+        ----------
+        altitude_m : float
+            Target height above the ground [m], within the takeoff range.
+
+        Returns
+        -------
+        CommandResult
+            ACCEPTED (also for a retransmission or a new target during the takeoff),
+            DENIED for a bad altitude, TEMPORARILY_REJECTED when disarmed or already
+            flying in another mode.
+        """
+        lo, hi = self._p.takeoff_altitude_min_m, self._p.takeoff_altitude_max_m
+        if not _is_finite_number(altitude_m):
+            return _no(MavResult.DENIED, f"Takeoff denied: altitude {altitude_m!r} not finite")
+        if not lo <= altitude_m <= hi:
+            return _no(MavResult.DENIED,
+                       f"Takeoff denied: altitude {altitude_m:g} m outside {lo:g}..{hi:g} m")
+        if not self.armed:
+            return _no(MavResult.TEMPORARILY_REJECTED, "Takeoff denied: not armed")
+        text = f"Takeoff to {altitude_m:g} m"
+        repeat = (self._takeoff_rel_m is not None
+                  and abs(self._takeoff_rel_m - altitude_m) < _SAME_ALTITUDE_M)
+        if repeat:
+            return _ok(text)
+        if self._state is not VehicleState.ARMED and self._mode is not FlightMode.TAKEOFF:
+            return _no(MavResult.TEMPORARILY_REJECTED, "Takeoff denied: already flying")
+        self._start_takeoff(float(altitude_m))
+        return _ok(text)
+
+    def request_land(self) -> CommandResult:
+        """Switch to LAND: descend, detect touchdown, disarm after the delay.
+
+        Returns
+        -------
+        CommandResult
+            ACCEPTED (also when already landing), TEMPORARILY_REJECTED when disarmed.
+        """
+        if not self.armed:
+            return _no(MavResult.TEMPORARILY_REJECTED, "Land denied: not armed")
+        if self._mode is not FlightMode.LAND:
+            self._enter_land()
+            self._emit(Severity.INFO, "Landing")
+        return _ok("Landing")
+
+    # ----------------------------------------------------------- transitions
+    def _set_state(self, new: VehicleState) -> None:
+        if (self._state, new) not in _TRANSITIONS:
+            raise RuntimeError(f"commander: no transition {self._state.name} -> {new.name}")
+        self._state = new
+        self._landed_since_us = None
+        if new is VehicleState.ARMED:
+            self._ground_since_us = self._now_us()
+        if new in (VehicleState.ARMED, VehicleState.DISARMED):
+            self._airborne = False
+
+    def _set_mode(self, new: FlightMode) -> None:
+        self._clear_takeoff()
+        if self._state is VehicleState.LANDING:
+            self._set_state(VehicleState.FLYING)
+        self._mode = new
+
+    def _enter_land(self) -> None:
+        self._set_mode(FlightMode.LAND)
+        if self._state is VehicleState.FLYING:
+            self._set_state(VehicleState.LANDING)
+        elif self._state is VehicleState.ARMED:
+            self._ground_since_us = self._now_us()
+
+    def _start_takeoff(self, altitude_m: float) -> None:
+        if self._mode is not FlightMode.TAKEOFF:
+            self._set_mode(FlightMode.TAKEOFF)
+        self._takeoff_rel_m = altitude_m
+        self._takeoff_target_m = self._ground_m + altitude_m
+        if self._state is VehicleState.ARMED:
+            self._set_state(VehicleState.FLYING)
+        self._emit(Severity.INFO, f"Takeoff to {altitude_m:g} m")
+
+    def _disarm(self, severity: Severity, text: str) -> None:
+        self._set_state(VehicleState.DISARMED)
+        self._clear_takeoff()
+        if self._mode in _TASK_MODES:
+            self._mode = self._p.default_mode
+        self._emit(severity, text)
+
+    def _clear_takeoff(self) -> None:
+        self._takeoff_rel_m = self._takeoff_target_m = None
+
+    def _emit(self, severity: Severity, text: str) -> None:
+        self._events.append((severity, text))
+
+    def _now_us(self) -> int | None:
+        return None if self._last is None else self._last.time_us
+
+    def _output(self, inp: CommanderInputs) -> CommanderOutput:
+        events = tuple(self._events)
+        self._events.clear()
+        return CommanderOutput(
+            time_us=inp.time_us, state=self._state, mode=self._mode, armed=self.armed,
+            landed=self._state in (VehicleState.DISARMED, VehicleState.ARMED),
+            takeoff_target_m=self._takeoff_target_m, ground_altitude_m=self._ground_m,
+            failsafe=self._rc_latched or self._battery_latched, events=events)
+
+
+def _elapsed_s(since_us: int | None, now_us: int) -> float:
+    """Seconds from ``since_us`` to ``now_us``; 0 when there is no start time."""
+    return 0.0 if since_us is None else (now_us - since_us) / _US_PER_S
+
+
+def _sensors_text(inp: CommanderInputs, head: str) -> str:
+    return f"{head}: {inp.sensors_reason}" if inp.sensors_reason else head

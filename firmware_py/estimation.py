@@ -1,0 +1,625 @@
+"""Attitude and altitude estimation: complementary filters on intake samples.
+
+:class:`AttitudeFilter` is a nonlinear complementary filter on the unit quaternion
+(Mahony et al., "Nonlinear complementary filters on the special orthogonal group",
+IEEE TAC 2008; the structure PX4's ``attitude_estimator_q`` uses): the gyro minus its
+estimated bias is integrated; the accelerometer's gravity direction corrects roll and
+pitch; the magnetometer corrects yaw only (its field is projected on the horizontal
+plane and the correction is a rotation about the NED down axis, so it cannot tilt the
+estimate); an integral term estimates the gyro bias.
+
+:class:`AltitudeFilter` is a third-order complementary filter (baro altitude + vertical
+acceleration) for altitude, climb rate and accelerometer bias.
+
+:class:`Estimator` runs :class:`~firmware_py.messages.IntakeResult` records through both.
+
+Everything is plain Python floats and ``math`` (no numpy): one cycle must cost a few
+microseconds in CPython. Frames: NED world, FRD body, quaternion (w, x, y, z) rotating
+body to NED, Euler Z-Y-X.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from firmware_py.messages import AltitudeEstimate, AttitudeEstimate, IntakeResult, Quat, Vec3
+
+STANDARD_GRAVITY_M_S2 = 9.80665
+"""Standard gravity [m/s^2] (CGPM 1901)."""
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _param(default: Any, unit: str, doc: str) -> Any:
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+def _require_positive(obj: Any, names: tuple[str, ...]) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+
+
+def _vec3(name: str, value: Any) -> tuple[float, float, float]:
+    """Unpack a finite 3-vector or raise ValueError naming the argument."""
+    try:
+        a, b, c = value
+        s = a + b + c
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a sequence of 3 numbers, got {value!r}") from None
+    if s - s != 0.0:
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return a, b, c
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeFilterParams:
+    """Gains and gates of :class:`AttitudeFilter` (see field metadata).
+
+    Small-error dynamics, per axis: ``s^2 + k*s + k*kb`` with k = accel_gain_1_s (roll,
+    pitch) or mag_gain_1_s (yaw) and kb = bias_gain_1_s. The defaults (k = 0.4,
+    kb = k/4) make both loops critically damped with a double pole at -0.2 rad/s (a
+    one-axis bias is learnt without overshoot); before convergence every gain is
+    ``init_gain_scale`` times larger (same damping, double pole at -1 rad/s).
+    """
+
+    accel_gain_1_s: float = _param(0.4, "1/s", "tilt correction rate per rad of tilt error")
+    mag_gain_1_s: float = _param(0.4, "1/s", "heading correction rate per rad of yaw error")
+    bias_gain_1_s: float = _param(
+        0.1, "1/s", "gyro-bias learning rate per rad/s of correction (0: no bias learning)")
+    gyro_bias_max_rad_s: float = _param(0.05, "rad/s", "bound on each estimated bias axis")
+    bias_learn_innovation_rad: float = _param(
+        math.radians(6.0), "rad", "bias is learnt only while both RMS innovations are "
+        "below this (no wind-up during a large initial error or a manoeuvre)")
+    accel_gate_min_g: float = _param(0.8, "g", "accel used only if |a| >= this")
+    accel_gate_max_g: float = _param(1.2, "g", "accel used only if |a| <= this")
+    gravity_m_s2: float = _param(STANDARD_GRAVITY_M_S2, "m/s^2", "local gravity")
+    mag_declination_rad: float = _param(
+        0.0, "rad", "magnetic declination, east positive (true = magnetic + declination)")
+    mag_dt_max_s: float = _param(
+        0.1, "s", "longest interval one mag sample's correction may cover")
+    bias_learn_delay_s: float = _param(
+        2.0, "s", "bias learning starts this long after initialisation, so that the "
+        "alignment transient (an initial error from one noisy sample) does not wind it up")
+    init_gain_scale: float = _param(
+        5.0, "1", "multiplier of the three gains before convergence (fast alignment)")
+    converge_innovation_rad: float = _param(
+        math.radians(2.0), "rad", "RMS accel and mag innovation below which the filter "
+        "counts as converging")
+    converge_correction_rad_s: float = _param(
+        0.005, "rad/s", "low-passed correction rate (what is left of the unlearnt gyro "
+        "bias) below which the filter counts as converging")
+    converge_time_s: float = _param(2.0, "s", "time meeting both conditions to converge")
+    innovation_tau_s: float = _param(
+        1.0, "s", "time constant of the innovation and correction low-pass filters")
+
+    def __post_init__(self) -> None:
+        _require_positive(self, (
+            "accel_gain_1_s", "mag_gain_1_s", "gravity_m_s2", "init_gain_scale",
+            "converge_innovation_rad", "converge_correction_rad_s", "converge_time_s",
+            "innovation_tau_s", "accel_gate_max_g", "mag_dt_max_s",
+            "bias_learn_innovation_rad"))
+        if not (self.bias_gain_1_s >= 0.0 and self.gyro_bias_max_rad_s >= 0.0):
+            raise ValueError("bias_gain_1_s and gyro_bias_max_rad_s must be >= 0")
+        if not 0.0 < self.accel_gate_min_g < self.accel_gate_max_g:
+            raise ValueError("need 0 < accel_gate_min_g < accel_gate_max_g")
+        if not math.isfinite(self.mag_declination_rad):
+            raise ValueError("mag_declination_rad must be finite")
+        if not self.bias_learn_delay_s >= 0.0:
+            raise ValueError("bias_learn_delay_s must be >= 0")
+
+
+def euler_from_quaternion(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Z-Y-X Euler angles (roll, pitch, yaw) [rad] of a unit quaternion (w, x, y, z)."""
+    s = 2.0 * (w * y - x * z)
+    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+    return (math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+            math.asin(s),
+            math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> Quat:
+    """Unit quaternion (w, x, y, z) of Z-Y-X Euler angles [rad] (body FRD -> NED)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def attitude_from_accel_mag(accel_frd_m_s2: Vec3, mag_frd_gauss: Vec3,
+                            declination_rad: float = 0.0) -> Quat:
+    """Attitude of a vehicle at rest from its specific force and magnetic field.
+
+    Roll and pitch come from the gravity direction, yaw from the field after removing
+    roll and pitch (tilt compensation), plus the declination.
+
+    Raises
+    ------
+    ValueError
+        If the accel or the horizontal part of the field is (near) zero.
+    """
+    ax, ay, az = _vec3("accel_frd_m_s2", accel_frd_m_s2)
+    mx, my, mz = _vec3("mag_frd_gauss", mag_frd_gauss)
+    if ax * ax + ay * ay + az * az < 1e-6:
+        raise ValueError("accel_frd_m_s2 has (near) zero norm: no gravity direction")
+    roll = math.atan2(-ay, -az)
+    pitch = math.atan2(ax, math.hypot(ay, az))
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    hy = cr * my - sr * mz
+    hx = cp * mx + sp * (sr * my + cr * mz)
+    if hx * hx + hy * hy < 1e-12:
+        raise ValueError("mag_frd_gauss has no horizontal component: no heading")
+    yaw = math.atan2(-hy, hx) + declination_rad
+    yaw = math.remainder(yaw, _TWO_PI)
+    return quaternion_from_euler(roll, pitch, yaw)
+
+
+class AttitudeFilter:
+    """Quaternion complementary filter: gyro + accel (tilt) + mag (heading) + gyro bias.
+
+    Parameters
+    ----------
+    params : AttitudeFilterParams, optional
+
+    Notes
+    -----
+    The filter starts uninitialised and takes its attitude from the first sample that
+    has both an accel inside the gate and a mag (:func:`attitude_from_accel_mag`); or
+    call :meth:`reset` with a quaternion. Bias learning starts ``bias_learn_delay_s``
+    later and pauses while an innovation exceeds ``bias_learn_innovation_rad``. Until
+    :attr:`converged` the gains are multiplied by ``init_gain_scale``. Converged means:
+    the RMS accel and mag innovations below ``converge_innovation_rad`` and the
+    low-passed correction rate (the part of the gyro bias not yet learnt) below
+    ``converge_correction_rad_s``, both for ``converge_time_s``. It latches until the
+    next reset.
+
+    The correction of one mag sample covers the time since the previous one (up to
+    ``mag_dt_max_s``), so the heading loop does not depend on the mag rate.
+    """
+
+    def __init__(self, params: AttitudeFilterParams | None = None) -> None:
+        self.params = p = params if params is not None else AttitudeFilterParams()
+        self._gate_lo_sq = (p.accel_gate_min_g * p.gravity_m_s2) ** 2
+        self._gate_hi_sq = (p.accel_gate_max_g * p.gravity_m_s2) ** 2
+        self._conv_sq = p.converge_innovation_rad ** 2
+        self._settle_sq = p.converge_correction_rad_s ** 2
+        self._learn_sq = p.bias_learn_innovation_rad ** 2
+        self._inv_tau = 1.0 / p.innovation_tau_s
+        self._declination = p.mag_declination_rad
+        self._bias_max = p.gyro_bias_max_rad_s
+        self._mag_dt_max = p.mag_dt_max_s
+        self.reset()
+
+    def reset(self, q_wxyz: Quat | None = None,
+              gyro_bias_frd_rad_s: Vec3 = (0.0, 0.0, 0.0)) -> None:
+        """Forget the state; with ``q_wxyz``, start from that attitude (not converged).
+
+        Raises
+        ------
+        ValueError
+            If ``q_wxyz`` is not 4 finite numbers of non-zero norm, or the bias is not
+            3 finite numbers.
+        """
+        self._bx, self._by, self._bz = _vec3("gyro_bias_frd_rad_s", gyro_bias_frd_rad_s)
+        self._rates: Vec3 = (0.0, 0.0, 0.0)
+        self._converged = False
+        self._set_gain_scale(self.params.init_gain_scale)
+        self._conv_timer_s = 0.0
+        self._cx = self._cy = self._cz = 0.0
+        self._acc_innov_sq = self._mag_innov_sq = 4.0 * self._conv_sq
+        self._mag_elapsed_s = 0.0
+        self._learning = False
+        self._since_init_s = 0.0
+        self._initialised = False
+        self._w, self._x, self._y, self._z = 1.0, 0.0, 0.0, 0.0
+        if q_wxyz is not None:
+            self._set_quaternion(q_wxyz)
+
+    def _set_gain_scale(self, scale: float) -> None:
+        self._k_acc = self.params.accel_gain_1_s * scale
+        self._k_mag = self.params.mag_gain_1_s * scale
+        self._k_bias = self.params.bias_gain_1_s * scale
+
+    def _set_quaternion(self, q: Any) -> None:
+        try:
+            w, x, y, z = (float(c) for c in q)
+        except (TypeError, ValueError):
+            raise ValueError(f"q_wxyz must be 4 numbers, got {q!r}") from None
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        if not (math.isfinite(n) and n > 1e-9):
+            raise ValueError(f"q_wxyz must be finite with non-zero norm, got {q!r}")
+        self._w, self._x, self._y, self._z = w / n, x / n, y / n, z / n
+        self._initialised = True
+
+    @property
+    def initialised(self) -> bool:
+        """True once the filter has an attitude."""
+        return self._initialised
+
+    @property
+    def converged(self) -> bool:
+        """True once aligned (see class notes); latched until reset."""
+        return self._converged
+
+    @property
+    def q_wxyz(self) -> Quat:
+        """Attitude quaternion (w, x, y, z), body FRD -> NED."""
+        return (self._w, self._x, self._y, self._z)
+
+    @property
+    def gyro_bias_frd_rad_s(self) -> Vec3:
+        """Estimated gyro bias [rad/s] (measured = true + bias)."""
+        return (self._bx, self._by, self._bz)
+
+    @property
+    def rates_frd_rad_s(self) -> Vec3:
+        """Last gyro sample minus the estimated bias [rad/s]."""
+        return self._rates
+
+    @property
+    def innovation_rms_rad(self) -> tuple[float, float]:
+        """Low-passed RMS (accel tilt, mag heading) innovation [rad]."""
+        return (math.sqrt(self._acc_innov_sq), math.sqrt(self._mag_innov_sq))
+
+    def euler_rad(self) -> tuple[float, float, float]:
+        """(roll, pitch, yaw) [rad], Z-Y-X."""
+        return euler_from_quaternion(self._w, self._x, self._y, self._z)
+
+    def down_component(self, v_frd: Vec3) -> float:
+        """NED down component of a body FRD vector, rotated by the current attitude."""
+        w, x, y, z = self._w, self._x, self._y, self._z
+        return (2.0 * (x * z - w * y) * v_frd[0] + 2.0 * (y * z + w * x) * v_frd[1]
+                + (w * w - x * x - y * y + z * z) * v_frd[2])
+
+    def estimate(self, time_us: int) -> AttitudeEstimate:
+        """The current state as an :class:`AttitudeEstimate` stamped ``time_us``."""
+        w, x, y, z = self._w, self._x, self._y, self._z
+        roll, pitch, yaw = euler_from_quaternion(w, x, y, z)
+        return AttitudeEstimate(time_us, (w, x, y, z), roll, pitch, yaw, self._rates,
+                                (self._bx, self._by, self._bz))
+
+    def update(self, dt_s: float, gyro_frd_rad_s: Vec3, accel_frd_m_s2: Vec3,
+               mag_frd_gauss: Vec3 | None = None) -> None:
+        """Advance the filter by one IMU sample.
+
+        Parameters
+        ----------
+        dt_s : float
+            Time since the previous sample [s], in (0, 1].
+        gyro_frd_rad_s : Vec3
+            Measured body rates [rad/s].
+        accel_frd_m_s2 : Vec3
+            Measured specific force [m/s^2]; used for tilt only if its norm is inside
+            the gate (so never when it is zero, e.g. in free fall).
+        mag_frd_gauss : Vec3 or None
+            Magnetic field [gauss] if a new sample arrived, else None.
+
+        Raises
+        ------
+        ValueError
+            If dt_s is not in (0, 1] or a vector is not 3 finite numbers.
+        """
+        if not 0.0 < dt_s <= 1.0:
+            raise ValueError(f"dt_s must be in (0, 1] s, got {dt_s!r}")
+        try:
+            gx, gy, gz = gyro_frd_rad_s
+            ax, ay, az = accel_frd_m_s2
+            mx, my, mz = (0.0, 0.0, 0.0) if mag_frd_gauss is None else mag_frd_gauss
+            s = gx + gy + gz + ax + ay + az + mx + my + mz
+        except (TypeError, ValueError):
+            s = math.nan
+        if s - s != 0.0:  # NaN or inf somewhere, or a bad shape: name the culprit
+            _vec3("gyro_frd_rad_s", gyro_frd_rad_s)
+            _vec3("accel_frd_m_s2", accel_frd_m_s2)
+            _vec3("mag_frd_gauss", mag_frd_gauss)
+            raise ValueError("inputs must be finite")  # only their sum overflowed
+        if not self._initialised:
+            self._try_initialise(ax, ay, az, mag_frd_gauss)
+            self._rates = (gx - self._bx, gy - self._by, gz - self._bz)
+            return
+        # Predict with the bias-corrected gyro, then correct at the sample's time.
+        rx, ry, rz = gx - self._bx, gy - self._by, gz - self._bz
+        self._rates = (rx, ry, rz)
+        h = 0.5 * dt_s
+        ox, oy, oz = rx * h, ry * h, rz * h
+        w, x, y, z = self._w, self._x, self._y, self._z
+        w, x, y, z = (w - x * ox - y * oy - z * oz, x + w * ox + y * oz - z * oy,
+                      y + w * oy + z * ox - x * oz, z + w * oz + x * oy - y * ox)
+        # Estimated gravity direction ("down") in body: third row of R(q).
+        dx, dy, dz = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), w * w - x * x - y * y + z * z
+        alpha = dt_s * self._inv_tau
+        alpha = alpha if alpha < 1.0 else 1.0
+        cx = cy = cz = 0.0
+        n2 = ax * ax + ay * ay + az * az
+        if self._gate_lo_sq <= n2 <= self._gate_hi_sq:
+            k = -1.0 / math.sqrt(n2)  # measured down = -a / |a|
+            ux, uy, uz = ax * k, ay * k, az * k
+            ex, ey, ez = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
+            self._acc_innov_sq += (ex * ex + ey * ey + ez * ez - self._acc_innov_sq) * alpha
+            k = self._k_acc
+            cx, cy, cz = k * ex, k * ey, k * ez
+        self._mag_elapsed_s += dt_s
+        if mag_frd_gauss is not None:
+            # Horizontal NED components of the field: first two rows of R(q).
+            hx = ((1.0 - 2.0 * (y * y + z * z)) * mx + 2.0 * (x * y - w * z) * my
+                  + 2.0 * (x * z + w * y) * mz)
+            hy = (2.0 * (x * y + w * z) * mx + (1.0 - 2.0 * (x * x + z * z)) * my
+                  + 2.0 * (y * z - w * x) * mz)
+            if hx * hx + hy * hy > 1e-12:
+                err = math.atan2(hy, hx) - self._declination
+                if err > math.pi:
+                    err -= _TWO_PI
+                elif err < -math.pi:
+                    err += _TWO_PI
+                self._mag_innov_sq += (err * err - self._mag_innov_sq) * alpha
+                span = self._mag_elapsed_s
+                span = span if span < self._mag_dt_max else self._mag_dt_max
+                # A rotation about the NED down axis only, covering the mag interval.
+                k = -self._k_mag * err * span / dt_s
+                cx, cy, cz = cx + k * dx, cy + k * dy, cz + k * dz
+            self._mag_elapsed_s = 0.0
+        ox, oy, oz = cx * h, cy * h, cz * h
+        w, x, y, z = (w - x * ox - y * oy - z * oz, x + w * ox + y * oz - z * oy,
+                      y + w * oy + z * ox - x * oz, z + w * oz + x * oy - y * ox)
+        k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        self._w, self._x, self._y, self._z = w * k, x * k, y * k, z * k
+        if (self._learning and self._acc_innov_sq < self._learn_sq
+                and self._mag_innov_sq < self._learn_sq):
+            k = self._k_bias * dt_s
+            lim = self._bias_max
+            bx, by, bz = self._bx - k * cx, self._by - k * cy, self._bz - k * cz
+            self._bx = lim if bx > lim else (-lim if bx < -lim else bx)
+            self._by = lim if by > lim else (-lim if by < -lim else by)
+            self._bz = lim if bz > lim else (-lim if bz < -lim else bz)
+        if not self._converged:
+            self._check_convergence(dt_s, cx, cy, cz, alpha)
+
+    def _try_initialise(self, ax: float, ay: float, az: float, mag: Vec3 | None) -> None:
+        n2 = ax * ax + ay * ay + az * az
+        if mag is None or not self._gate_lo_sq <= n2 <= self._gate_hi_sq:
+            return
+        try:
+            q = attitude_from_accel_mag((ax, ay, az), mag, self._declination)
+        except ValueError:
+            return  # field with no horizontal part: wait for a usable sample
+        self._set_quaternion(q)
+
+    def _check_convergence(self, dt_s: float, cx: float, cy: float, cz: float,
+                           alpha: float) -> None:
+        """Count time with small innovations and a settled bias; latch converged."""
+        self._since_init_s += dt_s
+        if self._since_init_s >= self.params.bias_learn_delay_s:
+            self._learning = True
+        self._cx += (cx - self._cx) * alpha
+        self._cy += (cy - self._cy) * alpha
+        self._cz += (cz - self._cz) * alpha
+        settled = self._cx * self._cx + self._cy * self._cy + self._cz * self._cz
+        if (settled < self._settle_sq and self._acc_innov_sq < self._conv_sq
+                and self._mag_innov_sq < self._conv_sq):
+            self._conv_timer_s += dt_s
+            if self._conv_timer_s >= self.params.converge_time_s and self._learning:
+                self._converged = True
+                self._set_gain_scale(1.0)
+        else:
+            self._conv_timer_s = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class AltitudeFilterParams:
+    """Tuning of :class:`AltitudeFilter` (see field metadata).
+
+    The error dynamics have the characteristic polynomial ``(s + w)^3`` with
+    ``w = bandwidth_rad_s`` (``(s + w)^2`` without accel-bias estimation): the filter
+    trusts the accelerometer above ``w`` and the barometer below it.
+    """
+
+    bandwidth_rad_s: float = _param(1.0, "rad/s", "pole of the baro/accel error dynamics")
+    estimate_accel_bias: bool = _param(True, "1", "third-order filter with accel bias state")
+    accel_bias_max_m_s2: float = _param(1.0, "m/s^2", "bound on the vertical accel bias")
+    gravity_m_s2: float = _param(STANDARD_GRAVITY_M_S2, "m/s^2", "local gravity")
+    baro_dt_max_s: float = _param(
+        0.2, "s", "longest interval one baro correction may cover (clamps after a gap)")
+
+    def __post_init__(self) -> None:
+        _require_positive(self, ("bandwidth_rad_s", "gravity_m_s2", "baro_dt_max_s"))
+        if not self.accel_bias_max_m_s2 >= 0.0:
+            raise ValueError("accel_bias_max_m_s2 must be >= 0")
+
+
+class AltitudeFilter:
+    """Baro + vertical-acceleration complementary filter (altitude up, climb rate up).
+
+    States: altitude h [m], climb rate v [m/s], vertical accel bias b [m/s^2].
+    Prediction at every IMU sample with the kinematic up acceleration
+    ``a = -(f_down + g) - b``; correction with the baro error ``e = h_baro - h`` when a
+    baro sample arrives, scaled by the time since the previous baro sample:
+    ``h += k1 e T``, ``v += k2 e T``, ``b -= k3 e T`` with (k1, k2, k3) = (3w, 3w^2,
+    w^3). Starts at the first baro altitude with v = 0.
+    """
+
+    def __init__(self, params: AltitudeFilterParams | None = None) -> None:
+        self.params = p = params if params is not None else AltitudeFilterParams()
+        w = p.bandwidth_rad_s
+        if p.estimate_accel_bias:
+            self._k1, self._k2, self._k3 = 3.0 * w, 3.0 * w * w, w * w * w
+        else:
+            self._k1, self._k2, self._k3 = 2.0 * w, w * w, 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the state; re-initialise at the next baro sample."""
+        self._h = self._v = self._b = 0.0
+        self._baro_dt_s = 0.0
+        self._initialised = False
+
+    @property
+    def initialised(self) -> bool:
+        """True once a baro altitude has been received."""
+        return self._initialised
+
+    @property
+    def altitude_m(self) -> float:
+        """Altitude above the baro reference [m], up positive."""
+        return self._h
+
+    @property
+    def climb_rate_m_s(self) -> float:
+        """Vertical speed [m/s], up positive."""
+        return self._v
+
+    @property
+    def accel_bias_m_s2(self) -> float:
+        """Estimated bias of the up acceleration [m/s^2] (measured = true + bias)."""
+        return self._b
+
+    def update(self, dt_s: float, accel_down_m_s2: float,
+               baro_alt_m: float | None = None) -> None:
+        """Advance by one IMU sample, correcting with a baro sample if given.
+
+        Parameters
+        ----------
+        dt_s : float
+            Time since the previous update [s], in (0, 1].
+        accel_down_m_s2 : float
+            NED down component of the measured specific force [m/s^2] (about -g at
+            rest).
+        baro_alt_m : float or None
+            Baro altitude above the start reference [m], up positive, if a new sample
+            arrived.
+
+        Raises
+        ------
+        ValueError
+            If dt_s is not in (0, 1] or an input is not finite.
+        """
+        if not 0.0 < dt_s <= 1.0:
+            raise ValueError(f"dt_s must be in (0, 1] s, got {dt_s!r}")
+        if accel_down_m_s2 - accel_down_m_s2 != 0.0:
+            raise ValueError(f"accel_down_m_s2 must be finite, got {accel_down_m_s2!r}")
+        if baro_alt_m is not None and baro_alt_m - baro_alt_m != 0.0:
+            raise ValueError(f"baro_alt_m must be finite, got {baro_alt_m!r}")
+        if not self._initialised:
+            if baro_alt_m is not None:
+                self._h, self._v, self._b = float(baro_alt_m), 0.0, 0.0
+                self._baro_dt_s = 0.0
+                self._initialised = True
+            return
+        a = -(accel_down_m_s2 + self.params.gravity_m_s2) - self._b
+        v = self._v
+        self._h += (v + 0.5 * a * dt_s) * dt_s
+        self._v = v + a * dt_s
+        self._baro_dt_s += dt_s
+        if baro_alt_m is None:
+            return
+        t = self._baro_dt_s
+        t = t if t < self.params.baro_dt_max_s else self.params.baro_dt_max_s
+        self._baro_dt_s = 0.0
+        e = (baro_alt_m - self._h) * t
+        self._h += self._k1 * e
+        self._v += self._k2 * e
+        if self._k3:
+            lim = self.params.accel_bias_max_m_s2
+            b = self._b - self._k3 * e
+            self._b = lim if b > lim else (-lim if b < -lim else b)
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorParams:
+    """Parameters of :class:`Estimator`.
+
+    Attributes
+    ----------
+    attitude : AttitudeFilterParams
+    altitude : AltitudeFilterParams
+    dt_max_s : float
+        Longest interval [s] one IMU update may integrate; intervals of messages
+        without a usable IMU sample are added to the next update up to this bound.
+    """
+
+    attitude: AttitudeFilterParams = field(default_factory=AttitudeFilterParams)
+    altitude: AltitudeFilterParams = field(default_factory=AltitudeFilterParams)
+    dt_max_s: float = _param(0.02, "s", "longest interval one IMU update may integrate")
+
+    def __post_init__(self) -> None:
+        _require_positive(self, ("dt_max_s",))
+
+
+class Estimator:
+    """Runs intake results through the attitude and altitude filters.
+
+    Parameters
+    ----------
+    params : EstimatorParams, optional
+    """
+
+    def __init__(self, params: EstimatorParams | None = None) -> None:
+        self.params = params if params is not None else EstimatorParams()
+        self.attitude_filter = AttitudeFilter(self.params.attitude)
+        self.altitude_filter = AltitudeFilter(self.params.altitude)
+        self.reset()
+
+    def reset(self) -> None:
+        """Reset both filters and forget the last estimates."""
+        self.attitude_filter.reset()
+        self.altitude_filter.reset()
+        self._pending_dt_s = 0.0
+        self._pending_baro_m: float | None = None
+        self._attitude: AttitudeEstimate | None = None
+        self._altitude: AltitudeEstimate | None = None
+
+    @property
+    def attitude(self) -> AttitudeEstimate | None:
+        """Latest attitude estimate (None before initialisation)."""
+        return self._attitude
+
+    @property
+    def altitude(self) -> AltitudeEstimate | None:
+        """Latest altitude estimate (None before the first baro altitude)."""
+        return self._altitude
+
+    def update(self, result: IntakeResult
+               ) -> tuple[AttitudeEstimate | None, AltitudeEstimate | None]:
+        """Process one intake result.
+
+        A result without an IMU sample changes no estimate: its interval (and its baro
+        altitude, if any) is carried to the next IMU sample. A result flagged ``reset``
+        resets both filters first.
+
+        Returns
+        -------
+        (AttitudeEstimate or None, AltitudeEstimate or None)
+            The latest estimates.
+        """
+        if result.reset:
+            self.reset()
+        imu = result.imu
+        baro = result.baro_alt_m
+        if imu is None:
+            self._pending_dt_s += result.dt_s
+            if baro is not None:
+                self._pending_baro_m = baro
+            return self._attitude, self._altitude
+        dt = self._pending_dt_s + result.dt_s
+        dt = dt if dt < self.params.dt_max_s else self.params.dt_max_s
+        self._pending_dt_s = 0.0
+        if baro is None:
+            baro, self._pending_baro_m = self._pending_baro_m, None
+        else:
+            self._pending_baro_m = None
+        mag = result.mag
+        att = self.attitude_filter
+        att.update(dt, imu.gyro_frd_rad_s, imu.accel_frd_m_s2,
+                   None if mag is None else mag.field_frd_gauss)
+        if not att.initialised:
+            return None, None
+        t = imu.time_us
+        self._attitude = att.estimate(t)
+        alt = self.altitude_filter
+        alt.update(dt, att.down_component(imu.accel_frd_m_s2), baro)
+        if alt.initialised:
+            self._altitude = AltitudeEstimate(t, alt.altitude_m, alt.climb_rate_m_s)
+        return self._attitude, self._altitude

@@ -1,0 +1,309 @@
+"""One control cycle of the flight controller, and the inputs it takes between cycles.
+
+``FlightController.handle_sensor(msg)`` runs the cycle for one HIL_SENSOR sample
+(any object with its fields): sensor intake -> estimator -> commander -> set-points
+for the mode -> altitude/attitude control -> mixer, and returns the motor commands.
+Time comes only from the samples' ``time_usec``. Sticks, guided set-points and
+commands arrive between cycles through the other methods; the in-process runner and the
+flight-controller process call exactly this code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .commander import (
+    Commander,
+    CommanderInputs,
+    CommanderOutput,
+    CommanderParams,
+    CommandResult,
+    FlightMode,
+    VehicleState,
+)
+from .config import VehicleConfig
+from .control import Controller, GainSet, Setpoint
+from .estimation import Estimator, EstimatorParams
+from .intake import IntakeParams, SensorIntake
+from .messages import AltitudeEstimate, AttitudeEstimate, GpsSample
+from .mixer import Mixer, MixerOutput
+
+__all__ = ["ActuatorOutput", "FlightController", "LoopParams", "Sticks"]
+
+
+@dataclass(frozen=True)
+class LoopParams:
+    """Stick shaping and automatic-mode profiles.
+
+    Attributes
+    ----------
+    max_tilt_rad : float
+        Roll/pitch set-point at full stick [rad].
+    max_yaw_rate_rad_s : float
+        Yaw-rate set-point at full stick [rad/s].
+    max_climb_rate_m_s, max_descent_rate_m_s : float
+        ALT_HOLD climb rate at full throttle stick up/down [m/s].
+    throttle_deadband : float
+        ALT_HOLD: throttle stick within 0.5 +- this holds altitude.
+    takeoff_speed_m_s : float
+        Climb rate of the TAKEOFF altitude ramp [m/s].
+    """
+
+    max_tilt_rad: float = math.radians(35.0)
+    max_yaw_rate_rad_s: float = math.radians(150.0)
+    max_climb_rate_m_s: float = 2.5
+    max_descent_rate_m_s: float = 1.5
+    throttle_deadband: float = 0.1
+    takeoff_speed_m_s: float = 1.5
+
+
+@dataclass(frozen=True)
+class Sticks:
+    """RC-style inputs: throttle 0..1, roll/pitch/yaw -1..1 (pitch +1 = nose down)."""
+
+    throttle: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True)
+class ActuatorOutput:
+    """What one cycle sends to the motors."""
+
+    time_us: int
+    commands: tuple[float, ...]
+    armed: bool
+    mixer: MixerOutput | None
+
+
+class FlightController:
+    """The flight controller's core: everything but the transport.
+
+    Parameters
+    ----------
+    vehicle : VehicleConfig
+    gains : str or GainSet
+        "default" or "report", or a custom :class:`~firmware_py.control.GainSet`.
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleConfig,
+        gains: str | GainSet = "default",
+        intake: IntakeParams | None = None,
+        estimator: EstimatorParams | None = None,
+        commander: CommanderParams | None = None,
+        loop: LoopParams | None = None,
+    ) -> None:
+        self.vehicle = vehicle
+        self.intake = SensorIntake(intake)
+        self.estimator = Estimator(estimator)
+        self.commander = Commander(commander or CommanderParams())
+        self.controller = Controller(gains, vehicle)
+        self.mixer = Mixer(vehicle)
+        self.params = loop or LoopParams()
+        self._n = len(vehicle.rotors)
+        self.reset()
+
+    def reset(self) -> None:
+        self.intake.reset()
+        self.estimator.reset()
+        self.controller.reset()
+        self.mixer.reset()
+        self.sticks: Sticks | None = None
+        self.guided = Setpoint(altitude_m=0.0)
+        self._hold_alt_m: float | None = None
+        self._hold_yaw_rad: float | None = None
+        self._takeoff_sp_m = 0.0
+        self._last_mix: MixerOutput | None = None
+        self._last_output = ActuatorOutput(0, (0.0,) * self._n, False, None)
+        self.status: CommanderOutput | None = None
+        self.cycles = 0
+
+    # Inputs between cycles -----------------------------------------------------------
+    def set_sticks(self, sticks: Sticks | None) -> None:
+        """New RC-style inputs (None: no RC)."""
+        self.sticks = sticks
+
+    def set_guided(self, sp: Setpoint) -> None:
+        """Set-points for GUIDED mode (altitude [m, up] and attitude [rad])."""
+        self.guided = sp
+
+    def handle_gps(self, sample: GpsSample) -> None:
+        self.intake.update_gps(sample)
+
+    def arm(self, force: bool = False) -> CommandResult:
+        return self.commander.request_arm(force)
+
+    def disarm(self, force: bool = False) -> CommandResult:
+        return self.commander.request_disarm(force)
+
+    def set_mode(self, mode: FlightMode) -> CommandResult:
+        return self.commander.request_mode(mode)
+
+    def takeoff(self, altitude_m: float) -> CommandResult:
+        return self.commander.request_takeoff(altitude_m)
+
+    def land(self) -> CommandResult:
+        return self.commander.request_land()
+
+    # Readings ------------------------------------------------------------------------
+    @property
+    def attitude(self) -> AttitudeEstimate | None:
+        return self.estimator.attitude
+
+    @property
+    def altitude(self) -> AltitudeEstimate | None:
+        return self.estimator.altitude
+
+    @property
+    def output(self) -> ActuatorOutput:
+        return self._last_output
+
+    # The cycle -----------------------------------------------------------------------
+    def handle_sensor(self, msg) -> ActuatorOutput:
+        """Run one control cycle for a HIL_SENSOR sample; never raises on bad data."""
+        result = self.intake.update(msg)
+        if not result.time_ok:
+            return self._last_output
+        att, alt = self.estimator.update(result)
+        dt = result.dt_s
+        status = self.commander.update(self._commander_inputs(result, att, alt))
+        self.status = status
+        self.cycles += 1
+        if not status.armed or att is None or alt is None:
+            return self._idle(result.time_us, armed=status.armed)
+        if status.state is VehicleState.ARMED and not self._wants_to_fly(status):
+            return self._idle(result.time_us, armed=True)
+        sp = self._setpoint(status, att, alt, dt)
+        u = self.controller.update(
+            sp, (att.roll_rad, att.pitch_rad, att.yaw_rad), att.rates_frd_rad_s,
+            alt.altitude_m, alt.climb_rate_m_s, dt, self._last_mix.limits if self._last_mix
+            else None,
+        )
+        mix = self.mixer.update(*u, armed=True)
+        self._last_mix = mix
+        self._last_output = ActuatorOutput(result.time_us, mix.commands, True, mix)
+        return self._last_output
+
+    def _idle(self, time_us: int, armed: bool) -> ActuatorOutput:
+        """Motors at idle (armed) or stopped; controllers held at rest on the ground."""
+        self.controller.reset()
+        self._last_mix = None
+        self._hold_alt_m = None
+        self._hold_yaw_rad = None
+        commands = self.mixer.update(0.0, 0.0, 0.0, 0.0, armed=True).commands if armed else (
+            (0.0,) * self._n
+        )
+        self._last_output = ActuatorOutput(time_us, tuple(commands), armed, None)
+        return self._last_output
+
+    def _wants_to_fly(self, status: CommanderOutput) -> bool:
+        """On the ground and armed: does the mode ask for thrust?"""
+        mode = status.mode
+        if mode in (FlightMode.TAKEOFF,):
+            return True
+        if mode is FlightMode.GUIDED:
+            return self.guided.altitude_m is None or self.guided.altitude_m > 0.05
+        s = self.sticks
+        if s is None:
+            return False
+        if mode is FlightMode.STABILIZE:
+            return s.throttle > 0.05
+        if mode is FlightMode.ALT_HOLD:
+            return s.throttle > 0.5 + self.params.throttle_deadband
+        return False
+
+    def _commander_inputs(self, result, att, alt) -> CommanderInputs:
+        health = result.health
+        mix = self._last_mix
+        thrust = 0.0
+        if mix is not None:
+            thrust = mix.allocated[0] / (self.vehicle.max_thrust_per_rotor_n * self._n)
+        reason = "" if health.imu_healthy else "IMU unhealthy"
+        if not health.baro.healthy:
+            reason = "barometer unhealthy"
+        return CommanderInputs(
+            time_us=result.time_us,
+            estimator_converged=att is not None and self.estimator.attitude_filter.converged,
+            roll_rad=att.roll_rad if att is not None else 0.0,
+            pitch_rad=att.pitch_rad if att is not None else 0.0,
+            sensors_healthy=not reason,
+            altitude_m=alt.altitude_m if alt is not None else 0.0,
+            climb_rate_m_s=alt.climb_rate_m_s if alt is not None else 0.0,
+            thrust_cmd_norm=min(max(thrust, 0.0), 1.0),
+            throttle_stick_norm=_stick01(self.sticks.throttle) if self.sticks else None,
+            sensors_reason=reason,
+        )
+
+    # Set-points per mode -------------------------------------------------------------
+    def _setpoint(self, status: CommanderOutput, att, alt, dt: float) -> Setpoint:
+        mode = status.mode
+        if mode is FlightMode.GUIDED:
+            return self.guided
+        if mode is FlightMode.TAKEOFF:
+            return self._takeoff_setpoint(status, att, alt, dt)
+        if mode is FlightMode.LAND:
+            yaw = self._hold_yaw(att.yaw_rad)
+            rate = self.commander.params.land_descent_rate_m_s
+            return Setpoint(altitude_m=None, climb_rate_m_s=-rate, yaw_rad=yaw)
+        return self._stick_setpoint(mode, att, alt)
+
+    def _hold_yaw(self, yaw_rad: float) -> float:
+        if self._hold_yaw_rad is None:
+            self._hold_yaw_rad = yaw_rad
+        return self._hold_yaw_rad
+
+    def _takeoff_setpoint(self, status, att, alt, dt) -> Setpoint:
+        target = status.takeoff_target_m if status.takeoff_target_m is not None else 2.5
+        if self._hold_alt_m is None:
+            self._takeoff_sp_m = alt.altitude_m
+        self._takeoff_sp_m = min(target, self._takeoff_sp_m + self.params.takeoff_speed_m_s * dt)
+        self._hold_alt_m = target
+        return Setpoint(
+            altitude_m=self._takeoff_sp_m,
+            climb_rate_m_s=self.params.takeoff_speed_m_s if self._takeoff_sp_m < target else 0.0,
+            yaw_rad=self._hold_yaw(att.yaw_rad),
+        )
+
+    def _stick_setpoint(self, mode: FlightMode, att, alt) -> Setpoint:
+        p = self.params
+        s = self.sticks or Sticks(throttle=0.5 if mode is FlightMode.ALT_HOLD else 0.0)
+        roll = _clamp1(s.roll) * p.max_tilt_rad
+        pitch = -_clamp1(s.pitch) * p.max_tilt_rad
+        yaw_rate = _clamp1(s.yaw) * p.max_yaw_rate_rad_s
+        if abs(s.yaw) > 0.02:
+            self._hold_yaw_rad = None
+            yaw_kwargs = dict(yaw_rate_rad_s=yaw_rate)
+        else:
+            yaw_kwargs = dict(yaw_rad=self._hold_yaw(att.yaw_rad))
+        if mode is FlightMode.STABILIZE:
+            return Setpoint(throttle=min(max(s.throttle, 0.0), 1.0), roll_rad=roll,
+                            pitch_rad=pitch, **yaw_kwargs)
+        # ALT_HOLD: throttle stick -> climb rate outside the dead-band, hold inside it.
+        offset = min(max(s.throttle, 0.0), 1.0) - 0.5
+        band = p.throttle_deadband
+        if abs(offset) <= band:
+            if self._hold_alt_m is None:
+                self._hold_alt_m = alt.altitude_m
+            return Setpoint(altitude_m=self._hold_alt_m, roll_rad=roll, pitch_rad=pitch,
+                            **yaw_kwargs)
+        self._hold_alt_m = None
+        scale = (abs(offset) - band) / (0.5 - band)
+        rate = scale * (p.max_climb_rate_m_s if offset > 0 else -p.max_descent_rate_m_s)
+        return Setpoint(altitude_m=None, climb_rate_m_s=rate, roll_rad=roll, pitch_rad=pitch,
+                        **yaw_kwargs)
+
+
+def _clamp1(v: float) -> float:
+    if v != v:
+        return 0.0
+    return -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
+
+
+def _stick01(v: float) -> float:
+    if v != v:
+        return 0.0
+    return 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)

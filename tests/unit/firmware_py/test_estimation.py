@@ -1,0 +1,403 @@
+"""Tests of firmware_py.estimation against analytic truth.
+
+Truth attitudes and their sensor readings are built with scipy's Rotation (an
+independent implementation of the Z-Y-X convention): accel = R^T (0, 0, -g),
+mag = R^T m_ned, gyro = the body rate (+ bias + noise).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from firmware_py.estimation import (
+    AltitudeFilter,
+    AltitudeFilterParams,
+    AttitudeFilter,
+    AttitudeFilterParams,
+    Estimator,
+    attitude_from_accel_mag,
+    euler_from_quaternion,
+    quaternion_from_euler,
+)
+from firmware_py.intake import SensorIntake
+
+G = 9.80665
+DT = 0.004  # 250 Hz
+INCLINATION = math.radians(63.3)  # field dips 63.3 deg below the horizon (mid-Europe)
+MAG_NED = (0.48 * math.cos(INCLINATION), 0.0, 0.48 * math.sin(INCLINATION))
+SEED = 20240611
+
+
+def rotation(roll_deg: float, pitch_deg: float, yaw_deg: float) -> Rotation:
+    return Rotation.from_euler("ZYX", [yaw_deg, pitch_deg, roll_deg], degrees=True)
+
+
+def readings(rot: Rotation, mag_ned=MAG_NED) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free accel [m/s^2] and mag [gauss] in body FRD for one or many attitudes."""
+    inv = rot.inv()
+    return inv.apply([0.0, 0.0, -G]), inv.apply(mag_ned)
+
+
+def error_deg(q_wxyz, truth: Rotation) -> float:
+    w, x, y, z = q_wxyz
+    return float(np.degrees((Rotation.from_quat([x, y, z, w]).inv() * truth).magnitude()))
+
+
+def as_q_wxyz(rot: Rotation) -> tuple[float, float, float, float]:
+    x, y, z, w = rot.as_quat()
+    return (w, x, y, z)
+
+
+def run(filt: AttitudeFilter, truth: Rotation, gyro: np.ndarray, accel: np.ndarray,
+        mag: np.ndarray) -> np.ndarray:
+    """Feed per-step arrays; return the attitude error [deg] after every step."""
+    errors = np.empty(len(gyro))
+    for k in range(len(gyro)):
+        filt.update(DT, tuple(gyro[k].tolist()), tuple(accel[k].tolist()),
+                    tuple(mag[k].tolist()))
+        errors[k] = error_deg(filt.q_wxyz, truth[k])
+    return errors
+
+
+def static_case(rot: Rotation, seconds: float, bias=(0.0, 0.0, 0.0), gyro_noise=0.0,
+                accel_noise=0.0, mag_noise=0.0, seed=SEED):
+    n = round(seconds / DT)
+    rng = np.random.default_rng(seed)
+    accel, mag = readings(rot)
+    truth = Rotation.concatenate([rot] * n)
+    gyro = np.tile(bias, (n, 1)) + rng.normal(0.0, gyro_noise, (n, 3))
+    return (truth, gyro, np.tile(accel, (n, 1)) + rng.normal(0.0, accel_noise, (n, 3)),
+            np.tile(mag, (n, 1)) + rng.normal(0.0, mag_noise, (n, 3)))
+
+
+def test_level_and_north_at_rest_gives_zero_angles():
+    filt = AttitudeFilter()
+    accel, mag = readings(rotation(0, 0, 0))
+    for _ in range(250):
+        filt.update(DT, (0.0, 0.0, 0.0), tuple(accel), tuple(mag))
+    est = filt.estimate(1)
+    assert (est.roll_rad, est.pitch_rad, est.yaw_rad) == pytest.approx((0, 0, 0), abs=1e-12)
+    assert est.q_wxyz == pytest.approx((1.0, 0.0, 0.0, 0.0), abs=1e-12)
+
+
+@pytest.mark.parametrize("euler_deg", [
+    (30.0, -20.0, 135.0), (-45.0, 10.0, -100.0), (5.0, 60.0, 10.0), (170.0, 0.0, 45.0),
+    (0.0, -80.0, -179.0),
+])
+def test_static_tilted_attitude_is_recovered(euler_deg):
+    truth = rotation(*euler_deg)
+    accel, mag = readings(truth)
+    filt = AttitudeFilter()
+    for _ in range(500):
+        filt.update(DT, (0.0, 0.0, 0.0), tuple(accel), tuple(mag))
+    assert error_deg(filt.q_wxyz, truth) < 1e-6
+    assert np.degrees(filt.euler_rad()) == pytest.approx(euler_deg, abs=1e-6)
+
+
+def test_initial_attitude_includes_the_declination():
+    declination = math.radians(10.0)
+    truth = rotation(10.0, -5.0, 40.0)
+    field = Rotation.from_euler("Z", declination).apply(MAG_NED)  # field 10 deg east
+    accel, mag = readings(truth, field)
+    q = attitude_from_accel_mag(tuple(accel), tuple(mag), declination)
+    assert error_deg(q, truth) < 1e-9
+
+
+def test_euler_quaternion_conversions_match_scipy():
+    rng = np.random.default_rng(SEED)
+    for rot in Rotation.random(50, random_state=rng):
+        yaw, pitch, roll = rot.as_euler("ZYX")
+        assert euler_from_quaternion(*as_q_wxyz(rot)) == pytest.approx((roll, pitch, yaw))
+        assert error_deg(quaternion_from_euler(roll, pitch, yaw), rot) < 1e-9
+
+
+@pytest.mark.parametrize("offset_deg", [(20, 20, 20), (-20, -20, -20), (20, 0, 0),
+                                        (0, -20, 0), (0, 0, 20)])
+def test_converges_from_20_degree_error_within_3_seconds(offset_deg):
+    truth_rot = rotation(0.0, 0.0, 0.0)
+    truth, gyro, accel, mag = static_case(truth_rot, 15.0)
+    filt = AttitudeFilter()
+    filt.reset(as_q_wxyz(truth_rot * rotation(*offset_deg)))
+    errors = run(filt, truth, gyro, accel, mag)
+    assert errors[0] > 19.0
+    assert errors[round(3.0 / DT):].max() < 1.5  # within 1.5 deg after 3 s
+    assert errors[round(10.0 / DT):].max() < 0.3
+    assert filt.converged
+
+
+def test_constant_gyro_bias_is_estimated_and_rejected():
+    bias = (0.02, -0.02, 0.02)
+    truth, gyro, accel, mag = static_case(rotation(5.0, -3.0, 60.0), 40.0, bias=bias)
+    filt = AttitudeFilter()
+    converged_at = None
+    errors = np.empty(len(gyro))
+    for k in range(len(gyro)):
+        filt.update(DT, tuple(gyro[k].tolist()), tuple(accel[k].tolist()),
+                    tuple(mag[k].tolist()))
+        errors[k] = error_deg(filt.q_wxyz, truth[k])
+        if converged_at is None and filt.converged:
+            converged_at = k
+    assert converged_at is not None and converged_at * DT < 10.0
+    assert errors.max() < 2.5  # before bias learning starts: ~ bias / initial gain
+    assert errors[converged_at:].max() < 0.2
+    assert filt.gyro_bias_frd_rad_s == pytest.approx(bias, abs=5e-4)
+    assert filt.estimate(0).rates_frd_rad_s == pytest.approx((0, 0, 0), abs=5e-4)
+
+
+def test_gyro_bias_estimate_is_bounded():
+    params = AttitudeFilterParams(gyro_bias_max_rad_s=0.03)
+    truth, gyro, accel, mag = static_case(rotation(0, 0, 0), 30.0, bias=(0.1, 0.0, 0.0))
+    filt = AttitudeFilter(params)
+    run(filt, truth, gyro, accel, mag)
+    assert filt.gyro_bias_frd_rad_s[0] == pytest.approx(0.03)
+
+
+def test_white_noise_keeps_attitude_rms_error_below_half_a_degree():
+    truth, gyro, accel, mag = static_case(
+        rotation(8.0, -4.0, 30.0), 30.0, gyro_noise=0.005, accel_noise=0.05,
+        mag_noise=0.004)
+    errors = run(AttitudeFilter(), truth, gyro, accel, mag)
+    assert math.sqrt(np.mean(errors ** 2)) < 0.5
+
+
+@pytest.mark.parametrize(("start_deg", "rate_rad_s"), [
+    ((0.0, 0.0, 0.0), (0.0, 0.0, 0.5)),
+    ((10.0, -20.0, 30.0), (0.3, -0.2, 0.5)),
+    ((0.0, 5.0, 0.0), (1.0, 0.0, 0.0)),
+])
+def test_constant_rate_rotation_is_tracked(start_deg, rate_rad_s):
+    n = round(10.0 / DT)
+    times = np.arange(n) * DT
+    truth = rotation(*start_deg) * Rotation.from_rotvec(np.outer(times, rate_rad_s))
+    accel, mag = readings(truth)
+    errors = run(AttitudeFilter(), truth, np.tile(rate_rad_s, (n, 1)), accel, mag)
+    assert errors.max() < 0.01
+
+
+def test_mag_corrects_yaw_without_disturbing_roll_and_pitch():
+    truth = rotation(15.0, -10.0, 0.0)
+    accel, mag = readings(truth)
+    filt = AttitudeFilter()
+    filt.reset(as_q_wxyz(rotation(15.0, -10.0, 30.0)))  # 30 deg yaw error only
+    for _ in range(round(5.0 / DT)):
+        filt.update(DT, (0.0, 0.0, 0.0), tuple(accel), tuple(mag))
+        roll, pitch, _ = np.degrees(filt.euler_rad())
+        assert (roll, pitch) == pytest.approx((15.0, -10.0), abs=1e-6)
+    assert math.degrees(filt.euler_rad()[2]) == pytest.approx(0.0, abs=1.0)
+
+
+@pytest.mark.parametrize("accel", [(0.0, 0.0, 0.0), (0.0, 6.0, -2.0 * G), (5.0, 0.0, -0.5 * G)])
+def test_accel_far_from_one_g_does_not_correct_tilt(accel):
+    filt = AttitudeFilter()
+    start = as_q_wxyz(rotation(0.0, 0.0, 0.0))
+    filt.reset(start)
+    _, mag = readings(rotation(0.0, 0.0, 0.0))
+    for _ in range(250):
+        filt.update(DT, (0.0, 0.0, 0.0), accel, tuple(mag))
+    assert filt.q_wxyz == pytest.approx(start, abs=1e-12)
+    assert all(math.isfinite(c) for c in filt.q_wxyz)
+
+
+def test_filter_waits_for_a_mag_sample_to_initialise():
+    filt = AttitudeFilter()
+    accel, mag = readings(rotation(0, 0, 90))
+    filt.update(DT, (0.0, 0.0, 0.0), tuple(accel), None)
+    assert not filt.initialised
+    filt.update(DT, (0.0, 0.0, 0.0), tuple(accel), tuple(mag))
+    assert filt.initialised and math.degrees(filt.euler_rad()[2]) == pytest.approx(90.0)
+
+
+def test_heading_loop_is_independent_of_the_mag_rate():
+    truth, gyro, accel, mag = static_case(rotation(0, 0, 0), 4.0)
+    yaws = []
+    for every in (1, 5):
+        filt = AttitudeFilter()
+        filt.reset(as_q_wxyz(rotation(0.0, 0.0, 10.0)))
+        for k in range(len(gyro)):
+            m = tuple(mag[k].tolist()) if k % every == 0 else None
+            filt.update(DT, tuple(gyro[k].tolist()), tuple(accel[k].tolist()), m)
+        yaws.append(math.degrees(filt.euler_rad()[2]))
+    assert yaws[0] == pytest.approx(yaws[1], abs=0.05)
+
+
+@pytest.mark.parametrize(("args", "name"), [
+    ((0.0, (0, 0, 0), (0, 0, -G)), "dt_s"),
+    ((-0.004, (0, 0, 0), (0, 0, -G)), "dt_s"),
+    ((math.nan, (0, 0, 0), (0, 0, -G)), "dt_s"),
+    ((DT, (0, 0), (0, 0, -G)), "gyro_frd_rad_s"),
+    ((DT, (0, math.nan, 0), (0, 0, -G)), "gyro_frd_rad_s"),
+    ((DT, (0, 0, 0), (0, 0, math.inf)), "accel_frd_m_s2"),
+    ((DT, (0, 0, 0), (0, 0, -G), (0.2, math.nan, 0.4)), "mag_frd_gauss"),
+])
+def test_attitude_update_rejects_bad_arguments(args, name):
+    filt = AttitudeFilter()
+    filt.reset((1.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match=name):
+        filt.update(*args)
+    assert filt.q_wxyz == (1.0, 0.0, 0.0, 0.0)
+
+
+def smooth_climb(t: float, start_s=5.0, duration_s=5.0, height_m=5.0):
+    """Cosine climb: altitude, climb rate and up acceleration at time t."""
+    if t < start_s:
+        return 0.0, 0.0, 0.0
+    if t > start_s + duration_s:
+        return height_m, 0.0, 0.0
+    w = math.pi / duration_s
+    phase = w * (t - start_s)
+    return (0.5 * height_m * (1.0 - math.cos(phase)), 0.5 * height_m * w * math.sin(phase),
+            0.5 * height_m * w * w * math.cos(phase))
+
+
+@pytest.mark.parametrize("baro_every", [1, 5])  # baro at 250 Hz and at 50 Hz
+def test_altitude_filter_tracks_a_smooth_climb(baro_every):
+    rng = np.random.default_rng(SEED)
+    filt = AltitudeFilter()
+    errors, rate_errors = [], []
+    for k in range(round(20.0 / DT)):
+        t = k * DT
+        h, v, a = smooth_climb(t)
+        baro = h + rng.normal(0.0, 0.1) if k % baro_every == 0 else None
+        filt.update(DT, -(a + G) + rng.normal(0.0, 0.05), baro)
+        if t > 4.0:  # after the start transient (initialised on one noisy sample)
+            errors.append(filt.altitude_m - h)
+            rate_errors.append(filt.climb_rate_m_s - v)
+    assert math.sqrt(np.mean(np.square(errors))) < 0.05
+    assert math.sqrt(np.mean(np.square(rate_errors))) < 0.05
+    assert np.abs(rate_errors).max() < 0.15
+    assert filt.altitude_m == pytest.approx(5.0, abs=0.1)
+
+
+def test_altitude_filter_learns_a_vertical_accel_bias():
+    filt = AltitudeFilter()
+    for _ in range(round(40.0 / DT)):
+        filt.update(DT, -G + 0.2, 0.0)  # reads 0.2 m/s^2 too little up-force
+    assert filt.accel_bias_m_s2 == pytest.approx(-0.2, abs=1e-3)
+    assert filt.altitude_m == pytest.approx(0.0, abs=1e-3)
+    assert filt.climb_rate_m_s == pytest.approx(0.0, abs=1e-3)
+
+
+def test_second_order_altitude_filter_follows_baro_without_bias_state():
+    filt = AltitudeFilter(AltitudeFilterParams(estimate_accel_bias=False))
+    filt.update(DT, -G, 0.0)
+    for _ in range(round(20.0 / DT)):
+        filt.update(DT, -G, 2.0)
+    assert filt.altitude_m == pytest.approx(2.0, abs=1e-3) and filt.accel_bias_m_s2 == 0.0
+
+
+def test_altitude_filter_starts_at_the_first_baro_altitude():
+    filt = AltitudeFilter()
+    filt.update(DT, -G, None)
+    assert not filt.initialised
+    filt.update(DT, -G, 1.5)
+    assert filt.initialised and filt.altitude_m == 1.5 and filt.climb_rate_m_s == 0.0
+
+
+@pytest.mark.parametrize(("args", "name"), [
+    ((0.0, -G, 0.0), "dt_s"), ((DT, math.nan, 0.0), "accel_down_m_s2"),
+    ((DT, -G, math.inf), "baro_alt_m"),
+])
+def test_altitude_update_rejects_bad_arguments(args, name):
+    with pytest.raises(ValueError, match=name):
+        AltitudeFilter().update(*args)
+
+
+@dataclasses.dataclass
+class HilSensor:
+    """Stand-in for a HIL_SENSOR message."""
+
+    time_usec: int
+    xacc: float
+    yacc: float
+    zacc: float
+    xgyro: float
+    ygyro: float
+    zgyro: float
+    xmag: float
+    ymag: float
+    zmag: float
+    abs_pressure: float = 954.6
+    diff_pressure: float = 0.0
+    pressure_alt: float = 500.0
+    temperature: float = 15.0
+    fields_updated: int = 0x1FFF
+
+
+def hil_messages(t0_us: int, seconds: float, euler_deg=(0.0, 0.0, 0.0), climb=False,
+                 seed=SEED) -> list[HilSensor]:
+    """Messages of a vehicle at a fixed attitude, at 500 m AMSL, optionally climbing."""
+    rng = np.random.default_rng(seed)
+    rot = rotation(*euler_deg)
+    msgs = []
+    for k in range(round(seconds / DT)):
+        h, _, a = smooth_climb(k * DT) if climb else (0.0, 0.0, 0.0)
+        accel = rot.inv().apply([0.0, 0.0, -(G + a)]) + rng.normal(0.0, 0.05, 3)
+        mag = rot.inv().apply(MAG_NED)
+        gyro = rng.normal(0.0, 0.005, 3)
+        msgs.append(HilSensor(t0_us + k * 4000, *accel.tolist(), *gyro.tolist(),
+                              *mag.tolist(), pressure_alt=500.0 + h + rng.normal(0.0, 0.1)))
+    return msgs
+
+
+def run_chain(msgs) -> list:
+    intake, estimator = SensorIntake(), Estimator()
+    return [estimator.update(intake.update(m)) for m in msgs]
+
+
+def test_estimator_at_rest_at_500_m_amsl_reports_zero_altitude_and_level():
+    outputs = run_chain(hil_messages(0, 10.0))
+    attitude, altitude = outputs[-1]
+    assert math.degrees(max(abs(attitude.roll_rad), abs(attitude.pitch_rad),
+                            abs(attitude.yaw_rad))) < 0.3
+    assert altitude.altitude_m == pytest.approx(0.0, abs=0.1)
+    assert altitude.climb_rate_m_s == pytest.approx(0.0, abs=0.05)
+
+
+def test_estimator_tracks_a_climb_while_tilted():
+    msgs = hil_messages(0, 15.0, euler_deg=(10.0, -8.0, 45.0), climb=True)
+    outputs = run_chain(msgs)
+    errors = [alt.altitude_m - smooth_climb(k * DT)[0]
+              for k, (_, alt) in enumerate(outputs) if k * DT > 4.0]
+    assert math.sqrt(np.mean(np.square(errors))) < 0.1
+    assert outputs[-1][1].altitude_m == pytest.approx(5.0, abs=0.15)
+    assert math.degrees(outputs[-1][0].roll_rad) == pytest.approx(10.0, abs=0.5)
+
+
+def test_unix_epoch_and_zero_time_bases_give_identical_estimates():
+    zero = run_chain(hil_messages(0, 3.0))
+    epoch = run_chain(hil_messages(1_700_000_000_000_000, 3.0))
+    for (att0, alt0), (att1, alt1) in zip(zero, epoch, strict=True):
+        assert (att0 is None) == (att1 is None) and (alt0 is None) == (alt1 is None)
+        if att0 is not None:
+            assert dataclasses.replace(att1, time_us=att0.time_us) == att0
+        if alt0 is not None:
+            assert dataclasses.replace(alt1, time_us=alt0.time_us) == alt0
+
+
+def test_estimator_bridges_rejected_imu_samples():
+    rate = 0.5
+    msgs = []
+    for k in range(500):
+        truth = rotation(0.0, 0.0, math.degrees(rate * k * DT))
+        accel, mag = readings(truth)
+        gyro_z = math.nan if k % 10 == 5 else rate  # every 10th gyro sample is corrupt
+        msgs.append(HilSensor(k * 4000, *accel.tolist(), 0.0, 0.0, gyro_z, *mag.tolist()))
+    attitude, _ = run_chain(msgs)[-1]
+    assert math.degrees(attitude.yaw_rad) == pytest.approx(math.degrees(rate * 499 * DT),
+                                                           abs=0.01)
+
+
+def test_estimator_resets_on_the_reset_flag():
+    intake, estimator = SensorIntake(), Estimator()
+    for m in hil_messages(0, 1.0, euler_deg=(0.0, 0.0, 30.0)):
+        estimator.update(intake.update(m))
+    after = hil_messages(0, 0.1, euler_deg=(0.0, 0.0, -60.0))
+    after[0].fields_updated |= 1 << 31
+    attitude, altitude = estimator.update(intake.update(after[0]))
+    assert math.degrees(attitude.yaw_rad) == pytest.approx(-60.0, abs=0.5)
+    assert altitude is None  # the baro reference is being taken again

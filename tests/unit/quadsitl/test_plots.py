@@ -1,0 +1,96 @@
+"""Plots and time-series CSV of a synthetic run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadsitl.metrics import run_metrics
+from quadsitl.plots import as_columns, make_plots, read_timeseries_csv, write_timeseries_csv
+from quadsitl.scenario import load_scenario
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def synthetic_run(n: int = 600):
+    """A 6 s run sampled at 100 Hz: climb to 1 m, a roll step, a drift east."""
+    t = np.linspace(0.0, 6.0, n)
+    altitude = 1.0 - np.exp(-t / 0.5)
+    roll = np.where(t >= 2.0, 12.0 * (1.0 - np.exp(-np.clip(t - 2.0, 0, None) / 0.1)), 0.0)
+    columns = {"time_s": t, "true_altitude_m": altitude, "est_altitude_m": altitude + 0.02,
+               "north_m": 0.1 * t, "east_m": 0.5 * np.clip(t - 2.0, 0.0, None) ** 2}
+    for angle, values in (("roll", roll), ("pitch", 0.0 * t), ("yaw", 179.0 + 2.0 * t)):
+        columns[f"true_{angle}_deg"] = (values + 180.0) % 360.0 - 180.0
+        columns[f"est_{angle}_deg"] = columns[f"true_{angle}_deg"] + 0.3
+    for k in range(4):
+        columns[f"esc_{k}"] = np.full_like(t, 0.5 + 0.05 * k)
+    return columns
+
+
+def assert_png(path):
+    data = path.read_bytes()
+    assert len(data) > 1000
+    assert data.startswith(PNG_SIGNATURE)
+
+
+def test_make_plots_writes_all_figures_as_png(tmp_path):
+    scenario = load_scenario("report-roll-step")
+    columns = synthetic_run()
+    metrics = run_metrics({**columns, **scenario.setpoint_columns(columns["time_s"])},
+                          scenario.channels, sim_time_s=6.0, wall_time_s=1.0)
+    paths = make_plots(columns, scenario, tmp_path / "run", metrics=metrics)
+    assert [p.name for p in paths] == ["altitude.png", "attitude.png", "motors.png",
+                                       "trajectory_3d.png"]
+    for path in paths:
+        assert_png(path)
+
+
+def test_plots_without_position_or_motor_columns_are_skipped(tmp_path):
+    columns = {k: v for k, v in synthetic_run().items()
+               if not k.startswith(("esc_", "north", "east"))}
+    paths = make_plots(columns, None, tmp_path)
+    assert [p.name for p in paths] == ["altitude.png", "attitude.png"]
+
+
+def test_structured_array_is_accepted(tmp_path):
+    columns = synthetic_run(50)
+    table = np.zeros(50, dtype=[(name, float) for name in columns])
+    for name, values in columns.items():
+        table[name] = values
+    paths = make_plots(table, load_scenario("hover"), tmp_path)
+    assert len(paths) == 4
+    for path in paths:
+        assert_png(path)
+
+
+def test_missing_time_column_is_named(tmp_path):
+    with pytest.raises(ValueError, match="time_s"):
+        make_plots({"true_altitude_m": np.zeros(3)}, None, tmp_path)
+
+
+def test_columns_of_unequal_length_are_rejected():
+    with pytest.raises(ValueError, match="b"):
+        as_columns({"a": np.zeros(3), "b": np.zeros(4)})
+
+
+def test_csv_round_trip_keeps_values_and_puts_time_first(tmp_path):
+    columns = synthetic_run(40)
+    reordered = {"esc_0": columns["esc_0"], **columns}
+    path = write_timeseries_csv(tmp_path / "timeseries.csv", reordered)
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[0] == "time_s"
+    back = read_timeseries_csv(path)
+    assert set(back) == set(columns)
+    for name, values in columns.items():
+        np.testing.assert_allclose(back[name], values, rtol=1e-9, atol=1e-12)
+
+
+def test_csv_with_header_only_reads_as_empty_columns(tmp_path):
+    path = write_timeseries_csv(tmp_path / "empty.csv", {"time_s": [], "x": []})
+    back = read_timeseries_csv(path)
+    assert set(back) == {"time_s", "x"} and len(back["x"]) == 0
+
+
+def test_reading_a_missing_csv_is_a_value_error(tmp_path):
+    with pytest.raises(ValueError, match="not found"):
+        read_timeseries_csv(tmp_path / "absent.csv")
