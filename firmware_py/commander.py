@@ -343,7 +343,9 @@ class CommanderInputs:
 
     def __post_init__(self) -> None:
         t = self.time_us
-        if isinstance(t, bool) or not isinstance(t, numbers.Integral) or t < 0:
+        if type(t) is not int and (isinstance(t, bool) or not isinstance(t, numbers.Integral)):
+            raise ValueError(f"time_us: must be an int >= 0, got {t!r}")
+        if t < 0:
             raise ValueError(f"time_us: must be an int >= 0, got {t!r}")
         for name in ("roll_rad", "pitch_rad", "altitude_m", "climb_rate_m_s"):
             if not _is_finite_number(getattr(self, name)):
@@ -367,6 +369,8 @@ class CommanderInputs:
 
 
 def _is_finite_number(value: Any) -> bool:
+    if type(value) is float:  # the per-cycle case, without the slower ABC check
+        return math.isfinite(value)
     return (isinstance(value, numbers.Real) and not isinstance(value, bool)
             and math.isfinite(value))
 

@@ -8,9 +8,9 @@ Two gain sets ship (:data:`GAIN_SETS`):
     here (see :data:`REPORT_UNITS` and the README) is the one under which the report's
     described behaviour comes out: the altitude PID acts on the error in metres and its
     output is a force [N] added to the hover thrust (read as an acceleration instead,
-    the 5 m step does not settle within 10 s); the attitude PIDs act on the angle errors in degrees (the unit of the
-    report's 12-degree set-points and plots) and their outputs are the torques l*U2,
-    l*U3 and U4 in N m.
+    the 5 m step does not settle within 10 s); the attitude PIDs act on the angle
+    errors in degrees (the unit of the report's 12-degree set-points and plots) and
+    their outputs are the torques l*U2, l*U3 and U4 in N m.
 ``default``
     A tuned cascade like PX4's and ArduPilot's: altitude P -> climb-rate PID ->
     acceleration, and for each axis angle P -> body-rate PID -> angular acceleration.
@@ -122,7 +122,7 @@ def _report_gains() -> GainSet:
         altitude=PidParams(kp=4.3, ki=4.5, kd=2.0, d_cutoff_hz=d_filter, integral_limit=5.0),
         roll=rp,
         pitch=rp,
-        yaw=PidParams(kp=0.01, ki=0.0002, kd=0.03, d_cutoff_hz=d_filter, wrap_angle=True),
+        yaw=PidParams(kp=0.01, ki=0.0002, kd=0.03, d_cutoff_hz=d_filter),
         angle_unit="deg",
         altitude_output="force",
     )
@@ -241,8 +241,11 @@ class AttitudeController:
         for axis, (pid, target, angle, rate) in enumerate(
             zip(self.pids, targets, (roll, pitch, yaw), (p, q, r))
         ):
-            if axis == 2 and sp.yaw_rate_rad_s is not None:
-                target = angle + sp.yaw_rate_rad_s * dt_s
+            if axis == 2:  # the yaw error is wrapped in radians, before any unit scaling
+                if sp.yaw_rate_rad_s is not None:
+                    target = angle + sp.yaw_rate_rad_s * dt_s
+                else:
+                    target = angle + _wrap_pi(target - angle)
             out.append(
                 pid.update(
                     target * k, angle * k, dt_s, limits_upper[axis], limits_lower[axis],

@@ -82,7 +82,7 @@ class AttitudeFilterParams:
     mag_dt_max_s: float = _param(
         0.1, "s", "longest interval one mag sample's correction may cover")
     bias_learn_delay_s: float = _param(
-        2.0, "s", "bias learning starts this long after initialisation, so that the "
+        1.0, "s", "bias learning starts this long after initialisation, so that the "
         "alignment transient (an initial error from one noisy sample) does not wind it up")
     init_gain_scale: float = _param(
         5.0, "1", "multiplier of the three gains before convergence (fast alignment)")
@@ -92,7 +92,7 @@ class AttitudeFilterParams:
     converge_correction_rad_s: float = _param(
         0.005, "rad/s", "low-passed correction rate (what is left of the unlearnt gyro "
         "bias) below which the filter counts as converging")
-    converge_time_s: float = _param(2.0, "s", "time meeting both conditions to converge")
+    converge_time_s: float = _param(1.5, "s", "time meeting both conditions to converge")
     innovation_tau_s: float = _param(
         1.0, "s", "time constant of the innovation and correction low-pass filters")
 
@@ -206,6 +206,7 @@ class AttitudeFilter:
         """
         self._bx, self._by, self._bz = _vec3("gyro_bias_frd_rad_s", gyro_bias_frd_rad_s)
         self._rates: Vec3 = (0.0, 0.0, 0.0)
+        self._accel_down = 0.0
         self._converged = False
         self._set_gain_scale(self.params.init_gain_scale)
         self._conv_timer_s = 0.0
@@ -261,6 +262,15 @@ class AttitudeFilter:
         return self._rates
 
     @property
+    def accel_down_m_s2(self) -> float:
+        """NED down component of the last accel sample [m/s^2] (about -g at rest).
+
+        Rotated with the attitude predicted to the sample's time (before that sample's
+        correction, which changes it by far less than the sensor's noise).
+        """
+        return self._accel_down
+
+    @property
     def innovation_rms_rad(self) -> tuple[float, float]:
         """Low-passed RMS (accel tilt, mag heading) innovation [rad]."""
         return (math.sqrt(self._acc_innov_sq), math.sqrt(self._mag_innov_sq))
@@ -278,9 +288,12 @@ class AttitudeFilter:
     def estimate(self, time_us: int) -> AttitudeEstimate:
         """The current state as an :class:`AttitudeEstimate` stamped ``time_us``."""
         w, x, y, z = self._w, self._x, self._y, self._z
-        roll, pitch, yaw = euler_from_quaternion(w, x, y, z)
-        return AttitudeEstimate(time_us, (w, x, y, z), roll, pitch, yaw, self._rates,
-                                (self._bx, self._by, self._bz))
+        s = 2.0 * (w * y - x * z)  # euler_from_quaternion, inlined for speed
+        s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+        return AttitudeEstimate(
+            time_us, (w, x, y, z), math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+            math.asin(s), math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+            self._rates, (self._bx, self._by, self._bz))
 
     def update(self, dt_s: float, gyro_frd_rad_s: Vec3, accel_frd_m_s2: Vec3,
                mag_frd_gauss: Vec3 | None = None) -> None:
@@ -320,6 +333,7 @@ class AttitudeFilter:
         if not self._initialised:
             self._try_initialise(ax, ay, az, mag_frd_gauss)
             self._rates = (gx - self._bx, gy - self._by, gz - self._bz)
+            self._accel_down = self.down_component((ax, ay, az))
             return
         # Predict with the bias-corrected gyro, then correct at the sample's time.
         rx, ry, rz = gx - self._bx, gy - self._by, gz - self._bz
@@ -331,6 +345,7 @@ class AttitudeFilter:
                       y + w * oy + z * ox - x * oz, z + w * oz + x * oy - y * ox)
         # Estimated gravity direction ("down") in body: third row of R(q).
         dx, dy, dz = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), w * w - x * x - y * y + z * z
+        self._accel_down = dx * ax + dy * ay + dz * az
         alpha = dt_s * self._inv_tau
         alpha = alpha if alpha < 1.0 else 1.0
         cx = cy = cz = 0.0
@@ -619,7 +634,7 @@ class Estimator:
         t = imu.time_us
         self._attitude = att.estimate(t)
         alt = self.altitude_filter
-        alt.update(dt, att.down_component(imu.accel_frd_m_s2), baro)
+        alt.update(dt, att.accel_down_m_s2, baro)
         if alt.initialised:
             self._altitude = AltitudeEstimate(t, alt.altitude_m, alt.climb_rate_m_s)
         return self._attitude, self._altitude

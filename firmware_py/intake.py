@@ -283,6 +283,8 @@ class SensorIntake:
             if t is None:
                 return self._skipped(self._last_us or 0, False)
         bits = msg.fields_updated
+        if type(bits) is not int:
+            bits = int(bits)
         reset = False
         if bits & RESET_BIT or self._reset_bit_seen:
             reset = self._check_reset_bit(t, bits)

@@ -15,6 +15,36 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fly(args: argparse.Namespace) -> int:
+    from .flight import fly_to_folder
+    from .runner import RunConfig
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    gains = args.gains or scenario.gains or "default"
+    cfg = RunConfig(
+        gains=gains,
+        airframe=args.airframe,
+        seed=args.seed,
+        physics_rate_hz=args.physics_rate,
+        noise_free=args.noise_free,
+    )
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{gains}"
+    metrics = fly_to_folder(scenario, cfg, out)
+    print(f"{scenario.name} ({gains} gains): {metrics['sim_time_s']:.1f} s simulated in "
+          f"{metrics['wall_time_s']:.2f} s ({metrics['realtime_factor']:.0f}x real time)")
+    for channel, m in metrics["channels"].items():
+        print("  " + channel + ": " + ", ".join(
+            f"{k}={m[k]:.3g}" for k in ("rise_time_s", "overshoot_pct", "settling_time_s",
+                                         "steady_state_error", "tracking_rms")
+            if m.get(k) is not None))
+    est = metrics["estimator"]
+    print(f"  estimator: attitude RMS {est['attitude_rms_deg']:.2f} deg, "
+          f"altitude RMS {est['altitude_rms_m']:.3f} m")
+    print(f"run folder: {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadsitl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -22,6 +52,17 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="runs/demo", help="run folder (default: runs/demo)")
     demo.add_argument("--airframe", default="report", help="preset name or TOML file")
     demo.set_defaults(func=_cmd_demo)
+    fly = sub.add_parser("fly", help="fly a scenario in process and write a run folder")
+    fly.add_argument("scenario", help="scenario name (e.g. report-altitude-step) or file")
+    fly.add_argument("--gains", choices=["report", "default"], default=None,
+                     help="gain set (default: the scenario's suggestion, else default)")
+    fly.add_argument("--airframe", default=None, help="preset name or TOML file")
+    fly.add_argument("--out", default=None, help="run folder (default: runs/SCENARIO-GAINS)")
+    fly.add_argument("--seed", type=int, default=1, help="sensor-noise seed")
+    fly.add_argument("--physics-rate", type=float, default=500.0,
+                     help="plant integration rate [Hz] (default 500)")
+    fly.add_argument("--noise-free", action="store_true", help="ideal sensors")
+    fly.set_defaults(func=_cmd_fly)
     return parser
 
 

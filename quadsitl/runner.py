@@ -102,7 +102,7 @@ class RunConfig:
     gains: str = "default"
     airframe: str | None = None
     control_rate_hz: float = 250.0
-    physics_rate_hz: float = 1000.0
+    physics_rate_hz: float = 500.0
     seed: int = 1
     noise_free: bool = False
     warmup_s: float = 10.0
@@ -124,6 +124,8 @@ class RunResult:
     wall_time_s: float
     cycles: int
     events: list[tuple[float, str]]
+    warmup_sim_s: float = 0.0
+    warmup_wall_s: float = 0.0
 
     @property
     def realtime_factor(self) -> float:
@@ -193,6 +195,8 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None) -> RunR
     plant.reset()
     wall0 = time.perf_counter()
     _warm_up(loop, cfg, scenario)
+    warm_wall = time.perf_counter() - wall0
+    wall0 = time.perf_counter()
     t0 = plant.time_s
     log = _Log(cfg.log_every)
     events: list[tuple[float, str]] = []
@@ -208,7 +212,8 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None) -> RunR
         loop.cycle()
         log.add(t, plant, fc, sp, scenario)
     wall = time.perf_counter() - wall0
-    return RunResult(log.columns(), scenario, plant.time_s - t0, wall, fc.cycles, events)
+    return RunResult(log.columns(), scenario, plant.time_s - t0, wall, fc.cycles, events,
+                     warmup_sim_s=t0, warmup_wall_s=warm_wall)
 
 
 def _warm_up(loop: _Loop, cfg: RunConfig, scenario: Scenario) -> None:

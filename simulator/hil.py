@@ -9,11 +9,19 @@ gauss, abs_pressure hPa, pressure_alt m, temperature degC, ``fields_updated`` bi
 0-2 accel, 3-5 gyro, 6-8 mag, 9 abs_pressure, 10 diff_pressure, 11 pressure_alt,
 12 temperature (as PX4's simulator bridge reads them).
 HIL_GPS: lat/lon degE7, alt mm AMSL, eph/epv cm, vel cm/s, vn/ve/vd cm/s, cog cdeg.
+HIL_STATE_QUATERNION (ground truth): attitude quaternion (w, x, y, z) NED from FRD, body
+rates rad/s, lat/lon degE7, alt mm AMSL, vx/vy/vz cm/s NED, ind/true airspeed cm/s,
+xacc/yacc/zacc mG (body FRD specific force: what an ideal accelerometer reads, so
+-1000 mG on zacc at rest, as HIL_SENSOR's accelerometer in MAVLink's unit).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+from .environment import GRAVITY_M_S2
+from .sensors import ISA_EXPONENT, ISA_LAPSE_RATE_K_M, ISA_SEA_LEVEL_TEMPERATURE_K
 
 __all__ = [
     "BITS_ACCEL",
@@ -22,8 +30,11 @@ __all__ = [
     "BITS_MAG",
     "HilGps",
     "HilSensor",
+    "HilStateQuaternion",
     "hil_gps",
     "hil_sensor",
+    "hil_sensor_fields",
+    "hil_state_quaternion",
 ]
 
 BITS_ACCEL = 0b111
@@ -75,11 +86,43 @@ class HilGps:
     yaw: int = 0
 
 
+@dataclass(frozen=True, slots=True)
+class HilStateQuaternion:
+    """The fields of one HIL_STATE_QUATERNION message (MAVLink names, order and units)."""
+
+    time_usec: int
+    attitude_quaternion: tuple[float, float, float, float]
+    rollspeed: float
+    pitchspeed: float
+    yawspeed: float
+    lat: int
+    lon: int
+    alt: int
+    vx: int
+    vy: int
+    vz: int
+    ind_airspeed: int
+    true_airspeed: int
+    xacc: int
+    yacc: int
+    zacc: int
+
+
 def hil_sensor(time_usec: int, readings, last_mag=None, last_baro=None) -> HilSensor:
     """HIL_SENSOR fields from :class:`simulator.sensor_suite.SensorReadings`.
 
     A sensor that has no new sample repeats ``last_mag`` / ``last_baro`` (the previous
     sample, or zeros) with its ``fields_updated`` bits clear, as PX4's simulators do.
+    """
+    return HilSensor(*hil_sensor_fields(time_usec, readings, last_mag, last_baro))
+
+
+def hil_sensor_fields(time_usec: int, readings, last_mag=None, last_baro=None) -> tuple:
+    """The fields of :func:`hil_sensor` as a plain tuple in MAVLink's field order.
+
+    ``(time_usec, xacc, ..., temperature, fields_updated, id)``: what
+    ``MAVLink.hil_sensor_encode(*fields)`` takes, without building a record (the plant
+    process's hot path).
     """
     imu, mag, baro = readings.imu, readings.mag, readings.baro
     bits = BITS_ACCEL | BITS_GYRO
@@ -98,7 +141,7 @@ def hil_sensor(time_usec: int, readings, last_mag=None, last_baro=None) -> HilSe
         p, alt, temp = baro.abs_pressure_hpa, baro.pressure_alt_m, baro.temperature_degc
     else:
         p = alt = temp = 0.0
-    return HilSensor(time_usec, ax, ay, az, gx, gy, gz, mx, my, mz, p, 0.0, alt, temp, bits)
+    return (time_usec, ax, ay, az, gx, gy, gz, mx, my, mz, p, 0.0, alt, temp, bits, 0)
 
 
 def hil_gps(time_usec: int, gps) -> HilGps:
@@ -118,4 +161,65 @@ def hil_gps(time_usec: int, gps) -> HilGps:
         vd=round(vd * 100.0),
         cog=min(35999, round(gps.course_over_ground_deg * 100.0)) % 36000,
         satellites_visible=int(gps.satellites_visible),
+    )
+
+
+def _clamp_int(value: float, lo: int, hi: int) -> int:
+    return lo if value <= lo else (hi if value >= hi else round(value))
+
+
+def hil_state_quaternion(
+    time_usec: int,
+    state,
+    specific_force_frd_m_s2,
+    projection,
+    wind_ned_m_s=(0.0, 0.0, 0.0),
+) -> HilStateQuaternion:
+    """HIL_STATE_QUATERNION (ground truth) fields from the plant's true state.
+
+    Parameters
+    ----------
+    time_usec : int
+        Timestamp [us] (the same clock as HIL_SENSOR).
+    state : sequence of 13 float
+        Position NED [m] from home, velocity NED [m/s], quaternion (w, x, y, z) rotating
+        FRD into NED, body rates FRD [rad/s] (:attr:`simulator.plant.Plant.state`).
+    specific_force_frd_m_s2 : sequence of 3 float
+        True specific force, body FRD [m/s^2] (sent in mG).
+    projection : simulator.geo.LocalProjection
+        Home point: NED position to latitude, longitude, altitude AMSL.
+    wind_ned_m_s : sequence of 3 float
+        Air velocity NED [m/s]; airspeed is the speed relative to it.
+
+    Notes
+    -----
+    Velocities saturate at the int16 range (+-327.67 m/s), airspeeds at uint16 and
+    accelerations at +-32.767 g. Indicated airspeed is the true airspeed scaled by the
+    square root of the ISA density ratio at the vehicle's altitude AMSL.
+    """
+    n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r = state
+    lat, lon, alt = projection.to_geodetic(n, e, d)
+    wn, we, wd = wind_ned_m_s
+    tas = math.sqrt((vn - wn) ** 2 + (ve - we) ** 2 + (vd - wd) ** 2)
+    theta = 1.0 - ISA_LAPSE_RATE_K_M * alt / ISA_SEA_LEVEL_TEMPERATURE_K
+    ias = tas * math.sqrt(theta ** (ISA_EXPONENT - 1.0)) if theta > 0.0 else 0.0
+    to_mg = 1000.0 / GRAVITY_M_S2
+    ax, ay, az = specific_force_frd_m_s2
+    return HilStateQuaternion(
+        time_usec=time_usec,
+        attitude_quaternion=(qw, qx, qy, qz),
+        rollspeed=p,
+        pitchspeed=q,
+        yawspeed=r,
+        lat=round(lat * 1e7),
+        lon=round(lon * 1e7),
+        alt=round(alt * 1000.0),
+        vx=_clamp_int(vn * 100.0, -32768, 32767),
+        vy=_clamp_int(ve * 100.0, -32768, 32767),
+        vz=_clamp_int(vd * 100.0, -32768, 32767),
+        ind_airspeed=_clamp_int(ias * 100.0, 0, 65535),
+        true_airspeed=_clamp_int(tas * 100.0, 0, 65535),
+        xacc=_clamp_int(ax * to_mg, -32768, 32767),
+        yacc=_clamp_int(ay * to_mg, -32768, 32767),
+        zacc=_clamp_int(az * to_mg, -32768, 32767),
     )

@@ -242,6 +242,21 @@ def test_attitude_update_rejects_bad_arguments(args, name):
     assert filt.q_wxyz == (1.0, 0.0, 0.0, 0.0)
 
 
+@pytest.mark.parametrize("params_cls", [AttitudeFilterParams, AltitudeFilterParams])
+def test_every_param_has_a_unit_and_a_doc(params_cls):
+    for f in dataclasses.fields(params_cls):
+        assert f.metadata["unit"] and f.metadata["doc"], f.name
+
+
+@pytest.mark.parametrize("change", [
+    {"accel_gain_1_s": 0.0}, {"bias_gain_1_s": -0.1}, {"accel_gate_min_g": 1.3},
+    {"mag_declination_rad": math.nan}, {"converge_time_s": -1.0},
+])
+def test_invalid_attitude_params_raise(change):
+    with pytest.raises(ValueError):
+        AttitudeFilterParams(**change)
+
+
 def smooth_climb(t: float, start_s=5.0, duration_s=5.0, height_m=5.0):
     """Cosine climb: altitude, climb rate and up acceleration at time t."""
     if t < start_s:
@@ -399,5 +414,7 @@ def test_estimator_resets_on_the_reset_flag():
     after = hil_messages(0, 0.1, euler_deg=(0.0, 0.0, -60.0))
     after[0].fields_updated |= 1 << 31
     attitude, altitude = estimator.update(intake.update(after[0]))
-    assert math.degrees(attitude.yaw_rad) == pytest.approx(-60.0, abs=0.5)
+    # re-initialised from this one noisy sample (a 90 deg jump, not a slow convergence)
+    assert math.degrees(attitude.yaw_rad) == pytest.approx(-60.0, abs=3.0)
+    assert not estimator.attitude_filter.converged
     assert altitude is None  # the baro reference is being taken again

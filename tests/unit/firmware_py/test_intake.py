@@ -193,6 +193,15 @@ def test_sensor_times_out_without_updates():
     assert quiet[-1].health.baro.healthy and quiet[-1].health.imu_healthy
 
 
+def test_gps_times_out_when_fixes_stop():
+    intake = SensorIntake(IntakeParams(recover_samples=1, gps_timeout_s=2.0))
+    intake.update_gps(gps_sample_from_hil_gps(HilGps(time_usec=0)))
+    assert intake.health.gps.healthy
+    results = feed(intake, 700, t0_us=4000)  # 2.8 s of HIL_SENSOR without HIL_GPS
+    assert results[400].health.gps.healthy  # 1.6 s
+    assert not results[-1].health.gps.healthy and results[-1].health.gps.reason == "timeout"
+
+
 def test_baro_altitude_is_referenced_to_the_start():
     rng = np.random.default_rng(7)
     intake = SensorIntake(IntakeParams(baro_ref_samples=20))
@@ -302,6 +311,11 @@ def test_gps_bad_samples_are_rejected(change, reason):
     bad = dataclasses.replace(bad, **change)
     assert intake.update_gps(bad) is None
     assert not intake.health.gps.healthy and reason in intake.health.gps.reason
+
+
+def test_every_param_has_a_unit_and_a_doc():
+    for f in dataclasses.fields(IntakeParams):
+        assert f.metadata["unit"] and f.metadata["doc"], f.name
 
 
 @pytest.mark.parametrize("change", [

@@ -1,0 +1,712 @@
+"""The plant process's server: a `Plant` served to a flight controller over MAVLink 2 / UDP.
+
+It follows the conventions of PX4's simulators (``simulator_mavlink`` on the firmware
+side, the Gazebo-classic ``mavlink_interface`` plugin on the simulator side), so a PX4
+firmware could fly this plant and our flight controller could fly PX4's.
+
+Link
+    One UDP socket bound to 127.0.0.1:4560. The server waits for the flight controller's
+    first MAVLink datagram (PX4 sends HEARTBEAT first) and from then on talks to the
+    address of the latest sender of a valid MAVLink message (as PX4 and Gazebo do; a
+    restarted FC on a new port is followed, garbage from elsewhere is not).
+
+Out (system 1, component 200 = MAV_COMP_ID_IMU, the ids PX4's Gazebo plugin uses)
+    HIL_SENSOR every sensor period (PX4 units, ``fields_updated`` as `simulator.hil`),
+    HIL_GPS at the GPS rate, HIL_STATE_QUATERNION (ground truth) only after the FC asks
+    for message 115 with MAV_CMD_SET_MESSAGE_INTERVAL (PX4 asks for 5000 us) or
+    MAV_CMD_REQUEST_MESSAGE, HEARTBEAT at 1 Hz of wall time (MAV_TYPE_GENERIC,
+    MAV_AUTOPILOT_INVALID, as the Gazebo plugin's), COMMAND_ACK to every COMMAND_LONG
+    addressed to it. Within one sample, HIL_GPS and HIL_STATE_QUATERNION go before
+    HIL_SENSOR, so an FC that runs its cycle on HIL_SENSOR already has them.
+
+In
+    HIL_ACTUATOR_CONTROLS: ``controls[0..n-1]`` in [0, 1] are the ESC commands in the
+    airframe's rotor order (PX4's quad-X order for the presets). Motors spin only while
+    ``mode`` has MAV_MODE_FLAG_SAFETY_ARMED (128). A non-finite command (NaN, +-inf) is
+    a fault, not a command: that motor gets 0 (stopped); a finite one outside [0, 1] is
+    clamped. Both are counted; nothing non-finite reaches the plant.
+
+Lockstep (default), as PX4's simulators
+    After the first FC datagram the server free-runs: it sends samples at the sensor
+    rate paced by the wall clock, the physics advancing with the motors off, until the
+    first HIL_ACTUATOR_CONTROLS arrives. From then on each actuator reply advances the
+    physics by exactly one sensor period and the next HIL_SENSOR goes out at once.
+
+    ``flags`` bit 0 (HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP) is set by PX4 when its
+    lockstep scheduler runs. A reply with the bit clear comes from an FC that runs on its
+    own clock: lockstepping on it would make simulated time follow its output rate, so
+    the server then paces with the wall clock as in real-time mode (logged once) and
+    returns to lockstep when the bit comes back.
+
+    Stale replies: a reply whose ``time_usec`` equals the time of an earlier sample than
+    the newest one (PX4 stamps its reply with the lockstep clock, i.e. the time of the
+    sample it answers) answers an old sample (the free-run overlap, a resent sample): its
+    commands are kept but it does not advance the plant. ``time_usec`` 0 or a time that
+    matches no sample counts as a reply to the newest sample.
+
+    Timeouts (wall clock): a sample without a reply after `ServerConfig.reply_timeout_s`
+    (1 s, the Gazebo plugin's poll timeout) is counted late and resent. After
+    `ServerConfig.dead_fc_s` (2 s) without any datagram from the FC the server logs once
+    and waits with a blocking receive (heartbeat and a resend once a second, no
+    spinning); when the FC talks again the pending sample is resent at once.
+
+Real-time mode
+    Samples are paced by the wall clock (the jitter is measured), the last actuator
+    command is held between replies, and the motors spin down if no actuator message
+    came for `ServerConfig.fc_timeout_s` (0.5 s).
+
+``time_usec`` is simulation time in microseconds from 0 (or from the Unix time of the
+first sample with ``epoch_time``), exactly ``k`` sensor periods at sample ``k``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import socket
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from .geo import LocalProjection
+from .hil import hil_gps, hil_sensor_fields, hil_state_quaternion
+
+__all__ = ["HilServer", "ServerConfig", "ServerStats", "sanitize_controls"]
+
+log = logging.getLogger("quad-sim")
+
+SYSTEM_ID = 1
+COMPONENT_ID = mavlink.MAV_COMP_ID_IMU  # 200, as PX4's Gazebo plugin
+LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
+ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+GROUND_TRUTH_ID = mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION  # 115
+_RECENT_SAMPLES = 256  # sample times remembered to recognise stale replies
+_RECV_BUFFER = 65536
+
+
+@dataclass(frozen=True)
+class ServerConfig:
+    """How the server talks and paces (the plant's own options live in the `Plant`).
+
+    Attributes
+    ----------
+    host, port : str, int
+        UDP address to bind.
+    sensor_rate_hz : float
+        HIL_SENSOR rate [Hz]; the plant's physics rate must be a whole multiple of it.
+    lockstep : bool
+        Lockstep (True) or real-time pacing (False).
+    duration_s : float or None
+        Stop when simulated time reaches this [s]; None: run until stopped.
+    epoch_time : bool
+        time_usec from the Unix time of the first sample instead of 0.
+    fc_timeout_s : float
+        Real-time: motors spin down after this long without actuator messages [s wall].
+    reply_timeout_s : float
+        Lockstep: a sample unanswered this long is counted late and resent [s wall].
+    dead_fc_s : float
+        Lockstep: FC silent this long: log once, wait blocking [s wall].
+    busy_poll_s : float
+        Lockstep: poll the socket without blocking this long before a blocking select,
+        to save the wake-up latency [s wall]; 0 disables.
+    heartbeat_period_s : float
+        HEARTBEAT period [s wall].
+    """
+
+    host: str = "127.0.0.1"
+    port: int = 4560
+    sensor_rate_hz: float = 250.0
+    lockstep: bool = True
+    duration_s: float | None = None
+    epoch_time: bool = False
+    fc_timeout_s: float = field(default=0.5, metadata={"unit": "s"})
+    reply_timeout_s: float = field(default=1.0, metadata={"unit": "s"})
+    dead_fc_s: float = field(default=2.0, metadata={"unit": "s"})
+    busy_poll_s: float = field(default=50e-6, metadata={"unit": "s"})
+    heartbeat_period_s: float = field(default=1.0, metadata={"unit": "s"})
+
+    def __post_init__(self) -> None:
+        for name in ("sensor_rate_hz", "fc_timeout_s", "reply_timeout_s", "dead_fc_s",
+                     "heartbeat_period_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+        if not (math.isfinite(self.busy_poll_s) and self.busy_poll_s >= 0.0):
+            raise ValueError(f"busy_poll_s must be >= 0, got {self.busy_poll_s!r}")
+        if self.duration_s is not None and not (self.duration_s > 0.0 and
+                                                math.isfinite(self.duration_s)):
+            raise ValueError(f"duration_s must be a positive number, got {self.duration_s!r}")
+        if not 0 <= self.port <= 65535:
+            raise ValueError(f"port must be in 0..65535, got {self.port!r}")
+
+
+@dataclass
+class ServerStats:
+    """Counters of one run (written as JSON by ``--stats``); times in wall seconds."""
+
+    datagrams_received: int = 0
+    malformed_datagrams: int = 0
+    unknown_messages: int = 0
+    ignored_messages: int = 0
+    samples_sent: int = 0
+    gps_sent: int = 0
+    ground_truth_sent: int = 0
+    heartbeats_sent: int = 0
+    acks_sent: int = 0
+    actuator_messages: int = 0
+    replies: int = 0
+    stale_replies: int = 0
+    late_samples: int = 0
+    resends: int = 0
+    nonfinite_controls: int = 0
+    clamped_controls: int = 0
+    fc_silences: int = 0
+    fc_timeouts: int = 0
+    peer_changes: int = 0
+    send_errors: int = 0
+    overruns: int = 0
+    physics_s: float = 0.0
+    sensors_s: float = 0.0
+    encode_s: float = 0.0
+    send_s: float = 0.0
+    decode_s: float = 0.0
+    wait_s: float = 0.0
+    jitter_sum_s: float = 0.0
+    jitter_max_s: float = 0.0
+    jitter_n: int = 0
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    fc_lockstep_flag: bool | None = None
+
+    def to_dict(self, lockstep: bool) -> dict:
+        """Counters plus derived figures (per-cycle costs in us, real-time factor)."""
+        out = {k: v for k, v in self.__dict__.items() if not k.endswith("_s") or k in (
+            "sim_time_s", "wall_time_s")}
+        out["mode"] = "lockstep" if lockstep else "realtime"
+        out["realtime_factor"] = (self.sim_time_s / self.wall_time_s
+                                  if self.wall_time_s > 0 else None)
+        n = max(1, self.samples_sent)
+        replies = max(1, self.replies)
+        out["cycle_us"] = {
+            "physics": 1e6 * self.physics_s / n,
+            "sensors": 1e6 * self.sensors_s / n,
+            "encode": 1e6 * self.encode_s / n,
+            "send": 1e6 * self.send_s / n,
+            "decode": 1e6 * self.decode_s / max(1, self.actuator_messages),
+            "wait": 1e6 * self.wait_s / replies,
+        }
+        out["jitter_us"] = {
+            "mean": 1e6 * self.jitter_sum_s / self.jitter_n if self.jitter_n else None,
+            "max": 1e6 * self.jitter_max_s if self.jitter_n else None,
+            "samples": self.jitter_n,
+        }
+        for k in ("jitter_sum_s", "jitter_max_s", "jitter_n"):
+            out.pop(k, None)
+        return out
+
+
+def sanitize_controls(controls, n: int) -> tuple[tuple[float, ...], bool, bool]:
+    """ESC commands in [0, 1] from the first ``n`` HIL_ACTUATOR_CONTROLS channels.
+
+    Returns ``(commands, nonfinite, clamped)``: a non-finite value (NaN, +-inf) gives 0
+    (motor stopped) and sets ``nonfinite``; a finite value outside [0, 1] is clamped and
+    sets ``clamped``.
+    """
+    out = []
+    nonfinite = clamped = False
+    for c in controls[:n]:
+        if c != c or c in (math.inf, -math.inf):
+            nonfinite = True
+            c = 0.0
+        elif c < 0.0:
+            clamped = True
+            c = 0.0
+        elif c > 1.0:
+            clamped = True
+            c = 1.0
+        out.append(c)
+    if len(out) < n:
+        raise ValueError(f"controls need {n} channels, got {len(out)}")
+    return tuple(out), nonfinite, clamped
+
+
+class _Outbox:
+    """The MAVLink object's file: each packed message goes out as one datagram."""
+
+    def __init__(self, server: HilServer) -> None:
+        self.server = server
+
+    def write(self, buf: bytes) -> None:
+        self.server._sendto(buf)
+
+
+class HilServer:
+    """Serve one `simulator.plant.Plant` (with a sensor suite) to a flight controller.
+
+    Parameters
+    ----------
+    plant : Plant
+        Reset, with ``sensors`` set; its physics rate must be a whole multiple of
+        ``config.sensor_rate_hz``.
+    config : ServerConfig
+    wake_fd : int or None
+        A file descriptor that becomes readable to interrupt a wait (e.g. the read end
+        of ``signal.set_wakeup_fd``); call `request_stop` from the signal handler.
+    """
+
+    def __init__(self, plant, config: ServerConfig | None = None, wake_fd: int | None = None):
+        self.plant = plant
+        self.cfg = cfg = config or ServerConfig()
+        if plant.sensors is None:
+            raise ValueError("plant needs a sensor suite")
+        self.period_s = 1.0 / cfg.sensor_rate_hz
+        n_sub = round(self.period_s / plant.dt_s)
+        if n_sub < 1 or abs(n_sub * plant.dt_s - self.period_s) > 1e-9 * self.period_s:
+            raise ValueError(
+                f"physics rate {plant.config.physics_rate_hz:g} Hz must be a whole multiple "
+                f"of the sensor rate {cfg.sensor_rate_hz:g} Hz")
+        self.n_sub = n_sub
+        self.h_s = self.period_s / n_sub
+        self.period_us = 1e6 * self.period_s
+        gps = plant.sensors.config.gps
+        self.projection = LocalProjection(gps.home_lat_deg, gps.home_lon_deg,
+                                          gps.home_alt_amsl_m)
+        self.stats = ServerStats()
+        self.wake_fd = wake_fd
+        self.sock: socket.socket | None = None
+        self.mav = mavlink.MAVLink(_Outbox(self), srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
+        self.rx = mavlink.MAVLink(None)
+        self.rx.robust_parsing = True
+        self._buf = bytearray(_RECV_BUFFER)
+        self._view = memoryview(self._buf)
+        self._stop = False
+        self._done = False
+        self._peer = None
+        self._k = 0  # index of the newest sample sent
+        self._t0_us = 0
+        self._recent: deque = deque(maxlen=_RECENT_SAMPLES)
+        self._recent_set: set = set()
+        self._last_mag = self._last_baro = None
+        self._cmd = (0.0,) * plant.n_rotors
+        self._armed = False
+        self._got_actuators = False
+        self._fc_lockstep = True
+        self._gt_interval_us: float | None = None
+        self._gt_next_us = 0.0
+        now = time.perf_counter()
+        self._sent_at = now
+        self._answered = True
+        self._last_rx = now
+        self._last_act = -math.inf
+        self._fc_silent = False
+        self._resend_at = math.inf
+        self._next_hb = now
+        self._deadline = now
+        self._motors_timed_out = False
+
+    # Socket ----------------------------------------------------------------------------
+    def bind(self) -> tuple[str, int]:
+        """Create and bind the UDP socket; the bound (host, port). OSError on failure."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind((self.cfg.host, self.cfg.port))
+        except OSError:
+            sock.close()
+            raise
+        sock.setblocking(False)
+        self.sock = sock
+        return sock.getsockname()[:2]
+
+    def close(self) -> None:
+        """Close the socket (idempotent)."""
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+
+    def request_stop(self) -> None:
+        """Ask `run` to return at its next wake-up (safe from a signal handler)."""
+        self._stop = True
+
+    def _sendto(self, buf: bytes) -> None:
+        try:
+            self.sock.sendto(buf, self._peer)
+        except OSError as exc:  # e.g. ECONNREFUSED reported for an earlier datagram
+            self.stats.send_errors += 1
+            log.debug("send failed: %s", exc)
+
+    # Main loop -------------------------------------------------------------------------
+    @property
+    def lockstep_active(self) -> bool:
+        """True while samples wait for actuator replies (else paced by the wall clock)."""
+        return self.cfg.lockstep and self._got_actuators and self._fc_lockstep
+
+    def run(self) -> ServerStats:
+        """Serve until stopped or ``duration_s`` of simulated time; the run's counters."""
+        if self.sock is None:
+            self.bind()
+        wall0 = time.perf_counter()
+        try:
+            self._wait_for_fc()
+            if not self._stop:
+                now = time.perf_counter()
+                self._t0_us = int(time.time() * 1e6) if self.cfg.epoch_time else 0
+                self._deadline = now + self.period_s
+                self._next_hb = now
+                self._send_sample(now)
+            while not (self._stop or self._done):
+                if self.lockstep_active:
+                    self._lockstep_wait()
+                else:
+                    self._paced_wait()
+        finally:
+            self.stats.wall_time_s = time.perf_counter() - wall0
+            self.stats.sim_time_s = self.plant.time_s
+        return self.stats
+
+    def _wait_for_fc(self) -> None:
+        while self._peer is None and not self._stop:
+            self._pump(1.0)
+
+    def _lockstep_wait(self) -> None:
+        now = time.perf_counter()
+        if now >= self._next_hb:
+            self._heartbeat(now)
+        if self._answered:
+            return
+        if now - self._last_rx >= self.cfg.dead_fc_s:
+            if not self._fc_silent:
+                self._fc_silent = True
+                self.stats.fc_silences += 1
+                log.warning("no datagram from the flight controller for %.1f s at sim time "
+                            "%.3f s: waiting for it", now - self._last_rx, self.plant.time_s)
+            if now >= self._resend_at:
+                self._resend(now, self.cfg.heartbeat_period_s)
+            self._pump(min(self._next_hb, self._resend_at) - now)
+            return
+        if now >= self._resend_at:
+            if self._resend_at == self._sent_at + self.cfg.reply_timeout_s:
+                self.stats.late_samples += 1
+                level = logging.WARNING if self.stats.late_samples == 1 else logging.DEBUG
+                log.log(level, "no reply to the sample at %.3f s within %.1f s: resending",
+                        self.plant.time_s, self.cfg.reply_timeout_s)
+            self._resend(now, self.cfg.reply_timeout_s)
+        if self.cfg.busy_poll_s > 0.0 and self._busy_poll(now + self.cfg.busy_poll_s):
+            return
+        wake = min(self._resend_at, self._next_hb, self._last_rx + self.cfg.dead_fc_s)
+        self._pump(wake - time.perf_counter())
+
+    def _busy_poll(self, until: float) -> bool:
+        """Receive without blocking until ``until``; True if a datagram was handled."""
+        sock, view, perf = self.sock, self._view, time.perf_counter
+        while True:
+            try:
+                n, addr = sock.recvfrom_into(view)
+            except BlockingIOError:
+                if perf() >= until:
+                    return False
+                continue
+            except OSError as exc:
+                log.debug("receive failed: %s", exc)
+                return False
+            self._datagram(view[:n], addr)
+            self._drain()
+            return True
+
+    def _paced_wait(self) -> None:
+        now = time.perf_counter()
+        if now >= self._next_hb:
+            self._heartbeat(now)
+        if now < self._deadline:
+            self._pump(min(self._deadline, self._next_hb) - now)
+            return
+        late = now - self._deadline
+        st = self.stats
+        st.jitter_sum_s += late
+        st.jitter_n += 1
+        if late > st.jitter_max_s:
+            st.jitter_max_s = late
+        if late > max(0.1, 5 * self.period_s):
+            st.overruns += 1
+            log.debug("%.1f ms behind the wall clock: resynchronising", late * 1e3)
+            self._deadline = now
+        self._deadline += self.period_s
+        self._update_motor_timeout(now)
+        self._advance(now)
+
+    def _update_motor_timeout(self, now: float) -> None:
+        timed_out = self._got_actuators and now - self._last_act > self.cfg.fc_timeout_s
+        if timed_out and not self._motors_timed_out:
+            self.stats.fc_timeouts += 1
+            log.warning("no actuator message for %.1f s: motors off", self.cfg.fc_timeout_s)
+        self._motors_timed_out = timed_out
+
+    def _pump(self, timeout_s: float) -> None:
+        """Block up to ``timeout_s`` for datagrams (or the wake fd); handle all queued."""
+        fds = [self.sock] if self.wake_fd is None else [self.sock, self.wake_fd]
+        try:
+            ready, _, _ = select.select(fds, [], [], max(0.0, timeout_s))
+        except InterruptedError:  # pragma: no cover (PEP 475 retries; kept for safety)
+            return
+        if self.wake_fd is not None and self.wake_fd in ready:
+            try:
+                socket.socket(fileno=self.wake_fd).detach()  # never close it here
+                _drain_fd(self.wake_fd)
+            except OSError:
+                pass
+        if self.sock in ready:
+            self._drain()
+
+    def _drain(self) -> None:
+        sock, view = self.sock, self._view
+        while not self._done:
+            try:
+                n, addr = sock.recvfrom_into(view)
+            except BlockingIOError:
+                return
+            except OSError as exc:
+                log.debug("receive failed: %s", exc)
+                return
+            self._datagram(view[:n], addr)
+
+    # Incoming --------------------------------------------------------------------------
+    def _datagram(self, data, addr) -> None:
+        t_rx = time.perf_counter()
+        st = self.stats
+        st.datagrams_received += 1
+        rx = self.rx
+        try:
+            msgs = rx.parse_buffer(data) or []
+        except Exception as exc:  # noqa: BLE001 - a datagram must never stop the loop
+            log.debug("unparsable datagram from %s: %s", addr, exc)
+            msgs = None
+        leftover = rx.buf_len() > 0
+        if msgs is None or leftover:
+            rx.buf = bytearray()
+            rx.buf_index = 0
+            rx.expected_length = mavlink.HEADER_LEN_V1 + 2
+        bad = msgs is None or leftover
+        valid = []
+        for m in msgs or ():
+            if m.get_type() == "BAD_DATA":
+                bad = True
+                if "unknown MAVLink message ID" in str(getattr(m, "reason", "")):
+                    st.unknown_messages += 1
+            else:
+                valid.append(m)
+        st.decode_s += time.perf_counter() - t_rx
+        if bad:
+            st.malformed_datagrams += 1
+            log.debug("malformed datagram from %s (%d bytes)", addr, len(data))
+        if not valid:
+            return
+        self._from_fc(addr, t_rx, any(m.get_msgId() == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+                                      for m in valid))
+        for m in valid:
+            if self._done:
+                return
+            self._message(m, t_rx)
+
+    def _from_fc(self, addr, t_rx: float, has_reply: bool) -> None:
+        """Book-keeping for a datagram with valid MAVLink from ``addr``."""
+        if addr != self._peer:
+            if self._peer is None:
+                log.info("flight controller at %s:%d", *addr[:2])
+            else:
+                self.stats.peer_changes += 1
+                log.info("flight controller moved to %s:%d", *addr[:2])
+            self._peer = addr
+            if not self._answered and not has_reply:
+                self._resend(t_rx, self.cfg.reply_timeout_s)
+        if self._fc_silent:
+            self._fc_silent = False
+            log.info("flight controller back after %.1f s", t_rx - self._last_rx)
+            if not self._answered and not has_reply:
+                self._resend(t_rx, self.cfg.reply_timeout_s)
+        self._last_rx = t_rx
+
+    def _message(self, m, t_rx: float) -> None:
+        mid = m.get_msgId()
+        if mid == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+            self._actuators(m, t_rx)
+        elif mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
+            self._command(m)
+        elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            pass
+        else:
+            self.stats.ignored_messages += 1
+
+    def _actuators(self, m, t_rx: float) -> None:
+        st = self.stats
+        st.actuator_messages += 1
+        try:
+            cmd, nonfinite, clamped = sanitize_controls(m.controls, self.plant.n_rotors)
+        except (TypeError, ValueError):  # pragma: no cover (pymavlink always gives 16)
+            st.malformed_datagrams += 1
+            return
+        st.nonfinite_controls += nonfinite
+        st.clamped_controls += clamped
+        if nonfinite and st.nonfinite_controls == 1:
+            log.warning("non-finite actuator command: that motor is stopped")
+        self._cmd = cmd
+        self._armed = bool(m.mode & ARMED_FLAG)
+        self._last_act = t_rx
+        self._motors_timed_out = False
+        fc_lockstep = bool(m.flags & LOCKSTEP_FLAG)
+        if fc_lockstep != self._fc_lockstep or st.fc_lockstep_flag is None:
+            if self.cfg.lockstep and not fc_lockstep:
+                log.warning("the flight controller does not run lockstep (flags bit 0 "
+                            "clear): pacing with the wall clock")
+            elif self.cfg.lockstep and st.fc_lockstep_flag is False:
+                log.info("the flight controller runs lockstep again")
+            self._fc_lockstep = fc_lockstep
+            st.fc_lockstep_flag = fc_lockstep
+        first = not self._got_actuators
+        self._got_actuators = True
+        if not self.lockstep_active:
+            return
+        if first:
+            log.info("first actuator reply at sim time %.3f s: lockstep", self.plant.time_s)
+        t = m.time_usec
+        if t and t in self._recent_set and t != self._recent[-1]:
+            st.stale_replies += 1
+            return
+        if self._answered:  # a second reply to the newest sample (e.g. after a resend)
+            st.stale_replies += 1
+            return
+        st.replies += 1
+        st.wait_s += t_rx - self._sent_at
+        self._advance(t_rx)
+
+    def _command(self, m) -> None:
+        if m.target_system not in (0, SYSTEM_ID) or m.target_component not in (0, COMPONENT_ID):
+            self.stats.ignored_messages += 1
+            return
+        result = mavlink.MAV_RESULT_UNSUPPORTED
+        if m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._set_interval(m.param1, m.param2)
+        elif m.command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            result = mavlink.MAV_RESULT_DENIED
+            if m.param1 == GROUND_TRUTH_ID:
+                self._send_ground_truth(self._sample_time_us())
+                result = mavlink.MAV_RESULT_ACCEPTED
+        self.mav.send(self.mav.command_ack_encode(
+            m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
+        self.stats.acks_sent += 1
+
+    def _set_interval(self, message_id: float, interval_us: float) -> int:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: only HIL_STATE_QUATERNION (115) can be set."""
+        if message_id != GROUND_TRUTH_ID or not math.isfinite(interval_us):
+            return mavlink.MAV_RESULT_DENIED
+        if interval_us < 0:
+            self._gt_interval_us = None
+            log.info("ground truth (HIL_STATE_QUATERNION) off")
+        else:
+            self._gt_interval_us = interval_us if interval_us > 0 else self.period_us
+            self._gt_next_us = self._sample_time_us()
+            log.info("ground truth (HIL_STATE_QUATERNION) every %.0f us of sim time",
+                     self._gt_interval_us)
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    # Outgoing --------------------------------------------------------------------------
+    def _sample_time_us(self) -> int:
+        return self._t0_us + round(self._k * self.period_us)
+
+    def _advance(self, now: float) -> None:
+        """Physics for one sensor period with the held commands, then the next sample."""
+        t0 = time.perf_counter()
+        plant = self.plant
+        plant.motors_enabled = self._armed and not self._motors_timed_out
+        h = self.h_s
+        plant.step(h, esc_commands=self._cmd)
+        for _ in range(self.n_sub - 1):
+            plant.step(h)
+        self._k += 1
+        t1 = time.perf_counter()
+        self.stats.physics_s += t1 - t0
+        if self.cfg.duration_s is not None and \
+                self._k * self.period_s >= self.cfg.duration_s - 1e-9:
+            self._done = True
+            return
+        if t1 >= self._next_hb:
+            self._heartbeat(t1)
+        self._send_sample(t1)
+
+    def _send_sample(self, t_start: float) -> None:
+        """Read the sensors at the current state and send what is due, HIL_SENSOR last."""
+        st = self.stats
+        plant = self.plant
+        t_us = self._sample_time_us()
+        readings = plant.read_sensors(self.period_s)
+        t1 = time.perf_counter()
+        if readings.gps is not None:
+            g = hil_gps(t_us, readings.gps)
+            self.mav.send(self.mav.hil_gps_encode(
+                g.time_usec, g.fix_type, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel, g.vn,
+                g.ve, g.vd, g.cog, g.satellites_visible, g.id, g.yaw))
+            st.gps_sent += 1
+        if self._gt_interval_us is not None and t_us >= self._gt_next_us:
+            self._send_ground_truth(t_us)
+            while self._gt_next_us <= t_us:
+                self._gt_next_us += self._gt_interval_us
+        if readings.mag is not None:
+            self._last_mag = readings.mag
+        if readings.baro is not None:
+            self._last_baro = readings.baro
+        fields = hil_sensor_fields(t_us, readings, self._last_mag, self._last_baro)
+        mav = self.mav
+        buf = mav.hil_sensor_encode(*fields).pack(mav)
+        mav.seq = (mav.seq + 1) & 0xFF
+        t2 = time.perf_counter()
+        self._sendto(buf)
+        t3 = time.perf_counter()
+        st.samples_sent += 1
+        st.sensors_s += t1 - t_start
+        st.encode_s += t2 - t1
+        st.send_s += t3 - t2
+        self._last_sample = buf
+        self._sent_at = t3
+        self._answered = False
+        self._resend_at = t3 + self.cfg.reply_timeout_s
+        recent = self._recent
+        if len(recent) == recent.maxlen:
+            self._recent_set.discard(recent[0])
+        recent.append(t_us)
+        self._recent_set.add(t_us)
+
+    def _resend(self, now: float, next_in_s: float) -> None:
+        self.stats.resends += 1
+        self._sendto(self._last_sample)
+        self._resend_at = now + next_in_s
+
+    def _send_ground_truth(self, t_us: int) -> None:
+        plant = self.plant
+        g = hil_state_quaternion(t_us, plant.state, plant.specific_force_frd_m_s2(),
+                                 self.projection, plant.wind_ned_m_s)
+        self.mav.send(self.mav.hil_state_quaternion_encode(
+            g.time_usec, g.attitude_quaternion, g.rollspeed, g.pitchspeed, g.yawspeed, g.lat,
+            g.lon, g.alt, g.vx, g.vy, g.vz, g.ind_airspeed, g.true_airspeed, g.xacc, g.yacc,
+            g.zacc))
+        self.stats.ground_truth_sent += 1
+
+    def _heartbeat(self, now: float) -> None:
+        self.mav.send(self.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+            mavlink.MAV_STATE_ACTIVE))
+        self.stats.heartbeats_sent += 1
+        self._next_hb = now + self.cfg.heartbeat_period_s
+
+
+def _drain_fd(fd: int) -> None:
+    """Read everything pending on a non-blocking socket fd (the signal wake-up pipe)."""
+    s = socket.socket(fileno=fd)
+    try:
+        while True:
+            if not s.recv(512):
+                return
+    except (BlockingIOError, InterruptedError):
+        return
+    finally:
+        s.detach()
