@@ -11,7 +11,7 @@ flight-controller process call exactly this code.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from .commander import (
     Commander,
@@ -117,6 +117,7 @@ class FlightController:
         self._hold_alt_m: float | None = None
         self._hold_yaw_rad: float | None = None
         self._takeoff_sp_m = 0.0
+        self._prev_guided_alt_m: float | None = None
         self._last_mix: MixerOutput | None = None
         self._last_output = ActuatorOutput(0, (0.0,) * self._n, False, None)
         self.status: CommanderOutput | None = None
@@ -132,7 +133,10 @@ class FlightController:
         self.guided = sp
 
     def handle_gps(self, sample: GpsSample) -> None:
-        self.intake.update_gps(sample)
+        """Validate a GPS sample; an accepted one aids the attitude estimate."""
+        accepted = self.intake.update_gps(sample)
+        if accepted is not None:
+            self.estimator.update_gps(accepted)
 
     def arm(self, force: bool = False) -> CommandResult:
         return self.commander.request_arm(force)
@@ -242,7 +246,7 @@ class FlightController:
     def _setpoint(self, status: CommanderOutput, att, alt, dt: float) -> Setpoint:
         mode = status.mode
         if mode is FlightMode.GUIDED:
-            return self.guided
+            return self._guided_setpoint(dt)
         if mode is FlightMode.TAKEOFF:
             return self._takeoff_setpoint(status, att, alt, dt)
         if mode is FlightMode.LAND:
@@ -250,6 +254,19 @@ class FlightController:
             rate = self.commander.params.land_descent_rate_m_s
             return Setpoint(altitude_m=None, climb_rate_m_s=-rate, yaw_rad=yaw)
         return self._stick_setpoint(mode, att, alt)
+
+    def _guided_setpoint(self, dt: float) -> Setpoint:
+        """The guided set-point, with the climb rate of a moving altitude set-point as
+        feed-forward (a ramp is tracked without lag; a jump, faster than any climb,
+        gets none)."""
+        sp = self.guided
+        prev, self._prev_guided_alt_m = self._prev_guided_alt_m, sp.altitude_m
+        if sp.altitude_m is None or prev is None or dt <= 0.0 or sp.climb_rate_m_s:
+            return sp
+        rate = (sp.altitude_m - prev) / dt
+        if not -self.params.max_descent_rate_m_s <= rate <= self.params.max_climb_rate_m_s:
+            return sp
+        return replace(sp, climb_rate_m_s=rate)
 
     def _hold_yaw(self, yaw_rad: float) -> float:
         if self._hold_yaw_rad is None:

@@ -97,6 +97,13 @@ class RunConfig:
     ground_effect : bool
     log_every : int
         Log one row every this many control cycles.
+    time_offset_us : int
+        Added to the sensor time stamps (e.g. a Unix epoch start).
+    vehicle_overrides : dict
+        Fields of the flight controller's VehicleConfig to change.
+    plant_mass_scale, plant_inertia_scale : float
+        The plant's true mass and inertia relative to the airframe the flight
+        controller is told about (robustness studies).
     """
 
     gains: str = "default"
@@ -112,6 +119,8 @@ class RunConfig:
     log_every: int = 1
     time_offset_us: int = 0
     vehicle_overrides: dict = field(default_factory=dict)
+    plant_mass_scale: float = 1.0
+    plant_inertia_scale: float = 1.0
 
 
 @dataclass
@@ -189,7 +198,10 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None) -> RunR
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
     airframe = get_airframe(cfg.airframe or scenario.airframe or "report")
-    plant = _build_plant(airframe, cfg)
+    true_airframe = airframe
+    if cfg.plant_mass_scale != 1.0 or cfg.plant_inertia_scale != 1.0:
+        true_airframe = airframe.scaled(cfg.plant_mass_scale, cfg.plant_inertia_scale)
+    plant = _build_plant(true_airframe, cfg)
     fc = _build_fc(airframe, cfg, plant.sensors.config)
     loop = _Loop(plant, fc, cfg)
     plant.reset()

@@ -112,6 +112,9 @@ class Airframe:
     drag_quadratic_n_s2_m2: tuple[float, float, float] = _f(
         "N s^2/m^2", "quadratic drag per body axis", default=(0.0, 0.0, 0.0)
     )
+    rotor_figure_of_merit: float = _f(
+        "1", "hover figure of merit (ideal/actual power), sets the shaft power", default=0.6
+    )
     thrust_linear_esc: bool = _f(
         "", "False: command linear in rotor speed; True: linear in thrust", default=False
     )
@@ -166,6 +169,7 @@ _POSITIVE = (
     "rotor_radius_m",
     "motor_time_constant_s",
     "rotor_speed_max_rad_s",
+    "rotor_figure_of_merit",
 )
 _NON_NEGATIVE = ("rotor_inertia_kg_m2", "rotor_speed_min_rad_s")
 
@@ -187,6 +191,8 @@ def _validate(a: Airframe) -> None:
             raise ValueError(
                 f"airframe field '{name}' must not be negative, got {getattr(a, name)}"
             )
+    if a.rotor_figure_of_merit > 1.0:
+        raise ValueError("airframe field 'rotor_figure_of_merit' must not exceed 1")
     if a.rotor_speed_min_rad_s >= a.rotor_speed_max_rad_s:
         raise ValueError("airframe field 'rotor_speed_min_rad_s' must be below the maximum")
     inertia = a.inertia_kg_m2

@@ -2,7 +2,10 @@
 
 The pack's open-circuit voltage falls linearly per cell from ``cell_full_v`` to
 ``cell_empty_v`` as charge is used. The current is what the motors draw for their shaft
-power ``P = sum(d w^3)`` at an electrical efficiency ``eta``; with an internal resistance
+power at an electrical efficiency ``eta``; the plant computes the shaft power from
+momentum theory, ``P = T^1.5 / (FM sqrt(2 rho A))`` per rotor (FM the rotor's figure of
+merit, A its disc area), which gives realistic hover currents even for airframes whose
+yaw-moment coefficient is a fitted number (PX4's Gazebo models). With an internal resistance
 ``R`` the terminal voltage solves ``V = V_oc - R P / (eta V)``, i.e.
 ``V = (V_oc + sqrt(V_oc^2 - 4 R P / eta)) / 2``. The reachable rotor speed scales with
 ``V / V_full`` (a motor's no-load speed is proportional to its voltage), so a sagging

@@ -22,6 +22,8 @@ import numpy as np
 from .airframe import Airframe
 from .battery import Battery, BatteryState
 from .environment import GRAVITY_M_S2
+
+AIR_DENSITY_KG_M3 = 1.225  # ISA sea level
 from .motors import MotorBank
 from .rigid_body import RigidBody, euler_to_quat, quat_to_euler, quat_to_rotmat
 
@@ -133,6 +135,10 @@ class Plant:
         )
         self._b = b
         self._d = d
+        area = math.pi * airframe.rotor_radius_m**2
+        self._power_coeff = b**1.5 / (
+            airframe.rotor_figure_of_merit * math.sqrt(2.0 * AIR_DENSITY_KG_M3 * area)
+        )
         self.battery = (
             Battery(airframe.battery, cfg.initial_state_of_charge)
             if cfg.battery and airframe.battery is not None
@@ -237,8 +243,9 @@ class Plant:
             self._wind_ned = tuple(self.wind.update(dt_s, -s[2], airspeed))
         self._rk4(dt_s)
         if self.battery is not None:
-            d = self._d
-            self.battery.update(dt_s, sum(d * w * w * w for w in self._w))
+            # Shaft power from momentum theory: P = T^1.5 / (FM sqrt(2 rho A)) per rotor.
+            k = self._power_coeff
+            self.battery.update(dt_s, k * sum(w * w * w for w in self._w))
         if self.config.ground:
             self._ground_contact()
         self.time_s += dt_s
