@@ -129,7 +129,9 @@ def _report_gains() -> GainSet:
 
 
 def _default_gains() -> GainSet:
-    rate_rp = PidParams(kp=18.0, ki=10.0, kd=0.35, d_cutoff_hz=30.0, integral_limit=20.0)
+    """Tuned on the closed loop (``report`` airframe, slowest motors of the presets) and
+    checked on ``quad250`` and ``iris`` with +-30 % mass and inertia errors."""
+    rate_rp = PidParams(kp=24.0, ki=8.0, kd=0.2, d_cutoff_hz=30.0, integral_limit=20.0)
     return GainSet(
         name="default",
         cascade=True,
@@ -139,8 +141,8 @@ def _default_gains() -> GainSet:
         max_descent_rate_m_s=3.0,
         roll=rate_rp,
         pitch=rate_rp,
-        yaw=PidParams(kp=6.0, ki=2.0, kd=0.0, integral_limit=5.0),
-        angle_p_1_s=(9.0, 9.0, 3.0),
+        yaw=PidParams(kp=12.0, ki=0.3, kd=0.0, integral_limit=5.0),
+        angle_p_1_s=(7.0, 7.0, 4.0),
         max_rate_rad_s=(4.0, 4.0, 2.0),
     )
 

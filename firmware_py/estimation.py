@@ -6,12 +6,18 @@ IEEE TAC 2008; the structure PX4's ``attitude_estimator_q`` uses): the gyro minu
 estimated bias is integrated; the accelerometer's gravity direction corrects roll and
 pitch; the magnetometer corrects yaw only (its field is projected on the horizontal
 plane and the correction is a rotation about the NED down axis, so it cannot tilt the
-estimate); an integral term estimates the gyro bias.
+estimate); an integral term estimates the gyro bias. In flight, with GPS, roll and
+pitch are corrected from the GPS velocity instead (a horizontal velocity integrated
+from the rotated accelerometer, compared with the delayed GPS velocity; see
+:class:`AttitudeFilter`), because a multirotor's accelerometer measures the thrust
+direction, not gravity, whenever it accelerates.
 
 :class:`AltitudeFilter` is a third-order complementary filter (baro altitude + vertical
 acceleration) for altitude, climb rate and accelerometer bias.
 
-:class:`Estimator` runs :class:`~firmware_py.messages.IntakeResult` records through both.
+:class:`Estimator` runs :class:`~firmware_py.messages.IntakeResult` records through both,
+and hands accepted :class:`~firmware_py.messages.GpsSample` velocities to the attitude
+filter with their time of validity.
 
 Everything is plain Python floats and ``math`` (no numpy): one cycle must cost a few
 microseconds in CPython. Frames: NED world, FRD body, quaternion (w, x, y, z) rotating
@@ -24,7 +30,14 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from firmware_py.messages import AltitudeEstimate, AttitudeEstimate, IntakeResult, Quat, Vec3
+from firmware_py.messages import (
+    AltitudeEstimate,
+    AttitudeEstimate,
+    GpsSample,
+    IntakeResult,
+    Quat,
+    Vec3,
+)
 
 STANDARD_GRAVITY_M_S2 = 9.80665
 """Standard gravity [m/s^2] (CGPM 1901)."""
@@ -64,6 +77,15 @@ class AttitudeFilterParams:
     kb = k/4) make both loops critically damped with a double pole at -0.2 rad/s (a
     one-axis bias is learnt without overshoot); before convergence every gain is
     ``init_gain_scale`` times larger (same damping, double pole at -1 rad/s).
+
+    While GPS-aided, each horizontal axis has the tilt error, the velocity error and
+    the gyro-bias error coupled as ``s^3 + k1*s^2 + k2*s + k2*kb`` with
+    k1 = gps_vel_gain_1_s, k2 = gps_tilt_gain_1_s2. The defaults (1.5, 0.75) give a
+    velocity/tilt loop ``s^2 + 1.5 s + 0.75`` (0.87 rad/s, damping 0.87) and, with
+    kb = 0.1, poles at -0.68 +- 0.32j and -0.13 rad/s (the slow one is bias
+    learning). GPS velocity noise of 0.05 m/s per 10 Hz sample then moves the tilt by
+    ``(0.05/g) * sqrt(0.1 * k2^2 / (2 k1))`` = 0.04 deg RMS; the GPS delay (0.11 s) and
+    the sample hold cost about 8 deg of phase at the crossover.
     """
 
     accel_gain_1_s: float = _param(0.4, "1/s", "tilt correction rate per rad of tilt error")
@@ -95,15 +117,45 @@ class AttitudeFilterParams:
     converge_time_s: float = _param(1.5, "s", "time meeting both conditions to converge")
     innovation_tau_s: float = _param(
         1.0, "s", "time constant of the innovation and correction low-pass filters")
+    gps_vel_gain_1_s: float = _param(
+        1.5, "1/s", "k1: velocity-estimate correction rate per m/s of GPS velocity error")
+    gps_tilt_gain_1_s2: float = _param(
+        0.75, "1/s^2", "k2: tilt correction rate [rad/s] per (velocity error / specific "
+        "force) [s]")
+    gps_accel_gain_1_s: float = _param(
+        0.0, "1/s", "accel (gravity-direction) tilt gain while GPS-aided (0: off, so "
+        "that a sustained acceleration does not drag the tilt towards level)")
+    gps_timeout_s: float = _param(
+        0.5, "s", "GPS aiding stops (accel tilt correction resumes) after this long "
+        "without a GPS velocity")
+    gps_hold_s: float = _param(
+        0.25, "s", "longest time the correction rates of one GPS sample are applied")
+    gps_reset_innovation_m_s: float = _param(
+        5.0, "m/s", "a larger horizontal velocity innovation re-initialises the velocity "
+        "estimate instead of correcting the tilt")
+    gps_min_specific_force_g: float = _param(
+        0.3, "g", "GPS corrects tilt only while the upward specific force is at least "
+        "this (tilt is unobservable from velocity without it, e.g. in free fall)")
+    velocity_buffer_len: int = _param(
+        256, "samples", "IMU samples of velocity history kept for delayed GPS samples; "
+        "must cover the GPS delay at the IMU rate (256: 1.0 s at 250 Hz)")
 
     def __post_init__(self) -> None:
         _require_positive(self, (
             "accel_gain_1_s", "mag_gain_1_s", "gravity_m_s2", "init_gain_scale",
             "converge_innovation_rad", "converge_correction_rad_s", "converge_time_s",
             "innovation_tau_s", "accel_gate_max_g", "mag_dt_max_s",
-            "bias_learn_innovation_rad"))
+            "bias_learn_innovation_rad", "gps_vel_gain_1_s", "gps_tilt_gain_1_s2",
+            "gps_timeout_s", "gps_hold_s", "gps_reset_innovation_m_s",
+            "gps_min_specific_force_g"))
         if not (self.bias_gain_1_s >= 0.0 and self.gyro_bias_max_rad_s >= 0.0):
             raise ValueError("bias_gain_1_s and gyro_bias_max_rad_s must be >= 0")
+        if not self.gps_accel_gain_1_s >= 0.0:
+            raise ValueError(
+                f"gps_accel_gain_1_s must be >= 0, got {self.gps_accel_gain_1_s!r}")
+        if not (isinstance(self.velocity_buffer_len, int) and self.velocity_buffer_len >= 2):
+            raise ValueError(
+                f"velocity_buffer_len must be an int >= 2, got {self.velocity_buffer_len!r}")
         if not 0.0 < self.accel_gate_min_g < self.accel_gate_max_g:
             raise ValueError("need 0 < accel_gate_min_g < accel_gate_max_g")
         if not math.isfinite(self.mag_declination_rad):
@@ -179,6 +231,37 @@ class AttitudeFilter:
 
     The correction of one mag sample covers the time since the previous one (up to
     ``mag_dt_max_s``), so the heading loop does not depend on the mag rate.
+
+    **GPS-velocity-aided tilt.** In flight a multirotor's accelerometer measures mostly
+    the thrust direction, not gravity: during a sustained 12 deg bank (2 m/s^2
+    sideways) the gravity-direction correction would drag the tilt towards level by
+    several degrees. So, like ArduPilot's DCM (which removes the GPS-measured
+    acceleration) and PX4's EKF (which fuses GPS velocity), the filter also keeps a
+    horizontal NED velocity estimate ``v`` integrated from ``R(q) f`` at every IMU sample
+    (gravity has no horizontal part) and compares it with each GPS velocity
+    (:meth:`update_velocity`) at the GPS sample's time of validity, looked up in a
+    ring buffer of the integral. A tilt error ``phi`` (NED, small) makes the
+    integrated acceleration wrong by ``phi x (R f)``, i.e. by ``(-F phi_e, F phi_n)``
+    north/east for an upward specific force F (about g), so the velocity innovation
+    ``e = v_gps - v`` grows at F times the tilt error. Each GPS sample sets, for the
+    next ``gps_hold_s`` at most (until the next sample), a velocity correction
+    ``k1 e`` [m/s^2] and a rotation rate ``k2 (e_e, -e_n, 0) / F`` [rad/s] about the
+    NED north and east axes, applied to the current attitude through the same
+    correction vector as the accel and mag terms (so it also feeds bias learning).
+    The buffer holds the uncorrected integral and the corrections are kept as an
+    offset, so a comparison at the time of validity sees every correction made since
+    (a correction of ``v`` is a correction of all its later values). Vertical motion is
+    left to :class:`AltitudeFilter`.
+
+    A GPS velocity that arrives before convergence, after a gap longer than
+    ``gps_timeout_s`` or with an innovation above ``gps_reset_innovation_m_s`` only
+    (re)initialises ``v``; aiding starts with the first one after convergence that
+    finds ``v`` initialised (no motion is needed: at rest the GPS reads zero). While
+    aided the gravity-direction correction uses ``gps_accel_gain_1_s`` (default 0:
+    off) and the tilt innovation for bias gating is the tilt implied by the velocity
+    innovation, ``k1 |e| / g``. After ``gps_timeout_s`` without a GPS velocity the
+    filter falls back to the accelerometer at ``accel_gain_1_s``. Before convergence
+    (alignment, normally at rest) the accelerometer alone corrects tilt.
     """
 
     def __init__(self, params: AttitudeFilterParams | None = None) -> None:
@@ -192,6 +275,10 @@ class AttitudeFilter:
         self._declination = p.mag_declination_rad
         self._bias_max = p.gyro_bias_max_rad_s
         self._mag_dt_max = p.mag_dt_max_s
+        self._gps_timeout = p.gps_timeout_s
+        self._gps_hold = p.gps_hold_s
+        self._k_acc_gps = p.gps_accel_gain_1_s
+        self._buf_len = p.velocity_buffer_len
         self.reset()
 
     def reset(self, q_wxyz: Quat | None = None,
@@ -216,9 +303,26 @@ class AttitudeFilter:
         self._learning = False
         self._since_init_s = 0.0
         self._initialised = False
+        self._reset_velocity()
         self._w, self._x, self._y, self._z = 1.0, 0.0, 0.0, 0.0
         if q_wxyz is not None:
             self._set_quaternion(q_wxyz)
+
+    def _reset_velocity(self) -> None:
+        """Forget the velocity estimate, its history and the GPS aiding state."""
+        n = self.params.velocity_buffer_len
+        self._time_s = 0.0  # filter time: sum of the IMU intervals since reset
+        self._un = self._ue = 0.0  # uncorrected integral of the NE acceleration [m/s]
+        self._von = self._voe = 0.0  # corrections so far: v = integral + offset [m/s]
+        self._buf_t = [-math.inf] * n
+        self._buf_n = [0.0] * n
+        self._buf_e = [0.0] * n
+        self._buf_i = 0  # next slot to write
+        self._since_gps_s = math.inf
+        self._vel_valid = False
+        self._aided = False
+        self._rvn = self._rve = 0.0  # velocity correction rate [m/s^2]
+        self._rtn = self._rte = 0.0  # tilt correction rate about NED north, east [rad/s]
 
     def _set_gain_scale(self, scale: float) -> None:
         self._k_acc = self.params.accel_gain_1_s * scale
@@ -272,8 +376,25 @@ class AttitudeFilter:
 
     @property
     def innovation_rms_rad(self) -> tuple[float, float]:
-        """Low-passed RMS (accel tilt, mag heading) innovation [rad]."""
+        """Low-passed RMS (tilt, mag heading) innovation [rad].
+
+        The tilt innovation is the accelerometer's while not GPS-aided and the tilt
+        implied by the GPS velocity innovation (``k1 |e| / g``) while aided.
+        """
         return (math.sqrt(self._acc_innov_sq), math.sqrt(self._mag_innov_sq))
+
+    @property
+    def gps_aided(self) -> bool:
+        """True while GPS velocity, not the accelerometer, corrects roll and pitch."""
+        return self._aided
+
+    @property
+    def velocity_ne_m_s(self) -> tuple[float, float] | None:
+        """Horizontal velocity estimate (north, east) [m/s]; None until a GPS velocity
+        initialised it (and again after a GPS timeout)."""
+        if not self._vel_valid:
+            return None
+        return (self._un + self._von, self._ue + self._voe)
 
     def euler_rad(self) -> tuple[float, float, float]:
         """(roll, pitch, yaw) [rad], Z-Y-X."""
@@ -343,27 +464,50 @@ class AttitudeFilter:
         w, x, y, z = self._w, self._x, self._y, self._z
         w, x, y, z = (w - x * ox - y * oy - z * oz, x + w * ox + y * oz - z * oy,
                       y + w * oy + z * ox - x * oz, z + w * oz + x * oy - y * ox)
-        # Estimated gravity direction ("down") in body: third row of R(q).
+        # Rows of R(q): north and east axes, and gravity's direction ("down"), in body.
+        nx, ny, nz = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)
+        ex, ey, ez = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
         dx, dy, dz = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), w * w - x * x - y * y + z * z
         self._accel_down = dx * ax + dy * ay + dz * az
+        # NE velocity integral (gravity has no NE part) into the ring buffer, inlined.
+        t = self._time_s + dt_s
+        self._time_s = t
+        i = self._buf_i
+        self._buf_t[i] = t
+        self._buf_n[i] = self._un = self._un + (nx * ax + ny * ay + nz * az) * dt_s
+        self._buf_e[i] = self._ue = self._ue + (ex * ax + ey * ay + ez * az) * dt_s
+        i += 1
+        self._buf_i = 0 if i == self._buf_len else i
+        since = self._since_gps_s + dt_s
+        self._since_gps_s = since
+        if since > self._gps_timeout and self._vel_valid:
+            self._vel_valid = self._aided = False  # GPS lost: back to the accelerometer
+        aided = self._aided
         alpha = dt_s * self._inv_tau
         alpha = alpha if alpha < 1.0 else 1.0
         cx = cy = cz = 0.0
         n2 = ax * ax + ay * ay + az * az
-        if self._gate_lo_sq <= n2 <= self._gate_hi_sq:
-            k = -1.0 / math.sqrt(n2)  # measured down = -a / |a|
-            ux, uy, uz = ax * k, ay * k, az * k
-            ex, ey, ez = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
-            self._acc_innov_sq += (ex * ex + ey * ey + ez * ez - self._acc_innov_sq) * alpha
-            k = self._k_acc
-            cx, cy, cz = k * ex, k * ey, k * ez
+        k = self._k_acc_gps if aided else self._k_acc
+        if k > 0.0 and self._gate_lo_sq <= n2 <= self._gate_hi_sq:
+            kn = -1.0 / math.sqrt(n2)  # measured down = -a / |a|
+            ux, uy, uz = ax * kn, ay * kn, az * kn
+            vx, vy, vz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
+            if not aided:
+                self._acc_innov_sq += (vx * vx + vy * vy + vz * vz - self._acc_innov_sq) * alpha
+            cx, cy, cz = k * vx, k * vy, k * vz
+        if aided and since <= self._gps_hold:
+            # GPS tilt rates about NED north/east, rotated into body: R^T (rn, re, 0).
+            rn, re = self._rtn, self._rte
+            cx += rn * nx + re * ex
+            cy += rn * ny + re * ey
+            cz += rn * nz + re * ez
+            self._von += self._rvn * dt_s
+            self._voe += self._rve * dt_s
         self._mag_elapsed_s += dt_s
         if mag_frd_gauss is not None:
-            # Horizontal NED components of the field: first two rows of R(q).
-            hx = ((1.0 - 2.0 * (y * y + z * z)) * mx + 2.0 * (x * y - w * z) * my
-                  + 2.0 * (x * z + w * y) * mz)
-            hy = (2.0 * (x * y + w * z) * mx + (1.0 - 2.0 * (x * x + z * z)) * my
-                  + 2.0 * (y * z - w * x) * mz)
+            # Horizontal NED components of the field.
+            hx = nx * mx + ny * my + nz * mz
+            hy = ex * mx + ey * my + ez * mz
             if hx * hx + hy * hy > 1e-12:
                 err = math.atan2(hy, hx) - self._declination
                 if err > math.pi:
@@ -392,6 +536,82 @@ class AttitudeFilter:
             self._bz = lim if bz > lim else (-lim if bz < -lim else bz)
         if not self._converged:
             self._check_convergence(dt_s, cx, cy, cz, alpha)
+
+    def _integral_at(self, time_s: float) -> tuple[float, float] | None:
+        """The NE velocity integral at filter time ``time_s`` (linear interpolation
+        between IMU samples; the newest if later); None if older than the history."""
+        tb, bn, be = self._buf_t, self._buf_n, self._buf_e
+        i = self._buf_i - 1  # the newest slot (index -1 wraps to the last)
+        ti = tb[i]
+        if time_s >= ti:
+            return bn[i], be[i]
+        for _ in range(len(tb) - 1):
+            j = i - 1 if i > 0 else len(tb) - 1
+            tj = tb[j]
+            if tj <= time_s:
+                if tj == -math.inf:
+                    return None  # the history does not reach back that far yet
+                f = (time_s - tj) / (ti - tj)
+                return bn[j] + f * (bn[i] - bn[j]), be[j] + f * (be[i] - be[j])
+            i, ti = j, tj
+        return None
+
+    def update_velocity(self, vel_ned_m_s: Vec3, age_s: float) -> bool:
+        """Correct the tilt with a GPS velocity (see the class notes).
+
+        Parameters
+        ----------
+        vel_ned_m_s : Vec3
+            GPS velocity in NED [m/s]; the down component is not used.
+        age_s : float
+            How long before the latest IMU sample the velocity was valid [s] (GPS delay
+            plus the time from the GPS output to that IMU sample); a slightly negative
+            age (down to -0.1 s) counts as 0.
+
+        Returns
+        -------
+        bool
+            False if the sample was ignored: filter not initialised, or ``age_s``
+            outside the velocity history.
+
+        Raises
+        ------
+        ValueError
+            If ``vel_ned_m_s`` is not 3 finite numbers or ``age_s`` is not finite.
+        """
+        vn, ve, _ = _vec3("vel_ned_m_s", vel_ned_m_s)
+        if age_s - age_s != 0.0:
+            raise ValueError(f"age_s must be finite, got {age_s!r}")
+        if not self._initialised or age_s < -0.1:
+            return False
+        found = self._integral_at(self._time_s - (age_s if age_s > 0.0 else 0.0))
+        if found is None:
+            return False
+        p = self.params
+        en, ee = vn - found[0] - self._von, ve - found[1] - self._voe
+        gap, self._since_gps_s = self._since_gps_s, 0.0
+        e2 = en * en + ee * ee
+        if not (self._converged and self._vel_valid
+                and e2 <= p.gps_reset_innovation_m_s ** 2):
+            # (Re)initialise the velocity estimate; no tilt information from this one.
+            self._von += en
+            self._voe += ee
+            self._vel_valid = True
+            self._rvn = self._rve = self._rtn = self._rte = 0.0
+            return True
+        self._aided = True
+        k1, g = p.gps_vel_gain_1_s, p.gravity_m_s2
+        self._rvn, self._rve = k1 * en, k1 * ee
+        f_up = -self._accel_down
+        if f_up >= p.gps_min_specific_force_g * g:
+            k = p.gps_tilt_gain_1_s2 / f_up
+            self._rtn, self._rte = k * ee, -k * en
+        else:
+            self._rtn = self._rte = 0.0
+        alpha = gap * self._inv_tau
+        alpha = alpha if alpha < 1.0 else 1.0
+        self._acc_innov_sq += (k1 * k1 * e2 / (g * g) - self._acc_innov_sq) * alpha
+        return True
 
     def _try_initialise(self, ax: float, ay: float, az: float, mag: Vec3 | None) -> None:
         n2 = ax * ax + ay * ay + az * az
@@ -553,14 +773,27 @@ class EstimatorParams:
     dt_max_s : float
         Longest interval [s] one IMU update may integrate; intervals of messages
         without a usable IMU sample are added to the next update up to this bound.
+    gps_aiding : bool
+        Use GPS velocity to correct roll and pitch (False: accelerometer only).
+    gps_delay_s : float
+        GPS receiver latency [s]: a sample stamped ``time_us`` describes the state
+        ``gps_delay_s`` earlier (PX4's EKF2_GPS_DELAY, default 110 ms).
+    gps_min_fix_type : int
+        Lowest MAVLink GPS_FIX_TYPE used for aiding (3: 3D fix).
     """
 
     attitude: AttitudeFilterParams = field(default_factory=AttitudeFilterParams)
     altitude: AltitudeFilterParams = field(default_factory=AltitudeFilterParams)
     dt_max_s: float = _param(0.02, "s", "longest interval one IMU update may integrate")
+    gps_aiding: bool = _param(True, "1", "correct roll and pitch with GPS velocity")
+    gps_delay_s: float = _param(
+        0.11, "s", "GPS latency: a sample describes the state this long before its time_us")
+    gps_min_fix_type: int = _param(3, "1", "lowest GPS_FIX_TYPE used for aiding (3: 3D)")
 
     def __post_init__(self) -> None:
         _require_positive(self, ("dt_max_s",))
+        if not (math.isfinite(self.gps_delay_s) and self.gps_delay_s >= 0.0):
+            raise ValueError(f"gps_delay_s must be finite and >= 0, got {self.gps_delay_s!r}")
 
 
 class Estimator:
@@ -583,6 +816,7 @@ class Estimator:
         self.altitude_filter.reset()
         self._pending_dt_s = 0.0
         self._pending_baro_m: float | None = None
+        self._pending_gps: GpsSample | None = None
         self._attitude: AttitudeEstimate | None = None
         self._altitude: AltitudeEstimate | None = None
 
@@ -596,13 +830,29 @@ class Estimator:
         """Latest altitude estimate (None before the first baro altitude)."""
         return self._altitude
 
+    def update_gps(self, sample: GpsSample) -> None:
+        """Take one accepted GPS sample; it is used at the next IMU sample.
+
+        Its velocity is compared with the estimate at its time of validity,
+        ``time_us - gps_delay_s``. Samples below ``gps_min_fix_type`` are ignored.
+
+        Raises
+        ------
+        ValueError
+            If the sample's velocity is not 3 finite numbers.
+        """
+        _vec3("vel_ned_m_s", sample.vel_ned_m_s)
+        p = self.params
+        if p.gps_aiding and sample.fix_type >= p.gps_min_fix_type:
+            self._pending_gps = sample
+
     def update(self, result: IntakeResult
                ) -> tuple[AttitudeEstimate | None, AltitudeEstimate | None]:
         """Process one intake result.
 
         A result without an IMU sample changes no estimate: its interval (and its baro
-        altitude, if any) is carried to the next IMU sample. A result flagged ``reset``
-        resets both filters first.
+        altitude, if any) is carried to the next IMU sample, as is a GPS sample given
+        to :meth:`update_gps`. A result flagged ``reset`` resets both filters first.
 
         Returns
         -------
@@ -632,6 +882,11 @@ class Estimator:
         if not att.initialised:
             return None, None
         t = imu.time_us
+        gps = self._pending_gps
+        if gps is not None:
+            self._pending_gps = None
+            att.update_velocity(gps.vel_ned_m_s,
+                                (t - gps.time_us) * 1e-6 + self.params.gps_delay_s)
         self._attitude = att.estimate(t)
         alt = self.altitude_filter
         alt.update(dt, att.accel_down_m_s2, baro)

@@ -8,10 +8,15 @@ from pathlib import Path
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import open_loop_demo
+    from .demo import closed_loop_demo, open_loop_demo
 
-    out = open_loop_demo(Path(args.out), airframe=args.airframe)
-    print(f"demo run written to {out}")
+    out = Path(args.out)
+    if args.open_loop:
+        open_loop_demo(out, airframe=args.airframe)
+        print(f"open-loop demo written to {out}")
+        return 0
+    for line in closed_loop_demo(out, airframe=args.airframe):
+        print(line)
     return 0
 
 
@@ -48,9 +53,11 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadsitl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="simulate the plant open loop and plot it")
-    demo.add_argument("--out", default="runs/demo", help="run folder (default: runs/demo)")
+    demo = sub.add_parser("demo", help="fly the report's scenarios and plot them")
+    demo.add_argument("--out", default="runs/demo", help="output folder (default: runs/demo)")
     demo.add_argument("--airframe", default="report", help="preset name or TOML file")
+    demo.add_argument("--open-loop", action="store_true",
+                      help="only the plant, rotor speeds scheduled by hand")
     demo.set_defaults(func=_cmd_demo)
     fly = sub.add_parser("fly", help="fly a scenario in process and write a run folder")
     fly.add_argument("scenario", help="scenario name (e.g. report-altitude-step) or file")

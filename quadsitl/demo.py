@@ -1,8 +1,9 @@
-"""An open-loop flight of the plant: hover, a collective step, a roll pulse, landing.
+"""The demo: the report's flights, and an open-loop flight of the plant alone.
 
-No controller is involved: rotor commands are scheduled by hand around the hover speed,
-which shows the plant's physics (thrust, drag, roll coupling into lateral motion, the
-ground) on its own.
+``closed_loop_demo`` flies the report's altitude step with the report's gains and the
+report's trajectory with the tuned gains through the flight-controller core, each into
+its own run folder. ``open_loop_demo`` schedules rotor speeds by hand around the hover
+speed (no controller), which shows the plant's physics on its own.
 """
 
 from __future__ import annotations
@@ -12,6 +13,29 @@ from pathlib import Path
 
 from simulator.airframe import get_airframe
 from simulator.plant import Plant
+
+DEMO_FLIGHTS = (
+    ("report-altitude-step", "report"),
+    ("report-roll-step", "default"),
+    ("report-trajectory", "default"),
+)
+
+
+def closed_loop_demo(out_dir: Path, airframe: str = "report"):
+    """Fly :data:`DEMO_FLIGHTS` into ``out_dir/<scenario>-<gains>``; yield summary lines."""
+    from .flight import fly_to_folder
+    from .runner import RunConfig
+
+    for scenario, gains in DEMO_FLIGHTS:
+        folder = Path(out_dir) / f"{scenario}-{gains}"
+        m = fly_to_folder(scenario, RunConfig(gains=gains, airframe=airframe), folder)
+        parts = []
+        for channel, cm in m["channels"].items():
+            settle = cm.get("settling_time_s")
+            parts.append(f"{channel} settles in {settle:.2f} s" if settle is not None
+                         else f"{channel} tracking RMS {cm['tracking_rms']:.2f}")
+        yield (f"{scenario} ({gains} gains): " + ", ".join(parts)
+               + f"; {m['realtime_factor']:.0f}x real time -> {folder}")
 
 
 def open_loop_demo(out_dir: Path, airframe: str = "report", duration_s: float = 6.0) -> Path:

@@ -22,12 +22,12 @@ import numpy as np
 from .airframe import Airframe
 from .battery import Battery, BatteryState
 from .environment import GRAVITY_M_S2
-
-AIR_DENSITY_KG_M3 = 1.225  # ISA sea level
 from .motors import MotorBank
 from .rigid_body import RigidBody, euler_to_quat, quat_to_euler, quat_to_rotmat
 
 __all__ = ["Plant", "PlantConfig"]
+
+AIR_DENSITY_KG_M3 = 1.225  # ISA sea level
 
 
 @dataclass(frozen=True)

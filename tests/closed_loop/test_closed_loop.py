@@ -12,7 +12,7 @@ from quadsitl.metrics import run_metrics
 from quadsitl.runner import RunConfig, run_scenario
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _fly(scenario: str, gains: str = "default", airframe: str | None = None,
          mass: float = 1.0, inertia: float = 1.0, physics_rate_hz: float = 500.0):
     overrides = {}

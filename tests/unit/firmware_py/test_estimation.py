@@ -20,11 +20,13 @@ from firmware_py.estimation import (
     AttitudeFilter,
     AttitudeFilterParams,
     Estimator,
+    EstimatorParams,
     attitude_from_accel_mag,
     euler_from_quaternion,
     quaternion_from_euler,
 )
 from firmware_py.intake import SensorIntake
+from firmware_py.messages import GpsSample
 
 G = 9.80665
 DT = 0.004  # 250 Hz
@@ -418,3 +420,260 @@ def test_estimator_resets_on_the_reset_flag():
     assert math.degrees(attitude.yaw_rad) == pytest.approx(-60.0, abs=3.0)
     assert not estimator.attitude_filter.converged
     assert altitude is None  # the baro reference is being taken again
+
+
+# GPS-velocity-aided tilt ---------------------------------------------------------------
+# A coordinated bank: the vehicle rolls to 12 deg and accelerates sideways at g tan(12 deg)
+# holding altitude, so its specific force R^T (a - g) points along body -z at every
+# instant: an accelerometer-only tilt correction sees "level" throughout.
+
+GPS_DELAY_S = 0.11
+GPS_EVERY = 25  # 10 Hz at 250 Hz
+GPS_NOISE_M_S = 0.05
+
+
+def bank_roll(t: float, start_s: float, hold_s: float, bank_deg=12.0, ramp_s=0.5) -> float:
+    """Roll [rad]: cosine ramp to bank_deg at start_s, held hold_s, cosine ramp back."""
+    bank = math.radians(bank_deg)
+    end_s = start_s + ramp_s + hold_s
+    if t <= start_s or t >= end_s + ramp_s:
+        return 0.0
+    if t < start_s + ramp_s:
+        return 0.5 * bank * (1.0 - math.cos(math.pi * (t - start_s) / ramp_s))
+    if t <= end_s:
+        return bank
+    return 0.5 * bank * (1.0 + math.cos(math.pi * (t - end_s) / ramp_s))
+
+
+@dataclasses.dataclass
+class Flight:
+    """Truth of a banked flight on the IMU grid and its noisy sensor readings."""
+
+    times: np.ndarray
+    truth: Rotation
+    roll_deg: np.ndarray
+    vel_ned: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    mag: np.ndarray
+    rng: np.random.Generator
+
+    def gps_velocity(self, k: int, delay_s=GPS_DELAY_S) -> tuple[float, float, float]:
+        """Noisy GPS velocity output at step k: the truth of delay_s earlier."""
+        t = self.times[k] - delay_s
+        v = [np.interp(t, self.times, self.vel_ned[:, i]) for i in range(3)]
+        return tuple((np.array(v) + self.rng.normal(0.0, GPS_NOISE_M_S, 3)).tolist())
+
+
+def banked_flight(seconds: float, start_s=8.0, hold_s=3.0, yaw_deg=30.0,
+                  gyro_bias=(0.0, 0.0, 0.0), seed=SEED) -> Flight:
+    """Hover, then a coordinated 12 deg bank of hold_s towards the body right side.
+
+    Roll only (pitch 0, constant yaw), so the body rate is (roll rate, 0, 0); its value
+    over each step is the roll change over that step, which the gyro integration then
+    reproduces exactly. The horizontal acceleration is g tan(roll) towards the right
+    wing, the velocity its sum over the steps (piecewise-constant acceleration).
+    """
+    n = round(seconds / DT)
+    times = np.arange(n) * DT
+    roll = np.array([bank_roll(t, start_s, hold_s) for t in times])
+    yaw = math.radians(yaw_deg)
+    truth = Rotation.from_euler("ZYX", np.column_stack([np.full(n, yaw), np.zeros(n), roll]))
+    right = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    acc_ned = np.outer(G * np.tan(roll), right)
+    vel_ned = np.cumsum(acc_ned * DT, axis=0)
+    accel = truth.inv().apply(acc_ned - [0.0, 0.0, G])
+    rng = np.random.default_rng(seed)
+    gyro = np.zeros((n, 3))
+    gyro[1:, 0] = np.diff(roll) / DT
+    gyro += np.asarray(gyro_bias) + rng.normal(0.0, 0.005, (n, 3))
+    return Flight(times, truth, np.degrees(roll), vel_ned, gyro,
+                  accel + rng.normal(0.0, 0.05, (n, 3)), truth.inv().apply(MAG_NED), rng)
+
+
+def gps_sample(time_us: int, vel_ned, fix_type=3) -> GpsSample:
+    return GpsSample(time_us, 47.4, 8.5, 500.0, vel_ned, 0.3, 0.5, fix_type, 10)
+
+
+def fly_chain(flight: Flight, gps_off_s=(math.inf, math.inf), params=None):
+    """Intake + estimator as the flight controller runs them (GPS first in a cycle),
+    without GPS from gps_off_s[0] to gps_off_s[1].
+
+    Returns the roll error [deg] and whether GPS aided, after every step.
+    """
+    intake, estimator = SensorIntake(), Estimator(params)
+    errors, aided = np.empty(len(flight.times)), np.empty(len(flight.times), dtype=bool)
+    for k, t in enumerate(flight.times):
+        t_us = round(t * 1e6)
+        gps_on = not gps_off_s[0] <= t < gps_off_s[1]
+        if k % GPS_EVERY == 0 and gps_on and t > GPS_DELAY_S:
+            accepted = intake.update_gps(gps_sample(t_us, flight.gps_velocity(k)))
+            if accepted is not None:
+                estimator.update_gps(accepted)
+        msg = HilSensor(t_us, *flight.accel[k].tolist(), *flight.gyro[k].tolist(),
+                        *flight.mag[k].tolist(),
+                        pressure_alt=500.0 + flight.rng.normal(0.0, 0.1))
+        attitude, _ = estimator.update(intake.update(msg))
+        errors[k] = math.degrees(attitude.roll_rad) - flight.roll_deg[k] if attitude else 0.0
+        aided[k] = estimator.attitude_filter.gps_aided
+    return errors, aided
+
+
+BANK = slice(round(8.0 / DT), round(13.0 / DT))  # the manoeuvre and 1 s after it
+
+
+def test_gps_velocity_keeps_roll_within_1_degree_while_accelerating_sideways():
+    flight = banked_flight(14.0, gyro_bias=(0.004, -0.003, 0.002))
+    errors, aided = fly_chain(flight)
+    assert aided[BANK].all()
+    assert np.abs(errors[BANK]).max() < 1.0
+    assert math.sqrt(np.mean(errors[BANK] ** 2)) < 0.5
+
+
+def test_without_gps_sideways_acceleration_drags_roll_towards_level():
+    flight = banked_flight(14.0, gyro_bias=(0.004, -0.003, 0.002))
+    errors, aided = fly_chain(flight, gps_off_s=(0.0, math.inf))
+    assert not aided.any()
+    assert errors[BANK].min() < -4.0  # the estimate lags the true 12 deg by several deg
+
+
+def test_gps_loss_mid_manoeuvre_falls_back_to_the_accelerometer_smoothly():
+    flight = banked_flight(24.0)
+    lost_s, back_s = 9.5, 18.0  # lost 1 s into the bank, back 5.5 s after it
+    errors, aided = fly_chain(flight, gps_off_s=(lost_s, back_s))
+    timeout = AttitudeFilterParams().gps_timeout_s
+    k_lost, k_back = round(lost_s / DT), round(back_s / DT)
+    assert aided[round(9.0 / DT):k_lost].all()
+    assert not aided[k_lost + round((timeout + 0.1) / DT):k_back].any()
+    # no jump at the switch: the error changes no faster than the 0.4/s accel loop allows
+    assert np.abs(np.diff(errors[k_lost:k_back])).max() < 0.05
+    # then the accel-only behaviour: dragged towards level, never worse than the bank
+    assert -12.0 < errors[k_lost:k_back].min() < -1.0
+    assert abs(errors[k_back - 1]) < 0.8  # re-levelled by the accelerometer, flying straight
+    assert aided[k_back + round(0.5 / DT):].all()  # aiding resumes
+    # (the accel-only loop's re-levelling was partly learnt as gyro bias, which the GPS
+    # loop now unlearns: a few tenths of a degree, no jump)
+    assert np.abs(errors[k_back:]).max() < 1.0
+
+
+def test_hover_accuracy_with_gps_aiding_matches_the_accelerometer_filter():
+    flight = banked_flight(20.0, start_s=math.inf, gyro_bias=(0.004, -0.003, 0.002))
+    settled = slice(round(5.0 / DT), None)
+    rms = []
+    for gps_off_s in ((math.inf, math.inf), (0.0, math.inf)):
+        errors, aided = fly_chain(flight, gps_off_s=gps_off_s)
+        assert aided[settled].all() == (gps_off_s[0] > 0.0)
+        rms.append(math.sqrt(np.mean(errors[settled] ** 2)))
+    assert rms[0] < 0.5 and rms[0] < rms[1] + 0.05
+
+
+def gps_hover_filter(seconds: float, bias_at_5_s=(0.0, 0.0, 0.0), seed=SEED) -> AttitudeFilter:
+    """Attitude filter at rest, level, with 10 Hz GPS zero velocity (delayed, noisy);
+    the gyro bias steps at 5 s; asserts that GPS aids from convergence on."""
+    rng = np.random.default_rng(seed)
+    accel, mag = readings(rotation(0.0, 0.0, 0.0))
+    filt = AttitudeFilter()
+    for k in range(round(seconds / DT)):
+        bias = bias_at_5_s if k * DT >= 5.0 else (0.0, 0.0, 0.0)
+        gyro = np.asarray(bias) + rng.normal(0.0, 0.005, 3)
+        filt.update(DT, tuple(gyro.tolist()),
+                    tuple((accel + rng.normal(0.0, 0.05, 3)).tolist()), tuple(mag))
+        if k % GPS_EVERY == 0:
+            filt.update_velocity(tuple(rng.normal(0.0, GPS_NOISE_M_S, 3).tolist()),
+                                 GPS_DELAY_S)
+        if k * DT >= 5.0:
+            assert filt.gps_aided
+    return filt
+
+
+def test_gyro_bias_is_learnt_while_gps_aided():
+    bias = (0.01, -0.01, 0.005)
+    filt = gps_hover_filter(50.0, bias_at_5_s=bias)
+    assert filt.gyro_bias_frd_rad_s == pytest.approx(bias, abs=1e-3)
+    assert error_deg(filt.q_wxyz, rotation(0.0, 0.0, 0.0)) < 0.3
+
+
+def constant_acceleration_filter(gps_delay_s: float, seconds=15.0, acc_n=1.0):
+    """Noise-free: level, at rest 5 s, then accelerating north at acc_n [m/s^2] (the
+    accel reads (acc_n, 0, -g)); the GPS delivers the velocity of GPS_DELAY_S ago and
+    the filter is told it is gps_delay_s old.
+
+    Returns (filter, final true velocity north, largest attitude error [deg])."""
+    filt = AttitudeFilter()
+    _, mag = readings(rotation(0.0, 0.0, 0.0))
+    vel, worst = [], 0.0
+    for k in range(round(seconds / DT)):
+        moving = k * DT >= 5.0
+        vel.append(vel[-1] + acc_n * DT if moving else 0.0)
+        filt.update(DT, (0.0, 0.0, 0.0), (acc_n if moving else 0.0, 0.0, -G), tuple(mag))
+        if k % GPS_EVERY == 0:
+            delayed = float(np.interp((k - GPS_DELAY_S / DT), np.arange(k + 1), vel))
+            filt.update_velocity((delayed, 0.0, 0.0), gps_delay_s)
+        worst = max(worst, error_deg(filt.q_wxyz, rotation(0.0, 0.0, 0.0)))
+    return filt, vel[-1], worst
+
+
+def test_delayed_gps_velocity_is_compared_at_its_time_of_validity():
+    filt, v_true, worst_deg = constant_acceleration_filter(GPS_DELAY_S)
+    assert filt.gps_aided
+    assert filt.velocity_ne_m_s == pytest.approx((v_true, 0.0), abs=1e-6)
+    assert worst_deg < 1e-4
+
+
+def test_ignoring_the_gps_delay_tilts_the_estimate():
+    filt, v_true, worst_deg = constant_acceleration_filter(0.0)
+    # the GPS seems to lag by a*delay = 0.11 m/s: while that lag builds up the filter
+    # takes it for a tilt error, then it settles with the velocity lagging
+    assert filt.velocity_ne_m_s[0] == pytest.approx(v_true - 1.0 * GPS_DELAY_S, abs=0.01)
+    assert worst_deg > 0.1
+
+
+@pytest.mark.parametrize(("fix_type", "aided"), [(2, False), (3, True)])
+def test_estimator_aids_only_with_a_3d_fix(fix_type, aided):
+    intake, estimator = SensorIntake(), Estimator()
+    for k, msg in enumerate(hil_messages(0, 8.0)):
+        if k % GPS_EVERY == 0:
+            estimator.update_gps(gps_sample(msg.time_usec, (0.0, 0.0, 0.0), fix_type))
+        estimator.update(intake.update(msg))
+    assert estimator.attitude_filter.converged
+    assert estimator.attitude_filter.gps_aided is aided
+
+
+@pytest.mark.parametrize(("args", "name"), [
+    (((0.0, math.nan, 0.0), 0.1), "vel_ned_m_s"), (((0.0, 0.0), 0.1), "vel_ned_m_s"),
+    (((0.0, 0.0, 0.0), math.inf), "age_s"),
+])
+def test_update_velocity_rejects_bad_arguments(args, name):
+    filt = AttitudeFilter()
+    filt.reset((1.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match=name):
+        filt.update_velocity(*args)
+
+
+def test_gps_velocity_older_than_the_history_is_ignored():
+    filt = AttitudeFilter()
+    filt.reset((1.0, 0.0, 0.0, 0.0))
+    for _ in range(10):
+        filt.update(DT, (0.0, 0.0, 0.0), (0.0, 0.0, -G))
+    assert not filt.update_velocity((0.0, 0.0, 0.0), 10 * DT + 0.01)
+    assert filt.update_velocity((0.0, 0.0, 0.0), 5 * DT)
+    assert filt.velocity_ne_m_s == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("change", [
+    {"gps_vel_gain_1_s": 0.0}, {"gps_tilt_gain_1_s2": -1.0}, {"gps_accel_gain_1_s": -0.1},
+    {"gps_timeout_s": math.nan}, {"velocity_buffer_len": 1}, {"velocity_buffer_len": 2.5},
+])
+def test_invalid_gps_aiding_params_raise(change):
+    with pytest.raises(ValueError):
+        AttitudeFilterParams(**change)
+
+
+def test_negative_gps_delay_raises():
+    with pytest.raises(ValueError, match="gps_delay_s"):
+        EstimatorParams(gps_delay_s=-0.1)
+
+
+def test_estimator_rejects_a_gps_sample_with_a_non_finite_velocity():
+    with pytest.raises(ValueError, match="vel_ned_m_s"):
+        Estimator().update_gps(gps_sample(0, (0.0, math.inf, 0.0)))
