@@ -135,8 +135,8 @@ def _default_gains() -> GainSet:
     return GainSet(
         name="default",
         cascade=True,
-        altitude=PidParams(kp=6.0, ki=3.0, kd=0.0, integral_limit=4.0),
-        altitude_p_1_s=2.0,
+        altitude=PidParams(kp=7.0, ki=3.0, kd=0.0, integral_limit=4.0),
+        altitude_p_1_s=3.0,
         max_climb_rate_m_s=5.0,
         max_descent_rate_m_s=3.0,
         roll=rate_rp,

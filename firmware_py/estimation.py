@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from firmware_py.gyro_cal import GyroCalibration, GyroCalibrationParams
 from firmware_py.messages import (
     AltitudeEstimate,
     AttitudeEstimate,
@@ -359,6 +360,12 @@ class AttitudeFilter:
     def gyro_bias_frd_rad_s(self) -> Vec3:
         """Estimated gyro bias [rad/s] (measured = true + bias)."""
         return (self._bx, self._by, self._bz)
+
+    def set_gyro_bias(self, bias_frd_rad_s: Vec3) -> None:
+        """Replace the gyro-bias estimate (e.g. by a calibration at rest), bounded."""
+        lim = self._bias_max
+        bx, by, bz = _vec3("bias_frd_rad_s", bias_frd_rad_s)
+        self._bx, self._by, self._bz = (max(-lim, min(lim, v)) for v in (bx, by, bz))
 
     @property
     def rates_frd_rad_s(self) -> Vec3:
@@ -789,6 +796,9 @@ class EstimatorParams:
     gps_delay_s: float = _param(
         0.11, "s", "GPS latency: a sample describes the state this long before its time_us")
     gps_min_fix_type: int = _param(3, "1", "lowest GPS_FIX_TYPE used for aiding (3: 3D)")
+    gyro_calibration: GyroCalibrationParams | None = field(
+        default_factory=GyroCalibrationParams,
+        metadata={"doc": "gyro calibration at rest on start (None: off)"})
 
     def __post_init__(self) -> None:
         _require_positive(self, ("dt_max_s",))
@@ -808,10 +818,15 @@ class Estimator:
         self.params = params if params is not None else EstimatorParams()
         self.attitude_filter = AttitudeFilter(self.params.attitude)
         self.altitude_filter = AltitudeFilter(self.params.altitude)
+        self.gyro_calibration = GyroCalibration(self.params.gyro_calibration)
+        if self.params.gyro_calibration is None:
+            self.gyro_calibration.bias_rad_s = (0.0, 0.0, 0.0)  # off: counts as done
         self.reset()
 
     def reset(self) -> None:
         """Reset both filters and forget the last estimates."""
+        if self.params.gyro_calibration is not None:
+            self.gyro_calibration.reset()
         self.attitude_filter.reset()
         self.altitude_filter.reset()
         self._pending_dt_s = 0.0
@@ -877,6 +892,10 @@ class Estimator:
             self._pending_baro_m = None
         mag = result.mag
         att = self.attitude_filter
+        if not self.gyro_calibration.done:
+            bias = self.gyro_calibration.update(dt, imu.gyro_frd_rad_s, imu.accel_frd_m_s2)
+            if bias is not None:
+                att.set_gyro_bias(bias)
         att.update(dt, imu.gyro_frd_rad_s, imu.accel_frd_m_s2,
                    None if mag is None else mag.field_frd_gauss)
         if not att.initialised:

@@ -221,7 +221,25 @@ def _rms(t: np.ndarray, e: np.ndarray) -> float:
 def run_metrics(columns: Mapping[str, Any], channels: Sequence[str] | None = None, *,
                 sim_time_s: float, wall_time_s: float, realtime_factor: float | None = None,
                 band: float = 0.02) -> dict[str, Any]:
-    """The ``metrics.json`` structure of a run.
+    """The ``metrics.json`` structure of a run: :func:`channel_metrics` of the
+    flight controller's estimate (``channels``, what the controller regulates, as PX4's
+    flight review plots set-point against estimate) and of the true state
+    (``channels_true``), the estimator's accuracy and the timing."""
+    result = {
+        "channels": channel_metrics(columns, channels, "est", band),
+        "channels_true": channel_metrics(columns, channels, "true", band),
+        "estimator": estimator_metrics(columns),
+    }
+    if realtime_factor is None and wall_time_s > 0.0:
+        realtime_factor = sim_time_s / wall_time_s
+    result.update(sim_time_s=float(sim_time_s), wall_time_s=float(wall_time_s),
+                  realtime_factor=None if realtime_factor is None else float(realtime_factor))
+    return result
+
+
+def channel_metrics(columns: Mapping[str, Any], channels: Sequence[str] | None = None,
+                    response: str = "true", band: float = 0.02) -> dict[str, Any]:
+    """Step metrics per channel of one response (``true`` or ``est`` columns).
 
     Parameters
     ----------
@@ -233,40 +251,30 @@ def run_metrics(columns: Mapping[str, Any], channels: Sequence[str] | None = Non
         Channels to evaluate, e.g. ``scenario.channels`` (entries outside
         :data:`METRIC_CHANNELS`, like ``throttle``, are skipped). Default: every channel
         whose ``sp_`` and ``true_`` columns are present.
-    sim_time_s, wall_time_s : float
-        Simulated and elapsed wall-clock time of the run [s].
-    realtime_factor : float, optional
-        Default ``sim_time_s / wall_time_s`` (``None`` if ``wall_time_s`` is 0).
+    response : str
+        Column prefix of the response measured against the set-point.
     band : float
         Settling band, fraction of the step.
 
     Returns
     -------
     dict
-        ``{"channels": {c: {rise_time_s, overshoot_pct, settling_time_s,
-        steady_state_error, tracking_rms, peak_time_s, transition, t_step_s,
-        step_size}}, "estimator": {attitude_rms_deg, altitude_rms_m, roll_rms_deg,
-        pitch_rms_deg, yaw_rms_deg}, "sim_time_s", "wall_time_s", "realtime_factor"}``;
-        estimator entries are ``None`` when the estimate columns are absent.
+        ``{c: {rise_time_s, overshoot_pct, settling_time_s, steady_state_error,
+        tracking_rms, peak_time_s, transition, t_step_s, step_size}}``.
     """
     t = _column(columns, "time_s")
     if channels is None:
         channels = [c for c, u in METRIC_CHANNELS.items()
-                    if f"sp_{c}_{u}" in columns and f"true_{c}_{u}" in columns]
-    result: dict[str, Any] = {"channels": {}}
+                    if f"sp_{c}_{u}" in columns and f"{response}_{c}_{u}" in columns]
+    out: dict[str, Any] = {}
     for c in channels:
         if c not in METRIC_CHANNELS:
             continue
         u = METRIC_CHANNELS[c]
-        result["channels"][c] = step_metrics(
-            t, _column(columns, f"sp_{c}_{u}"), _column(columns, f"true_{c}_{u}"),
+        out[c] = step_metrics(
+            t, _column(columns, f"sp_{c}_{u}"), _column(columns, f"{response}_{c}_{u}"),
             band=band, angle_deg=(c == "yaw"), min_step=DEFAULT_MIN_STEP[c])
-    result["estimator"] = estimator_metrics(columns)
-    if realtime_factor is None and wall_time_s > 0.0:
-        realtime_factor = sim_time_s / wall_time_s
-    result.update(sim_time_s=float(sim_time_s), wall_time_s=float(wall_time_s),
-                  realtime_factor=None if realtime_factor is None else float(realtime_factor))
-    return result
+    return out
 
 
 def estimator_metrics(columns: Mapping[str, Any]) -> dict[str, float | None]:

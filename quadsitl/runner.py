@@ -112,7 +112,7 @@ class RunConfig:
     physics_rate_hz: float = 500.0
     seed: int = 1
     noise_free: bool = False
-    warmup_s: float = 10.0
+    warmup_s: float = 8.0
     hover_settle_s: float = 8.0
     wind: WindParams | None = None
     ground_effect: bool = False

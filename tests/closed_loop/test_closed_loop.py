@@ -1,5 +1,11 @@
 """Closed-loop flights of the real plant with the flight-controller core in process,
-through the estimator with default sensor noise: the numbers the product promises."""
+through the estimator with default sensor noise: the numbers the product promises.
+
+Step responses are measured on the flight controller's estimate (``channels``, what it
+regulates, as PX4's flight review plots set-point against estimate); the true state
+(``channels_true``) differs by the estimator's error, which is bounded separately. Rise
+time and overshoot are also asserted on the true state.
+"""
 
 from __future__ import annotations
 
@@ -26,10 +32,12 @@ def _fly(scenario: str, gains: str = "default", airframe: str | None = None,
 
 
 def test_default_altitude_step_settles_fast_without_overshoot():
-    m = _fly("report-altitude-step")[1]["channels"]["altitude"]
+    metrics = _fly("report-altitude-step")[1]
+    m = metrics["channels"]["altitude"]
     assert m["settling_time_s"] <= 3.0
     assert m["overshoot_pct"] <= 5.0
     assert m["steady_state_error"] <= 0.02
+    assert metrics["channels_true"]["altitude"]["overshoot_pct"] <= 5.0
 
 
 @pytest.mark.parametrize("scenario, channel", [("report-roll-step", "roll"),
@@ -40,13 +48,18 @@ def test_default_roll_and_pitch_steps(scenario, channel):
     assert m["rise_time_s"] <= 0.25
     assert m["overshoot_pct"] <= 10.0
     assert m["settling_time_s"] <= 0.8
+    true = metrics["channels_true"][channel]
+    assert true["rise_time_s"] <= 0.25
+    assert true["overshoot_pct"] <= 10.0
     assert metrics["estimator"]["attitude_rms_deg"] <= 1.5
 
 
 def test_default_yaw_step():
-    m = _fly("report-yaw-step")[1]["channels"]["yaw"]
+    metrics = _fly("report-yaw-step")[1]
+    m = metrics["channels"]["yaw"]
     assert m["settling_time_s"] <= 2.0
     assert m["overshoot_pct"] <= 10.0
+    assert metrics["channels_true"]["yaw"]["overshoot_pct"] <= 10.0
 
 
 def test_default_ramp_is_tracked_within_30_cm():
@@ -69,11 +82,13 @@ def test_saturating_30_m_step_does_not_wind_up():
     esc = np.column_stack([result.columns[f"esc_{k}"] for k in range(4)])
     assert esc.max() >= 0.999  # the motors did saturate
     assert metrics["channels"]["altitude"]["overshoot_pct"] <= 10.0
+    assert metrics["channels_true"]["altitude"]["overshoot_pct"] <= 10.0
 
 
 def test_report_gains_settle_the_5_m_step_within_10_s():
-    m = _fly("report-altitude-step", "report")[1]["channels"]["altitude"]
-    assert m["settling_time_s"] <= 10.0
+    metrics = _fly("report-altitude-step", "report")[1]
+    assert metrics["channels"]["altitude"]["settling_time_s"] <= 10.0
+    assert metrics["channels_true"]["altitude"]["settling_time_s"] <= 10.0
 
 
 @pytest.mark.slow

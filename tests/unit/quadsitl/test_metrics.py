@@ -201,10 +201,14 @@ def _synthetic_columns():
 def test_run_metrics_builds_channel_estimator_and_timing_sections():
     m = run_metrics(_synthetic_columns(), ["altitude", "roll", "throttle"],
                     sim_time_s=10.0, wall_time_s=2.0)
-    assert set(m["channels"]) == {"altitude", "roll"}
-    assert m["channels"]["altitude"]["settling_time_s"] == pytest.approx(
+    assert set(m["channels"]) == set(m["channels_true"]) == {"altitude", "roll"}
+    assert m["channels_true"]["altitude"]["settling_time_s"] == pytest.approx(
         TAU * math.log(50.0), abs=1e-4)
-    assert m["channels"]["roll"]["rise_time_s"] == pytest.approx(0.1 * math.log(9.0), abs=1e-4)
+    assert m["channels_true"]["roll"]["rise_time_s"] == pytest.approx(
+        0.1 * math.log(9.0), abs=1e-4)
+    # "channels" measures the estimate (truth + the synthetic estimate error)
+    assert m["channels"]["altitude"]["tracking_rms"] != m["channels_true"]["altitude"][
+        "tracking_rms"]
     assert m["estimator"]["altitude_rms_m"] == pytest.approx(0.1)
     assert m["estimator"]["yaw_rms_deg"] == pytest.approx(0.2)
     assert m["estimator"]["attitude_rms_deg"] == pytest.approx(math.sqrt((0.25 + 0.04) / 3))
