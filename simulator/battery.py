@@ -64,16 +64,20 @@ class Battery:
     def consumed_mah(self) -> float:
         return (1.0 - self.state_of_charge) * self.spec.capacity_mah
 
-    def update(self, dt_s: float, shaft_power_w: float) -> None:
-        """Draw ``shaft_power_w`` for ``dt_s`` seconds."""
+    def terminal_voltage_v(self, shaft_power_w: float) -> float:
+        """Terminal voltage while delivering ``shaft_power_w`` (the state is unchanged)."""
         s = self.spec
         voc = self.open_circuit_v
         r = s.internal_resistance_ohm + self.extra_resistance_ohm
-        p_elec = max(0.0, shaft_power_w) / s.efficiency
-        disc = voc * voc - 4.0 * r * p_elec
-        v = 0.5 * (voc + math.sqrt(disc)) if disc > 0.0 else 0.5 * voc
+        disc = voc * voc - 4.0 * r * max(0.0, shaft_power_w) / s.efficiency
+        return 0.5 * (voc + math.sqrt(disc)) if disc > 0.0 else 0.5 * voc
+
+    def update(self, dt_s: float, shaft_power_w: float) -> None:
+        """Draw ``shaft_power_w`` for ``dt_s`` seconds."""
+        s = self.spec
+        v = self.terminal_voltage_v(shaft_power_w)
         self.voltage_v = v
-        self.current_a = p_elec / v if v > 0.0 else 0.0
+        self.current_a = max(0.0, shaft_power_w) / s.efficiency / v if v > 0.0 else 0.0
         used = self.current_a * dt_s / 3.6 / s.capacity_mah  # mAh used / capacity
         self.state_of_charge = max(0.0, self.state_of_charge - used)
 

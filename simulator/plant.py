@@ -232,23 +232,40 @@ class Plant:
         elif rotor_speed_commands is not None:
             self._w_set = self.motors.saturate_speeds(rotor_speed_commands, ratio)
             self._esc = None
-        elif self._esc is not None and self.battery is not None:
-            # A held ESC command reaches a lower speed as the battery voltage sags.
-            self._w_set = self.motors.setpoints_from_esc(self._esc, ratio)
         if not self.motors_enabled:
             self._w_set = [0.0] * self.n_rotors
+        elif self._esc is not None and self.battery is not None:
+            self._w_set = self._midpoint_setpoints(dt_s)
         if self.wind is not None:
             s, (wn, we, wd) = self._s, self._wind_ned
             airspeed = math.sqrt((s[3] - wn) ** 2 + (s[4] - we) ** 2 + (s[5] - wd) ** 2)
             self._wind_ned = tuple(self.wind.update(dt_s, -s[2], airspeed))
+        w_mid = self._speeds_at_mid_step(dt_s) if self.battery is not None else None
         self._rk4(dt_s)
         if self.battery is not None:
-            # Shaft power from momentum theory: P = T^1.5 / (FM sqrt(2 rho A)) per rotor.
-            k = self._power_coeff
-            self.battery.update(dt_s, k * sum(w * w * w for w in self._w))
+            self.battery.update(dt_s, self._shaft_power_w(w_mid))
         if self.config.ground:
             self._ground_contact()
         self.time_s += dt_s
+
+    def _shaft_power_w(self, speeds) -> float:
+        """Shaft power from momentum theory: T^1.5 / (FM sqrt(2 rho A)) per rotor."""
+        return self._power_coeff * sum(w * w * w for w in speeds)
+
+    def _speeds_at_mid_step(self, dt_s: float) -> list[float]:
+        e_half = self.motors.decay(dt_s)[0]
+        return [c + (a - c) * e_half for a, c in zip(self._w, self._w_set)]
+
+    def _midpoint_setpoints(self, dt_s: float) -> list[float]:
+        """Set-points of held ESC commands at the battery voltage of mid-step.
+
+        The reachable speed follows the voltage, which sags with the current the rotors
+        draw: evaluating it at the step's midpoint (from a first guess of the speeds
+        there) keeps the motor-battery coupling second-order accurate in dt.
+        """
+        w_mid = self._speeds_at_mid_step(dt_s)
+        ratio = self.battery.terminal_voltage_v(self._shaft_power_w(w_mid)) / self.battery.full_v
+        return self.motors.setpoints_from_esc(self._esc, ratio)
 
     def advance(
         self,

@@ -1,0 +1,845 @@
+"""The MAVLink parameter table, generated from the flight controller's parameter dataclasses.
+
+Nothing is declared twice: every parameter is a field of one of the frozen dataclasses
+below, and its unit and description come from the field's ``metadata`` (or, where a
+field has none, from the unit suffix of its name and the class's numpydoc docstring).
+
+=========== ======================================== ===========================
+block       dataclass (where it lives in the FC)     names
+=========== ======================================== ===========================
+gains       ``GainSet`` (``fc.controller.gains``)    ``ALT_*``, ``ROLL_*``, ``PITCH_*``,
+                                                     ``YAW_*``, ``CTL_*``
+commander   ``CommanderParams`` (``fc.commander``)   ``COM_*`` (+ aliases below)
+loop        ``LoopParams`` (``fc.params``)           ``MPC_*``
+attitude    ``AttitudeFilterParams`` (estimator)     ``ATT_*``
+link        :class:`LinkParams` (the GCS link)       aliases below
+=========== ======================================== ===========================
+
+Naming (at most 16 characters, the MAVLink limit):
+
+- A scalar field becomes ``PREFIX_WORDS``: the unit suffix (``_rad_s``, ``_m_s``, ``_s``,
+  ...) is dropped, ``climb_rate``/``descent_rate``/``yaw_rate`` become ``CLIMB``/``DESC``/
+  ``YAWRATE``, words are shortened by :data:`WORD_ABBREVIATIONS` and upper-cased:
+  ``CommanderParams.takeoff_tolerance_m`` -> ``COM_TKO_TOL``,
+  ``LoopParams.max_yaw_rate_rad_s`` -> ``MPC_MAX_YAWRATE``. ``GainSet`` scalars take the
+  prefix ``CTL`` (``altitude_p_1_s`` -> ``CTL_ALT_P``).
+- A ``PidParams`` field is a group named after the field (``altitude`` -> ``ALT``,
+  ``roll`` -> ``ROLL``) with its members by :data:`PID_MEMBERS` (ArduPilot-like):
+  ``ALT_P``, ``ROLL_I``, ``PITCH_D``, ``YAW_IMAX``, ``ROLL_D_LPF``, ``ROLL_OUT_MAX``...
+  In the ``default`` (cascade) gain set ``ROLL_*`` is the body-rate PID and
+  ``ROLL_ANG_P`` the angle loop; in the ``report`` set ``ROLL_*`` acts on the angle.
+  The names do not change with the structure, so a tool's cached list stays valid.
+- A 3-tuple (roll, pitch, yaw) field gives one parameter per axis:
+  ``angle_p_1_s`` -> ``ROLL_ANG_P``, ``PITCH_ANG_P``, ``YAW_ANG_P``.
+- :data:`ALIASES` gives the names people expect from PX4/ArduPilot, used only where
+  the unit and meaning are the same (``MIS_TAKEOFF_ALT`` m, ``MPC_LAND_SPEED`` m/s,
+  ``COM_DISARM_LAND`` s, ``COM_RC_LOSS_T`` s, ``SYSID_THISMAV``), and short names where
+  the rule gives more than 16 characters.
+
+Types: float fields are REAL32; int, bool, enum (FlightMode, ``angle_unit``,
+``altitude_output``) and mode-set fields are INT32 (a mode set is a bit mask with bit
+``n`` for the mode numbered ``n``). Infinite values (``inf`` = no limit / never) are
+allowed where the dataclass allows them and travel as IEEE infinity.
+
+Values are SI in the dataclass's unit (radians, not degrees). Bounds come from
+``metadata["min"/"max"]`` where given, else from :data:`BOUNDS` and the unit; every
+change is also validated by the dataclass itself (``__post_init__``), so cross-field
+rules (``OUT_MIN < OUT_MAX``, default takeoff altitude within its range) hold.
+
+Pure module: no pymavlink, no I/O except :meth:`ParamTable.save`/:meth:`ParamTable.load`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import numbers
+import re
+import typing
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from enum import IntEnum
+from pathlib import Path
+from typing import Any
+
+from .commander import CommanderParams, FlightMode
+from .control import Controller, GainSet
+from .estimation import AttitudeFilter, AttitudeFilterParams
+from .loop import LoopParams
+from .pid import PidParams
+
+__all__ = [
+    "ALIASES",
+    "BOUNDS",
+    "GENERATION_NOTES",
+    "PID_MEMBERS",
+    "WORD_ABBREVIATIONS",
+    "LinkParams",
+    "ParamSpec",
+    "ParamTable",
+    "ParamType",
+    "UnknownParameterError",
+    "specs",
+]
+
+NAME_MAX_LEN = 16
+
+
+class ParamType(IntEnum):
+    """MAVLink ``MAV_PARAM_TYPE`` values."""
+
+    UINT8 = 1
+    INT8 = 2
+    UINT16 = 3
+    INT16 = 4
+    UINT32 = 5
+    INT32 = 6
+    UINT64 = 7
+    INT64 = 8
+    REAL32 = 9
+    REAL64 = 10
+
+
+class UnknownParameterError(KeyError, ValueError):
+    """A parameter name or index that is not in the table."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else "unknown parameter"
+
+
+def _param(default: Any, unit: str, doc: str) -> Any:
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class LinkParams:
+    """Parameters of the ground-station link (wall-time timeouts, identity).
+
+    Parameters
+    ----------
+    sysid_thismav : int
+        MAVLink system id of the vehicle, 1..255; takes effect at the next start.
+    rc_timeout_s : float
+        Stick input (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) counts as lost after this
+        long without a message, wall time [s], > 0.
+    gcs_timeout_s : float
+        A ground station counts as lost after this long without its heartbeat, wall
+        time [s], > 0.
+    """
+
+    sysid_thismav: int = _param(1, "-", "MAVLink system id (takes effect at next start)")
+    rc_timeout_s: float = _param(0.5, "s", "stick input lost after this long, wall time")
+    gcs_timeout_s: float = _param(5.0, "s", "GCS heartbeat lost after this long, wall time")
+
+    def __post_init__(self) -> None:
+        s = self.sysid_thismav
+        if isinstance(s, bool) or not isinstance(s, numbers.Integral) or not 1 <= s <= 255:
+            raise ValueError(f"sysid_thismav: must be an int in 1..255, got {s!r}")
+        for name in ("rc_timeout_s", "gcs_timeout_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be finite and > 0, got {v!r}")
+
+
+# --------------------------------------------------------------------------- naming
+WORD_ABBREVIATIONS: dict[str, str] = {
+    "altitude": "ALT", "takeoff": "TKO", "throttle": "THR", "thrust": "THR",
+    "arming": "ARM", "landed": "LND", "lands": "LAND", "descent": "DESC",
+    "tolerance": "TOL", "default": "DEF", "height": "HGT", "battery": "BAT",
+    "ratio": "RAT", "time": "T", "innovation": "INN", "converge": "CNV",
+    "correction": "COR", "learn": "LRN", "delay": "DLY", "gravity": "GRAV",
+    "accel": "ACC", "gyro": "GYR", "angle": "ANG", "output": "OUT",
+    "declination": "DECL", "reset": "RST", "velocity": "VEL", "buffer": "BUF",
+}
+"""Word -> abbreviation used when deriving names from field names."""
+
+_PHRASES = {("climb", "rate"): "CLIMB", ("descent", "rate"): "DESC", ("yaw", "rate"): "YAWRATE",
+            ("specific", "force"): "SF"}
+_UNIT_SUFFIXES = ("_rad_s", "_m_s2", "_1_s2", "_m_s", "_1_s", "_rad", "_norm", "_hz", "_m", "_s",
+                  "_g")
+_SUFFIX_UNITS = {"_rad_s": "rad/s", "_m_s2": "m/s^2", "_1_s2": "1/s^2", "_m_s": "m/s",
+                 "_1_s": "1/s",
+                 "_rad": "rad", "_norm": "0..1", "_hz": "Hz", "_m": "m", "_s": "s", "_g": "g"}
+
+PID_MEMBERS: dict[str, str] = {
+    "kp": "P", "ki": "I", "kd": "D", "d_cutoff_hz": "D_LPF", "integral_limit": "IMAX",
+    "output_min": "OUT_MIN", "output_max": "OUT_MAX", "ff_gain": "FF", "wrap_angle": "WRAP",
+}
+"""``PidParams`` field -> name suffix of the group's parameter."""
+
+ALIASES: dict[str, dict[str, str]] = {
+    "commander": {
+        "takeoff_altitude_default_m": "MIS_TAKEOFF_ALT",  # PX4, m above home
+        "land_descent_rate_m_s": "MPC_LAND_SPEED",  # PX4, m/s
+        "land_disarm_delay_s": "COM_DISARM_LAND",  # PX4, s
+        "ground_idle_disarm_delay_s": "COM_DISARM_PRFLT",  # PX4, s
+        "landed_climb_rate_max_m_s": "COM_LND_VZ_MAX",  # rule gives 17 chars
+        "rc_loss_exempt_modes": "COM_RCL_EXEMPT",  # not PX4's COM_RCL_EXCEPT: other bits
+    },
+    "attitude": {
+        "mag_declination_rad": "ATT_DECL_RAD",  # not PX4's ATT_MAG_DECL, which is in deg
+        "init_gain_scale": "ATT_INIT_SCALE",  # rule gives 19 chars
+        "gps_tilt_gain_1_s2": "ATT_GPS_TILT_K",  # rule gives 17 chars
+    },
+    "link": {
+        "sysid_thismav": "SYSID_THISMAV",  # ArduPilot
+        "rc_timeout_s": "COM_RC_LOSS_T",  # PX4, s
+        "gcs_timeout_s": "COM_DL_LOSS_T",  # PX4, s
+    },
+}
+"""Per block: field name -> parameter name, overriding the rule."""
+
+_STR_CHOICES = {"angle_unit": ("rad", "deg"), "altitude_output": ("accel", "force")}
+_SKIPPED = {"name"}  # GainSet.name: a label, not a tunable
+_DISARMED_ONLY = {"gains": {"cascade", "angle_unit", "altitude_output"}, "attitude": None}
+"""Fields that change structure or filter state: only while disarmed (None: all)."""
+
+_INF = math.inf
+BOUNDS: dict[str, tuple[float, float]] = {
+    # PidParams members
+    "kp": (0.0, 1000.0), "ki": (0.0, 1000.0), "kd": (0.0, 1000.0), "ff_gain": (-1000.0, 1000.0),
+    "d_cutoff_hz": (0.0, 1000.0), "integral_limit": (0.0, _INF),
+    "output_min": (-_INF, _INF), "output_max": (-_INF, _INF),
+    # GainSet
+    "altitude_p_1_s": (0.0, 100.0), "angle_p_1_s": (0.0, 100.0), "max_rate_rad_s": (0.0, 30.0),
+    # CommanderParams
+    "max_arming_tilt_rad": (0.0, math.pi / 2), "arm_throttle_max_norm": (0.0, 1.0),
+    "hover_thrust_norm": (0.0, 1.0), "landed_thrust_ratio": (0.0, 2.0),
+    "landed_max_height_m": (0.0, _INF), "land_disarm_delay_s": (0.0, _INF),
+    "ground_idle_disarm_delay_s": (0.0, _INF), "takeoff_altitude_max_m": (0.0, 10000.0),
+    "takeoff_altitude_min_m": (0.0, 10000.0), "takeoff_altitude_default_m": (0.0, 10000.0),
+    # LoopParams (no __post_init__: the bounds are its only guard)
+    "max_tilt_rad": (0.01, math.radians(80.0)), "max_yaw_rate_rad_s": (0.0, 20.0),
+    "throttle_deadband": (0.0, 0.45), "takeoff_speed_m_s": (0.05, 20.0),
+    # AttitudeFilterParams
+    "mag_declination_rad": (-math.pi, math.pi), "init_gain_scale": (1.0, 100.0),
+    "gravity_m_s2": (9.0, 10.5), "accel_gate_min_g": (0.0, 10.0),
+    "accel_gate_max_g": (0.0, 10.0), "velocity_buffer_len": (2, 100_000),
+    # LinkParams
+    "sysid_thismav": (1, 255), "rc_timeout_s": (0.05, 60.0), "gcs_timeout_s": (0.5, 600.0),
+}
+"""Field name -> (min, max) where neither metadata nor the unit gives a sensible range."""
+
+_UNIT_BOUNDS = {
+    "rad": (0.0, math.pi), "rad/s": (0.0, 100.0), "m/s": (0.0, 50.0), "m/s^2": (0.0, 100.0),
+    "m": (0.0, 1000.0), "s": (0.0, 3600.0), "Hz": (0.0, 1000.0), "1/s": (0.0, 1000.0),
+    "g": (0.0, 10.0), "0..1": (0.0, 1.0), "1/s^2": (0.0, 1000.0),
+}
+_AXES = ("ROLL", "PITCH", "YAW")
+
+
+def _strip_unit(field_name: str) -> tuple[str, str]:
+    for suffix in _UNIT_SUFFIXES:
+        if field_name.endswith(suffix) and len(field_name) > len(suffix):
+            return field_name[: -len(suffix)], _SUFFIX_UNITS[suffix]
+    return field_name, ""
+
+
+def _derive(field_name: str) -> str:
+    """Upper-case abbreviated name of a field, without prefix (see module docstring)."""
+    words = _strip_unit(field_name)[0].split("_")
+    out: list[str] = []
+    i = 0
+    while i < len(words):
+        pair = tuple(words[i:i + 2])
+        if pair in _PHRASES:
+            out.append(_PHRASES[pair])
+            i += 2
+            continue
+        out.append(WORD_ABBREVIATIONS.get(words[i], words[i].upper()))
+        i += 1
+    return "_".join(out)
+
+
+# --------------------------------------------------------------------------- specs
+@dataclass(frozen=True)
+class ParamSpec:
+    """What one parameter is (independent of its current value).
+
+    Attributes
+    ----------
+    name : str
+        MAVLink name, <= 16 characters.
+    block : str
+        Which parameter block it belongs to ("gains", "commander", ...).
+    path : tuple
+        Field names (and a tuple index) from the block's dataclass to the value.
+    ptype : ParamType
+        REAL32 or INT32.
+    kind : str
+        "float", "int", "bool", "enum" or "modes" (a FlightMode bit mask).
+    unit, doc : str
+        Unit and description.
+    min, max : float
+        Accepted range (inclusive), in wire units.
+    choices : tuple of (int, object)
+        For "enum": wire code and field value.
+    disarmed_only : bool
+        May only change while disarmed.
+    """
+
+    name: str
+    block: str
+    path: tuple[str | int, ...]
+    ptype: ParamType
+    kind: str
+    unit: str
+    doc: str
+    min: float
+    max: float
+    choices: tuple[tuple[int, Any], ...] = ()
+    disarmed_only: bool = False
+
+    def encode(self, value: Any) -> float | int:
+        """Field value -> wire number (float for REAL32, int for INT32)."""
+        if self.kind == "float":
+            return float(value)
+        if self.kind == "enum":
+            for code, choice in self.choices:
+                if choice == value:
+                    return code
+            raise ValueError(f"{self.name}: value {value!r} has no code")
+        if self.kind == "modes":
+            return sum(1 << int(m) for m in set(value))
+        return int(value)
+
+    def decode(self, number: float | int) -> Any:
+        """Wire number (already range-checked) -> field value."""
+        if self.kind == "float":
+            return float(number)
+        n = int(number)
+        if self.kind == "bool":
+            return bool(n)
+        if self.kind == "enum":
+            return dict(self.choices)[n]
+        if self.kind == "modes":
+            return tuple(m for m in FlightMode if n >> int(m) & 1)
+        return n
+
+
+@dataclass(frozen=True)
+class _Block:
+    key: str
+    cls: type
+    prefix: str
+
+
+_BLOCKS = (
+    _Block("gains", GainSet, "CTL"),
+    _Block("commander", CommanderParams, "COM"),
+    _Block("loop", LoopParams, "MPC"),
+    _Block("attitude", AttitudeFilterParams, "ATT"),
+    _Block("link", LinkParams, ""),
+)
+_BLOCK_BY_KEY = {b.key: b for b in _BLOCKS}
+
+
+def _docstring_fields(cls: type) -> dict[str, str]:
+    """Per-field descriptions from a numpydoc Parameters/Attributes section."""
+    lines = inspect.cleandoc((cls.__doc__ or "").replace("``", "")).splitlines()
+    docs: dict[str, str] = {}
+    current: list[str] = []
+    names: list[str] = []
+    entry = re.compile(r"^([A-Za-z_]\w*(?:\s*,\s*[A-Za-z_]\w*)*)\s*:\s*\S")
+    for line in lines:
+        m = entry.match(line)
+        if m:
+            names = [n.strip() for n in m.group(1).split(",")]
+            current = []
+            for n in names:
+                docs[n] = ""
+        elif line.startswith((" ", "\t")) and names:
+            current.append(line.strip())
+            for n in names:
+                docs[n] = " ".join(current)
+        else:
+            names = []
+    return docs
+
+
+def _field_info(cls: type, f: dataclasses.Field) -> tuple[str, str]:
+    """(unit, doc) of a field: metadata first, then name suffix and docstring."""
+    unit = f.metadata.get("unit") or _strip_unit(f.name)[1]
+    doc = f.metadata.get("doc") or _docstring_fields(cls).get(f.name, "")
+    return unit, doc
+
+
+def _bounds(f: dataclasses.Field, unit: str, kind: str) -> tuple[float, float]:
+    if "min" in f.metadata or "max" in f.metadata:
+        return f.metadata.get("min", -_INF), f.metadata.get("max", _INF)
+    if f.name in BOUNDS:
+        return BOUNDS[f.name]
+    if kind == "bool":
+        return 0, 1
+    if kind == "int":
+        return _UNIT_BOUNDS.get(unit, (0, 1_000_000))
+    return _UNIT_BOUNDS.get(unit, (0.0, 1000.0))
+
+
+def _kind_of(hint: Any, f: dataclasses.Field) -> tuple[str, tuple[tuple[int, Any], ...]] | None:
+    if hint is bool:
+        return "bool", ()
+    if hint is int:
+        return "int", ()
+    if hint is float:
+        return "float", ()
+    if hint is FlightMode:
+        return "enum", tuple((int(m), m) for m in FlightMode)
+    if hint is str and f.name in _STR_CHOICES:
+        return "enum", tuple(enumerate(_STR_CHOICES[f.name]))
+    if typing.get_origin(hint) is tuple and typing.get_args(hint) == (FlightMode, ...):
+        return "modes", ()
+    return None
+
+
+def _scalar_spec(block: _Block, name: str, path: tuple, f: dataclasses.Field,
+                 kind: str, choices: tuple, unit: str, doc: str) -> ParamSpec:
+    if kind == "enum":
+        lo, hi = min(c for c, _ in choices), max(c for c, _ in choices)
+        labels = ", ".join(f"{c} {getattr(v, 'name', v)}" for c, v in choices)
+        doc = f"{doc} ({labels})" if doc else labels
+    elif kind == "modes":
+        lo, hi = 0, sum(1 << int(m) for m in FlightMode)
+        doc = f"{doc} (bit n set = mode number n)"
+    else:
+        lo, hi = _bounds(f, unit, kind)
+    only = _DISARMED_ONLY.get(block.key, set())
+    ptype = ParamType.REAL32 if kind == "float" else ParamType.INT32
+    return ParamSpec(name, block.key, path, ptype, kind, unit, doc, lo, hi, choices,
+                     disarmed_only=only is None or f.name in only)
+
+
+def _block_specs(block: _Block, notes: list[str]) -> list[ParamSpec]:
+    hints = typing.get_type_hints(block.cls)
+    aliases = ALIASES.get(block.key, {})
+    out: list[ParamSpec] = []
+    for f in dataclasses.fields(block.cls):
+        if f.name in _SKIPPED:
+            continue
+        hint = hints[f.name]
+        unit, doc = _field_info(block.cls, f)
+        if hint is PidParams:
+            out.extend(_pid_specs(block, f, doc))
+        elif typing.get_args(hint) == (float, float, float) and block.key == "gains":
+            lo, hi = _bounds(f, unit, "float")
+            for axis, label in enumerate(_AXES):
+                out.append(ParamSpec(f"{label}_{_derive(f.name)}", block.key, (f.name, axis),
+                                     ParamType.REAL32, "float", unit,
+                                     f"{label.lower()}: {doc}", lo, hi))
+        else:
+            kind = _kind_of(hint, f)
+            if kind is None:  # a field type with no MAVLink form: leave it out, say so
+                notes.append(f"{block.cls.__name__}.{f.name}: type {hint} left out")
+                continue
+            default_name = "_".join(p for p in (block.prefix, _derive(f.name)) if p)
+            name = aliases.get(f.name, default_name)
+            out.append(_scalar_spec(block, name, (f.name,), f, kind[0], kind[1], unit, doc))
+    return out
+
+
+def _pid_specs(block: _Block, f: dataclasses.Field, group_doc: str) -> list[ParamSpec]:
+    group = _derive(f.name)
+    hints = typing.get_type_hints(PidParams)
+    out = []
+    for member in dataclasses.fields(PidParams):
+        kind, _ = _kind_of(hints[member.name], member) or ("float", ())
+        unit, doc = _field_info(PidParams, member)
+        lo, hi = _bounds(member, unit, kind)
+        ptype = ParamType.REAL32 if kind == "float" else ParamType.INT32
+        suffix = PID_MEMBERS.get(member.name) or _derive(member.name)
+        out.append(ParamSpec(f"{group}_{suffix}", block.key,
+                             (f.name, member.name), ptype, kind, unit,
+                             f"{f.name} PID: {doc}; {group_doc}".strip("; "), lo, hi))
+    return out
+
+
+def _fit(name: str) -> str:
+    """Shorten a too-long derived name: drop inner vowels, then letters, from the right.
+
+    Only a safety net for fields added later without an alias (the current fields all
+    fit, see :data:`GENERATION_NOTES`); the result is deterministic.
+    """
+    parts = name.split("_")
+    i = len(parts) - 1
+    while len("_".join(parts)) > NAME_MAX_LEN and i > 0:
+        word = parts[i]
+        inner = [k for k in range(1, len(word)) if word[k] in "AEIOU"]
+        if inner:
+            parts[i] = word[:inner[-1]] + word[inner[-1] + 1:]
+        elif len(word) > 1:
+            parts[i] = word[:-1]
+        else:
+            i -= 1
+    return "_".join(parts)[:NAME_MAX_LEN]
+
+
+def _build_specs() -> tuple[tuple[ParamSpec, ...], tuple[str, ...]]:
+    """All specs, sorted by name, and notes on anything the rules could not handle.
+
+    Never raises for a field added later: a too-long name is shortened by :func:`_fit`,
+    a clash gets a numeric suffix and an unsupported type is left out; each is noted
+    in :data:`GENERATION_NOTES` (which the tests require to be empty).
+    """
+    notes: list[str] = []
+    raw = [s for b in _BLOCKS for s in _block_specs(b, notes)]
+    seen: set[str] = set()
+    out = []
+    for s in raw:
+        name, where = s.name, f"{s.block}.{'.'.join(map(str, s.path))}"
+        if len(name) > NAME_MAX_LEN:
+            name = _fit(name)
+            notes.append(f"{where}: name too long, shortened to {name}")
+        if name in seen:
+            base, k = name[:NAME_MAX_LEN - 3], 2
+            while f"{base}_{k}" in seen:
+                k += 1
+            name = f"{base}_{k}"
+            notes.append(f"{where}: name clash, renamed {name}")
+        seen.add(name)
+        out.append(dataclasses.replace(s, name=name) if name != s.name else s)
+    return tuple(sorted(out, key=lambda s: s.name)), tuple(notes)
+
+
+_SPECS, GENERATION_NOTES = _build_specs()
+
+
+def specs() -> tuple[ParamSpec, ...]:
+    """Every parameter this module can generate, sorted by name."""
+    return _SPECS
+
+
+# --------------------------------------------------------------------------- table
+def _fmt(v: float | int) -> str:
+    """Short human form of a number: 1e9, 1000, 0.006, inf."""
+    if isinstance(v, int):
+        return str(v)
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    text = f"{v:.6g}"
+    if "e" in text:
+        mant, exp = text.split("e")
+        text = f"{mant}e{int(exp)}"
+    return text
+
+
+def _get_path(obj: Any, path: tuple) -> Any:
+    for key in path:
+        obj = obj[key] if isinstance(key, int) else getattr(obj, key)
+    return obj
+
+
+def _replace_path(obj: Any, path: tuple, value: Any) -> Any:
+    """A copy of ``obj`` with the value at ``path`` replaced (dataclasses.replace)."""
+    if not path:
+        return value
+    key = path[0]
+    if isinstance(key, int):
+        items = list(obj)
+        items[key] = _replace_path(items[key], path[1:], value)
+        return tuple(items)
+    return dataclasses.replace(obj, **{key: _replace_path(getattr(obj, key), path[1:], value)})
+
+
+class ParamTable:
+    """Current parameter values over the parameter blocks of one flight controller.
+
+    Parameters
+    ----------
+    blocks : mapping of str to dataclass instance
+        Some of "gains" (GainSet), "commander" (CommanderParams), "loop" (LoopParams),
+        "attitude" (AttitudeFilterParams), "link" (LinkParams). Only the parameters of
+        the blocks given are in the table. Their values at construction are the
+        defaults.
+
+    Notes
+    -----
+    Names are sorted; a parameter's index is its position (stable for one table).
+    :meth:`set` validates and stores; :meth:`apply_to` pushes the changed blocks into a
+    flight controller.
+    """
+
+    def __init__(self, blocks: Mapping[str, Any]) -> None:
+        for key, value in blocks.items():
+            if key not in _BLOCK_BY_KEY:
+                raise ValueError(f"blocks: unknown block {key!r}, use {sorted(_BLOCK_BY_KEY)}")
+            if not isinstance(value, _BLOCK_BY_KEY[key].cls):
+                raise ValueError(f"blocks[{key!r}]: expected {_BLOCK_BY_KEY[key].cls.__name__}, "
+                                 f"got {type(value).__name__}")
+        self._blocks: dict[str, Any] = dict(blocks)
+        self._specs = tuple(s for s in _SPECS if s.block in self._blocks)
+        self._by_name = {s.name: i for i, s in enumerate(self._specs)}
+        self._defaults = {s.name: self.get(s.name) for s in self._specs}
+        self._dirty: set[str] = set()
+
+    @classmethod
+    def from_flight_controller(cls, fc: Any, link: LinkParams | None = None) -> ParamTable:
+        """The table of a :class:`~firmware_py.loop.FlightController` (plus the link's)."""
+        return cls({
+            "gains": fc.controller.gains,
+            "commander": fc.commander.params,
+            "loop": fc.params,
+            "attitude": fc.estimator.params.attitude,
+            "link": link if link is not None else LinkParams(),
+        })
+
+    def copy(self) -> ParamTable:
+        other = ParamTable(self._blocks)
+        other._defaults = dict(self._defaults)
+        other._dirty = set(self._dirty)
+        return other
+
+    # Lookup ------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self._specs)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._by_name
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+    def names(self) -> tuple[str, ...]:
+        """All names, in index order."""
+        return tuple(s.name for s in self._specs)
+
+    def index(self, name: str) -> int:
+        """Index of ``name`` (0-based, as in PARAM_VALUE.param_index)."""
+        try:
+            return self._by_name[name]
+        except (KeyError, TypeError):
+            raise UnknownParameterError(f"unknown parameter {name!r}") from None
+
+    def name_at(self, index: int) -> str:
+        """Name of the parameter at ``index``."""
+        if isinstance(index, bool) or not isinstance(index, int) or not (
+                0 <= index < len(self._specs)):
+            raise UnknownParameterError(f"no parameter at index {index!r} "
+                                        f"(count {len(self._specs)})")
+        return self._specs[index].name
+
+    def spec(self, name: str) -> ParamSpec:
+        return self._specs[self.index(name)]
+
+    def get(self, name: str) -> float | int:
+        """Current value (float for REAL32, int for INT32)."""
+        s = self.spec(name)
+        return s.encode(_get_path(self._blocks[s.block], s.path))
+
+    def default(self, name: str) -> float | int:
+        """Value at construction."""
+        self.index(name)
+        return self._defaults[name]
+
+    def block(self, key: str) -> Any:
+        """Current dataclass instance of a block."""
+        if key not in self._blocks:
+            raise ValueError(f"key: no block {key!r} in this table")
+        return self._blocks[key]
+
+    def items(self) -> Iterator[tuple[str, float | int]]:
+        for s in self._specs:
+            yield s.name, self.get(s.name)
+
+    # Change ------------------------------------------------------------------------
+    def check(self, name: str, value: Any, *, armed: bool = False) -> tuple[str, Any]:
+        """Validate a change: return ("", new block) or (reason, None); nothing stored."""
+        if name not in self._by_name:
+            return f"{name}: unknown parameter", None
+        s = self.spec(name)
+        if isinstance(value, str) or not isinstance(value, numbers.Real):
+            return f"{name}: {value!r} is not a number", None
+        v = float(value)
+        if math.isnan(v):
+            return f"{name}: NaN refused", None
+        if s.ptype is ParamType.INT32:
+            if not v.is_integer():
+                return f"{name}: {_fmt(v)} is not an integer", None
+            v = int(v)
+        if not s.min <= v <= s.max:
+            return f"{name}: {_fmt(v)} out of range [{_fmt(s.min)}, {_fmt(s.max)}]", None
+        reason = self._kind_reason(s, v)
+        if reason:
+            return reason, None
+        if armed and s.disarmed_only and v != self.get(name):
+            return f"{name}: can only be changed while disarmed", None
+        try:
+            new = _replace_path(self._blocks[s.block], s.path, s.decode(v))
+        except (ValueError, TypeError) as exc:
+            return f"{name}: {exc}", None
+        return "", new
+
+    @staticmethod
+    def _kind_reason(s: ParamSpec, v: float | int) -> str:
+        if s.kind == "enum" and v not in dict(s.choices):
+            allowed = ", ".join(f"{c} ({getattr(x, 'name', x)})" for c, x in s.choices)
+            return f"{s.name}: {v} is not one of {allowed}"
+        if s.kind == "modes" and int(v) & ~sum(1 << int(m) for m in FlightMode):
+            return f"{s.name}: {v} has bits of no flight mode"
+        return ""
+
+    def set(self, name: str, value: Any, *, armed: bool = False) -> tuple[bool, str]:
+        """Validate and store a new value.
+
+        Parameters
+        ----------
+        name : str
+        value : real number
+            Wire units (an integer for INT32 parameters; booleans 0/1; enum codes).
+        armed : bool
+            The vehicle is armed: parameters marked ``disarmed_only`` are refused.
+
+        Returns
+        -------
+        (bool, str)
+            (True, "") when stored, else (False, reason) such as
+            "ALT_P: 1e9 out of range [0, 1000]"; the table is then unchanged.
+        """
+        reason, new = self.check(name, value, armed=armed)
+        if reason:
+            return False, reason
+        s = self.spec(name)
+        self._blocks[s.block] = new
+        self._dirty.add(s.block)
+        return True, ""
+
+    def reset_to_defaults(self) -> None:
+        for name, value in self._defaults.items():
+            self.set(name, value)
+
+    # Flight controller -------------------------------------------------------------
+    @property
+    def changed_blocks(self) -> frozenset[str]:
+        """Blocks changed by :meth:`set` since the last :meth:`apply_to`."""
+        return frozenset(self._dirty)
+
+    def apply_to(self, fc: Any) -> tuple[str, ...]:
+        """Push the changed blocks into a flight controller; return their keys.
+
+        Gains are replaced in the running controllers (integrators kept); a change of
+        structure (``CTL_CASCADE``, ``CTL_ANG_UNIT``, ``CTL_ALT_OUT``) rebuilds the
+        controller. The attitude filter is rebuilt from its current attitude and bias
+        (it re-converges). The "link" block has no counterpart in the controller.
+        """
+        applied = []
+        for key in sorted(self._dirty):
+            pusher = _PUSHERS.get(key)
+            if pusher is not None:
+                pusher(fc, self._blocks[key])
+            applied.append(key)
+        self._dirty.clear()
+        return tuple(applied)
+
+    # Files -------------------------------------------------------------------------
+    def save(self, path: str | Path, sysid: int | None = None, compid: int = 1) -> None:
+        """Write QGroundControl's .params text format (tab separated).
+
+        Each line: ``sysid compid name value type`` with the MAV_PARAM_TYPE number;
+        REAL32 values are written so that they read back exactly.
+        """
+        if sysid is None:
+            sysid = int(self.get("SYSID_THISMAV")) if "SYSID_THISMAV" in self else 1
+        lines = [f"# Onboard parameters for Vehicle {sysid}", "#",
+                 "# Stack: quadsitl firmware_py", "#",
+                 "# Vehicle-Id Component-Id Name Value Type"]
+        for s in self._specs:
+            value = self.get(s.name)
+            text = repr(float(value)) if s.ptype is ParamType.REAL32 else str(int(value))
+            lines.append(f"{sysid}\t{compid}\t{s.name}\t{text}\t{int(s.ptype)}")
+        Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+    def load(self, path: str | Path, *, ignore_unknown: bool = False,
+             armed: bool = False) -> int:
+        """Read a .params file (see :meth:`save`); all or nothing.
+
+        Returns
+        -------
+        int
+            Number of parameters set.
+
+        Raises
+        ------
+        ValueError
+            Naming the file and line: malformed line, unknown name (unless
+            ``ignore_unknown``), or a value the parameter refuses. Nothing is changed.
+        """
+        trial = self.copy()
+        count = 0
+        text = Path(path).read_text(encoding="utf-8")
+        for lineno, raw in enumerate(text.splitlines(), start=1):
+            line = raw.strip()
+            if not line or line.startswith("#"):
+                continue
+            where = f"{path}, line {lineno}"
+            name, value = _parse_params_line(line, where)
+            if name not in trial:
+                if ignore_unknown:
+                    continue
+                raise ValueError(f"{where}: unknown parameter {name!r}")
+            ok, reason = trial.set(name, value, armed=armed)
+            if not ok:
+                raise ValueError(f"{where}: {reason}")
+            count += 1
+        self._blocks = trial._blocks
+        self._dirty |= trial._dirty
+        return count
+
+
+def _parse_params_line(line: str, where: str) -> tuple[str, float]:
+    parts = line.split()
+    if len(parts) != 5:
+        raise ValueError(f"{where}: expected 5 fields 'sysid compid name value type', "
+                         f"got {len(parts)}")
+    sysid, compid, name, value, ptype = parts
+    try:
+        int(sysid), int(compid)
+        type_number = int(ptype)
+    except ValueError:
+        raise ValueError(f"{where}: sysid, compid and type must be integers") from None
+    if type_number not in ParamType._value2member_map_:
+        raise ValueError(f"{where}: unknown MAV_PARAM_TYPE {type_number}")
+    try:
+        number = float(value)
+    except ValueError:
+        raise ValueError(f"{where}: value {value!r} is not a number") from None
+    return name, number
+
+
+# --------------------------------------------------------------------------- pushing
+def _push_gains(fc: Any, new: GainSet) -> None:
+    """New gains into the running controllers, keeping their state."""
+    ctl = fc.controller
+    old = ctl.gains
+    structural = (old.cascade, old.angle_unit, old.altitude_output) != (
+        new.cascade, new.angle_unit, new.altitude_output)
+    if structural:
+        fc.controller = Controller(new, fc.vehicle)
+        return
+    ctl.gains = ctl.altitude.gains = ctl.attitude.gains = new
+    ctl.altitude.pid.params = new.altitude
+    for pid, p in zip(ctl.attitude.pids, (new.roll, new.pitch, new.yaw)):
+        pid.params = p
+
+
+def _push_commander(fc: Any, new: CommanderParams) -> None:
+    # Commander has no params setter yet; its state must survive (it may be flying).
+    fc.commander._p = new
+
+
+def _push_loop(fc: Any, new: LoopParams) -> None:
+    fc.params = new
+
+
+def _push_attitude(fc: Any, new: AttitudeFilterParams) -> None:
+    """Rebuild the attitude filter with the new tuning, seeded with the old state."""
+    est = fc.estimator
+    old = est.attitude_filter
+    fresh = AttitudeFilter(new)
+    if old.initialised:
+        fresh.reset(old.q_wxyz, old.gyro_bias_frd_rad_s)
+    est.attitude_filter = fresh
+    est.params = dataclasses.replace(est.params, attitude=new)
+
+
+_PUSHERS = {"gains": _push_gains, "commander": _push_commander, "loop": _push_loop,
+            "attitude": _push_attitude}
