@@ -214,13 +214,20 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None) -> RunR
     events: list[tuple[float, str]] = []
     n = round(scenario.duration_s * cfg.control_rate_hz)
     prev_t = -1.0
+    times = np.arange(n) * loop.dt_s
+    tracks = scenario.setpoints(times)  # every channel's set-point at every cycle
+    names = list(tracks)
+    rows = list(zip(*[tracks[name].tolist() for name in names]))
+    last = None
     for k in range(n):
         t = k * loop.dt_s
         for ev in scenario.events_between(prev_t if prev_t >= 0 else -1e-9, t + 1e-12):
             events.append((t, _apply_event(fc, ev, scenario)))
         prev_t = t + 1e-12
-        sp = scenario.setpoint(t)
-        _apply_setpoint(fc, scenario, sp)
+        if rows[k] != last:
+            last = rows[k]
+            sp = dict(zip(names, last))
+            _apply_setpoint(fc, scenario, sp)
         loop.cycle()
         log.add(t, plant, fc, sp, scenario)
     wall = time.perf_counter() - wall0
@@ -267,6 +274,7 @@ def _apply_event(fc: FlightController, ev, scenario: Scenario) -> str:
 
 
 def _apply_setpoint(fc: FlightController, scenario: Scenario, sp: dict) -> None:
+    """Hand one set-point (the scenario's channels at a time) to the flight controller."""
     if scenario.input == "setpoint":
         fc.set_guided(
             Setpoint(
@@ -281,12 +289,15 @@ def _apply_setpoint(fc: FlightController, scenario: Scenario, sp: dict) -> None:
 
 
 class _Log:
+    """Raw rows in the loop (cheap), turned into unit-converted columns at the end."""
+
     NAMES = (
         "time_s", "north_m", "east_m", "down_m", "true_altitude_m", "est_altitude_m",
         "true_climb_m_s", "est_climb_m_s", "true_roll_deg", "true_pitch_deg", "true_yaw_deg",
         "est_roll_deg", "est_pitch_deg", "est_yaw_deg", "esc_0", "esc_1", "esc_2", "esc_3",
         "armed",
     )
+    _NAN_ATT = (math.nan, math.nan, math.nan)
 
     def __init__(self, every: int) -> None:
         self.every = every
@@ -298,25 +309,39 @@ class _Log:
         self._k += 1
         if (self._k - 1) % self.every:
             return
-        s = plant.state
-        roll, pitch, yaw = plant.euler_rad
         att, alt = fc.attitude, fc.altitude
-        est = (att.roll_rad, att.pitch_rad, att.yaw_rad) if att is not None else (math.nan,) * 3
-        esc = tuple(fc.output.commands)[:4] + (0.0,) * max(0, 4 - len(fc.output.commands))
-        deg = math.degrees
+        out = fc.output
         self.rows.append((
-            t, s[0], s[1], s[2], -s[2],
-            alt.altitude_m if alt is not None else math.nan, -s[5],
-            alt.climb_rate_m_s if alt is not None else math.nan,
-            deg(roll), deg(pitch), deg(yaw), deg(est[0]), deg(est[1]), deg(est[2]),
-            *esc, float(fc.output.armed),
+            t, plant.state,
+            (att.roll_rad, att.pitch_rad, att.yaw_rad) if att is not None else self._NAN_ATT,
+            (alt.altitude_m, alt.climb_rate_m_s) if alt is not None else self._NAN_ATT[:2],
+            out.commands, out.armed,
         ))
         if scenario.input == "setpoint":
             self.sp_rows.append((sp["altitude"], sp["roll"], sp["pitch"], sp["yaw"]))
 
     def columns(self) -> dict[str, np.ndarray]:
-        data = np.array(self.rows, dtype=float).reshape(-1, len(self.NAMES))
-        cols = {name: data[:, i] for i, name in enumerate(self.NAMES)}
+        n = len(self.rows)
+        t = np.array([r[0] for r in self.rows], dtype=float)
+        state = np.array([r[1] for r in self.rows], dtype=float).reshape(n, 13)
+        est = np.array([r[2] for r in self.rows], dtype=float).reshape(n, 3)
+        alt = np.array([r[3] for r in self.rows], dtype=float).reshape(n, 2)
+        esc = np.zeros((n, 4))
+        for i, r in enumerate(self.rows):
+            c = r[4][:4]
+            esc[i, : len(c)] = c
+        qw, qx, qy, qz = state[:, 6], state[:, 7], state[:, 8], state[:, 9]
+        roll = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+        pitch = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
+        yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        values = [
+            t, state[:, 0], state[:, 1], state[:, 2], -state[:, 2], alt[:, 0], -state[:, 5],
+            alt[:, 1], np.degrees(roll), np.degrees(pitch), np.degrees(yaw),
+            np.degrees(est[:, 0]), np.degrees(est[:, 1]), np.degrees(est[:, 2]),
+            esc[:, 0], esc[:, 1], esc[:, 2], esc[:, 3],
+            np.array([float(r[5]) for r in self.rows]),
+        ]
+        cols = dict(zip(self.NAMES, values, strict=True))
         if self.sp_rows:
             sp = np.array(self.sp_rows, dtype=float)
             for i, ch in enumerate(("altitude_m", "roll_deg", "pitch_deg", "yaw_deg")):

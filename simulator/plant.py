@@ -117,6 +117,7 @@ class Plant:
             cfg.gravity_m_s2,
         )
         self._derivative = self.body.derivative
+        self._stage_derivative = self.body.stage_derivative
         self.n_rotors = len(airframe.rotors)
         self.motors = MotorBank(
             self.n_rotors,
@@ -351,7 +352,13 @@ class Plant:
         f = self._derivative
         s = self._s
         h2 = 0.5 * h
-        if self._ge is None:
+        fs = self._stage_derivative
+        if fs is not None and self._ge is None:
+            k1 = f(s, *f0, wn, we, wd)
+            k2 = fs(s, k1, h2, *fh, wn, we, wd)
+            k3 = fs(s, k2, h2, *fh, wn, we, wd)
+            k4 = fs(s, k3, h, *f1, wn, we, wd)
+        elif self._ge is None:
             k1 = f(s, *f0, wn, we, wd)
             s2 = tuple([a + h2 * b for a, b in zip(s, k1)])
             k2 = f(s2, *fh, wn, we, wd)

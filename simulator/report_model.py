@@ -55,6 +55,7 @@ class ReportModel(Plant):
         self._jr = airframe.rotor_inertia_kg_m2
         self._spins = tuple(r.spin for r in airframe.rotors)
         self._derivative = self._make_euler_derivative()
+        self._stage_derivative = None
 
     def _make_euler_derivative(self):
         ixx, iyy, izz = self._ixx, self._iyy, self._izz

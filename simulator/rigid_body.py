@@ -71,8 +71,10 @@ class RigidBody:
         )
         if diagonal and isotropic_linear:
             self.derivative: Derivative = self._make_fast_derivative()
+            self.stage_derivative = self._make_fast_stage_derivative()
         else:
             self.derivative = self._make_general_derivative()
+            self.stage_derivative = None
 
     # ---------------------------------------------------------------------------------
     def _make_fast_derivative(self) -> Derivative:
@@ -112,6 +114,50 @@ class RigidBody:
             )
 
         return derivative
+
+    def _make_fast_stage_derivative(self):
+        """The fast derivative evaluated at ``s + c k`` (an RK4 stage state) without
+        building that state: only velocity, attitude and rates enter the derivative."""
+        m_inv = 1.0 / self.mass_kg
+        g = self.gravity_m_s2
+        kd = self.drag_linear[0] * m_inv
+        ixx, iyy, izz = self.inertia[0][0], self.inertia[1][1], self.inertia[2][2]
+        jxx, jyy, jzz = 1.0 / ixx, 1.0 / iyy, 1.0 / izz
+
+        def stage_derivative(s, k, c, thrust, tx, ty, tz, hr, wn, we, wd):
+            _, _, _, vx, vy, vz, qw, qx, qy, qz, p, q, r = s
+            _, _, _, kvx, kvy, kvz, kqw, kqx, kqy, kqz, kp, kq, kr = k
+            vx += c * kvx
+            vy += c * kvy
+            vz += c * kvz
+            qw += c * kqw
+            qx += c * kqx
+            qy += c * kqy
+            qz += c * kqz
+            p += c * kp
+            q += c * kq
+            r += c * kr
+            f = thrust * m_inv
+            hx = ixx * p
+            hy = iyy * q
+            hz = izz * r + hr
+            return (
+                vx,
+                vy,
+                vz,
+                -2.0 * f * (qx * qz + qw * qy) - kd * (vx - wn),
+                -2.0 * f * (qy * qz - qw * qx) - kd * (vy - we),
+                -f * (1.0 - 2.0 * (qx * qx + qy * qy)) - kd * (vz - wd) + g,
+                -0.5 * (qx * p + qy * q + qz * r),
+                0.5 * (qw * p + qy * r - qz * q),
+                0.5 * (qw * q + qz * p - qx * r),
+                0.5 * (qw * r + qx * q - qy * p),
+                (tx - (q * hz - r * hy)) * jxx,
+                (ty - (r * hx - p * hz)) * jyy,
+                (tz - (p * hy - q * hx)) * jzz,
+            )
+
+        return stage_derivative
 
     def _make_general_derivative(self) -> Derivative:
         """Full inertia tensor, per-axis linear and quadratic drag in the body frame."""
