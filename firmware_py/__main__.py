@@ -1,14 +1,285 @@
-"""Process entry point (filled in by the MAVLink SITL issue)."""
+"""``quad-fc`` / ``python -m firmware_py``: the flight-controller process.
+
+It connects to a PX4-style HIL simulator over UDP (default 127.0.0.1:4560), runs one
+control cycle per HIL_SENSOR and answers each with HIL_ACTUATOR_CONTROLS; it serves
+ground stations on PX4's ports: telemetry to UDP 14550 (QGroundControl, MAVProxy) from
+18570 and to 14540 (MAVSDK) from 14580, answering whoever talks to it. Everything binds
+to 127.0.0.1 unless told otherwise. Time for control comes only from the sensor
+samples; peer timeouts (RC, ground station) run on the wall clock.
+"""
 
 from __future__ import annotations
 
+import argparse
+import json
+import logging
+import math
+import select
+import signal
+import socket
 import sys
+import time
+from pathlib import Path
+
+log = logging.getLogger("quad-fc")
+
+
+def _hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    try:
+        p = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}") from None
+    if not 0 <= p <= 65535:
+        raise argparse.ArgumentTypeError(f"port out of range in {text!r}")
+    return (host or default_host, p)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="quad-fc", description=__doc__.splitlines()[0])
+    p.add_argument("--sim", type=_hostport, default=("127.0.0.1", 4560),
+                   help="simulator HOST:PORT (default 127.0.0.1:4560)")
+    p.add_argument("--hil-bind", type=_hostport, default=("127.0.0.1", 0),
+                   help="local HOST:PORT of the HIL socket (default 127.0.0.1, any port)")
+    p.add_argument("--gcs-bind", type=_hostport, default=("127.0.0.1", 18570),
+                   help="local HOST:PORT of the ground-station link (default :18570)")
+    p.add_argument("--gcs", type=_hostport, default=("127.0.0.1", 14550),
+                   help="where telemetry goes first (QGroundControl/MAVProxy, default :14550)")
+    p.add_argument("--api-bind", type=_hostport, default=("127.0.0.1", 14580),
+                   help="local HOST:PORT of the API link (default :14580)")
+    p.add_argument("--api", type=_hostport, default=("127.0.0.1", 14540),
+                   help="where API telemetry goes first (MAVSDK, default :14540)")
+    p.add_argument("--no-api", action="store_true", help="no second (MAVSDK) link")
+    p.add_argument("--airframe", default="report",
+                   help="airframe preset or TOML file the controller is configured for")
+    p.add_argument("--vehicle", type=Path, default=None,
+                   help="flight-controller vehicle config TOML (overrides --airframe)")
+    p.add_argument("--gains", choices=["default", "report"], default="default")
+    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (1-255)")
+    p.add_argument("--autopilot", choices=["ardupilot", "generic"], default="ardupilot",
+                   help="HEARTBEAT autopilot type (see firmware_py/gcs_link.py)")
+    p.add_argument("--params", type=Path, default=None,
+                   help="parameter file loaded at start and saved at exit (.params)")
+    p.add_argument("--declination", type=float, default=2.9,
+                   help="magnetic declination at the site [deg, east positive]")
+    p.add_argument("--stats", type=Path, default=None, help="write counters as JSON at exit")
+    p.add_argument("--tlog", type=Path, default=None,
+                   help="record all ground-station traffic to this .tlog")
+    p.add_argument("-v", "--verbose", action="store_true")
+    return p
+
+
+class _Stop(Exception):  # noqa: N818 - a signal, not an error
+    pass
+
+
+class FcProcess:
+    """Sockets, the select loop and the wiring of the core to its links."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from pymavlink.dialects.v20 import common as mavlink
+
+        from firmware_py.estimation import AttitudeFilterParams, EstimatorParams
+        from firmware_py.gcs_link import GcsLink
+        from firmware_py.hil_link import HilLink
+        from firmware_py.loop import FlightController
+
+        self.args = args
+        vehicle = _vehicle_config(args)
+        estimator = EstimatorParams(
+            attitude=AttitudeFilterParams(mag_declination_rad=math.radians(args.declination)))
+        self.fc = FlightController(vehicle, args.gains, estimator=estimator)
+        self.hil = HilLink(sysid=args.sysid)
+        autopilot = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if args.autopilot == "ardupilot"
+                     else mavlink.MAV_AUTOPILOT_GENERIC)
+        self.sockets: dict[str, socket.socket] = {}
+        self.links = {}
+        self.hil_sock = self._bind("HIL", args.hil_bind)
+        self.sockets["hil"] = self.hil_sock
+        self._tlog = open(args.tlog, "ab") if args.tlog else None  # noqa: SIM115
+        specs = [("gcs", args.gcs_bind, args.gcs)]
+        if not args.no_api:
+            specs.append(("api", args.api_bind, args.api))
+        params = None
+        for name, bind, dest in specs:
+            sock = self._bind(name.upper(), bind)
+            self.sockets[name] = sock
+            link = GcsLink(self.fc, params=params, sysid=args.sysid, autopilot=autopilot,
+                           destinations=(dest,), send=self._sender(sock))
+            params = link.params  # both links share one parameter table
+            self.links[name] = link
+        if args.params is not None and args.params.exists():
+            params.load(args.params)
+            params.apply_to(self.fc)
+            log.info("parameters loaded from %s", args.params)
+        self.params = params
+        self.sim_addr = args.sim
+        self._next_hb = 0.0
+        self._next_periodic = 0.0
+        self._sim_heard = False
+
+    def _bind(self, what: str, addr: tuple[str, int]) -> socket.socket:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind(addr)
+        except OSError as exc:
+            sock.close()
+            raise SystemExit(f"quad-fc: error: cannot bind {what} socket to "
+                             f"{addr[0]}:{addr[1]}: {exc.strerror or exc}") from None
+        sock.setblocking(False)
+        host, port = sock.getsockname()
+        log.info("%s link bound to %s:%d%s", what, host, port,
+                 " (loopback only)" if host.startswith("127.") else "")
+        return sock
+
+    def _sender(self, sock: socket.socket):
+        def send(data: bytes, address) -> None:
+            try:
+                sock.sendto(data, address)
+            except OSError:
+                pass  # a peer that went away: UDP, nothing to do
+            if self._tlog is not None:
+                self._log_tlog(data)
+        return send
+
+    def _log_tlog(self, data: bytes) -> None:
+        stamp = int(time.time() * 1e6)
+        self._tlog.write(stamp.to_bytes(8, "big") + data)
+
+    # The loop --------------------------------------------------------------------
+    def run(self) -> int:
+        socks = list(self.sockets.values())
+        names = {s: n for n, s in self.sockets.items()}
+        try:
+            while True:
+                now = time.monotonic()
+                self._housekeeping(now)
+                timeout = max(0.0, min(self._next_hb, self._next_periodic) - time.monotonic())
+                ready, _, _ = select.select(socks, [], [], timeout)
+                for sock in ready:
+                    self._drain(sock, names[sock])
+        except _Stop:
+            return 0
+        finally:
+            self.close()
+
+    def _housekeeping(self, now: float) -> None:
+        if now >= self._next_hb:
+            self._send_sim(self.hil.heartbeat(self.fc.output.armed))
+            self._next_hb = now + 1.0
+        if now >= self._next_periodic:
+            lost = any(link.rc_lost(now) for link in self.links.values())
+            self.fc.set_rc_lost(lost)
+            for link in self.links.values():
+                link.periodic(now)
+            self._next_periodic = now + 0.02
+
+    def _drain(self, sock: socket.socket, name: str) -> None:
+        for _ in range(256):  # bounded per wake-up, so no socket starves the others
+            try:
+                data, addr = sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return  # e.g. ICMP port unreachable from a peer not yet up
+            if name == "hil":
+                self._on_hil(data, addr)
+            else:
+                if self._tlog is not None:
+                    self._log_tlog(data)
+                self.links[name].handle_datagram(data, addr)
+
+    def _on_hil(self, data: bytes, addr) -> None:
+        if not self._sim_heard:
+            self._sim_heard = True
+            log.info("simulator heard from %s:%d", *addr)
+        for msg in self.hil.parse(data):
+            kind = msg.get_msgId()
+            if kind == 107:  # HIL_SENSOR
+                self._on_sensor(msg)
+            elif kind == 113:  # HIL_GPS
+                sample = self.hil.gps_sample(msg)
+                if sample is not None:
+                    self.links["gcs"].handle_gps(sample, forward=True)
+                    if "api" in self.links:
+                        self.links["api"].handle_gps(sample, forward=False)
+            else:
+                self.hil.counters.other += 1
+
+    def _on_sensor(self, msg) -> None:
+        c = self.hil.counters
+        c.sensor_received += 1
+        try:
+            out = self.fc.handle_sensor(msg)
+        except Exception:  # noqa: BLE001 - the core never should; never die on a datagram
+            c.bad_sensor += 1
+            log.exception("control cycle failed; motors held at the last safe output")
+            out = self.fc.output
+        else:
+            c.sensor_handled += 1
+        self._send_sim(self.hil.actuator_controls(msg.time_usec, out.commands, out.armed))
+        for link in self.links.values():
+            link.after_cycle()
+
+    def _send_sim(self, data: bytes) -> None:
+        try:
+            self.hil_sock.sendto(data, self.sim_addr)
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        if self.args.params is not None and self.params is not None:
+            try:
+                self.params.save(self.args.params)
+            except OSError as exc:
+                log.error("could not save parameters to %s: %s", self.args.params, exc)
+        if self.args.stats is not None:
+            stats = dict(vars(self.hil.counters))
+            stats["gcs"] = {n: vars(link.stats) for n, link in self.links.items()}
+            self.args.stats.write_text(json.dumps(stats, indent=2, default=str) + "\n")
+        for sock in self.sockets.values():
+            sock.close()
+        if self._tlog is not None:
+            self._tlog.close()
+        logging.shutdown()
+
+
+def _vehicle_config(args):
+    from firmware_py.config import VehicleConfig
+
+    if args.vehicle is not None:
+        try:
+            return VehicleConfig.from_toml(args.vehicle.read_text())
+        except (OSError, ValueError) as exc:
+            raise SystemExit(f"quad-fc: error: vehicle config {args.vehicle}: {exc}") from None
+    from quadsitl.vehicles import vehicle_config_for
+    from simulator.airframe import get_airframe
+
+    try:
+        return vehicle_config_for(get_airframe(args.airframe))
+    except ValueError as exc:
+        raise SystemExit(f"quad-fc: error: {exc}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
-    prog = "quad-fc" if "firmware_py" == "firmware_py" else "quad-gcs"
-    print(f"usage: {prog} ... (not available yet in this version)", file=sys.stderr)
-    return 2
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="quad-fc: %(message)s", stream=sys.stderr)
+    if not 1 <= args.sysid <= 255:
+        print("quad-fc: error: --sysid must be in 1..255", file=sys.stderr)
+        return 2
+    try:
+        proc = FcProcess(args)
+    except SystemExit as exc:
+        print(exc, file=sys.stderr)
+        return 2
+
+    def stop(signum, frame):
+        raise _Stop
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    return proc.run()
 
 
 if __name__ == "__main__":

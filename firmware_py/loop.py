@@ -113,6 +113,7 @@ class FlightController:
         self.controller.reset()
         self.mixer.reset()
         self.sticks: Sticks | None = None
+        self.rc_lost = False
         self.guided = Setpoint(altitude_m=0.0)
         self._hold_alt_m: float | None = None
         self._hold_yaw_rad: float | None = None
@@ -127,6 +128,10 @@ class FlightController:
     def set_sticks(self, sticks: Sticks | None) -> None:
         """New RC-style inputs (None: no RC)."""
         self.sticks = sticks
+
+    def set_rc_lost(self, lost: bool) -> None:
+        """RC input timed out (measured by the shell in wall time)."""
+        self.rc_lost = bool(lost)
 
     def set_guided(self, sp: Setpoint) -> None:
         """Set-points for GUIDED mode (altitude [m, up] and attitude [rad])."""
@@ -239,6 +244,7 @@ class FlightController:
             climb_rate_m_s=alt.climb_rate_m_s if alt is not None else 0.0,
             thrust_cmd_norm=min(max(thrust, 0.0), 1.0),
             throttle_stick_norm=_stick01(self.sticks.throttle) if self.sticks else None,
+            rc_lost=self.rc_lost,
             sensors_reason=reason,
         )
 

@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firmware_py.commander import FlightMode
-from firmware_py.config import RotorConfig, VehicleConfig
 from firmware_py.control import Setpoint
 from firmware_py.estimation import AttitudeFilterParams, EstimatorParams
 from firmware_py.intake import gps_sample_from_hil_gps
@@ -31,6 +30,7 @@ from simulator.plant import Plant, PlantConfig
 from simulator.sensor_suite import SensorConfig, SensorSuite
 
 from .scenario import Scenario, load_scenario
+from .vehicles import vehicle_config_for
 
 __all__ = ["RunConfig", "RunResult", "run_scenario", "vehicle_config_for"]
 
@@ -51,22 +51,6 @@ def mode_from_name(name: str) -> FlightMode:
     if key in _MODE_ALIASES:
         return _MODE_ALIASES[key]
     raise ValueError(f"unknown flight mode {name!r}: use one of {sorted(_MODE_ALIASES)}")
-
-
-def vehicle_config_for(airframe: Airframe, **overrides) -> VehicleConfig:
-    """The flight controller's configuration for an airframe (what a user would enter)."""
-    b = airframe.thrust_coeff_n_s2
-    inertia = airframe.inertia_kg_m2
-    data = dict(
-        mass_kg=airframe.mass_kg,
-        rotors=tuple(RotorConfig(tuple(r.position_frd_m), r.spin) for r in airframe.rotors),
-        max_thrust_per_rotor_n=b * airframe.rotor_speed_max_rad_s**2,
-        yaw_moment_per_thrust_m=airframe.torque_coeff_n_m_s2 / b,
-        thrust_model_factor=0.0 if airframe.thrust_linear_esc else 1.0,
-        inertia_diag_kg_m2=(inertia[0][0], inertia[1][1], inertia[2][2]),
-    )
-    data.update(overrides)
-    return VehicleConfig(**data)
 
 
 @dataclass(frozen=True)
