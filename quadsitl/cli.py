@@ -50,6 +50,47 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_up(args: argparse.Namespace) -> int:
+    import signal
+
+    from .stack import Stack, StackConfig, connection_help
+
+    cfg = StackConfig(airframe=args.airframe, gains=args.gains, realtime=not args.lockstep,
+                      seed=args.seed, sysid=args.sysid, sim_port=args.sim_port,
+                      gcs_port=args.gcs_port, api_port=args.api_port,
+                      bind_host=args.bind, gcs_host=args.gcs_host,
+                      tlog=Path(args.tlog) if args.tlog else None)
+    stack = Stack(cfg)
+    stopping = []
+
+    def on_signal(signum, frame):
+        stopping.append(signum)
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        stack.start()
+    except RuntimeError as exc:
+        print(f"quadsitl: error: {exc}", file=sys.stderr)
+        stack.stop()
+        return 1
+    mode = "lockstep" if args.lockstep else "real time"
+    print(f"quadsitl: stack up ({mode}, airframe {cfg.airframe}, {cfg.gains} gains, "
+          f"bound to {cfg.bind_host}); connect with:")
+    print(connection_help(cfg))
+    print("Ctrl-C stops both processes.", flush=True)
+    dead = None
+    while not stopping and dead is None:
+        dead = stack.wait_any(timeout_s=0.5)
+    codes = stack.stop()
+    if dead is not None:
+        print(f"quadsitl: the {dead} process exited ({codes[dead]}); stopped the stack",
+              file=sys.stderr)
+        return 1
+    print("quadsitl: stopped")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadsitl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -70,6 +111,21 @@ def build_parser() -> argparse.ArgumentParser:
                      help="plant integration rate [Hz] (default 500)")
     fly.add_argument("--noise-free", action="store_true", help="ideal sensors")
     fly.set_defaults(func=_cmd_fly)
+    up = sub.add_parser("up", help="start the plant and flight-controller processes")
+    up.add_argument("--airframe", default="report", help="preset name or TOML file")
+    up.add_argument("--gains", choices=["report", "default"], default="default")
+    up.add_argument("--seed", type=int, default=1)
+    up.add_argument("--sysid", type=int, default=1)
+    up.add_argument("--lockstep", action="store_true",
+                    help="lockstep instead of real time (as fast as the CPUs allow)")
+    up.add_argument("--sim-port", type=int, default=4560)
+    up.add_argument("--gcs-port", type=int, default=14550)
+    up.add_argument("--api-port", type=int, default=14540)
+    up.add_argument("--bind", default="127.0.0.1", help="address the processes bind to")
+    up.add_argument("--gcs-host", default="127.0.0.1",
+                    help="host that telemetry is sent to (default 127.0.0.1)")
+    up.add_argument("--tlog", default=None, help="record the GCS traffic to this .tlog")
+    up.set_defaults(func=_cmd_up)
     return parser
 
 

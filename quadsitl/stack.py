@@ -1,0 +1,140 @@
+"""Start and stop the SITL stack: the plant process and the flight-controller process.
+
+``Stack`` launches ``python -m simulator`` and ``python -m firmware_py`` as children
+(their own process group each, so a Ctrl-C reaches them once, from us), waits for them
+with bounded timeouts and stops them with SIGINT, then SIGTERM, then SIGKILL: nothing is
+left behind.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = ["Stack", "StackConfig", "free_udp_port"]
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port that is free on ``host`` right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class StackConfig:
+    """Ports and options of one stack (PX4's defaults)."""
+
+    airframe: str = "report"
+    gains: str = "default"
+    realtime: bool = True
+    seed: int = 1
+    sysid: int = 1
+    sim_port: int = 4560
+    gcs_bind_port: int = 18570
+    gcs_port: int = 14550
+    api_bind_port: int = 14580
+    api_port: int = 14540
+    bind_host: str = "127.0.0.1"
+    gcs_host: str = "127.0.0.1"
+    autopilot: str = "ardupilot"
+    tlog: Path | None = None
+    stats_dir: Path | None = None
+    sim_args: list[str] = field(default_factory=list)
+    fc_args: list[str] = field(default_factory=list)
+
+
+class Stack:
+    """The two processes of a running stack."""
+
+    def __init__(self, cfg: StackConfig) -> None:
+        self.cfg = cfg
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def _commands(self) -> dict[str, list[str]]:
+        c = self.cfg
+        sim = [sys.executable, "-m", "simulator", "--airframe", c.airframe, "--seed", str(c.seed),
+               "--bind", c.bind_host, "--port", str(c.sim_port)]
+        if c.realtime:
+            sim.append("--realtime")
+        fc = [sys.executable, "-m", "firmware_py", "--sim", f"{c.bind_host}:{c.sim_port}",
+              "--airframe", c.airframe, "--gains", c.gains, "--sysid", str(c.sysid),
+              "--gcs-bind", f"{c.bind_host}:{c.gcs_bind_port}",
+              "--gcs", f"{c.gcs_host}:{c.gcs_port}",
+              "--api-bind", f"{c.bind_host}:{c.api_bind_port}",
+              "--api", f"{c.gcs_host}:{c.api_port}", "--autopilot", c.autopilot]
+        if c.tlog is not None:
+            fc += ["--tlog", str(c.tlog)]
+        if c.stats_dir is not None:
+            sim += ["--stats", str(Path(c.stats_dir) / "sim_stats.json")]
+            fc += ["--stats", str(Path(c.stats_dir) / "fc_stats.json")]
+        return {"sim": sim + c.sim_args, "fc": fc + c.fc_args}
+
+    def start(self, stdout=None, stderr=None) -> None:
+        """Start the plant, then the flight controller (which talks first)."""
+        env = dict(os.environ)
+        root = str(Path(__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+        for name, cmd in self._commands().items():
+            self.procs[name] = subprocess.Popen(
+                cmd, stdout=stdout, stderr=stderr, env=env, start_new_session=True)
+            if name == "sim":
+                time.sleep(0.3)
+                if self.procs["sim"].poll() is not None:
+                    raise RuntimeError("the plant process exited at start (see its error)")
+
+    def alive(self) -> dict[str, bool]:
+        return {name: p.poll() is None for name, p in self.procs.items()}
+
+    def wait_any(self, timeout_s: float | None = None) -> str | None:
+        """Block until a child exits (its name) or ``timeout_s`` passes (None)."""
+        end = None if timeout_s is None else time.monotonic() + timeout_s
+        while end is None or time.monotonic() < end:
+            for name, p in self.procs.items():
+                if p.poll() is not None:
+                    return name
+            time.sleep(0.1)
+        return None
+
+    def stop(self, timeout_s: float = 5.0) -> dict[str, int]:
+        """SIGINT each child (FC first), then SIGTERM, then SIGKILL; their exit codes."""
+        for name in ("fc", "sim"):
+            p = self.procs.get(name)
+            if p is None or p.poll() is not None:
+                continue
+            for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0),
+                              (signal.SIGKILL, 2.0)):
+                try:
+                    p.send_signal(sig)
+                except ProcessLookupError:
+                    break
+                try:
+                    p.wait(timeout=wait)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
+        return {name: p.returncode for name, p in self.procs.items()}
+
+    def __enter__(self) -> Stack:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def connection_help(cfg: StackConfig) -> str:
+    """What to type to connect the usual tools to this stack."""
+    return "\n".join([
+        f"  QGroundControl: listens on UDP {cfg.gcs_port} by default: just start it",
+        f"  MAVProxy:       mavproxy.py --master=udpin:127.0.0.1:{cfg.gcs_port}",
+        f"  MAVSDK:         await drone.connect('udpin://0.0.0.0:{cfg.api_port}')"
+        f"  (4.x: add_any_connection(\"udpin://0.0.0.0:{cfg.api_port}\"))",
+        f"  quad-gcs:       quad-gcs --url udpin:127.0.0.1:{cfg.gcs_port} status",
+    ])
