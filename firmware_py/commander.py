@@ -465,6 +465,20 @@ class Commander:
         """Limits and timings in use."""
         return self._p
 
+    @params.setter
+    def params(self, params: CommanderParams) -> None:
+        if not isinstance(params, CommanderParams):
+            raise ValueError(f"params: expected CommanderParams, got {type(params).__name__}")
+        self._p = params
+
+    def arming_refusal(self) -> str | None:
+        """Why an arm request would be refused now (None: it would be accepted)."""
+        if self.armed:
+            return None
+        if self._last is None:
+            return "no sensor data"
+        return self._arming_refusal(self._last)
+
     @property
     def state(self) -> VehicleState:
         """Current vehicle state."""

@@ -935,8 +935,7 @@ class GcsLink:
         converged = fc.estimator.attitude_filter.converged
         rc_seen = self._rc_last is not None
         rc_ok = rc_seen and not self.rc_lost()
-        prearm_ok = bool(converged and h.imu_healthy and h.baro.healthy and (
-            fc.status is None or not fc.status.failsafe))
+        prearm_ok = fc.commander.armed or fc.commander.arming_refusal() is None
         items = (  # (bit, present, enabled, healthy)
             (M.MAV_SYS_STATUS_SENSOR_3D_GYRO, True, True, h.gyro.healthy),
             (M.MAV_SYS_STATUS_SENSOR_3D_ACCEL, True, True, h.accel.healthy),

@@ -823,7 +823,7 @@ def _push_gains(fc: Any, new: GainSet) -> None:
 
 def _push_commander(fc: Any, new: CommanderParams) -> None:
     # Commander has no params setter yet; its state must survive (it may be flying).
-    fc.commander._p = new
+    fc.commander.params = new
 
 
 def _push_loop(fc: Any, new: LoopParams) -> None:
