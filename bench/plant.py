@@ -2,7 +2,7 @@
 
     python bench/plant.py [--airframe report] [--steps 20000] [--repeats 7]
 
-Prints the median cost of one ``Plant.step`` (RK4, motors, battery) for the airframe
+Prints the median (and the best) over batches of the cost of one ``Plant.step`` (RK4, motors, battery) for the airframe
 with wind and ground effect off, the cost with sensors, Dryden wind and ground effect
 on, and, when RotorPy is installed (``pip install '.[bench]'``), RotorPy's
 ``Multirotor.step`` on the same airframe in the same run, with the ratio.
@@ -24,7 +24,7 @@ from simulator.plant import Plant, PlantConfig  # noqa: E402
 from simulator.sensor_suite import SensorSuite  # noqa: E402
 
 
-def _median_step_us(plant: Plant, steps: int, repeats: int, sensors: bool) -> float:
+def _median_step_us(plant: Plant, steps: int, repeats: int, sensors: bool):
     dt = 0.001
     w = plant.airframe.hover_rotor_speed_rad_s
     commands = [0.70, 0.71, 0.69, 0.70]
@@ -41,7 +41,7 @@ def _median_step_us(plant: Plant, steps: int, repeats: int, sensors: bool) -> fl
                 plant.read_sensors(dt)
         samples.append((time.perf_counter() - t0) / steps * 1e6)
         plant.reset(position_ned_m=(0, 0, -0.3), rotor_speeds_rad_s=[w] * plant.n_rotors)
-    return statistics.median(samples)
+    return statistics.median(samples), min(samples)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     frame = get_airframe(args.airframe)
 
     base = Plant(frame, PlantConfig())
-    us_base = _median_step_us(base, args.steps, args.repeats, sensors=False)
+    us_base, best_base = _median_step_us(base, args.steps, args.repeats, sensors=False)
     full = Plant(
         frame,
         PlantConfig(ground_effect=True),
@@ -61,11 +61,13 @@ def main(argv: list[str] | None = None) -> int:
         ground_effect_gain=ground_effect_gain,
         sensors=SensorSuite(seed=1),
     )
-    us_full = _median_step_us(full, args.steps, args.repeats, sensors=True)
+    us_full, best_full = _median_step_us(full, args.steps, args.repeats, sensors=True)
 
     print(f"airframe: {frame.name} ({frame.frame} frame), physics 1 kHz, RK4")
-    print(f"plant step, wind and ground effect off:           {us_base:7.2f} us")
-    print(f"plant step + sensors, Dryden wind, ground effect: {us_full:7.2f} us")
+    print(f"plant step, wind and ground effect off:           {us_base:7.2f} us"
+          f" (best batch {best_base:.2f})")
+    print(f"plant step + sensors, Dryden wind, ground effect: {us_full:7.2f} us"
+          f" (best batch {best_full:.2f})")
     print(f"real-time factor of the bare plant at 1 kHz:      {1e3 / us_base:7.1f} x")
     try:
         from rotorpy_ref import have_rotorpy, rotorpy_params_from_airframe, time_rotorpy_step

@@ -48,6 +48,10 @@ class LoopParams:
         ALT_HOLD: throttle stick within 0.5 +- this holds altitude.
     takeoff_speed_m_s : float
         Climb rate of the TAKEOFF altitude ramp [m/s].
+    commander_every : int
+        The commander (arming, modes, landing detection) runs every this many control
+        cycles (5: 50 Hz at 250 Hz, like PX4's land detector); a request (arm, mode,
+        take-off, ...) makes it run at the next cycle.
     """
 
     max_tilt_rad: float = math.radians(35.0)
@@ -56,6 +60,7 @@ class LoopParams:
     max_descent_rate_m_s: float = 1.5
     throttle_deadband: float = 0.1
     takeoff_speed_m_s: float = 1.5
+    commander_every: int = 5
 
 
 @dataclass(frozen=True)
@@ -122,6 +127,7 @@ class FlightController:
         self._last_mix: MixerOutput | None = None
         self._last_output = ActuatorOutput(0, (0.0,) * self._n, False, None)
         self.status: CommanderOutput | None = None
+        self._commander_due = True
         self.cycles = 0
 
     # Inputs between cycles -----------------------------------------------------------
@@ -131,6 +137,8 @@ class FlightController:
 
     def set_rc_lost(self, lost: bool) -> None:
         """RC input timed out (measured by the shell in wall time)."""
+        if bool(lost) != self.rc_lost:
+            self._commander_due = True
         self.rc_lost = bool(lost)
 
     def set_guided(self, sp: Setpoint) -> None:
@@ -144,18 +152,23 @@ class FlightController:
             self.estimator.update_gps(accepted)
 
     def arm(self, force: bool = False) -> CommandResult:
+        self._commander_due = True
         return self.commander.request_arm(force)
 
     def disarm(self, force: bool = False) -> CommandResult:
+        self._commander_due = True
         return self.commander.request_disarm(force)
 
     def set_mode(self, mode: FlightMode) -> CommandResult:
+        self._commander_due = True
         return self.commander.request_mode(mode)
 
     def takeoff(self, altitude_m: float) -> CommandResult:
+        self._commander_due = True
         return self.commander.request_takeoff(altitude_m)
 
     def land(self) -> CommandResult:
+        self._commander_due = True
         return self.commander.request_land()
 
     # Readings ------------------------------------------------------------------------
@@ -179,8 +192,10 @@ class FlightController:
             return self._last_output
         att, alt = self.estimator.update(result)
         dt = result.dt_s
-        status = self.commander.update(self._commander_inputs(result, att, alt))
-        self.status = status
+        if self._commander_due or self.cycles % self.params.commander_every == 0:
+            self._commander_due = False
+            self.status = self.commander.update(self._commander_inputs(result, att, alt))
+        status = self.status
         self.cycles += 1
         if not status.armed or att is None or alt is None:
             return self._idle(result.time_us, armed=status.armed)

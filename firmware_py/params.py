@@ -151,6 +151,7 @@ WORD_ABBREVIATIONS: dict[str, str] = {
     "correction": "COR", "learn": "LRN", "delay": "DLY", "gravity": "GRAV",
     "accel": "ACC", "gyro": "GYR", "angle": "ANG", "output": "OUT",
     "declination": "DECL", "reset": "RST", "velocity": "VEL", "buffer": "BUF",
+    "commander": "CMDR", "every": "EVERY",
 }
 """Word -> abbreviation used when deriving names from field names."""
 

@@ -5,6 +5,17 @@ controller's cycle (the same :class:`firmware_py.loop.FlightController` the FC p
 runs) turns them into motor commands, and the plant advances one control period at its
 physics rate with those commands. Nothing but sensor samples reaches the controller.
 
+The procedure (warm-up on the ground, take-off and settling for a hovering start, the
+scenario's set-points and events at their times) is
+:class:`firmware_py.scenario_driver.ScenarioDriver`, the same object the flight-controller
+process runs on the HIL_SENSOR times it receives (`quadsitl.stack_runner`), and the log
+is the same :class:`firmware_py.flight_log.FlightLog`. With ``wire_precision`` (default)
+the sensor fields and motor commands are rounded to float32 as MAVLink carries them, so
+an in-process run is bit-identical in its control path (estimate, set-points, ESC
+commands) to the same run through the plant and flight-controller processes; with
+``truth="hil"`` the true state is also logged through HIL_STATE_QUATERNION's resolution,
+as the FC process logs it, and the whole time series is identical.
+
 The flight controller is told the airframe's constants (mass, geometry, maximum thrust,
 thrust model, inertia) the way a user configures a real one: see
 :func:`vehicle_config_for`.
@@ -13,44 +24,39 @@ thrust model, inertia) the way a user configures a real one: see
 from __future__ import annotations
 
 import math
+import struct
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from firmware_py.commander import FlightMode
-from firmware_py.control import Setpoint
 from firmware_py.estimation import AttitudeFilterParams, EstimatorParams
+from firmware_py.flight_log import FlightLog
 from firmware_py.intake import gps_sample_from_hil_gps
-from firmware_py.loop import FlightController, Sticks
+from firmware_py.loop import FlightController
+from firmware_py.scenario_driver import Phase, ProcedureParams, ScenarioDriver, mode_from_name
 from simulator.airframe import Airframe, get_airframe
 from simulator.environment import Wind, WindParams, ground_effect_gain
-from simulator.hil import hil_gps, hil_sensor
+from simulator.geo import LocalProjection
+from simulator.hil import (
+    HilSensor,
+    hil_gps,
+    hil_sensor_fields,
+    hil_state_quaternion,
+    state_from_hil_state_quaternion,
+)
 from simulator.plant import Plant, PlantConfig
 from simulator.sensor_suite import SensorConfig, SensorSuite
 
 from .scenario import Scenario, load_scenario
 from .vehicles import vehicle_config_for
 
-__all__ = ["RunConfig", "RunResult", "run_scenario", "vehicle_config_for"]
+__all__ = ["RunConfig", "RunResult", "mode_from_name", "run_scenario", "vehicle_config_for"]
 
-_MODE_ALIASES = {
-    "stabilize": FlightMode.STABILIZE,
-    "stabilized": FlightMode.STABILIZE,
-    "althold": FlightMode.ALT_HOLD,
-    "alt_hold": FlightMode.ALT_HOLD,
-    "guided": FlightMode.GUIDED,
-    "offboard": FlightMode.GUIDED,
-    "takeoff": FlightMode.TAKEOFF,
-    "land": FlightMode.LAND,
-}
-
-
-def mode_from_name(name: str) -> FlightMode:
-    key = name.strip().lower().replace("-", "_")
-    if key in _MODE_ALIASES:
-        return _MODE_ALIASES[key]
-    raise ValueError(f"unknown flight mode {name!r}: use one of {sorted(_MODE_ALIASES)}")
+TRUTH_SOURCES = ("exact", "hil")
+_F32_13 = struct.Struct("<13f")  # HIL_SENSOR's float fields, xacc .. temperature
+_F32_4 = struct.Struct("<4f")
+_F32_3 = struct.Struct("<3f")
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,13 @@ class RunConfig:
     plant_mass_scale, plant_inertia_scale : float
         The plant's true mass and inertia relative to the airframe the flight
         controller is told about (robustness studies).
+    wire_precision : bool
+        Round the HIL_SENSOR fields and the ESC commands to float32, as the MAVLink
+        messages between the processes do (False: full float64 precision).
+    truth : str
+        Source of the logged true state: ``"exact"`` (the plant's float64 state) or
+        ``"hil"`` (through HIL_STATE_QUATERNION's resolution, as the FC process logs it:
+        about 1 cm position, 1 mm altitude, 1 cm/s velocity).
     """
 
     gains: str = "default"
@@ -96,8 +109,8 @@ class RunConfig:
     physics_rate_hz: float = 500.0
     seed: int = 1
     noise_free: bool = False
-    warmup_s: float = 8.0
-    hover_settle_s: float = 8.0
+    warmup_s: float = ProcedureParams.warmup_s
+    hover_settle_s: float = ProcedureParams.hover_settle_s
     wind: WindParams | None = None
     ground_effect: bool = False
     log_every: int = 1
@@ -105,6 +118,17 @@ class RunConfig:
     vehicle_overrides: dict = field(default_factory=dict)
     plant_mass_scale: float = 1.0
     plant_inertia_scale: float = 1.0
+    wire_precision: bool = True
+    truth: str = "exact"
+
+    def __post_init__(self) -> None:
+        if self.truth not in TRUTH_SOURCES:
+            raise ValueError(f"truth: use one of {list(TRUTH_SOURCES)}, got {self.truth!r}")
+
+    @property
+    def procedure(self) -> ProcedureParams:
+        """The warm-up and hover-settle times as the scenario driver takes them."""
+        return ProcedureParams(warmup_s=self.warmup_s, hover_settle_s=self.hover_settle_s)
 
 
 @dataclass
@@ -156,12 +180,34 @@ class _Loop:
             raise ValueError("physics_rate_hz must be a whole multiple of control_rate_hz")
         self.h = self.dt_s / self.n_sub
         self._last_mag = self._last_baro = None
+        gps = plant.sensors.config.gps
+        self._projection = LocalProjection(gps.home_lat_deg, gps.home_lon_deg,
+                                           gps.home_alt_amsl_m)
 
-    def cycle(self) -> None:
+    def sample_time_us(self) -> int:
+        """HIL_SENSOR ``time_usec`` of the next sample (the plant's time)."""
+        return self.cfg.time_offset_us + round(self.plant.time_s * 1e6)
+
+    def truth(self, t_us: int) -> tuple[float, ...]:
+        """The true state at the sample time, as configured (``RunConfig.truth``)."""
+        plant = self.plant
+        if self.cfg.truth == "exact":
+            return plant.state
+        g = hil_state_quaternion(t_us, plant.state, plant.specific_force_frd_m_s2(),
+                                 self._projection, plant.wind_ned_m_s)
+        q = _F32_4.unpack(_F32_4.pack(*g.attitude_quaternion))  # float32 on the wire
+        p, q_, r = _F32_3.unpack(_F32_3.pack(g.rollspeed, g.pitchspeed, g.yawspeed))
+        g = replace(g, attitude_quaternion=q, rollspeed=p, pitchspeed=q_, yawspeed=r)
+        return state_from_hil_state_quaternion(g, self._projection)
+
+    def cycle(self, t_us: int) -> None:
+        """Sample the sensors at ``t_us``, run the FC cycle, step the plant one period."""
         plant, fc = self.plant, self.fc
         readings = plant.read_sensors(self.dt_s)
-        t_us = self.cfg.time_offset_us + round(plant.time_s * 1e6)
-        msg = hil_sensor(t_us, readings, self._last_mag, self._last_baro)
+        fields = hil_sensor_fields(t_us, readings, self._last_mag, self._last_baro)
+        if self.cfg.wire_precision:  # as HIL_SENSOR carries them: float32
+            fields = (fields[0], *_F32_13.unpack(_F32_13.pack(*fields[1:14])), *fields[14:])
+        msg = HilSensor(*fields)
         if readings.mag is not None:
             self._last_mag = readings.mag
         if readings.baro is not None:
@@ -169,15 +215,25 @@ class _Loop:
         if readings.gps is not None:
             fc.handle_gps(gps_sample_from_hil_gps(hil_gps(t_us, readings.gps)))
         out = fc.handle_sensor(msg)
+        commands = out.commands
+        if self.cfg.wire_precision:  # as HIL_ACTUATOR_CONTROLS carries them: float32
+            commands = struct.unpack(f"<{len(commands)}f", struct.pack(f"<{len(commands)}f",
+                                                                      *commands))
         plant.motors_enabled = out.armed
         h = self.h
-        plant.step(h, esc_commands=out.commands)
+        plant.step(h, esc_commands=commands)
         for _ in range(self.n_sub - 1):
             plant.step(h)
 
 
 def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None) -> RunResult:
-    """Fly a scenario in process and return the logged columns."""
+    """Fly a scenario in process and return the logged columns.
+
+    Raises
+    ------
+    RuntimeError
+        The take-off of a hovering start was refused after the warm-up.
+    """
     cfg = cfg or RunConfig()
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
@@ -189,145 +245,27 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None) -> RunR
     fc = _build_fc(airframe, cfg, plant.sensors.config)
     loop = _Loop(plant, fc, cfg)
     plant.reset()
+    driver = ScenarioDriver(scenario, cfg.procedure)
+    log = FlightLog(cfg.log_every, setpoints=scenario.input == "setpoint")
     wall0 = time.perf_counter()
-    _warm_up(loop, cfg, scenario)
-    warm_wall = time.perf_counter() - wall0
-    wall0 = time.perf_counter()
-    t0 = plant.time_s
-    log = _Log(cfg.log_every)
-    events: list[tuple[float, str]] = []
-    n = round(scenario.duration_s * cfg.control_rate_hz)
-    prev_t = -1.0
-    times = np.arange(n) * loop.dt_s
-    tracks = scenario.setpoints(times)  # every channel's set-point at every cycle
-    names = list(tracks)
-    rows = list(zip(*[tracks[name].tolist() for name in names]))
-    last = None
-    for k in range(n):
-        t = k * loop.dt_s
-        for ev in scenario.events_between(prev_t if prev_t >= 0 else -1e-9, t + 1e-12):
-            events.append((t, _apply_event(fc, ev, scenario)))
-        prev_t = t + 1e-12
-        if rows[k] != last:
-            last = rows[k]
-            sp = dict(zip(names, last))
-            _apply_setpoint(fc, scenario, sp)
-        loop.cycle()
-        log.add(t, plant, fc, sp, scenario)
-    wall = time.perf_counter() - wall0
-    return RunResult(log.columns(), scenario, plant.time_s - t0, wall, fc.cycles, events,
-                     warmup_sim_s=t0, warmup_wall_s=warm_wall)
-
-
-def _warm_up(loop: _Loop, cfg: RunConfig, scenario: Scenario) -> None:
-    """Let the estimator converge on the ground; for a scenario that starts in the air,
-    take off in GUIDED to its initial altitude and settle there first."""
-    for _ in range(round(cfg.warmup_s * cfg.control_rate_hz)):
-        loop.cycle()
-    if scenario.start != "hover":
-        return
-    fc = loop.fc
-    fc.set_guided(Setpoint(altitude_m=scenario.initial_altitude_m))
-    result = fc.arm()
-    if not result.accepted:
-        raise RuntimeError(f"could not arm after warm-up: {result.reason}")
-    fc.set_mode(FlightMode.GUIDED)
-    for _ in range(round(cfg.hover_settle_s * cfg.control_rate_hz)):
-        loop.cycle()
-
-
-def _apply_event(fc: FlightController, ev, scenario: Scenario) -> str:
-    action = ev.action
-    if action == "arm":
-        result = fc.arm()
-        if scenario.input == "setpoint":
-            fc.set_mode(FlightMode.GUIDED)
-        elif scenario.mode:
-            fc.set_mode(mode_from_name(scenario.mode))
-    elif action == "disarm":
-        result = fc.disarm()
-    elif action == "takeoff":
-        result = fc.takeoff(ev.altitude_m)
-    elif action == "land":
-        result = fc.land()
-    elif action == "mode":
-        result = fc.set_mode(mode_from_name(ev.name))
-    else:
-        return f"{action}: not supported in this version"
-    return f"{action}: {'accepted' if result.accepted else 'refused: ' + result.reason}"
-
-
-def _apply_setpoint(fc: FlightController, scenario: Scenario, sp: dict) -> None:
-    """Hand one set-point (the scenario's channels at a time) to the flight controller."""
-    if scenario.input == "setpoint":
-        fc.set_guided(
-            Setpoint(
-                altitude_m=sp["altitude"],
-                roll_rad=math.radians(sp["roll"]),
-                pitch_rad=math.radians(sp["pitch"]),
-                yaw_rad=math.radians(sp["yaw"]),
-            )
-        )
-    else:
-        fc.set_sticks(Sticks(sp["throttle"], sp["roll"], sp["pitch"], sp["yaw"]))
-
-
-class _Log:
-    """Raw rows in the loop (cheap), turned into unit-converted columns at the end."""
-
-    NAMES = (
-        "time_s", "north_m", "east_m", "down_m", "true_altitude_m", "est_altitude_m",
-        "true_climb_m_s", "est_climb_m_s", "true_roll_deg", "true_pitch_deg", "true_yaw_deg",
-        "est_roll_deg", "est_pitch_deg", "est_yaw_deg", "esc_0", "esc_1", "esc_2", "esc_3",
-        "armed",
-    )
-    _NAN_ATT = (math.nan, math.nan, math.nan)
-
-    def __init__(self, every: int) -> None:
-        self.every = every
-        self.rows: list[tuple] = []
-        self.sp_rows: list[tuple] = []
-        self._k = 0
-
-    def add(self, t: float, plant: Plant, fc: FlightController, sp: dict, scenario) -> None:
-        self._k += 1
-        if (self._k - 1) % self.every:
-            return
-        att, alt = fc.attitude, fc.altitude
-        out = fc.output
-        self.rows.append((
-            t, plant.state,
-            (att.roll_rad, att.pitch_rad, att.yaw_rad) if att is not None else self._NAN_ATT,
-            (alt.altitude_m, alt.climb_rate_m_s) if alt is not None else self._NAN_ATT[:2],
-            out.commands, out.armed,
-        ))
-        if scenario.input == "setpoint":
-            self.sp_rows.append((sp["altitude"], sp["roll"], sp["pitch"], sp["yaw"]))
-
-    def columns(self) -> dict[str, np.ndarray]:
-        n = len(self.rows)
-        t = np.array([r[0] for r in self.rows], dtype=float)
-        state = np.array([r[1] for r in self.rows], dtype=float).reshape(n, 13)
-        est = np.array([r[2] for r in self.rows], dtype=float).reshape(n, 3)
-        alt = np.array([r[3] for r in self.rows], dtype=float).reshape(n, 2)
-        esc = np.zeros((n, 4))
-        for i, r in enumerate(self.rows):
-            c = r[4][:4]
-            esc[i, : len(c)] = c
-        qw, qx, qy, qz = state[:, 6], state[:, 7], state[:, 8], state[:, 9]
-        roll = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
-        pitch = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
-        yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-        values = [
-            t, state[:, 0], state[:, 1], state[:, 2], -state[:, 2], alt[:, 0], -state[:, 5],
-            alt[:, 1], np.degrees(roll), np.degrees(pitch), np.degrees(yaw),
-            np.degrees(est[:, 0]), np.degrees(est[:, 1]), np.degrees(est[:, 2]),
-            esc[:, 0], esc[:, 1], esc[:, 2], esc[:, 3],
-            np.array([float(r[5]) for r in self.rows]),
-        ]
-        cols = dict(zip(self.NAMES, values, strict=True))
-        if self.sp_rows:
-            sp = np.array(self.sp_rows, dtype=float)
-            for i, ch in enumerate(("altitude_m", "roll_deg", "pitch_deg", "yaw_deg")):
-                cols[f"sp_{ch}"] = sp[:, i]
-        return cols
+    scenario_wall0 = None
+    while not driver.finished:
+        t_us = loop.sample_time_us()
+        phase = driver.before_sample(fc, t_us)
+        if phase is Phase.DONE:
+            break
+        if phase is Phase.SCENARIO:
+            if scenario_wall0 is None:
+                scenario_wall0 = time.perf_counter()
+            truth = loop.truth(t_us)
+            loop.cycle(t_us)
+            log.add(driver.scenario_time_s, truth, fc, driver.setpoint)
+        else:
+            loop.cycle(t_us)
+    end = time.perf_counter()
+    if driver.error:
+        raise RuntimeError(driver.error)
+    t0 = (driver.start_us - driver.first_us) / 1e6
+    return RunResult(log.columns(), scenario, driver.scenario_elapsed_s, end - scenario_wall0,
+                     fc.cycles, driver.events, warmup_sim_s=t0,
+                     warmup_wall_s=scenario_wall0 - wall0)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from .environment import GRAVITY_M_S2
 from .sensors import ISA_EXPONENT, ISA_LAPSE_RATE_K_M, ISA_SEA_LEVEL_TEMPERATURE_K
@@ -35,6 +36,7 @@ __all__ = [
     "hil_sensor",
     "hil_sensor_fields",
     "hil_state_quaternion",
+    "state_from_hil_state_quaternion",
 ]
 
 BITS_ACCEL = 0b111
@@ -43,9 +45,11 @@ BITS_MAG = 0b111 << 6
 BITS_BARO = (1 << 9) | (1 << 11) | (1 << 12)  # abs_pressure, pressure_alt, temperature
 
 
-@dataclass(frozen=True, slots=True)
-class HilSensor:
-    """The fields of one HIL_SENSOR message (MAVLink names and units)."""
+class HilSensor(NamedTuple):
+    """The fields of one HIL_SENSOR message (MAVLink names and units).
+
+    A named tuple: built once per control cycle, so it must be cheap.
+    """
 
     time_usec: int
     xacc: float
@@ -223,3 +227,24 @@ def hil_state_quaternion(
         yacc=_clamp_int(ay * to_mg, -32768, 32767),
         zacc=_clamp_int(az * to_mg, -32768, 32767),
     )
+
+
+def state_from_hil_state_quaternion(msg, projection) -> tuple[float, ...]:
+    """The 13-float state (as :attr:`simulator.plant.Plant.state`) that a
+    HIL_STATE_QUATERNION reports: the inverse of :func:`hil_state_quaternion` up to the
+    message's resolution (position via lat/lon degE7 and alt mm: about 1 cm and 1 mm;
+    velocity 1 cm/s; quaternion and rates float32 on the wire).
+
+    Parameters
+    ----------
+    msg : object
+        The message's fields by attribute (a :class:`HilStateQuaternion` or a decoded
+        pymavlink message).
+    projection : simulator.geo.LocalProjection
+        The home point the sender used (the NED origin).
+    """
+    n, e, d = projection.to_ned(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
+    qw, qx, qy, qz = msg.attitude_quaternion
+    return (n, e, d, msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01, float(qw), float(qx),
+            float(qy), float(qz), float(msg.rollspeed), float(msg.pitchspeed),
+            float(msg.yawspeed))

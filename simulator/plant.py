@@ -233,15 +233,17 @@ class Plant:
         elif rotor_speed_commands is not None:
             self._w_set = self.motors.saturate_speeds(rotor_speed_commands, ratio)
             self._esc = None
+        w_mid = None
         if not self.motors_enabled:
             self._w_set = [0.0] * self.n_rotors
         elif self._esc is not None and self.battery is not None:
-            self._w_set = self._midpoint_setpoints(dt_s)
+            self._w_set, w_mid = self._midpoint_setpoints(dt_s)
         if self.wind is not None:
             s, (wn, we, wd) = self._s, self._wind_ned
             airspeed = math.sqrt((s[3] - wn) ** 2 + (s[4] - we) ** 2 + (s[5] - wd) ** 2)
             self._wind_ned = tuple(self.wind.update(dt_s, -s[2], airspeed))
-        w_mid = self._speeds_at_mid_step(dt_s) if self.battery is not None else None
+        if self.battery is not None and w_mid is None:
+            w_mid = self._speeds_at_mid_step(dt_s)
         self._rk4(dt_s)
         if self.battery is not None:
             self.battery.update(dt_s, self._shaft_power_w(w_mid))
@@ -257,8 +259,9 @@ class Plant:
         e_half = self.motors.decay(dt_s)[0]
         return [c + (a - c) * e_half for a, c in zip(self._w, self._w_set)]
 
-    def _midpoint_setpoints(self, dt_s: float) -> list[float]:
-        """Set-points of held ESC commands at the battery voltage of mid-step.
+    def _midpoint_setpoints(self, dt_s: float) -> tuple[list[float], list[float]]:
+        """Set-points of held ESC commands at the battery voltage of mid-step, and the
+        first guess of the mid-step speeds (which also sets the step's battery draw).
 
         The reachable speed follows the voltage, which sags with the current the rotors
         draw: evaluating it at the step's midpoint (from a first guess of the speeds
@@ -266,7 +269,7 @@ class Plant:
         """
         w_mid = self._speeds_at_mid_step(dt_s)
         ratio = self.battery.terminal_voltage_v(self._shaft_power_w(w_mid)) / self.battery.full_v
-        return self.motors.setpoints_from_esc(self._esc, ratio)
+        return self.motors.setpoints_from_esc(self._esc, ratio), w_mid
 
     def advance(
         self,
