@@ -11,7 +11,7 @@ flight-controller process call exactly this code.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from .commander import (
     Commander,
@@ -285,9 +285,12 @@ class FlightController:
         if sp.altitude_m is None or prev is None or dt <= 0.0 or sp.climb_rate_m_s:
             return sp
         rate = (sp.altitude_m - prev) / dt
-        if not -self.params.max_descent_rate_m_s <= rate <= self.params.max_climb_rate_m_s:
+        if rate == 0.0 or not (
+            -self.params.max_descent_rate_m_s <= rate <= self.params.max_climb_rate_m_s
+        ):
             return sp
-        return replace(sp, climb_rate_m_s=rate)
+        return Setpoint(sp.altitude_m, rate, sp.roll_rad, sp.pitch_rad, sp.yaw_rad,
+                        sp.yaw_rate_rad_s, sp.throttle)
 
     def _hold_yaw(self, yaw_rad: float) -> float:
         if self._hold_yaw_rad is None:
