@@ -2,10 +2,11 @@
 
     python bench/plant.py [--airframe report] [--steps 20000] [--repeats 7]
 
-Prints the median (and the best) over batches of the cost of one ``Plant.step`` (RK4, motors, battery) for the airframe
-with wind and ground effect off, the cost with sensors, Dryden wind and ground effect
-on, and, when RotorPy is installed (``pip install '.[bench]'``), RotorPy's
-``Multirotor.step`` on the same airframe in the same run, with the ratio.
+Prints the median (and the best) over batches of the cost of one ``Plant.step`` (RK4,
+motors, battery) for the airframe with wind and ground effect off, the cost with
+sensors, Dryden wind and ground effect on, and, when RotorPy is installed
+(``pip install '.[bench]'``), RotorPy's ``Multirotor.step`` on the same airframe in the
+same run, with the ratio.
 """
 
 from __future__ import annotations

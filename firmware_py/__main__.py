@@ -6,6 +6,11 @@ ground stations on PX4's ports: telemetry to UDP 14550 (QGroundControl, MAVProxy
 18570 and to 14540 (MAVSDK) from 14580, answering whoever talks to it. Everything binds
 to 127.0.0.1 unless told otherwise. Time for control comes only from the sensor
 samples; peer timeouts (RC, ground station) run on the wall clock.
+
+With ``--scenario`` it flies a scenario on board, on sensor time (warm-up, take-off for
+a hovering start, the scenario's set-points and events; see `firmware_py.onboard`), and
+exits when it ends; ``--log-csv`` records truth (the simulator's HIL_STATE_QUATERNION),
+estimate, set-points and ESC commands per sample.
 """
 
 from __future__ import annotations
@@ -36,6 +41,9 @@ def _hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from firmware_py.scenario_driver import ProcedureParams
+
+    procedure = ProcedureParams()
     p = argparse.ArgumentParser(prog="quad-fc", description=__doc__.splitlines()[0])
     p.add_argument("--sim", type=_hostport, default=("127.0.0.1", 4560),
                    help="simulator HOST:PORT (default 127.0.0.1:4560)")
@@ -65,8 +73,53 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stats", type=Path, default=None, help="write counters as JSON at exit")
     p.add_argument("--tlog", type=Path, default=None,
                    help="record all ground-station traffic to this .tlog")
+    p.add_argument("--scenario", default=None, metavar="NAME|FILE",
+                   help="fly this scenario on board on sensor time, then exit")
+    p.add_argument("--warmup", type=_seconds, default=procedure.warmup_s, metavar="S",
+                   help="scenario: sensor time on the ground first [s] (default "
+                        f"{procedure.warmup_s:g}, as the in-process runner)")
+    p.add_argument("--hover-settle", type=_seconds, default=procedure.hover_settle_s,
+                   metavar="S", help="scenario starting in the air: take-off and settle "
+                   f"time [s] (default {procedure.hover_settle_s:g})")
+    p.add_argument("--log-csv", type=Path, default=None, metavar="FILE",
+                   help="write truth, estimate, set-points and ESC commands per sample")
+    p.add_argument("--log-every", type=_count, default=1, metavar="N",
+                   help="log one sample in N (default 1)")
+    p.add_argument("--home", type=_lat_lon_alt, default=None, metavar="LAT,LON,ALT",
+                   help="the simulator's home point, origin of the logged NED position "
+                        "(default PX4's: 47.397742,8.545594,488)")
     p.add_argument("-v", "--verbose", action="store_true")
     return p
+
+
+def _seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v >= 0.0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return v
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return v
+
+
+def _lat_lon_alt(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"needs LAT,LON,ALT, got {text!r}")
+    return values
 
 
 class _Stop(Exception):  # noqa: N818 - a signal, not an error
@@ -113,6 +166,8 @@ class FcProcess:
             params.apply_to(self.fc)
             log.info("parameters loaded from %s", args.params)
         self.params = params
+        self.onboard = _onboard(args, self.fc)
+        self.exit_status = 0
         self.sim_addr = args.sim
         self._next_hb = 0.0
         self._next_periodic = 0.0
@@ -159,13 +214,16 @@ class FcProcess:
                 for sock in ready:
                     self._drain(sock, names[sock])
         except _Stop:
-            return 0
+            pass
         finally:
             self.close()
+        return self.exit_status
 
     def _housekeeping(self, now: float) -> None:
         if now >= self._next_hb:
             self._send_sim(self.hil.heartbeat(self.fc.output.armed))
+            if self.onboard is not None and self.onboard.wants_ground_truth:
+                self._send_sim(self.hil.set_message_interval(115, 0))
             self._next_hb = now + 1.0
         if now >= self._next_periodic:
             lost = any(link.rc_lost(now) for link in self.links.values())
@@ -203,12 +261,17 @@ class FcProcess:
                     self.links["gcs"].handle_gps(sample, forward=True)
                     if "api" in self.links:
                         self.links["api"].handle_gps(sample, forward=False)
+            elif kind == 115 and self.onboard is not None:  # HIL_STATE_QUATERNION
+                self.onboard.on_ground_truth(msg)
             else:
                 self.hil.counters.other += 1
 
     def _on_sensor(self, msg) -> None:
         c = self.hil.counters
         c.sensor_received += 1
+        onboard = self.onboard
+        if onboard is not None:
+            onboard.before_sensor(msg.time_usec)
         try:
             out = self.fc.handle_sensor(msg)
         except Exception:  # noqa: BLE001 - the core never should; never die on a datagram
@@ -220,6 +283,9 @@ class FcProcess:
         self._send_sim(self.hil.actuator_controls(msg.time_usec, out.commands, out.armed))
         for link in self.links.values():
             link.after_cycle()
+        if onboard is not None and onboard.after_sensor(msg.time_usec):
+            self.exit_status = onboard.exit_status
+            raise _Stop  # the scenario is over: close() writes the log and the stats
 
     def _send_sim(self, data: bytes) -> None:
         try:
@@ -233,15 +299,29 @@ class FcProcess:
                 self.params.save(self.args.params)
             except OSError as exc:
                 log.error("could not save parameters to %s: %s", self.args.params, exc)
+        if self.onboard is not None:
+            self.onboard.close()
+            self.exit_status = self.exit_status or self.onboard.exit_status
         if self.args.stats is not None:
             stats = dict(vars(self.hil.counters))
             stats["gcs"] = {n: vars(link.stats) for n, link in self.links.items()}
+            if self.onboard is not None:
+                stats["onboard"] = self.onboard.summary()
             self.args.stats.write_text(json.dumps(stats, indent=2, default=str) + "\n")
         for sock in self.sockets.values():
             sock.close()
         if self._tlog is not None:
             self._tlog.close()
         logging.shutdown()
+
+
+def _onboard(args, fc):
+    from firmware_py.onboard import Onboard
+
+    try:
+        return Onboard.from_args(args, fc)
+    except ValueError as exc:
+        raise SystemExit(f"quad-fc: error: {exc}") from None
 
 
 def _vehicle_config(args):

@@ -78,6 +78,15 @@ class HilLink:
         self.counters.actuator_sent += 1
         return self._cap.data
 
+    def set_message_interval(self, message_id: int, interval_us: float,
+                             target_system: int = 0, target_component: int = 0) -> bytes:
+        """COMMAND_LONG MAV_CMD_SET_MESSAGE_INTERVAL for the simulator (e.g. id 115,
+        HIL_STATE_QUATERNION ground truth, as PX4 asks for it; -1 off, 0 default rate)."""
+        self.mav.command_long_send(
+            target_system, target_component, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+            float(message_id), float(interval_us), 0.0, 0.0, 0.0, 0.0, 0.0)
+        return self._cap.data
+
     def parse(self, data: bytes) -> list:
         """Messages in one datagram; a malformed datagram is counted and gives []."""
         try:

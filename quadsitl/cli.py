@@ -15,8 +15,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         open_loop_demo(out, airframe=args.airframe)
         print(f"open-loop demo written to {out}")
         return 0
-    for line in closed_loop_demo(out, airframe=args.airframe):
-        print(line)
+    try:
+        for line in closed_loop_demo(out, airframe=args.airframe, stack=not args.in_process):
+            print(line, flush=True)
+    except RuntimeError as exc:
+        print(f"quadsitl: error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -35,9 +39,20 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         noise_free=args.noise_free,
     )
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{gains}"
-    metrics = fly_to_folder(scenario, cfg, out)
-    print(f"{scenario.name} ({gains} gains): {metrics['sim_time_s']:.1f} s simulated in "
-          f"{metrics['wall_time_s']:.2f} s ({metrics['realtime_factor']:.0f}x real time)")
+    try:
+        metrics = fly_to_folder(args.scenario, cfg, out, stack=not args.in_process,
+                                timeout_s=args.timeout)
+    except RuntimeError as exc:
+        print(f"quadsitl: error: {exc}", file=sys.stderr)
+        return 1
+    how = "in process" if args.in_process else "through the stack (lockstep)"
+    print(f"{scenario.name} ({gains} gains, {how}): {metrics['sim_time_s']:.1f} s simulated "
+          f"in {metrics['wall_time_s']:.2f} s ({metrics['realtime_factor']:.1f}x real time)")
+    if "samples" in metrics:
+        n, st = metrics["samples"], metrics["stack"]
+        print(f"  samples: {n['sent']} sent, {n['handled']} handled, {n['answered']} answered;"
+              f" whole run {st['sim_time_s']:.1f} s in {st['wall_time_s']:.2f} s "
+              f"({st['realtime_factor']:.1f}x real time)")
     for channel, m in metrics["channels"].items():
         print("  " + channel + ": " + ", ".join(
             f"{k}={m[k]:.3g}" for k in ("rise_time_s", "overshoot_pct", "settling_time_s",
@@ -99,8 +114,12 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--airframe", default="report", help="preset name or TOML file")
     demo.add_argument("--open-loop", action="store_true",
                       help="only the plant, rotor speeds scheduled by hand")
+    demo.add_argument("--in-process", action="store_true",
+                      help="fly in this process instead of through the plant and FC "
+                           "processes in lockstep")
     demo.set_defaults(func=_cmd_demo)
-    fly = sub.add_parser("fly", help="fly a scenario in process and write a run folder")
+    fly = sub.add_parser("fly", help="fly a scenario through the stack (or in process) and "
+                         "write a run folder")
     fly.add_argument("scenario", help="scenario name (e.g. report-altitude-step) or file")
     fly.add_argument("--gains", choices=["report", "default"], default=None,
                      help="gain set (default: the scenario's suggestion, else default)")
@@ -110,6 +129,12 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--physics-rate", type=float, default=500.0,
                      help="plant integration rate [Hz] (default 500)")
     fly.add_argument("--noise-free", action="store_true", help="ideal sensors")
+    fly.add_argument("--in-process", action="store_true",
+                     help="plant and flight controller in this process (fast; no .tlog) "
+                          "instead of the plant and FC processes in lockstep")
+    fly.add_argument("--timeout", type=float, default=None, metavar="S",
+                     help="stack: wall-clock bound of the run [s] (default 30 + simulated "
+                          "time)")
     fly.set_defaults(func=_cmd_fly)
     up = sub.add_parser("up", help="start the plant and flight-controller processes")
     up.add_argument("--airframe", default="report", help="preset name or TOML file")

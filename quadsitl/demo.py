@@ -1,9 +1,12 @@
 """The demo: the report's flights, and an open-loop flight of the plant alone.
 
-``closed_loop_demo`` flies the report's altitude step with the report's gains and the
-report's trajectory with the tuned gains through the flight-controller core, each into
-its own run folder. ``open_loop_demo`` schedules rotor speeds by hand around the hover
-speed (no controller), which shows the plant's physics on its own.
+``closed_loop_demo`` flies :data:`DEMO_FLIGHTS`, each into its own run folder: a whole
+mission (take off, altitude step, roll and pitch doublets, yaw step, land), the report's
+altitude step with the report's gains, its roll step and its trajectory with the tuned
+gains. By default each goes through the plant and flight-controller processes in
+lockstep (run folders with ``flight.tlog``, see `quadsitl.flight`); ``stack=False``
+flies them in process. ``open_loop_demo`` schedules rotor speeds by hand around the
+hover speed (no controller), which shows the plant's physics on its own.
 """
 
 from __future__ import annotations
@@ -15,27 +18,34 @@ from simulator.airframe import get_airframe
 from simulator.plant import Plant
 
 DEMO_FLIGHTS = (
+    ("demo-mission", "default"),
     ("report-altitude-step", "report"),
     ("report-roll-step", "default"),
     ("report-trajectory", "default"),
 )
 
 
-def closed_loop_demo(out_dir: Path, airframe: str = "report"):
-    """Fly :data:`DEMO_FLIGHTS` into ``out_dir/<scenario>-<gains>``; yield summary lines."""
+def closed_loop_demo(out_dir: Path, airframe: str = "report", stack: bool = True):
+    """Fly :data:`DEMO_FLIGHTS` into ``out_dir/<scenario>-<gains>``; yield summary lines.
+
+    ``stack``: through the plant and flight-controller processes in lockstep (default),
+    else in process.
+    """
     from .flight import fly_to_folder
     from .runner import RunConfig
 
     for scenario, gains in DEMO_FLIGHTS:
         folder = Path(out_dir) / f"{scenario}-{gains}"
-        m = fly_to_folder(scenario, RunConfig(gains=gains, airframe=airframe), folder)
+        m = fly_to_folder(scenario, RunConfig(gains=gains, airframe=airframe), folder,
+                          stack=stack)
         parts = []
         for channel, cm in m["channels"].items():
             settle = cm.get("settling_time_s")
             parts.append(f"{channel} settles in {settle:.2f} s" if settle is not None
                          else f"{channel} tracking RMS {cm['tracking_rms']:.2f}")
-        yield (f"{scenario} ({gains} gains): " + ", ".join(parts)
-               + f"; {m['realtime_factor']:.0f}x real time -> {folder}")
+        how = "stack" if stack else "in process"
+        yield (f"{scenario} ({gains} gains, {how}): " + ", ".join(parts)
+               + f"; {m['realtime_factor']:.1f}x real time -> {folder}")
 
 
 def open_loop_demo(out_dir: Path, airframe: str = "report", duration_s: float = 6.0) -> Path:

@@ -1,13 +1,273 @@
-"""Process entry point of the plant (filled in by the MAVLink SITL issue)."""
+"""``quad-sim`` / ``python -m simulator``: the plant process (MAVLink HIL over UDP).
+
+Serves the plant to a flight controller as PX4's simulators do (see
+`simulator.hil_server`): UDP 127.0.0.1:4560, lockstep by default. Exit status 0 after
+``--duration`` or SIGINT/SIGTERM, 2 for a bad option or an address that cannot be bound,
+1 for an unexpected error.
+"""
 
 from __future__ import annotations
 
+import argparse
+import errno
+import gc
+import json
+import logging
+import math
+import os
+import signal
+import socket
 import sys
+
+PROG = "quad-sim"
+TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``quad-sim: error: ...``, exit 2)."""
+
+    def error(self, message: str):  # noqa: D102
+        self.exit(2, f"{PROG}: error: {message}\n")
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def _non_negative(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v >= 0.0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return v
+
+
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {v}")
+    return v
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"needs three numbers separated by commas, got {text!r}")
+    return values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="Quadrotor plant process: serves HIL_SENSOR/HIL_GPS to "
+                "a flight controller and flies its HIL_ACTUATOR_CONTROLS (PX4 simulator "
+                "conventions, MAVLink 2 over UDP).")
+    p.add_argument("--airframe", default="report",
+                   help="airframe preset (report, report-plus, quad250, iris) or TOML file "
+                        "(default: report)")
+    p.add_argument("--rate", type=_positive, default=250.0, metavar="HZ",
+                   help="HIL_SENSOR rate [Hz] (default 250)")
+    p.add_argument("--gps-rate", type=_positive, default=10.0, metavar="HZ",
+                   help="HIL_GPS rate [Hz] (default 10)")
+    p.add_argument("--physics-rate", type=_positive, default=500.0, metavar="HZ",
+                   help="physics rate [Hz], a whole multiple of --rate (default 500)")
+    p.add_argument("--seed", type=int, default=1, help="sensor-noise and turbulence seed "
+                   "(default 1)")
+    p.add_argument("--noise-free", action="store_true", help="ideal sensors (no noise, no bias)")
+    p.add_argument("--wind", type=_triple, default=None, metavar="N,E,D",
+                   help="mean wind NED [m/s] (where the air goes)")
+    p.add_argument("--turbulence", choices=TURBULENCE_LEVELS, default="none",
+                   help="Dryden turbulence level (default none)")
+    p.add_argument("--ground-effect", action="store_true", help="thrust gain near the ground")
+    p.add_argument("--home", type=_triple, default=None, metavar="LAT,LON,ALT",
+                   help="home point: latitude, longitude [deg], altitude AMSL [m] (default "
+                        "PX4's: 47.397742,8.545594,488; the magnetic field stays that site's)")
+    p.add_argument("--bind", default="127.0.0.1", metavar="HOST",
+                   help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=_port, default=4560, help="UDP port (default 4560)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace with the wall clock instead of lockstep")
+    p.add_argument("--fc-timeout", type=_positive, default=0.5, metavar="S",
+                   help="real time: motors off after this long without actuator messages "
+                        "[s wall] (default 0.5)")
+    p.add_argument("--busy-poll-us", type=_non_negative, default=300.0, metavar="US",
+                   help="lockstep: longest non-blocking poll for a reply before a blocking "
+                        "wait, adapted to the FC's reply time; 0: off (default 300)")
+    p.add_argument("--duration", type=_positive, default=None, metavar="S",
+                   help="stop after this much simulated time [s]")
+    p.add_argument("--epoch-time", action="store_true",
+                   help="time_usec from the Unix time at start instead of 0")
+    p.add_argument("--stats", default=None, metavar="FILE", help="write counters as JSON at exit")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    return p
+
+
+def _build_plant(args):
+    """The plant for the parsed options (ValueError / OSError for bad values)."""
+    from .airframe import get_airframe
+    from .environment import Wind, WindParams, ground_effect_gain
+    from .plant import Plant, PlantConfig
+    from .sensor_suite import SensorConfig, SensorSuite
+    from .sensors import BaroParams, GpsParams
+
+    airframe = get_airframe(args.airframe)
+    home = {}
+    if args.home is not None:
+        lat, lon, alt = args.home
+        home = dict(home_lat_deg=lat, home_lon_deg=lon, home_alt_amsl_m=alt)
+    gps = GpsParams(rate_hz=args.gps_rate, **home)
+    baro = BaroParams(home_alt_amsl_m=gps.home_alt_amsl_m)
+    sensors = SensorSuite(SensorConfig(baro=baro, gps=gps), seed=args.seed,
+                          noise_free=args.noise_free)
+    wind = None
+    if args.wind is not None or args.turbulence != "none":
+        params = WindParams(mean_wind_ned_m_s=args.wind or (0.0, 0.0, 0.0),
+                            turbulence=args.turbulence)
+        wind = Wind(params, rng=args.seed + 1000)
+    plant = Plant(
+        airframe,
+        PlantConfig(physics_rate_hz=args.physics_rate, ground_effect=args.ground_effect),
+        wind=wind,
+        ground_effect_gain=ground_effect_gain if args.ground_effect else None,
+        sensors=sensors,
+    )
+    plant.reset()
+    return plant
+
+
+def _check_rates(args) -> None:
+    ratio = args.physics_rate / args.rate
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ValueError(f"--physics-rate {args.physics_rate:g} must be a whole multiple of "
+                         f"--rate {args.rate:g}")
+    if args.gps_rate > args.rate:
+        raise ValueError(f"--gps-rate {args.gps_rate:g} must not exceed --rate {args.rate:g}")
+
+
+def _bind_error(host: str, port: int, exc: OSError) -> str:
+    if isinstance(exc, socket.gaierror):
+        reason = str(exc.strerror or exc)
+    elif exc.errno is not None:
+        reason = os.strerror(exc.errno)
+    else:
+        reason = str(exc)
+    if exc.errno == errno.EADDRINUSE:
+        reason = "address already in use"
+    return f"cannot bind {host}:{port}: {reason[:1].lower() + reason[1:]}"
+
+
+def _setup_logging(verbose: bool) -> None:
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter(f"{PROG}: %(levelname)s: %(message)s"))
+    logger = logging.getLogger(PROG)
+    logger.handlers[:] = [handler]
+    logger.setLevel(logging.DEBUG if verbose else logging.INFO)
+    logger.propagate = False
+
+
+def _fail(message: str) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr, flush=True)
+    return 2
 
 
 def main(argv: list[str] | None = None) -> int:
-    print("usage: quad-sim ... (not available yet in this version)", file=sys.stderr)
-    return 2
+    args = build_parser().parse_args(argv)
+    _setup_logging(args.verbose)
+    from .hil_server import HilServer, ServerConfig
+
+    try:
+        _check_rates(args)
+        plant = _build_plant(args)
+        cfg = ServerConfig(host=args.bind, port=args.port, sensor_rate_hz=args.rate,
+                           lockstep=not args.realtime, duration_s=args.duration,
+                           epoch_time=args.epoch_time, fc_timeout_s=args.fc_timeout,
+                           busy_poll_s=args.busy_poll_us * 1e-6)
+        wake_r, wake_w = socket.socketpair()
+    except (ValueError, OSError) as exc:
+        return _fail(str(exc))
+    for s in (wake_r, wake_w):
+        s.setblocking(False)
+    server = HilServer(plant, cfg, wake_sock=wake_r)
+    try:
+        try:
+            host, port = server.bind()
+        except OSError as exc:
+            return _fail(_bind_error(args.bind, args.port, exc))
+        return _serve(server, args, host, port, wake_w)
+    finally:
+        wake_r.close()
+        wake_w.close()
+
+
+def _serve(server, args, host: str, port: int, wake_w: socket.socket) -> int:
+    log = logging.getLogger(PROG)
+
+    def _on_signal(signum, _frame):
+        server.request_stop()
+
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    old_fd = signal.set_wakeup_fd(wake_w.fileno(), warn_on_full_buffer=False)
+    mode = "real time" if args.realtime else "lockstep"
+    log.info("listening on udp %s:%d (%s, airframe %s, sensors %g Hz, physics %g Hz); "
+             "waiting for the flight controller", host, port, mode, server.plant.airframe.name,
+             args.rate, args.physics_rate)
+    status = 0
+    gc.collect()
+    gc.freeze()  # the modules' objects leave the collector's scans: shorter pauses
+    try:
+        stats = server.run()
+    except Exception:  # an unexpected bug: report it, still close and write the stats
+        log.exception("unexpected error")
+        stats, status = server.stats, 1
+    finally:
+        server.close()
+        signal.set_wakeup_fd(old_fd)
+        for s, h in old.items():
+            signal.signal(s, h)
+    summary = stats.to_dict(server.cfg.lockstep)
+    summary["config"] = {"airframe": server.plant.airframe.name, "sensor_rate_hz": args.rate,
+                         "physics_rate_hz": args.physics_rate, "gps_rate_hz": args.gps_rate,
+                         "seed": args.seed, "noise_free": args.noise_free}
+    _log_summary(log, summary)
+    if args.stats:
+        try:
+            with open(args.stats, "w", encoding="utf-8") as f:
+                json.dump(summary, f, indent=2)
+                f.write("\n")
+        except OSError as exc:
+            log.error("cannot write %s: %s", args.stats, exc)
+            status = status or 1
+    return status
+
+
+def _log_summary(log, s: dict) -> None:
+    rtf = s["realtime_factor"]
+    c = s["cycle_us"]
+    log.info("stopped: %.3f s simulated in %.3f s wall (%s); %d samples, %d actuator messages "
+             "(%d lockstep replies, %d stale), %d late samples, %d malformed datagrams",
+             s["sim_time_s"], s["wall_time_s"], f"{rtf:.1f}x real time" if rtf else "-",
+             s["samples_sent"], s["actuator_messages"], s["replies"], s["stale_replies"],
+             s["late_samples"], s["malformed_datagrams"])
+    log.info("per sample [us]: physics %.1f, sensors %.1f, encode %.1f, send %.1f; per "
+             "reply: decode %.1f, wait %.1f", c["physics"], c["sensors"], c["encode"],
+             c["send"], c["decode"], c["wait"])
+    j = s["jitter_us"]
+    if j["samples"]:
+        log.info("wall-clock pacing: %d samples, jitter mean %.0f us, max %.0f us, %d overruns",
+                 j["samples"], j["mean"], j["max"], s["overruns"])
 
 
 if __name__ == "__main__":

@@ -57,6 +57,20 @@ Real-time mode
 
 ``time_usec`` is simulation time in microseconds from 0 (or from the Unix time of the
 first sample with ``epoch_time``), exactly ``k`` sensor periods at sample ``k``.
+
+Robustness: every datagram is parsed on its own (a truncated frame never joins the
+next one); malformed datagrams (bad prefix or CRC, truncated) and unknown message ids
+are counted and dropped, and neither counts as the FC talking. COMMAND_LONGs other than
+SET_MESSAGE_INTERVAL / REQUEST_MESSAGE for message 115 get MAV_RESULT_UNSUPPORTED (or
+DENIED for another message id).
+
+Performance (one lockstep cycle, 2-core VM, trivial echo FC; see `ServerStats`): the
+plant's own work is physics (2 RK4 steps at 500 Hz) 35-50 us alone and 55-75 us in the
+loop (each wake-up starts cold), sensors 10-20 us, encode 1 us alone / 6-9 us in the
+loop, decode 1.5 / 3-7 us; the rest is the UDP round trip and the FC. Hence the
+hand-framed hot messages (`frame_v2`, `decode_actuator_controls`: 5x and 5x cheaper
+than pymavlink's pack and parse_buffer, byte-identical) and the adaptive busy poll
+(`ServerConfig.busy_poll_s`).
 """
 
 from __future__ import annotations
@@ -65,16 +79,24 @@ import logging
 import math
 import select
 import socket
+import struct
 import time
-from collections import deque
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.generator import mavcrc
 
 from .geo import LocalProjection
 from .hil import hil_gps, hil_sensor_fields, hil_state_quaternion
 
-__all__ = ["HilServer", "ServerConfig", "ServerStats", "sanitize_controls"]
+__all__ = [
+    "HilServer",
+    "ServerConfig",
+    "ServerStats",
+    "decode_actuator_controls",
+    "frame_v2",
+    "sanitize_controls",
+]
 
 log = logging.getLogger("quad-sim")
 
@@ -83,7 +105,7 @@ COMPONENT_ID = mavlink.MAV_COMP_ID_IMU  # 200, as PX4's Gazebo plugin
 LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
 ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 GROUND_TRUTH_ID = mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION  # 115
-_RECENT_SAMPLES = 256  # sample times remembered to recognise stale replies
+_RECENT_SAMPLES = 256  # how far back a reply's time_usec is recognised as stale
 _RECV_BUFFER = 65536
 
 
@@ -110,10 +132,17 @@ class ServerConfig:
     dead_fc_s : float
         Lockstep: FC silent this long: log once, wait blocking [s wall].
     busy_poll_s : float
-        Lockstep: poll the socket without blocking this long before a blocking select,
-        to save the wake-up latency [s wall]; 0 disables.
+        Lockstep: longest non-blocking poll for a reply before a blocking select, which
+        saves the wake-up latency [s wall]; 0 disables. The poll lasts 1.5 times the
+        recent mean reply time (+30 us) and stops once the FC answers more slowly than
+        this, so a slow or dead FC costs no spinning. On the 2-core test machine it
+        took an echo FC from 15.5x to 21x real time (median of 5) when the cores were
+        free, and cost 10-15 % when other work kept them busy.
     heartbeat_period_s : float
         HEARTBEAT period [s wall].
+    fast_codec : bool
+        Frame HIL_SENSOR and decode HIL_ACTUATOR_CONTROLS with `frame_v2` /
+        `decode_actuator_controls` (same bytes, ~6x faster) instead of pymavlink.
     """
 
     host: str = "127.0.0.1"
@@ -125,8 +154,9 @@ class ServerConfig:
     fc_timeout_s: float = field(default=0.5, metadata={"unit": "s"})
     reply_timeout_s: float = field(default=1.0, metadata={"unit": "s"})
     dead_fc_s: float = field(default=2.0, metadata={"unit": "s"})
-    busy_poll_s: float = field(default=50e-6, metadata={"unit": "s"})
+    busy_poll_s: float = field(default=300e-6, metadata={"unit": "s"})
     heartbeat_period_s: float = field(default=1.0, metadata={"unit": "s"})
+    fast_codec: bool = True
 
     def __post_init__(self) -> None:
         for name in ("sensor_rate_hz", "fc_timeout_s", "reply_timeout_s", "dead_fc_s",
@@ -145,7 +175,21 @@ class ServerConfig:
 
 @dataclass
 class ServerStats:
-    """Counters of one run (written as JSON by ``--stats``); times in wall seconds."""
+    """Counters of one run (``--stats`` writes `to_dict` as JSON).
+
+    Datagrams and messages: ``datagrams_received``; ``malformed_datagrams`` (bad CRC,
+    bad prefix, truncated, unparsable); ``unknown_messages`` (ids outside the common
+    dialect); ``ignored_messages`` (valid, not for the plant). Sent: ``samples_sent``
+    (HIL_SENSOR, first sends), ``gps_sent``, ``ground_truth_sent``, ``heartbeats_sent``,
+    ``acks_sent``, ``resends``. Actuators: ``actuator_messages`` (all), ``replies``
+    (lockstep replies that advanced the plant), ``stale_replies``, ``late_samples``
+    (unanswered within the reply timeout), ``nonfinite_controls`` / ``clamped_controls``
+    (messages with such a channel). Link: ``fc_silences`` (dead-FC episodes),
+    ``fc_timeouts`` (real-time motor spin-downs), ``peer_changes``, ``send_errors``,
+    ``overruns`` (wall-clock pacing resynchronised). Times [s]: ``*_s`` sums per phase,
+    ``jitter_*`` of the wall-clock pacing, ``sim_time_s``, ``wall_time_s``.
+    ``fc_lockstep_flag``: HIL_ACTUATOR_CONTROLS.flags bit 0 of the latest message.
+    """
 
     datagrams_received: int = 0
     malformed_datagrams: int = 0
@@ -156,11 +200,11 @@ class ServerStats:
     ground_truth_sent: int = 0
     heartbeats_sent: int = 0
     acks_sent: int = 0
+    resends: int = 0
     actuator_messages: int = 0
     replies: int = 0
     stale_replies: int = 0
     late_samples: int = 0
-    resends: int = 0
     nonfinite_controls: int = 0
     clamped_controls: int = 0
     fc_silences: int = 0
@@ -182,29 +226,29 @@ class ServerStats:
     fc_lockstep_flag: bool | None = None
 
     def to_dict(self, lockstep: bool) -> dict:
-        """Counters plus derived figures (per-cycle costs in us, real-time factor)."""
-        out = {k: v for k, v in self.__dict__.items() if not k.endswith("_s") or k in (
-            "sim_time_s", "wall_time_s")}
+        """The counters plus derived figures: mean cost per sample (physics, sensors,
+        encode, send) or per actuator message (decode) or lockstep reply (wait) [us],
+        pacing jitter [us], real-time factor."""
+        timing = {"physics_s", "sensors_s", "encode_s", "send_s", "decode_s", "wait_s",
+                  "jitter_sum_s", "jitter_max_s", "jitter_n"}
+        out = {k: v for k, v in self.__dict__.items() if k not in timing}
         out["mode"] = "lockstep" if lockstep else "realtime"
         out["realtime_factor"] = (self.sim_time_s / self.wall_time_s
                                   if self.wall_time_s > 0 else None)
-        n = max(1, self.samples_sent)
-        replies = max(1, self.replies)
+        per_sample = 1e6 / max(1, self.samples_sent)
         out["cycle_us"] = {
-            "physics": 1e6 * self.physics_s / n,
-            "sensors": 1e6 * self.sensors_s / n,
-            "encode": 1e6 * self.encode_s / n,
-            "send": 1e6 * self.send_s / n,
+            "physics": self.physics_s * per_sample,
+            "sensors": self.sensors_s * per_sample,
+            "encode": self.encode_s * per_sample,
+            "send": self.send_s * per_sample,
             "decode": 1e6 * self.decode_s / max(1, self.actuator_messages),
-            "wait": 1e6 * self.wait_s / replies,
+            "wait": 1e6 * self.wait_s / max(1, self.replies),
         }
         out["jitter_us"] = {
             "mean": 1e6 * self.jitter_sum_s / self.jitter_n if self.jitter_n else None,
             "max": 1e6 * self.jitter_max_s if self.jitter_n else None,
             "samples": self.jitter_n,
         }
-        for k in ("jitter_sum_s", "jitter_max_s", "jitter_n"):
-            out.pop(k, None)
         return out
 
 
@@ -218,7 +262,7 @@ def sanitize_controls(controls, n: int) -> tuple[tuple[float, ...], bool, bool]:
     out = []
     nonfinite = clamped = False
     for c in controls[:n]:
-        if c != c or c in (math.inf, -math.inf):
+        if c - c != 0.0:  # NaN or +-inf
             nonfinite = True
             c = 0.0
         elif c < 0.0:
@@ -231,6 +275,53 @@ def sanitize_controls(controls, n: int) -> tuple[tuple[float, ...], bool, bool]:
     if len(out) < n:
         raise ValueError(f"controls need {n} channels, got {len(out)}")
     return tuple(out), nonfinite, clamped
+
+
+# Hot-path codec ------------------------------------------------------------------------
+# pymavlink spends ~5 us building and packing a HIL_SENSOR and ~7 us (parse_buffer) on
+# one HIL_ACTUATOR_CONTROLS; framing them here from the MAVLink 2 wire format takes
+# ~1 us each. Anything else, and any actuator datagram that is not exactly one unsigned
+# MAVLink 2 frame with a good checksum, goes through pymavlink's parse_buffer.
+
+_crc16 = mavcrc.mcrf4xx or (lambda data, crc=0xFFFF: mavcrc.x25crc(data).crc)
+_HIL_SENSOR = mavlink.MAVLink_hil_sensor_message
+_HS_ID = _HIL_SENSOR.id
+_HS_CRC_EXTRA = _HIL_SENSOR.crc_extra
+_HS_PACK = _HIL_SENSOR.unpacker.pack
+_ACT = mavlink.MAVLink_hil_actuator_controls_message
+_ACT_ID = _ACT.id
+_ACT_CRC_EXTRA = bytes((_ACT.crc_extra,))
+_ACT_STRUCT = _ACT.unpacker  # time_usec, flags, controls[16], mode (wire order)
+_ACT_LEN = _ACT_STRUCT.size
+_CRC_STRUCT = struct.Struct("<H")
+
+
+def frame_v2(msg_id: int, crc_extra: int, payload: bytes, seq: int,
+             sysid: int = SYSTEM_ID, compid: int = COMPONENT_ID) -> bytes:
+    """One unsigned MAVLink 2 frame: header, payload without trailing zeros, CRC.
+
+    Byte for byte what pymavlink's ``pack`` produces for the same message and sequence.
+    """
+    body = payload.rstrip(b"\0") or b"\0"
+    core = bytes((len(body), 0, 0, seq, sysid, compid,
+                  msg_id & 0xFF, (msg_id >> 8) & 0xFF, msg_id >> 16)) + body
+    return b"\xfd" + core + _CRC_STRUCT.pack(_crc16(core + bytes((crc_extra,))))
+
+
+def decode_actuator_controls(data) -> tuple | None:
+    """(time_usec, flags, controls (16), mode) of a datagram holding exactly one unsigned
+    MAVLink 2 HIL_ACTUATOR_CONTROLS with a valid checksum; None for anything else."""
+    n = len(data)
+    if n < 12 or data[0] != 0xFD or data[2] != 0 or data[7] != _ACT_ID or data[8] or data[9]:
+        return None
+    plen = data[1]
+    if n != plen + 12 or plen > _ACT_LEN:
+        return None
+    raw = bytes(data)
+    if _crc16(raw[1:10 + plen] + _ACT_CRC_EXTRA) != raw[10 + plen] | (raw[11 + plen] << 8):
+        return None
+    v = _ACT_STRUCT.unpack(raw[10:10 + plen] + bytes(_ACT_LEN - plen))
+    return v[0], v[1], v[2:18], v[18]
 
 
 class _Outbox:
@@ -252,16 +343,20 @@ class HilServer:
         Reset, with ``sensors`` set; its physics rate must be a whole multiple of
         ``config.sensor_rate_hz``.
     config : ServerConfig
-    wake_fd : int or None
-        A file descriptor that becomes readable to interrupt a wait (e.g. the read end
-        of ``signal.set_wakeup_fd``); call `request_stop` from the signal handler.
+    wake_sock : socket.socket or None
+        A non-blocking socket that becomes readable to interrupt a wait (the read end of
+        a socket pair given to ``signal.set_wakeup_fd``); the signal handler calls
+        `request_stop`.
     """
 
-    def __init__(self, plant, config: ServerConfig | None = None, wake_fd: int | None = None):
+    def __init__(self, plant, config: ServerConfig | None = None, wake_sock=None):
         self.plant = plant
         self.cfg = cfg = config or ServerConfig()
         if plant.sensors is None:
             raise ValueError("plant needs a sensor suite")
+        if plant.n_rotors > 16:
+            raise ValueError(f"HIL_ACTUATOR_CONTROLS has 16 channels, the airframe "
+                             f"{plant.n_rotors} rotors")
         self.period_s = 1.0 / cfg.sensor_rate_hz
         n_sub = round(self.period_s / plant.dt_s)
         if n_sub < 1 or abs(n_sub * plant.dt_s - self.period_s) > 1e-9 * self.period_s:
@@ -275,7 +370,7 @@ class HilServer:
         self.projection = LocalProjection(gps.home_lat_deg, gps.home_lon_deg,
                                           gps.home_alt_amsl_m)
         self.stats = ServerStats()
-        self.wake_fd = wake_fd
+        self.wake_sock = wake_sock
         self.sock: socket.socket | None = None
         self.mav = mavlink.MAVLink(_Outbox(self), srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
         self.rx = mavlink.MAVLink(None)
@@ -287,8 +382,6 @@ class HilServer:
         self._peer = None
         self._k = 0  # index of the newest sample sent
         self._t0_us = 0
-        self._recent: deque = deque(maxlen=_RECENT_SAMPLES)
-        self._recent_set: set = set()
         self._last_mag = self._last_baro = None
         self._cmd = (0.0,) * plant.n_rotors
         self._armed = False
@@ -299,6 +392,8 @@ class HilServer:
         now = time.perf_counter()
         self._sent_at = now
         self._answered = True
+        self._late_counted = False
+        self._last_sample = b""
         self._last_rx = now
         self._last_act = -math.inf
         self._fc_silent = False
@@ -306,6 +401,7 @@ class HilServer:
         self._next_hb = now
         self._deadline = now
         self._motors_timed_out = False
+        self._reply_s = 0.0  # running mean of the time from a sample to its reply [s]
 
     # Socket ----------------------------------------------------------------------------
     def bind(self) -> tuple[str, int]:
@@ -371,31 +467,32 @@ class HilServer:
             self._pump(1.0)
 
     def _lockstep_wait(self) -> None:
+        cfg = self.cfg
         now = time.perf_counter()
         if now >= self._next_hb:
             self._heartbeat(now)
-        if self._answered:
-            return
-        if now - self._last_rx >= self.cfg.dead_fc_s:
-            if not self._fc_silent:
-                self._fc_silent = True
-                self.stats.fc_silences += 1
-                log.warning("no datagram from the flight controller for %.1f s at sim time "
-                            "%.3f s: waiting for it", now - self._last_rx, self.plant.time_s)
-            if now >= self._resend_at:
-                self._resend(now, self.cfg.heartbeat_period_s)
-            self._pump(min(self._next_hb, self._resend_at) - now)
-            return
+        silent = now - self._last_rx >= cfg.dead_fc_s
+        if silent and not self._fc_silent:
+            self._fc_silent = True
+            self.stats.fc_silences += 1
+            log.warning("no datagram from the flight controller for %.1f s (sim time %.3f s):"
+                        " waiting for it", now - self._last_rx, self.plant.time_s)
         if now >= self._resend_at:
-            if self._resend_at == self._sent_at + self.cfg.reply_timeout_s:
+            if not self._late_counted:
+                self._late_counted = True
                 self.stats.late_samples += 1
                 level = logging.WARNING if self.stats.late_samples == 1 else logging.DEBUG
-                log.log(level, "no reply to the sample at %.3f s within %.1f s: resending",
-                        self.plant.time_s, self.cfg.reply_timeout_s)
-            self._resend(now, self.cfg.reply_timeout_s)
-        if self.cfg.busy_poll_s > 0.0 and self._busy_poll(now + self.cfg.busy_poll_s):
+                log.log(level, "no reply to the sample at sim time %.3f s within %.1f s: "
+                        "resending", self.plant.time_s, cfg.reply_timeout_s)
+            self._resend(now, cfg.heartbeat_period_s if silent else cfg.reply_timeout_s)
+        if silent:
+            self._pump(min(self._resend_at, self._next_hb) - now)
             return
-        wake = min(self._resend_at, self._next_hb, self._last_rx + self.cfg.dead_fc_s)
+        if self._reply_s <= cfg.busy_poll_s and cfg.busy_poll_s > 0.0:
+            spin = min(cfg.busy_poll_s, 1.5 * self._reply_s + 30e-6)
+            if self._busy_poll(self._sent_at + spin):
+                return
+        wake = min(self._resend_at, self._next_hb, self._last_rx + cfg.dead_fc_s)
         self._pump(wake - time.perf_counter())
 
     def _busy_poll(self, until: float) -> bool:
@@ -445,16 +542,14 @@ class HilServer:
 
     def _pump(self, timeout_s: float) -> None:
         """Block up to ``timeout_s`` for datagrams (or the wake fd); handle all queued."""
-        fds = [self.sock] if self.wake_fd is None else [self.sock, self.wake_fd]
-        try:
-            ready, _, _ = select.select(fds, [], [], max(0.0, timeout_s))
-        except InterruptedError:  # pragma: no cover (PEP 475 retries; kept for safety)
-            return
-        if self.wake_fd is not None and self.wake_fd in ready:
+        wake = self.wake_sock
+        fds = [self.sock] if wake is None else [self.sock, wake]
+        ready, _, _ = select.select(fds, [], [], max(0.0, timeout_s))
+        if wake is not None and wake in ready:
             try:
-                socket.socket(fileno=self.wake_fd).detach()  # never close it here
-                _drain_fd(self.wake_fd)
-            except OSError:
+                while wake.recv(512):
+                    pass
+            except OSError:  # BlockingIOError: drained
                 pass
         if self.sock in ready:
             self._drain()
@@ -476,38 +571,57 @@ class HilServer:
         t_rx = time.perf_counter()
         st = self.stats
         st.datagrams_received += 1
-        rx = self.rx
+        if self.cfg.fast_codec:
+            act = decode_actuator_controls(data)
+            if act is not None:
+                st.decode_s += time.perf_counter() - t_rx
+                if addr != self._peer or self._fc_silent:
+                    self._from_fc(addr, t_rx, True)
+                self._last_rx = t_rx
+                self._actuators(*act, t_rx)
+                return
+        msgs = self._parse(data, addr)
+        st.decode_s += time.perf_counter() - t_rx
+        if not msgs:
+            return
+        self._from_fc(addr, t_rx, any(m.get_msgId() == _ACT_ID for m in msgs))
+        for m in msgs:
+            if self._done:
+                return
+            mid = m.get_msgId()
+            if mid == _ACT_ID:
+                self._actuators(m.time_usec, m.flags, m.controls, m.mode, t_rx)
+            elif mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
+                self._command(m)
+            elif mid != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                st.ignored_messages += 1
+
+    def _parse(self, data, addr) -> list:
+        """The valid messages of one datagram (pymavlink); bad and unknown ones are counted
+        (an unknown message id cannot be checked, so it never counts as the FC talking)."""
+        rx, st = self.rx, self.stats
         try:
             msgs = rx.parse_buffer(data) or []
-        except Exception as exc:  # noqa: BLE001 - a datagram must never stop the loop
+        except Exception as exc:  # a datagram must never stop the loop
             log.debug("unparsable datagram from %s: %s", addr, exc)
             msgs = None
-        leftover = rx.buf_len() > 0
-        if msgs is None or leftover:
+        bad = msgs is None or rx.buf_len() > 0  # an exception, or a truncated frame
+        if bad:  # every datagram starts afresh
             rx.buf = bytearray()
             rx.buf_index = 0
             rx.expected_length = mavlink.HEADER_LEN_V1 + 2
-        bad = msgs is None or leftover
         valid = []
         for m in msgs or ():
-            if m.get_type() == "BAD_DATA":
+            if isinstance(m, mavlink.MAVLink_unknown):  # an id not in the dialect: no CRC
+                st.unknown_messages += 1
+            elif m.get_type() == "BAD_DATA":
                 bad = True
-                if "unknown MAVLink message ID" in str(getattr(m, "reason", "")):
-                    st.unknown_messages += 1
             else:
                 valid.append(m)
-        st.decode_s += time.perf_counter() - t_rx
         if bad:
             st.malformed_datagrams += 1
             log.debug("malformed datagram from %s (%d bytes)", addr, len(data))
-        if not valid:
-            return
-        self._from_fc(addr, t_rx, any(m.get_msgId() == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
-                                      for m in valid))
-        for m in valid:
-            if self._done:
-                return
-            self._message(m, t_rx)
+        return valid
 
     def _from_fc(self, addr, t_rx: float, has_reply: bool) -> None:
         """Book-keeping for a datagram with valid MAVLink from ``addr``."""
@@ -527,40 +641,28 @@ class HilServer:
                 self._resend(t_rx, self.cfg.reply_timeout_s)
         self._last_rx = t_rx
 
-    def _message(self, m, t_rx: float) -> None:
-        mid = m.get_msgId()
-        if mid == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
-            self._actuators(m, t_rx)
-        elif mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
-            self._command(m)
-        elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            pass
-        else:
-            self.stats.ignored_messages += 1
-
-    def _actuators(self, m, t_rx: float) -> None:
+    def _actuators(self, time_usec: int, flags: int, controls, mode: int, t_rx: float) -> None:
+        """One HIL_ACTUATOR_CONTROLS: take its commands; in lockstep, advance if fresh."""
         st = self.stats
         st.actuator_messages += 1
-        try:
-            cmd, nonfinite, clamped = sanitize_controls(m.controls, self.plant.n_rotors)
-        except (TypeError, ValueError):  # pragma: no cover (pymavlink always gives 16)
-            st.malformed_datagrams += 1
-            return
+        cmd, nonfinite, clamped = sanitize_controls(controls, self.plant.n_rotors)
         st.nonfinite_controls += nonfinite
         st.clamped_controls += clamped
         if nonfinite and st.nonfinite_controls == 1:
             log.warning("non-finite actuator command: that motor is stopped")
         self._cmd = cmd
-        self._armed = bool(m.mode & ARMED_FLAG)
+        self._armed = bool(mode & ARMED_FLAG)
         self._last_act = t_rx
         self._motors_timed_out = False
-        fc_lockstep = bool(m.flags & LOCKSTEP_FLAG)
+        fc_lockstep = bool(flags & LOCKSTEP_FLAG)
         if fc_lockstep != self._fc_lockstep or st.fc_lockstep_flag is None:
             if self.cfg.lockstep and not fc_lockstep:
                 log.warning("the flight controller does not run lockstep (flags bit 0 "
                             "clear): pacing with the wall clock")
             elif self.cfg.lockstep and st.fc_lockstep_flag is False:
                 log.info("the flight controller runs lockstep again")
+            if self.cfg.lockstep and not fc_lockstep:  # paced from now on
+                self._deadline = t_rx + self.period_s
             self._fc_lockstep = fc_lockstep
             st.fc_lockstep_flag = fc_lockstep
         first = not self._got_actuators
@@ -569,16 +671,27 @@ class HilServer:
             return
         if first:
             log.info("first actuator reply at sim time %.3f s: lockstep", self.plant.time_s)
-        t = m.time_usec
-        if t and t in self._recent_set and t != self._recent[-1]:
+        if self._is_stale(time_usec):
             st.stale_replies += 1
             return
-        if self._answered:  # a second reply to the newest sample (e.g. after a resend)
+        if self._answered:  # no sample waits (a reply before the first sample)
             st.stale_replies += 1
             return
+        self._answered = True
+        self._resend_at = math.inf
         st.replies += 1
-        st.wait_s += t_rx - self._sent_at
+        wait = t_rx - self._sent_at
+        st.wait_s += wait
+        self._reply_s += 0.05 * (wait - self._reply_s)  # running mean of the reply time
         self._advance(t_rx)
+
+    def _is_stale(self, time_usec: int) -> bool:
+        """True if ``time_usec`` is the time of one of the samples before the newest."""
+        if not time_usec:
+            return False
+        j = round((time_usec - self._t0_us) / self.period_us)
+        return (max(0, self._k - _RECENT_SAMPLES) <= j < self._k
+                and self._t0_us + round(j * self.period_us) == time_usec)
 
     def _command(self, m) -> None:
         if m.target_system not in (0, SYSTEM_ID) or m.target_component not in (0, COMPONENT_ID):
@@ -657,7 +770,10 @@ class HilServer:
             self._last_baro = readings.baro
         fields = hil_sensor_fields(t_us, readings, self._last_mag, self._last_baro)
         mav = self.mav
-        buf = mav.hil_sensor_encode(*fields).pack(mav)
+        if self.cfg.fast_codec:
+            buf = frame_v2(_HS_ID, _HS_CRC_EXTRA, _HS_PACK(*fields), mav.seq)
+        else:
+            buf = mav.hil_sensor_encode(*fields).pack(mav)
         mav.seq = (mav.seq + 1) & 0xFF
         t2 = time.perf_counter()
         self._sendto(buf)
@@ -669,12 +785,8 @@ class HilServer:
         self._last_sample = buf
         self._sent_at = t3
         self._answered = False
+        self._late_counted = False
         self._resend_at = t3 + self.cfg.reply_timeout_s
-        recent = self._recent
-        if len(recent) == recent.maxlen:
-            self._recent_set.discard(recent[0])
-        recent.append(t_us)
-        self._recent_set.add(t_us)
 
     def _resend(self, now: float, next_in_s: float) -> None:
         self.stats.resends += 1
@@ -698,15 +810,3 @@ class HilServer:
         self.stats.heartbeats_sent += 1
         self._next_hb = now + self.cfg.heartbeat_period_s
 
-
-def _drain_fd(fd: int) -> None:
-    """Read everything pending on a non-blocking socket fd (the signal wake-up pipe)."""
-    s = socket.socket(fileno=fd)
-    try:
-        while True:
-            if not s.recv(512):
-                return
-    except (BlockingIOError, InterruptedError):
-        return
-    finally:
-        s.detach()

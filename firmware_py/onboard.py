@@ -1,0 +1,222 @@
+"""The flight-controller process's onboard scenario and flight log (``--scenario``,
+``--log-csv``): a shell around :class:`firmware_py.scenario_driver.ScenarioDriver` and
+:class:`firmware_py.flight_log.FlightLog`.
+
+Why on board: in lockstep the only clock is HIL_SENSOR's ``time_usec``. A ground station
+sending set-points over the GCS link would apply them at whatever sample happens to be
+in flight when its datagram arrives, so two runs would differ. Run in the FC process,
+the scenario is applied just before the cycle of the sample whose time it is due at,
+exactly as the in-process runner applies it: the same flight, sample for sample.
+
+The scenario file is read with `quadsitl.scenario` (its format lives there, once); the
+driver itself only reads the scenario's attributes.
+
+Ground truth: with ``--log-csv`` the process asks the simulator for HIL_STATE_QUATERNION
+(MAV_CMD_SET_MESSAGE_INTERVAL for id 115, interval 0 = at the simulator's default rate,
+which for ours is every sample; as PX4 asks for it) with every HIL-link heartbeat until
+the first one arrives. The simulator sends it before the HIL_SENSOR of the same sample,
+so each logged row pairs a sample with the truth at its time; a row whose latest truth
+has another time is counted (``ground_truth.mismatched``). The truth's lat/lon/alt are
+turned into NED around ``home`` (the simulator's home point, PX4's by default).
+
+CSV: header of names, then one row per logged sample with every value at full float64
+precision (``%.17g``, lossless), written when the process stops (rows are kept in memory
+while flying: cheap in the loop). The time column is scenario time [s] (sample time since
+the first sample without a scenario).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .flight_log import FlightLog
+from .scenario_driver import Phase, ProcedureParams, ScenarioDriver
+
+__all__ = ["GROUND_TRUTH_ID", "Onboard", "read_log_csv", "write_log_csv"]
+
+log = logging.getLogger("quad-fc")
+
+GROUND_TRUTH_ID = 115  # HIL_STATE_QUATERNION
+
+
+def write_log_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
+    """Columns as CSV at full precision, written to a temporary file then renamed."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    names = list(columns)
+    table = np.column_stack([columns[n] for n in names]) if names else np.empty((0, 0))
+    with tmp.open("w", newline="") as fh:
+        fh.write(",".join(names) + "\n")
+        if table.size:
+            np.savetxt(fh, table, fmt="%.17g", delimiter=",")
+    os.replace(tmp, path)
+
+
+def read_log_csv(path: Path) -> dict[str, np.ndarray]:
+    """The columns of a CSV written by :func:`write_log_csv` (bit-exact)."""
+    with Path(path).open() as fh:
+        names = fh.readline().strip().split(",")
+        rows = [line for line in fh if line.strip()]
+    if not rows:
+        return {n: np.empty(0) for n in names}
+    table = np.loadtxt(rows, delimiter=",", ndmin=2)
+    return {n: table[:, k].copy() for k, n in enumerate(names)}
+
+
+class Onboard:
+    """Scenario and log of one FC process.
+
+    Parameters
+    ----------
+    fc : firmware_py.loop.FlightController
+    scenario : ScenarioLike or None
+        Fly this scenario (None: only log, from the first sample, until stopped).
+    procedure : ProcedureParams or None
+    log_csv : Path or None
+        Where to write the time series at exit (None: no log, no ground truth).
+    log_every : int
+        One row every this many samples.
+    home : (float, float, float)
+        Latitude, longitude [deg] and altitude AMSL [m] of the simulator's home point.
+    """
+
+    def __init__(self, fc: Any, scenario: Any = None, procedure: ProcedureParams | None = None,
+                 log_csv: Path | None = None, log_every: int = 1,
+                 home: tuple[float, float, float] | None = None) -> None:
+        from simulator.geo import LocalProjection
+        from simulator.hil import state_from_hil_state_quaternion
+        from simulator.sensors import PX4_HOME
+
+        self.fc = fc
+        self.scenario = scenario
+        self.driver = ScenarioDriver(scenario, procedure) if scenario is not None else None
+        self.log_csv = Path(log_csv) if log_csv is not None else None
+        setpoints = scenario is not None and scenario.input == "setpoint"
+        self.log = FlightLog(log_every, setpoints=setpoints) if log_csv is not None else None
+        self._projection = LocalProjection(*(home or PX4_HOME))
+        self._decode = state_from_hil_state_quaternion
+        self._truth = None  # latest HIL_STATE_QUATERNION
+        self.truth_received = 0
+        self.truth_mismatched = 0
+        self._phase: Phase | None = None
+        self._fresh = False
+        self._first_us: int | None = None
+        self._last_us: int | None = None
+        self._wall: dict[str, float] = {}
+        self.exit_status = 0
+
+    @classmethod
+    def from_args(cls, args: Any, fc: Any) -> Onboard | None:
+        """From the process's options (``--scenario``, ``--log-csv``, ...); None if unused."""
+        if args.scenario is None and args.log_csv is None:
+            return None
+        scenario = None
+        if args.scenario is not None:
+            from quadsitl.scenario import load_scenario
+
+            scenario = load_scenario(args.scenario)
+        procedure = ProcedureParams(warmup_s=args.warmup, hover_settle_s=args.hover_settle)
+        return cls(fc, scenario, procedure, args.log_csv, args.log_every, args.home)
+
+    # Hooks of the process's loop ---------------------------------------------------------
+    @property
+    def wants_ground_truth(self) -> bool:
+        """True while the log needs ground truth and none has come yet."""
+        return self.log is not None and self._truth is None
+
+    def on_ground_truth(self, msg: Any) -> None:
+        """A HIL_STATE_QUATERNION from the simulator."""
+        self._truth = msg
+        self.truth_received += 1
+
+    def before_sensor(self, time_us: int) -> None:
+        """Before ``fc.handle_sensor`` of the sample at ``time_us``: apply what is due."""
+        self._fresh = self._last_us is None or time_us > self._last_us
+        if not self._fresh:
+            return  # a resent sample: already handled
+        now = time.perf_counter()
+        if self._first_us is None:
+            self._first_us = time_us
+            self._wall["first"] = now
+        self._last_us = time_us
+        if self.driver is not None:
+            self._phase = self.driver.before_sample(self.fc, time_us)
+            if self._phase is Phase.SCENARIO and "scenario" not in self._wall:
+                self._wall["scenario"] = now
+                log.info("scenario %s starts at sensor time %.3f s", self.scenario.name,
+                         time_us / 1e6)
+
+    def after_sensor(self, time_us: int) -> bool:
+        """After the cycle (and its reply) for the sample at ``time_us``; True: stop now."""
+        if not self._fresh:
+            return False
+        d = self.driver
+        if self.log is not None:
+            if d is None:
+                self._add_row((time_us - self._first_us) / 1e6, time_us, None)
+            elif self._phase is Phase.SCENARIO:
+                self._add_row(d.scenario_time_s, time_us, d.setpoint)
+        if d is None or not d.finished:
+            return False
+        self._wall["end"] = time.perf_counter()
+        if d.error:
+            log.error("scenario %s: %s", self.scenario.name, d.error)
+            self.exit_status = 1
+        else:
+            log.info("scenario %s done at sensor time %.3f s", self.scenario.name,
+                     time_us / 1e6)
+        return True
+
+    def _add_row(self, t_s: float, time_us: int, sp) -> None:
+        truth = self._truth
+        if truth is None:
+            state = None
+            self.truth_mismatched += 1
+        else:
+            if truth.time_usec != time_us:
+                self.truth_mismatched += 1
+            state = self._decode(truth, self._projection)
+        self.log.add(t_s, state, self.fc, sp)
+
+    # Exit ------------------------------------------------------------------------------
+    def summary(self) -> dict:
+        """The run's bookkeeping for the process's ``--stats`` file."""
+        d, wall = self.driver, self._wall
+        out: dict[str, Any] = {
+            "log_csv": str(self.log_csv) if self.log_csv is not None else None,
+            "rows": len(self.log) if self.log is not None else 0,
+            "ground_truth": {"received": self.truth_received,
+                             "mismatched": self.truth_mismatched},
+            "cycles": self.fc.cycles,
+        }
+        if d is None:
+            return out
+        end = wall.get("end", time.perf_counter())
+        start = wall.get("scenario")
+        out.update(
+            name=self.scenario.name, phase=d.phase.value, finished=d.finished, error=d.error,
+            events=[{"t_s": t, "event": text} for t, text in d.events],
+            first_us=d.first_us, start_us=d.start_us, period_us=d.period_us,
+            sim_time_s=d.scenario_elapsed_s,
+            wall_time_s=end - start if start is not None else 0.0,
+            warmup_sim_s=((d.start_us - d.first_us) / 1e6 if d.start_us is not None
+                          else 0.0),
+            warmup_wall_s=(start - wall["first"]) if start is not None else 0.0,
+        )
+        return out
+
+    def close(self) -> None:
+        """Write the CSV (what was logged so far, if stopped early)."""
+        if self.log is None or self.log_csv is None:
+            return
+        try:
+            write_log_csv(self.log_csv, self.log.columns())
+        except OSError as exc:
+            log.error("cannot write %s: %s", self.log_csv, exc)
+            self.exit_status = self.exit_status or 1

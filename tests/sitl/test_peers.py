@@ -1,0 +1,350 @@
+"""Real ground stations against the running stack: MAVProxy 1.8.x and MAVSDK-Python 4.x.
+
+Each test starts the plant and the flight controller (`quadsitl.stack.Stack`, real time)
+on free 127.0.0.1 ports, drives the peer as a user would and stops exactly what it
+started. They need the ``sitl`` test dependencies (MAVProxy without its GUI extras,
+MAVSDK-Python); a test whose peer cannot be imported is skipped with the reason.
+
+MAVProxy is driven through its interactive shell on a pipe: commands go to its stdin
+(its ``--cmd`` runs before a ``udpin:`` link is up, so only settings go there) and the
+test waits for the text MAVProxy prints in answer. Its stdin stays open until the end:
+EOF on stdin makes it quit.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from quadsitl.stack import Stack, StackConfig, free_udp_port
+
+pytestmark = pytest.mark.slow
+
+AIRFRAME = "report"
+HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0  # the plant's default
+ARM_TIMEOUT_S = 20.0  # the FC refuses to arm until its estimator converged (~6-8 s)
+MAVPROXY_MODULES = "param,mode,arm,cmdlong"  # console mode, no GUI, no logs
+TAKEOFF_ALT_M = 3.0
+HOLD_TOL_M = 0.5
+HOLD_S = 4.0
+
+
+def _param_count() -> int:
+    """How many parameters the FC serves (its table, built as the process builds it)."""
+    from firmware_py.gcs_link import GcsLink
+    from firmware_py.loop import FlightController
+    from quadsitl.vehicles import vehicle_config_for
+    from simulator.airframe import get_airframe
+
+    fc = FlightController(vehicle_config_for(get_airframe(AIRFRAME)), "default")
+    return len(GcsLink(fc).params)
+
+
+def _tail(path: Path, n: int = 30) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
+    except OSError:
+        return "(no log)"
+
+
+@pytest.fixture
+def stack(request, tmp_path):
+    """The plant and the FC on five distinct free ports; stopped (those two only) after.
+
+    Indirect parameter: the FC's ``--autopilot`` (default "ardupilot").
+    """
+    autopilot = getattr(request, "param", "ardupilot")
+    ports: list[int] = []
+    while len(ports) < 5:
+        port = free_udp_port()
+        if port not in ports:
+            ports.append(port)
+    cfg = StackConfig(airframe=AIRFRAME, realtime=True, sim_port=ports[0],
+                      gcs_bind_port=ports[1], gcs_port=ports[2], api_bind_port=ports[3],
+                      api_port=ports[4], autopilot=autopilot)
+    s = Stack(cfg)
+    out = tmp_path / "stack.log"
+    with open(out, "w") as log:
+        try:
+            s.start(stdout=log, stderr=subprocess.STDOUT)
+            yield s
+            assert s.alive() == {"sim": True, "fc": True}, _tail(out)
+        finally:
+            codes = s.stop()
+            print(f"stack exit codes {codes}; log:\n{_tail(out)}")
+
+
+# MAVProxy ------------------------------------------------------------------------------
+class MavProxy:
+    """``mavproxy.py`` in console mode on a pipe, in its own process group."""
+
+    def __init__(self, gcs_port: int, workdir: Path) -> None:
+        cmd = [sys.executable, "-m", "MAVProxy.mavproxy",
+               f"--master=udpin:127.0.0.1:{gcs_port}", "--no-state",
+               f"--default-modules={MAVPROXY_MODULES}", "--cmd=set param_ftp 0"]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.log_path = workdir / "mavproxy.log"
+        self.proc = subprocess.Popen(cmd, cwd=workdir, env=env, stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+        self._text = ""
+        self._lock = threading.Lock()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        with open(self.log_path, "wb") as log:
+            fd = self.proc.stdout.fileno()
+            while True:
+                chunk = os.read(fd, 4096)  # prompts end without a newline: read raw
+                if not chunk:
+                    return
+                log.write(chunk)
+                log.flush()
+                with self._lock:
+                    self._text += chunk.decode(errors="replace")
+
+    @property
+    def mark(self) -> int:
+        """Offset of the output so far: `expect` from here sees only what comes later."""
+        with self._lock:
+            return len(self._text)
+
+    def send(self, line: str) -> int:
+        """Type one command; the output offset before it."""
+        mark = self.mark
+        self.proc.stdin.write(line.encode() + b"\n")
+        self.proc.stdin.flush()
+        return mark
+
+    def expect(self, pattern: str, timeout_s: float, start: int = 0) -> re.Match:
+        """The first match of ``pattern`` in the output after ``start``, waiting for it."""
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                m = rx.search(self._text, start)
+            if m is not None:
+                return m
+            if time.monotonic() > deadline or self.proc.poll() is not None:
+                raise AssertionError(f"MAVProxy did not print {pattern!r} within {timeout_s} s; "
+                                     f"its output:\n{self._text[start:][-3000:]}")
+            time.sleep(0.05)
+
+    def command(self, line: str, pattern: str, timeout_s: float = 5.0) -> re.Match:
+        return self.expect(pattern, timeout_s, self.send(line))
+
+    def close(self) -> int | None:
+        """``exit``, then SIGTERM and SIGKILL to its process group (ours only)."""
+        with contextlib.suppress(OSError):
+            self.send("exit")
+            self.proc.stdin.close()
+        for sig, wait_s in ((None, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            if sig is not None and self.proc.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(self.proc.pid, sig)
+            try:
+                self.proc.wait(timeout=wait_s)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+        self._reader.join(timeout=2.0)
+        return self.proc.returncode
+
+
+def _mavproxy_arm(mp: MavProxy) -> float:
+    """``arm throttle`` until accepted (refused while the estimator converges); seconds."""
+    t0 = time.monotonic()
+    refusals = []
+    while time.monotonic() - t0 < ARM_TIMEOUT_S:
+        start = mp.send("arm throttle")
+        result = mp.expect(r"COMPONENT_ARM_DISARM: (\w+)", 5.0, start).group(1)
+        if result == "ACCEPTED":
+            mp.expect(r"(?<!DIS)ARMED", 5.0, start)
+            return time.monotonic() - t0
+        refusals.append(result)
+        time.sleep(1.0)
+    raise AssertionError(f"not armed within {ARM_TIMEOUT_S} s; acks {refusals}")
+
+
+def test_mavproxy_sees_vehicle_fetches_params_arms_changes_mode_disarms(stack, tmp_path):
+    pytest.importorskip("MAVProxy.mavproxy", reason="MAVProxy is not installed (pip install "
+                        "--no-deps 'mavproxy==1.8.*' pyserial defusedxml pynmeagps)")
+    n_params = _param_count()
+    mp = MavProxy(stack.cfg.gcs_port, tmp_path)
+    try:
+        mp.expect(r"Detected vehicle 1:1", 15.0)
+        # Heartbeat: quadrotor, ArduPilot; the mode named by the ArduCopter map.
+        hb = mp.command("status HEARTBEAT", r"HEARTBEAT \{type : (\d+), autopilot : (\d+)")
+        assert (int(hb.group(1)), int(hb.group(2))) == (2, 3)
+        mp.expect(r"Mode ALT_HOLD", 5.0)
+        # Parameters: MAVProxy fetches them at connect; FTP is off (our FC NAKs it anyway).
+        received = mp.expect(r"Received (\d+) parameters", 15.0)
+        assert int(received.group(1)) == n_params
+        again = mp.send("param fetch")
+        mp.expect(r"Requested parameter list", 5.0, again)
+        assert int(mp.expect(r"Received (\d+) parameters", 15.0, again).group(1)) == n_params
+        have = mp.command("param status", r"Have (\d+)/(\d+) params")
+        assert (int(have.group(1)), int(have.group(2))) == (n_params, n_params)
+        shown = mp.command("param show SYSID_THISMAV", r"SYSID_THISMAV\s+(\S+)")
+        assert float(shown.group(1)) == 1.0  # an integer parameter, cast into the float
+        shown = mp.command("param show ATT_VEL_BUF_LEN", r"ATT_VEL_BUF_LEN\s+(\S+)")
+        assert float(shown.group(1)) == 256.0
+        mp.send("param set MIS_TAKEOFF_ALT 3.5")  # silent on success: read it back
+        time.sleep(0.5)
+        shown = mp.command("param fetch MIS_TAKEOFF_ALT", r"MIS_TAKEOFF_ALT = (\S+)")
+        assert float(shown.group(1)) == pytest.approx(3.5)
+        # Arm (retry while the estimator converges), change mode armed, disarm.
+        arm_s = _mavproxy_arm(mp)
+        print(f"MAVProxy: armed after {arm_s:.1f} s of retries")
+        start = mp.send("mode GUIDED")
+        mp.expect(r"DO_SET_MODE: ACCEPTED", 5.0, start)
+        mp.expect(r"Mode GUIDED", 5.0, start)
+        start = mp.send("mode ALT_HOLD")
+        mp.expect(r"DO_SET_MODE: ACCEPTED", 5.0, start)
+        mp.expect(r"Mode ALT_HOLD", 5.0, start)
+        start = mp.send("disarm")
+        mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 5.0, start)
+        mp.expect(r"DISARMED", 5.0, start)
+    finally:
+        code = mp.close()
+        print(f"MAVProxy exit code {code}; output:\n{_tail(mp.log_path, 60)}")
+
+
+# MAVSDK --------------------------------------------------------------------------------
+async def _first(agen, accept, timeout_s: float, what: str):
+    """The first item of the async generator ``agen`` that ``accept`` takes."""
+    async def scan():
+        async for item in agen:
+            if accept(item):
+                return item
+        return None
+    try:
+        return await asyncio.wait_for(scan(), timeout_s)
+    except asyncio.TimeoutError:
+        raise AssertionError(f"MAVSDK: no {what} within {timeout_s} s") from None
+    finally:
+        await agen.aclose()
+
+
+async def _collect(agen, duration_s: float) -> list:
+    """Every item of ``agen`` for ``duration_s``."""
+    items: list = []
+
+    async def scan():
+        async for item in agen:
+            items.append(item)
+    try:
+        await asyncio.wait_for(scan(), duration_s)
+    except asyncio.TimeoutError:
+        pass
+    finally:
+        await agen.aclose()
+    return items
+
+
+async def _mavsdk_arm(action, action_error, denied) -> float:
+    t0 = time.monotonic()
+    while True:
+        try:
+            await action.arm()
+            return time.monotonic() - t0
+        except action_error as exc:
+            if exc.result != denied or time.monotonic() - t0 > ARM_TIMEOUT_S:
+                raise
+        await asyncio.sleep(0.5)
+
+
+async def _mavsdk_flight(api_port: int, autopilot: str) -> dict:
+    from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync, ActionError, ActionResult
+    from mavsdk.asyncio.plugins.param import ParamAsync
+    from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
+
+    times: dict = {}
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as mavsdk:
+        await mavsdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
+        system = await mavsdk.first_autopilot(timeout_s=15.0)
+        assert system is not None, "MAVSDK found no autopilot within 15 s"
+        expected = {"ardupilot": Autopilot.ARDUPILOT, "generic": Autopilot.GENERIC}[autopilot]
+        assert await system.autopilot_type() == expected
+        tel, action = TelemetryAsync(system), ActionAsync(system)
+
+        pos = await _first(tel.subscribe_position(), lambda p: math.isfinite(p.latitude_deg),
+                           10.0, "position")
+        assert pos.latitude_deg == pytest.approx(HOME_LAT_DEG, abs=1e-4)
+        assert pos.longitude_deg == pytest.approx(HOME_LON_DEG, abs=1e-4)
+        assert pos.absolute_altitude_m == pytest.approx(HOME_ALT_M, abs=3.0)
+        assert abs(pos.relative_altitude_m) < HOLD_TOL_M
+        att = await _first(tel.subscribe_attitude_euler(), lambda a: math.isfinite(a.roll_deg),
+                           10.0, "attitude")
+        assert abs(att.roll_deg) < 3.0 and abs(att.pitch_deg) < 3.0 and -180 <= att.yaw_deg <= 180
+        assert await _first(tel.subscribe_armed(), lambda a: True, 5.0, "armed state") is False
+        if autopilot == "ardupilot":  # generic: MAVSDK decodes custom_mode as PX4's
+            mode = await _first(tel.subscribe_flight_mode(), lambda m: m != FlightMode.UNKNOWN,
+                                5.0, "flight mode")
+            assert mode == FlightMode.ALTCTL  # ArduCopter ALT_HOLD, the FC's start mode
+        battery = await _first(tel.subscribe_battery(), lambda b: True, 10.0, "battery")
+        assert battery.id == 0
+        # The FC has no battery reading yet (HIL carries none) and sends "unknown" (cells
+        # UINT16_MAX, remaining -1), which MAVSDK shows as 0 V and -1 %.
+        v, pct = battery.voltage_v, battery.remaining_percent
+        assert math.isnan(v) or v == 0.0 or 5.0 < v < 60.0, v
+        assert math.isnan(pct) or pct == -1.0 or 0.0 <= pct <= 100.0, pct
+
+        # Parameters: the whole table, integers decoded right for this autopilot type.
+        params = ParamAsync(system)
+        every = await params.get_all_params()
+        assert len(every.int_params) + len(every.float_params) == _param_count()
+        assert await params.get_param_int("SYSID_THISMAV") == 1
+        assert await params.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(2.5)
+
+        # Armable once the estimator converged (SYS_STATUS pre-arm bit); arm, retrying.
+        health = await _first(tel.subscribe_health(), lambda h: h.is_armable, ARM_TIMEOUT_S,
+                              "armable health")
+        assert health.is_global_position_ok and health.is_home_position_ok
+        times["arm_retry_s"] = await _mavsdk_arm(action, ActionError, ActionResult.COMMAND_DENIED)
+        await action.set_takeoff_altitude(TAKEOFF_ALT_M)
+        t0 = time.monotonic()
+        await action.takeoff()
+        await _first(tel.subscribe_position(),
+                     lambda p: abs(p.relative_altitude_m - TAKEOFF_ALT_M) < 0.5 * HOLD_TOL_M,
+                     20.0, f"relative altitude near {TAKEOFF_ALT_M} m")
+        times["climb_s"] = time.monotonic() - t0
+        await asyncio.sleep(1.0)  # past the climb's overshoot: now it holds
+        held = [p.relative_altitude_m for p in await _collect(tel.subscribe_position(), HOLD_S)]
+        assert len(held) >= 2 * HOLD_S, f"only {len(held)} positions in {HOLD_S} s"
+        assert max(abs(h - TAKEOFF_ALT_M) for h in held) < HOLD_TOL_M, held
+        assert await _first(tel.subscribe_in_air(), lambda a: True, 5.0, "in-air state")
+
+        t0 = time.monotonic()
+        await action.land()
+        await _first(tel.subscribe_armed(), lambda a: a is False, 30.0, "disarm after landing")
+        times["land_s"] = time.monotonic() - t0
+        pos = await _first(tel.subscribe_position(), lambda p: True, 5.0, "position")
+        assert abs(pos.relative_altitude_m) < HOLD_TOL_M
+        landed = await _first(tel.subscribe_landed_state(), lambda s: True, 5.0, "landed state")
+        assert landed == LandedState.ON_GROUND
+    return times
+
+
+@pytest.mark.parametrize("stack", ["ardupilot", "generic"], indirect=True)
+def test_mavsdk_discovers_reads_telemetry_takes_off_holds_lands(stack):
+    pytest.importorskip("mavsdk.asyncio",
+                        reason="MAVSDK-Python 4 is not installed (pip install 'mavsdk>=4,<5')")
+    t0 = time.monotonic()
+    times = asyncio.run(asyncio.wait_for(_mavsdk_flight(stack.cfg.api_port, stack.cfg.autopilot),
+                                       60.0))
+    print(f"MAVSDK: {times}, {time.monotonic() - t0:.1f} s in all")

@@ -1,0 +1,186 @@
+"""docker-compose.yml and the Dockerfile, checked without a Docker engine.
+
+The compose file is parsed as YAML; each service's command must start a module that
+exists, and its flags must be accepted by that process's own argparse parser (built
+with its ``build_parser()``), with the values the containers need: everything bound to
+0.0.0.0, peers named by service name, one network, UDP ports that match the flags.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+yaml = pytest.importorskip("yaml", reason="PyYAML is needed to read docker-compose.yml")
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPOSE = ROOT / "docker-compose.yml"
+SERVICES = {"sim": "simulator", "fc": "firmware_py", "gcs": "gcs"}
+HOST_GATEWAY = "host.docker.internal"
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+
+def _interpolate(text: str) -> str:
+    """Compose's ``${VAR:-default}`` / ``${VAR-default}`` with the defaults (no env)."""
+    def default(m: re.Match) -> str:
+        if m.group(2) is None:
+            raise AssertionError(f"{m.group(0)} in docker-compose.yml has no default")
+        return m.group(2)
+    return re.sub(r"\$\{(\w+)(?::?-([^}]*))?\}", default, text)
+
+
+@pytest.fixture(scope="module")
+def compose() -> dict:
+    return yaml.safe_load(COMPOSE.read_text())
+
+
+def _argv(compose: dict, service: str) -> list[str]:
+    command = compose["services"][service]["command"]
+    assert isinstance(command, list), f"{service}: command should be an exec-form list"
+    return [_interpolate(str(part)) for part in command]
+
+
+def _parse(module: str, args: list[str]):
+    """``args`` parsed by ``module.__main__.build_parser()`` (fails on a rejected flag)."""
+    main = importlib.import_module(f"{module}.__main__")
+    if not hasattr(main, "build_parser"):
+        pytest.skip(f"{module}.__main__ has no build_parser() yet (its CLI is not written)")
+    try:
+        return main.build_parser().parse_args(args)
+    except SystemExit as exc:
+        pytest.fail(f"python -m {module} rejects the compose arguments {args} (exit {exc.code})")
+
+
+def _udp_ports(entries) -> list[tuple[int, int]]:
+    """``ports:`` entries "HOST:CONTAINER/udp" as (host, container) pairs."""
+    pairs = []
+    for entry in entries:
+        text, _, proto = str(entry).partition("/")
+        assert proto == "udp", f"port {entry!r}: the stack speaks UDP only"
+        host, _, container = text.rpartition(":")
+        pairs.append((int(host.rpartition(":")[2]), int(container)))
+    return pairs
+
+
+def _exposed(service: dict) -> set[int]:
+    out = set()
+    for entry in service.get("expose", []):
+        port, _, proto = str(entry).partition("/")
+        assert proto == "udp", f"expose {entry!r}: the stack speaks UDP only"
+        out.add(int(port))
+    return out
+
+
+def _gcs_url_port(url: str) -> int:
+    m = re.fullmatch(r"udpin:0\.0\.0\.0:(\d+)", url)
+    assert m, f"gcs --url {url!r}: should listen on all interfaces (udpin:0.0.0.0:PORT)"
+    return int(m.group(1))
+
+
+# Structure ------------------------------------------------------------------------------
+def test_compose_has_the_three_services(compose):
+    assert set(compose["services"]) == set(SERVICES)
+
+
+@pytest.mark.parametrize("service", sorted(SERVICES))
+def test_service_is_built_from_the_repository(compose, service):
+    build = compose["services"][service]["build"]
+    context = build if isinstance(build, str) else build.get("context", ".")
+    assert (ROOT / context).resolve() == ROOT
+
+
+def test_dockerfile_installs_the_project_on_python_slim():
+    text = (ROOT / "Dockerfile").read_text()
+    assert re.search(r"^FROM python:3\.11-slim\s*$", text, re.M)
+    assert re.search(r"^RUN pip install \.(\s|$)", text, re.M)
+
+
+def test_dockerignore_keeps_the_venv_and_git_out_of_the_image():
+    ignored = (ROOT / ".dockerignore").read_text().split()
+    assert ".venv" in ignored and ".git" in ignored
+
+
+def test_all_services_share_one_declared_network(compose):
+    declared = set(compose.get("networks") or {})
+    for name, service in compose["services"].items():
+        nets = service.get("networks")
+        nets = set(nets) if nets is not None else set()
+        assert nets and nets <= declared, f"{name}: networks {nets}, declared {declared}"
+    common = set.intersection(*(set(s["networks"]) for s in compose["services"].values()))
+    assert common, "no network common to all services"
+
+
+def test_fc_starts_after_the_plant(compose):
+    depends = compose["services"]["fc"].get("depends_on", [])
+    assert "sim" in depends
+
+
+# Commands -------------------------------------------------------------------------------
+@pytest.mark.parametrize("service", sorted(SERVICES))
+def test_command_runs_an_existing_module(compose, service):
+    argv = _argv(compose, service)
+    assert argv[:3] == ["python", "-m", SERVICES[service]], argv
+    assert importlib.util.find_spec(f"{SERVICES[service]}.__main__") is not None
+
+
+def test_gcs_module_is_the_quad_gcs_script():
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts["quad-gcs"] == "gcs.__main__:main"  # so `python -m gcs` == `quad-gcs`
+
+
+def test_sim_command_is_accepted_and_serves_all_interfaces_in_real_time(compose):
+    args = _parse("simulator", _argv(compose, "sim")[3:])
+    assert args.bind == "0.0.0.0"
+    assert args.realtime is True
+    assert _exposed(compose["services"]["sim"]) == {args.port}
+
+
+def test_fc_command_is_accepted_and_names_its_peers_by_service(compose):
+    services = compose["services"]
+    fc = _parse("firmware_py", _argv(compose, "fc")[3:])
+    sim = _parse("simulator", _argv(compose, "sim")[3:])
+    assert fc.sim == ("sim", sim.port)
+    assert fc.gcs == ("gcs", _gcs_url_port(_argv(compose, "gcs")[4]))
+    assert fc.api == (HOST_GATEWAY, 14540)  # MAVSDK on the host, PX4's API port
+    assert f"{HOST_GATEWAY}:host-gateway" in services["fc"].get("extra_hosts", [])
+    for bind in (fc.hil_bind, fc.gcs_bind, fc.api_bind):
+        assert bind[0] == "0.0.0.0"
+    assert fc.hil_bind[1] == 0
+    assert fc.no_api is False
+
+
+def test_fc_publishes_the_ports_it_binds(compose):
+    fc = _parse("firmware_py", _argv(compose, "fc")[3:])
+    service = compose["services"]["fc"]
+    bound = {fc.gcs_bind[1], fc.api_bind[1]}
+    assert set(_udp_ports(service["ports"])) == {(p, p) for p in bound}
+    assert _exposed(service) == bound
+
+
+def test_gcs_listens_where_the_fc_sends_telemetry(compose):
+    argv = _argv(compose, "gcs")
+    assert argv[3] == "--url" and argv[-1] == "watch", argv
+    port = _gcs_url_port(argv[4])
+    assert port == 14550
+    assert _exposed(compose["services"]["gcs"]) == {port}
+    assert "ports" not in compose["services"]["gcs"]  # 14550 on the host is QGC's
+
+
+def test_gcs_command_is_accepted_by_the_planned_cli(compose):
+    args = _parse("gcs", _argv(compose, "gcs")[3:])
+    assert args.url == "udpin:0.0.0.0:14550"
+
+
+def test_interpolation_defaults_send_gcs_telemetry_to_the_gcs_service():
+    assert _interpolate("${QUAD_GCS_HOST:-gcs}:14550") == "gcs:14550"
+    with pytest.raises(AssertionError):
+        _interpolate("${NO_DEFAULT}")

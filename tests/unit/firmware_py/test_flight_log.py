@@ -1,0 +1,83 @@
+"""Flight log: raw rows to named columns (frames, units, decimation, missing data)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from firmware_py.flight_log import COLUMNS, SETPOINT_COLUMNS, FlightLog
+from simulator.rigid_body import euler_to_quat
+
+
+@dataclass
+class _Att:
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+
+
+@dataclass
+class _Alt:
+    altitude_m: float
+    climb_rate_m_s: float
+
+
+@dataclass
+class _Out:
+    commands: tuple
+    armed: bool
+
+
+@dataclass
+class FakeFC:
+    attitude: _Att | None = None
+    altitude: _Alt | None = None
+    output: _Out = field(default_factory=lambda: _Out((0.1, 0.2, 0.3, 0.4), True))
+
+
+def _state(roll=0.0, pitch=0.0, yaw=0.0, ned=(1.0, 2.0, -3.0), vel=(0.0, 0.0, -0.5)):
+    return (*ned, *vel, *euler_to_quat(roll, pitch, yaw), 0.0, 0.0, 0.0)
+
+
+def test_true_attitude_altitude_and_climb_follow_the_ned_frd_conventions():
+    log = FlightLog(setpoints=False)
+    log.add(0.0, _state(math.radians(10), math.radians(-5), math.radians(30)), FakeFC())
+    c = log.columns()
+    assert list(c) == list(COLUMNS)
+    assert c["true_roll_deg"][0] == pytest.approx(10.0)
+    assert c["true_pitch_deg"][0] == pytest.approx(-5.0)
+    assert c["true_yaw_deg"][0] == pytest.approx(30.0)
+    assert c["true_altitude_m"][0] == 3.0 and c["down_m"][0] == -3.0
+    assert c["true_climb_m_s"][0] == 0.5
+    assert [c[f"esc_{i}"][0] for i in range(4)] == [0.1, 0.2, 0.3, 0.4]
+
+
+def test_estimate_in_degrees_and_missing_estimate_or_truth_is_nan():
+    log = FlightLog(setpoints=False)
+    fc = FakeFC(_Att(math.radians(1), math.radians(2), math.radians(3)), _Alt(4.0, 0.5))
+    log.add(0.0, _state(), fc)
+    log.add(0.004, None, FakeFC())
+    c = log.columns()
+    assert c["est_roll_deg"][0] == pytest.approx(1.0) and c["est_yaw_deg"][0] == pytest.approx(3)
+    assert (c["est_altitude_m"][0], c["est_climb_m_s"][0]) == (4.0, 0.5)
+    assert np.isnan(c["est_roll_deg"][1]) and np.isnan(c["north_m"][1])
+
+
+def test_every_keeps_one_row_in_n_and_setpoints_are_columns():
+    log = FlightLog(every=3, setpoints=True)
+    for k in range(7):
+        log.add(k * 0.004, _state(), FakeFC(),
+                {"altitude": float(k), "roll": 1.0, "pitch": 2.0, "yaw": 3.0})
+    c = log.columns()
+    assert len(log) == 3
+    np.testing.assert_array_equal(c["sp_altitude_m"], [0.0, 3.0, 6.0])
+    assert set(SETPOINT_COLUMNS) <= set(c)
+
+
+@pytest.mark.parametrize("every", [0, -1, 1.5, True])
+def test_bad_decimation_is_a_value_error(every):
+    with pytest.raises(ValueError, match="every"):
+        FlightLog(every=every)
