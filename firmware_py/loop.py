@@ -267,6 +267,7 @@ class FlightController:
     def _setpoint(self, status: CommanderOutput, att, alt, dt: float) -> Setpoint:
         mode = status.mode
         if mode is FlightMode.GUIDED:
+            self._hold_yaw_rad = None  # a later LAND or hold keeps the heading of then
             return self._guided_setpoint(dt)
         if mode is FlightMode.TAKEOFF:
             return self._takeoff_setpoint(status, att, alt, dt)

@@ -54,6 +54,7 @@ beyond +-60 deg; throttle outside [0, 1]; roll/pitch/yaw sticks outside [-1, 1].
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 import sys
 from collections.abc import Mapping
@@ -223,9 +224,13 @@ class Scenario:
         """Value of an uncommanded channel: initial altitude for altitude, else 0."""
         return self.initial_altitude_m if channel == "altitude" else 0.0
 
+    @functools.cached_property
+    def _neutral_values(self) -> dict[str, float]:
+        return {name: self.neutral(name) for name in self.all_channels}
+
     def setpoint(self, t_s: float) -> dict[str, float]:
         """Values of all channels of this input kind at time ``t_s`` [s]."""
-        out = {name: self.neutral(name) for name in self.all_channels}
+        out = dict(self._neutral_values)
         for track in self.tracks:
             out[track.name] = track.value(t_s)
         return out

@@ -253,7 +253,10 @@ class Plant:
 
     def _shaft_power_w(self, speeds) -> float:
         """Shaft power from momentum theory: T^1.5 / (FM sqrt(2 rho A)) per rotor."""
-        return self._power_coeff * sum(w * w * w for w in speeds)
+        total = 0.0
+        for w in speeds:
+            total += w * w * w
+        return self._power_coeff * total
 
     def _speeds_at_mid_step(self, dt_s: float) -> list[float]:
         e_half = self.motors.decay(dt_s)[0]
