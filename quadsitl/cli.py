@@ -126,8 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--airframe", default=None, help="preset name or TOML file")
     fly.add_argument("--out", default=None, help="run folder (default: runs/SCENARIO-GAINS)")
     fly.add_argument("--seed", type=int, default=1, help="sensor-noise seed")
-    fly.add_argument("--physics-rate", type=float, default=500.0,
-                     help="plant integration rate [Hz] (default 500)")
+    fly.add_argument("--physics-rate", type=float, default=250.0,
+                     help="plant integration rate [Hz] (default 250)")
     fly.add_argument("--noise-free", action="store_true", help="ideal sensors")
     fly.add_argument("--in-process", action="store_true",
                      help="plant and flight controller in this process (fast; no .tlog) "

@@ -106,7 +106,7 @@ class RunConfig:
     gains: str = "default"
     airframe: str | None = None
     control_rate_hz: float = 250.0
-    physics_rate_hz: float = 500.0
+    physics_rate_hz: float = 250.0
     seed: int = 1
     noise_free: bool = False
     warmup_s: float = ProcedureParams.warmup_s

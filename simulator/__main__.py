@@ -82,8 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="HIL_SENSOR rate [Hz] (default 250)")
     p.add_argument("--gps-rate", type=_positive, default=10.0, metavar="HZ",
                    help="HIL_GPS rate [Hz] (default 10)")
-    p.add_argument("--physics-rate", type=_positive, default=500.0, metavar="HZ",
-                   help="physics rate [Hz], a whole multiple of --rate (default 500)")
+    p.add_argument("--physics-rate", type=_positive, default=250.0, metavar="HZ",
+                   help="physics rate [Hz], a whole multiple of --rate (default 250)")
     p.add_argument("--seed", type=int, default=1, help="sensor-noise and turbulence seed "
                    "(default 1)")
     p.add_argument("--noise-free", action="store_true", help="ideal sensors (no noise, no bias)")

@@ -65,12 +65,12 @@ SET_MESSAGE_INTERVAL / REQUEST_MESSAGE for message 115 get MAV_RESULT_UNSUPPORTE
 DENIED for another message id).
 
 Performance (one lockstep cycle, 2-core VM, trivial echo FC; see `ServerStats`): the
-plant's own work is physics (2 RK4 steps at 500 Hz) 35-50 us alone and 55-75 us in the
-loop (each wake-up starts cold), sensors 10-20 us, encode 1 us alone / 6-9 us in the
-loop, decode 1.5 / 3-7 us; the rest is the UDP round trip and the FC. Hence the
-hand-framed hot messages (`frame_v2`, `decode_actuator_controls`: 5x and 5x cheaper
-than pymavlink's pack and parse_buffer, byte-identical) and the adaptive busy poll
-(`ServerConfig.busy_poll_s`).
+plant's own work was physics (2 RK4 steps at 500 Hz, the default then; one step at
+today's 250 Hz) 35-50 us alone and 55-75 us in the loop (each wake-up starts cold),
+sensors 10-20 us, encode 1 us alone / 6-9 us in the loop, decode 1.5 / 3-7 us; the rest
+is the UDP round trip and the FC. Hence the hand-framed hot messages (`frame_v2`,
+`decode_actuator_controls`: 5x and 5x cheaper than pymavlink's pack and parse_buffer,
+byte-identical) and the adaptive busy poll (`ServerConfig.busy_poll_s`).
 """
 
 from __future__ import annotations

@@ -244,7 +244,10 @@ class Plant:
             self._wind_ned = tuple(self.wind.update(dt_s, -s[2], airspeed))
         if self.battery is not None and w_mid is None:
             w_mid = self._speeds_at_mid_step(dt_s)
-        self._rk4(dt_s)
+        if self.landed and self.config.ground:
+            self._integrate_on_ground(dt_s)
+        else:
+            self._rk4(dt_s)
         if self.battery is not None:
             self.battery.update(dt_s, self._shaft_power_w(w_mid))
         if self.config.ground:
@@ -395,6 +398,34 @@ class Plant:
         t, tx, ty, tz, hr = terms
         return t * gain, tx * gain, ty * gain, tz, hr
 
+    def _integrate_on_ground(self, h: float) -> None:
+        """A step that starts landed (at rest, level): the ground holds the vehicle until
+        its thrust carries its weight. The lift-off instant inside the step is solved
+        from the rotors' closed-form spin-up (thrust is a quadratic in the lag factor
+        e = exp(-t/tau)), and the flight is integrated from there, so lift-off does not
+        depend on the step size."""
+        e_half, e_full = self.motors.decay(h)
+        poly = self._rotor_polynomials(self._w, self._w_set)
+        gain = self._ge(0.0, self._rotor_radius) if self._ge is not None else 1.0
+        k = self._b * gain
+        a, b, c = poly[0][0] * k, poly[1][0] * k, poly[2][0] * k
+        weight = self.airframe.mass_kg * self.config.gravity_m_s2
+        if a + b + c >= weight:  # carrying its weight already: fly the whole step
+            self._rk4(h)
+            return
+        e_lift = _liftoff_factor(a, b, c, weight, e_full)
+        if e_lift is None:  # still resting at the end of the step
+            inv_tau = 1.0 / self.motors.tau_s
+            self._terms_end = self._terms_at(poly, e_full, inv_tau)
+            self._w = [s + (w - s) * e_full for w, s in zip(self._w, self._w_set)]
+            self.motors.decay(h)
+            return
+        t_lift = -self.motors.tau_s * math.log(e_lift)
+        self._w = [s + (w - s) * e_lift for w, s in zip(self._w, self._w_set)]
+        if h - t_lift > 1e-12:
+            self._rk4(h - t_lift)
+        self.motors.decay(h)  # keep the cache for the usual step size
+
     def _post_rk4(self, out: list[float]) -> tuple[float, ...]:
         """The integrated state with its quaternion renormalised."""
         qw, qx, qy, qz = out[6:10]
@@ -507,3 +538,20 @@ class Plant:
             out.append((-lin * vb - quad * vb * abs(vb)) / m)
         out[2] -= thrust / m
         return (out[0], out[1], out[2])
+
+
+def _liftoff_factor(a: float, b: float, c: float, weight: float, e_end: float) -> float | None:
+    """The largest e in [e_end, 1) with a + b e + c e^2 = weight (the first instant the
+    thrust reaches the weight, e falling from 1 as time goes on), or None."""
+    a0 = a - weight
+    if abs(c) < 1e-15 * max(abs(a), abs(b), 1.0):
+        roots = [-a0 / b] if b else []
+    else:
+        disc = b * b - 4.0 * c * a0
+        if disc < 0.0:
+            return None
+        r = math.sqrt(disc)
+        roots = [(-b - r) / (2.0 * c), (-b + r) / (2.0 * c)]
+    inside = [e for e in roots if e_end <= e < 1.0]
+    return max(inside) if inside else None
+

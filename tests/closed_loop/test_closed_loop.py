@@ -20,7 +20,7 @@ from quadsitl.runner import RunConfig, run_scenario
 
 @functools.cache
 def _fly(scenario: str, gains: str = "default", airframe: str | None = None,
-         mass: float = 1.0, inertia: float = 1.0, physics_rate_hz: float = 500.0):
+         mass: float = 1.0, inertia: float = 1.0, physics_rate_hz: float = 250.0):
     overrides = {}
     cfg = RunConfig(gains=gains, airframe=airframe, physics_rate_hz=physics_rate_hz,
                     plant_mass_scale=mass, plant_inertia_scale=inertia,
@@ -111,7 +111,7 @@ def test_default_gains_stay_stable_with_mass_and_inertia_errors(airframe, mass, 
                                       "report-roll-step", "report-pitch-step",
                                       "report-yaw-step", "report-trajectory"])
 def test_default_physics_rate_matches_1_khz(scenario, gains):
-    """The closed loop runs its physics at 500 Hz: every report scenario stays within
+    """The closed loop runs its physics at 250 Hz: every report scenario stays within
     1 mm and 0.01 degree of the same run at 1 kHz."""
     fast = _fly(scenario, gains)[0].columns
     ref = _fly(scenario, gains, physics_rate_hz=1000.0)[0].columns

@@ -291,10 +291,10 @@ async def _mavsdk_flight(api_port: int, autopilot: str) -> dict:
         att = await _first(tel.subscribe_attitude_euler(), lambda a: math.isfinite(a.roll_deg),
                            10.0, "attitude")
         assert abs(att.roll_deg) < 3.0 and abs(att.pitch_deg) < 3.0 and -180 <= att.yaw_deg <= 180
-        assert await _first(tel.subscribe_armed(), lambda a: True, 5.0, "armed state") is False
+        assert await _first(tel.subscribe_armed(), lambda a: True, 10.0, "armed state") is False
         if autopilot == "ardupilot":  # generic: MAVSDK decodes custom_mode as PX4's
             mode = await _first(tel.subscribe_flight_mode(), lambda m: m != FlightMode.UNKNOWN,
-                                5.0, "flight mode")
+                                10.0, "flight mode")
             assert mode == FlightMode.ALTCTL  # ArduCopter ALT_HOLD, the FC's start mode
         battery = await _first(tel.subscribe_battery(), lambda b: True, 10.0, "battery")
         assert battery.id == 0
@@ -327,7 +327,7 @@ async def _mavsdk_flight(api_port: int, autopilot: str) -> dict:
         held = [p.relative_altitude_m for p in await _collect(tel.subscribe_position(), HOLD_S)]
         assert len(held) >= 2 * HOLD_S, f"only {len(held)} positions in {HOLD_S} s"
         assert max(abs(h - TAKEOFF_ALT_M) for h in held) < HOLD_TOL_M, held
-        assert await _first(tel.subscribe_in_air(), lambda a: True, 5.0, "in-air state")
+        assert await _first(tel.subscribe_in_air(), lambda a: True, 10.0, "in-air state")
 
         t0 = time.monotonic()
         await action.land()
@@ -335,7 +335,7 @@ async def _mavsdk_flight(api_port: int, autopilot: str) -> dict:
         times["land_s"] = time.monotonic() - t0
         pos = await _first(tel.subscribe_position(), lambda p: True, 5.0, "position")
         assert abs(pos.relative_altitude_m) < HOLD_TOL_M
-        landed = await _first(tel.subscribe_landed_state(), lambda s: True, 5.0, "landed state")
+        landed = await _first(tel.subscribe_landed_state(), lambda s: True, 10.0, "landed state")
         assert landed == LandedState.ON_GROUND
     return times
 

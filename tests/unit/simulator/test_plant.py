@@ -229,3 +229,20 @@ def test_euler_angles_are_wrapped_to_pi():
     for _ in range(2000):
         plant.step(0.001)
         assert np.all(np.abs(plant.euler_rad) <= math.pi)
+
+
+def test_lift_off_instant_does_not_depend_on_the_step_size():
+    """Motors spun up from rest on the ground: the flight from the solved lift-off
+    instant is the same at 4 ms and at 0.25 ms steps (no step-quantised lift-off)."""
+    def altitude_after(dt):
+        plant = Plant(PRESETS["report"], NO_BATTERY)
+        plant.reset()
+        plant.step(dt, esc_commands=[0.8] * 4)
+        for _ in range(round(1.0 / dt) - 1):
+            plant.step(dt)
+        return plant.altitude_m, plant.velocity_ned_m_s[2]
+
+    coarse, fine = altitude_after(0.004), altitude_after(0.00025)
+    assert coarse[0] > 0.5  # it flew
+    assert coarse[0] == pytest.approx(fine[0], abs=1e-6)
+    assert coarse[1] == pytest.approx(fine[1], abs=1e-6)
