@@ -28,8 +28,8 @@ from simulator.sensor_suite import SensorSuite  # noqa: E402
 def _median_step_us(plant: Plant, steps: int, repeats: int, sensors: bool):
     dt = 0.001
     w = plant.airframe.hover_rotor_speed_rad_s
-    commands = [0.70, 0.71, 0.69, 0.70]
-    plant.hover(altitude_m=0.3)
+    commands = [0.72, 0.73, 0.71, 0.72]
+    plant.hover(altitude_m=100.0)  # far from the ground: every step is a flying one
     samples = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -41,7 +41,7 @@ def _median_step_us(plant: Plant, steps: int, repeats: int, sensors: bool):
             if sensors:
                 plant.read_sensors(dt)
         samples.append((time.perf_counter() - t0) / steps * 1e6)
-        plant.reset(position_ned_m=(0, 0, -0.3), rotor_speeds_rad_s=[w] * plant.n_rotors)
+        plant.reset(position_ned_m=(0, 0, -100.0), rotor_speeds_rad_s=[w] * plant.n_rotors)
     return statistics.median(samples), min(samples)
 
 
