@@ -122,6 +122,18 @@ def _lat_lon_alt(text: str) -> tuple[float, float, float]:
     return values
 
 
+def resolve_address(what: str, addr: tuple[str, int]) -> tuple[str, int]:
+    """A numeric (host, port), resolved once: replies come from numeric addresses, and a
+    name looked up per datagram would cost a DNS query at 250 Hz."""
+    host, port = addr
+    try:
+        infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    except OSError as exc:
+        raise SystemExit(f"quad-fc: error: cannot resolve {what} address {host}:{port}: "
+                         f"{exc.strerror or exc}") from None
+    return infos[0][4][:2]
+
+
 class _Stop(Exception):  # noqa: N818 - a signal, not an error
     pass
 
@@ -150,9 +162,9 @@ class FcProcess:
         self.hil_sock = self._bind("HIL", args.hil_bind)
         self.sockets["hil"] = self.hil_sock
         self._tlog = open(args.tlog, "ab") if args.tlog else None  # noqa: SIM115
-        specs = [("gcs", args.gcs_bind, args.gcs)]
+        specs = [("gcs", args.gcs_bind, resolve_address("--gcs", args.gcs))]
         if not args.no_api:
-            specs.append(("api", args.api_bind, args.api))
+            specs.append(("api", args.api_bind, resolve_address("--api", args.api)))
         params = None
         for name, bind, dest in specs:
             sock = self._bind(name.upper(), bind)
@@ -168,7 +180,7 @@ class FcProcess:
         self.params = params
         self.onboard = _onboard(args, self.fc)
         self.exit_status = 0
-        self.sim_addr = args.sim
+        self.sim_addr = resolve_address("--sim", args.sim)
         self._next_hb = 0.0
         self._next_periodic = 0.0
         self._sim_heard = False

@@ -298,10 +298,13 @@ async def _mavsdk_flight(api_port: int, autopilot: str) -> dict:
             assert mode == FlightMode.ALTCTL  # ArduCopter ALT_HOLD, the FC's start mode
         battery = await _first(tel.subscribe_battery(), lambda b: True, 10.0, "battery")
         assert battery.id == 0
-        # The FC has no battery reading yet (HIL carries none) and sends "unknown" (cells
-        # UINT16_MAX, remaining -1), which MAVSDK shows as 0 V and -1 %.
+        # The FC has no battery reading yet (HIL carries none) and sends "unknown" as
+        # MAVLink says: BATTERY_STATUS cells UINT16_MAX, SYS_STATUS voltage UINT16_MAX mV,
+        # remaining -1. MAVSDK shows that as 0 V (it sums the valid cells) or, until its
+        # first BATTERY_STATUS, as 65.535 V (SYS_STATUS read without the check; seen).
         v, pct = battery.voltage_v, battery.remaining_percent
-        assert math.isnan(v) or v == 0.0 or 5.0 < v < 60.0, v
+        unknown = math.isnan(v) or v == 0.0 or v == pytest.approx(65.535)
+        assert unknown or 5.0 < v < 60.0, v
         assert math.isnan(pct) or pct == -1.0 or 0.0 <= pct <= 100.0, pct
 
         # Parameters: the whole table, integers decoded right for this autopilot type.
