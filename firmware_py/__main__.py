@@ -88,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--home", type=_lat_lon_alt, default=None, metavar="LAT,LON,ALT",
                    help="the simulator's home point, origin of the logged NED position "
                         "(default PX4's: 47.397742,8.545594,488)")
+    p.add_argument("--busy-poll-us", type=float, default=300.0,
+                   help="lockstep: poll for the next sample this long before blocking [us] "
+                        "(0: off)")
     p.add_argument("-v", "--verbose", action="store_true")
     return p
 
@@ -184,6 +187,9 @@ class FcProcess:
         self._next_hb = 0.0
         self._next_periodic = 0.0
         self._sim_heard = False
+        self._busy_poll_s = max(0.0, args.busy_poll_us * 1e-6)
+        self._replied_at: float | None = None
+        self._gap_s = 0.0
 
     def _bind(self, what: str, addr: tuple[str, int]) -> socket.socket:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -221,6 +227,8 @@ class FcProcess:
             while True:
                 now = time.monotonic()
                 self._housekeeping(now)
+                if self._spin_for_sample():
+                    continue
                 timeout = max(0.0, min(self._next_hb, self._next_periodic) - time.monotonic())
                 ready, _, _ = select.select(socks, [], [], timeout)
                 for sock in ready:
@@ -230,6 +238,30 @@ class FcProcess:
         finally:
             self.close()
         return self.exit_status
+
+    def _spin_for_sample(self) -> bool:
+        """Lockstep: poll the HIL socket for the next sample for a short while before
+        blocking (a blocking receive costs a wake-up of 50-200 us on two cores; the
+        plant answers in about the time it takes to step its physics). Adaptive like
+        the plant's: spin 1.5 x the recent reply-to-sample gap + 30 us, at most
+        ``--busy-poll-us``, and not at all when the plant is slower than that."""
+        cap = self._busy_poll_s
+        if cap <= 0.0 or self._replied_at is None or self._gap_s > cap:
+            return False
+        until = self._replied_at + min(cap, 1.5 * self._gap_s + 30e-6)
+        sock = self.hil_sock
+        clock = time.perf_counter
+        while clock() < until:
+            try:
+                data, addr = sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                continue
+            except OSError:
+                return False
+            self._on_hil(data, addr)
+            return True
+        self._replied_at = None  # the plant is slow now: block until it sends
+        return False
 
     def _housekeeping(self, now: float) -> None:
         if now >= self._next_hb:
@@ -281,6 +313,8 @@ class FcProcess:
     def _on_sensor(self, msg) -> None:
         c = self.hil.counters
         c.sensor_received += 1
+        if self._replied_at is not None:  # how long the plant took to send this one
+            self._gap_s += 0.1 * (time.perf_counter() - self._replied_at - self._gap_s)
         onboard = self.onboard
         if onboard is not None:
             onboard.before_sensor(msg.time_usec)
@@ -293,6 +327,7 @@ class FcProcess:
         else:
             c.sensor_handled += 1
         self._send_sim(self.hil.actuator_controls(msg.time_usec, out.commands, out.armed))
+        self._replied_at = time.perf_counter()
         for link in self.links.values():
             link.after_cycle()
         if onboard is not None and onboard.after_sensor(msg.time_usec):

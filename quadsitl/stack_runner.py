@@ -208,12 +208,12 @@ def run_scenario_stack(scenario: Scenario | str, cfg: RunConfig | None = None,
             finished = _wait(stack, timeout_s)
         finally:
             codes = stack.stop()
+    if not finished:  # we stopped them: their exit codes say how, not why
+        raise RuntimeError(f"the stack did not finish within {timeout_s:g} s (stopped); "
+                           f"last lines of {log_path}:\n{_tail(log_path)}")
     if codes.get("fc") != 0 or codes.get("sim") != 0:
         raise RuntimeError(f"stack processes failed (exit codes {codes}); last lines of "
                            f"{log_path}:\n{_tail(log_path)}")
-    if not finished:
-        raise RuntimeError(f"the stack did not finish within {timeout_s:g} s (stopped); "
-                           f"last lines of {log_path}:\n{_tail(log_path)}")
     return _collect(scenario_obj, work_dir, codes)
 
 
