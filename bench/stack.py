@@ -112,7 +112,8 @@ def print_realtime(seconds: float, sim: dict, fc: dict, codes: dict) -> None:
           f"period {period_us:.0f} us) over {j['samples']} periods:")
     print(f"    mean {_fmt(j['mean'], ' us')}, max {_fmt(j['max'], ' us')}"
           + (f" ({100 * j['max'] / period_us:.0f}% of the period)" if j["max"] else ""))
-    print("    p50/p99: not available (the plant keeps only sum, max and count)")
+    print(f"    p50 {_fmt(j.get('p50'), ' us')}, p99 {_fmt(j.get('p99'), ' us')} "
+          "(10 us histogram bins; the issue's floor: p99 < 1 ms)")
     print("  sensor-to-actuator latency: not recorded in real-time mode (the plant times "
           "replies only in lockstep; see 'UDP round trip+FC' above for that figure)")
 

@@ -221,6 +221,7 @@ class ServerStats:
     jitter_sum_s: float = 0.0
     jitter_max_s: float = 0.0
     jitter_n: int = 0
+    jitter_hist: list = field(default_factory=lambda: [0] * (JITTER_BINS + 1))
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     fc_lockstep_flag: bool | None = None
@@ -230,7 +231,7 @@ class ServerStats:
         encode, send) or per actuator message (decode) or lockstep reply (wait) [us],
         pacing jitter [us], real-time factor."""
         timing = {"physics_s", "sensors_s", "encode_s", "send_s", "decode_s", "wait_s",
-                  "jitter_sum_s", "jitter_max_s", "jitter_n"}
+                  "jitter_sum_s", "jitter_max_s", "jitter_n", "jitter_hist"}
         out = {k: v for k, v in self.__dict__.items() if k not in timing}
         out["mode"] = "lockstep" if lockstep else "realtime"
         out["realtime_factor"] = (self.sim_time_s / self.wall_time_s
@@ -247,9 +248,30 @@ class ServerStats:
         out["jitter_us"] = {
             "mean": 1e6 * self.jitter_sum_s / self.jitter_n if self.jitter_n else None,
             "max": 1e6 * self.jitter_max_s if self.jitter_n else None,
+            "p50": _percentile_us(self.jitter_hist, 0.50),
+            "p99": _percentile_us(self.jitter_hist, 0.99),
             "samples": self.jitter_n,
         }
         return out
+
+
+JITTER_BIN_S = 10e-6  # histogram of the pacing lateness: 10 us bins ...
+JITTER_BINS = 1000  # ... up to 10 ms, then one overflow bin
+
+
+def _percentile_us(hist: list, q: float) -> float | None:
+    """The ``q`` quantile [us] of a lateness histogram (upper edge of its bin); None
+    when empty; the overflow bin reads as its lower edge (10 ms)."""
+    total = sum(hist)
+    if not total:
+        return None
+    need = q * total
+    seen = 0
+    for k, count in enumerate(hist):
+        seen += count
+        if seen >= need:
+            return 1e6 * JITTER_BIN_S * min(k + 1, JITTER_BINS)
+    return 1e6 * JITTER_BIN_S * JITTER_BINS
 
 
 def sanitize_controls(controls, n: int) -> tuple[tuple[float, ...], bool, bool]:
@@ -523,6 +545,8 @@ class HilServer:
         st = self.stats
         st.jitter_sum_s += late
         st.jitter_n += 1
+        k = int(late / JITTER_BIN_S)
+        st.jitter_hist[k if k < JITTER_BINS else JITTER_BINS] += 1
         if late > st.jitter_max_s:
             st.jitter_max_s = late
         if late > max(0.1, 5 * self.period_s):

@@ -27,3 +27,16 @@ def test_ground_truth_decodes_to_the_state_within_the_message_resolution(ned, ve
     assert back[2] == pytest.approx(ned[2], abs=0.0005)
     assert back[3:6] == pytest.approx(vel, abs=0.005)
     assert back[6:] == pytest.approx(state[6:], abs=1e-12)
+
+
+def test_pacing_lateness_percentiles_from_the_histogram():
+    from simulator.hil_server import JITTER_BINS, ServerStats, _percentile_us
+
+    stats = ServerStats()
+    assert _percentile_us(stats.jitter_hist, 0.5) is None
+    for late_us in [5] * 98 + [250, 12_000]:  # 98 on time, one 0.25 ms, one 12 ms
+        k = int(late_us / 10)
+        stats.jitter_hist[min(k, JITTER_BINS)] += 1
+    assert _percentile_us(stats.jitter_hist, 0.50) == 10.0
+    assert _percentile_us(stats.jitter_hist, 0.99) == 260.0
+    assert _percentile_us(stats.jitter_hist, 1.00) == 10_000.0
