@@ -26,6 +26,8 @@ import sys
 import time
 from pathlib import Path
 
+from simulator.cli_args import count, non_negative, triple
+
 log = logging.getLogger("quad-fc")
 
 
@@ -75,54 +77,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record all ground-station traffic to this .tlog")
     p.add_argument("--scenario", default=None, metavar="NAME|FILE",
                    help="fly this scenario on board on sensor time, then exit")
-    p.add_argument("--warmup", type=_seconds, default=procedure.warmup_s, metavar="S",
+    p.add_argument("--warmup", type=non_negative, default=procedure.warmup_s, metavar="S",
                    help="scenario: sensor time on the ground first [s] (default "
                         f"{procedure.warmup_s:g}, as the in-process runner)")
-    p.add_argument("--hover-settle", type=_seconds, default=procedure.hover_settle_s,
+    p.add_argument("--hover-settle", type=non_negative, default=procedure.hover_settle_s,
                    metavar="S", help="scenario starting in the air: take-off and settle "
                    f"time [s] (default {procedure.hover_settle_s:g})")
     p.add_argument("--log-csv", type=Path, default=None, metavar="FILE",
                    help="write truth, estimate, set-points and ESC commands per sample")
-    p.add_argument("--log-every", type=_count, default=1, metavar="N",
+    p.add_argument("--log-every", type=count, default=1, metavar="N",
                    help="log one sample in N (default 1)")
-    p.add_argument("--home", type=_lat_lon_alt, default=None, metavar="LAT,LON,ALT",
+    p.add_argument("--home", type=triple, default=None, metavar="LAT,LON,ALT",
                    help="the simulator's home point, origin of the logged NED position "
                         "(default PX4's: 47.397742,8.545594,488)")
-    p.add_argument("--busy-poll-us", type=float, default=300.0,
+    p.add_argument("--busy-poll-us", type=non_negative, default=300.0,
                    help="lockstep: poll for the next sample this long before blocking [us] "
                         "(0: off)")
     p.add_argument("-v", "--verbose", action="store_true")
     return p
-
-
-def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(v) and v >= 0.0):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return v
-
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = 0
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return v
-
-
-def _lat_lon_alt(text: str) -> tuple[float, float, float]:
-    try:
-        values = tuple(float(p) for p in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"needs LAT,LON,ALT, got {text!r}")
-    return values
 
 
 def resolve_address(what: str, addr: tuple[str, int]) -> tuple[str, int]:

@@ -60,9 +60,11 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
+
+from .config import param as _param
 
 _US_PER_S = 1_000_000
 
@@ -192,11 +194,6 @@ def _ok(reason: str) -> CommandResult:
 
 def _no(result: MavResult, reason: str) -> CommandResult:
     return CommandResult(False, reason, result)
-
-
-def _param(default: Any, unit: str, doc: str) -> Any:
-    """Declare a dataclass field with its unit and meaning next to it."""
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)

@@ -34,8 +34,9 @@ STANDARD_GRAVITY_M_S2 = 9.80665
 """Standard gravity [m/s^2] (CGPM 1901, ISO 80000-3)."""
 
 
-def _param(default: Any, unit: str, doc: str) -> Any:
-    """Declare a dataclass field with its unit and meaning next to it."""
+def param(default: Any, unit: str, doc: str) -> Any:
+    """Declare a dataclass field with its unit and meaning next to it (shared by every
+    parameter dataclass of the flight controller; the MAVLink table reads the metadata)."""
     return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
@@ -63,8 +64,8 @@ class RotorConfig:
         -1 clockwise (negative yaw reaction moment).
     """
 
-    position_frd_m: tuple[float, float, float] = _param(MISSING, "m", "hub position, body FRD")
-    spin: int = _param(MISSING, "-", "+1 CCW seen from above (positive yaw moment), -1 CW")
+    position_frd_m: tuple[float, float, float] = param(MISSING, "m", "hub position, body FRD")
+    spin: int = param(MISSING, "-", "+1 CCW seen from above (positive yaw moment), -1 CW")
 
     def __post_init__(self) -> None:
         pos = tuple(self.position_frd_m)
@@ -105,14 +106,14 @@ class VehicleConfig:
         gravity.
     """
 
-    mass_kg: float = _param(MISSING, "kg", "take-off mass")
-    rotors: tuple[RotorConfig, ...] = _param(MISSING, "-", "rotors in output (ESC) order")
-    max_thrust_per_rotor_n: float = _param(MISSING, "N", "thrust of one rotor at command 1")
-    yaw_moment_per_thrust_m: float = _param(MISSING, "m", "rotor reaction torque / thrust (d/b)")
-    thrust_model_factor: float = _param(1.0, "-", "THR_MDL_FAC: rel. thrust = f c^2 + (1-f) c")
-    idle_command: float = _param(0.05, "-", "minimum motor command while armed")
-    gravity_m_s2: float = _param(STANDARD_GRAVITY_M_S2, "m/s^2", "gravity magnitude")
-    inertia_diag_kg_m2: tuple[float, float, float] | None = _param(
+    mass_kg: float = param(MISSING, "kg", "take-off mass")
+    rotors: tuple[RotorConfig, ...] = param(MISSING, "-", "rotors in output (ESC) order")
+    max_thrust_per_rotor_n: float = param(MISSING, "N", "thrust of one rotor at command 1")
+    yaw_moment_per_thrust_m: float = param(MISSING, "m", "rotor reaction torque / thrust (d/b)")
+    thrust_model_factor: float = param(1.0, "-", "THR_MDL_FAC: rel. thrust = f c^2 + (1-f) c")
+    idle_command: float = param(0.05, "-", "minimum motor command while armed")
+    gravity_m_s2: float = param(STANDARD_GRAVITY_M_S2, "m/s^2", "gravity magnitude")
+    inertia_diag_kg_m2: tuple[float, float, float] | None = param(
         None,
         "kg m^2",
         "Ixx, Iyy, Izz (scales the attitude gains); None: estimated as 0.25/0.25/0.45 "

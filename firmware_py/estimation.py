@@ -40,14 +40,12 @@ from firmware_py.messages import (
     Vec3,
 )
 
-STANDARD_GRAVITY_M_S2 = 9.80665
+from .config import STANDARD_GRAVITY_M_S2
+from .config import param as _param
+
 """Standard gravity [m/s^2] (CGPM 1901)."""
 
 _TWO_PI = 2.0 * math.pi
-
-
-def _param(default: Any, unit: str, doc: str) -> Any:
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 def _require_positive(obj: Any, names: tuple[str, ...]) -> None:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .config import STANDARD_GRAVITY_M_S2
+
 __all__ = ["GyroCalibration", "GyroCalibrationParams"]
 
 
@@ -28,7 +30,7 @@ class GyroCalibrationParams:
                                        "bias (a steady rotation has no deviation)"})
     accel_tolerance_g: float = field(
         default=0.05, metadata={"unit": "g", "doc": "|accel| within 1 g +- this at rest"})
-    gravity_m_s2: float = field(default=9.80665, metadata={"unit": "m/s^2"})
+    gravity_m_s2: float = field(default=STANDARD_GRAVITY_M_S2, metadata={"unit": "m/s^2"})
 
     def __post_init__(self) -> None:
         for name in ("duration_s", "max_deviation_rad_s", "max_rate_rad_s", "accel_tolerance_g",

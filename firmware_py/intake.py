@@ -25,7 +25,7 @@ GPS goes through :meth:`SensorIntake.update_gps` as an SI :class:`GpsSample`;
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from firmware_py.messages import (
@@ -38,7 +38,9 @@ from firmware_py.messages import (
     SensorStatus,
 )
 
-STANDARD_GRAVITY_M_S2 = 9.80665
+from .config import STANDARD_GRAVITY_M_S2
+from .config import param as _param
+
 """Standard gravity [m/s^2] (CGPM 1901)."""
 
 ACCEL_BITS = 0x7
@@ -48,10 +50,6 @@ BARO_BITS = (1 << 9) | (1 << 11)
 RESET_BIT = 1 << 31
 UINT16_UNKNOWN = 65535
 """HIL_GPS marker for an unknown eph/epv."""
-
-
-def _param(default: Any, unit: str, doc: str) -> Any:
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True, slots=True)

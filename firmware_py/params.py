@@ -58,12 +58,13 @@ import numbers
 import re
 import typing
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 from pathlib import Path
 from typing import Any
 
 from .commander import CommanderParams, FlightMode
+from .config import param as _param
 from .control import Controller, GainSet
 from .estimation import AttitudeFilter, AttitudeFilterParams
 from .loop import LoopParams
@@ -106,10 +107,6 @@ class UnknownParameterError(KeyError, ValueError):
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else "unknown parameter"
-
-
-def _param(default: Any, unit: str, doc: str) -> Any:
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)

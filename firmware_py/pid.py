@@ -25,15 +25,12 @@ the gap (the filtered derivative is held for that one sample).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+
+from .config import param as _param
 
 _isfinite = math.isfinite
 _TWO_PI = 2.0 * math.pi
-
-
-def _param(default: Any, unit: str, doc: str) -> Any:
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)

@@ -13,11 +13,12 @@ import errno
 import gc
 import json
 import logging
-import math
 import os
 import signal
 import socket
 import sys
+
+from .cli_args import non_negative, port, positive, triple
 
 PROG = "quad-sim"
 TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
@@ -30,47 +31,6 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{PROG}: error: {message}\n")
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return v
-
-
-def _non_negative(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(v) and v >= 0.0):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return v
-
-
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {v}")
-    return v
-
-
-def _triple(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"needs three numbers separated by commas, got {text!r}")
-    return values
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Quadrotor plant process: serves HIL_SENSOR/HIL_GPS to "
                 "a flight controller and flies its HIL_ACTUATOR_CONTROLS (PX4 simulator "
@@ -78,35 +38,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--airframe", default="report",
                    help="airframe preset (report, report-plus, quad250, iris) or TOML file "
                         "(default: report)")
-    p.add_argument("--rate", type=_positive, default=250.0, metavar="HZ",
+    p.add_argument("--rate", type=positive, default=250.0, metavar="HZ",
                    help="HIL_SENSOR rate [Hz] (default 250)")
-    p.add_argument("--gps-rate", type=_positive, default=10.0, metavar="HZ",
+    p.add_argument("--gps-rate", type=positive, default=10.0, metavar="HZ",
                    help="HIL_GPS rate [Hz] (default 10)")
-    p.add_argument("--physics-rate", type=_positive, default=250.0, metavar="HZ",
+    p.add_argument("--physics-rate", type=positive, default=250.0, metavar="HZ",
                    help="physics rate [Hz], a whole multiple of --rate (default 250)")
     p.add_argument("--seed", type=int, default=1, help="sensor-noise and turbulence seed "
                    "(default 1)")
     p.add_argument("--noise-free", action="store_true", help="ideal sensors (no noise, no bias)")
-    p.add_argument("--wind", type=_triple, default=None, metavar="N,E,D",
+    p.add_argument("--wind", type=triple, default=None, metavar="N,E,D",
                    help="mean wind NED [m/s] (where the air goes)")
     p.add_argument("--turbulence", choices=TURBULENCE_LEVELS, default="none",
                    help="Dryden turbulence level (default none)")
     p.add_argument("--ground-effect", action="store_true", help="thrust gain near the ground")
-    p.add_argument("--home", type=_triple, default=None, metavar="LAT,LON,ALT",
+    p.add_argument("--home", type=triple, default=None, metavar="LAT,LON,ALT",
                    help="home point: latitude, longitude [deg], altitude AMSL [m] (default "
                         "PX4's: 47.397742,8.545594,488; the magnetic field stays that site's)")
     p.add_argument("--bind", default="127.0.0.1", metavar="HOST",
                    help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=_port, default=4560, help="UDP port (default 4560)")
+    p.add_argument("--port", type=port, default=4560, help="UDP port (default 4560)")
     p.add_argument("--realtime", action="store_true",
                    help="pace with the wall clock instead of lockstep")
-    p.add_argument("--fc-timeout", type=_positive, default=0.5, metavar="S",
+    p.add_argument("--fc-timeout", type=positive, default=0.5, metavar="S",
                    help="real time: motors off after this long without actuator messages "
                         "[s wall] (default 0.5)")
-    p.add_argument("--busy-poll-us", type=_non_negative, default=300.0, metavar="US",
+    p.add_argument("--busy-poll-us", type=non_negative, default=300.0, metavar="US",
                    help="lockstep: longest non-blocking poll for a reply before a blocking "
                         "wait, adapted to the FC's reply time; 0: off (default 300)")
-    p.add_argument("--duration", type=_positive, default=None, metavar="S",
+    p.add_argument("--duration", type=positive, default=None, metavar="S",
                    help="stop after this much simulated time [s]")
     p.add_argument("--epoch-time", action="store_true",
                    help="time_usec from the Unix time at start instead of 0")
