@@ -145,12 +145,12 @@ class VehicleConfig:
             r2 = sum(r.position_frd_m[0] ** 2 + r.position_frd_m[1] ** 2 for r in rotors)
             mr2 = self.mass_kg * r2 / len(rotors)
             inertia = (0.25 * mr2, 0.25 * mr2, 0.45 * mr2)
-        inertia = tuple(float(v) for v in inertia)
-        if len(inertia) != 3:
+        inertia_values = tuple(float(v) for v in inertia)
+        if len(inertia_values) != 3:
             raise ValueError("inertia_diag_kg_m2: needs 3 values")
-        for name, v in zip(("Ixx", "Iyy", "Izz"), inertia):
+        for name, v in zip(("Ixx", "Iyy", "Izz"), inertia_values):
             _require_finite(f"inertia_diag_kg_m2 {name}", v, positive=True)
-        object.__setattr__(self, "inertia_diag_kg_m2", inertia)
+        object.__setattr__(self, "inertia_diag_kg_m2", inertia_values)
 
     @property
     def hover_thrust_n(self) -> float:

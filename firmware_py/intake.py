@@ -171,7 +171,8 @@ class _Tracker:
 
     def check_timeout(self, t_us: int, timeout_us: float) -> bool:
         """Mark unhealthy if no valid sample for longer than timeout; True if changed."""
-        if not self.healthy or t_us - self.last_good_us <= timeout_us:
+        last = self.last_good_us
+        if not self.healthy or last is None or t_us - last <= timeout_us:
             return False
         self.healthy = False
         self.streak = 0
@@ -293,9 +294,10 @@ class SensorIntake:
             if not self._dt_min_s <= dt <= self._dt_max_s:
                 dt = self._clamp_dt(t, dt)
         else:
-            dt = self._advance_clock(t)
-            if dt is None:
+            dt_or_skip = self._advance_clock(t)
+            if dt_or_skip is None:
                 return self._skipped(t, reset)
+            dt = dt_or_skip
         self._dirty = False
         imu = self._take_imu(msg, t, bits)
         mag = baro = alt = None

@@ -105,6 +105,11 @@ NO_SATURATION = _FLAGS_BY_BITS[0]
 ALL_SATURATED = _FLAGS_BY_BITS[255]
 
 
+def _vec4(values) -> tuple[float, float, float, float]:
+    """The first four entries of ``values`` as a 4-tuple of floats."""
+    return (float(values[0]), float(values[1]), float(values[2]), float(values[3]))
+
+
 @dataclass(frozen=True, slots=True)
 class MixerOutput:
     """Result of one allocation.
@@ -174,7 +179,7 @@ class Mixer:
         idle_thrust = (self._lo * self._tmax,) * n
         self._idle_output = MixerOutput(
             (float(vehicle.idle_command),) * n, idle_thrust,
-            tuple(float(v) for v in b @ np.array(idle_thrust)), ALL_SATURATED, False,
+            _vec4(b @ np.array(idle_thrust)), ALL_SATURATED, False,
         )
         self._disarmed_output = MixerOutput((0.0,) * n, (0.0,) * n, (0.0,) * 4, ALL_SATURATED)
 

@@ -40,6 +40,7 @@ import math
 import sys
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import Any
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -156,7 +157,8 @@ class Airframe:
 
     def scaled(self, mass: float = 1.0, inertia: float = 1.0) -> Airframe:
         """A copy with mass and inertia multiplied (for robustness studies)."""
-        inertia_kg_m2 = tuple(tuple(v * inertia for v in row) for row in self.inertia_kg_m2)
+        inertia_kg_m2 = tuple((r[0] * inertia, r[1] * inertia, r[2] * inertia)
+                              for r in self.inertia_kg_m2)
         return replace(self, mass_kg=self.mass_kg * mass, inertia_kg_m2=inertia_kg_m2)
 
 
@@ -289,7 +291,7 @@ def _speed_for_tw(mass_kg: float, b: float, n: int, tw: float) -> float:
 
 # Presets ----------------------------------------------------------------------------
 
-_OS4 = dict(
+_OS4: dict[str, Any] = dict(
     mass_kg=0.65,
     inertia_kg_m2=_diag(7.5e-3, 7.5e-3, 1.3e-2),
     thrust_coeff_n_s2=3.13e-5,

@@ -37,6 +37,7 @@ Ground effect
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import lru_cache
 from types import MappingProxyType
@@ -256,7 +257,7 @@ def dryden_discrete(
 
 
 @lru_cache(maxsize=8192)
-def _unit_filter(axis: str, grid_index: int) -> tuple[float, ...]:
+def _unit_filter(axis: Literal["u", "v", "w"], grid_index: int) -> tuple[float, ...]:
     """Flat (phi, g, c) of a unit-sigma filter for dt V / L = (1 + 2 tol)^grid_index.
 
     In normalised coordinates a filter depends on dt V / L only; sigma scales c.
@@ -365,7 +366,7 @@ class Wind:
         )
         # Empty window of reuse: the first update discretises.
         self._dt_lo = self._dt_hi = self._v_lo = self._v_hi = self._h_lo = self._h_hi = 0.0
-        self._coef = (0.0,) * 22
+        self._coef: tuple[float, ...] = (0.0,) * 22
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -376,8 +377,8 @@ class Wind:
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self._rows = iter(())
-        self._x = None
+        self._rows: Iterator[list[float]] = iter(())
+        self._x: tuple[float, ...] | list[float] | None = None
         self._gusts: list[_Gust] = []
         self._turb = (0.0, 0.0, 0.0)
         self._wind = self._mean

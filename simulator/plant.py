@@ -171,6 +171,7 @@ class Plant:
         pos = _vector("position_ned_m", position_ned_m, 3)
         vel = _vector("velocity_ned_m_s", velocity_ned_m_s, 3)
         att = tuple(float(v) for v in attitude)
+        quat: tuple[float, ...]
         if len(att) == 3:
             quat = euler_to_quat(*_vector("attitude (roll, pitch, yaw)", att, 3))
         else:
@@ -273,8 +274,10 @@ class Plant:
         draw: evaluating it at the step's midpoint (from a first guess of the speeds
         there) keeps the motor-battery coupling second-order accurate in dt.
         """
+        battery = self.battery
+        assert battery is not None, "only called when the airframe has a battery"
         w_mid = self._speeds_at_mid_step(dt_s)
-        ratio = self.battery.terminal_voltage_v(self._shaft_power_w(w_mid)) / self.battery.full_v
+        ratio = battery.terminal_voltage_v(self._shaft_power_w(w_mid)) / battery.full_v
         return self.motors.setpoints_from_esc(self._esc, ratio), w_mid
 
     def advance(

@@ -258,12 +258,12 @@ class Imu:
     @property
     def accel_bias_m_s2(self) -> Vec3:
         """Current true accelerometer bias [m/s^2, FRD] (for truth logging and tests)."""
-        return tuple(self._ba)
+        return (self._ba[0], self._ba[1], self._ba[2])
 
     @property
     def gyro_bias_rad_s(self) -> Vec3:
         """Current true gyroscope bias [rad/s, FRD]."""
-        return tuple(self._bg)
+        return (self._bg[0], self._bg[1], self._bg[2])
 
     def sample(
         self,
