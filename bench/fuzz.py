@@ -1,0 +1,79 @@
+"""Fuzz every UDP port of a hovering real-time stack and report what it survived.
+
+    python bench/fuzz.py                       # 100,000 datagrams per port
+    python bench/fuzz.py --count 5000 --seed 3 --port fc-gcs
+
+The stack (plant + flight controller, real time) is started on free 127.0.0.1 ports and
+put in a 2 m hover; then each port in turn (the plant's HIL port, the FC's HIL socket,
+its ground-station and API links) gets ``--count`` hostile datagrams from
+``quadsitl.fuzz.DatagramFuzzer`` as fast as one sender can make them. Printed per
+port: datagrams sent and the rate, the largest altitude deviation from the hover during
+the attack (floor 0.3 m), the longest gap in the FC's position telemetry, whether both
+processes are alive, and tracebacks in their output (must be 0). Exit status 1 when a
+floor is missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from quadsitl.fuzz import KINDS, DatagramFuzzer, flood  # noqa: E402
+from quadsitl.hover_check import HoveringStack  # noqa: E402
+
+PORTS = ("plant", "fc-hil", "fc-gcs", "fc-api")
+MAX_DEVIATION_M = 0.3
+
+
+def attack(hs: HoveringStack, port: str, count: int, seed: int, kinds) -> dict:
+    """Fuzz one port of the hovering stack; the figures of that attack."""
+    fuzzer = DatagramFuzzer(seed, kinds=kinds)
+    batch = (fuzzer.next()[1] for _ in range(count))
+    with hs.watch() as w:
+        t0 = time.perf_counter()
+        sent = flood(("127.0.0.1", hs.ports[port]), batch)
+        wall = time.perf_counter() - t0
+    return {"port": port, "sent": sent, "rate": sent / wall if wall > 0 else 0.0,
+            "max_dev_m": w.max_deviation_m, "gap_s": w.longest_gap_s,
+            "alive": all(hs.stack.alive().values()), "counts": dict(fuzzer.counts)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=100_000, help="datagrams per port")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--port", choices=PORTS, action="append",
+                    help="fuzz only this port (repeatable; default: all)")
+    ap.add_argument("--kinds", help=f"comma-separated subset of {','.join(KINDS)}")
+    args = ap.parse_args(argv)
+    if args.count <= 0:
+        ap.error("--count must be > 0")
+    kinds = tuple(args.kinds.split(",")) if args.kinds else None
+    results = []
+    with tempfile.TemporaryDirectory() as tmp, HoveringStack(Path(tmp)) as hs:
+        alt = hs.hover(2.0)
+        print(f"hovering at {alt:.2f} m; fuzzing {args.count} datagrams per port")
+        for i, port in enumerate(args.port or PORTS):
+            r = attack(hs, port, args.count, args.seed + i, kinds)
+            results.append(r)
+            print(f"  {port:7s} sent {r['sent']:7d} ({r['rate']:7.0f}/s)  max deviation "
+                  f"{r['max_dev_m']:.3f} m  telemetry gap {r['gap_s']:.2f} s  "
+                  f"alive {r['alive']}", flush=True)
+            if not r["alive"]:
+                break
+        tracebacks = hs.log_text().count("Traceback")
+    worst = max(r["max_dev_m"] for r in results)
+    ok = (all(r["alive"] for r in results) and tracebacks == 0 and worst < MAX_DEVIATION_M)
+    print(f"total sent {sum(r['sent'] for r in results)}; tracebacks {tracebacks}; "
+          f"worst deviation {worst:.3f} m (floor {MAX_DEVIATION_M} m): "
+          f"{'ok' if ok else 'FAILED'}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
