@@ -81,8 +81,11 @@ class IntakeParams:
     baro_timeout_s: float = _param(0.5, "s", "baro unhealthy after this long without data")
     gps_timeout_s: float = _param(2.0, "s", "gps unhealthy after this long without a fix")
     time_resync_samples: int = _param(
-        25, "1", "consecutive non-increasing time stamps after which the new time base "
-        "is adopted (a restarted sender that did not set the reset bit)")
+        25, "1", "consecutive non-increasing (or too far ahead) time stamps after which "
+        "the new time base is adopted (a restarted sender that did not set the reset bit)")
+    time_jump_max_s: float = _param(
+        2.0, "s", "largest forward jump of time_usec taken at once; a longer one is "
+        "skipped like a backward one until time_resync_samples in a row confirm it")
     gps_min_fix_type: int = _param(3, "1", "lowest accepted GPS_FIX_TYPE (3 = 3D fix)")
     pass_while_recovering: bool = _param(
         True, "1", "pass valid samples on while the sensor is still reported unhealthy "
@@ -91,7 +94,7 @@ class IntakeParams:
     def __post_init__(self) -> None:
         for name in ("accel_max_m_s2", "gyro_max_rad_s", "mag_max_gauss", "dt_min_s",
                      "dt_nominal_s", "imu_timeout_s", "mag_timeout_s", "baro_timeout_s",
-                     "gps_timeout_s"):
+                     "gps_timeout_s", "time_jump_max_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
@@ -211,9 +214,11 @@ class SensorIntake:
     A rejected sample is not passed on; its sensor is reported unhealthy with a reason
     and a reject count, and is reported healthy again after ``recover_samples``
     consecutive valid samples. Whether valid samples are passed on during that recovery
-    is ``pass_while_recovering``. A non-increasing ``time_usec`` skips the message
-    (``time_ok`` False, dt 0); a rising reset bit (31) re-anchors time and the baro
-    reference.
+    is ``pass_while_recovering``. A non-increasing ``time_usec``, or one more than
+    ``time_jump_max_s`` ahead, skips the message (``time_ok`` False, dt 0), so one stray
+    time stamp cannot move the clock; ``time_resync_samples`` of them in a row are a new
+    time base, which is adopted (``rebased``). A rising reset bit (31) re-anchors time
+    and the baro reference (``reset`` and ``rebased``).
     """
 
     def __init__(self, params: IntakeParams | None = None) -> None:
@@ -228,6 +233,7 @@ class SensorIntake:
         self._gyro_lim = p.gyro_max_rad_s
         self._dt_min_s = p.dt_min_s
         self._dt_max_s = p.dt_max_s
+        self._jump_us = p.time_jump_max_s * 1e6
         self._need = p.recover_samples
         self._pass = p.pass_while_recovering
         self._dirty = False
@@ -249,6 +255,7 @@ class SensorIntake:
     def _restart_time(self) -> None:
         self._last_us: int | None = None
         self._backward = 0
+        self._adopted = False
         self._last_gps_us: int | None = None
         self._baro_ref_m: float | None = None
         self._baro_ref_sum = 0.0
@@ -288,7 +295,8 @@ class SensorIntake:
         if bits & RESET_BIT or self._reset_bit_seen:
             reset = self._check_reset_bit(t, bits)
         last = self._last_us
-        if last is not None and t > last and self._clock.healthy:  # the usual case
+        rebased = reset
+        if last is not None and last < t <= last + self._jump_us and self._clock.healthy:
             self._last_us = t
             dt = (t - last) * 1e-6
             if not self._dt_min_s <= dt <= self._dt_max_s:
@@ -298,6 +306,8 @@ class SensorIntake:
             if dt_or_skip is None:
                 return self._skipped(t, reset)
             dt = dt_or_skip
+            rebased |= self._adopted
+            self._adopted = False
         self._dirty = False
         imu = self._take_imu(msg, t, bits)
         mag = baro = alt = None
@@ -315,7 +325,7 @@ class SensorIntake:
             self._dirty |= self._gps.check_timeout(t, self._gps_timeout_us)
         if self._dirty:
             self._rebuild_health(t)
-        return IntakeResult(t, dt, imu, mag, baro, alt, self._health, True, reset)
+        return IntakeResult(t, dt, imu, mag, baro, alt, self._health, True, reset, rebased)
 
     def _coerce_time(self, t: Any) -> int | None:
         try:
@@ -347,13 +357,15 @@ class SensorIntake:
         """Slow path of the time stamp check: dt [s], or None to skip the message."""
         p = self.params
         last = self._last_us
-        if last is not None and t <= last:
+        if last is not None and not last < t <= last + self._jump_us:
             self._backward += 1
-            self._clock.bad(f"non-increasing time_usec ({t} <= {last})")
+            self._clock.bad(f"non-increasing time_usec ({t} <= {last})" if t <= last else
+                            f"time_usec jumped {(t - last) * 1e-6:.3g} s ahead")
             self._rebuild_health(t)
             if self._backward < p.time_resync_samples:
                 return None
             last = None  # the sender restarted its clock: adopt the new time base
+            self._adopted = True
         self._backward = 0
         self._last_us = t
         if self._clock.good(t, p.recover_samples):

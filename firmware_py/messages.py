@@ -247,6 +247,10 @@ class IntakeResult:
     reset : bool
         True if the sender flagged a simulation reset (``fields_updated`` bit 31 rising);
         the estimator should re-initialise.
+    rebased : bool
+        True if ``time_us`` starts a new time base with this message (a reset, or a
+        sender whose clock jumped and stayed there, see ``IntakeParams``): later stages
+        that compare time stamps must re-anchor instead of seeing time go backwards.
     """
 
     time_us: int
@@ -258,3 +262,4 @@ class IntakeResult:
     health: SensorHealth
     time_ok: bool = True
     reset: bool = False
+    rebased: bool = False

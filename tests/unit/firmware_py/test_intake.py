@@ -259,6 +259,34 @@ def test_persistent_backward_jump_adopts_the_new_time_base():
     assert restarted[5].dt_s == pytest.approx(0.004)
 
 
+def test_one_stray_time_stamp_far_ahead_does_not_move_the_clock():
+    intake = SensorIntake()
+    feed(intake, 10)
+    stray = intake.update(HilSensor(time_usec=14_061_771_857_530_184_762))
+    assert not stray.time_ok and "ahead" in stray.health.clock.reason
+    after = feed(intake, 3, t0_us=40_000)
+    assert all(r.time_ok and not r.rebased for r in after)
+    assert after[0].dt_s == pytest.approx(0.004)
+
+
+def test_a_persistent_forward_jump_is_adopted_and_flagged_as_a_new_time_base():
+    intake = SensorIntake(IntakeParams(time_resync_samples=5))
+    feed(intake, 10)
+    jumped = feed(intake, 7, t0_us=3_600_000_000)
+    assert [r.time_ok for r in jumped] == [False] * 4 + [True] * 3
+    assert [r.rebased for r in jumped] == [False] * 4 + [True] + [False] * 2
+    assert jumped[5].dt_s == pytest.approx(0.004)
+
+
+def test_a_restarted_clock_is_flagged_as_a_new_time_base():
+    intake = SensorIntake(IntakeParams(time_resync_samples=5))
+    feed(intake, 10, t0_us=EPOCH_US)
+    restarted = feed(intake, 6, t0_us=0)
+    assert [r.rebased for r in restarted] == [False] * 4 + [True, False]
+    reset = intake.update(HilSensor(time_usec=0, fields_updated=ALL_BITS | RESET_BIT))
+    assert reset.reset and reset.rebased
+
+
 def test_reset_bit_reanchors_time_and_baro_reference_on_its_rising_edge():
     intake = SensorIntake(IntakeParams(baro_ref_samples=3))
     feed(intake, 10, t0_us=EPOCH_US)
