@@ -241,19 +241,19 @@ def flood(address: tuple[str, int], datagrams, *, sock: socket.socket | None = N
     raised: the fuzzer must outlive what it attacks.
     """
     own = sock is None
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM) if sock is None else sock
     if own:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.bind(("127.0.0.1", 0))
+        s.bind(("127.0.0.1", 0))
     sent = 0
     try:
         for data in datagrams:
             try:
-                sock.sendto(data, address)
+                s.sendto(data, address)
                 sent += 1
             except OSError:
                 continue
     finally:
         if own:
-            sock.close()
+            s.close()
     return sent
 

@@ -23,6 +23,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, TextIO
 
 from pymavlink import mavutil
 
@@ -82,13 +83,13 @@ class HoveringStack:
             sim_args=list(sim_args or []))
         self.ports = {"plant": sim, "fc-hil": hil, "fc-gcs": gcs_bind, "fc-api": api_bind}
         self.stack = Stack(self.cfg)
-        self.conn = None
+        self.conn: Any = None  # the pymavlink connection, once entered
         self._lock = threading.Lock()
         self._alt_m: float | None = None
         self._alt_t = 0.0
         self._reader: threading.Thread | None = None
         self._stop = threading.Event()
-        self._log = None
+        self._log: TextIO | None = None
 
     # Life cycle -------------------------------------------------------------------------
     def __enter__(self) -> HoveringStack:
