@@ -54,9 +54,13 @@ services:
 
   gcs:
     <<: *image
-    # The planned ground-station CLI: `quad-gcs --url udpin:0.0.0.0:14550 watch`
-    # (quad-gcs is gcs.__main__:main; `python -m gcs` runs the same).
-    command: ["python", "-m", "gcs", "--url", "udpin:0.0.0.0:14550", "watch"]
+    # The ground-station CLI's live view: `quad-gcs --url udpin:0.0.0.0:14550 watch`
+    # (quad-gcs is gcs.__main__:main; `python -m gcs` runs the same). It waits up to
+    # 60 s for the flight controller's first heartbeat (containers start in any order).
+    # Other commands: `docker compose run --rm gcs python -m gcs --url udpin:0.0.0.0:14550
+    # status` (stop the watching service first: one listener per port).
+    command: ["python", "-m", "gcs", "--url", "udpin:0.0.0.0:14550", "--timeout", "60",
+              "watch"]
     expose: ["14550/udp"]
 
 networks:

@@ -1,15 +1,12 @@
-"""Process entry point (filled in by the MAVLink SITL issue)."""
+"""``python -m gcs`` / ``quad-gcs``: the ground-station command line (see :mod:`gcs.cli`)."""
 
 from __future__ import annotations
 
 import sys
 
+from .cli import build_parser, main
 
-def main(argv: list[str] | None = None) -> int:
-    prog = "quad-fc" if "gcs" == "firmware_py" else "quad-gcs"
-    print(f"usage: {prog} ... (not available yet in this version)", file=sys.stderr)
-    return 2
-
+__all__ = ["build_parser", "main"]
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -14,7 +14,11 @@ FORBIDDEN = {"socket", "time", "threading", "pymavlink", "select", "subprocess",
 SHELLS = {
     "simulator/__main__.py", "simulator/hil_server.py",
     "firmware_py/__main__.py", "firmware_py/gcs_link.py", "firmware_py/hil_link.py",
+    "firmware_py/gcs_wire.py", "firmware_py/gcs_telemetry.py", "firmware_py/gcs_commands.py",
+    "firmware_py/gcs_services.py", "firmware_py/gcs_inputs.py", "firmware_py/tlog_recorder.py",
     "firmware_py/onboard.py", "gcs/__main__.py",
+    "gcs/cli.py", "gcs/cli_run.py", "gcs/link.py",
+    "gcs/sticks_cmd.py", "gcs/fly.py", "gcs/plot.py",
 }
 CORE = sorted(
     str(p.relative_to(ROOT))

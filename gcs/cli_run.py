@@ -1,0 +1,247 @@
+"""What each core ``quad-gcs`` subcommand does (shell: prints, clocks, the link).
+
+Each function takes the parsed arguments (see :func:`gcs.cli.build_parser`) and returns
+the exit code; failures raise :class:`gcs.cli.CliError`, :class:`gcs.link.LinkError`,
+:class:`gcs.link.CommandError` or :class:`gcs.link.ParamError`, which
+:func:`gcs.cli.main` turns into one line on stderr and the exit code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .commands import (
+    WaitCondition,
+    check_param_name,
+    echo_matches,
+    format_param_file,
+    format_value,
+    parse_param_file,
+    parse_param_value,
+)
+from .display import CSV_COLUMNS, csv_row, status_lines
+from .link import VehicleLink, open_link
+
+__all__ = ["arm", "disarm", "land", "mode", "param_get", "param_list", "param_load",
+           "param_save", "param_set", "status", "takeoff", "wait", "watch"]
+
+SILENT_S = 5.0
+"""A vehicle whose heartbeat is older than this is reported lost by ``wait`` [s]."""
+_CLEAR = "\x1b[H\x1b[2J"
+_HIDE_CURSOR, _SHOW_CURSOR = "\x1b[?25l", "\x1b[?25h"
+
+
+def _failure(message: str, code: int | None = None) -> Exception:
+    from .cli import EXIT_FAILED, CliError
+
+    return CliError(message, EXIT_FAILED if code is None else code)
+
+
+def _gather(link: VehicleLink, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        link.poll(min(0.1, max(0.0, end - time.monotonic())))
+
+
+# ------------------------------------------------------------------ telemetry
+def status(args: argparse.Namespace) -> int:
+    """Print one snapshot after ``args.wait`` seconds of telemetry."""
+    with open_link(args) as link:
+        _gather(link, args.wait)
+        print("\n".join(status_lines(link.state, time.monotonic(), system=link.target_system)))
+    return 0
+
+
+def watch(args: argparse.Namespace) -> int:
+    """Refresh the state ``args.rate`` times a second until Ctrl-C/SIGTERM, ``--count``
+    refreshes or ``--for`` seconds (exit 0 in every case)."""
+    from .cli import TerminatedError
+
+    out = sys.stdout
+    tty = out.isatty() and not args.csv
+    link = None
+    try:
+        link = open_link(args)
+        if tty:
+            out.write(_HIDE_CURSOR)
+        if args.csv:
+            out.write(",".join(CSV_COLUMNS) + "\n")
+        start = time.monotonic()
+        end = None if args.duration is None else start + args.duration
+        period = 1.0 / args.rate
+        shown = 0
+        while args.count is None or shown < args.count:
+            due = start + (shown + 1) * period
+            if end is not None and due > end + 1e-9:
+                break
+            _gather(link, max(0.0, due - time.monotonic()))
+            now = time.monotonic()
+            if args.csv:
+                out.write(",".join(csv_row(link.state, now - start, now)) + "\n")
+            else:
+                lines = status_lines(link.state, now, system=link.target_system)
+                out.write((_CLEAR if tty else "") + "\n".join(lines) + "\n" + (
+                    "" if tty else "\n"))
+            out.flush()
+            shown += 1
+    except (KeyboardInterrupt, TerminatedError):
+        pass
+    finally:
+        if tty:
+            out.write(_SHOW_CURSOR)
+            out.flush()
+        if link is not None:
+            link.close()
+    return 0
+
+
+# ------------------------------------------------------------------ commands
+def arm(args: argparse.Namespace) -> int:
+    """Arm; fails with the vehicle's reason when it refuses."""
+    with open_link(args) as link:
+        link.arm(force=args.force)
+        print("Armed" + (" (checks bypassed)" if args.force else "") + _mode_suffix(link))
+    return 0
+
+
+def disarm(args: argparse.Namespace) -> int:
+    """Disarm; fails while flying unless ``--force``."""
+    with open_link(args) as link:
+        link.disarm(force=args.force)
+        print("Disarmed")
+    return 0
+
+
+def takeoff(args: argparse.Namespace) -> int:
+    """Start a takeoff to ``args.alt`` metres above home."""
+    with open_link(args) as link:
+        link.takeoff(args.alt)
+        print(f"Taking off to {args.alt:g} m" + _mode_suffix(link))
+    return 0
+
+
+def land(args: argparse.Namespace) -> int:
+    """Switch to landing (the vehicle disarms itself after touchdown)."""
+    with open_link(args) as link:
+        link.land()
+        print("Landing")
+    return 0
+
+
+def mode(args: argparse.Namespace) -> int:
+    """Change mode and check that the heartbeat shows it."""
+    with open_link(args) as link:
+        number = link.state.modes.number(args.name)
+        link.set_mode(args.name)
+        if link.state.custom_mode != number:
+            raise _failure(f"mode {args.name.upper()} accepted, but the vehicle still reports "
+                           f"{link.state.mode_name}")
+        print(f"Mode {link.state.mode_name}")
+    return 0
+
+
+def _mode_suffix(link: VehicleLink) -> str:
+    return f" (mode {link.state.mode_name})" if link.state.mode_name else ""
+
+
+def wait(args: argparse.Namespace) -> int:
+    """Poll until the condition holds for ``args.hold`` seconds, at most ``args.max_s``."""
+    if args.hold < 0:
+        raise _failure(f"--hold: must be >= 0, got {args.hold:g}", 2)
+    try:
+        cond = WaitCondition(alt_m=args.alt, within_m=args.within, landed=args.landed,
+                             armed=args.armed, mode=args.mode)
+    except ValueError as exc:
+        raise _failure(str(exc), 2) from None
+    with open_link(args) as link:
+        if cond.mode is not None:
+            link.state.modes.number(cond.mode)  # an unknown name fails now, not after --max
+        start = time.monotonic()
+        held_since = None
+        while True:
+            link.poll(0.05)
+            now = time.monotonic()
+            if link.state.heartbeat_age_s(now) > SILENT_S:
+                raise _failure(f"wait: vehicle {link.target_system} silent for "
+                               f"{link.state.heartbeat_age_s(now):.1f} s", 4)
+            unmet = cond.unmet(link.state)
+            if not unmet:
+                held_since = now if held_since is None else held_since
+                if now - held_since >= args.hold:
+                    break
+            else:
+                held_since = None
+            if now - start > args.max_s:
+                raise _failure(f"wait: gave up after {args.max_s:g} s: {'; '.join(unmet)}")
+        s = link.state
+        alt = "-" if s.altitude_m is None else f"{s.altitude_m:.2f} m"
+        print(f"Reached after {now - start:.1f} s: altitude {alt}, mode {s.mode_name}, "
+              f"{'armed' if s.armed else 'disarmed'}, {s.landed_name or 'landed state unknown'}")
+    return 0
+
+
+# ------------------------------------------------------------------ parameters
+def param_list(args: argparse.Namespace) -> int:
+    """Print ``NAME VALUE`` for every (matching) parameter."""
+    with open_link(args) as link:
+        params = link.param_list(args.pattern)
+    if args.pattern and not params:
+        raise _failure(f"no parameter matches {args.pattern!r}")
+    print(format_param_file((p.name, p.value) for p in params.values()), end="")
+    return 0
+
+
+def param_get(args: argparse.Namespace) -> int:
+    """Print ``NAME VALUE`` of one parameter."""
+    name = check_param_name(args.name)
+    with open_link(args) as link:
+        p = link.param_get(name)
+    print(f"{p.name} {format_value(p.value)}")
+    return 0
+
+
+def param_set(args: argparse.Namespace) -> int:
+    """Set one parameter; the vehicle's echo must show the new value."""
+    name = check_param_name(args.name)
+    value = parse_param_value(args.value)
+    with open_link(args) as link:
+        old = link.param_get(name)
+        new = link.param_set(name, value)
+    print(f"{new.name} {format_value(new.value)} (was {format_value(old.value)})")
+    return 0
+
+
+def param_save(args: argparse.Namespace) -> int:
+    """Write the (matching) parameters to ``args.file``."""
+    with open_link(args) as link:
+        params = link.param_list(args.pattern)
+    path = Path(args.file)
+    path.write_text(f"# {len(params)} parameters of vehicle {link.target_system}\n"
+                    + format_param_file((p.name, p.value) for p in params.values()))
+    print(f"Saved {len(params)} parameters to {path}")
+    return 0
+
+
+def param_load(args: argparse.Namespace) -> int:
+    """Set every parameter in ``args.file`` that differs; all names are checked first."""
+    wanted = parse_param_file(Path(args.file).read_text())
+    if not wanted:
+        raise _failure(f"{args.file}: no parameters in the file", 2)
+    with open_link(args) as link:
+        current = link.param_list()
+        unknown = [name for name, _ in wanted if name not in current]
+        if unknown:
+            raise _failure(f"{args.file}: unknown parameter(s) {', '.join(unknown)}; "
+                           "nothing was changed")
+        changed = 0
+        for name, value in wanted:
+            p = current[name]
+            if echo_matches(value, p.value, p.param_type):
+                continue
+            link.param_set(name, value)
+            changed += 1
+    print(f"Loaded {len(wanted)} parameters from {args.file} ({changed} changed)")
+    return 0

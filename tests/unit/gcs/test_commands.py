@@ -1,0 +1,261 @@
+"""The ground station's command sequencing, mode names and parameter checks."""
+
+from __future__ import annotations
+
+import math
+import struct
+from types import SimpleNamespace
+
+import pytest
+
+from gcs.commands import (
+    ARDUCOPTER,
+    CommandRetry,
+    ModeTable,
+    ParamFileError,
+    ParamValueError,
+    UnknownModeError,
+    WaitCondition,
+    check_param_name,
+    decode_param_value,
+    echo_matches,
+    encode_param_value,
+    format_param_file,
+    parse_param_file,
+    parse_param_value,
+    result_name,
+)
+
+ARM = 400  # MAV_CMD_COMPONENT_ARM_DISARM
+ACCEPTED, TEMP_REJECTED, DENIED, IN_PROGRESS = 0, 1, 2, 5
+REAL32, INT8, UINT16, INT32 = 9, 2, 3, 6
+
+
+# ------------------------------------------------------------------ retries
+def _run_silent(retry: CommandRetry, until_s: float, step_s: float = 0.05) -> list[tuple]:
+    """Tick with no ack; (time, confirmation) of every resend."""
+    sends = [(0.0, retry.start(0.0))]
+    t = 0.0
+    while t < until_s and not retry.done:
+        t = round(t + step_s, 6)
+        c = retry.tick(t)
+        if c is not None:
+            sends.append((t, c))
+    return sends
+
+
+def test_unanswered_command_is_resent_with_increasing_confirmation_then_times_out():
+    retry = CommandRetry(ARM, retries=3, interval_s=1.0)
+    sends = _run_silent(retry, 10.0)
+    assert [c for _, c in sends] == [0, 1, 2, 3]
+    assert [t for t, _ in sends] == pytest.approx([0.0, 1.0, 2.0, 3.0])
+    assert retry.done and retry.outcome.timed_out and retry.outcome.name == "TIMEOUT"
+    assert retry.outcome.attempts == 4
+    assert retry.outcome.elapsed_s == pytest.approx(4.0)
+
+
+def test_ack_ends_the_command_with_its_result():
+    retry = CommandRetry(ARM)
+    retry.start(0.0)
+    assert retry.tick(0.5) is None
+    retry.on_ack(ARM, DENIED, 0.6)
+    assert retry.done and retry.outcome.result == DENIED and retry.outcome.name == "DENIED"
+    assert not retry.outcome.accepted and retry.outcome.attempts == 1
+    assert retry.tick(5.0) is None  # nothing more is sent
+
+
+def test_ack_for_another_command_is_ignored():
+    retry = CommandRetry(ARM)
+    retry.start(0.0)
+    retry.on_ack(176, ACCEPTED, 0.1)
+    assert not retry.done
+    assert retry.tick(1.0) == 1
+
+
+def test_in_progress_stops_resending_and_extends_the_wait():
+    retry = CommandRetry(ARM, retries=3, interval_s=1.0, progress_timeout_s=5.0)
+    retry.start(0.0)
+    retry.on_ack(ARM, IN_PROGRESS, 0.5)
+    assert all(retry.tick(t) is None for t in (1.0, 2.0, 3.0, 4.0, 5.4))
+    assert not retry.done
+    retry.on_ack(ARM, IN_PROGRESS, 5.0)  # a further IN_PROGRESS extends again
+    assert retry.tick(9.9) is None and not retry.done
+    retry.on_ack(ARM, ACCEPTED, 9.95)
+    assert retry.outcome.accepted and retry.outcome.attempts == 1
+
+
+def test_in_progress_without_final_ack_times_out_after_the_progress_timeout():
+    retry = CommandRetry(ARM, progress_timeout_s=2.0)
+    retry.start(0.0)
+    retry.on_ack(ARM, IN_PROGRESS, 0.2)
+    assert retry.tick(2.1) is None and not retry.done
+    retry.tick(2.3)
+    assert retry.done and retry.outcome.timed_out
+
+
+def test_late_ack_after_a_resend_is_accepted():
+    retry = CommandRetry(ARM)
+    retry.start(0.0)
+    assert retry.tick(1.0) == 1
+    retry.on_ack(ARM, ACCEPTED, 1.2)
+    assert retry.outcome.accepted and retry.outcome.attempts == 2
+
+
+@pytest.mark.parametrize("kwargs", [{"retries": -1}, {"retries": 1.5}, {"interval_s": 0},
+                                    {"interval_s": math.nan}, {"progress_timeout_s": -1}])
+def test_bad_retry_settings_are_refused(kwargs):
+    name = next(iter(kwargs))
+    with pytest.raises(ValueError, match=name):
+        CommandRetry(ARM, **kwargs)
+
+
+def test_starting_twice_is_refused():
+    retry = CommandRetry(ARM)
+    retry.start(0.0)
+    with pytest.raises(ValueError, match="already started"):
+        retry.start(1.0)
+
+
+def test_result_names_follow_mav_result():
+    assert [result_name(i) for i in range(6)] == [
+        "ACCEPTED", "TEMPORARILY_REJECTED", "DENIED", "UNSUPPORTED", "FAILED", "IN_PROGRESS"]
+    assert result_name(99) == "RESULT_99"
+
+
+# ------------------------------------------------------------------ modes
+@pytest.mark.parametrize("name, number", [("STABILIZE", 0), ("alt_hold", 2), (" Guided ", 4),
+                                          ("LAND", 9), ("TAKEOFF", 12), ("4", 4)])
+def test_mode_names_resolve_to_the_flight_controllers_numbers(name, number):
+    assert ARDUCOPTER.number(name) == number
+
+
+def test_unknown_mode_name_lists_the_known_ones():
+    with pytest.raises(UnknownModeError, match=r"unknown mode 'HOVER' \(known: STABILIZE.*LAND"):
+        ARDUCOPTER.number("HOVER")
+
+
+def test_mode_numbers_name_back_and_unknown_numbers_are_marked():
+    assert ARDUCOPTER.name(2) == "ALT_HOLD"
+    assert ARDUCOPTER.name(77) == "MODE_77"
+    assert ARDUCOPTER.name(None) is None
+
+
+def test_mode_table_refuses_duplicate_names():
+    with pytest.raises(ValueError, match="duplicate"):
+        ModeTable.from_mapping({1: "A", 2: "a"})
+
+
+# ------------------------------------------------------------------ parameters
+@pytest.mark.parametrize("name", ["", "A" * 17, "ALT P", "ALT-P", "ÄLT"])
+def test_bad_parameter_names_are_refused(name):
+    with pytest.raises(ParamValueError, match="parameter name"):
+        check_param_name(name)
+
+
+def test_parameter_names_are_upper_cased():
+    assert check_param_name("alt_p") == "ALT_P"
+    assert check_param_name("A" * 16) == "A" * 16
+
+
+@pytest.mark.parametrize("text, value", [("4.3", 4.3), ("-1e-3", -1e-3), ("7", 7.0),
+                                         ("inf", math.inf)])
+def test_parameter_values_parse(text, value):
+    assert parse_param_value(text) == value
+
+
+@pytest.mark.parametrize("text", ["abc", "", "nan", "1,5"])
+def test_bad_parameter_values_are_refused(text):
+    with pytest.raises(ParamValueError, match="not a number"):
+        parse_param_value(text)
+
+
+@pytest.mark.parametrize("ptype, value", [(INT8, -5), (UINT16, 40000), (INT32, -123456)])
+def test_bytewise_integer_encoding_puts_the_bytes_in_the_float(ptype, value):
+    wire = encode_param_value(value, ptype, bytewise=True)
+    fmt = {INT8: "<b", UINT16: "<H", INT32: "<i"}[ptype]
+    raw = struct.pack("<f", wire)
+    assert struct.unpack(fmt, raw[:struct.calcsize(fmt)])[0] == value
+    assert decode_param_value(wire, ptype, bytewise=True) == value
+
+
+def test_cast_encoding_sends_integers_as_their_float_value():
+    assert encode_param_value(42, INT32, bytewise=False) == 42.0
+    assert decode_param_value(42.0, INT32, bytewise=False) == 42
+
+
+@pytest.mark.parametrize("value", [1.5, 300, -1, math.inf])
+def test_values_that_do_not_fit_an_integer_type_are_refused(value):
+    with pytest.raises(ParamValueError, match="integer parameter"):
+        encode_param_value(value, 1, bytewise=True)  # UINT8
+
+
+def test_real_values_are_sent_as_float32():
+    assert encode_param_value(0.1, REAL32, bytewise=True) == struct.unpack(
+        "<f", struct.pack("<f", 0.1))[0]
+
+
+def test_echo_matches_up_to_float32_rounding_only():
+    assert echo_matches(0.1, struct.unpack("<f", struct.pack("<f", 0.1))[0], REAL32)
+    assert not echo_matches(4.3, 7.0, REAL32)
+    assert echo_matches(3, 3.0, INT32) and not echo_matches(3, 4.0, INT32)
+    assert echo_matches(math.inf, math.inf, REAL32)
+
+
+def test_parameter_file_round_trips_including_infinities():
+    params = [("ALT_P", 4.3), ("ATT_I", 9e-6), ("OUT_MAX", math.inf), ("SYSID", 1.0)]
+    text = format_param_file(params)
+    back = dict(parse_param_file(text))
+    assert back.keys() == dict(params).keys()
+    for name, value in params:
+        assert echo_matches(value, back[name], REAL32)
+
+
+def test_parameter_file_accepts_comments_commas_and_extra_columns():
+    text = "# saved\n\nALT_P 4.3  # tuned\nATT_D,0.013,9\n"
+    assert parse_param_file(text) == [("ALT_P", 4.3), ("ATT_D", 0.013)]
+
+
+@pytest.mark.parametrize("text, match", [("ALT_P\n", "line 1: expected NAME VALUE"),
+                                         ("ALT_P 1\nALT_I x\n", "line 2: .*not a number"),
+                                         ("ALT_P 1\nalt_p 2\n", "line 2: ALT_P already set"),
+                                         ("BAD-NAME 1\n", "line 1: parameter name")])
+def test_bad_parameter_file_lines_name_the_line(text, match):
+    with pytest.raises(ParamFileError, match=match):
+        parse_param_file(text)
+
+
+# ------------------------------------------------------------------ wait
+def _state(**kw):
+    base = {"altitude_m": None, "on_ground": None, "landed_name": None, "armed": None,
+            "mode_name": None}
+    return SimpleNamespace(**{**base, **kw})
+
+
+def test_altitude_condition_holds_only_within_the_tolerance():
+    cond = WaitCondition(alt_m=5.0, within_m=0.2)
+    assert cond.met(_state(altitude_m=4.85))
+    assert not cond.met(_state(altitude_m=4.7))
+    assert cond.unmet(_state(altitude_m=4.7)) == ["altitude 4.70 m, want 5 +- 0.2 m"]
+    assert not cond.met(_state())
+
+
+def test_landed_condition_uses_the_landed_state_else_disarmed():
+    cond = WaitCondition(landed=True)
+    assert cond.met(_state(on_ground=True))
+    assert not cond.met(_state(on_ground=False, landed_name="IN_AIR", armed=False))
+    assert cond.met(_state(armed=False))  # a vehicle without EXTENDED_SYS_STATE
+
+
+def test_all_parts_of_a_condition_must_hold():
+    cond = WaitCondition(armed=False, mode="alt_hold", landed=True)
+    assert cond.met(_state(armed=False, mode_name="ALT_HOLD", on_ground=True))
+    assert cond.unmet(_state(armed=True, mode_name="LAND", on_ground=True)) == [
+        "not disarmed", "mode LAND, want ALT_HOLD"]
+
+
+@pytest.mark.parametrize("kwargs, match", [({}, "nothing to wait for"),
+                                           ({"alt_m": math.nan}, "alt"),
+                                           ({"alt_m": 1.0, "within_m": 0.0}, "within")])
+def test_bad_wait_conditions_are_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        WaitCondition(**kwargs)
