@@ -1,0 +1,427 @@
+"""``quad-gcs fly SCENARIO``: fly a scenario over the live link in real time.
+
+Shell (clock, link, files). The scenario is a `quadsitl.scenario` file or shipped name,
+the same as ``quadsitl fly`` takes; :class:`gcs.scenario_timing.ScenarioSchedule` says
+what to send when. The procedure:
+
+1. connect (recording every message to ``RUN_DIR/flight.tlog``) and wait, up to
+   ``--ready-timeout``, until the vehicle reports its pre-arm checks passing
+   (SYS_STATUS PREARM_CHECK; the estimator converges in a few seconds after start);
+   ask for the telemetry rates of :data:`RATES_HZ` (SET_MESSAGE_INTERVAL);
+2. for a hovering start: GUIDED, arm, take off to the initial altitude, ``--settle``
+   seconds (the flight controller's own scenario driver does the same on board);
+3. the scenario in wall time: events sent once each at their time, one command at a time
+   (:class:`gcs.sticks_cmd.PendingCommand`, so set-points keep flowing while an ack is
+   awaited); altitude/attitude targets (SET_POSITION_TARGET_LOCAL_NED,
+   SET_ATTITUDE_TARGET, while armed) or sticks (MANUAL_CONTROL) at their rate; a
+   progress bar on stderr (one line per event when stderr is not a terminal);
+4. the run folder from the tlog (:mod:`gcs.plot`, the same pipeline as ``quad-gcs
+   plot``): ``timeseries.csv``, ``metrics.json``, PNG plots, on the scenario's clock
+   (``time_s`` 0 = the scenario's time 0).
+
+Columns ``sp_*`` are the scenario's set-points in force (what was commanded, as in a
+``quadsitl fly`` run folder; empty from a ``land`` or ``disarm`` event until the next
+``arm``, ``takeoff`` or ``mode``) and the metrics measure the estimate against them; the
+vehicle's own targets (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED) are kept as
+``target_*``. A refused or unanswered arm, take-off or mode change stops the run (exit
+1, the folder is still written); the vehicle is left as it is (in a stick mode its
+RC-loss failsafe then lands it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymavlink import mavutil
+
+from quadsitl.scenario import Scenario, load_scenario
+
+from .link import CommandError, VehicleLink
+from .plot import TLOG_NAME, series_from_tlog, write_series_folder
+from .scenario_timing import AltitudeTarget, EventStep, ScenarioSchedule, Tick, TimingParams
+from .sticks import manual_control_axes
+from .sticks_cmd import (
+    PendingCommand,
+    arm_command,
+    land_command,
+    mode_command,
+    takeoff_command,
+)
+
+__all__ = ["register", "run"]
+
+M = mavutil.mavlink
+EXIT_FAILED, EXIT_USAGE = 1, 2
+TICK_S = 0.02
+SETTLE_MARGIN_S = 3.0
+# SET_POSITION_TARGET_LOCAL_NED: use z and yaw only (x/y, velocities, accelerations and
+# the yaw rate ignored).
+POSITION_MASK = (M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                 | M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                 | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE | M.POSITION_TARGET_TYPEMASK_AX_IGNORE
+                 | M.POSITION_TARGET_TYPEMASK_AY_IGNORE | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                 | M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+ATTITUDE_MASK = (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                 | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                 | M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+                 | M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
+_FATAL = ("arm", "takeoff", "mode")
+RATES_HZ = {
+    M.MAVLINK_MSG_ID_ATTITUDE: 20.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0, M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
+}
+"""Telemetry rates [Hz] ``fly`` asks for (SET_MESSAGE_INTERVAL) for its run folder: another
+ground station on the same port may have lowered them (MAVProxy asks for 4 Hz)."""
+
+
+class FlyError(RuntimeError):
+    """The run could not go on (one line)."""
+
+
+def _cli_error(message: str, code: int) -> Exception:
+    from .cli import CliError
+
+    return CliError(message, code)
+
+
+class Flight:
+    """One scenario flown over a link: the sending loop and its log of events."""
+
+    def __init__(self, link: VehicleLink, scenario: Scenario, params: TimingParams,
+                 progress: Any) -> None:
+        self.link, self.scenario, self.params = link, scenario, params
+        self.schedule = ScenarioSchedule(scenario, params)
+        self.progress = progress
+        self.queue: deque[EventStep] = deque()
+        self.pending: tuple[EventStep, PendingCommand] | None = None
+        self.events: list[dict[str, Any]] = []
+        self.sent = {"position_targets": 0, "attitude_targets": 0, "manual_control": 0}
+        self._boot_ms0 = int(time.monotonic() * 1000)
+        self.wall0: float | None = None
+
+    # ---------------------------------------------------------------- sending
+    def send_tick(self, tick: Tick) -> None:
+        link = self.link
+        if tick.sticks is not None:
+            link.send_manual_control(*manual_control_axes(tick.sticks))
+            self.sent["manual_control"] += 1
+        if not link.state.armed:
+            return  # a vehicle flies targets only in the air: none to a disarmed one
+        boot_ms = (int(time.monotonic() * 1000) - self._boot_ms0) & 0xFFFFFFFF
+        if tick.altitude is not None:
+            a = tick.altitude
+            link.conn.mav.set_position_target_local_ned_send(
+                boot_ms, link.target_system, link.target_component, M.MAV_FRAME_LOCAL_NED,
+                POSITION_MASK, 0, 0, a.z_ned_m, 0, 0, 0, 0, 0, 0, math.radians(a.yaw_deg), 0)
+            self.sent["position_targets"] += 1
+        if tick.attitude is not None:
+            link.conn.mav.set_attitude_target_send(
+                boot_ms, link.target_system, link.target_component, ATTITUDE_MASK,
+                tick.attitude.quaternion_wxyz, 0, 0, 0, 0)
+            self.sent["attitude_targets"] += 1
+
+    def _command_for(self, step: EventStep) -> PendingCommand | None:
+        link = self.link
+        if step.action == "arm":
+            return arm_command(link, True)
+        if step.action == "disarm":
+            return arm_command(link, False)
+        if step.action == "takeoff":
+            return takeoff_command(link, step.altitude_m)
+        if step.action == "land":
+            return land_command(link)
+        if step.action == "mode":
+            return mode_command(link, step.mode)
+        return None
+
+    def _start_next(self, t_s: float) -> None:
+        while self.pending is None and self.queue:
+            step = self.queue.popleft()
+            if step.action == "arm" and step.mode and self.link.state.mode_name != step.mode:
+                # the scenario's mode first, then arm (ArduCopter: select, arm, take off)
+                self.queue.appendleft(EventStep(step.t_s, "arm"))
+                step = EventStep(step.t_s, "mode", mode=step.mode)
+            state = self.link.state
+            if step.action == "arm" and state.armed:
+                self._record(t_s, step, "arm: already armed")
+                continue
+            if step.action == "mode" and step.mode == state.mode_name:
+                self._record(t_s, step, f"mode {step.mode}: already")
+                continue
+            command = self._command_for(step)
+            if command is None:
+                self._record(t_s, step, f"{step.action}: skipped ({step.note})")
+                continue
+            self.pending = (step, command)
+
+    def handle(self, msgs: list[Any], t_s: float) -> None:
+        """Advance the command in flight; start the next queued one."""
+        now = time.monotonic()
+        if self.pending is not None:
+            step, command = self.pending
+            command.feed(msgs, now)
+            if command.settled(now):
+                self.pending = None
+                self._record(t_s, step, command.message())
+                if not command.accepted and step.action in _FATAL:
+                    raise FlyError(command.message())
+        self._start_next(t_s)
+
+    def _record(self, t_s: float, step: EventStep, text: str) -> None:
+        self.events.append({"t_s": round(t_s, 3), "event": text})
+        self.progress.event(t_s, text)
+
+    # ---------------------------------------------------------------- phases
+    def wait_ready(self, timeout_s: float) -> None:
+        """Until SYS_STATUS says the pre-arm checks pass (or the vehicle is armed).
+
+        A stick scenario streams its first stick positions meanwhile, as a pilot's
+        transmitter is on before arming (a vehicle that lost its sticks refuses to arm
+        until they are back).
+        """
+        start = time.monotonic()
+        end = start + timeout_s
+        bit = M.MAV_SYS_STATUS_PREARM_CHECK
+        first = ScenarioSchedule(self.scenario, self.params)
+        next_send = start
+        while True:
+            if self.scenario.input == "sticks" and time.monotonic() >= next_send:
+                first.reset()
+                self.send_tick(first.tick(0.0))
+                next_send += first.period_s
+            for msg in self.link.poll(0.02):
+                if msg.get_type() != "SYS_STATUS" or msg.get_srcSystem() != self.link.target_system:
+                    continue
+                if not msg.onboard_control_sensors_present & bit:
+                    return  # the vehicle does not report it: nothing to wait for
+                if msg.onboard_control_sensors_health & bit:
+                    return
+            if self.link.state.armed:
+                return
+            if time.monotonic() >= end:
+                texts = [t.text for t in self.link.state.texts if t.severity <= 4]
+                why = f" (last warning: {texts[-1]})" if texts else ""
+                raise FlyError(f"the vehicle's pre-arm checks did not pass within "
+                               f"{timeout_s:g} s{why}")
+
+    def request_rates(self) -> None:
+        """Ask for :data:`RATES_HZ`; a refusal is recorded, not fatal."""
+        for msg_id, rate in RATES_HZ.items():
+            try:
+                self.link.command(M.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                  (msg_id, 1e6 / rate, 0, 0, 0, 0, 0), retries=1)
+            except CommandError as exc:
+                self.events.append({"t_s": None, "event": f"rate request: {exc}"})
+
+    def preflight(self) -> None:
+        """A hovering start's GUIDED, arm, take-off and settle, sending targets meanwhile."""
+        steps = self.schedule.preflight()
+        if not steps:
+            return
+        alt = steps[2].altitude_m
+        self.queue.extend(s for s in steps if s.action != "settle")
+        settle_s = steps[-1].duration_s
+        start = time.monotonic()
+        settle_until = None
+        next_send = start
+        while settle_until is None or time.monotonic() < settle_until:
+            msgs = self.link.poll(TICK_S)
+            t = time.monotonic() - start
+            self.handle(msgs, -settle_s)
+            if self.pending is None and not self.queue and settle_until is None:
+                settle_until = time.monotonic() + settle_s
+            if time.monotonic() >= next_send:
+                self.send_tick(Tick(altitude=AltitudeTarget(alt, 0.0)))
+                next_send += self.schedule.period_s
+            self.progress.update(t, None, self.link.state, "take-off to the start")
+            if t > 60.0 + settle_s:
+                raise FlyError("the hovering start did not finish within a minute")
+
+    def fly(self) -> tuple[float, float]:
+        """The scenario in wall time; the tlog times [s] of its start and end."""
+        duration = self.scenario.duration_s
+        wall0 = self.wall0 = time.time()
+        start = time.monotonic()
+        while True:
+            t = time.monotonic() - start
+            tick = self.schedule.tick(t)
+            self.queue.extend(tick.events)
+            if tick.finished:
+                break
+            self.send_tick(tick)
+            msgs = self.link.poll(TICK_S)
+            self.handle(msgs, t)
+            self.progress.update(t, duration, self.link.state, "")
+        self._finish_pending(time.monotonic() - start)
+        return wall0, wall0 + (time.monotonic() - start)
+
+    def _finish_pending(self, t_s: float) -> None:
+        end = time.monotonic() + SETTLE_MARGIN_S
+        while self.pending is not None and time.monotonic() < end:
+            self.handle(self.link.poll(TICK_S), t_s)
+        self.queue.clear()
+
+
+# ------------------------------------------------------------------ progress
+class Progress:
+    """A one-line progress bar on a terminal, else one line per event."""
+
+    WIDTH = 30
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+        self._next = 0.0
+
+    def update(self, t_s: float, duration_s: float | None, state: Any, note: str) -> None:
+        if not self.tty or time.monotonic() < self._next:
+            return
+        self._next = time.monotonic() + 0.2
+        if duration_s:
+            done = min(1.0, max(0.0, t_s / duration_s))
+            n = round(done * self.WIDTH)
+            bar = f"[{'#' * n}{'-' * (self.WIDTH - n)}] {t_s:5.1f}/{duration_s:.1f} s"
+        else:
+            bar = f"{note} {t_s:5.1f} s"
+        alt = "-" if state.altitude_m is None else f"{state.altitude_m:6.2f} m"
+        armed = "ARMED" if state.armed else "disarmed"
+        self.stream.write(f"\r{bar}  {state.mode_name or '-'} {armed} alt {alt}\x1b[K")
+        self.stream.flush()
+
+    def event(self, t_s: float, text: str) -> None:
+        prefix = "\r\x1b[K" if self.tty else ""
+        self.stream.write(f"{prefix}t={t_s:6.2f} s  {text}\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\r\x1b[K")
+            self.stream.flush()
+
+
+# ------------------------------------------------------------------ run folder
+def _scenario_columns(cols: dict[str, np.ndarray], scenario: Scenario) -> dict[str, str]:
+    """Vehicle targets -> ``target_*``; the scenario's set-points -> ``sp_*`` (or the
+    stick positions -> ``stick_*``). Returns where each ``sp_`` column came from."""
+    for key in [k for k in cols if k.startswith("sp_")]:
+        cols["target_" + key[3:]] = cols.pop(key)
+    t = cols["time_s"]
+    if scenario.input == "setpoint":
+        off = ~_guided_in_force(t, scenario)
+        for key, values in scenario.setpoint_columns(t).items():
+            cols[key] = np.where(off, math.nan, values)
+        return {key: "scenario" for key in scenario.setpoint_columns(t[:1])}
+    for name, values in scenario.setpoints(t).items():
+        cols[f"stick_{name}"] = values
+    return {}
+
+
+def _guided_in_force(t: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """Where the scenario's set-points are in force: not from a ``land`` or ``disarm``
+    event until a later ``arm``, ``takeoff`` or ``mode`` event."""
+    on = np.ones(len(t), dtype=bool)
+    for ev in sorted(scenario.events, key=lambda ev: ev.t_s):
+        if ev.action in ("land", "disarm"):
+            on[t >= ev.t_s] = False
+        elif ev.action in ("arm", "takeoff", "mode"):
+            on[t >= ev.t_s] = True
+    return on
+
+
+def write_run(tlog: Path, out: Path, flight: Flight, wall: tuple[float, float],
+              error: str | None) -> dict[str, Any]:
+    """The run folder from the session's tlog; the metrics."""
+    scenario = flight.scenario
+    series = series_from_tlog(tlog, system=flight.link.target_system, start_s=wall[0],
+                              end_s=wall[1])
+    sources = _scenario_columns(series.columns, scenario)
+    extra = {
+        "source": "tlog", "tlog": TLOG_NAME, "scenario": scenario.name,
+        "scenario_source": scenario.source, "events": flight.events, "sent": flight.sent,
+        "setpoint_source": sources, "wall_time_s": wall[1] - wall[0],
+        "sim_time_s": series.duration_s, "realtime_factor": 1.0, "error": error,
+    }
+    return write_series_folder(series, out, scenario=scenario, channels=scenario.channels,
+                               extra=extra)
+
+
+def _print_summary(metrics: dict[str, Any], out: Path) -> None:
+    print(f"{metrics['scenario']}: {metrics['wall_time_s']:.1f} s flown in real time, "
+          f"{metrics['rows']} telemetry rows")
+    for channel, m in metrics["channels"].items():
+        print(f"  {channel}: " + ", ".join(
+            f"{k}={m[k]:.3g}" for k in ("rise_time_s", "overshoot_pct", "settling_time_s",
+                                         "steady_state_error", "tracking_rms")
+            if m.get(k) is not None))
+    print(f"run folder: {out}")
+
+
+def run(args: argparse.Namespace) -> int:
+    """The ``fly`` subcommand (see the module docstring); the exit code."""
+    try:
+        scenario = load_scenario(args.scenario)
+        params = TimingParams(setpoint_rate_hz=args.rate, hover_settle_s=args.settle)
+        ScenarioSchedule(scenario, params)  # a bad mode name fails before connecting
+    except ValueError as exc:
+        raise _cli_error(f"fly: {exc}", EXIT_USAGE) from None
+    out = Path(args.out) if args.out else Path("runs") / f"gcs-{scenario.name}"
+    out.mkdir(parents=True, exist_ok=True)
+    tlog = out / TLOG_NAME
+    tlog.unlink(missing_ok=True)  # the link appends: a new run starts a new log
+    link = VehicleLink.connect(args.url, sysid=args.sysid, compid=args.compid,
+                               target=args.target, timeout_s=args.timeout, tlog_path=tlog)
+    progress = Progress(sys.stderr)
+    flight = Flight(link, scenario, params, progress)
+    from .cli import TerminatedError
+
+    error, wall, interrupted = None, None, None
+    try:
+        flight.wait_ready(args.ready_timeout)
+        flight.request_rates()
+        flight.preflight()
+        wall = flight.fly()
+    except FlyError as exc:
+        error = str(exc)
+    except (KeyboardInterrupt, TerminatedError) as exc:
+        interrupted, error = exc, "interrupted"
+    finally:
+        progress.close()
+        link.close()
+    if wall is None and flight.wall0 is not None:  # stopped during the scenario
+        wall = (flight.wall0, time.time())
+    if wall is not None and wall[1] - wall[0] > 0.5:
+        metrics = write_run(tlog, out, flight, wall, error)
+        _print_summary(metrics, out)
+    if interrupted is not None:
+        raise interrupted
+    if error is not None:
+        raise _cli_error(f"fly: {error}", EXIT_FAILED)
+    return 0
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``fly`` subcommand (``func=run``)."""
+    p = subparsers.add_parser(
+        "fly", help="fly a scenario file over the link in real time and write a run folder",
+        description="Fly a scenario (the quadsitl format: a shipped name or a .toml file) "
+                    "against a live vehicle in real time; write flight.tlog, "
+                    "timeseries.csv, metrics.json and plots.")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="run folder (default: runs/gcs-SCENARIO)")
+    p.add_argument("--rate", type=float, default=TimingParams.setpoint_rate_hz,
+                   metavar="HZ", help="set-point send rate (default 10 Hz; sticks 25 Hz)")
+    p.add_argument("--settle", type=float, default=TimingParams.hover_settle_s, metavar="S",
+                   help="hovering start: time from take-off to the scenario's start [s]")
+    p.add_argument("--ready-timeout", type=float, default=30.0, metavar="S",
+                   help="longest wait for the vehicle's pre-arm checks [s] (default 30)")
+    p.set_defaults(func=run)
+    return p

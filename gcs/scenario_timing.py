@@ -1,0 +1,303 @@
+"""What a ground station sends, and when, to fly a scenario over a live link in real time.
+
+Pure core of ``quad-gcs fly`` (`gcs.fly` is the shell). A :class:`ScenarioSchedule` is
+built from a `quadsitl.scenario.Scenario` (anything with its attributes; this module
+does not import it) and asked, at each wall-clock tick, what is due at scenario time
+``t_s``:
+
+- the scenario's events (arm, disarm, takeoff, land, mode), each exactly once, in
+  order, at the first tick at or after their time (as the flight controller's own
+  scenario driver fires them, `firmware_py.scenario_driver`): ``arm`` also selects the
+  scenario's mode, GUIDED for set-point input, else the scenario's ``mode``;
+  ``fault`` events are not sent (a ground station cannot inject faults) and are
+  reported as skipped. A vehicle flies GUIDED targets only in the air (ArduCopter's
+  rule, and this flight controller's), so for set-point input without a ``takeoff``
+  event and a ground start, ``arm`` is followed by a take-off to the altitude
+  set-point of that time (if above 0), as a pilot would: GUIDED, arm, take off;
+- set-points, resent at a fixed rate and at once when they change: for
+  ``input = "setpoint"`` an :class:`AltitudeTarget` (SET_POSITION_TARGET_LOCAL_NED,
+  z = -altitude, yaw) and, if the scenario commands roll or pitch, an
+  :class:`AttitudeTarget` (SET_ATTITUDE_TARGET quaternion); for ``input = "sticks"``
+  :class:`gcs.sticks.Sticks` for MANUAL_CONTROL, at a rate well above the flight
+  controller's stick-loss timeout.
+
+Before time 0, :meth:`ScenarioSchedule.preflight` lists what a hovering start needs
+(GUIDED, arm, take off to the initial altitude, settle), as the scenario driver's
+warm-up and settle phases do on board.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from .sticks import Sticks
+
+__all__ = [
+    "AltitudeTarget",
+    "AttitudeTarget",
+    "EventStep",
+    "ScenarioSchedule",
+    "Tick",
+    "TimingParams",
+    "euler_to_quaternion",
+    "vehicle_mode_name",
+]
+
+MODE_NAMES = {
+    "stabilize": "STABILIZE", "stabilized": "STABILIZE",
+    "althold": "ALT_HOLD", "alt_hold": "ALT_HOLD",
+    "guided": "GUIDED", "offboard": "GUIDED",
+    "land": "LAND", "takeoff": "TAKEOFF",
+}
+"""Scenario mode names (the aliases `firmware_py.scenario_driver` accepts) -> the names
+the flight controller reports (ArduCopter's, plus TAKEOFF)."""
+
+SENT_ACTIONS = ("arm", "disarm", "takeoff", "land", "mode")
+
+
+def vehicle_mode_name(name: str) -> str:
+    """The vehicle's name of a scenario mode name (``"althold"`` -> ``"ALT_HOLD"``).
+
+    Raises
+    ------
+    ValueError
+        Unknown name (the message lists the known ones).
+    """
+    key = name.strip().lower().replace("-", "_")
+    if key in MODE_NAMES:
+        return MODE_NAMES[key]
+    raise ValueError(f"unknown flight mode {name!r}: use one of {sorted(MODE_NAMES)}")
+
+
+def euler_to_quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float
+                        ) -> tuple[float, float, float, float]:
+    """Quaternion ``(w, x, y, z)`` of Z-Y-X Euler angles [rad] (body FRD to NED)."""
+    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
+    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
+    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+@dataclass(frozen=True)
+class TimingParams:
+    """Send rates and the hovering start.
+
+    Attributes
+    ----------
+    setpoint_rate_hz : float
+        GUIDED set-points are resent at this rate [Hz] (and at once on a change).
+    stick_rate_hz : float
+        MANUAL_CONTROL rate [Hz]; keep it above 4 / stick-loss timeout (0.5 s).
+    hover_settle_s : float
+        Hovering start: time from the take-off command to the scenario's time 0 [s].
+    """
+
+    setpoint_rate_hz: float = field(default=10.0, metadata={"unit": "Hz"})
+    stick_rate_hz: float = field(default=25.0, metadata={"unit": "Hz"})
+    hover_settle_s: float = field(default=8.0, metadata={"unit": "s"})
+
+    def __post_init__(self) -> None:
+        for name in ("setpoint_rate_hz", "stick_rate_hz"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 < v <= 200.0):
+                raise ValueError(f"{name}: must be in (0, 200] Hz, got {v!r}")
+        v = self.hover_settle_s
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"hover_settle_s: must be a finite number >= 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class EventStep:
+    """One command to send.
+
+    Attributes
+    ----------
+    t_s : float
+        Scenario time it is due [s] (before time 0 for the preflight steps: negative).
+    action : str
+        ``"arm"``, ``"disarm"``, ``"takeoff"``, ``"land"``, ``"mode"``, ``"settle"``
+        (wait ``duration_s``) or ``"skip"`` (an event a ground station cannot send).
+    altitude_m : float or None
+        Take-off altitude [m] above home.
+    mode : str or None
+        Vehicle mode name (``"mode"``; for ``"arm"`` the mode to select after arming).
+    duration_s : float or None
+        ``"settle"``: how long to wait [s].
+    note : str
+        Why a ``"skip"`` is skipped, or why a step was added (an implicit take-off).
+    """
+
+    t_s: float
+    action: str
+    altitude_m: float | None = None
+    mode: str | None = None
+    duration_s: float | None = None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class AltitudeTarget:
+    """SET_POSITION_TARGET_LOCAL_NED content: altitude [m, up] and heading [deg]."""
+
+    altitude_m: float
+    yaw_deg: float
+
+    @property
+    def z_ned_m(self) -> float:
+        """The NED ``z`` of the altitude [m] (down positive)."""
+        return -self.altitude_m
+
+
+@dataclass(frozen=True)
+class AttitudeTarget:
+    """SET_ATTITUDE_TARGET content: roll, pitch, yaw [deg] and their quaternion."""
+
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+
+    @property
+    def quaternion_wxyz(self) -> tuple[float, float, float, float]:
+        """``(w, x, y, z)`` of the Z-Y-X angles (body FRD to NED)."""
+        return euler_to_quaternion(math.radians(self.roll_deg), math.radians(self.pitch_deg),
+                                   math.radians(self.yaw_deg))
+
+
+@dataclass(frozen=True)
+class Tick:
+    """What to send at one tick.
+
+    Attributes
+    ----------
+    events : tuple of EventStep
+        Events now due, in order.
+    altitude : AltitudeTarget or None
+    attitude : AttitudeTarget or None
+    sticks : Sticks or None
+        Set-points due now (None: nothing to send this tick).
+    finished : bool
+        The scenario's time is over (``t_s >= duration_s``); nothing else is due.
+    """
+
+    events: tuple[EventStep, ...] = ()
+    altitude: AltitudeTarget | None = None
+    attitude: AttitudeTarget | None = None
+    sticks: Sticks | None = None
+    finished: bool = False
+
+
+class ScenarioSchedule:
+    """When to send a scenario's events and set-points (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario-like
+        ``duration_s``, ``input``, ``start``, ``initial_altitude_m``, ``mode``,
+        ``channels``, ``events`` and ``setpoint(t_s)``, as `quadsitl.scenario.Scenario`.
+    params : TimingParams or None
+    """
+
+    def __init__(self, scenario: Any, params: TimingParams | None = None) -> None:
+        self.scenario = scenario
+        self.params = params or TimingParams()
+        self._sticks = scenario.input == "sticks"
+        if self._sticks and not scenario.mode:
+            raise ValueError("scenario: stick input needs a mode")
+        self._arm_mode = vehicle_mode_name(scenario.mode) if self._sticks else "GUIDED"
+        events = sorted(scenario.events, key=lambda ev: ev.t_s)
+        self._implicit_takeoff = (not self._sticks and scenario.start != "hover"
+                                  and not any(ev.action == "takeoff" for ev in events))
+        self._steps = tuple(step for ev in events for step in self._event_steps(ev))
+        self._attitude = any(c in scenario.channels for c in ("roll", "pitch"))
+        rate = self.params.stick_rate_hz if self._sticks else self.params.setpoint_rate_hz
+        self.period_s = 1.0 / rate
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to before the first tick."""
+        self._next_event = 0
+        self._last_sent_s: float | None = None
+        self._last_value: Any = None
+        self._last_t_s = -math.inf
+
+    @property
+    def steps(self) -> tuple[EventStep, ...]:
+        """All events of the scenario as steps, in firing order."""
+        return self._steps
+
+    @property
+    def pending_events(self) -> int:
+        """Events not yet handed out."""
+        return len(self._steps) - self._next_event
+
+    def preflight(self) -> tuple[EventStep, ...]:
+        """Steps before time 0: for a hovering start GUIDED, arm, take off, settle."""
+        s = self.scenario
+        if s.start != "hover":
+            return ()
+        settle = self.params.hover_settle_s
+        return (EventStep(-settle, "mode", mode="GUIDED"),
+                EventStep(-settle, "arm"),
+                EventStep(-settle, "takeoff", altitude_m=float(s.initial_altitude_m)),
+                EventStep(-settle, "settle", duration_s=settle))
+
+    def tick(self, t_s: float) -> Tick:
+        """What is due at scenario time ``t_s`` [s] (ticks must not go back in time)."""
+        if not math.isfinite(t_s):
+            raise ValueError(f"t_s: must be finite, got {t_s!r}")
+        if t_s < self._last_t_s:
+            raise ValueError(f"t_s: ticks must not go back in time ({t_s!r} after "
+                             f"{self._last_t_s!r})")
+        self._last_t_s = t_s
+        if t_s >= self.scenario.duration_s:
+            return Tick(events=self._due_events(math.inf), finished=True)
+        events = self._due_events(t_s)
+        value = self._value(max(t_s, 0.0))
+        due = (self._last_sent_s is None or value != self._last_value
+               or t_s - self._last_sent_s >= self.period_s - 1e-9)
+        if not due:
+            return Tick(events=events)
+        self._last_sent_s, self._last_value = t_s, value
+        if self._sticks:
+            return Tick(events=events, sticks=value)
+        altitude, attitude = value
+        return Tick(events=events, altitude=altitude, attitude=attitude)
+
+    def _due_events(self, t_s: float) -> tuple[EventStep, ...]:
+        start = self._next_event
+        while self._next_event < len(self._steps) and self._steps[self._next_event].t_s <= t_s:
+            self._next_event += 1
+        return self._steps[start:self._next_event]
+
+    def _value(self, t_s: float) -> Any:
+        sp = self.scenario.setpoint(t_s)
+        if self._sticks:
+            return Sticks(throttle=sp["throttle"], roll=sp["roll"], pitch=sp["pitch"],
+                          yaw=sp["yaw"])
+        altitude = AltitudeTarget(float(sp["altitude"]), float(sp["yaw"]))
+        attitude = (AttitudeTarget(float(sp["roll"]), float(sp["pitch"]), float(sp["yaw"]))
+                    if self._attitude else None)
+        return altitude, attitude
+
+    def _event_steps(self, ev: Any) -> tuple[EventStep, ...]:
+        t = float(ev.t_s)
+        if ev.action == "arm":
+            arm = EventStep(t, "arm", mode=self._arm_mode)
+            if not self._implicit_takeoff:
+                return (arm,)
+            altitude = float(self.scenario.setpoint(t)["altitude"])
+            if altitude > 0.0:
+                return arm, EventStep(t, "takeoff", altitude_m=altitude,
+                                      note="implicit: targets are flown only in the air")
+            return (arm,)
+        if ev.action == "takeoff":
+            return (EventStep(t, "takeoff", altitude_m=float(ev.altitude_m)),)
+        if ev.action == "mode":
+            return (EventStep(t, "mode", mode=vehicle_mode_name(ev.name)),)
+        if ev.action in ("disarm", "land"):
+            return (EventStep(t, ev.action),)
+        return (EventStep(t, "skip", note=f"{ev.action}: not sent over the link "
+                                          "(fault injection needs the simulator)"),)

@@ -1,0 +1,204 @@
+"""When a scenario's events and set-points are sent over a live link."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs.scenario_timing import (
+    AltitudeTarget,
+    AttitudeTarget,
+    ScenarioSchedule,
+    TimingParams,
+    euler_to_quaternion,
+    vehicle_mode_name,
+)
+from gcs.sticks import Sticks
+from gcs.tlog import _euler_deg
+from quadsitl.scenario import load_scenario, parse_scenario
+
+STEP = """
+duration_s = 10.0
+input = "setpoint"
+[channels.altitude]
+points = [[0.0, 2.0], [5.0, 3.0]]
+[[events]]
+t_s = 0.0
+action = "arm"
+[[events]]
+t_s = 0.0
+action = "takeoff"
+altitude_m = 2.0
+[[events]]
+t_s = 4.0
+action = "mode"
+name = "althold"
+[[events]]
+t_s = 8.0
+action = "land"
+[[events]]
+t_s = 9.0
+action = "fault"
+fault = { kind = "motor", index = 0 }
+"""
+
+STICKS = """
+duration_s = 4.0
+input = "sticks"
+mode = "stabilized"
+[channels.throttle]
+points = [[0.0, 0.5]]
+[channels.roll]
+points = [[0.0, 0.0], [1.0, 0.3], [2.0, 0.0]]
+"""
+
+
+def _run(schedule, times):
+    return [(t, schedule.tick(t)) for t in times]
+
+
+def test_each_event_fires_once_at_the_first_tick_at_or_after_its_time():
+    sched = ScenarioSchedule(parse_scenario(STEP))
+    fired = [(t, ev.action) for t, tick in _run(sched, np.arange(0.0, 10.5, 0.3))
+             for ev in tick.events]
+    assert fired == [(0.0, "arm"), (0.0, "takeoff"), (pytest.approx(4.2), "mode"),
+                     (pytest.approx(8.1), "land"), (pytest.approx(9.0), "skip")]
+
+
+def test_arm_selects_guided_for_setpoints_and_the_scenario_mode_for_sticks():
+    assert ScenarioSchedule(parse_scenario(STEP)).steps[0].mode == "GUIDED"
+    assert ScenarioSchedule(parse_scenario(STICKS)).steps == ()
+    s = parse_scenario(STICKS + '[[events]]\nt_s = 0.0\naction = "arm"\n')
+    assert ScenarioSchedule(s).steps[0].mode == "STABILIZE"
+
+
+def test_mode_events_carry_the_vehicle_name_and_faults_are_skipped_with_a_reason():
+    steps = ScenarioSchedule(parse_scenario(STEP)).steps
+    assert steps[2].mode == "ALT_HOLD"
+    assert steps[-1].action == "skip" and "fault" in steps[-1].note
+
+
+def test_setpoints_are_resent_at_the_rate_and_at_once_on_a_change():
+    sched = ScenarioSchedule(parse_scenario(STEP), TimingParams(setpoint_rate_hz=2.0))
+    ticks = _run(sched, np.round(np.arange(0.0, 6.0, 0.1), 10))
+    sent = [(round(t, 1), tick.altitude) for t, tick in ticks if tick.altitude is not None]
+    times = [t for t, _ in sent]
+    assert times == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5]
+    assert sent[0][1] == AltitudeTarget(2.0, 0.0)
+    assert sent[-1][1] == AltitudeTarget(3.0, 0.0)
+    assert sent[-1][1].z_ned_m == -3.0
+    assert all(tick.attitude is None for _, tick in ticks)  # roll/pitch not commanded
+
+
+def test_a_change_between_rate_ticks_is_sent_immediately():
+    sched = ScenarioSchedule(parse_scenario(STEP), TimingParams(setpoint_rate_hz=1.0))
+    sched.tick(4.6)
+    assert sched.tick(4.9).altitude is None
+    assert sched.tick(5.02).altitude == AltitudeTarget(3.0, 0.0)
+
+
+def test_attitude_targets_follow_commanded_roll_and_pitch():
+    sched = ScenarioSchedule(load_scenario("report-roll-step"))
+    tick = sched.tick(3.0)
+    assert isinstance(tick.attitude, AttitudeTarget)
+    assert tick.attitude.roll_deg == 12.0
+    roll, pitch, yaw = _euler_deg(tick.attitude.quaternion_wxyz)
+    assert (roll, pitch, yaw) == pytest.approx((12.0, 0.0, 0.0), abs=1e-9)
+
+
+def test_stick_scenarios_send_sticks_at_the_stick_rate():
+    sched = ScenarioSchedule(parse_scenario(STICKS), TimingParams(stick_rate_hz=20.0))
+    ticks = _run(sched, np.round(np.arange(0.0, 2.0, 0.01), 10))
+    sent = [(t, tick.sticks) for t, tick in ticks if tick.sticks is not None]
+    assert len(sent) == pytest.approx(40, abs=2)
+    assert all(isinstance(s, Sticks) for _, s in sent)
+    assert [s.roll for t, s in sent if 1.0 <= t < 2.0] == [0.3] * len(
+        [t for t, _ in sent if 1.0 <= t < 2.0])
+    assert max(np.diff([t for t, _ in sent])) <= 0.05 + 1e-9
+
+
+def test_the_end_fires_remaining_events_and_reports_finished():
+    sched = ScenarioSchedule(parse_scenario(STEP))
+    sched.tick(0.0)
+    end = sched.tick(10.0)
+    assert end.finished and [ev.action for ev in end.events] == ["mode", "land", "skip"]
+    assert end.altitude is None and sched.pending_events == 0
+
+
+def test_ticks_must_not_go_back_in_time():
+    sched = ScenarioSchedule(parse_scenario(STEP))
+    sched.tick(2.0)
+    with pytest.raises(ValueError, match="back in time"):
+        sched.tick(1.0)
+    with pytest.raises(ValueError, match="finite"):
+        sched.tick(math.nan)
+
+
+def test_a_hovering_start_takes_off_to_the_initial_altitude_before_time_zero():
+    sched = ScenarioSchedule(load_scenario("hover"), TimingParams(hover_settle_s=5.0))
+    pre = sched.preflight()
+    assert [s.action for s in pre] == ["mode", "arm", "takeoff", "settle"]
+    assert pre[2].altitude_m == 2.0 and pre[3].duration_s == 5.0
+    assert ScenarioSchedule(parse_scenario(STEP)).preflight() == ()
+
+
+@pytest.mark.parametrize("name, vehicle", [
+    ("althold", "ALT_HOLD"), ("ALT-HOLD", "ALT_HOLD"), ("stabilized", "STABILIZE"),
+    ("guided", "GUIDED"), ("offboard", "GUIDED"), ("land", "LAND"),
+])
+def test_scenario_mode_names_map_to_the_vehicle_names(name, vehicle):
+    assert vehicle_mode_name(name) == vehicle
+
+
+def test_an_unknown_mode_name_is_refused_listing_the_known_ones():
+    with pytest.raises(ValueError, match="unknown flight mode 'acro'.*althold"):
+        vehicle_mode_name("acro")
+
+
+@pytest.mark.parametrize("angles", [(0.3, -0.2, 1.0), (-1.0, 0.5, -2.5), (0.0, 0.0, 3.0)])
+def test_quaternion_round_trips_through_euler_angles(angles):
+    q = euler_to_quaternion(*angles)
+    assert sum(v * v for v in q) == pytest.approx(1.0)
+    assert _euler_deg(q) == pytest.approx(tuple(math.degrees(a) for a in angles), abs=1e-9)
+
+
+@pytest.mark.parametrize("kwargs", [{"setpoint_rate_hz": 0.0}, {"stick_rate_hz": math.nan},
+                                    {"hover_settle_s": -1.0}])
+def test_bad_timing_params_are_refused(kwargs):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        TimingParams(**kwargs)
+
+
+def test_arming_for_set_points_from_the_ground_takes_off_to_the_altitude_set_point():
+    steps = ScenarioSchedule(load_scenario("report-altitude-step")).steps
+    assert [(s.t_s, s.action, s.altitude_m) for s in steps] == [
+        (0.0, "arm", None), (0.0, "takeoff", 5.0)]
+    assert "implicit" in steps[1].note
+    # a scenario with its own take-off, or a hovering start, gets none
+    own = ScenarioSchedule(load_scenario("demo-mission")).steps
+    assert [s.action for s in own].count("takeoff") == 1
+    assert [s.action for s in ScenarioSchedule(load_scenario("hover")).steps] == ["arm"]
+
+
+def test_a_run_folder_holds_the_commanded_set_points_and_keeps_vehicle_targets_apart():
+    from gcs.fly import _scenario_columns
+
+    t = np.arange(0.0, 10.0, 0.5)
+    cols = {"time_s": t, "sp_altitude_m": np.full(len(t), 7.0)}
+    sources = _scenario_columns(cols, parse_scenario(STEP))
+    assert sources["sp_altitude_m"] == "scenario"
+    assert (cols["target_altitude_m"] == 7.0).all()  # the vehicle's own target
+    sp = cols["sp_altitude_m"]
+    assert sp[0] == 2.0 and sp[t == 5.0][0] == 3.0
+    assert np.isnan(sp[t >= 8.0]).all()  # not in force after the land event
+
+
+def test_a_stick_run_folder_holds_the_stick_positions():
+    from gcs.fly import _scenario_columns
+
+    t = np.arange(0.0, 4.0, 0.5)
+    cols = {"time_s": t}
+    assert _scenario_columns(cols, parse_scenario(STICKS)) == {}
+    assert cols["stick_roll"][t == 1.5][0] == 0.3 and cols["stick_throttle"][0] == 0.5
