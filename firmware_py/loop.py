@@ -91,6 +91,17 @@ class FlightController:
     vehicle : VehicleConfig
     gains : str or GainSet
         "default" or "report", or a custom :class:`~firmware_py.control.GainSet`.
+
+    Attributes
+    ----------
+    guided : Setpoint
+        The GUIDED set-point (see :meth:`set_guided`).
+    setpoint : Setpoint or None
+        What the controllers tracked in the last cycle (any mode; None while the motors
+        are stopped or idle on the ground): what ATTITUDE_TARGET and
+        POSITION_TARGET_LOCAL_NED report.
+    status : CommanderOutput or None
+        The commander's last output.
     """
 
     def __init__(
@@ -120,6 +131,9 @@ class FlightController:
         self.sticks: Sticks | None = None
         self.rc_lost = False
         self.guided = Setpoint(altitude_m=0.0)
+        self._guided_flown = True  # the initial set-point is no target: GUIDED holds
+        self._prev_mode: FlightMode | None = None
+        self.setpoint: Setpoint | None = None
         self._hold_alt_m: float | None = None
         self._hold_yaw_rad: float | None = None
         self._takeoff_sp_m = 0.0
@@ -142,8 +156,25 @@ class FlightController:
         self.rc_lost = bool(lost)
 
     def set_guided(self, sp: Setpoint) -> None:
-        """Set-points for GUIDED mode (altitude [m, up] and attitude [rad])."""
+        """Set-points for GUIDED mode (altitude [m, up, estimator frame], attitude [rad]).
+
+        A set-point is kept until it has been flown: a vehicle that enters GUIDED in the
+        air flies the set-point given since it last flew in GUIDED; with none (or only
+        the one it already flew) it holds its altitude (the take-off target after a
+        take-off) and heading, as ArduCopter does, instead of going back to an old one.
+
+        Raises
+        ------
+        ValueError
+            A non-finite value.
+        """
+        for name in ("altitude_m", "climb_rate_m_s", "roll_rad", "pitch_rad", "yaw_rad",
+                     "yaw_rate_rad_s", "throttle"):
+            value = getattr(sp, name)
+            if value is not None and not math.isfinite(value):
+                raise ValueError(f"set_guided: {name} must be finite, got {value!r}")
         self.guided = sp
+        self._guided_flown = False
 
     def handle_gps(self, sample: GpsSample) -> None:
         """Validate a GPS sample; an accepted one aids the attitude estimate."""
@@ -184,6 +215,15 @@ class FlightController:
     def output(self) -> ActuatorOutput:
         return self._last_output
 
+    @property
+    def collective_thrust_norm(self) -> float:
+        """Collective thrust of the last cycle as a fraction of full thrust [0..1]."""
+        mix = self._last_mix
+        if mix is None:
+            return 0.0
+        thrust = mix.allocated[0] / (self.vehicle.max_thrust_per_rotor_n * self._n)
+        return min(max(thrust, 0.0), 1.0)
+
     # The cycle -----------------------------------------------------------------------
     def handle_sensor(self, msg) -> ActuatorOutput:
         """Run one control cycle for a HIL_SENSOR sample; never raises on bad data."""
@@ -197,11 +237,17 @@ class FlightController:
             self.status = self.commander.update(self._commander_inputs(result, att, alt))
         status = self.status
         self.cycles += 1
+        entered_guided = status.mode is FlightMode.GUIDED and self._prev_mode is not (
+            FlightMode.GUIDED)
+        self._prev_mode = status.mode
         if not status.armed or att is None or alt is None:
             return self._idle(result.time_us, armed=status.armed)
         if status.state is VehicleState.ARMED and not self._wants_to_fly(status):
             return self._idle(result.time_us, armed=True)
+        if status.mode is FlightMode.GUIDED and status.state is VehicleState.FLYING:
+            self._fly_guided(status, att, alt, entered_guided)
         sp = self._setpoint(status, att, alt, dt)
+        self.setpoint = sp
         u = self.controller.update(
             sp, (att.roll_rad, att.pitch_rad, att.yaw_rad), att.rates_frd_rad_s,
             alt.altitude_m, alt.climb_rate_m_s, dt, self._last_mix.limits if self._last_mix
@@ -212,8 +258,29 @@ class FlightController:
         self._last_output = ActuatorOutput(result.time_us, mix.commands, True, mix)
         return self._last_output
 
+    def guided_base(self) -> Setpoint:
+        """The set-point a partial GUIDED target (only an altitude, only an attitude)
+        builds on: the guided set-point while GUIDED is being flown or once one was
+        given that has not been flown yet; else (in another mode, during a take-off,
+        just after a switch) holding the current altitude (the take-off target while
+        taking off) and heading, which is what entering GUIDED would do."""
+        att, alt, status = self.attitude, self.altitude, self.status
+        if (self._prev_mode is FlightMode.GUIDED or not self._guided_flown or att is None
+                or alt is None or status is None):
+            return self.guided
+        return _hold(status, att, alt)
+
+    def _fly_guided(self, status: CommanderOutput, att, alt, entered: bool) -> None:
+        """A GUIDED cycle in the air: entered without a new set-point, hold altitude and
+        heading (see :meth:`set_guided`); the set-point in force counts as flown."""
+        if entered and self._guided_flown:
+            self.guided = _hold(status, att, alt)
+            self._prev_guided_alt_m = None
+        self._guided_flown = True
+
     def _idle(self, time_us: int, armed: bool) -> ActuatorOutput:
         """Motors at idle (armed) or stopped; controllers held at rest on the ground."""
+        self.setpoint = None
         self.controller.reset()
         self._last_mix = None
         self._hold_alt_m = None
@@ -242,10 +309,6 @@ class FlightController:
 
     def _commander_inputs(self, result, att, alt) -> CommanderInputs:
         health = result.health
-        mix = self._last_mix
-        thrust = 0.0
-        if mix is not None:
-            thrust = mix.allocated[0] / (self.vehicle.max_thrust_per_rotor_n * self._n)
         reason = "" if health.imu_healthy else "IMU unhealthy"
         if not health.baro.healthy:
             reason = "barometer unhealthy"
@@ -257,7 +320,7 @@ class FlightController:
             sensors_healthy=not reason,
             altitude_m=alt.altitude_m if alt is not None else 0.0,
             climb_rate_m_s=alt.climb_rate_m_s if alt is not None else 0.0,
-            thrust_cmd_norm=min(max(thrust, 0.0), 1.0),
+            thrust_cmd_norm=self.collective_thrust_norm,
             throttle_stick_norm=_stick01(self.sticks.throttle) if self.sticks else None,
             rc_lost=self.rc_lost,
             sensors_reason=reason,
@@ -337,6 +400,13 @@ class FlightController:
         rate = scale * (p.max_climb_rate_m_s if offset > 0 else -p.max_descent_rate_m_s)
         return Setpoint(altitude_m=None, climb_rate_m_s=rate, roll_rad=roll, pitch_rad=pitch,
                         **yaw_kwargs)
+
+
+def _hold(status: CommanderOutput, att: AttitudeEstimate, alt: AltitudeEstimate) -> Setpoint:
+    """Hold the altitude (the take-off target after or during a take-off) and heading."""
+    target = status.takeoff_target_m
+    return Setpoint(altitude_m=alt.altitude_m if target is None else target,
+                    yaw_rad=att.yaw_rad)
 
 
 def _clamp1(v: float) -> float:

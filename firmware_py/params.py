@@ -39,7 +39,8 @@ Naming (at most 16 characters, the MAVLink limit):
 Types: float fields are REAL32; int, bool, enum (FlightMode, ``angle_unit``,
 ``altitude_output``) and mode-set fields are INT32 (a mode set is a bit mask with bit
 ``n`` for the mode numbered ``n``). Infinite values (``inf`` = no limit / never) are
-allowed where the dataclass allows them and travel as IEEE infinity.
+allowed where the dataclass allows them; the ground-station link sends them as the
+largest finite float32 and reads that back as infinity (`firmware_py.gcs_services`).
 
 Values are SI in the dataclass's unit (radians, not degrees). Bounds come from
 ``metadata["min"/"max"]`` where given, else from :data:`BOUNDS` and the unit; every
@@ -123,17 +124,23 @@ class LinkParams:
     gcs_timeout_s : float
         A ground station counts as lost after this long without its heartbeat, wall
         time [s], > 0.
+    guided_timeout_s : float
+        A tilt set by SET_ATTITUDE_TARGET is levelled (roll and pitch 0, heading and
+        altitude kept) after this long without a new attitude target, wall time [s],
+        > 0 (ArduCopter's GUID_TIMEOUT).
     """
 
     sysid_thismav: int = _param(1, "-", "MAVLink system id (takes effect at next start)")
     rc_timeout_s: float = _param(0.5, "s", "stick input lost after this long, wall time")
     gcs_timeout_s: float = _param(5.0, "s", "GCS heartbeat lost after this long, wall time")
+    guided_timeout_s: float = _param(3.0, "s",
+                                     "attitude target levelled after this long, wall time")
 
     def __post_init__(self) -> None:
         s = self.sysid_thismav
         if isinstance(s, bool) or not isinstance(s, numbers.Integral) or not 1 <= s <= 255:
             raise ValueError(f"sysid_thismav: must be an int in 1..255, got {s!r}")
-        for name in ("rc_timeout_s", "gcs_timeout_s"):
+        for name in ("rc_timeout_s", "gcs_timeout_s", "guided_timeout_s"):
             v = getattr(self, name)
             if not (isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: must be finite and > 0, got {v!r}")
@@ -184,6 +191,7 @@ ALIASES: dict[str, dict[str, str]] = {
         "sysid_thismav": "SYSID_THISMAV",  # ArduPilot
         "rc_timeout_s": "COM_RC_LOSS_T",  # PX4, s
         "gcs_timeout_s": "COM_DL_LOSS_T",  # PX4, s
+        "guided_timeout_s": "GUID_TIMEOUT",  # ArduCopter, s
     },
 }
 """Per block: field name -> parameter name, overriding the rule."""
@@ -216,6 +224,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "accel_gate_max_g": (0.0, 10.0), "velocity_buffer_len": (2, 100_000),
     # LinkParams
     "sysid_thismav": (1, 255), "rc_timeout_s": (0.05, 60.0), "gcs_timeout_s": (0.5, 600.0),
+    "guided_timeout_s": (0.1, 600.0),
 }
 """Field name -> (min, max) where neither metadata nor the unit gives a sensible range."""
 

@@ -322,6 +322,9 @@ async def _mavsdk_flight(api_port: int, autopilot: str) -> dict:
         await action.set_takeoff_altitude(TAKEOFF_ALT_M)
         t0 = time.monotonic()
         await action.takeoff()
+        if autopilot == "ardupilot":  # the take-off is ArduCopter's GUIDED: MAVSDK's OFFBOARD
+            mode = await _first(tel.subscribe_flight_mode(), lambda m: True, 5.0, "flight mode")
+            assert mode == FlightMode.OFFBOARD
         await _first(tel.subscribe_position(),
                      lambda p: abs(p.relative_altitude_m - TAKEOFF_ALT_M) < 0.5 * HOLD_TOL_M,
                      20.0, f"relative altitude near {TAKEOFF_ALT_M} m")
@@ -351,3 +354,156 @@ def test_mavsdk_discovers_reads_telemetry_takes_off_holds_lands(stack):
     times = asyncio.run(asyncio.wait_for(_mavsdk_flight(stack.cfg.api_port, stack.cfg.autopilot),
                                        60.0))
     print(f"MAVSDK: {times}, {time.monotonic() - t0:.1f} s in all")
+
+
+# pymavlink: guided targets ---------------------------------------------------------------
+class _Gcs:
+    """A ground station on pymavlink: listens where the FC sends its telemetry."""
+
+    def __init__(self, port: int) -> None:
+        from pymavlink import mavutil
+
+        self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
+                                            source_component=190, dialect="common")
+        self.texts: list[str] = []
+        self.last: dict[str, object] = {}
+
+    def recv(self, timeout_s: float):
+        msg = self.m.recv_match(blocking=True, timeout=timeout_s)
+        if msg is not None:
+            self.last[msg.get_type()] = msg
+            if msg.get_type() == "STATUSTEXT":
+                self.texts.append(msg.text)
+        return msg
+
+    def wait(self, kind: str, accept, timeout_s: float, what: str, resend=None):
+        """The first ``kind`` message that ``accept`` takes, within ``timeout_s``;
+        ``resend()`` is called every 0.5 s meanwhile (a companion streams its targets)."""
+        deadline = time.monotonic() + timeout_s
+        next_send = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            if resend is not None and time.monotonic() >= next_send:
+                resend()
+                next_send += 0.5
+            msg = self.recv(0.1)
+            if msg is not None and msg.get_type() == kind and accept(msg):
+                return msg
+        seen = self.last.get(kind)
+        raise AssertionError(f"no {what} within {timeout_s} s; last {kind}: {seen}; "
+                             f"texts: {self.texts[-8:]}")
+
+    def watch(self, kind: str, seconds: float) -> list:
+        """Every ``kind`` message for ``seconds``."""
+        out, deadline = [], time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            msg = self.recv(0.1)
+            if msg is not None and msg.get_type() == kind:
+                out.append(msg)
+        return out
+
+    def command(self, command: int, *params: float) -> int:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.m.mav.command_long_send(1, 1, command, 0, *p)
+        ack = self.wait("COMMAND_ACK", lambda a: a.command == command, 5.0, f"ack of {command}")
+        return ack.result
+
+    def position_target(self, z_m: float, mask: int = 0b110111111011) -> None:
+        self.m.mav.set_position_target_local_ned_send(0, 1, 1, 1, mask, 0, 0, z_m,
+                                                      0, 0, 0, 0, 0, 0, 0, 0)
+
+    def attitude_target(self, roll_rad: float, pitch_rad: float, yaw_rad: float) -> None:
+        from firmware_py.estimation import quaternion_from_euler
+
+        q = quaternion_from_euler(roll_rad, pitch_rad, yaw_rad)
+        self.m.mav.set_attitude_target_send(0, 1, 1, 0b00000111, q, 0, 0, 0, 0.5)
+
+
+def _altitude(msg) -> float:
+    return -msg.z
+
+
+def test_pymavlink_flies_guided_altitude_and_attitude_targets(stack):
+    from pymavlink.dialects.v20 import common as mavlink
+
+    M = mavlink
+    g = _Gcs(stack.cfg.gcs_port)
+    try:
+        g.wait("HEARTBEAT", lambda h: h.get_srcSystem() == 1, 15.0, "heartbeat")
+        g.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        t0 = time.monotonic()
+        while g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != M.MAV_RESULT_ACCEPTED:
+            assert time.monotonic() - t0 < ARM_TIMEOUT_S, g.texts[-5:]
+            time.sleep(1.0)
+        assert g.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, TAKEOFF_ALT_M) == 0
+        # Taking off: ArduCopter's GUIDED on the wire, landed state TAKEOFF.
+        g.wait("HEARTBEAT", lambda h: h.custom_mode == 4, 3.0, "GUIDED heartbeat")
+        g.wait("EXTENDED_SYS_STATE", lambda s: s.landed_state == M.MAV_LANDED_STATE_TAKEOFF,
+               3.0, "landed state TAKEOFF")
+        g.wait("HEARTBEAT", lambda h: h.custom_mode == 2, 20.0, "ALT_HOLD after the take-off")
+        # GUIDED with no target yet holds where it is.
+        assert g.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4) == 0
+        held = [_altitude(p) for p in g.watch("LOCAL_POSITION_NED", 2.0)]
+        assert held and max(abs(h - TAKEOFF_ALT_M) for h in held) < HOLD_TOL_M, held
+        # An altitude target: followed, and streamed back as what the FC tracks.
+        g.position_target(-5.0)
+        g.wait("POSITION_TARGET_LOCAL_NED", lambda p: abs(p.z + 5.0) < 1e-3, 3.0,
+               "position target z = -5")
+        g.wait("LOCAL_POSITION_NED", lambda p: abs(_altitude(p) - 5.0) < 0.25, 15.0,
+               "altitude 5 m")
+        # An attitude target: roll 5 deg and a 40 deg heading; the altitude is held.
+        def tilted():
+            g.attitude_target(math.radians(5.0), 0.0, math.radians(40.0))
+
+        tilted()
+        g.wait("ATTITUDE", lambda a: abs(math.degrees(a.yaw) - 40.0) < 3.0
+               and abs(math.degrees(a.roll) - 5.0) < 1.5, 6.0, "roll 5 deg, yaw 40 deg",
+               resend=tilted)
+        tracked = g.wait("ATTITUDE_TARGET", lambda a: True, 2.0, "attitude target",
+                         resend=tilted)
+        assert tracked.q == pytest.approx(list(_quat(5.0, 0.0, 40.0)), abs=1e-4)
+        # The targets stop: after GUID_TIMEOUT (3 s) the FC levels, keeping the heading.
+        g.wait("STATUSTEXT", lambda t: "timed out" in t.text, 6.0, "the attitude timeout")
+        level = g.wait("ATTITUDE", lambda a: abs(math.degrees(a.roll)) < 1.5, 4.0,
+                       "level again")
+        assert abs(math.degrees(level.yaw) - 40.0) < 3.0
+        # A bad target is refused with a reason and changes nothing.
+        g.position_target(math.nan)
+        g.wait("STATUSTEXT", lambda t: t.text.startswith("Position target refused"), 3.0,
+               "the refusal")
+        alts = [_altitude(p) for p in g.watch("LOCAL_POSITION_NED", 1.5)]
+        assert alts and max(abs(a - 5.0) for a in alts) < HOLD_TOL_M, alts
+        assert g.command(M.MAV_CMD_NAV_LAND) == 0
+        g.wait("HEARTBEAT", lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, 30.0,
+               "disarm after landing")
+    finally:
+        g.m.close()
+
+
+def _quat(roll_deg: float, pitch_deg: float, yaw_deg: float):
+    from firmware_py.estimation import quaternion_from_euler
+
+    return quaternion_from_euler(*(math.radians(a) for a in (roll_deg, pitch_deg, yaw_deg)))
+
+
+# The flight log a ground-station tool reads --------------------------------------------
+def test_a_lockstep_runs_tlog_holds_the_streams_per_simulated_second(tmp_path):
+    """`quadsitl fly` (lockstep, faster than real time): flight.tlog has ATTITUDE at 20 Hz
+    of simulated time, with timestamps that advance with simulated time."""
+    from pymavlink import mavutil
+
+    from quadsitl.runner import RunConfig
+    from quadsitl.stack_runner import run_scenario_stack
+
+    tlog = tmp_path / "flight.tlog"
+    run = run_scenario_stack("report-altitude-step", RunConfig(), tmp_path / "run", tlog=tlog)
+    sim_s = run.sim_stats["sim_time_s"]
+    log = mavutil.mavlink_connection(str(tlog), dialect="common")
+    stamps, counts = [], {}
+    while (m := log.recv_match()) is not None:
+        stamps.append(m._timestamp)
+        counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    print(f"tlog: {sim_s:.1f} s simulated at {run.realtime_factor:.1f}x real time, {counts}")
+    assert counts["ATTITUDE"] == pytest.approx(20.0 * sim_s, rel=0.02)
+    assert counts["POSITION_TARGET_LOCAL_NED"] > 4.0 * (sim_s - 10.0)  # while flying
+    assert stamps == sorted(stamps)
+    assert stamps[-1] - stamps[0] == pytest.approx(sim_s, abs=0.1)

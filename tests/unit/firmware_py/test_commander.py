@@ -468,6 +468,14 @@ def test_mode_ids_and_names_are_stable():
         "STABILIZE": 0, "ALT_HOLD": 2, "GUIDED": 4, "LAND": 9, "TAKEOFF": 12}
 
 
+def test_reported_mode_numbers_are_arducopters_with_takeoff_inside_guided():
+    from pymavlink import mavutil
+
+    reported = {m.name: mavutil.mode_mapping_acm[m.custom_mode] for m in FlightMode}
+    assert reported == {"STABILIZE": "STABILIZE", "ALT_HOLD": "ALT_HOLD", "GUIDED": "GUIDED",
+                        "LAND": "LAND", "TAKEOFF": "GUIDED"}
+
+
 def test_heartbeat_state_is_standby_disarmed_active_armed():
     assert [s.mav_state for s in VehicleState] == [3, 4, 4, 4]
 

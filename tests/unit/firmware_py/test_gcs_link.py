@@ -6,9 +6,12 @@ import math
 import struct
 
 import pytest
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.commander import FlightMode
+from firmware_py.control import Setpoint
+from firmware_py.estimation import quaternion_from_euler
 from firmware_py.gcs_link import DEFAULT_RATES_HZ, GcsLink
 from firmware_py.loop import FlightController
 from firmware_py.messages import GpsSample
@@ -551,3 +554,284 @@ def test_mavftp_requests_are_refused_at_once(gcs):
                        "FILE_TRANSFER_PROTOCOL")
     assert reply.payload[0] == 8 and reply.payload[3] == 129  # NAK, seq + 1
     assert reply.payload[5] == 4  # answers OpenFileRO
+
+
+# Take-off as GUIDED ---------------------------------------------------------------------
+def _take_off(fc, gcs, altitude_m=3.0):
+    feed(fc, 20)
+    gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)
+    (ack,) = of_type(gcs.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude_m),
+                     "COMMAND_ACK")
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    feed(fc, 1, t0_us=2_000_000)  # one cycle in the air: a set-point is tracked
+
+
+def test_a_takeoff_is_reported_as_arducopter_guided_with_landed_state_takeoff(fc, link, gcs,
+                                                                             clock):
+    _take_off(fc, gcs)
+    assert fc.commander.mode is FlightMode.TAKEOFF  # the internal phase
+    msgs = [m for m, a in gcs.decode(link.periodic(clock.t)) if a == QGC]
+    (hb,) = of_type(msgs, "HEARTBEAT")
+    assert hb.custom_mode == 4 and mavutil.mode_mapping_acm[hb.custom_mode] == "GUIDED"
+    assert hb.base_mode & M.MAV_MODE_FLAG_GUIDED_ENABLED
+    assert not hb.base_mode & M.MAV_MODE_FLAG_AUTO_ENABLED
+    (state,) = of_type(msgs, "EXTENDED_SYS_STATE")
+    assert state.landed_state == M.MAV_LANDED_STATE_TAKEOFF
+
+
+def test_setting_guided_while_taking_off_keeps_climbing(fc, gcs):
+    _take_off(fc, gcs)
+    flags = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    (ack,) = of_type(gcs.command(M.MAV_CMD_DO_SET_MODE, flags, 4), "COMMAND_ACK")
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    assert fc.commander.mode is FlightMode.TAKEOFF
+
+
+@pytest.mark.parametrize("autopilot", [M.MAV_AUTOPILOT_ARDUPILOTMEGA, M.MAV_AUTOPILOT_GENERIC])
+def test_the_internal_takeoff_number_is_no_mode_on_the_wire(fc, clock, autopilot):
+    gcs = Gcs(GcsLink(fc, clock=clock, autopilot=autopilot))
+    flags = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    (ack,) = of_type(gcs.command(M.MAV_CMD_DO_SET_MODE, flags, int(FlightMode.TAKEOFF)),
+                     "COMMAND_ACK")
+    assert ack.result == M.MAV_RESULT_UNSUPPORTED
+    assert fc.commander.mode is FlightMode.ALT_HOLD
+
+
+# Guided targets -------------------------------------------------------------------------
+IGNORE_ALL_BUT_Z = 0b110111111011  # x, y, vx..az, yaw, yaw rate ignored
+IGNORE_ALL_BUT_Z_YAW = 0b100111111011
+
+
+def position_target(gcs, z=0.0, yaw=0.0, mask=IGNORE_ALL_BUT_Z, frame=M.MAV_FRAME_LOCAL_NED,
+                    target=(1, 1), x=0.0, y=0.0):
+    return gcs.send(gcs.mav.set_position_target_local_ned_encode(
+        0, target[0], target[1], frame, mask, x, y, z, 0, 0, 0, 0, 0, 0, yaw, 0))
+
+
+def attitude_target(gcs, q, mask=0b00000111, target=(1, 1)):
+    return gcs.send(gcs.mav.set_attitude_target_encode(0, target[0], target[1], mask, q,
+                                                       0, 0, 0, 0.5))
+
+
+def texts(out):
+    """The STATUSTEXTs in ``out``, chunks of one text (same non-zero id) joined."""
+    joined: list[str] = []
+    last_id = 0
+    for t in of_type(out, "STATUSTEXT"):
+        if t.id and t.id == last_id:
+            joined[-1] += t.text
+        else:
+            joined.append(t.text)
+        last_id = t.id
+    return joined
+
+
+def test_position_target_sets_the_altitude_above_home_and_ends_the_takeoff(fc, gcs):
+    _take_off(fc, gcs)
+    out = position_target(gcs, z=-5.0, yaw=0.7, mask=IGNORE_ALL_BUT_Z_YAW)
+    assert texts(out) == []
+    assert fc.commander.mode is FlightMode.GUIDED
+    assert fc.guided.altitude_m - fc.status.ground_altitude_m == pytest.approx(5.0, abs=1e-6)
+    assert fc.guided.yaw_rad == pytest.approx(0.7, abs=1e-6)
+
+
+def test_position_target_with_x_y_says_once_that_they_are_not_flown(fc, gcs):
+    _take_off(fc, gcs)
+    notes = [texts(position_target(gcs, z=-4.0, x=10.0, y=5.0, mask=0b110111111000))
+             for _ in range(3)]
+    assert notes[0] == ["Position target: x/y not flown (no horizontal position control)"]
+    assert notes[1:] == [[], []]
+    assert fc.guided.altitude_m - fc.status.ground_altitude_m == pytest.approx(4.0, abs=1e-6)
+
+
+@pytest.mark.parametrize(("kwargs", "why"), [
+    ({"z": math.nan}, "z nan is not finite"),
+    ({"z": 2.0}, "below home"),
+    ({"z": -3.0, "frame": M.MAV_FRAME_GLOBAL_RELATIVE_ALT}, "frame 3 not supported"),
+    ({"yaw": math.inf, "mask": IGNORE_ALL_BUT_Z_YAW, "z": -3.0}, "yaw inf is not finite"),
+])
+def test_bad_position_targets_are_refused_and_change_nothing(fc, gcs, kwargs, why):
+    _take_off(fc, gcs)
+    position_target(gcs, z=-4.0)
+    before = fc.guided
+    (text,) = texts(position_target(gcs, **kwargs))
+    assert text.startswith("Position target refused: ") and why in text
+    assert fc.guided == before
+
+
+def test_a_repeated_refusal_is_said_once_a_second(fc, gcs, clock):
+    _take_off(fc, gcs)
+    said = [len(texts(position_target(gcs, z=math.nan))) for _ in range(3)]
+    clock.t += 1.5
+    said.append(len(texts(position_target(gcs, z=math.nan))))
+    assert said == [1, 0, 0, 1]
+
+
+def test_attitude_target_sets_roll_pitch_yaw_and_holds_the_altitude(fc, gcs):
+    _take_off(fc, gcs)
+    position_target(gcs, z=-4.0)
+    altitude = fc.guided.altitude_m
+    q = quaternion_from_euler(math.radians(8.0), math.radians(-4.0), math.radians(20.0))
+    assert texts(attitude_target(gcs, q)) == []
+    sp = fc.guided
+    assert [math.degrees(a) for a in (sp.roll_rad, sp.pitch_rad, sp.yaw_rad)] == pytest.approx(
+        [8.0, -4.0, 20.0], abs=1e-4)
+    assert sp.altitude_m == altitude
+
+
+@pytest.mark.parametrize(("q", "why"), [
+    ((0.0, 0.0, 0.0, 0.0), "zero norm"),
+    ((math.nan, 0.0, 0.0, 1.0), "not finite"),
+    (quaternion_from_euler(math.radians(60.0), 0.0, 0.0), "roll 60.0 deg beyond"),
+])
+def test_bad_attitude_targets_are_refused_and_change_nothing(fc, gcs, q, why):
+    _take_off(fc, gcs)
+    position_target(gcs, z=-4.0)
+    before = fc.guided
+    (text,) = texts(attitude_target(gcs, q))
+    assert text.startswith("Attitude target refused: ") and why in text
+    assert fc.guided == before
+
+
+def test_attitude_target_with_attitude_ignored_changes_nothing(fc, gcs):
+    _take_off(fc, gcs)
+    position_target(gcs, z=-4.0)
+    before = fc.guided
+    out = attitude_target(gcs, (1.0, 0.0, 0.0, 0.0), mask=0b10000000)
+    assert "attitude ignored" in texts(out)[0]
+    assert fc.guided == before
+
+
+def test_targets_outside_guided_are_ignored_with_one_text_per_mode_entry(fc, gcs):
+    feed(fc, 5)
+    flags = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    said = [texts(position_target(gcs, z=-3.0)) for _ in range(2)]
+    gcs.command(M.MAV_CMD_DO_SET_MODE, flags, int(FlightMode.STABILIZE))
+    said.append(texts(attitude_target(gcs, (1.0, 0.0, 0.0, 0.0))))
+    assert said == [["Position target ignored: mode ALT_HOLD, not GUIDED"], [],
+                    ["Attitude target ignored: mode STABILIZE, not GUIDED"]]
+    assert fc.guided.altitude_m == 0.0  # untouched
+
+
+def test_targets_in_guided_on_the_ground_wait_for_a_takeoff(fc, gcs):
+    feed(fc, 5)
+    gcs.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
+    assert texts(position_target(gcs, z=-3.0)) == [
+        "Position target ignored: not flying (take off first)"]
+    assert fc.guided.altitude_m == 0.0
+
+
+def test_targets_for_another_vehicle_are_ignored(fc, link, gcs):
+    _take_off(fc, gcs)
+    before = fc.guided
+    assert position_target(gcs, z=-6.0, target=(2, 1)) == []
+    assert attitude_target(gcs, (1.0, 0.0, 0.0, 0.0), target=(1, 5)) == []
+    assert fc.guided == before and fc.commander.mode is FlightMode.TAKEOFF
+    assert link.stats.not_for_us == 2
+
+
+def test_broadcast_targets_are_flown(fc, gcs):
+    _take_off(fc, gcs)
+    position_target(gcs, z=-6.0, target=(0, 0))
+    assert fc.guided.altitude_m - fc.status.ground_altitude_m == pytest.approx(6.0, abs=1e-6)
+
+
+# Target telemetry -----------------------------------------------------------------------
+def test_no_targets_are_streamed_on_the_ground(fc, link, gcs, clock):
+    feed(fc, 5)
+    msgs = [m for m, a in gcs.decode(link.periodic(clock.t)) if a == QGC]
+    assert of_type(msgs, "ATTITUDE_TARGET") == of_type(msgs, "POSITION_TARGET_LOCAL_NED") == []
+
+
+def test_targets_streamed_are_what_the_controller_tracks(fc, link, gcs, clock):
+    _take_off(fc, gcs)
+    position_target(gcs, z=-5.0, yaw=0.4, mask=IGNORE_ALL_BUT_Z_YAW)
+    q = quaternion_from_euler(math.radians(6.0), 0.0, 0.4)
+    attitude_target(gcs, q)
+    feed(fc, 1, t0_us=2_100_000)
+    msgs = [m for m, a in gcs.decode(link.periodic(clock.t)) if a == QGC]
+    (pos,) = of_type(msgs, "POSITION_TARGET_LOCAL_NED")
+    assert pos.coordinate_frame == M.MAV_FRAME_LOCAL_NED
+    assert pos.z == pytest.approx(-5.0, abs=1e-3) and pos.yaw == pytest.approx(0.4, abs=1e-6)
+    assert pos.type_mask & M.POSITION_TARGET_TYPEMASK_X_IGNORE
+    assert not pos.type_mask & (M.POSITION_TARGET_TYPEMASK_Z_IGNORE
+                                | M.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
+    (att,) = of_type(msgs, "ATTITUDE_TARGET")
+    assert att.q == pytest.approx(q, abs=1e-6)
+    assert 0.0 < att.thrust <= 1.0
+    assert not att.type_mask & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+
+
+@pytest.mark.parametrize("name", ["ATTITUDE_TARGET", "POSITION_TARGET_LOCAL_NED"])
+def test_target_streams_follow_set_message_interval(fc, link, gcs, clock, name):
+    _take_off(fc, gcs)
+    msg_id = getattr(M, f"MAVLINK_MSG_ID_{name}")
+    assert _count_to(gcs, link, name, 1.0, clock.t) == DEFAULT_RATES_HZ[msg_id] == 5.0
+    clock.t += 10.0
+    gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 50_000)
+    assert _count_to(gcs, link, name, 1.0, clock.t) == 20
+
+
+# Infinite parameters --------------------------------------------------------------------
+FLT_MAX = 3.4028234663852886e38
+
+
+def test_every_parameter_value_on_the_wire_is_finite(gcs):
+    values = of_type(gcs.send(gcs.mav.param_request_list_encode(1, 1)), "PARAM_VALUE")
+    assert values and all(math.isfinite(v.param_value) for v in values)
+    by_name = {v.param_id: v.param_value for v in values}
+    assert (by_name["ROLL_OUT_MIN"], by_name["ROLL_OUT_MAX"]) == (-FLT_MAX, FLT_MAX)
+
+
+@pytest.mark.parametrize("sent", [FLT_MAX, math.inf])
+def test_the_largest_float_sets_no_limit_again(fc, gcs, sent):
+    gcs.send(gcs.mav.param_set_encode(1, 1, b"ROLL_OUT_MAX", 2.0, M.MAV_PARAM_TYPE_REAL32))
+    assert fc.controller.gains.roll.output_max == 2.0
+    (echo,) = of_type(gcs.send(gcs.mav.param_set_encode(1, 1, b"ROLL_OUT_MAX", sent,
+                                                        M.MAV_PARAM_TYPE_REAL32)),
+                      "PARAM_VALUE")
+    assert fc.controller.gains.roll.output_max == math.inf
+    assert echo.param_value == FLT_MAX
+
+
+def test_the_largest_float_is_an_ordinary_number_where_the_range_is_closed(fc, gcs):
+    out = gcs.send(gcs.mav.param_set_encode(1, 1, b"ALT_P", FLT_MAX, M.MAV_PARAM_TYPE_REAL32))
+    assert "out of range" in texts(out)[0]
+    assert math.isfinite(fc.controller.gains.altitude.kp)
+
+
+def test_a_tilt_is_levelled_when_attitude_targets_stop(fc, link, gcs, clock):
+    _take_off(fc, gcs)
+    position_target(gcs, z=-4.0)
+    q = quaternion_from_euler(math.radians(8.0), 0.0, 0.3)
+    attitude_target(gcs, q)
+    clock.t += 2.0
+    attitude_target(gcs, q)  # a companion streaming its target keeps the tilt
+    clock.t += 2.5
+    link.periodic(clock.t)
+    assert math.degrees(fc.guided.roll_rad) == pytest.approx(8.0, abs=1e-4)
+    clock.t += 1.0  # 3.5 s since the last target: GUID_TIMEOUT (3 s) has passed
+    out = gcs.decode(link.periodic(clock.t))
+    assert "Attitude target timed out after 3 s: levelling" in [
+        m.text for m, a in out if m.get_type() == "STATUSTEXT" and a == QGC]
+    sp = fc.guided
+    assert (sp.roll_rad, sp.pitch_rad) == (0.0, 0.0)
+    assert sp.yaw_rad == pytest.approx(0.3, abs=1e-6)
+    assert sp.altitude_m - fc.status.ground_altitude_m == pytest.approx(4.0, abs=1e-6)
+
+
+def test_a_tilt_set_by_someone_else_is_not_levelled(fc, link, gcs, clock):
+    _take_off(fc, gcs)
+    attitude_target(gcs, quaternion_from_euler(math.radians(8.0), 0.0, 0.0))
+    fc.set_guided(Setpoint(altitude_m=3.0, roll_rad=0.05))  # e.g. an on-board scenario
+    clock.t += 10.0
+    link.periodic(clock.t)
+    assert fc.guided.roll_rad == 0.05
+
+
+def test_a_heading_only_target_during_a_takeoff_keeps_the_takeoff_altitude(fc, gcs):
+    _take_off(fc, gcs, altitude_m=3.0)
+    position_target(gcs, yaw=1.2, mask=0b100111111111)  # yaw only
+    assert fc.commander.mode is FlightMode.GUIDED
+    assert fc.guided.altitude_m - fc.status.ground_altitude_m == pytest.approx(3.0, abs=1e-6)
+    assert fc.guided.yaw_rad == pytest.approx(1.2, abs=1e-6)

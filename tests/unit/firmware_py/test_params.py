@@ -265,7 +265,7 @@ def test_load_can_skip_unknown_names(table, tmp_path):
 
 def test_a_table_holds_only_the_blocks_it_is_given():
     t = ParamTable({"link": LinkParams(sysid_thismav=9)})
-    assert set(t.names()) == {"SYSID_THISMAV", "COM_RC_LOSS_T", "COM_DL_LOSS_T"}
+    assert set(t.names()) == {"SYSID_THISMAV", "COM_RC_LOSS_T", "COM_DL_LOSS_T", "GUID_TIMEOUT"}
     assert t.get("SYSID_THISMAV") == 9
 
 

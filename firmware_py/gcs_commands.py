@@ -1,0 +1,253 @@
+"""Command handling of the ground-station link: COMMAND_LONG/INT, SET_MODE, stream rates.
+
+:class:`CommandsMixin` is part of :class:`firmware_py.gcs_link.GcsLink` (that module
+lists the commands and their semantics). A handler in :data:`COMMANDS` takes the seven
+parameters, the frame (COMMAND_INT only) and the peer and returns ``(result, reason,
+extra messages)``; :meth:`CommandsMixin._command` acks, answers retransmissions from the
+cache and turns refusals of state-changing commands into STATUSTEXT.
+
+Mode numbers on the wire are ArduCopter's (:attr:`FlightMode.custom_mode`). Take-off
+runs inside GUIDED (4), as in ArduCopter, so DO_SET_MODE 4 during a take-off is accepted
+and changes nothing (MAVSDK's ``takeoff()`` sends it before NAV_TAKEOFF, and a
+retransmission must not end the climb). 12, the commander's internal TAKEOFF id, is no
+ArduCopter mode and is refused like any unknown number; NAV_TAKEOFF starts a take-off.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from .commander import FlightMode, MavResult, Severity
+from .gcs_telemetry import BUILDERS, DATA_STREAMS
+from .gcs_wire import DEFAULT_RATES_HZ, FORCE_MAGIC, MAX_RATE_HZ, Destination, Output
+
+__all__ = ["COMMANDS", "CommandsMixin"]
+
+M = mavlink
+
+_STATEFUL_COMMANDS = frozenset({
+    M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,
+    M.MAV_CMD_DO_SET_MODE,
+})
+_PX4_MAIN_MODES = {1: FlightMode.STABILIZE, 2: FlightMode.ALT_HOLD, 6: FlightMode.GUIDED,
+                   7: FlightMode.STABILIZE}
+_PX4_AUTO_SUB_MODES = {2: FlightMode.TAKEOFF, 6: FlightMode.LAND}
+_WIRE_MODES = {m.custom_mode: m for m in FlightMode if m is not FlightMode.TAKEOFF}
+"""HEARTBEAT/DO_SET_MODE number -> mode (ArduCopter's numbers; TAKEOFF has none of its own)."""
+
+
+@dataclass
+class _Cached:
+    signature: bytes
+    expires: float
+    snapshot: tuple
+
+
+class CommandsMixin:
+    """COMMAND_LONG/COMMAND_INT, SET_MODE and REQUEST_DATA_STREAM of ``GcsLink``."""
+
+    # ------------------------------------------------------------------ commands
+    def _on_command_long(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        return self._command(msg, peer, int(msg.command), p, None, now)
+
+    def _on_command_int(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+        return self._command(msg, peer, int(msg.command), p, int(msg.frame), now)
+
+    def _command(self, msg: Any, peer: Destination, command: int, p: tuple,
+                 frame: int | None, now: float) -> list[Output]:
+        if not self._targets_me(msg.target_system, msg.target_component):
+            return []
+        handler = COMMANDS.get(command)
+        if handler is None:
+            return [self._ack(peer, command, MavResult.UNSUPPORTED)]
+        key = (peer.sysid, peer.compid, command)
+        signature = struct.pack("<7f", *(float(v) for v in p)) + bytes([frame or 0])
+        if self._is_repeat(key, signature, now):
+            self.stats.duplicate_commands += 1
+            return [self._ack(peer, command, MavResult.ACCEPTED)]
+        try:
+            result, reason, extra = handler(self, p, frame, peer)
+        except (ArithmeticError, ValueError, TypeError) as exc:  # e.g. absurd parameters
+            result, reason, extra = MavResult.FAILED, f"Command {command} failed: {exc}", ()
+        if command in _STATEFUL_COMMANDS:
+            self._remember(key, signature, result, now)
+        out = [self._ack(peer, command, result)]
+        out.extend(self._reply(peer, m) for m in extra)
+        if result != MavResult.ACCEPTED and reason and command in _STATEFUL_COMMANDS:
+            # (refused requests for messages or rates are not worth a line in the GCS log)
+            severity = Severity.CRITICAL if command == M.MAV_CMD_COMPONENT_ARM_DISARM else (
+                Severity.WARNING)
+            out.extend(self._texts_now(severity, reason))
+        return out
+
+    def _vehicle_snapshot(self) -> tuple:
+        c = self.fc.commander
+        return c.state, c.mode
+
+    def _is_repeat(self, key: tuple[int, int, int], signature: bytes, now: float) -> bool:
+        """Same accepted command from the same sender, in the window, nothing changed since.
+
+        Only accepted commands are remembered (a refused one did nothing, so running it
+        again is safe and lets a retry succeed); and an entry stops matching once the
+        vehicle's state or mode has changed (e.g. an auto-disarm after an accepted arm).
+        """
+        cached = self._cmd_cache.get(key)
+        return (cached is not None and cached.signature == signature and now < cached.expires
+                and cached.snapshot == self._vehicle_snapshot())
+
+    def _remember(self, key: tuple[int, int, int], signature: bytes, result: int,
+                  now: float) -> None:
+        for k in [k for k, v in self._cmd_cache.items() if v.expires <= now]:
+            del self._cmd_cache[k]
+        if result == MavResult.ACCEPTED:
+            self._cmd_cache[key] = _Cached(signature, now + self.command_repeat_window_s,
+                                           self._vehicle_snapshot())
+        else:
+            self._cmd_cache.pop(key, None)
+
+    def _ack(self, peer: Destination, command: int, result: int) -> Output:
+        return self._reply(peer, mavlink.MAVLink_command_ack_message(
+            command, int(result), 0, 0, peer.sysid, peer.compid))
+
+    def _cmd_arm_disarm(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        force = abs(p[1] - FORCE_MAGIC) < 0.5
+        if p[0] == 1.0:
+            r = self.fc.arm(force)
+        elif p[0] == 0.0:
+            r = self.fc.disarm(force)
+        else:
+            return MavResult.DENIED, f"Arm/disarm: param1 must be 1 or 0, got {p[0]:g}", ()
+        return r.result, r.reason, ()
+
+    def _cmd_takeoff(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        altitude = p[6]
+        if math.isnan(altitude):
+            altitude = self.fc.commander.params.takeoff_altitude_default_m
+        elif frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT):
+            if self.home is None:
+                return MavResult.DENIED, "Takeoff denied: AMSL altitude but no home yet", ()
+            altitude -= self.home.alt_amsl_m
+        elif frame not in (None, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                           M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            return MavResult.DENIED, f"Takeoff denied: frame {frame} not supported", ()
+        r = self.fc.takeoff(float(altitude))
+        return r.result, r.reason, ()
+
+    def _cmd_land(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        r = self.fc.land()
+        return r.result, r.reason, ()
+
+    def _cmd_set_mode(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        base, custom, sub = p[0], p[1], p[2]
+        if not (math.isfinite(base) and int(base) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+            return MavResult.DENIED, "Mode change denied: only custom modes are supported", ()
+        if not (math.isfinite(custom) and custom == int(custom)):
+            return MavResult.DENIED, f"Mode change denied: custom mode {custom!r}", ()
+        sub_mode = int(sub) if math.isfinite(sub) else 0
+        mode = self._translate_mode(int(custom), sub_mode)
+        if mode is None:
+            return (MavResult.UNSUPPORTED,
+                    f"Mode change denied: unknown mode {int(custom)}", ())
+        if mode is FlightMode.GUIDED and self.fc.commander.mode is FlightMode.TAKEOFF:
+            return MavResult.ACCEPTED, "", ()  # taking off is GUIDED on the wire: keep climbing
+        r = self.fc.set_mode(mode)
+        return r.result, r.reason, ()
+
+    def _translate_mode(self, custom: int, sub: int) -> FlightMode | None:
+        """The mode a wire number means: an ArduCopter number (the ones the heartbeat
+        reports) or, GENERIC only, an unambiguous PX4 one; None if neither."""
+        if self.autopilot == M.MAV_AUTOPILOT_GENERIC:
+            if custom == 4 and sub in _PX4_AUTO_SUB_MODES:
+                return _PX4_AUTO_SUB_MODES[sub]
+            if custom not in _WIRE_MODES:
+                return _PX4_MAIN_MODES.get(custom)
+        return _WIRE_MODES.get(custom)
+
+    def _cmd_request_message(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        if not math.isfinite(p[0]):
+            return MavResult.DENIED, "Request message: param1 not a message id", ()
+        msg_id = int(p[0])
+        if msg_id not in BUILDERS:
+            return MavResult.DENIED, f"Request message: message {msg_id} not available", ()
+        msg = self.build(msg_id)
+        if msg is None:
+            return MavResult.FAILED, "", ()
+        return MavResult.ACCEPTED, "", (msg,)
+
+    def _on_set_mode(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        """SET_MODE (deprecated, still sent by some tools): as DO_SET_MODE, acked as such."""
+        if not self._targets_me(msg.target_system):
+            return []
+        p = (float(msg.base_mode), float(msg.custom_mode), 0.0, 0.0, 0.0, 0.0, 0.0)
+        result, reason, _ = self._cmd_set_mode(p, None, peer)
+        out = [self._ack(peer, M.MAV_CMD_DO_SET_MODE, result)]
+        if result != MavResult.ACCEPTED and reason:
+            out.extend(self._texts_now(Severity.WARNING, reason))
+        return out
+
+    def _cmd_autopilot_capabilities(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        return MavResult.ACCEPTED, "", (self._autopilot_version(),)
+
+    def _cmd_set_message_interval(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        dest = peer
+        msg_id, interval_us = p[0], p[1]
+        if not (math.isfinite(msg_id) and int(msg_id) in DEFAULT_RATES_HZ):
+            return MavResult.DENIED, f"Message interval: message {msg_id:g} not streamed", ()
+        msg_id = int(msg_id)
+        if interval_us == -1 and msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+            return MavResult.DENIED, "Message interval: HEARTBEAT cannot be disabled", ()
+        if interval_us == -1:
+            dest.intervals_s[msg_id] = None
+        elif interval_us == 0:
+            dest.intervals_s[msg_id] = 1.0 / DEFAULT_RATES_HZ[msg_id]
+        elif math.isfinite(interval_us) and interval_us > 0:
+            dest.intervals_s[msg_id] = max(interval_us * 1e-6, 1.0 / MAX_RATE_HZ)
+        else:
+            return MavResult.DENIED, f"Message interval: {interval_us!r} us", ()
+        dest.next_due.pop(msg_id, None)
+        return MavResult.ACCEPTED, "", ()
+
+    def _cmd_get_message_interval(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+        interval = peer.intervals_s.get(msg_id, 0.0)
+        interval_us = -1 if interval is None else round(interval * 1e6)
+        return MavResult.ACCEPTED, "", (mavlink.MAVLink_message_interval_message(
+            max(msg_id, 0), interval_us),)
+
+    # ------------------------------------------------------------------ streams
+    def _on_request_data_stream(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._targets_me(msg.target_system, msg.target_component):
+            return []
+        stream = int(msg.req_stream_id)
+        if stream == M.MAV_DATA_STREAM_ALL:
+            ids = tuple(i for group in DATA_STREAMS.values() for i in group)
+        else:
+            ids = DATA_STREAMS.get(stream, ())
+        rate = float(msg.req_message_rate)
+        for msg_id in ids:
+            if msg.start_stop and rate > 0:
+                peer.intervals_s[msg_id] = 1.0 / min(rate, MAX_RATE_HZ)
+            else:
+                peer.intervals_s[msg_id] = None
+            peer.next_due.pop(msg_id, None)
+        return []
+
+
+COMMANDS: dict[int, Callable[..., tuple]] = {
+    M.MAV_CMD_COMPONENT_ARM_DISARM: CommandsMixin._cmd_arm_disarm,
+    M.MAV_CMD_NAV_TAKEOFF: CommandsMixin._cmd_takeoff,
+    M.MAV_CMD_NAV_LAND: CommandsMixin._cmd_land,
+    M.MAV_CMD_DO_SET_MODE: CommandsMixin._cmd_set_mode,
+    M.MAV_CMD_REQUEST_MESSAGE: CommandsMixin._cmd_request_message,
+    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandsMixin._cmd_autopilot_capabilities,
+    M.MAV_CMD_SET_MESSAGE_INTERVAL: CommandsMixin._cmd_set_message_interval,
+    M.MAV_CMD_GET_MESSAGE_INTERVAL: CommandsMixin._cmd_get_message_interval,
+}

@@ -1,0 +1,231 @@
+"""Pilot and companion inputs of the ground-station link: sticks and guided targets.
+
+:class:`InputsMixin` is part of :class:`firmware_py.gcs_link.GcsLink`.
+
+Sticks: MANUAL_CONTROL (x pitch forward = nose down, y roll right, z throttle 0..1000,
+r yaw; INT16_MAX = axis unused) and RC_CHANNELS_OVERRIDE (channels 1-4 in AETR order,
+PWM 1000-2000; 0 and 65535 leave a channel unchanged; pitch is ArduPilot's convention,
+low PWM = stick forward = nose down) -> ``fc.set_sticks``. Out-of-range values are
+clamped and counted.
+
+Guided targets (ArduCopter-like; the pure checks are :mod:`firmware_py.guided`):
+
+- SET_POSITION_TARGET_LOCAL_NED in LOCAL_NED (z down from home, as LOCAL_POSITION_NED
+  reports it), LOCAL_OFFSET_NED, BODY_NED or BODY_OFFSET_NED: z -> the GUIDED altitude
+  and yaw -> the heading, each when ``type_mask`` says it is used. x/y are not flown
+  (no horizontal position control: a STATUSTEXT says so once per GUIDED entry);
+  velocities, accelerations and the yaw rate are not used.
+- SET_ATTITUDE_TARGET: the quaternion -> roll, pitch and yaw set-points, unless
+  ``type_mask`` bit 7 (ATTITUDE_IGNORE) is set; the altitude set-point is kept
+  (altitude hold). ``thrust`` and the body rates are not used: ArduCopter reads
+  ``thrust`` as a climb rate (0.5 = hold) or, with a GUID_OPTIONS bit, as throttle;
+  here the altitude comes from a position target. As in ArduCopter, a tilt is levelled
+  when no attitude target came for ``GUID_TIMEOUT`` (3 s) of wall time: a companion
+  streams its targets (the heading and the altitude stay).
+
+Targets count only for our system and component (or broadcast 0) and only while the
+vehicle flies in GUIDED. A take-off (reported as GUIDED) ends in GUIDED when a target
+comes. In other modes (or on the ground) a target is ignored with one STATUSTEXT per
+mode entry. A target with a non-finite value, a zero-norm quaternion, a roll or pitch
+beyond ``MPC_MAX_TILT``, an altitude below home or an unsupported frame is refused with
+a STATUSTEXT (the same text at most once a second) and changes nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from .commander import FlightMode, Severity, VehicleState
+from .control import Setpoint
+from .gcs_wire import INT16_MAX, UINT16_MAX, Destination, Output
+from .guided import GuidedTargetError, VehicleNow, attitude_target, position_target
+from .loop import Sticks
+
+__all__ = ["InputsMixin"]
+
+M = mavlink
+_XY_IGNORED = M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
+_REPEAT_TEXT_S = 1.0  # the same refusal at most once per this much wall time [s]
+
+
+class InputsMixin:
+    """MANUAL_CONTROL, RC_CHANNELS_OVERRIDE and the guided targets of ``GcsLink``."""
+
+    # ------------------------------------------------------------------ sticks
+    def _clamp_axis(self, value: int, lo: int, hi: int) -> tuple[int, bool]:
+        if value < lo:
+            return lo, True
+        if value > hi:
+            return hi, True
+        return value, False
+
+    def _on_manual_control(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._targets_me(msg.target):
+            return []
+        prev = self.fc.sticks or Sticks()
+        values, clamped = [], False
+        for raw, lo, hi in ((msg.x, -1000, 1000), (msg.y, -1000, 1000), (msg.z, 0, 1000),
+                            (msg.r, -1000, 1000)):
+            if raw == INT16_MAX:
+                values.append(None)
+                continue
+            v, c = self._clamp_axis(int(raw), lo, hi)
+            values.append(v / 1000.0)
+            clamped |= c
+        pitch, roll, throttle, yaw = values
+        sticks = Sticks(throttle=prev.throttle if throttle is None else throttle,
+                        roll=0.0 if roll is None else roll,
+                        pitch=0.0 if pitch is None else pitch,
+                        yaw=0.0 if yaw is None else yaw)
+        return self._new_sticks(sticks, clamped, now)
+
+    def _on_rc_override(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._targets_me(msg.target_system, msg.target_component):
+            return []
+        raw = (msg.chan1_raw, msg.chan2_raw, msg.chan3_raw, msg.chan4_raw)
+        if all(v in (0, UINT16_MAX) for v in raw):
+            return []
+        prev = self.fc.sticks or Sticks()
+        pwm, clamped = [], False
+        for v in raw:
+            if v in (0, UINT16_MAX):
+                pwm.append(None)
+                continue
+            value, c = self._clamp_axis(int(v), 1000, 2000)
+            pwm.append(value)
+            clamped |= c
+        roll, pitch, throttle, yaw = pwm
+        sticks = Sticks(
+            throttle=prev.throttle if throttle is None else (throttle - 1000) / 1000.0,
+            roll=prev.roll if roll is None else (roll - 1500) / 500.0,
+            pitch=prev.pitch if pitch is None else (1500 - pitch) / 500.0,
+            yaw=prev.yaw if yaw is None else (yaw - 1500) / 500.0)
+        return self._new_sticks(sticks, clamped, now)
+
+    def _new_sticks(self, sticks: Sticks, clamped: bool, now: float) -> list[Output]:
+        if clamped:
+            self.stats.sticks_clamped += 1
+        self.fc.set_sticks(sticks)
+        self._rc_last = now
+        return []
+
+    def _check_rc(self, now: float) -> None:
+        lost = self.rc_lost(now)
+        if lost and not self._rc_reported_lost:
+            timeout = self.link_params.rc_timeout_s
+            self.statustext(Severity.WARNING, f"RC lost: no stick input for {timeout:g} s")
+        elif not lost and self._rc_reported_lost:
+            self.statustext(Severity.INFO, "RC input regained")
+        self._rc_reported_lost = lost
+
+    # ------------------------------------------------------------------ guided targets
+    def _on_set_position_target_local_ned(self, msg: Any, peer: Destination,
+                                          now: float) -> list[Output]:
+        if not self._targets_me(msg.target_system, msg.target_component):
+            return []
+        refused = self._guided_refused("Position target")
+        if refused is not None:
+            return refused
+        mask = int(msg.type_mask)
+        out: list[Output] = []
+        if mask & _XY_IGNORED != _XY_IGNORED:
+            out += self._guided_note("Position target: x/y not flown (no horizontal "
+                                     "position control)")
+        z = None if mask & M.POSITION_TARGET_TYPEMASK_Z_IGNORE else msg.z
+        yaw = None if mask & M.POSITION_TARGET_TYPEMASK_YAW_IGNORE else msg.yaw
+        try:
+            sp = position_target(self.fc.guided_base(), self._vehicle_now(),
+                                 int(msg.coordinate_frame), z, yaw)
+        except GuidedTargetError as exc:
+            return out + self._guided_text(f"Position target refused: {exc}", now)
+        return out + self._fly_guided(sp)
+
+    def _on_set_attitude_target(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._targets_me(msg.target_system, msg.target_component):
+            return []
+        refused = self._guided_refused("Attitude target")
+        if refused is not None:
+            return refused
+        if int(msg.type_mask) & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+            return self._guided_note("Attitude target: attitude ignored by its type_mask; "
+                                     "body rates and thrust are not used")
+        try:
+            sp = attitude_target(self.fc.guided_base(), self._vehicle_now(), tuple(msg.q))
+        except GuidedTargetError as exc:
+            return self._guided_text(f"Attitude target refused: {exc}", now)
+        self._attitude_hold = (sp.roll_rad, sp.pitch_rad, now)
+        return self._fly_guided(sp)
+
+    def _check_guided_timeout(self, now: float) -> None:
+        """Level a tilt this link set once no attitude target came for ``GUID_TIMEOUT``
+        of wall time (a tilt held for ever would fly the vehicle away); a set-point
+        with another tilt since (a scenario's, another link's) is left alone."""
+        held = self._attitude_hold
+        if held is None:
+            return
+        roll, pitch, at = held
+        sp = self.fc.guided
+        if (sp.roll_rad, sp.pitch_rad) != (roll, pitch):
+            self._attitude_hold = None
+            return
+        timeout = self.link_params.guided_timeout_s
+        if now - at <= timeout:
+            return
+        self._attitude_hold = None
+        if roll or pitch:
+            self.fc.set_guided(replace(sp, roll_rad=0.0, pitch_rad=0.0))
+            self.statustext(Severity.WARNING,
+                            f"Attitude target timed out after {timeout:g} s: levelling")
+
+    def _vehicle_now(self) -> VehicleNow:
+        att, alt = self.fc.attitude, self.fc.altitude
+        if att is None or alt is None:
+            raise GuidedTargetError("no attitude and altitude estimate yet")
+        return VehicleNow(alt.altitude_m, self._home_altitude_m(), att.yaw_rad,
+                          self.fc.params.max_tilt_rad)
+
+    def _fly_guided(self, sp: Setpoint) -> list[Output]:
+        """Hand a checked target to the controller (a take-off in progress ends in GUIDED)."""
+        if self.fc.commander.mode is FlightMode.TAKEOFF:
+            self.fc.set_mode(FlightMode.GUIDED)
+        self.fc.set_guided(sp)
+        return []
+
+    def _guided_refused(self, what: str) -> list[Output] | None:
+        """None when targets are flown now; else the refusal (a text once per mode entry)."""
+        c = self.fc.commander
+        self._note_mode()
+        if c.mode not in (FlightMode.GUIDED, FlightMode.TAKEOFF):
+            return self._guided_note(f"{what} ignored: mode {c.mode.name}, not GUIDED")
+        if c.state is not VehicleState.FLYING:
+            return self._guided_note(f"{what} ignored: not flying (take off first)")
+        return None
+
+    def _note_mode(self) -> None:
+        """Count mode entries as the heartbeat shows them (a take-off is GUIDED), for the
+        once-per-entry texts."""
+        mode = self.fc.commander.mode.custom_mode
+        if mode != self._mode_seen:
+            self._mode_seen = mode
+            self._mode_entries += 1
+
+    def _guided_note(self, text: str) -> list[Output]:
+        """``text`` as a STATUSTEXT once per mode entry."""
+        self._note_mode()
+        if self._guided_noted.get(text) == self._mode_entries:
+            return []
+        self._guided_noted[text] = self._mode_entries
+        return self._texts_now(Severity.WARNING, text)
+
+    def _guided_text(self, text: str, now: float) -> list[Output]:
+        """``text`` as a STATUSTEXT, the same one at most once per ``_REPEAT_TEXT_S``."""
+        last = self._guided_texted.get(text)
+        if last is not None and now - last < _REPEAT_TEXT_S:
+            return []
+        if len(self._guided_texted) > 64:
+            self._guided_texted.clear()
+        self._guided_texted[text] = now
+        return self._texts_now(Severity.WARNING, text)

@@ -1,0 +1,378 @@
+"""Telemetry of the ground-station link: what the flight controller streams and sends.
+
+:class:`TelemetryMixin` is part of :class:`firmware_py.gcs_link.GcsLink`. Each builder
+in :data:`BUILDERS` makes one message from the flight controller's current state (None
+when there is nothing to say yet, e.g. no position before the first GPS fix); the link
+streams them at :data:`~firmware_py.gcs_wire.DEFAULT_RATES_HZ` or at the rates a peer
+asked for (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM in ArduPilot's groups,
+:data:`DATA_STREAMS`) and answers REQUEST_MESSAGE with them.
+
+Units on the wire are MAVLink's (degE7, mm, cm/s, cdeg, mV, cA); the conversions live
+here. Positions: LOCAL_POSITION_NED is north/east from home (GPS, flat earth) and down
+from home's altitude (the estimator's altitude minus the ground reference at arming);
+GLOBAL_POSITION_INT carries the same relative altitude. ``time_boot_ms`` is sensor time
+since the first control cycle.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from .commander import FlightMode, VehicleState
+from .estimation import quaternion_from_euler
+from .gcs_wire import (
+    EARTH_RADIUS_M,
+    FIRMWARE_VERSION,
+    UINT16_MAX,
+    Home,
+    clip,
+    cm_or_unknown,
+)
+from .messages import GpsSample
+
+__all__ = ["BUILDERS", "DATA_STREAMS", "TelemetryMixin"]
+
+M = mavlink
+
+DATA_STREAMS = {
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS,
+                                        M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                                        M.MAVLINK_MSG_ID_GPS_RAW_INT),
+    M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
+    M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                                 M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                 M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED),
+    M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                               M.MAVLINK_MSG_ID_ATTITUDE_TARGET),
+    M.MAV_DATA_STREAM_EXTRA2: (M.MAVLINK_MSG_ID_VFR_HUD,),
+    M.MAV_DATA_STREAM_EXTRA3: (M.MAVLINK_MSG_ID_BATTERY_STATUS,),
+}
+"""REQUEST_DATA_STREAM groups (ArduPilot's grouping, for what we produce; the targets go
+with the estimates they are compared with)."""
+
+_POSITION_TARGET_HORIZONTAL_IGNORED = (
+    M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_AX_IGNORE | M.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
+
+
+class TelemetryMixin:
+    """Builders of the streamed and requested messages, and home, for ``GcsLink``."""
+
+    # ------------------------------------------------------------------ telemetry
+    def _set_home(self) -> None:
+        gps = self._gps
+        status = getattr(self.fc, "status", None)
+        if status is not None:
+            ref = status.ground_altitude_m
+        else:
+            alt = self.fc.altitude
+            ref = alt.altitude_m if alt is not None else 0.0
+        self.home = Home(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m, ref)
+        for dest in self._dests.values():
+            dest.next_due.pop(M.MAVLINK_MSG_ID_HOME_POSITION, None)  # send it now
+
+    def build(self, msg_id: int) -> Any:
+        """The message with id ``msg_id`` from the current state, or None (no data yet)."""
+        builder = BUILDERS.get(msg_id)
+        try:
+            return None if builder is None else builder(self)
+        except (ArithmeticError, ValueError, TypeError):  # a non-finite estimate: skip it
+            self.stats.telemetry_skipped += 1
+            return None
+
+    def _boot_ms(self) -> int:
+        status = getattr(self.fc, "status", None)
+        if status is None or self._t0_us is None:
+            return 0
+        return (status.time_us - self._t0_us) // 1000 & 0xFFFFFFFF
+
+    def _home_altitude_m(self) -> float:
+        """The estimator altitude that local positions are measured from [m]: home's,
+        or before home the commander's ground reference."""
+        if self.home is not None:
+            return self.home.ref_altitude_m
+        status = getattr(self.fc, "status", None)
+        return status.ground_altitude_m if status is not None else 0.0
+
+    def _relative_alt_m(self) -> float | None:
+        alt = self.fc.altitude
+        return None if alt is None else alt.altitude_m - self._home_altitude_m()
+
+    def _heartbeat(self) -> Any:
+        c = self.fc.commander
+        mode, armed, state = c.mode, c.armed, c.state
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        if mode in (FlightMode.STABILIZE, FlightMode.ALT_HOLD):
+            base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        elif mode in (FlightMode.GUIDED, FlightMode.TAKEOFF):  # take-off is inside GUIDED
+            base |= M.MAV_MODE_FLAG_GUIDED_ENABLED
+        else:
+            base |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
+        status = getattr(self.fc, "status", None)
+        if armed and status is not None and status.failsafe:
+            system_status = M.MAV_STATE_CRITICAL
+        else:
+            system_status = state.mav_state
+        return mavlink.MAVLink_heartbeat_message(
+            _mav_type(len(self.fc.vehicle.rotors)), self.autopilot, base, mode.custom_mode,
+            system_status, 3)
+
+    def _sys_status(self) -> Any:
+        present, enabled, health = self._sensor_bits()
+        voltage, current, remaining = self._battery
+        return mavlink.MAVLink_sys_status_message(
+            present, enabled, health, 0,
+            UINT16_MAX if voltage is None else clip(round(voltage * 1000), 0, 65534),
+            -1 if current is None else clip(round(current * 100), -1, 32767),
+            -1 if remaining is None else clip(round(remaining * 100), 0, 100),
+            0, self.stats.malformed & 0xFFFF, 0, 0, 0, 0, 0, 0, 0)
+
+    def _sensor_bits(self) -> tuple[int, int, int]:
+        fc = self.fc
+        h = fc.intake.health
+        armed = fc.commander.armed
+        converged = fc.estimator.attitude_filter.converged
+        rc_seen = self._rc_last is not None
+        rc_ok = rc_seen and not self.rc_lost()
+        prearm_ok = fc.commander.armed or fc.commander.arming_refusal() is None
+        items = (  # (bit, present, enabled, healthy)
+            (M.MAV_SYS_STATUS_SENSOR_3D_GYRO, True, True, h.gyro.healthy),
+            (M.MAV_SYS_STATUS_SENSOR_3D_ACCEL, True, True, h.accel.healthy),
+            (M.MAV_SYS_STATUS_SENSOR_3D_MAG, True, True, h.mag.healthy),
+            (M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE, True, True, h.baro.healthy),
+            (M.MAV_SYS_STATUS_SENSOR_GPS, self._gps is not None, self._gps is not None,
+             h.gps.healthy),
+            (M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL, True, armed, True),
+            (M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION, True, armed, True),
+            (M.MAV_SYS_STATUS_SENSOR_YAW_POSITION, True, armed, True),
+            (M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL, True, armed, True),
+            (M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS, True, armed, True),
+            (M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER, rc_seen, rc_seen, rc_ok),
+            (M.MAV_SYS_STATUS_AHRS, True, True, converged),
+            (M.MAV_SYS_STATUS_SENSOR_BATTERY, self._battery[0] is not None,
+             self._battery[0] is not None, True),
+            (M.MAV_SYS_STATUS_PREARM_CHECK, True, True, prearm_ok),
+        )
+        present = enabled = health = 0
+        for bit, p, e, ok in items:
+            if p:
+                present |= bit
+                enabled |= bit if e else 0
+                health |= bit if ok else 0
+        return present, enabled, health
+
+    def _attitude(self) -> Any:
+        a = self.fc.attitude
+        if a is None:
+            return None
+        p, q, r = a.rates_frd_rad_s
+        return mavlink.MAVLink_attitude_message(self._boot_ms(), a.roll_rad, a.pitch_rad,
+                                                a.yaw_rad, p, q, r)
+
+    def _attitude_quaternion(self) -> Any:
+        a = self.fc.attitude
+        if a is None:
+            return None
+        w, x, y, z = a.q_wxyz
+        p, q, r = a.rates_frd_rad_s
+        return mavlink.MAVLink_attitude_quaternion_message(
+            self._boot_ms(), w, x, y, z, p, q, r, (0.0, 0.0, 0.0, 0.0))
+
+    def _attitude_target(self) -> Any:
+        """What the attitude controller tracks (ATTITUDE_TARGET): the set-point's roll,
+        pitch and yaw as a quaternion (its yaw is the estimate while a yaw rate is
+        commanded, with the rate in ``body_yaw_rate``), the collective thrust [0..1]."""
+        sp, att = self.fc.setpoint, self.fc.attitude
+        if sp is None or att is None:
+            return None
+        mask = (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE)
+        if sp.yaw_rate_rad_s is None:
+            yaw, yaw_rate = sp.yaw_rad, 0.0
+            mask |= M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+        else:
+            yaw, yaw_rate = att.yaw_rad, sp.yaw_rate_rad_s
+        q = quaternion_from_euler(sp.roll_rad, sp.pitch_rad, yaw)
+        return mavlink.MAVLink_attitude_target_message(
+            self._boot_ms(), mask, q, 0.0, 0.0, yaw_rate, self.fc.collective_thrust_norm)
+
+    def _position_target_local(self) -> Any:
+        """What the altitude controller tracks (POSITION_TARGET_LOCAL_NED, LOCAL_NED from
+        home like LOCAL_POSITION_NED): z, or only vz in climb-rate control, neither under
+        direct throttle; yaw or yaw rate; x/y ignored (no horizontal control)."""
+        sp = self.fc.setpoint
+        if sp is None:
+            return None
+        mask = _POSITION_TARGET_HORIZONTAL_IGNORED
+        z = vz = yaw = yaw_rate = 0.0
+        if sp.throttle is not None:
+            mask |= M.POSITION_TARGET_TYPEMASK_Z_IGNORE | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+        else:
+            vz = -sp.climb_rate_m_s
+            if sp.altitude_m is None:
+                mask |= M.POSITION_TARGET_TYPEMASK_Z_IGNORE
+            else:
+                z = -(sp.altitude_m - self._home_altitude_m())
+        if sp.yaw_rate_rad_s is None:
+            yaw = sp.yaw_rad
+            mask |= M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+        else:
+            yaw_rate = sp.yaw_rate_rad_s
+            mask |= M.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+        return mavlink.MAVLink_position_target_local_ned_message(
+            self._boot_ms(), M.MAV_FRAME_LOCAL_NED, mask, 0.0, 0.0, z, 0.0, 0.0, vz,
+            0.0, 0.0, 0.0, yaw, yaw_rate)
+
+    def _fresh_gps(self) -> GpsSample | None:
+        """The last GPS sample while the intake reports the GPS healthy, else None."""
+        return self._gps if self.fc.intake.health.gps.healthy else None
+
+    def _horizontal(self) -> tuple[float, float, float, float]:
+        """North, east [m] from home and NED velocity north, east [m/s]; 0 without GPS."""
+        gps, home = self._fresh_gps(), self.home
+        if gps is None or home is None:
+            return 0.0, 0.0, 0.0, 0.0
+        north = math.radians(gps.lat_deg - home.lat_deg) * EARTH_RADIUS_M
+        east = (math.radians(gps.lon_deg - home.lon_deg) * EARTH_RADIUS_M
+                * math.cos(math.radians(home.lat_deg)))
+        return north, east, gps.vel_ned_m_s[0], gps.vel_ned_m_s[1]
+
+    def _local_position(self) -> Any:
+        rel, alt = self._relative_alt_m(), self.fc.altitude
+        if rel is None:
+            return None
+        north, east, vn, ve = self._horizontal()
+        return mavlink.MAVLink_local_position_ned_message(
+            self._boot_ms(), north, east, -rel, vn, ve, -alt.climb_rate_m_s)
+
+    def _global_position(self) -> Any:
+        gps, rel, alt = self._fresh_gps(), self._relative_alt_m(), self.fc.altitude
+        if gps is None or rel is None:
+            return None
+        amsl = self.home.alt_amsl_m + rel if self.home is not None else gps.alt_amsl_m
+        vn, ve, _ = gps.vel_ned_m_s
+        return mavlink.MAVLink_global_position_int_message(
+            self._boot_ms(), round(gps.lat_deg * 1e7), round(gps.lon_deg * 1e7),
+            round(amsl * 1000), round(rel * 1000), clip(round(vn * 100), -32768, 32767),
+            clip(round(ve * 100), -32768, 32767),
+            clip(round(-alt.climb_rate_m_s * 100), -32768, 32767), self._heading_cdeg())
+
+    def _gps_raw(self) -> Any:
+        g = self._gps
+        if g is None:
+            return None
+        vn, ve, _ = g.vel_ned_m_s
+        speed = math.hypot(vn, ve)
+        cog = round(math.degrees(math.atan2(ve, vn)) * 100) % 36000 if speed > 0.1 else (
+            UINT16_MAX)
+        fix = g.fix_type if self._fresh_gps() is not None else M.GPS_FIX_TYPE_NO_FIX
+        return mavlink.MAVLink_gps_raw_int_message(
+            g.time_us, fix, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7),
+            round(g.alt_amsl_m * 1000), cm_or_unknown(g.eph_m), cm_or_unknown(g.epv_m),
+            cm_or_unknown(speed), cog, 255 if g.satellites < 0 else min(g.satellites, 254))
+
+    def _heading_cdeg(self) -> int:
+        a = self.fc.attitude
+        return UINT16_MAX if a is None else round(math.degrees(a.yaw_rad) * 100) % 36000
+
+    def _vfr_hud(self) -> Any:
+        alt = self.fc.altitude
+        rel = self._relative_alt_m()
+        if alt is None or rel is None:
+            return None
+        _, _, vn, ve = self._horizontal()
+        speed = math.hypot(vn, ve)
+        out = self.fc.output
+        throttle = round(100 * sum(out.commands) / len(out.commands)) if out.armed else 0
+        heading = self._heading_cdeg()
+        amsl = self.home.alt_amsl_m + rel if self.home is not None else rel
+        return mavlink.MAVLink_vfr_hud_message(
+            speed, speed, 0 if heading == UINT16_MAX else heading // 100,
+            clip(throttle, 0, 100), amsl, alt.climb_rate_m_s)
+
+    def _battery_status(self) -> Any:
+        voltage, current, remaining = self._battery
+        cells = [UINT16_MAX] * 10
+        if voltage is not None:
+            cells[0] = clip(round(voltage * 1000), 0, 65534)
+        return mavlink.MAVLink_battery_status_message(
+            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, cells,
+            -1 if current is None else clip(round(current * 100), -1, 32767), -1, -1,
+            -1 if remaining is None else clip(round(remaining * 100), 0, 100),
+            0, 0, (0, 0, 0, 0), 0, 0)
+
+    def _extended_sys_state(self) -> Any:
+        c = self.fc.commander
+        if self._last_status is None:
+            landed = M.MAV_LANDED_STATE_UNDEFINED
+        elif c.state is VehicleState.LANDING:
+            landed = M.MAV_LANDED_STATE_LANDING
+        elif c.state is VehicleState.FLYING:
+            landed = (M.MAV_LANDED_STATE_TAKEOFF if c.mode is FlightMode.TAKEOFF
+                      else M.MAV_LANDED_STATE_IN_AIR)
+        else:
+            landed = M.MAV_LANDED_STATE_ON_GROUND
+        return mavlink.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
+
+    def _home_position(self) -> Any:
+        h = self.home
+        if h is None:
+            return None
+        return mavlink.MAVLink_home_position_message(
+            round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), round(h.alt_amsl_m * 1000),
+            0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0)
+
+    def _servo_output_raw(self) -> Any:
+        out = self.fc.output
+        pwm = [round(1000 + 1000 * clip(c, 0.0, 1.0)) if out.armed else 1000
+               for c in out.commands][:16]
+        pwm += [0] * (16 - len(pwm))
+        return mavlink.MAVLink_servo_output_raw_message(
+            (self._boot_ms() * 1000) & 0xFFFFFFFF, 0, *pwm)
+
+    def _autopilot_version(self) -> Any:
+        caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+        if self.param_encoding == "cast":
+            caps |= (M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                     | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+        else:
+            caps |= M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+        major, minor, patch = FIRMWARE_VERSION
+        version = major << 24 | minor << 16 | patch << 8 | M.FIRMWARE_VERSION_TYPE_DEV
+        uid = int.from_bytes(b"QSITL\x00\x00", "big") << 8 | self.sysid
+        return mavlink.MAVLink_autopilot_version_message(
+            caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid, [0] * 18)
+
+
+
+def _mav_type(n_rotors: int) -> int:
+    return {6: M.MAV_TYPE_HEXAROTOR, 8: M.MAV_TYPE_OCTOROTOR, 3: M.MAV_TYPE_TRICOPTER}.get(
+        n_rotors, M.MAV_TYPE_QUADROTOR)
+
+
+BUILDERS: dict[int, Callable[[Any], Any]] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: TelemetryMixin._heartbeat,
+    M.MAVLINK_MSG_ID_SYS_STATUS: TelemetryMixin._sys_status,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: TelemetryMixin._extended_sys_state,
+    M.MAVLINK_MSG_ID_ATTITUDE: TelemetryMixin._attitude,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: TelemetryMixin._attitude_quaternion,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: TelemetryMixin._local_position,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: TelemetryMixin._global_position,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: TelemetryMixin._gps_raw,
+    M.MAVLINK_MSG_ID_VFR_HUD: TelemetryMixin._vfr_hud,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: TelemetryMixin._servo_output_raw,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: TelemetryMixin._battery_status,
+    M.MAVLINK_MSG_ID_HOME_POSITION: TelemetryMixin._home_position,
+    M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: TelemetryMixin._autopilot_version,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: TelemetryMixin._attitude_target,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: TelemetryMixin._position_target_local,
+}

@@ -1,0 +1,112 @@
+"""The flight-controller process's telemetry log (``--tlog``): a ``.tlog`` paced on sensor time.
+
+A ``.tlog`` (MAVProxy's and QGroundControl's format, read by pymavlink's
+``mavlogdump.py`` and ``mavutil.mavlink_connection``) is a sequence of records: an 8-byte
+big-endian timestamp [us since the Unix epoch], then one MAVLink packet.
+
+What goes in, and on which clock:
+
+- The telemetry streams (:data:`~firmware_py.gcs_wire.DEFAULT_RATES_HZ`: ATTITUDE 20 Hz,
+  LOCAL_POSITION_NED 5 Hz, the set-points ATTITUDE_TARGET and POSITION_TARGET_LOCAL_NED
+  5 Hz, HEARTBEAT 1 Hz, ...) once, built from the ground-station link's state, scheduled
+  on **sensor time** (HIL_SENSOR ``time_usec``) by :meth:`TlogRecorder.after_cycle`. So a
+  lockstep run at 20x real time logs as many messages per simulated second as a real-time
+  one (the links' own streams to live peers stay on the wall clock, which would give a
+  lockstep log 1/20 of them), and the log does not hold the same telemetry once per link.
+- The commander's status texts, once, at the cycle they happened in.
+- The traffic with peers that is not streamed (every datagram received from a ground
+  station, every reply, every other broadcast: the links' ``tap``), from both links.
+
+Timestamps are the wall clock at the first control cycle plus the sensor time since then,
+so they increase with simulated time, never go backwards, and a lockstep run's log plots
+against simulated time; in real time sensor time follows the wall clock (within the
+plant's pacing). Records before the first cycle carry the wall clock.
+
+A shell module (file and wall clock); the messages come from
+:class:`~firmware_py.gcs_link.GcsLink`'s builders.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from .gcs_wire import Destination
+
+__all__ = ["TlogRecorder"]
+
+_ADDRESS = ("tlog", 0)
+
+
+class TlogRecorder:
+    """Write one ``.tlog`` (see the module docstring).
+
+    Parameters
+    ----------
+    path : Path
+        Appended to (created if missing).
+    link : GcsLink
+        Whose state the streamed messages are built from (its builders, home, GPS).
+    wall_clock : callable, optional
+        Wall time [s since the epoch] (default ``time.time``): read once, at the first
+        cycle, and for records before it.
+    """
+
+    def __init__(self, path: Path | str, link: Any,
+                 wall_clock: Callable[[], float] | None = None) -> None:
+        self.link = link
+        self._wall = wall_clock or time.time
+        self._fh = open(path, "ab")  # noqa: SIM115 - closed by close()
+        self._dest = Destination(_ADDRESS, link.sysid, link.compid, permanent=True)
+        self._epoch_us: int | None = None
+        self._t0_us = 0
+        self._now_us: int | None = None
+        self._status: Any = None
+        self.records = 0
+
+    def _stamp_us(self) -> int:
+        if self._now_us is None:
+            return int(self._wall() * 1e6)
+        return self._epoch_us + self._now_us - self._t0_us
+
+    def _write(self, data: bytes) -> None:
+        self._fh.write(self._stamp_us().to_bytes(8, "big") + data)
+        self.records += 1
+
+    def record(self, data: bytes) -> None:
+        """One packet of traffic with a peer, stamped with the current sensor time."""
+        if not self._fh.closed:
+            self._write(bytes(data))
+
+    def after_cycle(self, time_us: int) -> None:
+        """After the control cycle of the sample at ``time_us`` [us]: its status texts
+        and the streams due at that sensor time."""
+        if self._fh.closed:
+            return
+        if self._epoch_us is None:
+            self._epoch_us, self._t0_us = int(self._wall() * 1e6), int(time_us)
+        if self._now_us is not None and time_us < self._now_us:
+            return  # a sample from the past (the intake drops it too): keep the log monotonic
+        self._now_us = int(time_us)
+        self._status_texts()
+        built: dict[int, Any] = {}
+        for msg_id in self._dest.due((time_us - self._t0_us) * 1e-6):
+            if msg_id not in built:
+                built[msg_id] = self.link.build(msg_id)
+            if built[msg_id] is not None:
+                self._write(self._dest.pack(built[msg_id]))
+
+    def _status_texts(self) -> None:
+        status = getattr(self.link.fc, "status", None)
+        if status is None or status is self._status:
+            return
+        self._status = status
+        for severity, text in status.events:
+            for chunk in self.link.text_chunks(int(severity), text):
+                self._write(self._dest.pack(chunk))
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.close()

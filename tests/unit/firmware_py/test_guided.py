@@ -1,0 +1,87 @@
+"""Tests of firmware_py.guided: ground-station targets -> GUIDED set-points, or a refusal."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from firmware_py.control import Setpoint
+from firmware_py.estimation import quaternion_from_euler
+from firmware_py.guided import (
+    FRAME_BODY_NED,
+    FRAME_LOCAL_NED,
+    FRAME_LOCAL_OFFSET_NED,
+    GuidedTargetError,
+    VehicleNow,
+    attitude_target,
+    position_target,
+)
+
+NOW = VehicleNow(altitude_m=12.0, home_altitude_m=10.0, yaw_rad=0.5,
+                 max_tilt_rad=math.radians(35.0))
+HOLD = Setpoint(altitude_m=12.0, roll_rad=0.1, pitch_rad=-0.05, yaw_rad=0.5)
+
+
+def test_local_ned_z_is_measured_down_from_home():
+    sp = position_target(HOLD, NOW, FRAME_LOCAL_NED, -5.0, None)
+    assert sp.altitude_m == pytest.approx(15.0)  # home 10 m + 5 m
+    assert (sp.roll_rad, sp.pitch_rad, sp.yaw_rad) == (0.1, -0.05, 0.5)  # kept
+
+
+def test_offset_frame_z_is_measured_from_the_current_altitude():
+    sp = position_target(HOLD, NOW, FRAME_LOCAL_OFFSET_NED, -1.5, None)
+    assert sp.altitude_m == pytest.approx(13.5)
+
+
+def test_yaw_is_absolute_in_local_frames_and_relative_in_body_frames():
+    assert position_target(HOLD, NOW, FRAME_LOCAL_NED, None, 1.0).yaw_rad == 1.0
+    body = position_target(HOLD, NOW, FRAME_BODY_NED, None, 3.0)
+    assert body.yaw_rad == pytest.approx(3.5 - 2 * math.pi)  # 0.5 + 3, wrapped
+    assert body.altitude_m == HOLD.altitude_m
+
+
+def test_a_position_target_ends_a_yaw_rate_or_direct_throttle():
+    moving = Setpoint(altitude_m=None, climb_rate_m_s=1.0, yaw_rate_rad_s=0.3, throttle=0.6)
+    sp = position_target(moving, NOW, FRAME_LOCAL_NED, -3.0, 0.2)
+    assert (sp.altitude_m, sp.climb_rate_m_s, sp.yaw_rad) == (13.0, 0.0, 0.2)
+    assert sp.yaw_rate_rad_s is None and sp.throttle is None
+
+
+@pytest.mark.parametrize(("frame", "z", "yaw", "why"), [
+    (FRAME_LOCAL_NED, math.nan, None, "z nan is not finite"),
+    (FRAME_LOCAL_NED, -1.0, math.inf, "yaw inf is not finite"),
+    (FRAME_LOCAL_NED, 0.5, None, "altitude -0.50 m is below home"),
+    (FRAME_LOCAL_OFFSET_NED, 2.5, None, "altitude -0.50 m is below home"),
+    (3, -2.0, None, "frame 3 not supported"),
+    (FRAME_LOCAL_NED, None, None, "neither z nor yaw"),
+])
+def test_bad_position_targets_are_refused_with_the_reason(frame, z, yaw, why):
+    with pytest.raises(GuidedTargetError, match=why):
+        position_target(HOLD, NOW, frame, z, yaw)
+
+
+def test_attitude_target_takes_roll_pitch_yaw_and_keeps_the_altitude():
+    q = quaternion_from_euler(math.radians(10.0), math.radians(-5.0), math.radians(30.0))
+    sp = attitude_target(HOLD, NOW, tuple(2.0 * v for v in q))  # any norm: normalised
+    assert math.degrees(sp.roll_rad) == pytest.approx(10.0)
+    assert math.degrees(sp.pitch_rad) == pytest.approx(-5.0)
+    assert math.degrees(sp.yaw_rad) == pytest.approx(30.0)
+    assert sp.altitude_m == HOLD.altitude_m
+
+
+def test_attitude_exactly_at_the_tilt_limit_is_accepted():
+    q = quaternion_from_euler(NOW.max_tilt_rad, 0.0, 0.0)
+    assert attitude_target(HOLD, NOW, q).roll_rad == pytest.approx(NOW.max_tilt_rad)
+
+
+@pytest.mark.parametrize(("q", "why"), [
+    ((0.0, 0.0, 0.0, 0.0), "zero norm"),
+    ((1.0, math.nan, 0.0, 0.0), "not finite"),
+    (quaternion_from_euler(math.radians(40.0), 0.0, 0.0), "roll 40.0 deg beyond the 35.0"),
+    (quaternion_from_euler(0.0, math.radians(-50.0), 1.0), "pitch -50.0 deg beyond"),
+    ((1.0, 0.0, 0.0), "4 components"),
+])
+def test_bad_attitude_targets_are_refused_with_the_reason(q, why):
+    with pytest.raises(GuidedTargetError, match=why):
+        attitude_target(HOLD, NOW, q)
