@@ -16,6 +16,7 @@ estimate, set-points and ESC commands per sample.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import math
@@ -74,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="magnetic declination at the site [deg, east positive]")
     p.add_argument("--stats", type=Path, default=None, help="write counters as JSON at exit")
     p.add_argument("--tlog", type=Path, default=None,
-                   help="record all ground-station traffic to this .tlog")
+                   help="record telemetry (paced on sensor time) and ground-station "
+                        "traffic to this .tlog (see firmware_py/tlog_recorder.py)")
     p.add_argument("--scenario", default=None, metavar="NAME|FILE",
                    help="fly this scenario on board on sensor time, then exit")
     p.add_argument("--warmup", type=non_negative, default=procedure.warmup_s, metavar="S",
@@ -123,6 +125,7 @@ class FcProcess:
         from firmware_py.gcs_link import GcsLink
         from firmware_py.hil_link import HilLink
         from firmware_py.loop import FlightController
+        from simulator.hil import PollChooser
 
         self.args = args
         vehicle = _vehicle_config(args)
@@ -136,7 +139,6 @@ class FcProcess:
         self.links = {}
         self.hil_sock = self._bind("HIL", args.hil_bind)
         self.sockets["hil"] = self.hil_sock
-        self._tlog = open(args.tlog, "ab") if args.tlog else None  # noqa: SIM115
         specs = [("gcs", args.gcs_bind, resolve_address("--gcs", args.gcs))]
         if not args.no_api:
             specs.append(("api", args.api_bind, resolve_address("--api", args.api)))
@@ -148,6 +150,7 @@ class FcProcess:
                            destinations=(dest,), send=self._sender(sock))
             params = link.params  # both links share one parameter table
             self.links[name] = link
+        self._tlog = _tlog_recorder(args.tlog, self.links)
         if args.params is not None and args.params.exists():
             params.load(args.params)
             params.apply_to(self.fc)
@@ -162,6 +165,8 @@ class FcProcess:
         self._busy_poll_s = max(0.0, args.busy_poll_us * 1e-6)
         self._replied_at: float | None = None
         self._gap_s = 0.0
+        self._hil_buf = memoryview(bytearray(65536))  # one receive buffer, no per-cycle alloc
+        self._poll = PollChooser()  # spin or block, whichever gives the shorter cycle
 
     def _bind(self, what: str, addr: tuple[str, int]) -> socket.socket:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -183,13 +188,7 @@ class FcProcess:
                 sock.sendto(data, address)
             except OSError:
                 pass  # a peer that went away: UDP, nothing to do
-            if self._tlog is not None:
-                self._log_tlog(data)
         return send
-
-    def _log_tlog(self, data: bytes) -> None:
-        stamp = int(time.time() * 1e6)
-        self._tlog.write(stamp.to_bytes(8, "big") + data)
 
     # The loop --------------------------------------------------------------------
     def run(self) -> int:
@@ -216,21 +215,22 @@ class FcProcess:
         blocking (a blocking receive costs a wake-up of 50-200 us on two cores; the
         plant answers in about the time it takes to step its physics). Adaptive like
         the plant's: spin 1.5 x the recent reply-to-sample gap + 30 us, at most
-        ``--busy-poll-us``, and not at all when the plant is slower than that."""
+        ``--busy-poll-us``, and not at all when the plant is slower than that or when
+        blocking has lately given the shorter cycle (`simulator.hil.PollChooser`)."""
         cap = self._busy_poll_s
-        if cap <= 0.0 or self._replied_at is None or self._gap_s > cap:
+        if cap <= 0.0 or self._replied_at is None or self._gap_s > cap or not self._poll.spin:
             return False
         until = self._replied_at + min(cap, 1.5 * self._gap_s + 30e-6)
-        sock = self.hil_sock
+        sock, buf = self.hil_sock, self._hil_buf
         clock = time.perf_counter
         while clock() < until:
             try:
-                data, addr = sock.recvfrom(65536)
+                n, addr = sock.recvfrom_into(buf)
             except (BlockingIOError, InterruptedError):
                 continue
             except OSError:
                 return False
-            self._on_hil(data, addr)
+            self._on_hil(bytes(buf[:n]), addr)
             return True
         self._replied_at = None  # the plant is slow now: block until it sends
         return False
@@ -249,28 +249,31 @@ class FcProcess:
             self._next_periodic = now + 0.02
 
     def _drain(self, sock: socket.socket, name: str) -> None:
+        hil, buf = name == "hil", self._hil_buf
         for _ in range(256):  # bounded per wake-up, so no socket starves the others
             try:
-                data, addr = sock.recvfrom(65536)
+                if hil:
+                    n, addr = sock.recvfrom_into(buf)
+                else:
+                    data, addr = sock.recvfrom(65536)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
                 return  # e.g. ICMP port unreachable from a peer not yet up
-            if name == "hil":
-                self._on_hil(data, addr)
+            if hil:
+                self._on_hil(bytes(buf[:n]), addr)
             else:
-                if self._tlog is not None:
-                    self._log_tlog(data)
                 self.links[name].handle_datagram(data, addr)
 
     def _on_hil(self, data: bytes, addr) -> None:
+        t_rx = time.perf_counter()
         if not self._sim_heard:
             self._sim_heard = True
             log.info("simulator heard from %s:%d", *addr)
         for msg in self.hil.parse(data):
             kind = msg.get_msgId()
             if kind == 107:  # HIL_SENSOR
-                self._on_sensor(msg)
+                self._on_sensor(msg, t_rx)
             elif kind == 113:  # HIL_GPS
                 sample = self.hil.gps_sample(msg)
                 if sample is not None:
@@ -279,14 +282,23 @@ class FcProcess:
                         self.links["api"].handle_gps(sample, forward=False)
             elif kind == 115 and self.onboard is not None:  # HIL_STATE_QUATERNION
                 self.onboard.on_ground_truth(msg)
+            elif kind == 147:  # BATTERY_STATUS (a plant that models its battery)
+                self._on_battery(msg)
             else:
                 self.hil.counters.other += 1
 
-    def _on_sensor(self, msg) -> None:
+    def _on_battery(self, msg) -> None:
+        reading = self.hil.battery(msg)
+        if reading is not None:
+            for link in self.links.values():
+                link.set_battery(reading.voltage_v, reading.current_a, reading.remaining)
+
+    def _on_sensor(self, msg, t_rx: float) -> None:
         c = self.hil.counters
         c.sensor_received += 1
         if self._replied_at is not None:  # how long the plant took to send this one
-            self._gap_s += 0.1 * (time.perf_counter() - self._replied_at - self._gap_s)
+            self._gap_s += 0.1 * (t_rx - self._replied_at - self._gap_s)
+        self._poll.cycle(t_rx)
         onboard = self.onboard
         if onboard is not None:
             onboard.before_sensor(msg.time_usec)
@@ -298,11 +310,17 @@ class FcProcess:
             out = self.fc.output
         else:
             c.sensor_handled += 1
-        self._send_sim(self.hil.actuator_controls(msg.time_usec, out.commands, out.armed))
-        self._replied_at = time.perf_counter()
+        reply = self.hil.actuator_controls(msg.time_usec, out.commands, out.armed)
+        self._replied_at = ready = time.perf_counter()  # before the send, which may yield
+        self._send_sim(reply)
+        c.reply_s += ready - t_rx
         for link in self.links.values():
             link.after_cycle()
-        if onboard is not None and onboard.after_sensor(msg.time_usec):
+        if self._tlog is not None:
+            self._tlog.after_cycle(msg.time_usec)
+        done = onboard is not None and onboard.after_sensor(msg.time_usec)
+        c.cycle_s += time.perf_counter() - t_rx
+        if done:
             self.exit_status = onboard.exit_status
             raise _Stop  # the scenario is over: close() writes the log and the stats
 
@@ -323,6 +341,7 @@ class FcProcess:
             self.exit_status = self.exit_status or self.onboard.exit_status
         if self.args.stats is not None:
             stats = dict(vars(self.hil.counters))
+            stats["poll_epochs"] = dict(zip(("blocking", "spinning"), self._poll.epochs))
             stats["gcs"] = {n: vars(link.stats) for n, link in self.links.items()}
             if self.onboard is not None:
                 stats["onboard"] = self.onboard.summary()
@@ -332,6 +351,22 @@ class FcProcess:
         if self._tlog is not None:
             self._tlog.close()
         logging.shutdown()
+
+
+def _tlog_recorder(path, links):
+    """The ``--tlog`` recorder (None without it), tapping every GCS link's traffic."""
+    if path is None:
+        return None
+    from firmware_py.tlog_recorder import TlogRecorder
+
+    try:
+        recorder = TlogRecorder(path, links["gcs"])
+    except OSError as exc:
+        raise SystemExit(f"quad-fc: error: cannot open --tlog {path}: "
+                         f"{exc.strerror or exc}") from None
+    for link in links.values():
+        link.tap = recorder.record
+    return recorder
 
 
 def _onboard(args, fc):
@@ -378,6 +413,8 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    gc.collect()
+    gc.freeze()  # start-up objects leave the collector's scans: no 10 ms pauses in flight
     return proc.run()
 
 

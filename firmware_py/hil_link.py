@@ -5,38 +5,214 @@ so that a simulator waiting for its first datagram starts), then sends a HEARTBE
 1 Hz carrying the armed bit in ``base_mode``, and answers every HIL_SENSOR with one
 HIL_ACTUATOR_CONTROLS (motor commands in [0, 1] in PX4's quad-X order in controls[0..3],
 ``mode`` with MAV_MODE_FLAG_SAFETY_ARMED while armed, ``flags`` bit 0 = lockstep).
-HIL_GPS is converted to a typed GPS sample. Counters tell how many sensor samples came
-in, were handled and were answered.
+HIL_GPS is converted to a typed GPS sample, BATTERY_STATUS to a battery reading (a
+simulator that sends none, such as PX4's Gazebo, leaves the battery unknown). Counters
+tell how many sensor samples came in, were handled and were answered.
+
+Hot path. The messages the simulator sends every cycle (HIL_SENSOR, HIL_GPS,
+HIL_STATE_QUATERNION, BATTERY_STATUS) are decoded here from the MAVLink 2 wire format
+with ``struct``, after checking each frame's CRC (CRC-16/MCRF4XX over the header and
+payload plus the message's CRC_EXTRA, as the MAVLink 2 spec defines it); the reply is
+framed here too. That is about 1.5 us a message where pymavlink's ``parse_buffer`` and
+``pack`` take 7 and 5 us. A datagram may hold several frames (a simulator may batch the
+messages of one sample). Anything else (MAVLink 1, signed frames, other message ids, a
+bad checksum or a truncated frame anywhere in the datagram) goes through pymavlink's
+parser as a whole, which drops and counts what is bad. The decoded records carry the
+fields in the names and units of the MAVLink message, like pymavlink's.
+
+Both processes frame their own hot messages (the plant in `simulator.hil_server`): each
+is plug-compatible with PX4's counterpart and neither imports the other.
 """
 
 from __future__ import annotations
 
+import struct
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.generator import mavcrc
 
 from .intake import gps_sample_from_hil_gps
 from .messages import GpsSample
 
-__all__ = ["HilCounters", "HilLink", "LOCKSTEP_FLAG"]
+__all__ = ["BatteryReading", "HilCounters", "HilLink", "LOCKSTEP_FLAG", "battery_reading",
+           "decode_frames", "frame_v2"]
 
 LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0, as PX4 sets it in lockstep
 _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 _ZEROS = (0.0,) * 16
+_MAGIC_V2 = 0xFD
+_HEADER_LEN = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes)
+_MIN_FRAME = _HEADER_LEN + 2  # + CRC
+
+
+def _crc16_slow(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/MCRF4XX (poly 0x1021 reflected, init 0xFFFF), byte by byte (the MAVLink
+    spec's ``crc_accumulate``), for when pymavlink has no compiled CRC."""
+    for b in data:
+        tmp = (b ^ crc) & 0xFF
+        tmp = (tmp ^ (tmp << 4)) & 0xFF
+        crc = (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
+    return crc
+
+
+_crc16 = mavcrc.mcrf4xx or _crc16_slow
+_CRC = struct.Struct("<H")
+
+
+def frame_v2(msg_id: int, crc_extra: int, payload: bytes, seq: int, sysid: int,
+             compid: int) -> bytes:
+    """One unsigned MAVLink 2 frame: header, payload without trailing zeros, CRC.
+
+    Byte for byte what pymavlink's ``pack`` produces for the same message, sequence and
+    ids (MAVLink 2 trims trailing zero bytes of the payload, keeping at least one).
+    """
+    body = payload.rstrip(b"\0") or b"\0"
+    core = bytes((len(body), 0, 0, seq, sysid, compid,
+                  msg_id & 0xFF, (msg_id >> 8) & 0xFF, msg_id >> 16)) + body
+    return b"\xfd" + core + _CRC.pack(_crc16(core + bytes((crc_extra,))))
+
+
+class _Spec:
+    """How to check and decode one message id (from pymavlink's message class)."""
+
+    __slots__ = ("crc_extra", "make", "size", "unpack")
+
+    def __init__(self, cls) -> None:
+        self.crc_extra = bytes((cls.crc_extra,))
+        self.size = cls.unpacker.size
+        self.unpack = cls.unpacker.unpack
+        record = _record_type(cls)
+        lengths = tuple(cls.array_lengths)
+        if not any(lengths):
+            self.make = record._make
+        else:  # struct gives an array's items one by one: gather them
+            self.make = lambda values: record._make(_regroup(values, lengths))
+
+
+def _regroup(values: tuple, lengths: tuple) -> list:
+    """Struct values with each array's items gathered into one tuple (``lengths`` per
+    field in wire order, 0 for a scalar)."""
+    out, i = [], 0
+    for n in lengths:
+        if n:
+            out.append(values[i:i + n])
+            i += n
+        else:
+            out.append(values[i])
+            i += 1
+    return out
+
+
+def _record_type(cls):
+    """A named tuple of the message's fields (wire order) that answers ``get_msgId`` and
+    ``get_type`` as pymavlink's messages do."""
+    base = namedtuple(cls.msgname.title().replace("_", ""), cls.ordered_fieldnames)
+    msg_id, name = cls.id, cls.msgname
+    return type(base.__name__, (base,), {
+        "__slots__": (),
+        "get_msgId": lambda self: msg_id,
+        "get_type": lambda self: name,
+        "__doc__": f"The fields of one {name} (MAVLink names and units).",
+    })
+
+
+_FAST = {cls.id: _Spec(cls) for cls in (
+    mavlink.MAVLink_hil_sensor_message,
+    mavlink.MAVLink_hil_gps_message,
+    mavlink.MAVLink_hil_state_quaternion_message,
+    mavlink.MAVLink_battery_status_message,
+)}
+_ACT = mavlink.MAVLink_hil_actuator_controls_message
+_ACT_PACK = _ACT.unpacker.pack  # time_usec, flags, controls[16], mode (wire order)
+
+
+def decode_frames(data: bytes) -> list | None:
+    """The messages of a datagram made only of unsigned MAVLink 2 frames of HIL_SENSOR,
+    HIL_GPS, HIL_STATE_QUATERNION or BATTERY_STATUS with good checksums, as named tuples
+    of their fields (trailing-zero-trimmed payloads padded back); None if the datagram
+    holds anything else (empty, truncated, a bad CRC, another id, MAVLink 1, signed)."""
+    n = len(data)
+    out = []
+    i = 0
+    while i < n:
+        if n - i < _MIN_FRAME or data[i] != _MAGIC_V2 or data[i + 2]:
+            return None
+        plen = data[i + 1]
+        end = i + _MIN_FRAME + plen
+        spec = _FAST.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+        if end > n or spec is None or plen > spec.size:
+            return None
+        body = i + _HEADER_LEN + plen
+        if _crc16(data[i + 1:body] + spec.crc_extra) != data[body] | (data[body + 1] << 8):
+            return None
+        payload = data[i + _HEADER_LEN:body]
+        if plen < spec.size:
+            payload += bytes(spec.size - plen)
+        out.append(spec.make(spec.unpack(payload)))
+        i = end
+    return out or None
+
+
+@dataclass(frozen=True)
+class BatteryReading:
+    """What a BATTERY_STATUS says, in SI units (None: the sender does not know).
+
+    Attributes
+    ----------
+    voltage_v : float or None
+        Pack voltage [V]: the sum of the cell voltages.
+    current_a : float or None
+        Current drawn [A].
+    remaining : float or None
+        Remaining charge [0..1].
+    """
+
+    voltage_v: float | None
+    current_a: float | None
+    remaining: float | None
+
+
+_CELL_UNKNOWN = 0xFFFF  # voltages[]: UINT16_MAX = cell not present / unknown
+
+
+def battery_reading(msg) -> BatteryReading:
+    """A `BatteryReading` from a BATTERY_STATUS (voltages mV per cell, UINT16_MAX for
+    none, cells 11-14 in voltages_ext with 0 for none; current_battery cA, -1 unknown;
+    battery_remaining %, -1 unknown). ValueError if it reports nothing usable."""
+    cells = [v for v in msg.voltages if v != _CELL_UNKNOWN]
+    cells += [v for v in (getattr(msg, "voltages_ext", None) or ()) if v]
+    voltage = 1e-3 * sum(cells) if cells else None
+    current = 0.01 * msg.current_battery if msg.current_battery >= 0 else None
+    remaining = (msg.battery_remaining / 100.0 if 0 <= msg.battery_remaining <= 100
+                 else None)
+    if voltage is None and current is None and remaining is None:
+        raise ValueError("BATTERY_STATUS reports no voltage, current or charge")
+    return BatteryReading(voltage, current, remaining)
 
 
 @dataclass
 class HilCounters:
-    """What crossed the HIL link."""
+    """What crossed the HIL link (``fast_decoded``: messages decoded without pymavlink).
+
+    ``reply_s`` and ``cycle_s`` sum, over the HIL_SENSOR samples, the wall time from the
+    receipt of the datagram to the reply being ready to send and to the end of the
+    sample's work (ground-station hooks and the on-board scenario included) [s].
+    """
 
     sensor_received: int = 0
     sensor_handled: int = 0
     actuator_sent: int = 0
     gps_received: int = 0
+    battery_received: int = 0
     heartbeats_sent: int = 0
     malformed: int = 0
     other: int = 0
     bad_sensor: int = 0
+    fast_decoded: int = 0
+    reply_s: float = 0.0
+    cycle_s: float = 0.0
     by_type: dict = field(default_factory=dict)
 
 
@@ -49,15 +225,29 @@ class _Capture:
 
 
 class HilLink:
-    """Packs and parses the HIL messages; the shell owns the socket."""
+    """Packs and parses the HIL messages; the shell owns the socket.
 
-    def __init__(self, sysid: int = 1, compid: int = 1, lockstep: bool = True) -> None:
+    Parameters
+    ----------
+    sysid, compid : int
+        Our MAVLink system and component ids.
+    lockstep : bool
+        Set HIL_ACTUATOR_CONTROLS.flags bit 0 (the FC runs on the simulator's clock).
+    fast_codec : bool
+        Decode the hot messages and frame HIL_ACTUATOR_CONTROLS here (False: pymavlink
+        for everything; the same messages and bytes, slower).
+    """
+
+    def __init__(self, sysid: int = 1, compid: int = 1, lockstep: bool = True,
+                 fast_codec: bool = True) -> None:
         self._cap = _Capture()
         self.mav = mavlink.MAVLink(self._cap, srcSystem=sysid, srcComponent=compid)
         self.parser = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.parser.robust_parsing = True
         self.flags = LOCKSTEP_FLAG if lockstep else 0
+        self.fast_codec = fast_codec
         self.counters = HilCounters()
+        self._ids = (sysid, compid)
 
     def heartbeat(self, armed: bool) -> bytes:
         """A 1 Hz HEARTBEAT for the simulator (quadrotor, armed bit in base_mode)."""
@@ -71,12 +261,17 @@ class HilLink:
 
     def actuator_controls(self, time_usec: int, commands, armed: bool) -> bytes:
         """HIL_ACTUATOR_CONTROLS for one handled sensor sample."""
-        controls = tuple(float(c) for c in commands) + _ZEROS[len(commands):]
-        self.mav.hil_actuator_controls_send(
-            time_usec, controls, _ARMED if armed else 0, self.flags
-        )
+        controls = (*map(float, commands), *_ZEROS[len(commands):])
+        mode = _ARMED if armed else 0
         self.counters.actuator_sent += 1
-        return self._cap.data
+        mav = self.mav
+        if not self.fast_codec:
+            mav.hil_actuator_controls_send(time_usec, controls, mode, self.flags)
+            return self._cap.data
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF  # one sequence with the pymavlink-packed messages
+        return frame_v2(_ACT.id, _ACT.crc_extra,
+                        _ACT_PACK(time_usec, self.flags, *controls, mode), seq, *self._ids)
 
     def set_message_interval(self, message_id: int, interval_us: float,
                              target_system: int = 0, target_component: int = 0) -> bytes:
@@ -89,11 +284,20 @@ class HilLink:
 
     def parse(self, data: bytes) -> list:
         """Messages in one datagram; a malformed datagram is counted and gives []."""
+        if self.fast_codec:
+            msgs = decode_frames(data)
+            if msgs is not None:
+                self.counters.fast_decoded += len(msgs)
+                return msgs
         try:
             msgs = self.parser.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
             self.counters.malformed += 1
+            self._reset_parser()
             return []
+        if self.parser.buf_len() > 0:  # a truncated frame: never joins the next datagram
+            self.counters.malformed += 1
+            self._reset_parser()
         out = []
         for m in msgs:
             if m.get_type() == "BAD_DATA":
@@ -102,11 +306,26 @@ class HilLink:
                 out.append(m)
         return out
 
+    def _reset_parser(self) -> None:
+        p = self.parser
+        p.buf = bytearray()
+        p.buf_index = 0
+        p.expected_length = mavlink.HEADER_LEN_V1 + 2
+
     def gps_sample(self, msg) -> GpsSample | None:
         """A typed GPS sample from HIL_GPS, or None if its fields are unusable."""
         self.counters.gps_received += 1
         try:
             return gps_sample_from_hil_gps(msg)
         except (ValueError, TypeError, OverflowError):
+            self.counters.malformed += 1
+            return None
+
+    def battery(self, msg) -> BatteryReading | None:
+        """A battery reading from BATTERY_STATUS, or None if it reports nothing usable."""
+        self.counters.battery_received += 1
+        try:
+            return battery_reading(msg)
+        except (ValueError, TypeError, AttributeError):
             self.counters.malformed += 1
             return None

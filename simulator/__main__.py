@@ -66,6 +66,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--busy-poll-us", type=non_negative, default=300.0, metavar="US",
                    help="lockstep: longest non-blocking poll for a reply before a blocking "
                         "wait, adapted to the FC's reply time; 0: off (default 300)")
+    p.add_argument("--battery-rate", type=non_negative, default=5.0, metavar="HZ",
+                   help="BATTERY_STATUS rate [Hz of simulated time]; 0: none, as PX4's "
+                        "Gazebo (default 5)")
+    p.add_argument("--progress", type=non_negative, default=60.0, metavar="S",
+                   help="record simulated and wall time in the stats every S of simulated "
+                        "time (the real-time factor per window; 0: off; default 60)")
     p.add_argument("--duration", type=positive, default=None, metavar="S",
                    help="stop after this much simulated time [s]")
     p.add_argument("--epoch-time", action="store_true",
@@ -115,6 +121,9 @@ def _check_rates(args) -> None:
                          f"--rate {args.rate:g}")
     if args.gps_rate > args.rate:
         raise ValueError(f"--gps-rate {args.gps_rate:g} must not exceed --rate {args.rate:g}")
+    if args.battery_rate > args.rate:
+        raise ValueError(f"--battery-rate {args.battery_rate:g} must not exceed --rate "
+                         f"{args.rate:g}")
 
 
 def _bind_error(host: str, port: int, exc: OSError) -> str:
@@ -154,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = ServerConfig(host=args.bind, port=args.port, sensor_rate_hz=args.rate,
                            lockstep=not args.realtime, duration_s=args.duration,
                            epoch_time=args.epoch_time, fc_timeout_s=args.fc_timeout,
-                           busy_poll_s=args.busy_poll_us * 1e-6)
+                           busy_poll_s=args.busy_poll_us * 1e-6,
+                           battery_rate_hz=args.battery_rate, progress_period_s=args.progress)
         wake_r, wake_w = socket.socketpair()
     except (ValueError, OSError) as exc:
         return _fail(str(exc))
@@ -216,14 +226,19 @@ def _serve(server, args, host: str, port: int, wake_w: socket.socket) -> int:
 def _log_summary(log, s: dict) -> None:
     rtf = s["realtime_factor"]
     c = s["cycle_us"]
-    log.info("stopped: %.3f s simulated in %.3f s wall (%s); %d samples, %d actuator messages "
-             "(%d lockstep replies, %d stale), %d late samples, %d malformed datagrams",
+    log.info("stopped: %.3f s simulated in %.3f s wall from the first sample (%s); %d "
+             "samples, %d actuator messages (%d lockstep replies, %d stale), %d late samples, "
+             "%d malformed datagrams",
              s["sim_time_s"], s["wall_time_s"], f"{rtf:.1f}x real time" if rtf else "-",
              s["samples_sent"], s["actuator_messages"], s["replies"], s["stale_replies"],
              s["late_samples"], s["malformed_datagrams"])
     log.info("per sample [us]: physics %.1f, sensors %.1f, encode %.1f, send %.1f; per "
              "reply: decode %.1f, wait %.1f", c["physics"], c["sensors"], c["encode"],
              c["send"], c["decode"], c["wait"])
+    lat = s["latency_us"]
+    if lat["samples"]:
+        log.info("sensor-to-actuator latency: %d replies, p50 %.0f us, p99 %.0f us, max %.0f us",
+                 lat["samples"], lat["p50"], lat["p99"], lat["max"])
     j = s["jitter_us"]
     if j["samples"]:
         log.info("wall-clock pacing: %d samples, jitter mean %.0f us, max %.0f us, %d overruns",

@@ -13,6 +13,9 @@ HIL_STATE_QUATERNION (ground truth): attitude quaternion (w, x, y, z) NED from F
 rates rad/s, lat/lon degE7, alt mm AMSL, vx/vy/vz cm/s NED, ind/true airspeed cm/s,
 xacc/yacc/zacc mG (body FRD specific force: what an ideal accelerometer reads, so
 -1000 mG on zacc at rest, as HIL_SENSOR's accelerometer in MAVLink's unit).
+BATTERY_STATUS: cell voltages mV (UINT16_MAX: no such cell), current_battery cA,
+current_consumed mAh, energy_consumed hJ, battery_remaining %, temperature cdegC
+(INT16_MAX: unknown).
 """
 
 from __future__ import annotations
@@ -25,17 +28,22 @@ from .environment import GRAVITY_M_S2
 from .sensors import ISA_EXPONENT, ISA_LAPSE_RATE_K_M, ISA_SEA_LEVEL_TEMPERATURE_K
 
 __all__ = [
+    "BATTERY_LOW",
     "BITS_ACCEL",
     "BITS_BARO",
     "BITS_GYRO",
     "BITS_MAG",
+    "BatteryStatus",
     "HilGps",
     "HilSensor",
     "HilStateQuaternion",
+    "PollChooser",
+    "battery_status",
     "hil_gps",
     "hil_sensor",
     "hil_sensor_fields",
     "hil_state_quaternion",
+    "hil_state_quaternion_fields",
     "state_from_hil_state_quaternion",
 ]
 
@@ -43,6 +51,10 @@ BITS_ACCEL = 0b111
 BITS_GYRO = 0b111 << 3
 BITS_MAG = 0b111 << 6
 BITS_BARO = (1 << 9) | (1 << 11) | (1 << 12)  # abs_pressure, pressure_alt, temperature
+BATTERY_LOW = (0.15, 0.07, 0.05)  # charge thresholds LOW, CRITICAL, EMERGENCY (PX4's
+#                                   BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR defaults)
+_UINT16_MAX = 0xFFFF
+_INT16_MAX = 0x7FFF
 
 
 class HilSensor(NamedTuple):
@@ -201,6 +213,16 @@ def hil_state_quaternion(
     accelerations at +-32.767 g. Indicated airspeed is the true airspeed scaled by the
     square root of the ISA density ratio at the vehicle's altitude AMSL.
     """
+    f = hil_state_quaternion_fields(time_usec, state, specific_force_frd_m_s2, projection,
+                                    wind_ned_m_s)
+    return HilStateQuaternion(f[0], f[1:5], *f[5:])
+
+
+def hil_state_quaternion_fields(time_usec: int, state, specific_force_frd_m_s2, projection,
+                                wind_ned_m_s=(0.0, 0.0, 0.0)) -> tuple:
+    """The fields of :func:`hil_state_quaternion` as one flat tuple in MAVLink's wire
+    order, the quaternion's four floats inline: ``(time_usec, qw, qx, qy, qz, rollspeed,
+    ..., zacc)`` (the plant process's hot path packs it without building a record)."""
     n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r = state
     lat, lon, alt = projection.to_geodetic(n, e, d)
     wn, we, wd = wind_ned_m_s
@@ -209,24 +231,84 @@ def hil_state_quaternion(
     ias = tas * math.sqrt(theta ** (ISA_EXPONENT - 1.0)) if theta > 0.0 else 0.0
     to_mg = 1000.0 / GRAVITY_M_S2
     ax, ay, az = specific_force_frd_m_s2
-    return HilStateQuaternion(
-        time_usec=time_usec,
-        attitude_quaternion=(qw, qx, qy, qz),
-        rollspeed=p,
-        pitchspeed=q,
-        yawspeed=r,
-        lat=round(lat * 1e7),
-        lon=round(lon * 1e7),
-        alt=round(alt * 1000.0),
-        vx=_clamp_int(vn * 100.0, -32768, 32767),
-        vy=_clamp_int(ve * 100.0, -32768, 32767),
-        vz=_clamp_int(vd * 100.0, -32768, 32767),
-        ind_airspeed=_clamp_int(ias * 100.0, 0, 65535),
-        true_airspeed=_clamp_int(tas * 100.0, 0, 65535),
-        xacc=_clamp_int(ax * to_mg, -32768, 32767),
-        yacc=_clamp_int(ay * to_mg, -32768, 32767),
-        zacc=_clamp_int(az * to_mg, -32768, 32767),
-    )
+    return (time_usec, qw, qx, qy, qz, p, q, r, round(lat * 1e7), round(lon * 1e7),
+            round(alt * 1000.0),
+            _clamp_int(vn * 100.0, -32768, 32767), _clamp_int(ve * 100.0, -32768, 32767),
+            _clamp_int(vd * 100.0, -32768, 32767), _clamp_int(ias * 100.0, 0, 65535),
+            _clamp_int(tas * 100.0, 0, 65535), _clamp_int(ax * to_mg, -32768, 32767),
+            _clamp_int(ay * to_mg, -32768, 32767), _clamp_int(az * to_mg, -32768, 32767))
+
+
+class BatteryStatus(NamedTuple):
+    """The fields of one BATTERY_STATUS message (MAVLink names, order and units)."""
+
+    id: int
+    battery_function: int
+    type: int
+    temperature: int
+    voltages: tuple[int, ...]
+    current_battery: int
+    current_consumed: int
+    energy_consumed: int
+    battery_remaining: int
+    time_remaining: int
+    charge_state: int
+    voltages_ext: tuple[int, int, int, int]
+    mode: int
+    fault_bitmask: int
+
+
+def battery_status(reading, spec) -> BatteryStatus:
+    """BATTERY_STATUS fields from a :class:`simulator.battery.BatteryState`.
+
+    Parameters
+    ----------
+    reading : BatteryState
+        Terminal voltage [V], current [A], state of charge [0..1], charge used [mAh].
+    spec : simulator.airframe.BatterySpec
+        The pack (cell count, capacity, open-circuit cell voltages full and empty).
+
+    Notes
+    -----
+    Each cell reads the terminal voltage over the cell count (cells 1-10 in
+    ``voltages``, 11-14 in ``voltages_ext``); a pack of more than 14 cells reports the
+    total in cell 1 (and the excess over 65.534 V in cell 2), as the message's
+    definition says. ``energy_consumed`` is the energy drawn from the cells since full
+    charge at their open-circuit voltage (which falls linearly with the charge), the
+    same reference as ``current_consumed``. ``charge_state`` is OK, LOW, CRITICAL or
+    EMERGENCY at PX4's default thresholds (`BATTERY_LOW`). Battery function ALL, type
+    LIPO, temperature unknown, no time estimate.
+    """
+    cells, v = spec.cells, reading.voltage_v
+    mv = [_UINT16_MAX] * 10
+    ext = [0, 0, 0, 0]
+    if cells <= 14:
+        cell_mv = _clamp_int(1000.0 * v / cells, 0, _UINT16_MAX - 1)
+        for k in range(cells):
+            if k < 10:
+                mv[k] = cell_mv
+            else:
+                ext[k - 10] = cell_mv
+    else:
+        total = _clamp_int(1000.0 * v, 0, 2 * (_UINT16_MAX - 1))
+        mv[0] = min(total, _UINT16_MAX - 1)
+        if total > mv[0]:
+            mv[1] = total - mv[0]
+    used = 1.0 - reading.state_of_charge  # fraction of the capacity drawn since full
+    dv = spec.cell_full_v - spec.cell_empty_v
+    energy_j = (3.6 * spec.capacity_mah * cells
+                * (spec.cell_full_v * used - 0.5 * dv * used * used))
+    soc = reading.state_of_charge
+    low, critical, emergency = BATTERY_LOW
+    charge_state = (1 if soc > low else 2 if soc > critical else 3 if soc > emergency else 4)
+    return BatteryStatus(
+        id=0, battery_function=1, type=1, temperature=_INT16_MAX, voltages=tuple(mv),
+        current_battery=_clamp_int(100.0 * reading.current_a, -1, 32767),
+        current_consumed=round(reading.consumed_mah),
+        energy_consumed=round(energy_j / 100.0),
+        battery_remaining=_clamp_int(100.0 * soc, 0, 100),
+        time_remaining=0, charge_state=charge_state, voltages_ext=tuple(ext), mode=0,
+        fault_bitmask=0)
 
 
 def state_from_hil_state_quaternion(msg, projection) -> tuple[float, ...]:
@@ -248,3 +330,63 @@ def state_from_hil_state_quaternion(msg, projection) -> tuple[float, ...]:
     return (n, e, d, msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01, float(qw), float(qx),
             float(qy), float(qz), float(msg.rollspeed), float(msg.pitchspeed),
             float(msg.yawspeed))
+
+
+class PollChooser:
+    """Whether a lockstep process busy-polls for its next datagram or blocks: the mode
+    that gave the shorter lockstep cycle lately (the two modes as a two-armed bandit).
+
+    Busy-polling saves the wake-up of a blocking receive (50-200 us on two virtual
+    cores) when a core is free for it, and costs more than it saves when other work
+    needs that core (on the 2-core test machine, both processes spinning ran the stack
+    at half the speed of both blocking while other jobs were running, and faster when
+    the machine was quiet). So each process measures: it runs epochs of
+    ``epoch_cycles`` lockstep cycles, keeps a smoothed mean cycle time per mode, uses
+    the better mode and tries the other one every ``explore_every`` epochs (and at the
+    start, once each).
+
+    Parameters
+    ----------
+    epoch_cycles : int
+        Cycles per measurement epoch.
+    explore_every : int
+        Every this many epochs, run one in the other mode.
+    """
+
+    def __init__(self, epoch_cycles: int = 250, explore_every: int = 10) -> None:
+        if epoch_cycles < 1 or explore_every < 2:
+            raise ValueError(f"epoch_cycles must be >= 1 and explore_every >= 2, got "
+                             f"{epoch_cycles!r}, {explore_every!r}")
+        self.epoch_cycles = epoch_cycles
+        self.explore_every = explore_every
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the measurements; start spinning."""
+        self.spin = True
+        self.mean_cycle_s: list[float | None] = [None, None]  # blocking, spinning
+        self.epochs = [0, 0]  # epochs run blocking, spinning
+        self._start: float | None = None
+        self._n = 0
+
+    def cycle(self, now_s: float) -> bool:
+        """One lockstep cycle ended at ``now_s`` [s, any monotonic clock]; whether to
+        busy-poll from now on."""
+        if self._start is None:
+            self._start = now_s
+            return self.spin
+        self._n += 1
+        if self._n < self.epoch_cycles:
+            return self.spin
+        arm = int(self.spin)
+        per = (now_s - self._start) / self._n
+        m = self.mean_cycle_s[arm]
+        self.mean_cycle_s[arm] = per if m is None else m + 0.5 * (per - m)
+        self.epochs[arm] += 1
+        self._start, self._n = now_s, 0
+        other = self.mean_cycle_s[1 - arm]
+        if other is None or sum(self.epochs) % self.explore_every == 0:
+            self.spin = not self.spin
+        else:
+            self.spin = self.mean_cycle_s[1] < self.mean_cycle_s[0]
+        return self.spin

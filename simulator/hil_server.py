@@ -16,8 +16,13 @@ Out (system 1, component 200 = MAV_COMP_ID_IMU, the ids PX4's Gazebo plugin uses
     for message 115 with MAV_CMD_SET_MESSAGE_INTERVAL (PX4 asks for 5000 us) or
     MAV_CMD_REQUEST_MESSAGE, HEARTBEAT at 1 Hz of wall time (MAV_TYPE_GENERIC,
     MAV_AUTOPILOT_INVALID, as the Gazebo plugin's), COMMAND_ACK to every COMMAND_LONG
-    addressed to it. Within one sample, HIL_GPS and HIL_STATE_QUATERNION go before
-    HIL_SENSOR, so an FC that runs its cycle on HIL_SENSOR already has them.
+    addressed to it. BATTERY_STATUS (an extra that PX4's Gazebo plugin does not send:
+    cell voltages, current, charge used, energy, remaining charge; `simulator.hil`) at
+    `ServerConfig.battery_rate_hz` of simulated time (5 Hz) when the plant models a
+    battery. The messages of one sample go out as one datagram of MAVLink frames (PX4
+    parses a datagram frame after frame), HIL_GPS, HIL_STATE_QUATERNION and
+    BATTERY_STATUS before HIL_SENSOR, so an FC that runs its cycle on HIL_SENSOR already
+    has them; a resend repeats HIL_SENSOR alone.
 
 In
     HIL_ACTUATOR_CONTROLS: ``controls[0..n-1]`` in [0, 1] are the ESC commands in the
@@ -55,6 +60,10 @@ Real-time mode
     command is held between replies, and the motors spin down if no actuator message
     came for `ServerConfig.fc_timeout_s` (0.5 s).
 
+Timing (both modes): each HIL_ACTUATOR_CONTROLS is matched by its ``time_usec`` to the
+recent HIL_SENSOR it answers; the time from that sample's first send to its first reply
+goes into a latency histogram (`ServerStats`; replies that match nothing are counted).
+
 ``time_usec`` is simulation time in microseconds from 0 (or from the Unix time of the
 first sample with ``epoch_time``), exactly ``k`` sensor periods at sample ``k``.
 
@@ -64,13 +73,13 @@ are counted and dropped, and neither counts as the FC talking. COMMAND_LONGs oth
 SET_MESSAGE_INTERVAL / REQUEST_MESSAGE for message 115 get MAV_RESULT_UNSUPPORTED (or
 DENIED for another message id).
 
-Performance (one lockstep cycle, 2-core VM, trivial echo FC; see `ServerStats`): the
-plant's own work was physics (2 RK4 steps at 500 Hz, the default then; one step at
-today's 250 Hz) 35-50 us alone and 55-75 us in the loop (each wake-up starts cold),
-sensors 10-20 us, encode 1 us alone / 6-9 us in the loop, decode 1.5 / 3-7 us; the rest
-is the UDP round trip and the FC. Hence the hand-framed hot messages (`frame_v2`,
-`decode_actuator_controls`: 5x and 5x cheaper than pymavlink's pack and parse_buffer,
-byte-identical) and the adaptive busy poll (`ServerConfig.busy_poll_s`).
+Performance (one lockstep cycle, 2-core VM; see `ServerStats`): the plant's own work is
+physics 25-30 us (one RK4 step at the default 250 Hz), sensors 12-20 us, encoding 8-20
+us (HIL_SENSOR, and HIL_STATE_QUATERNION every sample when the FC logs truth: computing
+it costs more than framing it), decode 3-5 us; the rest is the UDP round trip and the
+FC. Hence the hand-framed messages (`frame_v2`, `decode_actuator_controls`: 5x cheaper
+than pymavlink's pack and parse_buffer, byte-identical), one datagram per sample, and
+the adaptive busy poll (`ServerConfig.busy_poll_s`).
 """
 
 from __future__ import annotations
@@ -81,20 +90,30 @@ import select
 import socket
 import struct
 import time
-from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.generator import mavcrc
 
 from .geo import LocalProjection
-from .hil import hil_gps, hil_sensor_fields, hil_state_quaternion
+from .hil import (
+    PollChooser,
+    battery_status,
+    hil_gps,
+    hil_sensor_fields,
+    hil_state_quaternion_fields,
+)
+from .hil_config import JITTER_BIN_S, JITTER_BINS, ServerConfig, ServerStats
 
 __all__ = [
+    "JITTER_BINS",
+    "JITTER_BIN_S",
     "HilServer",
     "ServerConfig",
     "ServerStats",
     "decode_actuator_controls",
     "frame_v2",
+    "pack_battery_status",
+    "pack_hil_gps",
     "sanitize_controls",
 ]
 
@@ -107,171 +126,6 @@ ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 GROUND_TRUTH_ID = mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION  # 115
 _RECENT_SAMPLES = 256  # how far back a reply's time_usec is recognised as stale
 _RECV_BUFFER = 65536
-
-
-@dataclass(frozen=True)
-class ServerConfig:
-    """How the server talks and paces (the plant's own options live in the `Plant`).
-
-    Attributes
-    ----------
-    host, port : str, int
-        UDP address to bind.
-    sensor_rate_hz : float
-        HIL_SENSOR rate [Hz]; the plant's physics rate must be a whole multiple of it.
-    lockstep : bool
-        Lockstep (True) or real-time pacing (False).
-    duration_s : float or None
-        Stop when simulated time reaches this [s]; None: run until stopped.
-    epoch_time : bool
-        time_usec from the Unix time of the first sample instead of 0.
-    fc_timeout_s : float
-        Real-time: motors spin down after this long without actuator messages [s wall].
-    reply_timeout_s : float
-        Lockstep: a sample unanswered this long is counted late and resent [s wall].
-    dead_fc_s : float
-        Lockstep: FC silent this long: log once, wait blocking [s wall].
-    busy_poll_s : float
-        Lockstep: longest non-blocking poll for a reply before a blocking select, which
-        saves the wake-up latency [s wall]; 0 disables. The poll lasts 1.5 times the
-        recent mean reply time (+30 us) and stops once the FC answers more slowly than
-        this, so a slow or dead FC costs no spinning. On the 2-core test machine it
-        took an echo FC from 15.5x to 21x real time (median of 5) when the cores were
-        free, and cost 10-15 % when other work kept them busy.
-    heartbeat_period_s : float
-        HEARTBEAT period [s wall].
-    fast_codec : bool
-        Frame HIL_SENSOR and decode HIL_ACTUATOR_CONTROLS with `frame_v2` /
-        `decode_actuator_controls` (same bytes, ~6x faster) instead of pymavlink.
-    """
-
-    host: str = "127.0.0.1"
-    port: int = 4560
-    sensor_rate_hz: float = 250.0
-    lockstep: bool = True
-    duration_s: float | None = None
-    epoch_time: bool = False
-    fc_timeout_s: float = field(default=0.5, metadata={"unit": "s"})
-    reply_timeout_s: float = field(default=1.0, metadata={"unit": "s"})
-    dead_fc_s: float = field(default=2.0, metadata={"unit": "s"})
-    busy_poll_s: float = field(default=300e-6, metadata={"unit": "s"})
-    heartbeat_period_s: float = field(default=1.0, metadata={"unit": "s"})
-    fast_codec: bool = True
-
-    def __post_init__(self) -> None:
-        for name in ("sensor_rate_hz", "fc_timeout_s", "reply_timeout_s", "dead_fc_s",
-                     "heartbeat_period_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name} must be a positive number, got {v!r}")
-        if not (math.isfinite(self.busy_poll_s) and self.busy_poll_s >= 0.0):
-            raise ValueError(f"busy_poll_s must be >= 0, got {self.busy_poll_s!r}")
-        if self.duration_s is not None and not (self.duration_s > 0.0 and
-                                                math.isfinite(self.duration_s)):
-            raise ValueError(f"duration_s must be a positive number, got {self.duration_s!r}")
-        if not 0 <= self.port <= 65535:
-            raise ValueError(f"port must be in 0..65535, got {self.port!r}")
-
-
-@dataclass
-class ServerStats:
-    """Counters of one run (``--stats`` writes `to_dict` as JSON).
-
-    Datagrams and messages: ``datagrams_received``; ``malformed_datagrams`` (bad CRC,
-    bad prefix, truncated, unparsable); ``unknown_messages`` (ids outside the common
-    dialect); ``ignored_messages`` (valid, not for the plant). Sent: ``samples_sent``
-    (HIL_SENSOR, first sends), ``gps_sent``, ``ground_truth_sent``, ``heartbeats_sent``,
-    ``acks_sent``, ``resends``. Actuators: ``actuator_messages`` (all), ``replies``
-    (lockstep replies that advanced the plant), ``stale_replies``, ``late_samples``
-    (unanswered within the reply timeout), ``nonfinite_controls`` / ``clamped_controls``
-    (messages with such a channel). Link: ``fc_silences`` (dead-FC episodes),
-    ``fc_timeouts`` (real-time motor spin-downs), ``peer_changes``, ``send_errors``,
-    ``overruns`` (wall-clock pacing resynchronised). Times [s]: ``*_s`` sums per phase,
-    ``jitter_*`` of the wall-clock pacing, ``sim_time_s``, ``wall_time_s``.
-    ``fc_lockstep_flag``: HIL_ACTUATOR_CONTROLS.flags bit 0 of the latest message.
-    """
-
-    datagrams_received: int = 0
-    malformed_datagrams: int = 0
-    unknown_messages: int = 0
-    ignored_messages: int = 0
-    samples_sent: int = 0
-    gps_sent: int = 0
-    ground_truth_sent: int = 0
-    heartbeats_sent: int = 0
-    acks_sent: int = 0
-    resends: int = 0
-    actuator_messages: int = 0
-    replies: int = 0
-    stale_replies: int = 0
-    late_samples: int = 0
-    nonfinite_controls: int = 0
-    clamped_controls: int = 0
-    fc_silences: int = 0
-    fc_timeouts: int = 0
-    peer_changes: int = 0
-    send_errors: int = 0
-    overruns: int = 0
-    physics_s: float = 0.0
-    sensors_s: float = 0.0
-    encode_s: float = 0.0
-    send_s: float = 0.0
-    decode_s: float = 0.0
-    wait_s: float = 0.0
-    jitter_sum_s: float = 0.0
-    jitter_max_s: float = 0.0
-    jitter_n: int = 0
-    jitter_hist: list = field(default_factory=lambda: [0] * (JITTER_BINS + 1))
-    sim_time_s: float = 0.0
-    wall_time_s: float = 0.0
-    fc_lockstep_flag: bool | None = None
-
-    def to_dict(self, lockstep: bool) -> dict:
-        """The counters plus derived figures: mean cost per sample (physics, sensors,
-        encode, send) or per actuator message (decode) or lockstep reply (wait) [us],
-        pacing jitter [us], real-time factor."""
-        timing = {"physics_s", "sensors_s", "encode_s", "send_s", "decode_s", "wait_s",
-                  "jitter_sum_s", "jitter_max_s", "jitter_n", "jitter_hist"}
-        out = {k: v for k, v in self.__dict__.items() if k not in timing}
-        out["mode"] = "lockstep" if lockstep else "realtime"
-        out["realtime_factor"] = (self.sim_time_s / self.wall_time_s
-                                  if self.wall_time_s > 0 else None)
-        per_sample = 1e6 / max(1, self.samples_sent)
-        out["cycle_us"] = {
-            "physics": self.physics_s * per_sample,
-            "sensors": self.sensors_s * per_sample,
-            "encode": self.encode_s * per_sample,
-            "send": self.send_s * per_sample,
-            "decode": 1e6 * self.decode_s / max(1, self.actuator_messages),
-            "wait": 1e6 * self.wait_s / max(1, self.replies),
-        }
-        out["jitter_us"] = {
-            "mean": 1e6 * self.jitter_sum_s / self.jitter_n if self.jitter_n else None,
-            "max": 1e6 * self.jitter_max_s if self.jitter_n else None,
-            "p50": _percentile_us(self.jitter_hist, 0.50),
-            "p99": _percentile_us(self.jitter_hist, 0.99),
-            "samples": self.jitter_n,
-        }
-        return out
-
-
-JITTER_BIN_S = 10e-6  # histogram of the pacing lateness: 10 us bins ...
-JITTER_BINS = 1000  # ... up to 10 ms, then one overflow bin
-
-
-def _percentile_us(hist: list, q: float) -> float | None:
-    """The ``q`` quantile [us] of a lateness histogram (upper edge of its bin); None
-    when empty; the overflow bin reads as its lower edge (10 ms)."""
-    total = sum(hist)
-    if not total:
-        return None
-    need = q * total
-    seen = 0
-    for k, count in enumerate(hist):
-        seen += count
-        if seen >= need:
-            return 1e6 * JITTER_BIN_S * min(k + 1, JITTER_BINS)
-    return 1e6 * JITTER_BIN_S * JITTER_BINS
 
 
 def sanitize_controls(controls, n: int) -> tuple[tuple[float, ...], bool, bool]:
@@ -303,13 +157,21 @@ def sanitize_controls(controls, n: int) -> tuple[tuple[float, ...], bool, bool]:
 # pymavlink spends ~5 us building and packing a HIL_SENSOR and ~7 us (parse_buffer) on
 # one HIL_ACTUATOR_CONTROLS; framing them here from the MAVLink 2 wire format takes
 # ~1 us each. Anything else, and any actuator datagram that is not exactly one unsigned
-# MAVLink 2 frame with a good checksum, goes through pymavlink's parse_buffer.
+# MAVLink 2 frame with a good checksum, goes through pymavlink's parse_buffer. The
+# flight controller has its own codec (`firmware_py.hil_link`): neither process imports
+# the other, each stays plug-compatible with PX4's.
 
 _crc16 = mavcrc.mcrf4xx or (lambda data, crc=0xFFFF: mavcrc.x25crc(data).crc)
 _HIL_SENSOR = mavlink.MAVLink_hil_sensor_message
 _HS_ID = _HIL_SENSOR.id
 _HS_CRC_EXTRA = _HIL_SENSOR.crc_extra
 _HS_PACK = _HIL_SENSOR.unpacker.pack
+_GPS = mavlink.MAVLink_hil_gps_message
+_GPS_PACK = _GPS.unpacker.pack
+_GT = mavlink.MAVLink_hil_state_quaternion_message
+_GT_PACK = _GT.unpacker.pack
+_BAT = mavlink.MAVLink_battery_status_message
+_BAT_PACK = _BAT.unpacker.pack
 _ACT = mavlink.MAVLink_hil_actuator_controls_message
 _ACT_ID = _ACT.id
 _ACT_CRC_EXTRA = bytes((_ACT.crc_extra,))
@@ -344,6 +206,20 @@ def decode_actuator_controls(data) -> tuple | None:
         return None
     v = _ACT_STRUCT.unpack(raw[10:10 + plen] + bytes(_ACT_LEN - plen))
     return v[0], v[1], v[2:18], v[18]
+
+
+def pack_hil_gps(g) -> bytes:
+    """HIL_GPS payload (wire order) from a `simulator.hil.HilGps`."""
+    return _GPS_PACK(g.time_usec, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel, g.vn, g.ve,
+                     g.vd, g.cog, g.fix_type, g.satellites_visible, g.id, g.yaw)
+
+
+def pack_battery_status(b) -> bytes:
+    """BATTERY_STATUS payload (wire order) from a `simulator.hil.BatteryStatus`."""
+    return _BAT_PACK(b.current_consumed, b.energy_consumed, b.temperature, *b.voltages,
+                     b.current_battery, b.id, b.battery_function, b.type,
+                     b.battery_remaining, b.time_remaining, b.charge_state,
+                     *b.voltages_ext, b.mode, b.fault_bitmask)
 
 
 class _Outbox:
@@ -424,6 +300,13 @@ class HilServer:
         self._deadline = now
         self._motors_timed_out = False
         self._reply_s = 0.0  # running mean of the time from a sample to its reply [s]
+        self._sent_times = [-1.0] * _RECENT_SAMPLES  # first send of sample k, at k % N
+        self._battery = plant.battery if cfg.battery_rate_hz > 0.0 else None
+        self._battery_every = max(1, round(cfg.sensor_rate_hz / cfg.battery_rate_hz)) \
+            if cfg.battery_rate_hz > 0.0 else 0
+        self._progress_every = round(cfg.progress_period_s * cfg.sensor_rate_hz)
+        self._serve0: float | None = None  # when the first sample went out
+        self._poll = PollChooser()
 
     # Socket ----------------------------------------------------------------------------
     def bind(self) -> tuple[str, int]:
@@ -473,6 +356,7 @@ class HilServer:
                 self._t0_us = int(time.time() * 1e6) if self.cfg.epoch_time else 0
                 self._deadline = now + self.period_s
                 self._next_hb = now
+                self._serve0 = now
                 self._send_sample(now)
             while not (self._stop or self._done):
                 if self.lockstep_active:
@@ -480,8 +364,13 @@ class HilServer:
                 else:
                     self._paced_wait()
         finally:
-            self.stats.wall_time_s = time.perf_counter() - wall0
+            end = time.perf_counter()
+            first = end if self._serve0 is None else self._serve0
+            self.stats.wall_time_s = end - first
+            self.stats.startup_wait_s = first - wall0
             self.stats.sim_time_s = self.plant.time_s
+            blocking, spinning = self._poll.epochs
+            self.stats.poll_epochs = {"blocking": blocking, "spinning": spinning}
         return self.stats
 
     def _wait_for_fc(self) -> None:
@@ -510,7 +399,7 @@ class HilServer:
         if silent:
             self._pump(min(self._resend_at, self._next_hb) - now)
             return
-        if self._reply_s <= cfg.busy_poll_s and cfg.busy_poll_s > 0.0:
+        if self._poll.spin and self._reply_s <= cfg.busy_poll_s and cfg.busy_poll_s > 0.0:
             spin = min(cfg.busy_poll_s, 1.5 * self._reply_s + 30e-6)
             if self._busy_poll(self._sent_at + spin):
                 return
@@ -543,12 +432,7 @@ class HilServer:
             return
         late = now - self._deadline
         st = self.stats
-        st.jitter_sum_s += late
-        st.jitter_n += 1
-        k = int(late / JITTER_BIN_S)
-        st.jitter_hist[k if k < JITTER_BINS else JITTER_BINS] += 1
-        if late > st.jitter_max_s:
-            st.jitter_max_s = late
+        st.add_jitter(late)
         if late > max(0.1, 5 * self.period_s):
             st.overruns += 1
             log.debug("%.1f ms behind the wall clock: resynchronising", late * 1e3)
@@ -677,6 +561,7 @@ class HilServer:
         self._cmd = cmd
         self._armed = bool(mode & ARMED_FLAG)
         self._last_act = t_rx
+        self._time_reply(time_usec, t_rx)
         self._motors_timed_out = False
         fc_lockstep = bool(flags & LOCKSTEP_FLAG)
         if fc_lockstep != self._fc_lockstep or st.fc_lockstep_flag is None:
@@ -707,7 +592,20 @@ class HilServer:
         wait = t_rx - self._sent_at
         st.wait_s += wait
         self._reply_s += 0.05 * (wait - self._reply_s)  # running mean of the reply time
+        self._poll.cycle(t_rx)
         self._advance(t_rx)
+
+    def _time_reply(self, time_usec: int, t_rx: float) -> None:
+        """Latency of the first reply to the recent sample stamped ``time_usec``."""
+        j = round((time_usec - self._t0_us) / self.period_us)
+        slot = j % _RECENT_SAMPLES
+        sent = self._sent_times[slot]
+        if (sent < 0.0 or not self._k - _RECENT_SAMPLES < j <= self._k
+                or self._t0_us + round(j * self.period_us) != time_usec):
+            self.stats.unmatched_replies += 1
+            return
+        self._sent_times[slot] = -1.0
+        self.stats.add_latency(t_rx - sent)
 
     def _is_stale(self, time_usec: int) -> bool:
         """True if ``time_usec`` is the time of one of the samples before the newest."""
@@ -763,6 +661,10 @@ class HilServer:
         self._k += 1
         t1 = time.perf_counter()
         self.stats.physics_s += t1 - t0
+        if self._progress_every and self._k % self._progress_every == 0:
+            st = self.stats
+            st.progress.append([plant.time_s, t1 - self._serve0,
+                                st.physics_s + st.sensors_s + st.encode_s + st.decode_s])
         if self.cfg.duration_s is not None and \
                 self._k * self.period_s >= self.cfg.duration_s - 1e-9:
             self._done = True
@@ -772,45 +674,83 @@ class HilServer:
         self._send_sample(t1)
 
     def _send_sample(self, t_start: float) -> None:
-        """Read the sensors at the current state and send what is due, HIL_SENSOR last."""
+        """Read the sensors at the current state and send what is due in one datagram:
+        HIL_GPS, HIL_STATE_QUATERNION and BATTERY_STATUS when due, HIL_SENSOR last."""
         st = self.stats
         plant = self.plant
         t_us = self._sample_time_us()
         readings = plant.read_sensors(self.period_s)
         t1 = time.perf_counter()
+        frames = []
         if readings.gps is not None:
-            g = hil_gps(t_us, readings.gps)
-            self.mav.send(self.mav.hil_gps_encode(
-                g.time_usec, g.fix_type, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel, g.vn,
-                g.ve, g.vd, g.cog, g.satellites_visible, g.id, g.yaw))
+            frames.append(self._gps_frame(t_us, readings.gps))
             st.gps_sent += 1
         if self._gt_interval_us is not None and t_us >= self._gt_next_us:
-            self._send_ground_truth(t_us)
+            frames.append(self._ground_truth_frame(t_us))
             while self._gt_next_us <= t_us:
                 self._gt_next_us += self._gt_interval_us
+        if self._battery is not None and self._k % self._battery_every == 0:
+            frames.append(self._battery_frame())
         if readings.mag is not None:
             self._last_mag = readings.mag
         if readings.baro is not None:
             self._last_baro = readings.baro
         fields = hil_sensor_fields(t_us, readings, self._last_mag, self._last_baro)
-        mav = self.mav
         if self.cfg.fast_codec:
-            buf = frame_v2(_HS_ID, _HS_CRC_EXTRA, _HS_PACK(*fields), mav.seq)
+            buf = self._frame(_HS_ID, _HS_CRC_EXTRA, _HS_PACK(*fields))
         else:
-            buf = mav.hil_sensor_encode(*fields).pack(mav)
-        mav.seq = (mav.seq + 1) & 0xFF
+            buf = self._pack(self.mav.hil_sensor_encode(*fields))
+        datagram = b"".join(frames) + buf if frames else buf
         t2 = time.perf_counter()
-        self._sendto(buf)
+        self._sendto(datagram)
         t3 = time.perf_counter()
         st.samples_sent += 1
         st.sensors_s += t1 - t_start
         st.encode_s += t2 - t1
         st.send_s += t3 - t2
-        self._last_sample = buf
+        self._last_sample = buf  # a resend repeats HIL_SENSOR alone
         self._sent_at = t3
+        self._sent_times[self._k % _RECENT_SAMPLES] = t3
         self._answered = False
         self._late_counted = False
         self._resend_at = t3 + self.cfg.reply_timeout_s
+
+    def _frame(self, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
+        """A hand-framed message with the next sequence number."""
+        mav = self.mav
+        buf = frame_v2(msg_id, crc_extra, payload, mav.seq)
+        mav.seq = (mav.seq + 1) & 0xFF
+        return buf
+
+    def _pack(self, msg) -> bytes:
+        """A pymavlink-packed message with the next sequence number."""
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) & 0xFF
+        return buf
+
+    def _gps_frame(self, t_us: int, gps) -> bytes:
+        g = hil_gps(t_us, gps)
+        if self.cfg.fast_codec:
+            return self._frame(_GPS.id, _GPS.crc_extra, pack_hil_gps(g))
+        return self._pack(self.mav.hil_gps_encode(
+            g.time_usec, g.fix_type, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel, g.vn, g.ve,
+            g.vd, g.cog, g.satellites_visible, g.id, g.yaw))
+
+    def _ground_truth_frame(self, t_us: int) -> bytes:
+        plant = self.plant
+        f = hil_state_quaternion_fields(t_us, plant.state, plant.specific_force_frd_m_s2(),
+                                        self.projection, plant.wind_ned_m_s)
+        self.stats.ground_truth_sent += 1
+        if self.cfg.fast_codec:
+            return self._frame(_GT.id, _GT.crc_extra, _GT_PACK(*f))
+        return self._pack(self.mav.hil_state_quaternion_encode(f[0], f[1:5], *f[5:]))
+
+    def _battery_frame(self) -> bytes:
+        b = battery_status(self._battery.reading(), self._battery.spec)
+        self.stats.battery_sent += 1
+        if self.cfg.fast_codec:
+            return self._frame(_BAT.id, _BAT.crc_extra, pack_battery_status(b))
+        return self._pack(self.mav.battery_status_encode(*b))
 
     def _resend(self, now: float, next_in_s: float) -> None:
         self.stats.resends += 1
@@ -818,14 +758,7 @@ class HilServer:
         self._resend_at = now + next_in_s
 
     def _send_ground_truth(self, t_us: int) -> None:
-        plant = self.plant
-        g = hil_state_quaternion(t_us, plant.state, plant.specific_force_frd_m_s2(),
-                                 self.projection, plant.wind_ned_m_s)
-        self.mav.send(self.mav.hil_state_quaternion_encode(
-            g.time_usec, g.attitude_quaternion, g.rollspeed, g.pitchspeed, g.yawspeed, g.lat,
-            g.lon, g.alt, g.vx, g.vy, g.vz, g.ind_airspeed, g.true_airspeed, g.xacc, g.yacc,
-            g.zacc))
-        self.stats.ground_truth_sent += 1
+        self._sendto(self._ground_truth_frame(t_us))
 
     def _heartbeat(self, now: float) -> None:
         self.mav.send(self.mav.heartbeat_encode(

@@ -566,3 +566,78 @@ def test_wall_clock_pacing_holds_commands_then_spins_down(start_sim, fc_for, arg
     assert stats["fc_timeouts"] == 1
     assert stats["jitter_us"]["samples"] > 0
     assert stats["fc_lockstep_flag"] is lockstep_flag
+
+
+def _battery_at_samples(fc: FakeFC) -> list:
+    """(sample index, BATTERY_STATUS) for each BATTERY_STATUS received: it travels in the
+    datagram of the HIL_SENSOR that follows it."""
+    out, pending = [], None
+    for m in fc.received:
+        if m.get_type() == "BATTERY_STATUS":
+            pending = m
+        elif m.get_type() == "HIL_SENSOR" and pending is not None:
+            out.append((m.time_usec // PERIOD_US, pending))
+            pending = None
+    return out
+
+
+@pytest.mark.slow
+def test_battery_status_reports_the_plant_model_through_the_process(start_sim, fc_for):
+    sim = start_sim()  # 5 Hz of sim time: one BATTERY_STATUS in 50 samples
+    fc = fc_for(sim)
+    k0 = fc.sync().time_usec // PERIOD_US  # on the ground, motors off until now
+    command = 0.625  # exact in float32: the plant flies what the in-process plant flies
+    for _ in range(300):
+        fc.step((command,) * 4, armed=True)
+    seen = [(k, m) for k, m in _battery_at_samples(fc) if k > k0]
+    assert len(seen) == 6 and all(k % 50 == 0 for k, _ in seen)
+    plant = _build_plant(build_parser().parse_args([]))
+    plant.motors_enabled = True
+    steps = 0
+    for k, m in seen:
+        while steps < k - k0:
+            plant.step(PERIOD_US * 1e-6, esc_commands=[command] * 4)
+            steps += 1
+        b = plant.battery_state
+        assert [v for v in m.voltages if v != 0xFFFF] == [round(1000 * b.voltage_v / 3)] * 3
+        assert m.current_battery == round(100 * b.current_a)
+        assert m.battery_remaining == round(100 * b.state_of_charge)
+        assert m.current_consumed == round(b.consumed_mah)
+    assert seen[-1][1].current_battery > 100  # over 1 A: the motors draw (a small quad)
+    assert seen[-1][1].voltages[0] < 4200  # the pack sags under load
+    assert sim.stop() == 0
+    assert sim.stats()["battery_sent"] >= 6
+
+
+@pytest.mark.slow
+def test_no_battery_status_when_switched_off(start_sim, fc_for):
+    sim = start_sim("--battery-rate", "0")
+    fc = fc_for(sim)
+    fc.sync()
+    for _ in range(100):
+        fc.step()
+    assert fc.of_type("BATTERY_STATUS") == []
+    assert sim.stop() == 0 and sim.stats()["battery_sent"] == 0
+
+
+@pytest.mark.slow
+def test_real_time_replies_are_timed_against_their_samples(start_sim, fc_for):
+    sim = start_sim("--realtime", "--noise-free")
+    fc = fc_for(sim)
+    fc.hello()
+    answered = set()
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 1.0:  # answer every sample as it comes, as PX4 would
+        if fc.sensor.time_usec not in answered:
+            answered.add(fc.sensor.time_usec)
+            fc.reply((0.0,) * 4, armed=False, lockstep=False)
+        fc.recv(0.05)
+    fc.reply((0.0,) * 4, armed=False, lockstep=False, time_usec=123)  # matches no sample
+    fc.drain(0.1)
+    assert sim.stop() == 0
+    stats = sim.stats()
+    lat = stats["latency_us"]
+    assert lat["samples"] == len(answered) > 150  # ~250 in 1 s, each timed once
+    assert stats["unmatched_replies"] == 1
+    assert 0 < lat["p50"] <= lat["p99"] <= 10_000
+    assert stats["jitter_us"]["p99"] is not None

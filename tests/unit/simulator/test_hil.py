@@ -30,7 +30,7 @@ def test_ground_truth_decodes_to_the_state_within_the_message_resolution(ned, ve
 
 
 def test_pacing_lateness_percentiles_from_the_histogram():
-    from simulator.hil_server import JITTER_BINS, ServerStats, _percentile_us
+    from simulator.hil_config import JITTER_BINS, ServerStats, _percentile_us
 
     stats = ServerStats()
     assert _percentile_us(stats.jitter_hist, 0.5) is None
@@ -40,3 +40,44 @@ def test_pacing_lateness_percentiles_from_the_histogram():
     assert _percentile_us(stats.jitter_hist, 0.50) == 10.0
     assert _percentile_us(stats.jitter_hist, 0.99) == 260.0
     assert _percentile_us(stats.jitter_hist, 1.00) == 10_000.0
+
+
+def _run_chooser(chooser, cycle_s, epochs: int, t0: float = 0.0) -> float:
+    """Drive ``chooser`` for ``epochs`` epochs, each cycle lasting ``cycle_s[spin]``."""
+    t = t0
+    for _ in range(epochs * chooser.epoch_cycles):
+        t += cycle_s[chooser.spin]
+        chooser.cycle(t)
+    return t
+
+
+def test_poll_chooser_settles_on_the_faster_mode_and_keeps_checking_the_other():
+    from simulator.hil import PollChooser
+
+    chooser = PollChooser(epoch_cycles=50, explore_every=10)
+    chooser.cycle(0.0)
+    _run_chooser(chooser, {True: 100e-6, False: 250e-6}, 100)
+    blocking, spinning = chooser.epochs
+    assert spinning >= 85 and 5 <= blocking <= 12  # one epoch in ten tries blocking
+    assert chooser.mean_cycle_s[1] == pytest.approx(100e-6)
+
+
+def test_poll_chooser_follows_a_change_of_load():
+    from simulator.hil import PollChooser
+
+    chooser = PollChooser(epoch_cycles=50, explore_every=10)
+    chooser.cycle(0.0)
+    t = _run_chooser(chooser, {True: 100e-6, False: 250e-6}, 40)
+    before = list(chooser.epochs)
+    _run_chooser(chooser, {True: 400e-6, False: 150e-6}, 40, t0=t)  # a busy machine
+    blocking = chooser.epochs[0] - before[0]
+    assert blocking >= 30  # it notices within a few epochs, then checks spinning 1 in 10
+
+
+def test_poll_chooser_refuses_bad_settings():
+    from simulator.hil import PollChooser
+
+    with pytest.raises(ValueError, match="epoch_cycles"):
+        PollChooser(epoch_cycles=0)
+    with pytest.raises(ValueError, match="explore_every"):
+        PollChooser(explore_every=1)
