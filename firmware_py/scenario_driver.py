@@ -33,12 +33,17 @@ the driver that a sample is the scenario's last one without waiting for the next
 
 A scenario is anything with the attributes of :class:`ScenarioLike` (the loader and the
 file format live in `quadsitl.scenario`; this core does not import it).
+
+``fault`` events are not the flight controller's: they go to the ``fault_sink`` the
+driver is given (the in-process runner's hands them to its plant; a flight-controller
+process would forward them to the plant over its HIL link), which returns the line for
+the log or raises ValueError to refuse; without a sink they are logged as not applied.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, Protocol
@@ -155,13 +160,21 @@ def mode_from_name(name: str) -> FlightMode:
     raise ValueError(f"unknown flight mode {name!r}: use one of {sorted(_MODE_ALIASES)}")
 
 
-def apply_event(fc: Any, ev: Any, scenario: ScenarioLike) -> str:
+def apply_event(fc: Any, ev: Any, scenario: ScenarioLike,
+                fault_sink: Callable[[Any], str] | None = None) -> str:
     """Execute one scenario event on the flight controller; a line for the run's log.
 
     ``arm`` also selects the scenario's mode: GUIDED for set-point input, else
-    ``scenario.mode``.
+    ``scenario.mode``. ``fault`` goes to ``fault_sink`` (see the module docstring).
     """
     action = ev.action
+    if action == "fault":
+        if fault_sink is None:
+            return "fault: not applied (no link to the plant)"
+        try:
+            return f"fault: injected {fault_sink(ev)}"
+        except ValueError as exc:
+            return f"fault: refused: {exc}"
     if action == "arm":
         result = fc.arm()
         if scenario.input == "setpoint":
@@ -201,6 +214,8 @@ class ScenarioDriver:
     ----------
     scenario : ScenarioLike
     params : ProcedureParams or None
+    fault_sink : callable ``(event) -> str`` or None
+        Where ``fault`` events go (see the module docstring).
 
     Attributes
     ----------
@@ -219,11 +234,13 @@ class ScenarioDriver:
         Why the procedure stopped early (a refused take-off after the warm-up).
     """
 
-    def __init__(self, scenario: ScenarioLike, params: ProcedureParams | None = None) -> None:
+    def __init__(self, scenario: ScenarioLike, params: ProcedureParams | None = None,
+                 fault_sink: Callable[[Any], str] | None = None) -> None:
         if scenario.start == "hover" and not scenario.initial_altitude_m > 0.0:
             raise ValueError("scenario: a hovering start needs initial_altitude_m > 0")
         self.scenario = scenario
         self.params = params or ProcedureParams()
+        self.fault_sink = fault_sink
         self._warmup_us = _us(self.params.warmup_s)
         self._settle_us = _us(self.params.hover_settle_s)
         self._duration_us = _us(scenario.duration_s)
@@ -320,7 +337,8 @@ class ScenarioDriver:
         self._last_scenario_us = time_us
         events, stamps = self._events, self._event_us
         while self._next_event < len(events) and stamps[self._next_event] <= elapsed:
-            self.events.append((t, apply_event(fc, events[self._next_event], self.scenario)))
+            self.events.append((t, apply_event(fc, events[self._next_event], self.scenario,
+                                               self.fault_sink)))
             self._next_event += 1
         sp = self.scenario.setpoint(t)
         if sp != self.setpoint:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -37,6 +38,8 @@ from firmware_py.loop import FlightController
 from firmware_py.scenario_driver import Phase, ProcedureParams, ScenarioDriver, mode_from_name
 from simulator.airframe import Airframe, get_airframe
 from simulator.environment import Wind, WindParams, ground_effect_gain
+from simulator.faults import BatterySag, describe
+from simulator.faults_mavlink import Unsupported, fault_from_mavlink, fault_to_mavlink
 from simulator.geo import LocalProjection
 from simulator.hil import (
     HilSensor,
@@ -57,6 +60,7 @@ TRUTH_SOURCES = ("exact", "hil")
 _F32_13 = struct.Struct("<13f")  # HIL_SENSOR's float fields, xacc .. temperature
 _F32_4 = struct.Struct("<4f")
 _F32_3 = struct.Struct("<3f")
+_F32_7 = struct.Struct("<7f")  # COMMAND_LONG's params
 
 
 @dataclass(frozen=True)
@@ -180,9 +184,29 @@ class _Loop:
             raise ValueError("physics_rate_hz must be a whole multiple of control_rate_hz")
         self.h = self.dt_s / self.n_sub
         self._last_mag = self._last_baro = None
+        self.pending_faults: list = []
         gps = plant.sensors.config.gps
         self._projection = LocalProjection(gps.home_lat_deg, gps.home_lon_deg,
                                            gps.home_alt_amsl_m)
+
+    def queue_fault(self, event) -> str:
+        """A scenario's fault event (the driver's fault sink): checked now, injected into
+        the plant after this cycle's sensor sample and before its step, as a plant
+        process applies a fault command that arrives with the reply to a sample. With
+        ``wire_precision`` its magnitudes are rounded as MAV_CMD_INJECT_FAILURE's float32
+        params would carry them (a gust, which has no such command, is not)."""
+        fault = event.fault_spec
+        self.plant.faults.check(fault)
+        faults: tuple = (fault,)
+        params = fault_to_mavlink(fault) if self.cfg.wire_precision else None
+        if isinstance(params, tuple):
+            f32 = _F32_7.unpack(_F32_7.pack(*params))
+            result = fault_from_mavlink(*f32[:3], self.plant.n_rotors, extra=f32[3:])
+            if isinstance(result, Unsupported):  # a magnitude float32 cannot carry
+                raise ValueError(result.reason)
+            faults = result
+        self.pending_faults.extend(faults)
+        return describe(fault)
 
     def sample_time_us(self) -> int:
         """HIL_SENSOR ``time_usec`` of the next sample (the plant's time)."""
@@ -208,6 +232,7 @@ class _Loop:
         if self.cfg.wire_precision:  # as HIL_SENSOR carries them: float32
             fields = (fields[0], *_F32_13.unpack(_F32_13.pack(*fields[1:14])), *fields[14:])
         msg = HilSensor(*fields)
+        self.last_sample = msg
         if readings.mag is not None:
             self._last_mag = readings.mag
         if readings.baro is not None:
@@ -220,19 +245,43 @@ class _Loop:
             commands = struct.unpack(f"<{len(commands)}f", struct.pack(f"<{len(commands)}f",
                                                                       *commands))
         plant.motors_enabled = out.armed
+        if self.pending_faults:
+            for fault in self.pending_faults:
+                plant.inject_fault(fault)
+            self.pending_faults = []
         h = self.h
         plant.step(h, esc_commands=commands)
         for _ in range(self.n_sub - 1):
             plant.step(h)
 
 
-def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None) -> RunResult:
+def _check_faults(scenario: Scenario, plant: Plant) -> None:
+    """Refuse, before flying, a fault this plant cannot take (a motor it lacks, ...)."""
+    for k, ev in enumerate(scenario.events):
+        if ev.action == "fault":
+            try:
+                plant.faults.check(ev.fault_spec)
+                if isinstance(ev.fault_spec, BatterySag) and plant.battery is None:
+                    raise ValueError("battery: this plant has no battery model")
+            except ValueError as exc:
+                raise ValueError(f"{scenario.source}: events[{k}].fault.{exc}") from None
+
+
+def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
+                 observe: Callable[[Plant, FlightController, HilSensor], None] | None = None,
+                 ) -> RunResult:
     """Fly a scenario in process and return the logged columns.
+
+    ``observe(plant, fc, sample)``, if given, is called after every scenario cycle with
+    the HIL_SENSOR sample the flight controller handled (studies and tests that watch
+    more than the log holds, e.g. a failure detector on the FC's view).
 
     Raises
     ------
     RuntimeError
         The take-off of a hovering start was refused after the warm-up.
+    ValueError
+        A fault event this plant cannot take (e.g. a motor index it does not have).
     """
     cfg = cfg or RunConfig()
     if isinstance(scenario, str):
@@ -245,7 +294,8 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None) -> RunR
     fc = _build_fc(airframe, cfg, plant.sensors.config)
     loop = _Loop(plant, fc, cfg)
     plant.reset()
-    driver = ScenarioDriver(scenario, cfg.procedure)
+    _check_faults(scenario, plant)
+    driver = ScenarioDriver(scenario, cfg.procedure, fault_sink=loop.queue_fault)
     log = FlightLog(cfg.log_every, setpoints=scenario.input == "setpoint")
     wall0 = time.perf_counter()
     scenario_wall0 = None
@@ -260,6 +310,8 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None) -> RunR
             truth = loop.truth(t_us)
             loop.cycle(t_us)
             log.add(driver.scenario_time_s, truth, fc, driver.setpoint)
+            if observe is not None:
+                observe(plant, fc, loop.last_sample)
         else:
             loop.cycle(t_us)
     end = time.perf_counter()

@@ -35,7 +35,7 @@ Layout::
     [[events]]
     t_s = 4.0
     action = "fault"
-    fault = { kind = "motor", index = 0, efficiency = 0.5 }   # fault: a free-form table
+    fault = { kind = "motor", index = 0, efficiency = 0.5 }   # fault: see below
 
 Channel semantics: ``points`` are ``[t_s, value]`` breakpoints. ``"step"`` holds each
 value from its time until the next breakpoint (times strictly increasing). ``"linear"``
@@ -44,6 +44,24 @@ later value applies from that time on). Before the first breakpoint the first va
 holds, after the last one the last value holds. A channel the file does not list is not
 *commanded* (not in :attr:`Scenario.channels`) but :meth:`Scenario.setpoint` still
 returns its neutral value: 0 for angles and sticks, the initial altitude for altitude.
+
+Fault events: ``fault`` is a table with a ``kind`` and that kind's fields, as the
+dataclasses of :mod:`simulator.faults` define them (units in the names)::
+
+    { kind = "motor", index = 0, efficiency = 0.5 }     # 0: failed; duration_s optional
+    { kind = "motor_stuck", index = 2 }
+    { kind = "bias", sensor = "gyro", bias = [0.05, 0, 0] }   # accel m/s^2, gyro rad/s,
+    { kind = "bias", sensor = "baro", bias = 1.0 }            # mag gauss, baro hPa
+    { kind = "noise_burst", sensor = "accel", sigma_scale = 20, duration_s = 1.5 }
+    { kind = "stuck", sensor = "mag" }                  # accel, gyro, mag, baro, gps
+    { kind = "sensor_off", sensor = "baro" }            # mag, baro
+    { kind = "gps_loss", mode = "no_data", duration_s = 10 }  # or mode = "no_fix"
+    { kind = "battery", voltage_drop_v = 3.7 }          # extra_resistance_ohm, capacity_loss
+    { kind = "gust", amplitude_m_s = 6, from_direction_deg = 270, duration_s = 2 }
+    { kind = "clear", target = "motor" }                # all, motor, a sensor, battery, gust
+
+In process (``quadsitl fly --in-process``) the runner injects them into the plant at
+the event's time.
 
 Validation (each error is a ``ValueError`` naming the file and the field): unknown keys,
 channels, interpolations or actions; non-finite numbers; ``duration_s <= 0``; unsorted
@@ -64,6 +82,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from simulator.faults import Fault, fault_from_dict
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -152,7 +172,8 @@ class Event:
     name : str or None
         Flight-mode name (``mode`` only).
     fault : dict or None
-        Free-form fault description (``fault`` only), for fault injection.
+        The fault's table as written (``fault`` only), validated against
+        :mod:`simulator.faults`; :attr:`fault_spec` is the typed fault.
     """
 
     t_s: float
@@ -160,6 +181,11 @@ class Event:
     altitude_m: float | None = None
     name: str | None = None
     fault: dict[str, Any] | None = field(default=None, hash=False, compare=True)
+
+    @property
+    def fault_spec(self) -> Fault | None:
+        """The typed fault of a ``fault`` event (None for other actions)."""
+        return fault_from_dict(self.fault) if self.fault is not None else None
 
 
 @dataclass(frozen=True)
@@ -442,11 +468,22 @@ def _event(where: str, spec: Any, duration: float) -> Event:
         fault = _require(spec, "fault", where)
         if not isinstance(fault, Mapping):
             raise ValueError(f"{where}.fault: must be a table, got {fault!r}")
+        try:
+            fault_from_dict(fault)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}.fault.{exc}" if _names_field(exc)
+                             else f"{where}.fault: {exc}") from None
         return Event(t_s=t, action=action, fault=dict(fault))
     return Event(t_s=t, action=action)
 
 
 # Field helpers -----------------------------------------------------------------------
+
+def _names_field(exc: Exception) -> bool:
+    """Does a fault's error start with the name of its field (``efficiency: ...``)?"""
+    head = str(exc).split(":", 1)[0]
+    return head.isidentifier()
+
 
 def _require(data: Mapping[str, Any], key: str, where: str = "") -> Any:
     if key not in data:

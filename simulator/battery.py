@@ -47,13 +47,16 @@ class Battery:
             raise ValueError(f"state_of_charge must be in [0, 1], got {soc}")
         self.state_of_charge = float(soc)
         self.current_a = 0.0
+        self.extra_resistance_ohm = 0.0  # fault injection: added internal resistance
+        self.voltage_drop_v = 0.0  # fault injection: open-circuit voltage lost (dead cell)
         self.voltage_v = self.open_circuit_v
-        self.extra_resistance_ohm = 0.0
 
     @property
     def open_circuit_v(self) -> float:
         s = self.spec
-        return s.cells * (s.cell_empty_v + self.state_of_charge * (s.cell_full_v - s.cell_empty_v))
+        v = s.cells * (s.cell_empty_v + self.state_of_charge * (s.cell_full_v - s.cell_empty_v))
+        v -= self.voltage_drop_v
+        return v if v > 0.0 else 0.0
 
     @property
     def voltage_ratio(self) -> float:

@@ -9,6 +9,10 @@ accuracy. ``Plant.advance(duration_s, ...)`` sub-steps at the configured physics
 Ground contact (report 5.3): the ground is the plane at altitude 0 (NED z = 0). A vehicle
 that reaches it stops there: no sinking, no sliding, no bounce; its attitude settles
 level on its legs (yaw kept) and it stays landed until its thrust lifts it off.
+
+Faults (:mod:`simulator.faults`): ``Plant.inject_fault(fault)`` puts a fault in force
+from the plant's current time; ``Plant.faults`` holds them. With none in force the step
+runs exactly the code (and gives exactly the numbers) it does without fault support.
 """
 
 from __future__ import annotations
@@ -21,7 +25,19 @@ import numpy as np
 
 from .airframe import Airframe
 from .battery import Battery, BatteryState
-from .environment import GRAVITY_M_S2
+from .environment import GRAVITY_M_S2, Wind, WindParams
+from .faults import (
+    BatterySag,
+    ClearFaults,
+    FaultSet,
+    MotorStuck,
+    SensorBias,
+    SensorOff,
+    SensorStuck,
+    WindGust,
+    describe,
+    fault_from_dict,
+)
 from .motors import MotorBank
 from .rigid_body import RigidBody, euler_to_quat, quat_to_euler, quat_to_rotmat
 
@@ -151,6 +167,8 @@ class Plant:
         self._ge = ground_effect_gain if cfg.ground_effect else None
         self._rotor_radius = airframe.rotor_radius_m
         self.dt_s = 1.0 / cfg.physics_rate_hz
+        self.faults = FaultSet(self.n_rotors)
+        self._fault_wind = False
         self.reset()
 
     # State ---------------------------------------------------------------------------
@@ -189,6 +207,7 @@ class Plant:
                 raise ValueError("rotor_speeds_rad_s must not be negative")
         if not math.isfinite(time_s):
             raise ValueError(f"time_s must be finite, got {time_s}")
+        self._clear_all_faults()
         self._s = pos + vel + quat + rates
         self._w = list(speeds)
         self._w_set = list(speeds)
@@ -225,6 +244,8 @@ class Plant:
         """
         if not (dt_s > 0.0 and math.isfinite(dt_s)):
             raise ValueError(f"dt_s must be positive and finite, got {dt_s}")
+        if self.time_s >= self._fault_end_s:
+            self._expire_faults()
         ratio = self.battery.voltage_ratio if self.battery is not None else 1.0
         if esc_commands is not None:
             if rotor_speed_commands is not None:
@@ -239,6 +260,13 @@ class Plant:
             self._w_set = [0.0] * self.n_rotors
         elif self._esc is not None and self.battery is not None:
             self._w_set, w_mid = self._midpoint_setpoints(dt_s)
+        if self._motor_override is not None:
+            ws = list(self._w_set)
+            for i, w in self._motor_override:
+                ws[i] = w
+            self._w_set = ws
+            if w_mid is not None:
+                w_mid = self._speeds_at_mid_step(dt_s)
         if self.wind is not None:
             s, (wn, we, wd) = self._s, self._wind_ned
             airspeed = math.sqrt((s[3] - wn) ** 2 + (s[4] - we) ** 2 + (s[5] - wd) ** 2)
@@ -299,18 +327,6 @@ class Plant:
         for _ in range(n - 1):
             self.step(self.dt_s)
 
-    def _rotor_terms(self, speeds, rates):
-        """(thrust, tau_x, tau_y, tau_z, h_rotor_z) for rotor speeds and accelerations."""
-        t = tx = ty = tz = hr = 0.0
-        for w, wdot, (cx, cy, cz, cj) in zip(speeds, rates, self._rotor_coeffs):
-            w2 = w * w
-            t += w2
-            tx += cx * w2
-            ty += cy * w2
-            tz += cz * w2 + cj * wdot
-            hr -= cj * w
-        return t * self._b, tx, ty, tz, hr
-
     def _rotor_polynomials(self, w0, ws):
         """Rotor terms as functions of the lag factor e = exp(-t/tau) inside the step.
 
@@ -341,6 +357,24 @@ class Plant:
             j1 += cj * d
         return a, b, c, j0, j1
 
+    def _weighted_polynomials(self, w0, ws):
+        """:meth:`_rotor_polynomials` with each rotor's thrust and torque scaled by its
+        efficiency (motor faults in force)."""
+        a = [0.0] * 4
+        b = [0.0] * 4
+        c = [0.0] * 4
+        j0 = j1 = 0.0
+        for w_0, w_s, (cx, cy, cz, cj), k in zip(w0, ws, self._rotor_coeffs, self._eff):
+            d = w_0 - w_s
+            s2, sd, dd = w_s * w_s, 2.0 * w_s * d, d * d
+            for axis, coeff in enumerate((k, k * cx, k * cy, k * cz)):
+                a[axis] += coeff * s2
+                b[axis] += coeff * sd
+                c[axis] += coeff * dd
+            j0 += cj * w_s
+            j1 += cj * d
+        return a, b, c, j0, j1
+
     def _terms_at(self, poly, e: float, inv_tau: float):
         a, b, c, j0, j1 = poly
         ee = e * e
@@ -356,7 +390,7 @@ class Plant:
         e_half, e_full = self.motors.decay(h)
         inv_tau = 1.0 / self.motors.tau_s
         w0, ws = self._w, self._w_set
-        poly = self._rotor_polynomials(w0, ws)
+        poly = self._polys(w0, ws)
         f0 = self._terms_at(poly, 1.0, inv_tau)
         fh = self._terms_at(poly, e_half, inv_tau)
         f1 = self._terms_at(poly, e_full, inv_tau)
@@ -408,7 +442,7 @@ class Plant:
         e = exp(-t/tau)), and the flight is integrated from there, so lift-off does not
         depend on the step size."""
         e_half, e_full = self.motors.decay(h)
-        poly = self._rotor_polynomials(self._w, self._w_set)
+        poly = self._polys(self._w, self._w_set)
         gain = self._ge(0.0, self._rotor_radius) if self._ge is not None else 1.0
         k = self._b * gain
         a, b, c = poly[0][0] * k, poly[1][0] * k, poly[2][0] * k
@@ -446,6 +480,65 @@ class Plant:
         _, _, yaw = quat_to_euler(s[6:10])
         self._s = (s[0], s[1], 0.0, 0.0, 0.0, 0.0, *euler_to_quat(0.0, 0.0, yaw), 0.0, 0.0, 0.0)
         self.landed = True
+
+    # Faults --------------------------------------------------------------------------
+    def inject_fault(self, fault) -> str:
+        """Put a fault (:mod:`simulator.faults`, or its dict form) in force from now.
+
+        Returns a one-line description for logs. A :class:`~simulator.faults.ClearFaults`
+        ends faults instead. A fault this plant cannot apply (a battery fault without a
+        battery model, a sensor fault without a sensor suite, a motor index out of range)
+        raises ValueError and changes nothing.
+        """
+        if isinstance(fault, dict):
+            fault = fault_from_dict(fault)
+        if isinstance(fault, BatterySag) and self.battery is None:
+            raise ValueError("battery: this plant has no battery model")
+        if isinstance(fault, (SensorBias, SensorStuck, SensorOff)) and self.sensors is None:
+            raise ValueError("sensor: this plant has no sensor suite")
+        self.faults.inject(fault, self.time_s)
+        if isinstance(fault, MotorStuck):
+            self._stuck_speed[fault.index] = self._w[fault.index]
+        elif isinstance(fault, BatterySag) and fault.capacity_loss:
+            self.battery.state_of_charge *= 1.0 - fault.capacity_loss
+        elif isinstance(fault, WindGust):
+            if self.wind is None:  # still air: a wind block for the gust alone
+                self.wind = Wind(WindParams(enabled=False), rng=0)
+                self._fault_wind = True
+            self.wind.add_gust(fault.velocity_ned_m_s, fault.duration_s, fault.shape)
+        elif (isinstance(fault, ClearFaults) and fault.target in ("all", "gust")
+              and self.wind is not None):
+            self.wind.clear_gusts()
+        self._apply_faults()
+        return describe(fault)
+
+    def _expire_faults(self) -> None:
+        self.faults.expire(self.time_s)
+        self._apply_faults()
+
+    def _clear_all_faults(self) -> None:
+        self.faults.reset()
+        self._stuck_speed: dict[int, float] = {}
+        if self._fault_wind:
+            self.wind, self._fault_wind = None, False
+        self._apply_faults()
+
+    def _apply_faults(self) -> None:
+        """Hand the faults in force to the blocks (motors, battery, sensors)."""
+        f = self.faults
+        self._fault_end_s = f.next_end_s - 1e-9
+        self._eff = f.motor_efficiency()
+        self._polys = self._rotor_polynomials if self._eff is None else (
+            self._weighted_polynomials)
+        override = [(i, 0.0) for i, e in enumerate(self._eff or ()) if e == 0.0]
+        stuck = {i for i, _ in f.stuck_motors()}
+        self._stuck_speed = {i: w for i, w in self._stuck_speed.items() if i in stuck}
+        override += sorted(self._stuck_speed.items())
+        self._motor_override = override or None
+        if self.battery is not None:
+            self.battery.voltage_drop_v, self.battery.extra_resistance_ohm = f.battery_sag()
+        if self.sensors is not None:
+            self.sensors.set_faults(f.sensor_faults())
 
     # Readings ------------------------------------------------------------------------
     @property
@@ -524,9 +617,11 @@ class Plant:
         g = self.config.gravity_m_s2
         if self.landed:
             return (-g * r[2][0], -g * r[2][1], -g * r[2][2])
-        terms = self._terms_end if hasattr(self, "_terms_end") else self._rotor_terms(
-            self._w, [0.0] * self.n_rotors
-        )
+        if hasattr(self, "_terms_end"):
+            terms = self._terms_end
+        else:
+            poly = self._polys(self._w, self._w)
+            terms = self._terms_at(poly, 0.0, 0.0)
         thrust = terms[0]
         if self._ge is not None:
             thrust *= self._ge(-s[2], self._rotor_radius)

@@ -5,12 +5,19 @@ kinematic state; the IMU is sampled every call, the magnetometer and barometer a
 own rates, the GPS at its rate and delay. Each sensor draws from its own independent
 stream spawned from one ``numpy.random.SeedSequence``, so changing one sensor's use of
 randomness (or switching it to noise-free) does not change the others' noise.
+
+Faults (:class:`simulator.faults.SensorFaults`, handed in by the plant with
+:meth:`SensorSuite.set_faults`) are applied to the samples after they are drawn: a bias
+step, extra noise from a fifth stream of the same seed (so the sensors' own streams are
+untouched), a stuck output, a sensor without data, a lost GPS. With no fault the samples
+are exactly those of a suite without fault support.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -28,8 +35,13 @@ from .sensors import (
     MagParams,
     MagSample,
     _check_params,
+    _NormalPool,
     _RateGate,
+    isa_altitude_m,
 )
+
+GPS_NO_FIX_ACCURACY_M = 655.35
+"""Accuracy a receiver without fix reports [m] (HIL_GPS eph/epv 65535: unknown)."""
 
 __all__ = ["SensorConfig", "SensorReadings", "SensorSuite"]
 
@@ -112,11 +124,27 @@ class SensorSuite:
         self.gps = Gps(c.gps, r_gps, self.noise_free)
         self._mag_gate = _RateGate(c.mag_rate_hz)
         self._baro_gate = _RateGate(c.baro_rate_hz)
+        self._seed = seed
+        self._fault_noise: _NormalPool | None = None  # spawned at the first noise burst
+        self.faults = None
+        self._stuck: dict[str, object] = {}
+
+    def set_faults(self, faults) -> None:
+        """The sensor faults in force (:class:`simulator.faults.SensorFaults` or None).
+
+        A sensor that stops being stuck forgets the value it repeated.
+        """
+        self.faults = faults
+        stuck = faults.stuck if faults is not None else ()
+        self._stuck = {k: v for k, v in self._stuck.items() if k in stuck}
+        if faults is not None and faults.noise_scale and self._fault_noise is None:
+            self._fault_noise = _NormalPool(np.random.default_rng(self._seed.spawn(1)[0]))
 
     def reset(self) -> None:
         """Reset every sensor (a power cycle: noise streams continue) and the schedules."""
         for block in (self.imu, self.mag, self.baro, self.gps, self._mag_gate, self._baro_gate):
             block.reset()
+        self._stuck = {}
 
     def update(
         self,
@@ -149,4 +177,94 @@ class SensorSuite:
                if self._mag_gate.due(time_s) else None)
         gps = self.gps.update(time_s, pos_ned_m, vel_ned_m_s)  # validates pos_ned_m
         baro = self.baro.sample(time_s, -pos_ned_m[2]) if self._baro_gate.due(time_s) else None
+        if self.faults is not None:
+            return self._faulted(imu, mag, baro, gps, dt_s)
         return SensorReadings(imu, mag, baro, gps)
+
+    # Faults ----------------------------------------------------------------------------
+    def _faulted(self, imu, mag, baro, gps, dt_s: float) -> SensorReadings:
+        f = self.faults
+        accel = self._vector("accel", imu.accel_frd_m_s2, self._sigma("accel", dt_s))
+        gyro = self._vector("gyro", imu.gyro_frd_rad_s, self._sigma("gyro", dt_s))
+        accel = self._hold("accel", accel)
+        gyro = self._hold("gyro", gyro)
+        imu = ImuSample(imu.time_s, accel, gyro)
+        if mag is not None:
+            field_frd = self._vector("mag", mag.field_frd_gauss, self._sigma("mag", dt_s))
+            mag = None if "mag" in f.off else MagSample(mag.time_s, self._hold("mag", field_frd))
+        if baro is not None:
+            baro = None if "baro" in f.off else self._faulted_baro(baro)
+        if gps is not None:
+            gps = self._faulted_gps(gps)
+        return SensorReadings(imu, mag, baro, gps)
+
+    def _sigma(self, sensor: str, dt_s: float) -> float:
+        """White-noise std of one sample [sensor unit] (0 when noise-free)."""
+        if self.noise_free:
+            return 0.0
+        c = self.config
+        if sensor == "accel":
+            return c.imu.accel_noise_density_m_s2_sqrt_hz / math.sqrt(dt_s)
+        if sensor == "gyro":
+            return c.imu.gyro_noise_density_rad_s_sqrt_hz / math.sqrt(dt_s)
+        return c.mag.noise_std_gauss if sensor == "mag" else c.baro.noise_std_hpa
+
+    def _extra_noise(self, sensor: str, sigma: float, n: int) -> list[float]:
+        """Noise that, added to the sensor's own, multiplies its std by the burst's
+        scale k: std sigma sqrt(k^2 - 1), independent of the sensor's stream."""
+        k = self.faults.noise_scale.get(sensor)
+        if k is None or sigma == 0.0 or k == 1.0:
+            return [0.0] * n
+        s = sigma * math.sqrt(k * k - 1.0)
+        return [s * z for z in self._fault_noise.take(n)]
+
+    def _vector(self, sensor: str, v, sigma: float) -> tuple[float, float, float]:
+        bias = self.faults.bias.get(sensor, (0.0, 0.0, 0.0))
+        n = self._extra_noise(sensor, sigma, 3)
+        return (v[0] + bias[0] + n[0], v[1] + bias[1] + n[1], v[2] + bias[2] + n[2])
+
+    def _hold(self, sensor: str, value):
+        """The sensor's stuck value if it is stuck (the first one under the fault)."""
+        if sensor not in self.faults.stuck:
+            return value
+        return self._stuck.setdefault(sensor, value)
+
+    def _faulted_baro(self, baro: BaroSample) -> BaroSample:
+        f = self.faults
+        if "baro" in f.stuck and "baro" in self._stuck:
+            return replace(self._stuck["baro"], time_s=baro.time_s)
+        p = baro.abs_pressure_hpa + f.bias.get("baro", (0.0,))[0]
+        p += self._extra_noise("baro", self._sigma("baro", 1.0), 1)[0]
+        if p != baro.abs_pressure_hpa:
+            baro = BaroSample(baro.time_s, p, isa_altitude_m(p), baro.temperature_degc)
+        return self._hold("baro", baro)
+
+    def _faulted_gps(self, gps: GpsSample) -> GpsSample | None:
+        f = self.faults
+        if f.gps_mode == "no_data":
+            return None
+        if "gps" in f.stuck:
+            held = self._stuck.setdefault("gps", gps)
+            gps = replace(held, time_s=gps.time_s)
+        elif "gps" in f.noise_scale:
+            gps = self._noisy_gps(gps)
+        if f.gps_mode == "no_fix":
+            gps = replace(gps, fix_type=0, satellites_visible=0,
+                          eph_m=GPS_NO_FIX_ACCURACY_M, epv_m=GPS_NO_FIX_ACCURACY_M)
+        return gps
+
+    def _noisy_gps(self, gps: GpsSample) -> GpsSample:
+        """Extra position (in NED, as the receiver's own) and velocity noise."""
+        p = self.config.gps
+        sh = 0.0 if self.noise_free else p.horizontal_noise_std_m
+        sv = 0.0 if self.noise_free else p.vertical_noise_std_m
+        su = 0.0 if self.noise_free else p.velocity_noise_std_m_s
+        dn, de = self._extra_noise("gps", sh, 2)
+        dd = self._extra_noise("gps", sv, 1)[0]
+        vel = self._extra_noise("gps", su, 3)
+        proj = self.gps._proj
+        n, e, d = proj.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m)
+        lat, lon, alt = proj.to_geodetic(n + dn, e + de, d + dd)
+        vn, ve, vd = gps.vel_ned_m_s
+        return replace(gps, lat_deg=lat, lon_deg=lon, alt_amsl_m=alt,
+                       vel_ned_m_s=(vn + vel[0], ve + vel[1], vd + vel[2]))
