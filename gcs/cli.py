@@ -32,7 +32,7 @@ from .commands import ParamFileError, ParamValueError, UnknownModeError
 from .link import DEFAULT_URL, CommandError, LinkError, ParamError
 
 __all__ = ["EXIT_FAILED", "EXIT_NO_VEHICLE", "EXIT_OK", "EXIT_TIMEOUT", "EXIT_USAGE",
-           "build_parser", "main"]
+           "build_parser", "finite_number", "main", "non_negative_number", "positive_number"]
 
 PROG = "quad-gcs"
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NO_VEHICLE, EXIT_TIMEOUT = 0, 1, 2, 3, 4
@@ -54,7 +54,7 @@ class CliError(Exception):
 
 
 # ------------------------------------------------------------------ argument types
-def _positive(text: str) -> float:
+def positive_number(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
@@ -64,7 +64,7 @@ def _positive(text: str) -> float:
     return value
 
 
-def _finite(text: str) -> float:
+def finite_number(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
@@ -95,87 +95,144 @@ def _mav_id(text: str) -> int:
 
 
 # ------------------------------------------------------------------ parser
+EXIT_CODES_HELP = """exit codes:
+  0    done
+  1    the vehicle refused or did not do it (with its reason)
+  2    bad usage or a bad value
+  3    no vehicle (no heartbeat within --timeout, or the URL cannot be opened)
+  4    the vehicle stopped answering (a command or parameter time-out)
+  130  interrupted (Ctrl-C, SIGTERM)"""
+MODES_HELP = "STABILIZE, ALT_HOLD, GUIDED, LAND"
+
+
+def non_negative_number(text: str) -> float:
+    value = finite_number(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 0")
+    return value
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--url", default=DEFAULT_URL,
                    help="pymavlink connection string: udpin:HOST:PORT (listen), "
-                        "udpout:HOST:PORT, tcp:HOST:PORT (default %(default)s)")
-    p.add_argument("--sysid", type=_mav_id, default=255, help="this GCS's system id")
-    p.add_argument("--compid", type=_mav_id, default=190, help="this GCS's component id")
-    p.add_argument("--target", type=_mav_id, default=None,
-                   help="the vehicle's system id (default: the first vehicle heard)")
-    p.add_argument("--timeout", type=_positive, default=10.0, metavar="S",
-                   help="seconds to wait for the vehicle's heartbeat (default %(default)s)")
+                        "udpout:HOST:PORT (talk first), tcp:HOST:PORT, or a serial device "
+                        "(default %(default)s, where the SITL stack sends telemetry)")
+    p.add_argument("--sysid", type=_mav_id, default=255, metavar="ID",
+                   help="this ground station's MAVLink system id, 1..255 (default %(default)s)")
+    p.add_argument("--compid", type=_mav_id, default=190, metavar="ID",
+                   help="this ground station's component id, 1..255 (default %(default)s)")
+    p.add_argument("--target", type=_mav_id, default=None, metavar="ID",
+                   help="the vehicle's system id (default: the first autopilot heard; a "
+                        "note on stderr names it when another vehicle was heard too)")
+    p.add_argument("--timeout", type=positive_number, default=10.0, metavar="S",
+                   help="seconds to wait for the vehicle's heartbeat (default %(default)g)")
     p.add_argument("--tlog", default=None, metavar="FILE",
-                   help="append every message received and sent to this tlog")
+                   help="append every message received and sent to this tlog "
+                        "(for mavlogdump.py or 'quad-gcs plot')")
+
+
+def _parser(sub: Any, name: str, summary: str, description: str = "") -> Any:
+    """A subcommand whose --help starts with ``description`` (default: ``summary``)."""
+    text = description or summary[0].upper() + summary[1:] + "."
+    return sub.add_parser(name, help=summary, description=text)
 
 
 def _add_core_commands(sub: Any) -> None:
     from . import cli_run as r
 
-    p = sub.add_parser("status", help="one snapshot of the vehicle's state")
-    p.add_argument("--wait", type=_positive, default=1.5, metavar="S",
-                   help="seconds of telemetry to gather first (default %(default)s)")
+    p = _parser(sub, "status", "one snapshot of the vehicle's state",
+                "Print the vehicle's mode, armed state, landed state, altitude, attitude, "
+                "position, battery, GPS, motors and its last messages.")
+    p.add_argument("--wait", type=positive_number, default=1.5, metavar="S",
+                   help="seconds of telemetry to gather first (default %(default)g)")
     p.set_defaults(func=r.status)
 
-    p = sub.add_parser("watch", help="live state, refreshing (Ctrl-C stops)")
-    p.add_argument("--csv", action="store_true", help="machine-readable rows instead")
-    p.add_argument("--rate", type=_positive, default=2.0, metavar="HZ",
-                   help="refreshes per second (default %(default)s)")
-    p.add_argument("--count", type=_count, default=None, metavar="N", help="stop after N")
-    p.add_argument("--for", dest="duration", type=_positive, default=None, metavar="S",
+    p = _parser(sub, "watch", "live state, refreshing (Ctrl-C stops)",
+                "Show the state of 'status', refreshed until Ctrl-C, --count or --for "
+                "(exit 0 in each case).")
+    p.add_argument("--csv", action="store_true",
+                   help="print CSV rows (a header, then one row per refresh) instead")
+    p.add_argument("--rate", type=positive_number, default=2.0, metavar="HZ",
+                   help="refreshes per second (default %(default)g)")
+    p.add_argument("--count", type=_count, default=None, metavar="N",
+                   help="stop after N refreshes")
+    p.add_argument("--for", dest="duration", type=positive_number, default=None, metavar="S",
                    help="stop after S seconds")
     p.set_defaults(func=r.watch)
 
     for name, doc in (("arm", "arm the motors"), ("disarm", "disarm the motors")):
-        p = sub.add_parser(name, help=doc)
+        p = _parser(sub, name, doc, f"{doc[0].upper() + doc[1:]} (COMPONENT_ARM_DISARM) and "
+                                    "wait for the heartbeat to show it; a refusal prints "
+                                    "the vehicle's reason.")
         p.add_argument("--force", action="store_true",
-                       help="bypass the vehicle's checks (disarm: even in flight)")
+                       help="bypass the vehicle's checks (arm: pre-arm checks; disarm: "
+                            "even in flight)")
         p.set_defaults(func=r.arm if name == "arm" else r.disarm)
 
-    p = sub.add_parser("takeoff", help="take off to ALT metres above home (armed first)")
-    p.add_argument("alt", type=_finite, metavar="ALT")
+    p = _parser(sub, "takeoff", "take off to ALT metres above home (arm first)",
+                "Take off (NAV_TAKEOFF) to ALT metres above home; the vehicle must be "
+                "armed. It climbs in GUIDED: status shows 'GUIDED (taking off)' until it "
+                "is there (the 'wait --alt ALT' command waits for that).")
+    p.add_argument("alt", type=positive_number, metavar="ALT", help="altitude above home [m] (> 0)")
     p.set_defaults(func=r.takeoff)
 
-    p = sub.add_parser("land", help="land where the vehicle is")
+    p = _parser(sub, "land", "land where the vehicle is",
+                "Land where the vehicle is (NAV_LAND); it disarms itself after touchdown.")
     p.set_defaults(func=r.land)
 
-    p = sub.add_parser("mode", help="change flight mode (STABILIZE, ALT_HOLD, GUIDED, LAND)")
-    p.add_argument("name", metavar="NAME")
+    p = _parser(sub, "mode", f"change flight mode ({MODES_HELP})",
+                f"Change the flight mode (DO_SET_MODE) and check that the heartbeat shows "
+                f"it. Modes: {MODES_HELP}. A take-off is no mode: use the 'takeoff' command.")
+    p.add_argument("name", metavar="NAME", help="mode name, any case (or its number)")
     p.set_defaults(func=r.mode)
 
-    p = sub.add_parser("wait", help="wait until a condition holds (bounded)")
-    p.add_argument("--alt", type=_finite, default=None, metavar="M", help="altitude [m]")
-    p.add_argument("--within", type=_positive, default=0.5, metavar="M",
-                   help="altitude tolerance [m] (default %(default)s)")
-    p.add_argument("--landed", action="store_true", help="on the ground")
+    p = _parser(sub, "wait", "wait until a condition holds (bounded)",
+                "Wait until every given condition holds (for --hold seconds), at most --max "
+                "seconds; exit 1 with what is missing when it runs out.")
+    p.add_argument("--alt", type=finite_number, default=None, metavar="M",
+                   help="altitude above home [m], within --within")
+    p.add_argument("--within", type=positive_number, default=0.5, metavar="M",
+                   help="altitude tolerance [m] (default %(default)g)")
+    p.add_argument("--landed", action="store_true",
+                   help="on the ground (landed state ON_GROUND, or disarmed when the "
+                        "vehicle does not send its landed state)")
     armed = p.add_mutually_exclusive_group()
-    armed.add_argument("--armed", dest="armed", action="store_const", const=True)
-    armed.add_argument("--disarmed", dest="armed", action="store_const", const=False)
+    armed.add_argument("--armed", dest="armed", action="store_const", const=True,
+                       help="armed")
+    armed.add_argument("--disarmed", dest="armed", action="store_const", const=False,
+                       help="disarmed")
     p.add_argument("--mode", default=None, metavar="NAME", help="in this flight mode")
-    p.add_argument("--hold", type=_finite, default=0.0, metavar="S",
-                   help="the condition must hold this long [s] (default 0)")
-    p.add_argument("--max", dest="max_s", type=_positive, default=60.0, metavar="S",
-                   help="give up after S seconds (default %(default)s)")
+    p.add_argument("--hold", type=non_negative_number, default=0.0, metavar="S",
+                   help="how long the conditions must hold [s] (default %(default)g)")
+    p.add_argument("--max", dest="max_s", type=positive_number, default=60.0, metavar="S",
+                   help="give up after S seconds (default %(default)g)")
     p.set_defaults(func=r.wait)
 
-    p = sub.add_parser("param", help="vehicle parameters")
+    p = _parser(sub, "param", "vehicle parameters: list, get, set, save, load",
+                "Read and write the vehicle's parameters (PARAM_* with retries; a set is "
+                "verified by the vehicle's echo).")
     psub = p.add_subparsers(dest="param_command", metavar="ACTION", required=True)
-    q = psub.add_parser("list", help="list parameters")
-    q.add_argument("--pattern", default=None, help="glob on the name, e.g. 'ATT_*'")
+    q = _parser(psub, "list", "print NAME VALUE for every parameter")
+    q.add_argument("--pattern", default=None, metavar="GLOB",
+                   help="only names matching this glob, any case, e.g. 'ALT_*'")
     q.set_defaults(func=r.param_list)
-    q = psub.add_parser("get", help="read one parameter")
-    q.add_argument("name", metavar="NAME")
+    q = _parser(psub, "get", "print one parameter")
+    q.add_argument("name", metavar="NAME", help="parameter name, any case")
     q.set_defaults(func=r.param_get)
-    q = psub.add_parser("set", help="set one parameter (verified)")
-    q.add_argument("name", metavar="NAME")
-    q.add_argument("value", metavar="VALUE")
+    q = _parser(psub, "set", "set one parameter and check the vehicle's echo")
+    q.add_argument("name", metavar="NAME", help="parameter name, any case")
+    q.add_argument("value", metavar="VALUE", help="the new value (a number)")
     q.set_defaults(func=r.param_set)
-    q = psub.add_parser("save", help="write all (or --pattern) parameters to FILE")
-    q.add_argument("file", metavar="FILE")
-    q.add_argument("--pattern", default=None)
+    q = _parser(psub, "save", "write the parameters to FILE (NAME VALUE lines)")
+    q.add_argument("file", metavar="FILE", help="the file to write")
+    q.add_argument("--pattern", default=None, metavar="GLOB",
+                   help="only names matching this glob")
     q.set_defaults(func=r.param_save)
-    q = psub.add_parser("load", help="set the parameters in FILE (NAME VALUE lines)")
-    q.add_argument("file", metavar="FILE")
+    q = _parser(psub, "load", "set the parameters in FILE that differ",
+                "Set the parameters in FILE (NAME VALUE or NAME,VALUE lines, '#' comments; "
+                "MAVProxy's format) that differ from the vehicle's; every name is checked "
+                "before anything is set.")
+    q.add_argument("file", metavar="FILE", help="the file to read")
     q.set_defaults(func=r.param_load)
 
 
@@ -194,7 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``quad-gcs`` argument parser (common options, then a subcommand)."""
     p = argparse.ArgumentParser(
         prog=PROG, description="Ground station for a MAVLink quadrotor (the SITL stack or "
-                               "any ArduCopter-like vehicle).")
+                               "any ArduCopter-like vehicle). The common options go before "
+                               "the command; 'quad-gcs COMMAND --help' describes each.",
+        epilog=EXIT_CODES_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_common(p)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_core_commands(sub)

@@ -133,6 +133,9 @@ def land(args: argparse.Namespace) -> int:
 
 def mode(args: argparse.Namespace) -> int:
     """Change mode and check that the heartbeat shows it."""
+    if args.name.strip().upper() == "TAKEOFF":
+        raise _failure("mode TAKEOFF: a take-off is no flight mode; use "
+                       "'quad-gcs takeoff ALT' (NAV_TAKEOFF, flown in GUIDED)", 2)
     with open_link(args) as link:
         number = link.state.modes.number(args.name)
         link.set_mode(args.name)
@@ -144,13 +147,14 @@ def mode(args: argparse.Namespace) -> int:
 
 
 def _mode_suffix(link: VehicleLink) -> str:
-    return f" (mode {link.state.mode_name})" if link.state.mode_name else ""
+    s = link.state
+    if s.mode_name is None:
+        return ""
+    return f" (mode {s.mode_name}" + (f", {s.activity})" if s.activity else ")")
 
 
 def wait(args: argparse.Namespace) -> int:
     """Poll until the condition holds for ``args.hold`` seconds, at most ``args.max_s``."""
-    if args.hold < 0:
-        raise _failure(f"--hold: must be >= 0, got {args.hold:g}", 2)
     try:
         cond = WaitCondition(alt_m=args.alt, within_m=args.within, landed=args.landed,
                              armed=args.armed, mode=args.mode)
@@ -178,7 +182,7 @@ def wait(args: argparse.Namespace) -> int:
                 raise _failure(f"wait: gave up after {args.max_s:g} s: {'; '.join(unmet)}")
         s = link.state
         alt = "-" if s.altitude_m is None else f"{s.altitude_m:.2f} m"
-        print(f"Reached after {now - start:.1f} s: altitude {alt}, mode {s.mode_name}, "
+        print(f"Reached after {now - start:.1f} s: altitude {alt}, mode {s.mode_text}, "
               f"{'armed' if s.armed else 'disarmed'}, {s.landed_name or 'landed state unknown'}")
     return 0
 

@@ -10,8 +10,10 @@ objects with what arrived and the time, and does what they say.
   ``progress_timeout_s`` (each further IN_PROGRESS extends it again); any other ack
   ends it. With no final ack in time the outcome is a time-out.
 - :class:`ModeTable`: flight-mode number <-> name (ArduCopter's numbers, which the
-  flight controller of this project uses, plus its TAKEOFF mode), case-insensitive,
-  with an error listing the known names.
+  flight controller of this project uses), case-insensitive, with an error listing the
+  known names. A take-off is no mode: the vehicle reports GUIDED while it climbs and
+  EXTENDED_SYS_STATE's landed state TAKEOFF (:attr:`gcs.state.VehicleState.activity`);
+  NAV_TAKEOFF starts one.
 - Parameters: name checks (MAVLink param ids are at most 16 ASCII characters), value
   parsing (a number; infinities allowed, NaN never), the wire encoding of integer
   parameters (C cast or byte-wise), whether an echoed value is the one sent (float32
@@ -48,12 +50,13 @@ MAV_RESULT_NAMES: dict[int, str] = {
 
 ARDUCOPTER_MODES: dict[int, str] = {
     0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL",
-    7: "CIRCLE", 9: "LAND", 11: "DRIFT", 12: "TAKEOFF", 13: "SPORT", 14: "FLIP",
+    7: "CIRCLE", 9: "LAND", 11: "DRIFT", 13: "SPORT", 14: "FLIP",
     15: "AUTOTUNE", 16: "POSHOLD", 17: "BRAKE", 18: "THROW", 19: "AVOID_ADSB",
     20: "GUIDED_NOGPS", 21: "SMART_RTL",
 }
-"""ArduCopter's custom-mode numbers (ArduPilot Copter ``mode.h``), with 12 = TAKEOFF: the
-number this project's flight controller gives its TAKEOFF mode (unused by ArduCopter)."""
+"""ArduCopter's custom-mode numbers (ArduPilot Copter ``mode.h``; 8, 10 and 12 are unused
+there). ArduCopter has no TAKEOFF mode: it takes off in GUIDED on NAV_TAKEOFF, and so
+does this project's flight controller."""
 
 _PARAM_ID_LEN = 16
 # MAV_PARAM_TYPE (common.xml): 1 UINT8 ... 6 INT32, 9 REAL32.

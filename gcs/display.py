@@ -52,7 +52,7 @@ def status_lines(state: VehicleState, now_s: float, *, system: int | None = None
     who = f"vehicle {system}" if system is not None else "vehicle"
     age = s.heartbeat_age_s(now_s)
     lines = [
-        f"{who}: {s.mode_name or '-'}  {armed}  {s.landed_name or '-'}  "
+        f"{who}: {s.mode_text or '-'}  {armed}  {s.landed_name or '-'}  "
         f"{s.system_status_name or '-'}  (heartbeat {_num(age, '.1f', ' s')} ago)",
         f"altitude {_num(s.altitude_m, '7.2f', ' m')}   climb {_num(s.climb_m_s, '6.2f', ' m/s')}"
         f"   ground speed {_num(s.groundspeed_m_s, '5.2f', ' m/s')}",

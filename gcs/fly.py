@@ -11,8 +11,8 @@ what to send when. The procedure:
 2. for a hovering start: GUIDED, arm, take off to the initial altitude, ``--settle``
    seconds (the flight controller's own scenario driver does the same on board);
 3. the scenario in wall time: events sent once each at their time, one command at a time
-   (:class:`gcs.sticks_cmd.PendingCommand`, so set-points keep flowing while an ack is
-   awaited); altitude/attitude targets (SET_POSITION_TARGET_LOCAL_NED,
+   (the link's non-blocking :class:`gcs.link_commands.PendingCommand`, so set-points
+   keep flowing while an ack is awaited); altitude/attitude targets (SET_POSITION_TARGET_LOCAL_NED,
    SET_ATTITUDE_TARGET, while armed) or sticks (MANUAL_CONTROL) at their rate; a
    progress bar on stderr (one line per event when stderr is not a terminal);
 4. the run folder from the tlog (:mod:`gcs.plot`, the same pipeline as ``quad-gcs
@@ -43,17 +43,19 @@ from pymavlink import mavutil
 
 from quadsitl.scenario import Scenario, load_scenario
 
-from .link import CommandError, VehicleLink
+from .cli import non_negative_number, positive_number
+from .link import PendingCommand, VehicleLink, open_link
 from .plot import TLOG_NAME, series_from_tlog, write_series_folder
-from .scenario_timing import AltitudeTarget, EventStep, ScenarioSchedule, Tick, TimingParams
-from .sticks import manual_control_axes
-from .sticks_cmd import (
-    PendingCommand,
-    arm_command,
-    land_command,
-    mode_command,
-    takeoff_command,
+from .scenario_timing import (
+    GUIDED_TIMEOUT_S,
+    MIN_SETPOINT_RATE_HZ,
+    AltitudeTarget,
+    EventStep,
+    ScenarioSchedule,
+    Tick,
+    TimingParams,
 )
+from .sticks import manual_control_axes
 
 __all__ = ["register", "run"]
 
@@ -105,6 +107,8 @@ class Flight:
         self.events: list[dict[str, Any]] = []
         self.sent = {"position_targets": 0, "attitude_targets": 0, "manual_control": 0}
         self._boot_ms0 = int(time.monotonic() * 1000)
+        self._first = ScenarioSchedule(scenario, params)  # the sticks before the start
+        self._next_stick_s = time.monotonic()
         self.wall0: float | None = None
 
     # ---------------------------------------------------------------- sending
@@ -130,16 +134,14 @@ class Flight:
 
     def _command_for(self, step: EventStep) -> PendingCommand | None:
         link = self.link
-        if step.action == "arm":
-            return arm_command(link, True)
-        if step.action == "disarm":
-            return arm_command(link, False)
+        if step.action in ("arm", "disarm"):
+            return link.arm_start(step.action == "arm")
         if step.action == "takeoff":
-            return takeoff_command(link, step.altitude_m)
+            return link.takeoff_start(step.altitude_m)
         if step.action == "land":
-            return land_command(link)
+            return link.land_start()
         if step.action == "mode":
-            return mode_command(link, step.mode)
+            return link.mode_start(step.mode)
         return None
 
     def _start_next(self, t_s: float) -> None:
@@ -167,7 +169,6 @@ class Flight:
         now = time.monotonic()
         if self.pending is not None:
             step, command = self.pending
-            command.feed(msgs, now)
             if command.settled(now):
                 self.pending = None
                 self._record(t_s, step, command.message())
@@ -180,24 +181,23 @@ class Flight:
         self.progress.event(t_s, text)
 
     # ---------------------------------------------------------------- phases
-    def wait_ready(self, timeout_s: float) -> None:
-        """Until SYS_STATUS says the pre-arm checks pass (or the vehicle is armed).
+    def _poll_before_start(self) -> list[Any]:
+        """One poll before the scenario; a stick scenario streams its first stick
+        positions meanwhile, as a pilot's transmitter is on before arming (a vehicle
+        that lost its sticks refuses to arm until they are back)."""
+        if self.scenario.input == "sticks" and time.monotonic() >= self._next_stick_s:
+            self._first.reset()
+            self.send_tick(self._first.tick(0.0))
+            self._next_stick_s = max(self._next_stick_s + self._first.period_s,
+                                     time.monotonic())
+        return self.link.poll(TICK_S)
 
-        A stick scenario streams its first stick positions meanwhile, as a pilot's
-        transmitter is on before arming (a vehicle that lost its sticks refuses to arm
-        until they are back).
-        """
-        start = time.monotonic()
-        end = start + timeout_s
+    def wait_ready(self, timeout_s: float) -> None:
+        """Until SYS_STATUS says the pre-arm checks pass (or the vehicle is armed)."""
+        end = time.monotonic() + timeout_s
         bit = M.MAV_SYS_STATUS_PREARM_CHECK
-        first = ScenarioSchedule(self.scenario, self.params)
-        next_send = start
         while True:
-            if self.scenario.input == "sticks" and time.monotonic() >= next_send:
-                first.reset()
-                self.send_tick(first.tick(0.0))
-                next_send += first.period_s
-            for msg in self.link.poll(0.02):
+            for msg in self._poll_before_start():
                 if msg.get_type() != "SYS_STATUS" or msg.get_srcSystem() != self.link.target_system:
                     continue
                 if not msg.onboard_control_sensors_present & bit:
@@ -213,13 +213,14 @@ class Flight:
                                f"{timeout_s:g} s{why}")
 
     def request_rates(self) -> None:
-        """Ask for :data:`RATES_HZ`; a refusal is recorded, not fatal."""
+        """Ask for :data:`RATES_HZ`, one after the other; a refusal is recorded, not fatal."""
         for msg_id, rate in RATES_HZ.items():
-            try:
-                self.link.command(M.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                  (msg_id, 1e6 / rate, 0, 0, 0, 0, 0), retries=1)
-            except CommandError as exc:
-                self.events.append({"t_s": None, "event": f"rate request: {exc}"})
+            pending = self.link.command_start(M.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                              (msg_id, 1e6 / rate, 0, 0, 0, 0, 0), retries=1)
+            while not pending.settled(time.monotonic()):
+                self._poll_before_start()
+            if not pending.accepted:
+                self.events.append({"t_s": None, "event": f"rate request: {pending.message()}"})
 
     def preflight(self) -> None:
         """A hovering start's GUIDED, arm, take-off and settle, sending targets meanwhile."""
@@ -255,6 +256,7 @@ class Flight:
             tick = self.schedule.tick(t)
             self.queue.extend(tick.events)
             if tick.finished:
+                self.progress.update(t, duration, self.link.state, "")
                 break
             self.send_tick(tick)
             msgs = self.link.poll(TICK_S)
@@ -272,39 +274,68 @@ class Flight:
 
 # ------------------------------------------------------------------ progress
 class Progress:
-    """A one-line progress bar on a terminal, else one line per event."""
+    """A one-line progress bar on a terminal, else one line per event.
+
+    On a terminal the bar is redrawn in place (carriage return, erase to the end of the
+    line: ``ESC [ K``) at most every :attr:`REDRAW_S`; an event line replaces it and
+    the next update draws it again below; :meth:`close` draws the last state once more
+    and ends the line, so the terminal goes on on a fresh line. Elsewhere (a pipe, a
+    file) only the event lines are written, without control characters.
+    """
 
     WIDTH = 30
+    REDRAW_S = 0.2
 
     def __init__(self, stream: Any) -> None:
         self.stream = stream
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self._next = 0.0
+        self._last: str | None = None  # the bar as last drawn, or None
+        self._shown = False  # the bar is on the screen now
 
-    def update(self, t_s: float, duration_s: float | None, state: Any, note: str) -> None:
-        if not self.tty or time.monotonic() < self._next:
-            return
-        self._next = time.monotonic() + 0.2
+    @classmethod
+    def bar(cls, t_s: float, duration_s: float | None, state: Any, note: str) -> str:
+        """The bar's text: ``[###---]  t/duration s  MODE armed alt A m``."""
         if duration_s:
             done = min(1.0, max(0.0, t_s / duration_s))
-            n = round(done * self.WIDTH)
-            bar = f"[{'#' * n}{'-' * (self.WIDTH - n)}] {t_s:5.1f}/{duration_s:.1f} s"
+            n = round(done * cls.WIDTH)
+            head = (f"[{'#' * n}{'-' * (cls.WIDTH - n)}] "
+                    f"{done * duration_s:5.1f}/{duration_s:.1f} s")
         else:
-            bar = f"{note} {t_s:5.1f} s"
+            head = f"{note} {t_s:5.1f} s"
         alt = "-" if state.altitude_m is None else f"{state.altitude_m:6.2f} m"
         armed = "ARMED" if state.armed else "disarmed"
-        self.stream.write(f"\r{bar}  {state.mode_name or '-'} {armed} alt {alt}\x1b[K")
+        return f"{head}  {state.mode_text or '-'} {armed} alt {alt}"
+
+    def update(self, t_s: float, duration_s: float | None, state: Any, note: str) -> None:
+        """Redraw the bar (on a terminal, throttled) for scenario time ``t_s`` [s]."""
+        if not self.tty:
+            return
+        self._last = self.bar(t_s, duration_s, state, note)
+        if time.monotonic() >= self._next:
+            self._next = time.monotonic() + self.REDRAW_S
+            self._draw()
+
+    def _draw(self) -> None:
+        self.stream.write(f"\r{self._last}\x1b[K")
         self.stream.flush()
+        self._shown = True
 
     def event(self, t_s: float, text: str) -> None:
-        prefix = "\r\x1b[K" if self.tty else ""
+        """One line for an event (on a terminal in place of the bar)."""
+        prefix = "\r\x1b[K" if self._shown else ""
         self.stream.write(f"{prefix}t={t_s:6.2f} s  {text}\n")
         self.stream.flush()
+        self._shown = False
+        self._next = 0.0  # the bar comes back at the next update
 
     def close(self) -> None:
-        if self.tty:
-            self.stream.write("\r\x1b[K")
+        """The bar's last state, and the end of its line (idempotent)."""
+        if self.tty and self._last is not None:
+            self._draw()
+            self.stream.write("\n")
             self.stream.flush()
+        self._last, self._shown = None, False
 
 
 # ------------------------------------------------------------------ run folder
@@ -371,13 +402,16 @@ def run(args: argparse.Namespace) -> int:
         params = TimingParams(setpoint_rate_hz=args.rate, hover_settle_s=args.settle)
         ScenarioSchedule(scenario, params)  # a bad mode name fails before connecting
     except ValueError as exc:
-        raise _cli_error(f"fly: {exc}", EXIT_USAGE) from None
+        text = str(exc).replace("setpoint_rate_hz:", "--rate:")
+        raise _cli_error(f"fly: {text}", EXIT_USAGE) from None
+    if getattr(args, "tlog", None):
+        raise _cli_error(f"fly: it records RUN_DIR/{TLOG_NAME} itself; drop --tlog",
+                         EXIT_USAGE)
     out = Path(args.out) if args.out else Path("runs") / f"gcs-{scenario.name}"
     out.mkdir(parents=True, exist_ok=True)
     tlog = out / TLOG_NAME
     tlog.unlink(missing_ok=True)  # the link appends: a new run starts a new log
-    link = VehicleLink.connect(args.url, sysid=args.sysid, compid=args.compid,
-                               target=args.target, timeout_s=args.timeout, tlog_path=tlog)
+    link = open_link(args, tlog_path=tlog)
     progress = Progress(sys.stderr)
     flight = Flight(link, scenario, params, progress)
     from .cli import TerminatedError
@@ -417,11 +451,17 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="run folder (default: runs/gcs-SCENARIO)")
-    p.add_argument("--rate", type=float, default=TimingParams.setpoint_rate_hz,
-                   metavar="HZ", help="set-point send rate (default 10 Hz; sticks 25 Hz)")
-    p.add_argument("--settle", type=float, default=TimingParams.hover_settle_s, metavar="S",
-                   help="hovering start: time from take-off to the scenario's start [s]")
-    p.add_argument("--ready-timeout", type=float, default=30.0, metavar="S",
-                   help="longest wait for the vehicle's pre-arm checks [s] (default 30)")
+    p.add_argument("--rate", type=positive_number, default=TimingParams.setpoint_rate_hz,
+                   metavar="HZ",
+                   help=f"set-point send rate [Hz], {MIN_SETPOINT_RATE_HZ:g} to 200 (default "
+                        f"%(default)g; the vehicle levels after {GUIDED_TIMEOUT_S:g} s "
+                        "without a target); sticks go at 25 Hz")
+    p.add_argument("--settle", type=non_negative_number, default=TimingParams.hover_settle_s,
+                   metavar="S",
+                   help="hovering start: time from the take-off command to the scenario's "
+                        "time 0 [s] (default %(default)g)")
+    p.add_argument("--ready-timeout", type=positive_number, default=30.0, metavar="S",
+                   help="longest wait for the vehicle's pre-arm checks [s] (default "
+                        "%(default)g)")
     p.set_defaults(func=run)
     return p

@@ -46,6 +46,10 @@ TLOG_NAME = "flight.tlog"
 EXIT_ERROR = 1
 
 
+ESTIMATE_LABEL = "vehicle estimate"
+"""What a tlog's position is (LOCAL_POSITION_NED: the flight controller's estimate)."""
+
+
 @dataclass(frozen=True)
 class PlotTitle:
     """What `quadsitl.plots.make_plots` reads of a scenario for its titles only."""
@@ -144,7 +148,7 @@ def write_series_folder(series: VehicleSeries, out_dir: str | Path, *,
     write_timeseries_csv(out / "timeseries.csv", cols)
     (out / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2, allow_nan=False)
                                       + "\n")
-    make_plots(cols, scenario, out, metrics)
+    make_plots(cols, scenario, out, metrics, trajectory_label=ESTIMATE_LABEL)
     return metrics
 
 
@@ -175,7 +179,9 @@ def write_csv_folder(csv: Path, out_dir: Path) -> dict[str, Any]:
     write_timeseries_csv(out_dir / "timeseries.csv", cols)
     (out_dir / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2,
                                                      allow_nan=False) + "\n")
-    make_plots(cols, PlotTitle(str(csv)), out_dir, metrics)
+    truth = any(key.startswith("true_") for key in cols)
+    make_plots(cols, PlotTitle(str(csv)), out_dir, metrics,
+               trajectory_label="true" if truth else ESTIMATE_LABEL)
     return metrics
 
 

@@ -8,7 +8,10 @@ does not import it) and asked, at each wall-clock tick, what is due at scenario 
 - the scenario's events (arm, disarm, takeoff, land, mode), each exactly once, in
   order, at the first tick at or after their time (as the flight controller's own
   scenario driver fires them, `firmware_py.scenario_driver`): ``arm`` also selects the
-  scenario's mode, GUIDED for set-point input, else the scenario's ``mode``;
+  scenario's mode, GUIDED for set-point input, else the scenario's ``mode``; a mode
+  event ``takeoff`` (the on-board TAKEOFF mode, which the vehicle reports as GUIDED
+  with the landed state TAKEOFF and does not offer as a mode over the link) becomes a
+  NAV_TAKEOFF to the vehicle's default altitude;
   ``fault`` events are not sent (a ground station cannot inject faults) and are
   reported as skipped. A vehicle flies GUIDED targets only in the air (ArduCopter's
   rule, and this flight controller's), so for set-point input without a ``takeoff``
@@ -17,7 +20,9 @@ does not import it) and asked, at each wall-clock tick, what is due at scenario 
 - set-points, resent at a fixed rate and at once when they change: for
   ``input = "setpoint"`` an :class:`AltitudeTarget` (SET_POSITION_TARGET_LOCAL_NED,
   z = -altitude, yaw) and, if the scenario commands roll or pitch, an
-  :class:`AttitudeTarget` (SET_ATTITUDE_TARGET quaternion); for ``input = "sticks"``
+  :class:`AttitudeTarget` (SET_ATTITUDE_TARGET quaternion), at least once a second:
+  the vehicle levels a tilt when no attitude target came for ``GUID_TIMEOUT``
+  (:data:`GUIDED_TIMEOUT_S`), as ArduCopter does; for ``input = "sticks"``
   :class:`gcs.sticks.Sticks` for MANUAL_CONTROL, at a rate well above the flight
   controller's stick-loss timeout.
 
@@ -43,16 +48,25 @@ __all__ = [
     "TimingParams",
     "euler_to_quaternion",
     "vehicle_mode_name",
+    "GUIDED_TIMEOUT_S",
+    "MIN_SETPOINT_RATE_HZ",
 ]
 
 MODE_NAMES = {
     "stabilize": "STABILIZE", "stabilized": "STABILIZE",
     "althold": "ALT_HOLD", "alt_hold": "ALT_HOLD",
     "guided": "GUIDED", "offboard": "GUIDED",
-    "land": "LAND", "takeoff": "TAKEOFF",
+    "land": "LAND",
 }
 """Scenario mode names (the aliases `firmware_py.scenario_driver` accepts) -> the names
-the flight controller reports (ArduCopter's, plus TAKEOFF)."""
+the flight controller reports (ArduCopter's)."""
+TAKEOFF_MODE = "takeoff"
+"""The scenario mode name of the on-board take-off: sent as NAV_TAKEOFF, not as a mode."""
+GUIDED_TIMEOUT_S = 3.0
+"""The vehicle's ``GUID_TIMEOUT`` [s]: it levels a tilt without a new attitude target."""
+MIN_SETPOINT_RATE_HZ = 1.0
+"""Slowest set-point rate [Hz]: three targets per :data:`GUIDED_TIMEOUT_S`, so one lost
+datagram or a busy moment does not level the vehicle."""
 
 SENT_ACTIONS = ("arm", "disarm", "takeoff", "land", "mode")
 
@@ -68,7 +82,16 @@ def vehicle_mode_name(name: str) -> str:
     key = name.strip().lower().replace("-", "_")
     if key in MODE_NAMES:
         return MODE_NAMES[key]
+    if key == TAKEOFF_MODE:
+        raise ValueError(f"flight mode {name!r}: a take-off is no mode over the link (the "
+                         "vehicle takes off in GUIDED); use a takeoff event")
     raise ValueError(f"unknown flight mode {name!r}: use one of {sorted(MODE_NAMES)}")
+
+
+def _is_takeoff(ev: Any) -> bool:
+    """A ``takeoff`` event, or a ``mode`` event to the on-board take-off mode."""
+    return ev.action == "takeoff" or (
+        ev.action == "mode" and str(ev.name).strip().lower() == TAKEOFF_MODE)
 
 
 def euler_to_quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float
@@ -88,7 +111,8 @@ class TimingParams:
     Attributes
     ----------
     setpoint_rate_hz : float
-        GUIDED set-points are resent at this rate [Hz] (and at once on a change).
+        GUIDED set-points are resent at this rate [Hz] (and at once on a change); at
+        least :data:`MIN_SETPOINT_RATE_HZ`.
     stick_rate_hz : float
         MANUAL_CONTROL rate [Hz]; keep it above 4 / stick-loss timeout (0.5 s).
     hover_settle_s : float
@@ -104,6 +128,11 @@ class TimingParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 < v <= 200.0):
                 raise ValueError(f"{name}: must be in (0, 200] Hz, got {v!r}")
+        if self.setpoint_rate_hz < MIN_SETPOINT_RATE_HZ:
+            raise ValueError(
+                f"setpoint_rate_hz: must be at least {MIN_SETPOINT_RATE_HZ:g} Hz (the vehicle "
+                f"levels after {GUIDED_TIMEOUT_S:g} s without an attitude target), got "
+                f"{self.setpoint_rate_hz!r}")
         v = self.hover_settle_s
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
             raise ValueError(f"hover_settle_s: must be a finite number >= 0, got {v!r}")
@@ -121,7 +150,7 @@ class EventStep:
         ``"arm"``, ``"disarm"``, ``"takeoff"``, ``"land"``, ``"mode"``, ``"settle"``
         (wait ``duration_s``) or ``"skip"`` (an event a ground station cannot send).
     altitude_m : float or None
-        Take-off altitude [m] above home.
+        Take-off altitude [m] above home (``"takeoff"``: None for the vehicle's default).
     mode : str or None
         Vehicle mode name (``"mode"``; for ``"arm"`` the mode to select after arming).
     duration_s : float or None
@@ -209,7 +238,7 @@ class ScenarioSchedule:
         self._arm_mode = vehicle_mode_name(scenario.mode) if self._sticks else "GUIDED"
         events = sorted(scenario.events, key=lambda ev: ev.t_s)
         self._implicit_takeoff = (not self._sticks and scenario.start != "hover"
-                                  and not any(ev.action == "takeoff" for ev in events))
+                                  and not any(_is_takeoff(ev) for ev in events))
         self._steps = tuple(step for ev in events for step in self._event_steps(ev))
         self._attitude = any(c in scenario.channels for c in ("roll", "pitch"))
         rate = self.params.stick_rate_hz if self._sticks else self.params.setpoint_rate_hz
@@ -296,6 +325,9 @@ class ScenarioSchedule:
         if ev.action == "takeoff":
             return (EventStep(t, "takeoff", altitude_m=float(ev.altitude_m)),)
         if ev.action == "mode":
+            if ev.name.strip().lower() == TAKEOFF_MODE:
+                return (EventStep(t, "takeoff", note="mode takeoff: NAV_TAKEOFF to the "
+                                                      "vehicle's default altitude"),)
             return (EventStep(t, "mode", mode=vehicle_mode_name(ev.name)),)
         if ev.action in ("disarm", "land"):
             return (EventStep(t, ev.action),)

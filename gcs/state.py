@@ -31,6 +31,7 @@ MAX_TEXTS = 8
 
 LANDED_STATE_NAMES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
 """MAV_LANDED_STATE (common.xml)."""
+LANDED_TAKEOFF, LANDED_LANDING = 3, 4
 SEVERITY_NAMES = {0: "EMERGENCY", 1: "ALERT", 2: "CRITICAL", 3: "ERROR", 4: "WARNING",
                   5: "NOTICE", 6: "INFO", 7: "DEBUG"}
 """MAV_SEVERITY (common.xml)."""
@@ -152,6 +153,23 @@ class VehicleState:
         if self.landed_state is None:
             return None
         return LANDED_STATE_NAMES.get(self.landed_state, str(self.landed_state))
+
+    @property
+    def activity(self) -> str | None:
+        """What the landed state adds to the mode: ``"taking off"`` (TAKEOFF),
+        ``"landing"`` (LANDING, outside LAND mode, which says it already), else None."""
+        if self.landed_state == LANDED_TAKEOFF:
+            return "taking off"
+        if self.landed_state == LANDED_LANDING and self.mode_name != "LAND":
+            return "landing"
+        return None
+
+    @property
+    def mode_text(self) -> str | None:
+        """The mode as a person reads it: ``"GUIDED (taking off)"``, ``"ALT_HOLD"``."""
+        if self.mode_name is None:
+            return None
+        return self.mode_name + (f" ({self.activity})" if self.activity else "")
 
     @property
     def on_ground(self) -> bool | None:

@@ -12,9 +12,9 @@ When the sticks stop (the command ends), the flight controller sees its stick in
 after ``COM_RC_LOSS_T`` (0.5 s) and applies its RC-loss failsafe (landing, unless the
 mode is exempt): as when a transmitter is switched off.
 
-Commands sent while streaming (the mode switch, arm and disarm keys) use
-:class:`PendingCommand`: the retry rules of :class:`gcs.commands.CommandRetry` without
-blocking, so the sticks keep flowing while an acknowledgement is awaited.
+Commands sent while streaming (the mode switch, arm and disarm keys) are the link's
+non-blocking ones (:class:`gcs.link_commands.PendingCommand`, advanced by each poll of
+the streaming loop), so the sticks keep flowing while an acknowledgement is awaited.
 """
 
 from __future__ import annotations
@@ -27,14 +27,13 @@ import sys
 import termios
 import time
 import tty
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from pymavlink import mavutil
 
-from .commands import CommandRetry, result_name
-from .link import VehicleLink, open_link
+from .link import PendingCommand, VehicleLink, open_link
 from .sticks import (
     KEY_HELP,
     StickError,
@@ -47,16 +46,14 @@ from .sticks import (
     validate_sticks,
 )
 
-__all__ = ["PendingCommand", "StickStreamer", "register", "run"]
+__all__ = ["StickStreamer", "register", "run"]
 
 M = mavutil.mavlink
-FORCE_MAGIC = 21196
 EXIT_FAILED, EXIT_USAGE = 1, 2
 DEFAULT_RATE_HZ = 25.0
 MAX_RATE_HZ = 100.0
 MODE_DELAY_S = 0.3
 """Sticks flow this long before ``--mode`` is sent (the FC must have seen them) [s]."""
-REASON_WAIT_S = 0.3
 _REDRAW_S = 0.2
 
 
@@ -70,101 +67,6 @@ def _failed(message: str) -> Exception:
     from .cli import CliError
 
     return CliError(message, EXIT_FAILED)
-
-
-# ------------------------------------------------------------------ non-blocking commands
-class PendingCommand:
-    """One COMMAND_LONG in flight, advanced by :meth:`feed` from a streaming loop.
-
-    Parameters
-    ----------
-    link : VehicleLink
-    label : str
-        What to call it in messages (``"mode STABILIZE"``).
-    command : int
-        ``MAV_CMD`` number.
-    params : sequence of 7 floats
-    """
-
-    def __init__(self, link: VehicleLink, label: str, command: int,
-                 params: Sequence[float], *, retries: int = 3) -> None:
-        self.link, self.label, self.command = link, label, command
-        self.params = [float(v) for v in params]
-        self.retry = CommandRetry(command, retries=retries, interval_s=1.0,
-                                  progress_timeout_s=10.0)
-        self.sent_s = time.monotonic()
-        self._send(self.retry.start(self.sent_s))
-        self.finished_s: float | None = None
-
-    def _send(self, confirmation: int) -> None:
-        self.link.conn.mav.command_long_send(self.link.target_system,
-                                             self.link.target_component, self.command,
-                                             confirmation, *self.params)
-
-    def feed(self, msgs: Sequence[Any], now_s: float) -> None:
-        """Hand over what the link received; resend when due."""
-        for msg in msgs:
-            if (msg.get_type() == "COMMAND_ACK" and msg.get_srcSystem() == self.link.target_system
-                    and msg.target_system in (0, self.link.conn.source_system)):
-                self.retry.on_ack(msg.command, msg.result, now_s)
-        confirmation = self.retry.tick(now_s)
-        if confirmation is not None:
-            self._send(confirmation)
-        if self.retry.done and self.finished_s is None:
-            self.finished_s = now_s
-
-    @property
-    def accepted(self) -> bool:
-        return self.retry.done and self.retry.outcome.accepted
-
-    def settled(self, now_s: float) -> bool:
-        """Done, and for a refusal the vehicle's reason had a moment to arrive."""
-        if not self.retry.done:
-            return False
-        return self.accepted or self.reason() != "" or now_s - self.finished_s >= REASON_WAIT_S
-
-    def reason(self) -> str:
-        """The vehicle's latest warning-or-worse STATUSTEXT since the command was sent."""
-        texts = [t for t in self.link.state.texts_since(self.sent_s) if t.severity <= 4]
-        return texts[-1].text if texts else ""
-
-    def message(self) -> str:
-        """One line: ``"<label>: ACCEPTED"`` or the refusal with its reason."""
-        outcome = self.retry.outcome
-        if outcome is None:
-            return f"{self.label}: waiting"
-        if outcome.timed_out:
-            return (f"{self.label}: no answer after {outcome.attempts} attempts "
-                    f"({outcome.elapsed_s:.1f} s)")
-        name = result_name(outcome.result)
-        reason = "" if outcome.accepted else self.reason()
-        return f"{self.label}: {name}" + (f": {reason}" if reason else "")
-
-
-def arm_command(link: VehicleLink, arm: bool, force: bool = False) -> PendingCommand:
-    """ARM/DISARM as a :class:`PendingCommand`."""
-    label = ("arm" if arm else "disarm") + (" (force)" if force else "")
-    return PendingCommand(link, label, M.MAV_CMD_COMPONENT_ARM_DISARM,
-                          (1 if arm else 0, FORCE_MAGIC if force else 0, 0, 0, 0, 0, 0))
-
-
-def mode_command(link: VehicleLink, name: str) -> PendingCommand:
-    """DO_SET_MODE to ``name`` (the vehicle's mode table; UnknownModeError if absent)."""
-    number = link.state.modes.number(name)
-    return PendingCommand(link, f"mode {name.upper()}", M.MAV_CMD_DO_SET_MODE,
-                          (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number, 0, 0, 0, 0, 0))
-
-
-def takeoff_command(link: VehicleLink, altitude_m: float) -> PendingCommand:
-    """NAV_TAKEOFF to ``altitude_m`` [m] above home."""
-    return PendingCommand(link, f"takeoff {altitude_m:g} m", M.MAV_CMD_NAV_TAKEOFF,
-                          (0, 0, 0, math.nan, math.nan, math.nan, altitude_m))
-
-
-def land_command(link: VehicleLink) -> PendingCommand:
-    """NAV_LAND where the vehicle is."""
-    return PendingCommand(link, "land", M.MAV_CMD_NAV_LAND,
-                          (0, 0, 0, math.nan, math.nan, math.nan, math.nan))
 
 
 # ------------------------------------------------------------------ streaming
@@ -252,14 +154,12 @@ def stream_for(streamer: StickStreamer, sticks: Sticks, duration_s: float,
     pending: PendingCommand | None = None
     while time.monotonic() < end or (mode is not None and (
             pending is None or not pending.settled(time.monotonic()))):
-        msgs = streamer.step(sticks, until_s=end if pending is None else None)
+        streamer.step(sticks, until_s=end if pending is None else None)
         now = time.monotonic()
         if mode is not None and pending is None and now - start >= MODE_DELAY_S:
-            pending = mode_command(link, mode)
-        if pending is not None:
-            pending.feed(msgs, now)
-            if pending.settled(now) and not pending.accepted:
-                raise _failed(pending.message())
+            pending = link.mode_start(mode)
+        if pending is not None and pending.settled(now) and not pending.accepted:
+            raise _failed(pending.message())
 
 
 def _check_args(args: argparse.Namespace) -> Sticks:
@@ -297,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"sent {streamer.sent} {kind} in {elapsed:.1f} s: throttle {sticks.throttle:.2f}"
               f" roll {sticks.roll:+.2f} pitch {sticks.pitch:+.2f} yaw {sticks.yaw:+.2f}")
         print(f"  {streamer.summary()}")
-        print(f"  now {s.mode_name or '-'} {'ARMED' if s.armed else 'disarmed'}; stick input "
+        print(f"  now {s.mode_text or '-'} {'ARMED' if s.armed else 'disarmed'}; stick input "
               "stops: the vehicle's RC-loss failsafe applies")
     return 0
 
@@ -353,22 +253,20 @@ def interactive_loop(link: VehicleLink, streamer: StickStreamer, sticks: Sticks,
                 continue
             if action.kind == "quit":
                 return note
-            if pending is not None and not pending.retry.done:
+            if pending is not None:
                 note = f"busy: {pending.label}"
                 continue
             try:
-                pending = (mode_command(link, action.mode) if action.kind == "mode"
-                           else arm_command(link, action.kind == "arm"))
+                pending = (link.mode_start(action.mode) if action.kind == "mode"
+                           else link.arm_start(action.kind == "arm"))
             except ValueError as exc:
                 note = str(exc)
                 continue
             note = f"{pending.label}: sent"
-        msgs = streamer.step(sticks, until_s=time.monotonic() + 0.02)
+        streamer.step(sticks, until_s=time.monotonic() + 0.02)
         now = time.monotonic()
-        if pending is not None and not pending.settled(now):
-            pending.feed(msgs, now)
-            if pending.settled(now):
-                note = pending.message()
+        if pending is not None and pending.settled(now):
+            note, pending = pending.message(), None
         if now >= next_draw:
             write(_screen(link, sticks, note))
             next_draw = now + _REDRAW_S
@@ -409,24 +307,33 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "stick", help="send RC-style stick set-points (or fly from the keyboard)",
         description="Send throttle/roll/pitch/yaw sticks as MANUAL_CONTROL (or "
-                    "RC_CHANNELS_OVERRIDE) for a time, or fly interactively.")
+                    "RC_CHANNELS_OVERRIDE) at --rate for --for seconds and print what the "
+                    "vehicle did, or fly from the keyboard (--interactive). When the sticks "
+                    "stop, the vehicle's RC-loss failsafe applies after its COM_RC_LOSS_T "
+                    "(0.5 s).")
     p.add_argument("--throttle", type=_float, default=0.0, metavar="T",
-                   help="throttle stick 0..1 (ALT_HOLD: 0.5 holds altitude)")
-    p.add_argument("--roll", type=_float, default=0.0, metavar="R", help="-1..1, + right")
+                   help="throttle stick 0..1 (default 0; in ALT_HOLD 0.5 holds altitude)")
+    p.add_argument("--roll", type=_float, default=0.0, metavar="R",
+                   help="roll stick -1..1, + right (default 0)")
     p.add_argument("--pitch", type=_float, default=0.0, metavar="P",
-                   help="-1..1, + forward (nose down)")
-    p.add_argument("--yaw", type=_float, default=0.0, metavar="Y", help="-1..1, + right")
-    p.add_argument("--for", dest="duration", type=_float, default=None, metavar="SECONDS",
-                   help="how long to send them")
+                   help="pitch stick -1..1, + forward, nose down (default 0)")
+    p.add_argument("--yaw", type=_float, default=0.0, metavar="Y",
+                   help="yaw stick -1..1, + right (default 0)")
+    p.add_argument("--for", dest="duration", type=_float, default=None, metavar="S",
+                   help="how long to send them [s], up to 3600 (needed without "
+                        "--interactive)")
     p.add_argument("--rate", type=_float, default=DEFAULT_RATE_HZ, metavar="HZ",
-                   help=f"send rate (default {DEFAULT_RATE_HZ:g} Hz)")
+                   help=f"send rate [Hz], up to {MAX_RATE_HZ:g} (default {DEFAULT_RATE_HZ:g})")
     p.add_argument("--rc-override", action="store_true",
                    help="send RC_CHANNELS_OVERRIDE (PWM, AETR) instead of MANUAL_CONTROL")
     p.add_argument("--expo", type=_float, default=0.0, metavar="E",
                    help="stick expo 0..1 for roll/pitch/yaw (default 0, linear)")
     p.add_argument("--mode", default=None, metavar="NAME",
-                   help="switch to this flight mode once the sticks flow (e.g. STABILIZE)")
+                   help="switch to this flight mode once the sticks flow (STABILIZE, "
+                        "ALT_HOLD, GUIDED, LAND)")
     p.add_argument("--interactive", action="store_true",
-                   help="fly from the keyboard: " + KEY_HELP)
+                   help="fly from the keyboard in this terminal (the keys are shown on "
+                        "screen: w/s throttle, a/d yaw, arrows pitch and roll, 1 arm, "
+                        "0 disarm, m mode, q quit)")
     p.set_defaults(func=run)
     return p

@@ -7,7 +7,7 @@ attributes); :func:`vehicle_series` turns them into the columns that
 `quadsitl.metrics` and `quadsitl.plots` read, and :func:`series_metrics` measures them.
 
 Which vehicle
-    The sender of the first HEARTBEAT that is not a ground station (``type`` !=
+    The sender of the first HEARTBEAT of an autopilot (component 1, ``type`` !=
     MAV_TYPE_GCS, ``autopilot`` != MAV_AUTOPILOT_INVALID), or of a given system id.
     Only its messages are used (a tlog also holds what ground stations sent).
 Time
@@ -53,6 +53,7 @@ __all__ = ["TlogError", "TlogRecord", "VehicleSeries", "series_metrics", "vehicl
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
+AUTOPILOT_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1: the component that is the vehicle
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 POSITION_TARGET_IGNORE_Z = 4
 POSITION_TARGET_IGNORE_YAW = 1024
@@ -130,13 +131,16 @@ class VehicleSeries:
 
 def find_vehicle(records: Iterable[TlogRecord], system: int | None = None
                  ) -> TlogRecord | None:
-    """The first vehicle HEARTBEAT (of ``system`` if given), or None."""
+    """The first vehicle HEARTBEAT (of ``system`` if given), or None: as
+    :func:`gcs.link.is_vehicle_heartbeat` picks the vehicle on a live link."""
     for r in records:
         if r.type != "HEARTBEAT":
             continue
         if getattr(r.msg, "type", None) == MAV_TYPE_GCS:
             continue
         if getattr(r.msg, "autopilot", None) == MAV_AUTOPILOT_INVALID:
+            continue
+        if r.src_component != AUTOPILOT_COMPONENT:  # a camera, gimbal or companion
             continue
         if system is None or r.src_system == system:
             return r

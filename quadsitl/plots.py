@@ -15,7 +15,9 @@ is left out):
 ``esc_0`` .. ``esc_3``
     Motor commands [0, 1] (PX4 quad-X order).
 ``north_m``, ``east_m`` and ``down_m`` (or ``true_altitude_m``)
-    True position in NED [m]; the 3D plot shows east, north, up (right-handed).
+    Position in NED [m] (the true one in a simulated run; ``trajectory_label`` of
+    :func:`make_plots` says which it is); the 3D plot shows east, north, up
+    (right-handed).
 
 A set-point column that is missing is drawn from the scenario instead when its input is
 ``"setpoint"``.
@@ -57,7 +59,8 @@ def as_columns(data: Any) -> dict[str, np.ndarray]:
 
 
 def make_plots(columns: Any, scenario: Any | None, out_dir: str | Path,
-               metrics: Mapping[str, Any] | None = None) -> list[Path]:
+               metrics: Mapping[str, Any] | None = None, *,
+               trajectory_label: str = "true") -> list[Path]:
     """Write the run's PNG plots into ``out_dir``; return the written paths.
 
     Parameters
@@ -71,12 +74,15 @@ def make_plots(columns: Any, scenario: Any | None, out_dir: str | Path,
     metrics : mapping, optional
         The :func:`quadsitl.metrics.run_metrics` result; its per-channel numbers are
         printed on the response plots.
+    trajectory_label : str
+        What the position columns are, for the 3D plot's title: ``"true"`` (a simulated
+        run's truth) or e.g. ``"vehicle estimate"`` (a telemetry log's position).
 
     Returns
     -------
     list of Path
         ``altitude.png``, ``attitude.png``, ``motors.png``, ``trajectory_3d.png``, each
-        only if its columns are present.
+        only if its columns are present; each PNG's ``Title`` text chunk holds its title.
     """
     cols = as_columns(columns)
     if "time_s" not in cols:
@@ -89,14 +95,24 @@ def make_plots(columns: Any, scenario: Any | None, out_dir: str | Path,
     title = _title(scenario)
     channel_metrics = (metrics or {}).get("channels", {})
     written = []
-    for name, draw in (("altitude.png", _plot_altitude), ("attitude.png", _plot_attitude),
-                       ("motors.png", _plot_motors), ("trajectory_3d.png", _plot_3d)):
-        fig = draw(cols, title, channel_metrics)
+    if not str(trajectory_label).strip():
+        raise ValueError("trajectory_label: must not be empty")
+    figures = (("altitude.png", _plot_altitude(cols, title, channel_metrics)),
+               ("attitude.png", _plot_attitude(cols, title, channel_metrics)),
+               ("motors.png", _plot_motors(cols, title, channel_metrics)),
+               ("trajectory_3d.png", _plot_3d(cols, title, trajectory_label)))
+    for name, fig in figures:
         if fig is not None:
             FigureCanvasAgg(fig)
-            fig.savefig(out / name, dpi=_DPI)
+            fig.savefig(out / name, dpi=_DPI, metadata={"Title": _figure_title(fig)})
             written.append(out / name)
     return written
+
+
+def _figure_title(fig: Figure) -> str:
+    """The figure's title on one line (the PNG's ``Title`` text chunk)."""
+    text = fig.get_suptitle() or (fig.axes[0].get_title() if fig.axes else "")
+    return " ".join(text.split())
 
 
 def _title(scenario: Any | None) -> str:
@@ -190,7 +206,7 @@ def _plot_motors(cols, title, metrics) -> Figure | None:
     return fig
 
 
-def _plot_3d(cols, title, metrics) -> Figure | None:
+def _plot_3d(cols, title, label: str) -> Figure | None:
     if "north_m" not in cols or "east_m" not in cols:
         return None
     if "down_m" in cols:
@@ -209,7 +225,7 @@ def _plot_3d(cols, title, metrics) -> Figure | None:
     ax.set_ylabel("north [m]")
     ax.set_zlabel("up [m]")
     ax.legend(loc="upper left", fontsize="small")
-    ax.set_title(f"3D trajectory (true)\n{title}", fontsize="medium")
+    ax.set_title(f"3D trajectory ({label})\n{title}", fontsize="medium")
     return fig
 
 

@@ -177,7 +177,7 @@ def test_no_vehicle_on_the_port_exits_3(stack):
 
 def test_another_target_system_is_no_vehicle(stack):
     _one_line_error(gcs(stack, "--target", "2", "--timeout", "1.5", "status"),
-                    EXIT_NO_VEHICLE, "no heartbeat from vehicle 2")
+                    EXIT_NO_VEHICLE, "no heartbeat from vehicle 2", "(heard vehicle 1)")
 
 
 def test_udpout_talks_first_to_the_vehicles_gcs_port(stack):
@@ -247,7 +247,9 @@ def test_param_list_pattern_and_save_load_round_trip(stack, tmp_path):
 def test_arm_take_off_hold_change_mode_land_and_disarm(stack, tmp_path):
     tlog = tmp_path / "session.tlog"
     _arm_when_ready(stack, tlog)
-    assert "Taking off to 5 m" in _ok(gcs(stack, "takeoff", "5", tlog=tlog))
+    # the take-off is flown in GUIDED, and the landed state says it is one
+    assert "Taking off to 5 m (mode GUIDED, taking off)" in _ok(
+        gcs(stack, "takeoff", "5", tlog=tlog))
     reached = _ok(gcs(stack, "wait", "--alt", "5", "--within", "0.2", "--max", "40", tlog=tlog))
     assert "Reached" in reached
     status = _ok(gcs(stack, "status", tlog=tlog))

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import pty
+import re
 import select
 import subprocess
 import sys
@@ -225,14 +226,56 @@ def test_an_unknown_mode_for_the_sticks_exits_2(stack):
     assert proc.returncode == EXIT_USAGE and "ACROBATIC" in proc.stderr
 
 
+def _run_with_terminal_stderr(argv: list[str], timeout_s: float) -> tuple[int, str, str]:
+    """Run ``argv`` with stdout on a pipe and stderr on a pseudo-terminal (as a user's
+    shell does with ``> file``); the exit code, stdout and what the terminal got."""
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=slave, stdin=subprocess.DEVNULL,
+                            cwd=ROOT, start_new_session=True)
+    os.close(slave)
+    screen = b""
+    try:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            assert time.monotonic() < deadline, screen[-2000:]
+            if select.select([master], [], [], 0.2)[0]:
+                try:
+                    chunk = os.read(master, 65536)
+                except OSError:  # the child closed the terminal's other end
+                    chunk = b""
+                if not chunk and proc.poll() is not None:
+                    break
+                screen += chunk
+            elif proc.poll() is not None:
+                break
+        out = proc.stdout.read().decode()
+        code = proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5)
+        proc.stdout.close()
+        os.close(master)
+    return code, out, screen.decode(errors="replace")
+
+
 @pytest.mark.slow
 def test_fly_a_step_scenario_in_real_time_writes_the_run_folder(stack, tmp_path):
     scenario = tmp_path / "step.toml"
     scenario.write_text(STEP_SCENARIO)
     run = tmp_path / "run"
-    out = _ok(gcs(stack, "fly", str(scenario), "--out", str(run), "--settle", "6",
-                  timeout_s=120.0))
-    assert "run folder" in out
+    code, out, term = _run_with_terminal_stderr(
+        _cmd(stack, "fly", str(scenario), "--out", str(run), "--settle", "6"), 120.0)
+    print(out, term)
+    assert code == EXIT_OK and "run folder" in out
+    # the progress bar on the terminal: redrawn in place, ended by a newline, no garbage
+    term = term.replace("\r\n", "\n")
+    assert term.endswith("\n") and "\x1b[K" in term
+    leftover = term.replace("\x1b[K", "").replace("\r", "").replace("\n", "")
+    assert leftover.isprintable(), repr(leftover)
+    last = term.rstrip("\n").rsplit("\n", 1)[-1].rsplit("\r", 1)[-1].replace("\x1b[K", "")
+    assert last.startswith("[" + "#" * 30 + "]  11.0/11.0 s"), last
+    assert re.search(r"\r\x1b\[Kt=  8\.\d\d s  land: ACCEPTED\n", term)  # over the bar
     for name in ("flight.tlog", "timeseries.csv", "metrics.json", "altitude.png",
                  "attitude.png", "motors.png", "trajectory_3d.png"):
         assert (run / name).stat().st_size > 100, name
@@ -244,8 +287,15 @@ def test_fly_a_step_scenario_in_real_time_writes_the_run_folder(stack, tmp_path)
     assert alt["steady_state_error"] < 0.15
     assert [e["event"] for e in metrics["events"]][-1] == "land: ACCEPTED"
     assert metrics["sent"]["position_targets"] > 100
-    header = (run / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert {"time_s", "sp_altitude_m", "est_altitude_m", "est_roll_deg", "esc_0"} <= set(header)
+    rows = (run / "timeseries.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    assert {"time_s", "sp_altitude_m", "est_altitude_m", "est_roll_deg", "esc_0",
+            "target_altitude_m"} <= set(header)
+    # the vehicle's own targets (POSITION_TARGET_LOCAL_NED) follow what was sent
+    col_t, col_target = header.index("time_s"), header.index("target_altitude_m")
+    targets = [(float(r.split(",")[col_t]), r.split(",")[col_target]) for r in rows[1:]]
+    late = [float(v) for t, v in targets if 4.0 < t < 7.5 and v]
+    assert late and all(abs(v - 3.0) < 0.01 for v in late)
     dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
                            "ATTITUDE,SET_POSITION_TARGET_LOCAL_NED", str(run / "flight.tlog")],
                           capture_output=True, text=True, timeout=60)

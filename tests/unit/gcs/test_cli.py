@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 import time
@@ -34,6 +35,8 @@ def test_the_compose_command_line_parses():
     ["--sysid", "0", "status"], ["--sysid", "256", "status"], ["--timeout", "-1", "status"],
     ["watch", "--count", "0"], ["watch", "--rate", "0"], ["wait", "--within", "0"],
     ["wait", "--armed", "--disarmed"], ["param"], ["param", "set", "ALT_P"], [],
+    ["takeoff", "0"], ["takeoff", "-2"], ["wait", "--hold", "-1"], ["fly", "hover", "--rate", "0"],
+    ["fly", "hover", "--ready-timeout", "nan"],
 ])
 def test_bad_usage_exits_2_with_a_message(argv, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -86,3 +89,72 @@ def test_unopenable_url_is_a_one_line_error(capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("quad-gcs: no vehicle: cannot open 'udpin:999.1.1.1:1'")
     assert "\n" not in err
+
+
+def _commands(parser=None, path=()):
+    """Every (sub)command path and its parser: ``("param", "set")`` ..."""
+    parser = parser or build_parser()
+    out = [(path, parser)]
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                out += _commands(sub, (*path, name))
+    return out
+
+
+def _options(parser):
+    return [a for a in parser._actions
+            if a.option_strings and not isinstance(a, argparse._HelpAction)]
+
+
+COMMANDS = _commands()
+
+
+def test_every_command_is_there():
+    names = {" ".join(path) for path, _ in COMMANDS}
+    assert {"status", "watch", "arm", "disarm", "takeoff", "land", "mode", "wait", "param list",
+            "param get", "param set", "param save", "param load", "stick", "fly",
+            "plot"} <= names
+
+
+@pytest.mark.parametrize("path, parser", COMMANDS, ids=[" ".join(p) or "quad-gcs"
+                                                         for p, _ in COMMANDS])
+def test_every_help_exits_0_and_explains_every_option(path, parser, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([*path, "--help"])
+    assert exc.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert text.startswith(f"usage: quad-gcs {' '.join(path)}".rstrip())
+    assert parser.description, f"{path}: no description"
+    for action in _options(parser) + [a for a in parser._actions if not a.option_strings
+                                      and not isinstance(a, argparse._SubParsersAction)]:
+        name = action.option_strings[0] if action.option_strings else action.metavar
+        assert action.help, f"{path}: {name} has no help"
+        assert name in text
+        default = action.default
+        if action.option_strings and isinstance(default, (int, float)) and not isinstance(
+                default, bool):
+            assert f"default {default:g}" in text or f"default: {default:g}" in text, (
+                f"{path}: {name} does not say its default {default:g}")
+
+
+def test_the_main_help_lists_the_exit_codes(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    for code, words in ((0, "done"), (1, "refused"), (2, "bad usage"), (3, "no vehicle"),
+                        (4, "stopped answering"), (130, "interrupted")):
+        assert f"{code} " in out and words in out
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["mode", "takeoff"], "a take-off is no flight mode; use 'quad-gcs takeoff ALT'"),
+    (["fly", "hover", "--rate", "0.5"], "fly: --rate: must be at least 1 Hz"),
+    (["--tlog", "x.tlog", "fly", "hover"], "records RUN_DIR/flight.tlog itself"),
+])
+def test_values_that_cannot_work_fail_before_connecting(argv, words, capsys):
+    start = time.monotonic()
+    assert main(["--timeout", "30", *argv]) == EXIT_USAGE
+    assert time.monotonic() - start < 5
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("quad-gcs: ") and words in err and "\n" not in err

@@ -124,9 +124,15 @@ def test_result_names_follow_mav_result():
 
 # ------------------------------------------------------------------ modes
 @pytest.mark.parametrize("name, number", [("STABILIZE", 0), ("alt_hold", 2), (" Guided ", 4),
-                                          ("LAND", 9), ("TAKEOFF", 12), ("4", 4)])
+                                          ("LAND", 9), ("4", 4)])
 def test_mode_names_resolve_to_the_flight_controllers_numbers(name, number):
     assert ARDUCOPTER.number(name) == number
+
+
+def test_takeoff_is_no_mode_name_and_12_is_no_mode():
+    with pytest.raises(UnknownModeError, match="unknown mode 'TAKEOFF'"):
+        ARDUCOPTER.number("TAKEOFF")
+    assert ARDUCOPTER.name(12) == "MODE_12"
 
 
 def test_unknown_mode_name_lists_the_known_ones():

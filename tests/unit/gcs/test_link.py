@@ -25,14 +25,18 @@ ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
 
 
 class FakeVehicle:
-    """A vehicle (sysid 1, ArduPilot quadrotor) that answers as ``respond`` says."""
+    """A vehicle (by default sysid 1, component 1, ArduPilot quadrotor) that answers as
+    ``respond`` says; ``delay_s`` holds back its first heartbeat."""
 
-    def __init__(self, gcs_port: int, respond: Callable, custom_mode: int = 2) -> None:
+    def __init__(self, gcs_port: int, respond: Callable, custom_mode: int = 2, *,
+                 sysid: int = 1, compid: int = 1, mav_type: int = M.MAV_TYPE_QUADROTOR,
+                 autopilot: int = M.MAV_AUTOPILOT_ARDUPILOTMEGA, delay_s: float = 0.0) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.05)
         self.gcs = ("127.0.0.1", gcs_port)
-        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav_type, self.autopilot, self.delay_s = mav_type, autopilot, delay_s
         self.parser = mavlink.MAVLink(None)
         self.respond = respond
         self.custom_mode = custom_mode
@@ -47,11 +51,11 @@ class FakeVehicle:
     def _heartbeat(self):
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
             M.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
-        return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        return M.MAVLink_heartbeat_message(self.mav_type, self.autopilot,
                                            base, self.custom_mode, M.MAV_STATE_STANDBY, 3)
 
     def _run(self) -> None:
-        next_hb = 0.0
+        next_hb = time.monotonic() + self.delay_s
         while not self._stop.is_set():
             if time.monotonic() >= next_hb:
                 self.send(self._heartbeat())
@@ -253,3 +257,93 @@ def test_bad_connect_arguments_are_refused():
         VehicleLink.connect("udpin:127.0.0.1:1", sysid=0)
     with pytest.raises(ValueError, match="timeout_s"):
         VehicleLink.connect("udpin:127.0.0.1:1", timeout_s=math.nan)
+
+
+# ------------------------------------------------------------------ which vehicle
+def silent(vehicle, msg) -> list:
+    """A vehicle that answers nothing."""
+    return []
+
+
+def test_a_ground_station_and_other_components_are_not_taken_for_the_vehicle(port):
+    with (FakeVehicle(port, silent, sysid=254, compid=190, mav_type=M.MAV_TYPE_GCS,
+                      autopilot=M.MAV_AUTOPILOT_INVALID),
+          FakeVehicle(port, silent, compid=154, mav_type=M.MAV_TYPE_GIMBAL,
+                      autopilot=M.MAV_AUTOPILOT_INVALID),
+          FakeVehicle(port, silent, compid=191, mav_type=M.MAV_TYPE_ONBOARD_CONTROLLER),
+          FakeVehicle(port, silent, sysid=3, mav_type=M.MAV_TYPE_GCS),
+          FakeVehicle(port, silent, custom_mode=4, delay_s=1.0)):
+        start = time.monotonic()
+        with _connect(port) as link:
+            assert time.monotonic() - start > 0.8  # it waited for the autopilot itself
+            assert (link.target_system, link.target_component) == (1, 1)
+            assert link.description == "vehicle 1 (QUADROTOR, ARDUPILOTMEGA)"
+            link.poll(0.5)
+            assert link.state.mode_name == "GUIDED"  # the companion's heartbeat is not it
+            assert link.other_vehicles == set()
+
+
+def test_the_first_vehicle_heard_is_picked_and_target_selects_the_other(port):
+    with (FakeVehicle(port, silent, sysid=2, custom_mode=9),
+          FakeVehicle(port, silent, custom_mode=0, delay_s=0.5)):
+        with _connect(port) as link:
+            assert link.target_system == 2
+            end = time.monotonic() + 1.5
+            while time.monotonic() < end:
+                link.poll(0.1)
+            assert link.other_vehicles == {1} and link.state.mode_name == "LAND"
+        with _connect(port, target=1) as link:
+            assert link.target_system == 1 and link.state.mode_name == "STABILIZE"
+
+
+def test_the_cli_says_which_vehicle_it_picked_when_it_heard_two(port, capsys):
+    from gcs.cli import main
+
+    with (FakeVehicle(port, silent, sysid=2), FakeVehicle(port, silent, delay_s=0.3)):
+        code = main(["--url", f"udpin:127.0.0.1:{port}", "--timeout", "5", "status",
+                     "--wait", "1"])
+    out, err = capsys.readouterr()
+    assert code == 0 and out.startswith("vehicle 2: ALT_HOLD")
+    assert err.strip() == ("quad-gcs: note: talked to vehicle 2 (QUADROTOR, ARDUPILOTMEGA), "
+                           "the first heard; also heard vehicle 1 (--target selects)")
+
+
+# ------------------------------------------------------------------ non-blocking commands
+def test_a_command_in_flight_does_not_stop_the_stick_stream(port):
+    def respond(v, m):  # the first try is lost; the resend is answered after 0.4 s
+        if m.get_type() == "COMMAND_LONG" and m.confirmation >= 1:
+            threading.Timer(0.4, lambda: v.send(_ack(M.MAV_RESULT_ACCEPTED))).start()
+        return []
+
+    with FakeVehicle(port, respond) as vehicle, _connect(port) as link:
+        start = time.monotonic()
+        pending = link.command_start(ARM, (1, 0, 0, 0, 0, 0, 0), label="arm")
+        assert time.monotonic() - start < 0.1 and not pending.done
+        with pytest.raises(ValueError, match="arm: still waiting"):
+            link.command_start(ARM, (1, 0, 0, 0, 0, 0, 0))  # acks could not be told apart
+        while not pending.settled(time.monotonic()) and time.monotonic() - start < 5:
+            link.send_manual_control(0, 0, 500, 0)
+            link.poll(0.04)
+        assert pending.accepted and pending.outcome.attempts == 2
+        assert pending.message() == "arm: ACCEPTED"
+        time.sleep(0.1)
+    sticks = [t for t, m in vehicle.received if m.get_type() == "MANUAL_CONTROL"]
+    assert len(sticks) > 20 and max(b - a for a, b in zip(sticks, sticks[1:])) < 0.2
+    assert [m.confirmation for m in vehicle.of_type("COMMAND_LONG")] == [0, 1]
+
+
+def test_a_refused_command_in_flight_reports_the_vehicles_reason(port):
+    def respond(v, m):
+        if m.get_type() != "COMMAND_LONG":
+            return []
+        return [_ack(M.MAV_RESULT_TEMPORARILY_REJECTED),
+                M.MAVLink_statustext_message(M.MAV_SEVERITY_WARNING, b"Not now", 0, 0)]
+
+    with FakeVehicle(port, respond), _connect(port) as link:
+        pending = link.arm_start(True)
+        while not pending.settled(time.monotonic()):
+            link.poll(0.05)
+        assert not pending.accepted
+        assert pending.message() == "arm: TEMPORARILY_REJECTED: Not now"
+        with pytest.raises(CommandError, match="arm: TEMPORARILY_REJECTED: Not now"):
+            pending.result()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from gcs.scenario_timing import (
+    GUIDED_TIMEOUT_S,
     AltitudeTarget,
     AttitudeTarget,
     ScenarioSchedule,
@@ -165,10 +166,31 @@ def test_quaternion_round_trips_through_euler_angles(angles):
 
 
 @pytest.mark.parametrize("kwargs", [{"setpoint_rate_hz": 0.0}, {"stick_rate_hz": math.nan},
-                                    {"hover_settle_s": -1.0}])
+                                    {"hover_settle_s": -1.0}, {"setpoint_rate_hz": 0.3}])
 def test_bad_timing_params_are_refused(kwargs):
     with pytest.raises(ValueError, match=next(iter(kwargs))):
         TimingParams(**kwargs)
+
+
+def test_set_points_are_sent_well_within_the_vehicles_guided_timeout():
+    # the slowest allowed rate still sends three targets per GUID_TIMEOUT (3 s)
+    sched = ScenarioSchedule(parse_scenario(STEP), TimingParams(setpoint_rate_hz=1.0))
+    sent = [t for t, tick in _run(sched, np.arange(0.0, 9.9, 0.05)) if tick.altitude]
+    assert max(np.diff(sent)) <= 1.0 + 1e-9 < GUIDED_TIMEOUT_S / 2
+    with pytest.raises(ValueError, match="levels after 3 s without an attitude target"):
+        TimingParams(setpoint_rate_hz=0.2)
+
+
+def test_a_takeoff_mode_event_becomes_a_nav_takeoff_to_the_vehicles_default():
+    s = parse_scenario(STEP.replace('action = "takeoff"\naltitude_m = 2.0',
+                                    'action = "mode"\nname = "takeoff"'))
+    steps = ScenarioSchedule(s).steps
+    assert [(x.action, x.altitude_m, x.mode) for x in steps[:2]] == [
+        ("arm", None, "GUIDED"), ("takeoff", None, None)]
+    assert "default altitude" in steps[1].note
+    assert [x.action for x in steps].count("takeoff") == 1  # no implicit one besides
+    with pytest.raises(ValueError, match="no mode over the link.*takeoff event"):
+        vehicle_mode_name("takeoff")
 
 
 def test_arming_for_set_points_from_the_ground_takes_off_to_the_altitude_set_point():

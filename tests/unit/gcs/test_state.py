@@ -140,6 +140,18 @@ def test_status_lines_show_what_a_person_needs():
     assert "heartbeat 1.0 s ago" in text and "[INFO] Takeoff to 5 m" in text
 
 
+@pytest.mark.parametrize("custom_mode, landed_state, shown", [
+    (4, 3, "GUIDED (taking off)"), (4, 2, "GUIDED"), (2, 4, "ALT_HOLD (landing)"),
+    (9, 4, "LAND"), (4, None, "GUIDED"),
+])
+def test_the_mode_shown_says_what_the_landed_state_adds(custom_mode, landed_state, shown):
+    s = VehicleState().updated("HEARTBEAT", _heartbeat(custom_mode=custom_mode, armed=True), 1.0)
+    if landed_state is not None:
+        s = s.updated("EXTENDED_SYS_STATE", Msg(landed_state=landed_state, vtol_state=0), 1.0)
+    assert s.mode_text == shown
+    assert status_lines(s, 1.5, system=1)[0].startswith(f"vehicle 1: {shown}  ARMED")
+
+
 def test_csv_rows_have_one_cell_per_column_and_empty_unknowns():
     s = VehicleState().updated("HEARTBEAT", _heartbeat(armed=True), 1.0)
     s = s.updated("STATUSTEXT", _text('say "hi", then go'), 1.0)

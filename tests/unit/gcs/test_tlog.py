@@ -63,6 +63,13 @@ def test_the_vehicle_is_the_first_non_gcs_heartbeat_and_others_are_ignored():
     assert np.nanmax(np.abs(s.columns["est_roll_deg"])) < 60.0  # the GCS's 3 rad is not used
 
 
+def test_a_heartbeat_of_another_component_is_not_the_vehicle():
+    gimbal = TlogRecord(WALL0, "HEARTBEAT", 7, 154, SimpleNamespace(
+        type=26, autopilot=3, base_mode=0, custom_mode=0))
+    s = vehicle_series([gimbal, *_flight()])
+    assert (s.system, s.component) == (1, 1)
+
+
 def test_rows_follow_attitude_and_time_counts_from_the_first_row():
     s = vehicle_series(_flight(n=30))
     t = s.columns["time_s"]
@@ -219,6 +226,11 @@ def test_plot_of_a_tlog_writes_csv_metrics_and_pngs(tmp_path, capsys):
     for png in ("altitude.png", "attitude.png", "motors.png", "trajectory_3d.png"):
         assert (out / png).stat().st_size > 1000
     assert "altitude: rise_time_s=" in capsys.readouterr().out
+    # a tlog's position is the vehicle's estimate, and the 3D plot says so
+    from PIL import Image
+
+    with Image.open(out / "trajectory_3d.png") as png:
+        assert png.text["Title"].startswith("3D trajectory (vehicle estimate) flight.tlog")
 
 
 @pytest.mark.parametrize("make, message", [
