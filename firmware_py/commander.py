@@ -14,8 +14,9 @@ Vehicle states and transitions (see ``_TRANSITIONS``)::
     DISARMED --arm in TAKEOFF mode-----> ARMED, then at once FLYING (default altitude)
     ARMED    --takeoff request / TAKEOFF mode-----------> FLYING (mode TAKEOFF)
     ARMED    --liftoff detected (thrust up, height)-----> FLYING, or LANDING in LAND
-    ARMED    --disarm / auto-disarm delay / RC lost-----> DISARMED
+    ARMED    --disarm / auto-disarm delay / RC lost / failed IMU or baro--> DISARMED
     FLYING   --land request / LAND mode / failsafe------> LANDING (mode LAND)
+    FLYING, LANDING --IMU failed (no attitude)----------> DISARMED (motors stopped)
     LANDING  --mode change away from LAND---------------> FLYING
     FLYING, LANDING --landed detected-------------------> ARMED (landed)
     FLYING, LANDING --forced disarm---------------------> DISARMED
@@ -51,10 +52,14 @@ Decisions (PX4-like where PX4 has an answer):
   vehicle disarms after ``land_disarm_delay_s`` (PX4 COM_DISARM_LAND, 2 s), in other
   modes after ``ground_idle_disarm_delay_s`` of idle thrust (PX4 COM_DISARM_PRFLT,
   10 s), which also applies after arming without taking off.
-- RC loss (detected elsewhere, in wall time) lands a flying vehicle unless its mode is
-  in ``rc_loss_exempt_modes`` (PX4 COM_RCL_EXCEPT, none by default) and disarms an
-  armed vehicle on the ground. The failsafe stays latched until RC returns; the
-  operator may still switch to GUIDED or ALT_HOLD (STABILIZE needs RC).
+- Failsafes (RC or GCS link lost: hold, then land; IMU, barometer or compass unhealthy
+  for a configurable time) are in :mod:`firmware_py.commander_failsafes`, which says
+  what a user sees. Without RC, arming is refused only where the sticks are needed
+  (STABILIZE), as PX4's COM_RC_IN_MODE does: ALT_HOLD and GUIDED arm from a GCS even
+  after RC used earlier was lost.
+- A new sensor time base (``CommanderInputs.rebased``: a restarted sender) shifts every
+  timer by the jump, so durations carry on; time going backwards without it is a
+  programming error.
 - Altitudes are positive up in the estimator's frame; the ground reference is the
   altitude tracked while on the ground with idle thrust and re-learnt at touchdown.
 """
@@ -64,6 +69,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from .commander_failsafes import FailsafesMixin
 from .commander_types import (
     _AIR_STATES,
     _MANUAL_MODES,
@@ -77,6 +83,7 @@ from .commander_types import (
     CommandResult,
     Event,
     FlightMode,
+    LinkLossAction,
     MavResult,
     Severity,
     VehicleState,
@@ -93,13 +100,14 @@ __all__ = [
     "CommanderParams",
     "Event",
     "FlightMode",
+    "LinkLossAction",
     "MavResult",
     "Severity",
     "VehicleState",
 ]
 
 
-class Commander:
+class Commander(FailsafesMixin):
     """Arming, mode and failsafe state machine; call :meth:`update` every control cycle.
 
     Parameters
@@ -110,8 +118,8 @@ class Commander:
 
     __slots__ = (
         "_p", "_state", "_mode", "_last", "_ground_m", "_takeoff_rel_m", "_takeoff_target_m",
-        "_airborne", "_landed_since_us", "_ground_since_us", "_rc_latched",
-        "_battery_latched", "_sensors_latched", "_events",
+        "_airborne", "_landed_since_us", "_ground_since_us", "_rc_latched", "_gcs_latched",
+        "_battery_latched", "_events", "_hold_why", "_hold_since_us", "_hold_lands", "_watch",
     )
 
     def __init__(self, params: CommanderParams | None = None) -> None:
@@ -132,8 +140,8 @@ class Commander:
         self._airborne = False
         self._landed_since_us: int | None = None
         self._ground_since_us: int | None = None
-        self._rc_latched = self._battery_latched = self._sensors_latched = False
         self._events: list[Event] = []
+        self._reset_failsafes()
 
     @property
     def params(self) -> CommanderParams:
@@ -185,20 +193,31 @@ class Commander:
         """
         if not isinstance(inputs, CommanderInputs):
             raise ValueError(f"inputs: expected CommanderInputs, got {type(inputs).__name__}")
-        if self._last is not None and inputs.time_us < self._last.time_us:
-            raise ValueError(f"time_us: went backwards from {self._last.time_us} to "
-                             f"{inputs.time_us}")
-        first = self._last is None
+        last = self._last
+        if last is not None and inputs.rebased:
+            self._shift_timers(inputs.time_us - last.time_us)
+        elif last is not None and inputs.time_us < last.time_us:
+            raise ValueError(f"time_us: went backwards from {last.time_us} to "
+                             f"{inputs.time_us} (without rebased)")
+        first = last is None
         self._last = inputs
         self._track_ground(inputs, first)
-        self._check_rc(inputs)
+        self._check_links(inputs)
         self._check_battery(inputs)
-        self._check_sensors(inputs)
+        self._check_sensor_failsafes(inputs)
         if self._state is VehicleState.ARMED:
             self._step_on_ground(inputs)
         elif self._state in _AIR_STATES:
             self._step_in_air(inputs)
         return self._output(inputs)
+
+    def _shift_timers(self, offset_us: int) -> None:
+        """Re-anchor every stored time stamp on a new time base (durations carry on)."""
+        if self._landed_since_us is not None:
+            self._landed_since_us += offset_us
+        if self._ground_since_us is not None:
+            self._ground_since_us += offset_us
+        self._shift_failsafe_timers(offset_us)
 
     def _track_ground(self, inp: CommanderInputs, first: bool) -> None:
         idle = inp.thrust_cmd_norm < self._p.landed_thrust_max_norm
@@ -250,24 +269,6 @@ class Commander:
         return _elapsed_s(self._landed_since_us, inp.time_us) >= p.landed_time_s
 
     # ------------------------------------------------------------- failsafes
-    def _check_rc(self, inp: CommanderInputs) -> None:
-        if not inp.rc_lost:
-            if self._rc_latched:
-                self._rc_latched = False
-                self._emit(Severity.INFO, "RC regained")
-            return
-        if self._rc_latched:
-            return
-        self._rc_latched = True
-        exempt = self._mode in self._p.rc_loss_exempt_modes
-        if self._state in _AIR_STATES and not exempt and self._mode is not FlightMode.LAND:
-            self._enter_land()
-            self._emit(Severity.CRITICAL, "Failsafe: RC lost, landing")
-        elif self._state is VehicleState.ARMED and not exempt:
-            self._disarm(Severity.CRITICAL, "Failsafe: RC lost, disarming")
-        else:
-            self._emit(Severity.WARNING, "RC lost")
-
     def _check_battery(self, inp: CommanderInputs) -> None:
         if not inp.battery_low or self._battery_latched:
             self._battery_latched = inp.battery_low
@@ -279,13 +280,6 @@ class Commander:
             self._emit(Severity.CRITICAL, "Failsafe: battery low, landing")
         else:
             self._emit(Severity.WARNING, "Battery low")
-
-    def _check_sensors(self, inp: CommanderInputs) -> None:
-        if inp.sensors_healthy or not self.armed:
-            self._sensors_latched = False
-        elif not self._sensors_latched:
-            self._sensors_latched = True
-            self._emit(Severity.CRITICAL, _sensors_text(inp, "Sensors unhealthy"))
 
     # -------------------------------------------------------------- requests
     def request_arm(self, force: bool = False) -> CommandResult:
@@ -335,9 +329,7 @@ class Commander:
 
     def _manual_arming_refusal(self, inp: CommanderInputs) -> str | None:
         limit = self._p.arm_throttle_max_norm
-        if inp.rc_lost:
-            return "RC lost"
-        if inp.throttle_stick_norm is None:
+        if not inp.rc_present:  # ALT_HOLD without RC: sticks centred (hold)
             return "STABILIZE needs RC" if self._mode is FlightMode.STABILIZE else None
         if inp.throttle_stick_norm > limit:
             return f"throttle not low ({inp.throttle_stick_norm:.2f} > {limit:.2f})"
@@ -386,13 +378,19 @@ class Commander:
             return _no(MavResult.UNSUPPORTED, f"Mode change denied: unknown mode {mode!r}")
         if new is FlightMode.LAND:
             return self.request_land()
+        if self.armed and self._baro_failed() and new is not FlightMode.STABILIZE:
+            return _no(MavResult.TEMPORARILY_REJECTED,
+                       f"Mode change denied: barometer failed, no {new.name}")
         if new is FlightMode.TAKEOFF:
             return self._request_takeoff_mode()
-        if new is self._mode:
-            return _ok(f"Mode {new.name}")
         rc_ok = self._last is not None and self._last.rc_present
         if new is FlightMode.STABILIZE and self.armed and not rc_ok:
             return _no(MavResult.TEMPORARILY_REJECTED, "Mode change denied: STABILIZE needs RC")
+        if self.failsafe_hold:  # the operator takes over (also re-selecting the mode)
+            self._end_hold()
+            self._emit(Severity.NOTICE, f"Failsafe hold ended by mode change: {new.name}")
+        if new is self._mode:
+            return _ok(f"Mode {new.name}")
         self._set_mode(new)
         return _ok(f"Mode {new.name}")
 
@@ -428,6 +426,8 @@ class Commander:
                        f"Takeoff denied: altitude {altitude_m:g} m outside {lo:g}..{hi:g} m")
         if not self.armed:
             return _no(MavResult.TEMPORARILY_REJECTED, "Takeoff denied: not armed")
+        if self._baro_failed():
+            return _no(MavResult.TEMPORARILY_REJECTED, "Takeoff denied: barometer failed")
         text = f"Takeoff to {altitude_m:g} m"
         repeat = (self._takeoff_rel_m is not None
                   and abs(self._takeoff_rel_m - altitude_m) < _SAME_ALTITUDE_M)
@@ -466,6 +466,7 @@ class Commander:
 
     def _set_mode(self, new: FlightMode) -> None:
         self._clear_takeoff()
+        self._end_hold()
         if self._state is VehicleState.LANDING:
             self._set_state(VehicleState.FLYING)
         self._mode = new
@@ -489,6 +490,7 @@ class Commander:
     def _disarm(self, severity: Severity, text: str) -> None:
         self._set_state(VehicleState.DISARMED)
         self._clear_takeoff()
+        self._end_hold()
         if self._mode in _TASK_MODES:
             self._mode = self._p.default_mode
         self._emit(severity, text)
@@ -509,7 +511,8 @@ class Commander:
             time_us=inp.time_us, state=self._state, mode=self._mode, armed=self.armed,
             landed=self._state in (VehicleState.DISARMED, VehicleState.ARMED),
             takeoff_target_m=self._takeoff_target_m, ground_altitude_m=self._ground_m,
-            failsafe=self._rc_latched or self._battery_latched, events=events)
+            failsafe=self._failsafe_active(), events=events,
+            failsafe_hold=self.failsafe_hold)
 
 
 def _elapsed_s(since_us: int | None, now_us: int) -> float:

@@ -22,6 +22,7 @@ __all__ = [
     "CommanderParams",
     "Event",
     "FlightMode",
+    "LinkLossAction",
     "MavResult",
     "Severity",
     "VehicleState",
@@ -75,6 +76,19 @@ class FlightMode(IntEnum):
 
 _MANUAL_MODES = frozenset({FlightMode.STABILIZE, FlightMode.ALT_HOLD})
 _TASK_MODES = frozenset({FlightMode.TAKEOFF, FlightMode.LAND})
+
+
+class LinkLossAction(IntEnum):
+    """What the vehicle does in the air when a link it has seen is lost (the numbers
+    are PX4's ``NAV_RCL_ACT`` / ``NAV_DLL_ACT`` codes for the same actions)."""
+
+    WARN = 0
+    """Only a status text (PX4 0, "disabled")."""
+    HOLD = 1
+    """Hold altitude and heading, level, until the link returns or the operator takes
+    over by a mode change (PX4 1, "hold")."""
+    LAND = 3
+    """Hold for ``failsafe_hold_s``, then LAND (PX4 3, "land", after COM_FAIL_ACT_T)."""
 
 
 class VehicleState(IntEnum):
@@ -208,6 +222,21 @@ class CommanderParams:
         Modes in which RC loss does not trigger the LAND failsafe.
     battery_low_lands : bool
         Whether a low battery in flight triggers a LAND failsafe (else only a warning).
+    rc_loss_action, gcs_loss_action : LinkLossAction
+        Response in the air to the loss of RC input / of the ground station's heartbeat
+        (PX4 NAV_RCL_ACT, NAV_DLL_ACT); only a link that was seen can be lost.
+    failsafe_hold_s : float
+        How long a link-loss failsafe holds before it lands (PX4 COM_FAIL_ACT_T) [s];
+        0 lands at once.
+    imu_fail_time_s : float
+        Accelerometer or gyro unhealthy this long while armed: no attitude, so the
+        motors are stopped (PX4's flight termination) [s] of sensor time.
+    baro_fail_time_s : float
+        Barometer unhealthy this long in the air: LAND on the inertial climb-rate
+        estimate [s] of sensor time.
+    mag_fail_time_s : float
+        Magnetometer unhealthy this long while armed: a warning that the heading may
+        drift; the vehicle keeps flying [s] of sensor time.
     """
 
     max_arming_tilt_rad: float = _param(math.radians(20.0), "rad", "max tilt to arm")
@@ -229,13 +258,30 @@ class CommanderParams:
     default_mode: FlightMode = _param(FlightMode.ALT_HOLD, "-", "start-up mode")
     rc_loss_exempt_modes: tuple[FlightMode, ...] = _param((), "-", "no RC failsafe here")
     battery_low_lands: bool = _param(False, "-", "low battery triggers LAND")
+    rc_loss_action: LinkLossAction = _param(LinkLossAction.LAND, "-",
+                                            "RC lost in the air: warn, hold, or hold then land")
+    gcs_loss_action: LinkLossAction = _param(
+        LinkLossAction.WARN, "-", "GCS lost in the air: warn, hold, or hold then land "
+        "(default warn, as PX4's NAV_DLL_ACT and ArduCopter's FS_GCS_ENABLE: one-shot "
+        "ground-station commands leave gaps longer than any sensible timeout)")
+    failsafe_hold_s: float = _param(5.0, "s", "link-loss hold before landing (0: land at once)")
+    imu_fail_time_s: float = _param(0.5, "s", "IMU unhealthy this long: motors stopped")
+    baro_fail_time_s: float = _param(1.0, "s", "baro unhealthy this long in the air: LAND")
+    mag_fail_time_s: float = _param(1.0, "s", "mag unhealthy this long: heading warning")
 
     def __post_init__(self) -> None:
         for name in ("max_arming_tilt_rad", "arm_throttle_max_norm", "hover_thrust_norm",
                      "landed_thrust_ratio", "landed_climb_rate_max_m_s", "landed_time_s",
                      "liftoff_height_m", "takeoff_altitude_min_m", "takeoff_tolerance_m",
-                     "land_descent_rate_m_s"):
+                     "land_descent_rate_m_s", "imu_fail_time_s", "baro_fail_time_s",
+                     "mag_fail_time_s"):
             _require(name, getattr(self, name), finite=True)
+        hold = self.failsafe_hold_s
+        if not (_is_finite_number(hold) and hold >= 0.0):
+            raise ValueError(f"failsafe_hold_s: must be a finite number >= 0, got {hold!r}")
+        for name in ("rc_loss_action", "gcs_loss_action"):
+            if not isinstance(getattr(self, name), LinkLossAction):
+                raise ValueError(f"{name}: must be a LinkLossAction, got {getattr(self, name)!r}")
         for name in ("landed_max_height_m", "land_disarm_delay_s",
                      "ground_idle_disarm_delay_s", "takeoff_altitude_max_m"):
             _require(name, getattr(self, name), finite=False)
@@ -293,6 +339,15 @@ class CommanderInputs:
         Battery below its low threshold.
     sensors_reason : str
         Why sensors are unhealthy (e.g. "baro timeout"); empty if unknown/healthy.
+    imu_healthy, baro_healthy, mag_healthy : bool
+        Per-sensor health (IMU: accelerometer and gyro), for the sensor failsafes.
+    imu_reason, baro_reason, mag_reason : str
+        Why that sensor is unhealthy (for the status text).
+    gcs_lost : bool
+        A ground station was heard and its heartbeat timed out (the shell, wall time).
+    rebased : bool
+        ``time_us`` starts a new time base (a restarted sender): the commander
+        re-anchors its timers instead of seeing time go backwards.
     """
 
     time_us: int
@@ -307,6 +362,14 @@ class CommanderInputs:
     rc_lost: bool = False
     battery_low: bool = False
     sensors_reason: str = ""
+    imu_healthy: bool = True
+    baro_healthy: bool = True
+    mag_healthy: bool = True
+    imu_reason: str = ""
+    baro_reason: str = ""
+    mag_reason: str = ""
+    gcs_lost: bool = False
+    rebased: bool = False
 
     def __post_init__(self) -> None:
         t = self.time_us
@@ -370,9 +433,12 @@ class CommanderOutput:
     ground_altitude_m : float
         Ground reference altitude in the estimator's frame [m].
     failsafe : bool
-        An RC-loss or low-battery condition is present.
+        A failsafe condition is present (RC or GCS lost, battery low, a failed sensor).
     events : tuple of (Severity, str)
         Status texts raised since the previous cycle, oldest first.
+    failsafe_hold : bool
+        A link-loss failsafe holds: the control layer holds altitude and heading,
+        level, ignoring sticks and guided set-points.
     """
 
     time_us: int
@@ -384,6 +450,7 @@ class CommanderOutput:
     ground_altitude_m: float
     failsafe: bool
     events: tuple[Event, ...]
+    failsafe_hold: bool = False
 
 
 _AIR_STATES = frozenset({VehicleState.FLYING, VehicleState.LANDING})

@@ -663,9 +663,16 @@ class AltitudeFilterParams:
     gravity_m_s2: float = _param(STANDARD_GRAVITY_M_S2, "m/s^2", "local gravity")
     baro_dt_max_s: float = _param(
         0.2, "s", "longest interval one baro correction may cover (clamps after a gap)")
+    gps_fallback_after_s: float = _param(
+        0.5, "s", "without a baro sample this long, GPS vertical velocity corrects the "
+        "climb rate (a failed barometer: the landing needs a climb rate that sees the "
+        "touchdown)")
+    gps_climb_gain_1_s: float = _param(
+        2.0, "1/s", "gain of the GPS climb-rate correction in the baro fallback")
 
     def __post_init__(self) -> None:
-        _require_positive(self, ("bandwidth_rad_s", "gravity_m_s2", "baro_dt_max_s"))
+        _require_positive(self, ("bandwidth_rad_s", "gravity_m_s2", "baro_dt_max_s",
+                                 "gps_fallback_after_s", "gps_climb_gain_1_s"))
         if not self.accel_bias_max_m_s2 >= 0.0:
             raise ValueError("accel_bias_max_m_s2 must be >= 0")
 
@@ -679,6 +686,14 @@ class AltitudeFilter:
     baro sample arrives, scaled by the time since the previous baro sample:
     ``h += k1 e T``, ``v += k2 e T``, ``b -= k3 e T`` with (k1, k2, k3) = (3w, 3w^2,
     w^3). Starts at the first baro altitude with v = 0.
+
+    Baro fallback: once no baro sample came for ``gps_fallback_after_s`` (a failed
+    barometer), a GPS vertical velocity ``v_gps`` corrects the climb rate and the bias,
+    ``v += kg e T``, ``b -= (kg^2 / 4) e T`` with ``e = v_gps - v`` and T the time since
+    the previous GPS correction (at most ``baro_dt_max_s``): the altitude then drifts
+    only with the integral of the small velocity error, and a touchdown shows as a
+    climb rate going to zero (the accelerometer alone keeps descending in its
+    estimate when the ground stops the vehicle without a sharp impact).
     """
 
     def __init__(self, params: AltitudeFilterParams | None = None) -> None:
@@ -694,7 +709,37 @@ class AltitudeFilter:
         """Forget the state; re-initialise at the next baro sample."""
         self._h = self._v = self._b = 0.0
         self._baro_dt_s = 0.0
+        self._gps_dt_s = 0.0
         self._initialised = False
+
+    @property
+    def baro_fallback(self) -> bool:
+        """No baro sample for ``gps_fallback_after_s``: GPS climb rate is used."""
+        return self._initialised and self._baro_dt_s > self.params.gps_fallback_after_s
+
+    def update_gps_climb(self, climb_rate_m_s: float) -> bool:
+        """Correct the climb rate with a GPS vertical velocity (up) [m/s] if the baro
+        has fallen silent (see the class notes); returns True if it was used.
+
+        Raises
+        ------
+        ValueError
+            If ``climb_rate_m_s`` is not finite.
+        """
+        if climb_rate_m_s - climb_rate_m_s != 0.0:
+            raise ValueError(f"climb_rate_m_s must be finite, got {climb_rate_m_s!r}")
+        t, self._gps_dt_s = self._gps_dt_s, 0.0
+        if not self.baro_fallback:
+            return False
+        p = self.params
+        t = t if t < p.baro_dt_max_s else p.baro_dt_max_s
+        k = p.gps_climb_gain_1_s
+        e = (climb_rate_m_s - self._v) * t
+        self._v += k * e
+        lim = p.accel_bias_max_m_s2
+        b = self._b - 0.25 * k * k * e
+        self._b = lim if b > lim else (-lim if b < -lim else b)
+        return True
 
     @property
     def initialised(self) -> bool:
@@ -753,6 +798,7 @@ class AltitudeFilter:
         self._h += (v + 0.5 * a * dt_s) * dt_s
         self._v = v + a * dt_s
         self._baro_dt_s += dt_s
+        self._gps_dt_s += dt_s
         if baro_alt_m is None:
             return
         t = self._baro_dt_s
@@ -874,6 +920,8 @@ class Estimator:
         """
         if result.reset:
             self.reset()
+        elif result.rebased:
+            self._pending_gps = None  # stamped on the old time base
         imu = result.imu
         baro = result.baro_alt_m
         if imu is None:
@@ -907,6 +955,8 @@ class Estimator:
         self._attitude = att.estimate(t)
         alt = self.altitude_filter
         alt.update(dt, att.accel_down_m_s2, baro)
+        if gps is not None:
+            alt.update_gps_climb(-gps.vel_ned_m_s[2])
         if alt.initialised:
             self._altitude = AltitudeEstimate(t, alt.altitude_m, alt.climb_rate_m_s)
         return self._attitude, self._altitude

@@ -40,6 +40,15 @@ _PX4_MAIN_MODES = {1: FlightMode.STABILIZE, 2: FlightMode.ALT_HOLD, 6: FlightMod
 _PX4_AUTO_SUB_MODES = {2: FlightMode.TAKEOFF, 6: FlightMode.LAND}
 _WIRE_MODES = {m.custom_mode: m for m in FlightMode if m is not FlightMode.TAKEOFF}
 """HEARTBEAT/DO_SET_MODE number -> mode (ArduCopter's numbers; TAKEOFF has none of its own)."""
+MAX_INTERVAL_US = 3600e6
+"""Longest stream interval SET_MESSAGE_INTERVAL accepts [us] (an hour; longer is absurd)."""
+
+
+def _message_id(value: float) -> int | None:
+    """A MAVLink message id from a command parameter: a whole number 0..16777215."""
+    if not (math.isfinite(value) and value == int(value) and 0 <= value <= 0xFFFFFF):
+        return None
+    return int(value)
 
 
 @dataclass
@@ -172,9 +181,9 @@ class CommandsMixin:
         return _WIRE_MODES.get(custom)
 
     def _cmd_request_message(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
-        if not math.isfinite(p[0]):
-            return MavResult.DENIED, "Request message: param1 not a message id", ()
-        msg_id = int(p[0])
+        msg_id = _message_id(p[0])
+        if msg_id is None:
+            return MavResult.DENIED, f"Request message: param1 {p[0]!r} not a message id", ()
         if msg_id not in BUILDERS:
             return MavResult.DENIED, f"Request message: message {msg_id} not available", ()
         msg = self.build(msg_id)
@@ -194,33 +203,37 @@ class CommandsMixin:
         return out
 
     def _cmd_autopilot_capabilities(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        if p[0] != 1.0:  # param1 1: "request autopilot version"; nothing else is defined
+            return MavResult.DENIED, f"Capabilities: param1 must be 1, got {p[0]!r}", ()
         return MavResult.ACCEPTED, "", (self._autopilot_version(),)
 
     def _cmd_set_message_interval(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
         dest = peer
-        msg_id, interval_us = p[0], p[1]
-        if not (math.isfinite(msg_id) and int(msg_id) in DEFAULT_RATES_HZ):
-            return MavResult.DENIED, f"Message interval: message {msg_id:g} not streamed", ()
-        msg_id = int(msg_id)
+        msg_id, interval_us = _message_id(p[0]), p[1]
+        if msg_id not in DEFAULT_RATES_HZ:
+            return MavResult.DENIED, f"Message interval: message {p[0]:g} not streamed", ()
         if interval_us == -1 and msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             return MavResult.DENIED, "Message interval: HEARTBEAT cannot be disabled", ()
         if interval_us == -1:
             dest.intervals_s[msg_id] = None
         elif interval_us == 0:
             dest.intervals_s[msg_id] = 1.0 / DEFAULT_RATES_HZ[msg_id]
-        elif math.isfinite(interval_us) and interval_us > 0:
+        elif math.isfinite(interval_us) and 0 < interval_us <= MAX_INTERVAL_US:
             dest.intervals_s[msg_id] = max(interval_us * 1e-6, 1.0 / MAX_RATE_HZ)
         else:
-            return MavResult.DENIED, f"Message interval: {interval_us!r} us", ()
+            return (MavResult.DENIED, f"Message interval: {interval_us!r} us (-1 off, 0 "
+                    f"default, or 1..{MAX_INTERVAL_US:.0f})", ())
         dest.next_due.pop(msg_id, None)
         return MavResult.ACCEPTED, "", ()
 
     def _cmd_get_message_interval(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
-        msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+        msg_id = _message_id(p[0])
+        if msg_id is None:
+            return MavResult.DENIED, f"Message interval: param1 {p[0]!r} not a message id", ()
         interval = peer.intervals_s.get(msg_id, 0.0)
         interval_us = -1 if interval is None else round(interval * 1e6)
         return MavResult.ACCEPTED, "", (mavlink.MAVLink_message_interval_message(
-            max(msg_id, 0), interval_us),)
+            msg_id, interval_us),)
 
     # ------------------------------------------------------------------ streams
     def _on_request_data_stream(self, msg: Any, peer: Destination, now: float) -> list[Output]:

@@ -3,10 +3,15 @@
 :class:`InputsMixin` is part of :class:`firmware_py.gcs_link.GcsLink`.
 
 Sticks: MANUAL_CONTROL (x pitch forward = nose down, y roll right, z throttle 0..1000,
-r yaw; INT16_MAX = axis unused) and RC_CHANNELS_OVERRIDE (channels 1-4 in AETR order,
-PWM 1000-2000; 0 and 65535 leave a channel unchanged; pitch is ArduPilot's convention,
-low PWM = stick forward = nose down) -> ``fc.set_sticks``. Out-of-range values are
-clamped and counted.
+r yaw; INT16_MAX = axis unused: x, y, r centred, z the previous throttle) and
+RC_CHANNELS_OVERRIDE (channels 1-4 in AETR order, PWM 1000-2000; 0 and 65535 leave a
+channel unchanged; pitch is ArduPilot's convention, low PWM = stick forward = nose down)
+-> ``fc.set_sticks``. A message with a value outside the range MAVLink gives (x, y, r
+-1000..1000, z 0..1000; PWM 800..2200, what receivers send, clamped to 1000..2000), or
+with an unused throttle before any throttle was given, is refused whole: the sticks stay
+as they were, the RC-loss timer is not refreshed (garbage is no RC input) and a
+STATUSTEXT says why (the same text at most once a second); ``stats.sticks_refused``
+counts them.
 
 Guided targets (ArduCopter-like; the pure checks are :mod:`firmware_py.guided`):
 
@@ -55,32 +60,28 @@ class InputsMixin:
     """MANUAL_CONTROL, RC_CHANNELS_OVERRIDE and the guided targets of ``GcsLink``."""
 
     # ------------------------------------------------------------------ sticks
-    def _clamp_axis(self, value: int, lo: int, hi: int) -> tuple[int, bool]:
-        if value < lo:
-            return lo, True
-        if value > hi:
-            return hi, True
-        return value, False
-
     def _on_manual_control(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         if not self._targets_me(msg.target):
             return []
-        prev = self.fc.sticks or Sticks()
-        values, clamped = [], False
-        for raw, lo, hi in ((msg.x, -1000, 1000), (msg.y, -1000, 1000), (msg.z, 0, 1000),
-                            (msg.r, -1000, 1000)):
+        prev = self.fc.sticks
+        values = []
+        for name, raw, lo in (("x", msg.x, -1000), ("y", msg.y, -1000), ("z", msg.z, 0),
+                              ("r", msg.r, -1000)):
             if raw == INT16_MAX:
                 values.append(None)
                 continue
-            v, c = self._clamp_axis(int(raw), lo, hi)
-            values.append(v / 1000.0)
-            clamped |= c
+            if not (isinstance(raw, int) and lo <= raw <= 1000):
+                return self._refuse_sticks(f"Sticks refused: {name} {raw!r} outside {lo}..1000",
+                                           now)
+            values.append(raw / 1000.0)
         pitch, roll, throttle, yaw = values
+        if throttle is None and prev is None:
+            return self._refuse_sticks("Sticks refused: z (throttle) unused, none before", now)
         sticks = Sticks(throttle=prev.throttle if throttle is None else throttle,
                         roll=0.0 if roll is None else roll,
                         pitch=0.0 if pitch is None else pitch,
                         yaw=0.0 if yaw is None else yaw)
-        return self._new_sticks(sticks, clamped, now)
+        return self._new_sticks(sticks, False, now)
 
     def _on_rc_override(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         if not self._targets_me(msg.target_system, msg.target_component):
@@ -90,13 +91,18 @@ class InputsMixin:
             return []
         prev = self.fc.sticks or Sticks()
         pwm, clamped = [], False
-        for v in raw:
+        for channel, v in enumerate(raw, start=1):
             if v in (0, UINT16_MAX):
                 pwm.append(None)
                 continue
-            value, c = self._clamp_axis(int(v), 1000, 2000)
+            if not (isinstance(v, int) and 800 <= v <= 2200):
+                return self._refuse_sticks(f"RC override refused: ch{channel} {v!r} outside "
+                                           "800..2200 us", now)
+            value = min(max(v, 1000), 2000)
             pwm.append(value)
-            clamped |= c
+            clamped |= value != v
+        if raw[2] in (0, UINT16_MAX) and self.fc.sticks is None:
+            return self._refuse_sticks("RC override refused: no throttle (ch3) yet", now)
         roll, pitch, throttle, yaw = pwm
         sticks = Sticks(
             throttle=prev.throttle if throttle is None else (throttle - 1000) / 1000.0,
@@ -104,6 +110,10 @@ class InputsMixin:
             pitch=prev.pitch if pitch is None else (1500 - pitch) / 500.0,
             yaw=prev.yaw if yaw is None else (yaw - 1500) / 500.0)
         return self._new_sticks(sticks, clamped, now)
+
+    def _refuse_sticks(self, text: str, now: float) -> list[Output]:
+        self.stats.sticks_refused += 1
+        return self._refusal_text(text, now)
 
     def _new_sticks(self, sticks: Sticks, clamped: bool, now: float) -> list[Output]:
         if clamped:
@@ -140,7 +150,7 @@ class InputsMixin:
             sp = position_target(self.fc.guided_base(), self._vehicle_now(),
                                  int(msg.coordinate_frame), z, yaw)
         except GuidedTargetError as exc:
-            return out + self._guided_text(f"Position target refused: {exc}", now)
+            return out + self._refusal_text(f"Position target refused: {exc}", now)
         return out + self._fly_guided(sp)
 
     def _on_set_attitude_target(self, msg: Any, peer: Destination, now: float) -> list[Output]:
@@ -155,7 +165,7 @@ class InputsMixin:
         try:
             sp = attitude_target(self.fc.guided_base(), self._vehicle_now(), tuple(msg.q))
         except GuidedTargetError as exc:
-            return self._guided_text(f"Attitude target refused: {exc}", now)
+            return self._refusal_text(f"Attitude target refused: {exc}", now)
         self._attitude_hold = (sp.roll_rad, sp.pitch_rad, now)
         return self._fly_guided(sp)
 
@@ -220,12 +230,12 @@ class InputsMixin:
         self._guided_noted[text] = self._mode_entries
         return self._texts_now(Severity.WARNING, text)
 
-    def _guided_text(self, text: str, now: float) -> list[Output]:
+    def _refusal_text(self, text: str, now: float) -> list[Output]:
         """``text`` as a STATUSTEXT, the same one at most once per ``_REPEAT_TEXT_S``."""
-        last = self._guided_texted.get(text)
+        last = self._refusal_texted.get(text)
         if last is not None and now - last < _REPEAT_TEXT_S:
             return []
-        if len(self._guided_texted) > 64:
-            self._guided_texted.clear()
-        self._guided_texted[text] = now
+        if len(self._refusal_texted) > 64:
+            self._refusal_texted.clear()
+        self._refusal_texted[text] = now
         return self._texts_now(Severity.WARNING, text)

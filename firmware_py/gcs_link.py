@@ -81,10 +81,19 @@ STATUSTEXT with the reason.
 
 Sticks (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) and GUIDED targets: see
 `firmware_py.gcs_inputs`. :meth:`GcsLink.rc_lost` tells when sticks stopped for
-``COM_RC_LOSS_T`` of wall time (the commander's ``rc_lost`` input is not wired here).
+``COM_RC_LOSS_T`` of wall time (the shell passes it to ``fc.set_rc_lost``);
+:meth:`GcsLink.gcs_lost` when a ground station's heartbeat stopped for
+``COM_DL_LOSS_T``, which :meth:`GcsLink.periodic` passes to ``fc.set_gcs_lost`` once
+a heartbeat was heard on this link (the commander's failsafes then act, see
+`firmware_py.commander_failsafes`).
 
 Nothing that arrives makes :meth:`GcsLink.handle` raise: bad messages are counted in
-:attr:`GcsLink.stats` and dropped.
+:attr:`GcsLink.stats` and dropped. Well-formed messages with bad content change
+nothing and are refused the MAVLink way: a command with a NaN, non-integral or absurd
+parameter gets DENIED (UNSUPPORTED for an unknown command or mode), with a STATUSTEXT
+for the state-changing ones; a parameter of the wrong type, NaN or out of range gets
+a STATUSTEXT and its unchanged PARAM_VALUE; out-of-range sticks a STATUSTEXT (see
+`firmware_py.gcs_inputs`); anything for another system or component no answer at all.
 """
 
 from __future__ import annotations
@@ -207,7 +216,7 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         self._mode_seen: Any = None
         self._mode_entries = 0
         self._guided_noted: dict[str, int] = {}
-        self._guided_texted: dict[str, float] = {}
+        self._refusal_texted: dict[str, float] = {}
         self._attitude_hold: tuple[float, float, float] | None = None
         self._handlers = _message_handlers()
 
@@ -261,6 +270,8 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         now = self._clock() if now_wall_s is None else now_wall_s
         self.after_cycle()
         self._check_rc(now)
+        if self._gcs_last is not None:
+            self.fc.set_gcs_lost(self.gcs_lost(now), source=id(self))
         self._check_guided_timeout(now)
         self._expire_peers(now)
         out = self._flush_texts()

@@ -5,7 +5,11 @@
 - Parameter protocol: PARAM_REQUEST_LIST (the whole table to the requester),
   PARAM_REQUEST_READ (by name or index), PARAM_SET (range-checked by the table; a
   change is applied to the flight controller and echoed to everyone, a refusal is
-  explained in a STATUSTEXT and answered with the unchanged value). INT32 values travel
+  explained in a STATUSTEXT and answered with the unchanged value; so is a
+  ``param_type`` that is no MAV_PARAM_TYPE or cannot travel in the float field: 64-bit
+  types). ``param_type`` says how the float field is to be read (a REAL32 value
+  or, bytewise, an integer); the number is then checked against the parameter (an
+  INT32 parameter needs a whole number, whatever type it came with). INT32 values travel
   C-cast or byte-packed in the float field (``GcsLink.param_encoding``). An infinite
   value (``ROLL_OUT_MAX`` inf = no output limit, ``COM_LND_MAX_HGT`` inf = no gate)
   travels as +-FLT_MAX, the largest float32, which parameter editors show and send back
@@ -38,6 +42,7 @@ FLT_MAX = 3.4028234663852886e38
 _INT_TYPES = {int(ParamType.INT8): "<b", int(ParamType.UINT8): "<B",
               int(ParamType.INT16): "<h", int(ParamType.UINT16): "<H",
               int(ParamType.INT32): "<i", int(ParamType.UINT32): "<I"}
+_SETTABLE_TYPES = frozenset(_INT_TYPES) | {int(ParamType.REAL32)}
 _FTP_ACK, _FTP_NAK = 128, 129
 _FTP_ERR_FILE_NOT_FOUND = 10
 _FTP_SESSION_OPS = (1, 2)  # TerminateSession, ResetSessions: nothing to do, ACK
@@ -113,6 +118,14 @@ class ServicesMixin:
         if not self._targets_me(msg.target_system, msg.target_component):
             return []
         name = self._param_name(msg.param_id)
+        if msg.param_type not in _SETTABLE_TYPES:
+            self.stats.params_refused += 1
+            out = self._texts_now(Severity.WARNING, f"Param set: {name}: param_type "
+                                  f"{msg.param_type} not supported (REAL32 or an integer "
+                                  "type of up to 32 bits)")
+            if name in self.params:
+                out.append(self._reply(peer, self._param_value(name)))
+            return out
         value = self._decode_param_value(msg.param_value, msg.param_type)
         if abs(value) >= FLT_MAX and name in self.params:
             spec = self.params.spec(name)
@@ -120,6 +133,7 @@ class ServicesMixin:
                 value = math.copysign(math.inf, value)  # FLT_MAX (or inf) means no limit
         ok, reason = self.params.set(name, value, armed=bool(self.fc.commander.armed))
         if not ok:
+            self.stats.params_refused += 1
             out = self._texts_now(Severity.WARNING, f"Param set: {reason}")
             if name in self.params:
                 out.append(self._reply(peer, self._param_value(name)))

@@ -114,6 +114,8 @@ class LinkStats:
     not_for_us: int = 0
     duplicate_commands: int = 0
     sticks_clamped: int = 0
+    sticks_refused: int = 0
+    params_refused: int = 0
     telemetry_skipped: int = 0
 
 

@@ -284,13 +284,13 @@ class SensorIntake:
         IntakeResult
         """
         t = msg.time_usec
-        if type(t) is not int:
+        if type(t) is not int or t < 0:
             t = self._coerce_time(t)
             if t is None:
                 return self._skipped(self._last_us or 0, False)
         bits = msg.fields_updated
         if type(bits) is not int:
-            bits = int(bits)
+            bits = self._coerce_bits(bits)
         reset = False
         if bits & RESET_BIT or self._reset_bit_seen:
             reset = self._check_reset_bit(t, bits)
@@ -328,15 +328,25 @@ class SensorIntake:
         return IntakeResult(t, dt, imu, mag, baro, alt, self._health, True, reset, rebased)
 
     def _coerce_time(self, t: Any) -> int | None:
+        """An integer time stamp >= 0 from ``t``, or None (the message is skipped)."""
         try:
             value = float(t)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             value = math.nan
-        if math.isfinite(value):
-            return int(value)
-        self._clock.bad("time_usec not finite")
+        if math.isfinite(value) and value >= 0.0:
+            return int(t) if isinstance(t, int) else int(value)
+        self._clock.bad("time_usec negative" if value < 0.0 else "time_usec not finite")
         self._rebuild_health(self._last_us or 0)
         return None
+
+    @staticmethod
+    def _coerce_bits(bits: Any) -> int:
+        """``fields_updated`` as an int; a non-integral value updates nothing."""
+        try:
+            value = float(bits)
+        except (TypeError, ValueError, OverflowError):
+            return 0
+        return int(value) & 0xFFFFFFFF if math.isfinite(value) and value >= 0.0 else 0
 
     def _skipped(self, t: int, reset: bool) -> IntakeResult:
         return IntakeResult(t, 0.0, None, None, None, None, self._health, False, reset)
@@ -348,10 +358,16 @@ class SensorIntake:
         self._reset_bit_seen = reset_bit
         if reset:
             self._restart_time()
-            for tracker in (self._accel, self._gyro, self._mag, self._baro, self._gps):
-                if tracker.last_good_us is not None:
-                    tracker.last_good_us = t
+            self._rebase_trackers(t)
         return reset
+
+    def _rebase_trackers(self, t: int) -> None:
+        """A new time base at ``t``: sensor timeouts count from here, and GPS samples
+        on the new base are not refused as going backwards."""
+        self._last_gps_us = None
+        for tracker in (self._accel, self._gyro, self._mag, self._baro, self._gps):
+            if tracker.last_good_us is not None:
+                tracker.last_good_us = t
 
     def _advance_clock(self, t: int) -> float | None:
         """Slow path of the time stamp check: dt [s], or None to skip the message."""
@@ -366,6 +382,7 @@ class SensorIntake:
                 return None
             last = None  # the sender restarted its clock: adopt the new time base
             self._adopted = True
+            self._rebase_trackers(t)
         self._backward = 0
         self._last_us = t
         if self._clock.good(t, p.recover_samples):

@@ -6,6 +6,12 @@ for the mode -> altitude/attitude control -> mixer, and returns the motor comman
 Time comes only from the samples' ``time_usec``. Sticks, guided set-points and
 commands arrive between cycles through the other methods; the in-process runner and the
 flight-controller process call exactly this code.
+
+Robustness: ``handle_sensor`` never raises and never commands a motor outside [0, 1].
+A malformed sample or one with an unusable time stamp is skipped (the motors keep their
+last output); a new time base (``IntakeResult.rebased``) runs the commander at once,
+which re-anchors its timers. The controllers run on IMU samples only: a cycle without
+one keeps the last motor output (until the IMU failsafe stops the motors).
 """
 
 from __future__ import annotations
@@ -102,6 +108,9 @@ class FlightController:
         POSITION_TARGET_LOCAL_NED report.
     status : CommanderOutput or None
         The commander's last output.
+    malformed : int
+        Samples skipped because they were not HIL_SENSOR-like (a field missing or of a
+        type that is no number).
     """
 
     def __init__(
@@ -130,18 +139,22 @@ class FlightController:
         self.mixer.reset()
         self.sticks: Sticks | None = None
         self.rc_lost = False
+        self._gcs_links: dict[object, bool] = {}
+        self.malformed = 0
         self.guided = Setpoint(altitude_m=0.0)
         self._guided_flown = True  # the initial set-point is no target: GUIDED holds
         self._prev_mode: FlightMode | None = None
         self.setpoint: Setpoint | None = None
         self._hold_alt_m: float | None = None
         self._hold_yaw_rad: float | None = None
+        self._failsafe_alt_m: float | None = None
         self._takeoff_sp_m = 0.0
         self._prev_guided_alt_m: float | None = None
         self._last_mix: MixerOutput | None = None
         self._last_output = ActuatorOutput(0, (0.0,) * self._n, False, None)
         self.status: CommanderOutput | None = None
         self._commander_due = True
+        self._gcs_lost_reported = False
         self.cycles = 0
 
     # Inputs between cycles -----------------------------------------------------------
@@ -154,6 +167,20 @@ class FlightController:
         if bool(lost) != self.rc_lost:
             self._commander_due = True
         self.rc_lost = bool(lost)
+
+    def set_gcs_lost(self, lost: bool, source: object = None) -> None:
+        """A ground-station link's heartbeat timed out (True) or is fresh (False),
+        measured by the shell in wall time. With several links (``source`` tells them
+        apart), the GCS counts as lost when every link that heard one has lost it."""
+        self._gcs_links[source] = bool(lost)
+        if self.gcs_lost != self._gcs_lost_reported:
+            self._commander_due = True
+
+    @property
+    def gcs_lost(self) -> bool:
+        """Every link that heard a ground station has lost its heartbeat."""
+        links = self._gcs_links
+        return bool(links) and all(links.values())
 
     def set_guided(self, sp: Setpoint) -> None:
         """Set-points for GUIDED mode (altitude [m, up, estimator frame], attitude [rad]).
@@ -227,9 +254,15 @@ class FlightController:
     # The cycle -----------------------------------------------------------------------
     def handle_sensor(self, msg) -> ActuatorOutput:
         """Run one control cycle for a HIL_SENSOR sample; never raises on bad data."""
-        result = self.intake.update(msg)
+        try:
+            result = self.intake.update(msg)
+        except (AttributeError, TypeError, ValueError, OverflowError):
+            self.malformed += 1  # not a HIL_SENSOR: nothing to learn from it
+            return self._last_output
         if not result.time_ok:
             return self._last_output
+        if result.rebased:
+            self._commander_due = True
         att, alt = self.estimator.update(result)
         dt = result.dt_s
         if self._commander_due or self.cycles % self.params.commander_every == 0:
@@ -244,9 +277,15 @@ class FlightController:
             return self._idle(result.time_us, armed=status.armed)
         if status.state is VehicleState.ARMED and not self._wants_to_fly(status):
             return self._idle(result.time_us, armed=True)
+        if result.imu is None and self._last_mix is not None:
+            return self._last_output  # no new attitude: hold the output (IMU failsafe)
         if status.mode is FlightMode.GUIDED and status.state is VehicleState.FLYING:
             self._fly_guided(status, att, alt, entered_guided)
-        sp = self._setpoint(status, att, alt, dt)
+        if status.failsafe_hold:
+            sp = self._failsafe_setpoint(att, alt)
+        else:
+            self._failsafe_alt_m = None
+            sp = self._setpoint(status, att, alt, dt)
         self.setpoint = sp
         u = self.controller.update(
             sp, (att.roll_rad, att.pitch_rad, att.yaw_rad), att.rates_frd_rad_s,
@@ -285,6 +324,7 @@ class FlightController:
         self._last_mix = None
         self._hold_alt_m = None
         self._hold_yaw_rad = None
+        self._failsafe_alt_m = None
         commands = self.mixer.update(0.0, 0.0, 0.0, 0.0, armed=True).commands if armed else (
             (0.0,) * self._n
         )
@@ -298,7 +338,7 @@ class FlightController:
             return True
         if mode is FlightMode.GUIDED:
             return self.guided.altitude_m is None or self.guided.altitude_m > 0.05
-        s = self.sticks
+        s = None if self.rc_lost else self.sticks
         if s is None:
             return False
         if mode is FlightMode.STABILIZE:
@@ -309,9 +349,15 @@ class FlightController:
 
     def _commander_inputs(self, result, att, alt) -> CommanderInputs:
         health = result.health
+        imu_reason = "" if health.imu_healthy else _why(health.accel, "accel") or _why(
+            health.gyro, "gyro")
         reason = "" if health.imu_healthy else "IMU unhealthy"
+        if not health.mag.healthy:
+            reason = "compass unhealthy"
         if not health.baro.healthy:
             reason = "barometer unhealthy"
+        gcs_lost = self.gcs_lost
+        self._gcs_lost_reported = gcs_lost
         return CommanderInputs(
             time_us=result.time_us,
             estimator_converged=att is not None and self.estimator.attitude_filter.converged,
@@ -324,7 +370,22 @@ class FlightController:
             throttle_stick_norm=_stick01(self.sticks.throttle) if self.sticks else None,
             rc_lost=self.rc_lost,
             sensors_reason=reason,
+            imu_healthy=health.imu_healthy,
+            baro_healthy=health.baro.healthy,
+            mag_healthy=health.mag.healthy,
+            imu_reason=imu_reason,
+            baro_reason=health.baro.reason,
+            mag_reason=health.mag.reason,
+            gcs_lost=gcs_lost,
+            rebased=result.rebased,
         )
+
+    def _failsafe_setpoint(self, att, alt) -> Setpoint:
+        """A link-loss hold: the altitude and heading of its start, level."""
+        if self._failsafe_alt_m is None:
+            self._failsafe_alt_m = alt.altitude_m
+        return Setpoint(altitude_m=self._failsafe_alt_m, roll_rad=0.0, pitch_rad=0.0,
+                        yaw_rad=self._hold_yaw(att.yaw_rad))
 
     # Set-points per mode -------------------------------------------------------------
     def _setpoint(self, status: CommanderOutput, att, alt, dt: float) -> Setpoint:
@@ -375,7 +436,9 @@ class FlightController:
 
     def _stick_setpoint(self, mode: FlightMode, att, alt) -> Setpoint:
         p = self.params
-        s = self.sticks or Sticks(throttle=0.5 if mode is FlightMode.ALT_HOLD else 0.0)
+        s = self.sticks
+        if s is None or (self.rc_lost and mode is FlightMode.ALT_HOLD):
+            s = Sticks(throttle=0.5 if mode is FlightMode.ALT_HOLD else 0.0)  # centred
         roll = _clamp1(s.roll) * p.max_tilt_rad
         pitch = -_clamp1(s.pitch) * p.max_tilt_rad
         yaw_rate = _clamp1(s.yaw) * p.max_yaw_rate_rad_s
@@ -407,6 +470,10 @@ def _hold(status: CommanderOutput, att: AttitudeEstimate, alt: AltitudeEstimate)
     target = status.takeoff_target_m
     return Setpoint(altitude_m=alt.altitude_m if target is None else target,
                     yaw_rad=att.yaw_rad)
+
+
+def _why(status, name: str) -> str:
+    return "" if status.healthy else f"{name} {status.reason}"
 
 
 def _clamp1(v: float) -> float:

@@ -36,7 +36,7 @@ Naming (at most 16 characters, the MAVLink limit):
   ``COM_DISARM_LAND`` s, ``COM_RC_LOSS_T`` s, ``SYSID_THISMAV``), and short names where
   the rule gives more than 16 characters.
 
-Types: float fields are REAL32; int, bool, enum (FlightMode, ``angle_unit``,
+Types: float fields are REAL32; int, bool, enum (FlightMode, LinkLossAction, ``angle_unit``,
 ``altitude_output``) and mode-set fields are INT32 (a mode set is a bit mask with bit
 ``n`` for the mode numbered ``n``). Infinite values (``inf`` = no limit / never) are
 allowed where the dataclass allows them; the ground-station link sends them as the
@@ -181,6 +181,9 @@ ALIASES: dict[str, dict[str, str]] = {
         "ground_idle_disarm_delay_s": "COM_DISARM_PRFLT",  # PX4, s
         "landed_climb_rate_max_m_s": "COM_LND_VZ_MAX",  # rule gives 17 chars
         "rc_loss_exempt_modes": "COM_RCL_EXEMPT",  # not PX4's COM_RCL_EXCEPT: other bits
+        "rc_loss_action": "NAV_RCL_ACT",  # PX4's codes 0 (warn), 1 (hold), 3 (land)
+        "gcs_loss_action": "NAV_DLL_ACT",  # PX4's codes 0 (warn), 1 (hold), 3 (land)
+        "failsafe_hold_s": "COM_FAIL_ACT_T",  # PX4, s: hold before the failsafe lands
     },
     "attitude": {
         "mag_declination_rad": "ATT_DECL_RAD",  # not PX4's ATT_MAG_DECL, which is in deg
@@ -215,6 +218,8 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "landed_max_height_m": (0.0, _INF), "land_disarm_delay_s": (0.0, _INF),
     "ground_idle_disarm_delay_s": (0.0, _INF), "takeoff_altitude_max_m": (0.0, 10000.0),
     "takeoff_altitude_min_m": (0.0, 10000.0), "takeoff_altitude_default_m": (0.0, 10000.0),
+    "failsafe_hold_s": (0.0, 600.0), "imu_fail_time_s": (0.01, 60.0),
+    "baro_fail_time_s": (0.01, 600.0), "mag_fail_time_s": (0.01, 600.0),
     # LoopParams (no __post_init__: the bounds are its only guard)
     "max_tilt_rad": (0.01, math.radians(80.0)), "max_yaw_rate_rad_s": (0.0, 20.0),
     "throttle_deadband": (0.0, 0.45), "takeoff_speed_m_s": (0.05, 20.0),
@@ -391,8 +396,8 @@ def _kind_of(hint: Any, f: dataclasses.Field) -> tuple[str, tuple[tuple[int, Any
         return "int", ()
     if hint is float:
         return "float", ()
-    if hint is FlightMode:
-        return "enum", tuple((int(m), m) for m in FlightMode)
+    if isinstance(hint, type) and issubclass(hint, IntEnum):  # FlightMode, LinkLossAction
+        return "enum", tuple((int(m), m) for m in hint)
     if hint is str and f.name in _STR_CHOICES:
         return "enum", tuple(enumerate(_STR_CHOICES[f.name]))
     if typing.get_origin(hint) is tuple and typing.get_args(hint) == (FlightMode, ...):

@@ -9,8 +9,9 @@ mode once the sticks are flowing (STABILIZE is refused without stick input).
 terminal mode, showing the live state; the terminal is restored on any exit.
 
 When the sticks stop (the command ends), the flight controller sees its stick input lost
-after ``COM_RC_LOSS_T`` (0.5 s) and applies its RC-loss failsafe (landing, unless the
-mode is exempt): as when a transmitter is switched off.
+after ``COM_RC_LOSS_T`` (0.5 s) and applies its RC-loss failsafe (by default: hold
+altitude and heading for ``COM_FAIL_ACT_T``, then land, unless the mode is exempt in
+``COM_RCL_EXEMPT``): as when a transmitter is switched off.
 
 Commands sent while streaming (the mode switch, arm and disarm keys) are the link's
 non-blocking ones (:class:`gcs.link_commands.PendingCommand`, advanced by each poll of
@@ -257,8 +258,11 @@ def interactive_loop(link: VehicleLink, streamer: StickStreamer, sticks: Sticks,
                 note = f"busy: {pending.label}"
                 continue
             try:
-                pending = (link.mode_start(action.mode) if action.kind == "mode"
-                           else link.arm_start(action.kind == "arm"))
+                if action.kind == "mode":
+                    assert action.mode is not None, "apply_key names the mode"
+                    pending = link.mode_start(action.mode)
+                else:
+                    pending = link.arm_start(action.kind == "arm")
             except ValueError as exc:
                 note = str(exc)
                 continue

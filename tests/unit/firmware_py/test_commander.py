@@ -11,6 +11,7 @@ from firmware_py.commander import (
     CommanderParams,
     CommandResult,
     FlightMode,
+    LinkLossAction,
     MavResult,
     Severity,
     VehicleState,
@@ -80,7 +81,7 @@ def _flying(params=None, t0_us=0, altitude_m=2.5):
     (FlightMode.ALT_HOLD, dict(throttle_stick_norm=0.5), "throttle not low"),
     (FlightMode.STABILIZE, dict(throttle_stick_norm=0.11), "throttle not low"),
     (FlightMode.STABILIZE, dict(), "STABILIZE needs RC"),
-    (FlightMode.ALT_HOLD, dict(rc_lost=True), "RC lost"),
+    (FlightMode.STABILIZE, dict(throttle_stick_norm=0.0, rc_lost=True), "STABILIZE needs RC"),
 ])
 def test_arming_refused_with_reason(mode, kw, reason):
     cmd = Commander()
@@ -391,24 +392,107 @@ def test_land_refused_when_disarmed():
 
 
 # -------------------------------------------------------------------- failsafes
-def test_rc_loss_in_flight_triggers_land_failsafe():
-    cmd, clock = _flying()
-    out = clock.step(altitude_m=2.5, thrust_cmd_norm=HOVER, rc_lost=True)
+HOLD_S = CommanderParams().failsafe_hold_s
+AIR = dict(altitude_m=2.5, thrust_cmd_norm=HOVER)
+BOTH_LINKS_LAND = CommanderParams(rc_loss_action=LinkLossAction.LAND,
+                                  gcs_loss_action=LinkLossAction.LAND)
+
+
+@pytest.mark.parametrize("link", ["rc_lost", "gcs_lost"])
+def test_a_link_lost_in_flight_holds_then_lands(link):
+    name = "RC" if link == "rc_lost" else "GCS"
+    cmd, clock = _flying(BOTH_LINKS_LAND)
+    out = clock.step(**AIR, **{link: True})
+    assert (out.state, out.mode) == (VehicleState.FLYING, FlightMode.ALT_HOLD)
+    assert out.failsafe and out.failsafe_hold
+    assert out.events == ((Severity.CRITICAL,
+                           f"Failsafe: {name} lost, holding, landing in {HOLD_S:g} s"),)
+    out = clock.run(HOLD_S - 2 * DT_S, **AIR, **{link: True})
+    assert out.failsafe_hold and out.mode is FlightMode.ALT_HOLD
+    out = clock.run(3 * DT_S, **AIR, **{link: True})
     assert (out.state, out.mode) == (VehicleState.LANDING, FlightMode.LAND)
-    assert out.failsafe
+    assert not out.failsafe_hold
+    assert clock.texts()[-1] == f"Failsafe: {name} lost, landing"
+
+
+@pytest.mark.parametrize("link", ["rc_lost", "gcs_lost"])
+def test_a_link_regained_during_the_hold_ends_it(link):
+    cmd, clock = _flying(BOTH_LINKS_LAND)
+    clock.run(1.0, **AIR, **{link: True})
+    out = clock.step(**AIR, throttle_stick_norm=0.5)
+    assert (out.mode, out.failsafe_hold, out.failsafe) == (FlightMode.ALT_HOLD, False, False)
+    assert out.events[-1][1].endswith("regained: hold ended, ALT_HOLD")
+    assert clock.run(HOLD_S + 1.0, **AIR).mode is FlightMode.ALT_HOLD
+
+
+def test_hold_action_holds_until_the_link_returns():
+    cmd, clock = _flying(CommanderParams(rc_loss_action=LinkLossAction.HOLD))
+    out = clock.run(3 * HOLD_S, **AIR, rc_lost=True)
+    assert out.failsafe_hold and out.mode is FlightMode.ALT_HOLD
+    assert clock.texts()[-1] == "Failsafe: RC lost, holding"
+
+
+def test_gcs_loss_only_warns_by_default_as_px4_does():
+    assert CommanderParams().gcs_loss_action is LinkLossAction.WARN
+    assert CommanderParams().rc_loss_action is LinkLossAction.LAND
+
+
+def test_warn_action_only_says_so():
+    cmd, clock = _flying(CommanderParams(gcs_loss_action=LinkLossAction.WARN))
+    out = clock.run(2 * HOLD_S, **AIR, gcs_lost=True)
+    assert not out.failsafe_hold and out.mode is FlightMode.ALT_HOLD and out.failsafe
+    assert clock.texts()[-1] == "GCS lost"
+
+
+def test_zero_hold_time_lands_at_once():
+    cmd, clock = _flying(CommanderParams(failsafe_hold_s=0.0))
+    out = clock.step(**AIR, rc_lost=True)
+    assert (out.state, out.mode) == (VehicleState.LANDING, FlightMode.LAND)
     assert out.events == ((Severity.CRITICAL, "Failsafe: RC lost, landing"),)
-    assert clock.step(altitude_m=2.5, thrust_cmd_norm=HOVER, rc_lost=True).events == ()
 
 
 def test_rc_regained_keeps_land_until_operator_switches():
     cmd, clock = _flying()
-    clock.step(altitude_m=2.5, thrust_cmd_norm=HOVER, rc_lost=True)
-    out = clock.step(altitude_m=2.5, thrust_cmd_norm=HOVER, throttle_stick_norm=0.5)
+    clock.run(HOLD_S + 0.1, **AIR, rc_lost=True)
+    out = clock.step(**AIR, throttle_stick_norm=0.5)
     assert out.mode is FlightMode.LAND and not out.failsafe
-    assert out.events == ((Severity.INFO, "RC regained"),)
+    assert out.events == ((Severity.INFO, "RC regained: change mode to take over"),)
     assert cmd.request_mode(FlightMode.STABILIZE).accepted
-    out = clock.step(altitude_m=2.5, thrust_cmd_norm=HOVER, throttle_stick_norm=0.5)
+    out = clock.step(**AIR, throttle_stick_norm=0.5)
     assert (out.state, out.mode) == (VehicleState.FLYING, FlightMode.STABILIZE)
+
+
+@pytest.mark.parametrize("mode", [FlightMode.GUIDED, FlightMode.ALT_HOLD])
+def test_a_mode_change_during_the_hold_is_the_operator_taking_over(mode):
+    cmd, clock = _flying()
+    clock.run(1.0, **AIR, rc_lost=True)
+    assert cmd.request_mode(mode).accepted
+    out = clock.run(HOLD_S + 1.0, **AIR, rc_lost=True)
+    assert (out.mode, out.failsafe_hold) == (mode, False)
+    assert out.failsafe  # RC is still lost; it does not trigger again until regained
+    assert f"Failsafe hold ended by mode change: {mode.name}" in clock.texts()
+
+
+def test_stabilize_cannot_take_over_without_rc():
+    cmd, clock = _flying()
+    clock.run(1.0, **AIR, rc_lost=True)
+    assert not cmd.request_mode(FlightMode.STABILIZE).accepted
+    assert clock.step(**AIR, rc_lost=True).failsafe_hold
+
+
+def test_gcs_lost_on_the_ground_only_warns():
+    cmd, clock = _armed()
+    out = clock.step(gcs_lost=True)
+    assert out.state is VehicleState.ARMED
+    assert out.events == ((Severity.WARNING, "GCS lost"),)
+
+
+@pytest.mark.parametrize("mode", [FlightMode.ALT_HOLD, FlightMode.GUIDED])
+def test_arming_without_rc_after_rc_was_lost_is_allowed_where_no_sticks_are_needed(mode):
+    cmd = Commander()
+    assert cmd.request_mode(mode).accepted
+    cmd.update(_inputs(0.0, throttle_stick_norm=0.0, rc_lost=True))
+    assert cmd.request_arm().accepted
 
 
 def test_rc_loss_ignored_in_exempt_mode():
@@ -438,12 +522,79 @@ def test_battery_low_in_flight(lands, mode, text):
     assert [t for _, t in out.events] == [text]
 
 
-def test_sensor_failure_while_armed_is_reported_once():
+def test_a_single_bad_sample_says_nothing():
     cmd, clock = _flying()
-    kw = dict(altitude_m=2.5, thrust_cmd_norm=HOVER, sensors_healthy=False,
-              sensors_reason="gyro timeout")
-    assert clock.step(**kw).events == ((Severity.CRITICAL, "Sensors unhealthy: gyro timeout"),)
-    assert clock.step(**kw).events == ()
+    clock.events.clear()
+    clock.step(**AIR, baro_healthy=False, baro_reason="pressure_alt not finite")
+    clock.run(1.0, **AIR)
+    assert clock.events == []
+
+
+@pytest.mark.parametrize(("sensor", "name"), [("imu", "IMU"), ("baro", "Barometer"),
+                                              ("mag", "Compass")])
+def test_a_sensor_failure_is_announced_once_and_its_end_too(sensor, name):
+    cmd, clock = _flying(CommanderParams(imu_fail_time_s=10.0, baro_fail_time_s=10.0,
+                                         mag_fail_time_s=10.0))
+    bad = {f"{sensor}_healthy": False, f"{sensor}_reason": "timeout"}
+    clock.events.clear()
+    clock.run(1.0, **AIR, **bad)
+    assert clock.events == [(Severity.WARNING, f"{name} unhealthy: timeout")]
+    clock.run(1.0, **AIR)
+    assert clock.events[1:] == [(Severity.INFO, f"{name} healthy again")]
+
+
+def test_imu_failure_in_flight_stops_the_motors():
+    cmd, clock = _flying()
+    fail_s = cmd.params.imu_fail_time_s
+    assert clock.run(fail_s - DT_S, **AIR, imu_healthy=False).armed
+    out = clock.run(2 * DT_S, **AIR, imu_healthy=False)
+    assert out.state is VehicleState.DISARMED
+    assert (Severity.EMERGENCY, "Failsafe: IMU failed, motors stopped") in clock.events
+
+
+def test_baro_failure_in_flight_lands_and_refuses_altitude_modes():
+    cmd, clock = _flying()
+    out = clock.run(cmd.params.baro_fail_time_s + DT_S, **AIR, baro_healthy=False)
+    assert (out.state, out.mode) == (VehicleState.LANDING, FlightMode.LAND)
+    assert clock.texts()[-1] == "Failsafe: baro failed, landing on GPS climb rate"
+    for mode in (FlightMode.ALT_HOLD, FlightMode.GUIDED, FlightMode.TAKEOFF):
+        res = cmd.request_mode(mode)
+        assert res.result is MavResult.TEMPORARILY_REJECTED and "barometer" in res.reason
+    assert cmd.mode is FlightMode.LAND
+    clock.run(1.0, **AIR)  # healthy again: the operator may take over
+    assert cmd.request_mode(FlightMode.ALT_HOLD).accepted
+
+
+def test_baro_failure_armed_on_the_ground_disarms():
+    cmd, clock = _armed()
+    out = clock.run(cmd.params.baro_fail_time_s + DT_S, baro_healthy=False)
+    assert out.state is VehicleState.DISARMED
+    assert clock.texts()[-1] == "Failsafe: baro failed, disarming"
+
+
+def test_mag_failure_only_warns():
+    cmd, clock = _flying()
+    out = clock.run(cmd.params.mag_fail_time_s + DT_S, **AIR, mag_healthy=False)
+    assert (out.state, out.mode) == (VehicleState.FLYING, FlightMode.ALT_HOLD)
+    assert clock.texts()[-1] == "Compass failed: heading may drift"
+
+
+@pytest.mark.parametrize("jump_s", [-3600.0, 1e7])
+def test_a_new_time_base_carries_the_timers_on(jump_s):
+    """The landed-then-disarm timer keeps counting across a rebase (backwards or ahead)."""
+    cmd, clock = _armed(t0_us=EPOCH_US)
+    clock.run(5.0)
+    clock.t0_us += round(jump_s * 1e6)
+    clock.step(rebased=True)
+    delay = cmd.params.ground_idle_disarm_delay_s
+    assert clock.run(delay - 5.0 - 3 * DT_S).armed
+    assert not clock.run(4 * DT_S).armed
+
+
+def test_time_going_backwards_without_rebase_is_an_error():
+    cmd, clock = _armed()
+    with pytest.raises(ValueError, match="went backwards"):
+        cmd.update(_inputs(-1.0, clock.t0_us + 10**6))
 
 
 # ------------------------------------------------------------------------ modes

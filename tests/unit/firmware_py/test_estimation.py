@@ -677,3 +677,39 @@ def test_negative_gps_delay_raises():
 def test_estimator_rejects_a_gps_sample_with_a_non_finite_velocity():
     with pytest.raises(ValueError, match="vel_ned_m_s"):
         Estimator().update_gps(gps_sample(0, (0.0, math.inf, 0.0)))
+
+
+def _descending_filter(seconds_without_baro: float) -> AltitudeFilter:
+    """A filter that believes it descends at 0.5 m/s (it saw the vehicle accelerate
+    down), then has had no baro sample for ``seconds_without_baro``."""
+    filt = AltitudeFilter()
+    filt.update(0.004, -G, 0.0)
+    for _ in range(125):  # 0.5 s at 1 m/s^2 down: -0.5 m/s
+        filt.update(0.004, -G + 1.0)
+    for _ in range(round(seconds_without_baro / 0.004)):
+        filt.update(0.004, -G)
+    return filt
+
+
+def test_gps_climb_rate_is_not_used_while_the_baro_reports():
+    filt = _descending_filter(0.1)
+    filt.update(0.004, -G, filt.altitude_m)  # a baro sample (that agrees)
+    assert not filt.baro_fallback
+    assert not filt.update_gps_climb(0.0)
+    assert filt.climb_rate_m_s == pytest.approx(-0.5, abs=0.01)
+
+
+def test_without_baro_the_gps_climb_rate_sees_a_touchdown():
+    """The accelerometer does not see a soft stop; the GPS vertical velocity does."""
+    filt = _descending_filter(1.0)
+    assert filt.baro_fallback and filt.climb_rate_m_s == pytest.approx(-0.5, abs=0.01)
+    for _ in range(30):  # 3 s of GPS at 10 Hz saying "standing still"
+        for _ in range(25):
+            filt.update(0.004, -G)
+        assert filt.update_gps_climb(0.0)
+    assert abs(filt.climb_rate_m_s) < 0.05
+
+
+def test_a_non_finite_gps_climb_rate_is_refused():
+    with pytest.raises(ValueError, match="climb_rate_m_s must be finite"):
+        _descending_filter(1.0).update_gps_climb(math.nan)

@@ -487,9 +487,9 @@ def test_manual_control_is_scaled_to_sticks(fc, gcs):
     assert (s.pitch, s.roll, s.throttle, s.yaw) == (0.5, -0.25, 0.75, 1.0)
 
 
-def test_manual_control_out_of_range_is_clamped_and_counted(fc, link, gcs):
-    gcs.send(gcs.mav.manual_control_encode(1, 3000, -3000, -100, 0, 0))
-    assert (fc.sticks.pitch, fc.sticks.roll, fc.sticks.throttle) == (1.0, -1.0, 0.0)
+def test_rc_override_within_receiver_range_is_clamped_and_counted(fc, link, gcs):
+    gcs.send(gcs.mav.rc_channels_override_encode(1, 1, 2100, 900, 1500, 1500, 0, 0, 0, 0))
+    assert (fc.sticks.roll, fc.sticks.pitch, fc.sticks.throttle) == (1.0, 1.0, 0.5)
     assert link.stats.sticks_clamped == 1
 
 
@@ -519,6 +519,26 @@ def test_rc_loss_is_measured_in_wall_time(link, gcs, clock):
     texts = [m.text for m, a in gcs.decode(link.periodic(clock.t + 0.6))
              if m.get_type() == "STATUSTEXT" and a == QGC]
     assert any(t.startswith("RC lost") for t in texts)
+
+
+def test_a_gcs_heartbeat_that_stops_is_passed_on_as_gcs_lost(fc, link, gcs, clock):
+    link.periodic(clock.t)
+    assert not fc.gcs_lost  # no ground station heard yet: nothing can be lost
+    gcs.send(gcs.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+    link.periodic(clock.t + 4.0)
+    assert not fc.gcs_lost
+    link.periodic(clock.t + 5.5)
+    assert fc.gcs_lost
+    clock.t += 6.0
+    gcs.send(gcs.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+    link.periodic(clock.t)
+    assert not fc.gcs_lost
+
+
+def test_heartbeats_of_other_vehicles_are_no_ground_station(fc, link, gcs, clock):
+    gcs.send(gcs.mav.heartbeat_encode(M.MAV_TYPE_ONBOARD_CONTROLLER, 0, 0, 0, 0))
+    link.periodic(clock.t + 60.0)
+    assert not fc.gcs_lost
 
 
 # Robustness ---------------------------------------------------------------------------

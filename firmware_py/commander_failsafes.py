@@ -1,0 +1,227 @@
+"""The commander's failsafes: links lost in flight and sensors that stay unhealthy.
+
+:class:`FailsafesMixin` is part of :class:`firmware_py.commander.Commander`; it decides,
+the control loop flies what it decides. Pure: time is the sensor time of the
+commander's inputs (the loss of a link is declared by the shell in wall time, see
+``CommanderInputs.rc_lost``/``gcs_lost``; what the vehicle then does runs on its own
+clock, so a lockstep run holds as long in simulated time as a real-time one).
+
+What a user sees (the parameter names in brackets are the MAVLink ones):
+
+======================= ============================================================
+condition               response
+======================= ============================================================
+RC lost (COM_RC_LOSS_T) in the air, unless the mode is exempt (COM_RCL_EXEMPT) or
+GCS lost (COM_DL_LOSS_T) already LAND: by NAV_RCL_ACT / NAV_DLL_ACT: WARN (a text),
+                        HOLD (hold altitude and heading, level, sticks and guided
+                        set-points ignored) or LAND (hold COM_FAIL_ACT_T, then LAND;
+                        default). RC lost on the ground while armed: disarm. Only a
+                        link that was seen can be lost (a companion flying GUIDED
+                        needs no RC). Regained during the hold: the hold ends and
+                        the mode flies again; regained during the landing: it goes
+                        on until the operator changes mode. A mode change (by any
+                        link) during the hold or the landing is the operator taking
+                        over (STABILIZE still needs RC).
+IMU unhealthy           accelerometer or gyro unhealthy for COM_IMU_FAIL_T (0.5 s)
+                        while armed: no attitude, so the motors stop (PX4's flight
+                        termination; a quadrotor cannot be flown without attitude).
+                        Until then the motors hold their last output.
+baro unhealthy          COM_BARO_FAIL_T (1 s) in the air: LAND, the descent rate
+                        and the touchdown measured on the accelerometer's climb
+                        rate corrected by the GPS vertical velocity (the altitude
+                        filter's baro fallback, `firmware_py.estimation`); ALT_HOLD,
+                        GUIDED and TAKEOFF are refused until the barometer is
+                        healthy again. Armed on the ground: disarm.
+mag unhealthy           COM_MAG_FAIL_T (1 s) while armed: a warning that the heading
+                        may drift (gyro only); the vehicle keeps flying.
+======================= ============================================================
+
+Each sensor condition gives a WARNING text when it has lasted 0.1 s (a single bad
+sample, which the intake reports unhealthy for ``recover_samples``, says nothing), the
+failsafe's CRITICAL/EMERGENCY text when it acts, and an INFO text when the sensor is
+healthy again; SYS_STATUS shows the health bits throughout.
+"""
+
+from __future__ import annotations
+
+from .commander_types import (
+    _AIR_STATES,
+    _US_PER_S,
+    CommanderInputs,
+    FlightMode,
+    LinkLossAction,
+    Severity,
+    VehicleState,
+)
+
+__all__ = ["FailsafesMixin", "SensorWatch"]
+
+ANNOUNCE_AFTER_S = 0.1
+"""A sensor unhealthy this long while armed is announced [s]."""
+
+_SENSOR_NAMES = {"imu": "IMU", "baro": "Barometer", "mag": "Compass"}
+
+
+class SensorWatch:
+    """How long one sensor has been unhealthy while armed, and what was said."""
+
+    __slots__ = ("since_us", "announced", "failed")
+
+    def __init__(self) -> None:
+        self.since_us: int | None = None
+        self.announced = False
+        self.failed = False
+
+
+class FailsafesMixin:
+    """Link-loss and sensor failsafes of ``Commander`` (see the module docstring).
+
+    Uses the commander's ``_p``, ``_state``, ``_mode``, ``_emit``, ``_enter_land``,
+    ``_disarm`` and the slots listed in ``Commander.__slots__``.
+    """
+
+    __slots__ = ()
+
+    def _reset_failsafes(self) -> None:
+        self._rc_latched = self._gcs_latched = False
+        self._battery_latched = False
+        self._hold_why: list[str] = []
+        self._hold_since_us: int | None = None
+        self._hold_lands = False
+        self._watch = {key: SensorWatch() for key in _SENSOR_NAMES}
+
+    @property
+    def failsafe_hold(self) -> bool:
+        """A link-loss failsafe is holding (altitude, heading, level)."""
+        return bool(self._hold_why)
+
+    def _failsafe_active(self) -> bool:
+        return (self._rc_latched or self._gcs_latched or self._battery_latched
+                or any(w.failed for w in self._watch.values()))
+
+    def _shift_failsafe_timers(self, offset_us: int) -> None:
+        if self._hold_since_us is not None:
+            self._hold_since_us += offset_us
+        for w in self._watch.values():
+            if w.since_us is not None:
+                w.since_us += offset_us
+
+    # ------------------------------------------------------------------ links
+    def _check_links(self, inp: CommanderInputs) -> None:
+        self._rc_latched = self._check_link(
+            "RC", inp.rc_lost, self._rc_latched, self._p.rc_loss_action,
+            self._mode in self._p.rc_loss_exempt_modes, on_ground_disarms=True)
+        self._gcs_latched = self._check_link(
+            "GCS", inp.gcs_lost, self._gcs_latched, self._p.gcs_loss_action, False,
+            on_ground_disarms=False)
+        self._step_hold(inp.time_us)
+
+    def _check_link(self, name: str, lost: bool, latched: bool, action: LinkLossAction,
+                    exempt: bool, on_ground_disarms: bool) -> bool:
+        """One link's loss and regain; returns the new latch."""
+        why = f"{name} lost"
+        if not lost:
+            if latched:
+                self._regained(name, why)
+            return False
+        if latched:
+            return True
+        in_air = self._state in _AIR_STATES and self._mode is not FlightMode.LAND
+        if in_air and not exempt and action is not LinkLossAction.WARN:
+            self._start_hold(why, action is LinkLossAction.LAND)
+        elif on_ground_disarms and self._state is VehicleState.ARMED and not exempt:
+            self._disarm(Severity.CRITICAL, f"Failsafe: {why}, disarming")
+        else:
+            self._emit(Severity.WARNING, why)
+        return True
+
+    def _regained(self, name: str, why: str) -> None:
+        if why in self._hold_why:
+            self._hold_why.remove(why)
+            if not self._hold_why:
+                self._end_hold()
+                self._emit(Severity.INFO, f"{name} regained: hold ended, {self._mode.name}")
+                return
+        if self._mode is FlightMode.LAND and self.armed:
+            self._emit(Severity.INFO, f"{name} regained: change mode to take over")
+        else:
+            self._emit(Severity.INFO, f"{name} regained")
+
+    def _start_hold(self, why: str, lands: bool) -> None:
+        hold_s = self._p.failsafe_hold_s
+        if lands and hold_s <= 0.0:
+            self._enter_land()
+            self._emit(Severity.CRITICAL, f"Failsafe: {why}, landing")
+            return
+        if not self._hold_why:
+            self._hold_since_us = self._now_us()
+            self._hold_lands = lands
+        else:
+            self._hold_lands |= lands
+        self._hold_why.append(why)
+        then = f", landing in {hold_s:g} s" if lands else ""
+        self._emit(Severity.CRITICAL, f"Failsafe: {why}, holding{then}")
+
+    def _step_hold(self, now_us: int) -> None:
+        if not self._hold_why:
+            return
+        if self._state not in _AIR_STATES:
+            self._end_hold()
+            return
+        since = self._hold_since_us
+        if not self._hold_lands or since is None:
+            return
+        if (now_us - since) / _US_PER_S >= self._p.failsafe_hold_s:
+            why = " and ".join(self._hold_why)
+            self._enter_land()  # ends the hold
+            self._emit(Severity.CRITICAL, f"Failsafe: {why}, landing")
+
+    def _end_hold(self) -> None:
+        self._hold_why = []
+        self._hold_since_us = None
+        self._hold_lands = False
+
+    # ---------------------------------------------------------------- sensors
+    def _check_sensor_failsafes(self, inp: CommanderInputs) -> None:
+        p = self._p
+        if self._watch_sensor("imu", inp.imu_healthy, inp.imu_reason, p.imu_fail_time_s, inp):
+            if self._state in _AIR_STATES:
+                self._disarm(Severity.EMERGENCY, "Failsafe: IMU failed, motors stopped")
+            else:
+                self._disarm(Severity.CRITICAL, "Failsafe: IMU failed, disarming")
+        if self._watch_sensor("baro", inp.baro_healthy, inp.baro_reason, p.baro_fail_time_s,
+                              inp):
+            if self._state is VehicleState.ARMED:
+                self._disarm(Severity.CRITICAL, "Failsafe: baro failed, disarming")
+            elif self._mode is not FlightMode.LAND:
+                self._enter_land()
+                self._emit(Severity.CRITICAL, "Failsafe: baro failed, landing on GPS climb rate")
+            else:
+                self._emit(Severity.CRITICAL, "Baro failed: landing on GPS climb rate")
+        if self._watch_sensor("mag", inp.mag_healthy, inp.mag_reason, p.mag_fail_time_s, inp):
+            self._emit(Severity.WARNING, "Compass failed: heading may drift")
+
+    def _watch_sensor(self, key: str, healthy: bool, reason: str, fail_s: float,
+                      inp: CommanderInputs) -> bool:
+        """Track one sensor; True once, when it has been unhealthy for ``fail_s``."""
+        w = self._watch[key]
+        if healthy or not self.armed:
+            if w.announced and self.armed:
+                self._emit(Severity.INFO, f"{_SENSOR_NAMES[key]} healthy again")
+            if w.since_us is not None:
+                self._watch[key] = SensorWatch()
+            return False
+        if w.since_us is None:
+            w.since_us = inp.time_us
+        elapsed_s = (inp.time_us - w.since_us) / _US_PER_S
+        if not w.announced and elapsed_s >= min(ANNOUNCE_AFTER_S, fail_s):
+            w.announced = True
+            text = f"{_SENSOR_NAMES[key]} unhealthy"
+            self._emit(Severity.WARNING, f"{text}: {reason}" if reason else text)
+        if w.failed or elapsed_s < fail_s:
+            return False
+        w.failed = True
+        return True
+
+    def _baro_failed(self) -> bool:
+        return self._watch["baro"].failed
