@@ -9,8 +9,11 @@ its ground-station and API links) gets ``--count`` hostile datagrams from
 ``quadsitl.fuzz.DatagramFuzzer`` as fast as one sender can make them. Printed per
 port: datagrams sent and the rate, the largest altitude deviation from the hover during
 the attack (floor 0.3 m), the longest gap in the FC's position telemetry, whether both
-processes are alive, and tracebacks in their output (must be 0). Exit status 1 when a
-floor is missed.
+processes are alive, and tracebacks in their output (must be 0). The control loop during
+the attack, from the plant's live latency and pacing histograms (``quad-sim --stats
+--stats-every``): the slowest sensor-to-actuator reply, the number of sensor periods whose
+sample got no reply within one period (4 ms), and the plant's worst pacing lateness.
+Exit status 1 when a floor is missed.
 """
 
 from __future__ import annotations
@@ -24,23 +27,37 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from quadsitl.fuzz import KINDS, DatagramFuzzer, flood  # noqa: E402
-from quadsitl.hover_check import HoveringStack  # noqa: E402
+from quadsitl.hover_check import HoveringStack, loop_figures  # noqa: E402
 
 PORTS = ("plant", "fc-hil", "fc-gcs", "fc-api")
 MAX_DEVIATION_M = 0.3
+QUIET_S = 5.0  # the loop's figures without an attack first, for comparison
 
 
 def attack(hs: HoveringStack, port: str, count: int, seed: int, kinds) -> dict:
     """Fuzz one port of the hovering stack; the figures of that attack."""
     fuzzer = DatagramFuzzer(seed, kinds=kinds)
     batch = (fuzzer.next()[1] for _ in range(count))
+    before = hs.fresh_plant_stats()
     with hs.watch() as w:
         t0 = time.perf_counter()
         sent = flood(("127.0.0.1", hs.ports[port]), batch)
         wall = time.perf_counter() - t0
+    alive = all(hs.stack.alive().values())
+    loop = loop_figures(before, hs.fresh_plant_stats()) if alive else {}
     return {"port": port, "sent": sent, "rate": sent / wall if wall > 0 else 0.0,
             "max_dev_m": w.max_deviation_m, "gap_s": w.longest_gap_s,
-            "alive": all(hs.stack.alive().values()), "counts": dict(fuzzer.counts)}
+            "alive": alive, "counts": dict(fuzzer.counts), "loop": loop}
+
+
+def _ms(us) -> str:
+    return "-" if us is None else f"{us / 1000:.2f} ms"
+
+
+def _loop_line(lp: dict) -> str:
+    return (f"{lp['samples']} samples, {lp['answered']} answered, {lp['late']} not answered "
+            f"within 4 ms; slowest reply {_ms(lp['max_latency_us'])} (10 ms = the "
+            f"histogram's top), worst pacing lateness {_ms(lp['max_pacing_late_us'])}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,13 +74,19 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     with tempfile.TemporaryDirectory() as tmp, HoveringStack(Path(tmp)) as hs:
         alt = hs.hover(2.0)
-        print(f"hovering at {alt:.2f} m; fuzzing {args.count} datagrams per port")
+        before = hs.fresh_plant_stats()
+        time.sleep(QUIET_S)
+        quiet = loop_figures(before, hs.fresh_plant_stats())
+        print(f"hovering at {alt:.2f} m; no attack for {QUIET_S:g} s:", _loop_line(quiet))
+        print(f"fuzzing {args.count} datagrams per port")
         for i, port in enumerate(args.port or PORTS):
             r = attack(hs, port, args.count, args.seed + i, kinds)
             results.append(r)
             print(f"  {port:7s} sent {r['sent']:7d} ({r['rate']:7.0f}/s)  max deviation "
                   f"{r['max_dev_m']:.3f} m  telemetry gap {r['gap_s']:.2f} s  "
                   f"alive {r['alive']}", flush=True)
+            if r["loop"]:
+                print("          loop:", _loop_line(r["loop"]), flush=True)
             if not r["alive"]:
                 break
         tracebacks = hs.log_text().count("Traceback")

@@ -4,8 +4,25 @@ It connects to a PX4-style HIL simulator over UDP (default 127.0.0.1:4560), runs
 control cycle per HIL_SENSOR and answers each with HIL_ACTUATOR_CONTROLS; it serves
 ground stations on PX4's ports: telemetry to UDP 14550 (QGroundControl, MAVProxy) from
 18570 and to 14540 (MAVSDK) from 14580, answering whoever talks to it. Everything binds
-to 127.0.0.1 unless told otherwise. Time for control comes only from the sensor
-samples; peer timeouts (RC, ground station) run on the wall clock.
+to 127.0.0.1 unless told otherwise (and says at start whether each socket is loopback
+only). Time for control comes only from the sensor samples; peer timeouts (RC, ground
+station, the simulator itself) run on the wall clock.
+
+The HIL socket takes datagrams only from the configured simulator address (``--sim``,
+as PX4 sends to and listens for one simulator); others are counted and dropped unread.
+Plant loss: with no HIL_SENSOR for ``--sim-timeout`` of wall time (0.5 s: 125 sensor
+periods; in lockstep the plant drives time, so a stalled plant is a wall-time timeout
+too) the FC says so (log and a CRITICAL STATUSTEXT on every ground-station link); after
+``--sim-cut`` (2 s) it disarms (forced: without sensors nothing can fly, as PX4's
+sensor-timeout failsafe) with a STATUSTEXT. When samples come again it says so; a
+restarted simulator (its time went back) is a new vehicle on the ground: the estimator
+restarts and the intake adopts the new time base. Ground-station datagrams are handled
+after the HIL socket's and in bounded batches, so a flood of a GCS port cannot starve
+the control loop.
+
+Fault injection: :meth:`FcProcess.inject_failure` forwards a MAV_CMD_INJECT_FAILURE
+(COMMAND_LONG 420, PX4's ``failure`` command) to the simulator over the HIL link and
+hands the simulator's COMMAND_ACK (and its STATUSTEXT) back to the caller.
 
 With ``--scenario`` it flies a scenario on board, on sensor time (warm-up, take-off for
 a hovering start, the scenario's set-points and events; see `firmware_py.onboard`), and
@@ -25,11 +42,31 @@ import signal
 import socket
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from simulator.cli_args import count, non_negative, triple
 
 log = logging.getLogger("quad-fc")
+
+MAV_CMD_INJECT_FAILURE = 420
+_GCS_BATCH = 16  # ground-station datagrams per socket between looks at the HIL socket
+_GCS_BUDGET_S = 1e-3  # ... and at most this long [s]
+_STRANGER_LOG_S = 10.0  # HIL datagrams from strangers are logged at most this often [s]
+_FAILURE_ACK_TIMEOUT_S = 1.5  # a forwarded failure without a simulator ACK fails [s]
+GCS_MAX_DATAGRAM = 1600
+"""Ground-station datagrams are cut to this many bytes before parsing (counted as
+``gcs_truncated``): room for five full MAVLink 2 frames (280 bytes at most each; the
+tools send one message per datagram). pymavlink takes 3-11 ms to comb a 64 KiB datagram
+of garbage (measured), which would stall the one-thread control loop."""
+
+
+def reach_note(host: str) -> str:
+    """" (loopback only)" for 127.x, else a note that the socket is reachable from the
+    network."""
+    if host.startswith("127.") or host == "::1":
+        return " (loopback only)"
+    return " (reachable from the network)"
 
 
 def _hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
@@ -92,11 +129,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--home", type=triple, default=None, metavar="LAT,LON,ALT",
                    help="the simulator's home point, origin of the logged NED position "
                         "(default PX4's: 47.397742,8.545594,488)")
+    p.add_argument("--sim-timeout", type=_positive, default=0.5, metavar="S",
+                   help="report the simulator lost after this long without HIL_SENSOR "
+                        "[s wall] (default 0.5)")
+    p.add_argument("--sim-cut", type=_positive, default=2.0, metavar="S",
+                   help="disarm (motors cut) after this long without HIL_SENSOR [s wall] "
+                        "(default 2)")
     p.add_argument("--busy-poll-us", type=non_negative, default=300.0,
                    help="lockstep: poll for the next sample this long before blocking [us] "
                         "(0: off)")
     p.add_argument("-v", "--verbose", action="store_true")
     return p
+
+
+def _positive(text: str) -> float:
+    v = non_negative(text)
+    if v <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
 
 
 def resolve_address(what: str, addr: tuple[str, int]) -> tuple[str, int]:
@@ -113,6 +163,59 @@ def resolve_address(what: str, addr: tuple[str, int]) -> tuple[str, int]:
 
 class _Stop(Exception):  # noqa: N818 - a signal, not an error
     pass
+
+
+class PlantWatch:
+    """Wall-time watch of the simulator's HIL_SENSOR stream (times passed in, [s]).
+
+    Parameters
+    ----------
+    timeout_s : float
+        No sample for this long: the plant is lost (reported once per episode).
+    cut_s : float
+        No sample for this long: the motors are to be cut (once per episode).
+    """
+
+    def __init__(self, timeout_s: float, cut_s: float) -> None:
+        self.timeout_s = timeout_s
+        self.cut_s = max(cut_s, timeout_s)
+        self.last_s: float | None = None  # wall time of the latest sample
+        self.last_time_us: int | None = None
+        self.lost = False
+        self.cut = False
+        self.losses = 0  # episodes
+        self.restarts = 0  # the simulator's time went back
+
+    def sample(self, now_s: float, time_us: int) -> str | None:
+        """A HIL_SENSOR stamped ``time_us`` arrived at ``now_s``: "restarted" if its time
+        went back (a new simulator), "back" if it ends a loss, else None."""
+        event = None
+        if self.last_time_us is not None and time_us < self.last_time_us:
+            self.restarts += 1
+            event = "restarted"
+        elif self.lost:
+            event = "back"
+        self.last_s, self.last_time_us = now_s, time_us
+        self.lost = self.cut = False
+        return event
+
+    def check(self, now_s: float) -> str | None:
+        """"lost" or "cut" when that timeout has just passed, else None."""
+        if self.last_s is None:
+            return None
+        silent = now_s - self.last_s
+        if not self.lost and silent >= self.timeout_s:
+            self.lost = True
+            self.losses += 1
+            return "lost"
+        if self.lost and not self.cut and silent >= self.cut_s:
+            self.cut = True
+            return "cut"
+        return None
+
+    def silent_s(self, now_s: float) -> float:
+        """How long since the latest sample [s] (0 before the first)."""
+        return 0.0 if self.last_s is None else now_s - self.last_s
 
 
 class FcProcess:
@@ -167,6 +270,13 @@ class FcProcess:
         self._gap_s = 0.0
         self._hil_buf = memoryview(bytearray(65536))  # one receive buffer, no per-cycle alloc
         self._poll = PollChooser()  # spin or block, whichever gives the shorter cycle
+        self.plant_watch = PlantWatch(args.sim_timeout, args.sim_cut)
+        self.strangers = 0  # HIL datagrams from another address than --sim
+        self.gcs_truncated = 0  # ground-station datagrams cut to GCS_MAX_DATAGRAM
+        self._strangers_logged = 0
+        self._stranger_log_at = -math.inf
+        self._failure_waiters: list[tuple[float, Callable[[int, str], None]]] = []
+        self._sim_text = ""
 
     def _bind(self, what: str, addr: tuple[str, int]) -> socket.socket:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -178,8 +288,7 @@ class FcProcess:
                              f"{addr[0]}:{addr[1]}: {exc.strerror or exc}") from None
         sock.setblocking(False)
         host, port = sock.getsockname()
-        log.info("%s link bound to %s:%d%s", what, host, port,
-                 " (loopback only)" if host.startswith("127.") else "")
+        log.info("%s link bound to %s:%d%s", what, host, port, reach_note(host))
         return sock
 
     def _sender(self, sock: socket.socket):
@@ -202,8 +311,11 @@ class FcProcess:
                     continue
                 timeout = max(0.0, min(self._next_hb, self._next_periodic) - time.monotonic())
                 ready, _, _ = select.select(socks, [], [], timeout)
+                if self.hil_sock in ready:  # the control loop first
+                    self._drain(self.hil_sock, "hil")
                 for sock in ready:
-                    self._drain(sock, names[sock])
+                    if sock is not self.hil_sock:
+                        self._drain(sock, names[sock])
         except _Stop:
             pass
         finally:
@@ -230,12 +342,17 @@ class FcProcess:
                 continue
             except OSError:
                 return False
-            self._on_hil(bytes(buf[:n]), addr)
+            self._on_hil(buf, n, addr)
             return True
         self._replied_at = None  # the plant is slow now: block until it sends
         return False
 
     def _housekeeping(self, now: float) -> None:
+        event = self.plant_watch.check(now)
+        if event is not None:
+            self._plant_event(event, now)
+        if self._failure_waiters and now >= self._failure_waiters[0][0]:
+            self._failure_waiters.pop(0)[1](4, "simulator did not answer")  # MAV_RESULT_FAILED
         if now >= self._next_hb:
             self._send_sim(self.hil.heartbeat(self.fc.output.armed))
             if self.onboard is not None and self.onboard.wants_ground_truth:
@@ -249,8 +366,14 @@ class FcProcess:
             self._next_periodic = now + 0.02
 
     def _drain(self, sock: socket.socket, name: str) -> None:
+        """Handle queued datagrams: up to 256 on the HIL socket, and on a ground-station
+        socket up to `_GCS_BATCH` or `_GCS_BUDGET_S` (then the loop looks at the HIL
+        socket again: a flooded GCS port cannot delay a sensor sample by more)."""
         hil, buf = name == "hil", self._hil_buf
-        for _ in range(256):  # bounded per wake-up, so no socket starves the others
+        end = time.perf_counter() + _GCS_BUDGET_S
+        for _ in range(256 if hil else _GCS_BATCH):
+            if not hil and time.perf_counter() > end:
+                return
             try:
                 if hil:
                     n, addr = sock.recvfrom_into(buf)
@@ -261,12 +384,20 @@ class FcProcess:
             except OSError:
                 return  # e.g. ICMP port unreachable from a peer not yet up
             if hil:
-                self._on_hil(bytes(buf[:n]), addr)
+                self._on_hil(buf, n, addr)
             else:
+                if len(data) > GCS_MAX_DATAGRAM:
+                    self.gcs_truncated += 1
+                    data = data[:GCS_MAX_DATAGRAM]
                 self.links[name].handle_datagram(data, addr)
 
-    def _on_hil(self, data: bytes, addr) -> None:
+    def _on_hil(self, buf, n: int, addr) -> None:
+        """The ``n`` bytes in ``buf`` from ``addr`` on the HIL socket."""
         t_rx = time.perf_counter()
+        if addr != self.sim_addr:  # checked before anything is copied or parsed
+            self._stranger(addr, t_rx)
+            return
+        data = bytes(buf[:n])
         if not self._sim_heard:
             self._sim_heard = True
             log.info("simulator heard from %s:%d", *addr)
@@ -284,8 +415,25 @@ class FcProcess:
                 self.onboard.on_ground_truth(msg)
             elif kind == 147:  # BATTERY_STATUS (a plant that models its battery)
                 self._on_battery(msg)
+            elif kind == 253:  # STATUSTEXT: what the simulator did with a command
+                self._on_sim_text(msg)
+            elif kind == 77 and msg.command == MAV_CMD_INJECT_FAILURE and \
+                    self._failure_waiters:  # COMMAND_ACK
+                text, self._sim_text = self._sim_text, ""
+                self._failure_waiters.pop(0)[1](msg.result, text)
             else:
                 self.hil.counters.other += 1
+
+    def _on_sim_text(self, msg) -> None:
+        """A STATUSTEXT (or one 50-byte chunk of one) from the simulator."""
+        chunk = _text(msg)
+        chunked = getattr(msg, "id", 0) != 0
+        if chunked and getattr(msg, "chunk_seq", 0) > 0:
+            self._sim_text += chunk
+        else:
+            self._sim_text = chunk
+        if not chunked or len(chunk) < 50:
+            log.info("simulator: %s", self._sim_text)
 
     def _on_battery(self, msg) -> None:
         reading = self.hil.battery(msg)
@@ -296,6 +444,9 @@ class FcProcess:
     def _on_sensor(self, msg, t_rx: float) -> None:
         c = self.hil.counters
         c.sensor_received += 1
+        event = self.plant_watch.sample(time.monotonic(), msg.time_usec)
+        if event is not None:
+            self._plant_event(event, time.monotonic())
         if self._replied_at is not None:  # how long the plant took to send this one
             self._gap_s += 0.1 * (t_rx - self._replied_at - self._gap_s)
         self._poll.cycle(t_rx)
@@ -324,6 +475,69 @@ class FcProcess:
             self.exit_status = onboard.exit_status
             raise _Stop  # the scenario is over: close() writes the log and the stats
 
+    # The simulator's health, strangers, faults ---------------------------------------
+    def _plant_event(self, event: str, now: float) -> None:
+        """Act on a `PlantWatch` event: report, cut the motors, restart the estimator."""
+        watch = self.plant_watch
+        if event == "lost":
+            self._announce(2, f"Simulator lost: no sensor data for {watch.timeout_s:g} s",
+                           logging.WARNING)
+        elif event == "cut":
+            armed = self.fc.commander.armed
+            if armed:
+                self.fc.disarm(force=True)
+            self._announce(2, f"Failsafe: no sensor data for {watch.cut_s:g} s"
+                           + (", motors cut (disarmed)" if armed else ""), logging.ERROR)
+        elif event == "back":
+            self._announce(6, "Simulator back: sensor data again", logging.INFO)
+        elif event == "restarted":
+            note = ""
+            if not self.fc.commander.armed:
+                self.fc.estimator.reset()  # a new vehicle on the ground
+                note = ": estimator restarted"
+            self._announce(4, "Simulator restarted (new time base)" + note, logging.WARNING)
+
+    def _announce(self, severity: int, text: str, level: int) -> None:
+        """Log ``text`` and queue it as a STATUSTEXT on every ground-station link."""
+        log.log(level, "%s", text)
+        for link in self.links.values():
+            link.statustext(severity, text)
+
+    def _stranger(self, addr, now: float) -> None:
+        """A HIL datagram from another address than the simulator's: count and drop it
+        (logged at most every `_STRANGER_LOG_S`)."""
+        self.strangers += 1
+        if now - self._stranger_log_at < _STRANGER_LOG_S:
+            return
+        n = self.strangers - self._strangers_logged
+        log.warning("%d HIL datagram(s) from %s:%d, not the simulator at %s:%d: dropped "
+                    "(logged at most every %g s)", n, *addr[:2], *self.sim_addr,
+                    _STRANGER_LOG_S)
+        self._stranger_log_at, self._strangers_logged = now, self.strangers
+
+    def inject_failure(self, params, on_result: Callable[[int, str], None]) -> None:
+        """Forward a MAV_CMD_INJECT_FAILURE to the simulator over the HIL link.
+
+        Parameters
+        ----------
+        params : sequence of 7 float
+            param1..7 of the ground station's COMMAND_LONG 420 (FAILURE_UNIT,
+            FAILURE_TYPE, instance, then the magnitudes of `simulator.faults_mavlink`).
+        on_result : callable(result: int, text: str)
+            Called exactly once, later, from the loop: with the simulator's COMMAND_ACK
+            result (MAV_RESULT) and its STATUSTEXT (what it did, or why not), or with
+            MAV_RESULT_FAILED (4) and a reason if it does not answer within 1.5 s;
+            at once with MAV_RESULT_TEMPORARILY_REJECTED (1) while it is lost.
+        """
+        p = [float(v) for v in params]
+        if len(p) != 7:
+            raise ValueError(f"params: 7 values (param1..7), got {len(p)}")
+        if self.plant_watch.lost or not self._sim_heard:
+            on_result(1, "simulator not connected")
+            return
+        self._send_sim(self.hil.command_long(MAV_CMD_INJECT_FAILURE, p))
+        self._failure_waiters.append((time.monotonic() + _FAILURE_ACK_TIMEOUT_S, on_result))
+
     def _send_sim(self, data: bytes) -> None:
         try:
             self.hil_sock.sendto(data, self.sim_addr)
@@ -342,6 +556,10 @@ class FcProcess:
         if self.args.stats is not None:
             stats = dict(vars(self.hil.counters))
             stats["poll_epochs"] = dict(zip(("blocking", "spinning"), self._poll.epochs))
+            w = self.plant_watch
+            stats["link"] = {"strangers": self.strangers, "gcs_truncated": self.gcs_truncated,
+                             "sim_losses": w.losses,
+                             "sim_restarts": w.restarts}
             stats["gcs"] = {n: vars(link.stats) for n, link in self.links.items()}
             if self.onboard is not None:
                 stats["onboard"] = self.onboard.summary()
@@ -351,6 +569,13 @@ class FcProcess:
         if self._tlog is not None:
             self._tlog.close()
         logging.shutdown()
+
+
+def _text(msg) -> str:
+    t = msg.text
+    if isinstance(t, (bytes, bytearray)):
+        t = t.decode("utf-8", "replace")
+    return str(t).rstrip("\0")
 
 
 def _tlog_recorder(path, links):

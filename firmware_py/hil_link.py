@@ -282,6 +282,15 @@ class HilLink:
             float(message_id), float(interval_us), 0.0, 0.0, 0.0, 0.0, 0.0)
         return self._cap.data
 
+    def command_long(self, command: int, params, target_system: int = 0,
+                     target_component: int = 0) -> bytes:
+        """A COMMAND_LONG for the simulator (``params``: param1..7; target 0: any)."""
+        p = [float(v) for v in params]
+        if len(p) != 7:
+            raise ValueError(f"params: 7 values (param1..7), got {len(p)}")
+        self.mav.command_long_send(target_system, target_component, int(command), 0, *p)
+        return self._cap.data
+
     def parse(self, data: bytes) -> list:
         """Messages in one datagram; a malformed datagram is counted and gives []."""
         if self.fast_codec:

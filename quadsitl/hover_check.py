@@ -16,6 +16,7 @@ sees); the watcher also notices when the telemetry stops (a stalled or dead FC).
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import threading
@@ -29,9 +30,10 @@ from pymavlink import mavutil
 
 from quadsitl.stack import Stack, StackConfig, free_udp_port
 
-__all__ = ["HoveringStack", "Watch", "distinct_free_ports"]
+__all__ = ["HoveringStack", "Watch", "distinct_free_ports", "loop_figures"]
 
 GCS_SYSID = 255
+STATS_PERIOD_S = 0.25  # the plant rewrites its stats (and the vehicle's state) this often
 ARM_TIMEOUT_S = 30.0  # the FC refuses to arm until its estimator converged (~6-8 s)
 
 
@@ -43,6 +45,29 @@ def distinct_free_ports(n: int) -> list[int]:
         if port not in ports:
             ports.append(port)
     return ports
+
+
+def _diff(after: dict, before: dict) -> dict[int, int]:
+    return {int(k): n - before.get(k, 0) for k, n in after.items() if n - before.get(k, 0) > 0}
+
+
+def loop_figures(before: dict, after: dict, period_s: float = 0.004) -> dict:
+    """The control loop between two of the plant's live stats (real time).
+
+    Returns ``samples`` (HIL_SENSOR sent), ``answered`` (first replies matched to them),
+    ``late`` (samples not answered within one sensor period ``period_s``: a reply later
+    than that or none), ``max_latency_us`` (upper edge of the slowest reply's 10 us
+    histogram bin; None without replies) and ``max_pacing_late_us`` (the plant's own
+    wake-up lateness, likewise).
+    """
+    lat = _diff(after["histograms_10us"]["latency"], before["histograms_10us"]["latency"])
+    jit = _diff(after["histograms_10us"]["jitter"], before["histograms_10us"]["jitter"])
+    samples = after["samples_sent"] - before["samples_sent"]
+    bin_us = 10.0
+    in_time = sum(n for k, n in lat.items() if (k + 1) * bin_us <= 1e6 * period_s)
+    return {"samples": samples, "answered": sum(lat.values()), "late": samples - in_time,
+            "max_latency_us": (max(lat) + 1) * bin_us if lat else None,
+            "max_pacing_late_us": (max(jit) + 1) * bin_us if jit else None}
 
 
 @dataclass
@@ -78,9 +103,9 @@ class HoveringStack:
         self.log_path = Path(log_dir) / "stack.log"
         self.cfg = StackConfig(
             airframe=airframe, seed=seed, realtime=True, sim_port=sim, gcs_bind_port=gcs_bind,
-            gcs_port=gcs, api_bind_port=api_bind, api_port=api,
+            gcs_port=gcs, api_bind_port=api_bind, api_port=api, stats_dir=Path(log_dir),
             fc_args=["--hil-bind", f"127.0.0.1:{hil}", *(fc_args or [])],
-            sim_args=list(sim_args or []))
+            sim_args=["--stats-every", str(STATS_PERIOD_S), *(sim_args or [])])
         self.ports = {"plant": sim, "fc-hil": hil, "fc-gcs": gcs_bind, "fc-api": api_bind}
         self.stack = Stack(self.cfg)
         self.conn: Any = None  # the pymavlink connection, once entered
@@ -90,6 +115,7 @@ class HoveringStack:
         self._reader: threading.Thread | None = None
         self._stop = threading.Event()
         self._log: TextIO | None = None
+        self.texts: list[tuple[float, int, str]] = []  # STATUSTEXT: (monotonic s, severity, text)
 
     # Life cycle -------------------------------------------------------------------------
     def __enter__(self) -> HoveringStack:
@@ -121,6 +147,31 @@ class HoveringStack:
             self._log.flush()
         return self.log_path.read_text(errors="replace")
 
+    def plant_stats(self) -> dict | None:
+        """The plant's latest live stats (`simulator.hil_server.HilServer.live_stats`:
+        counters, histograms, ``vehicle``), or None if none was written yet."""
+        path = Path(self.cfg.stats_dir) / "sim_stats.json"
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+
+    def fresh_plant_stats(self, timeout_s: float = 2.0) -> dict:
+        """Plant stats written after this call (waits up to ``timeout_s``)."""
+        path = Path(self.cfg.stats_dir) / "sim_stats.json"
+        t0 = time.time()
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                if path.stat().st_mtime > t0:
+                    stats = self.plant_stats()
+                    if stats is not None:
+                        return stats
+            except OSError:
+                pass
+            time.sleep(0.05)
+        raise RuntimeError(f"the plant wrote no stats for {timeout_s} s")
+
     # Telemetry --------------------------------------------------------------------------
     def _read(self) -> None:
         last_hb = 0.0
@@ -132,9 +183,13 @@ class HoveringStack:
                     mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID,
                     0, 0, 0))
             with self._lock:
-                msg = self.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True,
-                                           timeout=0.1)
-            if msg is not None and math.isfinite(msg.z):
+                msg = self.conn.recv_match(type=["LOCAL_POSITION_NED", "STATUSTEXT"],
+                                           blocking=True, timeout=0.1)
+            if msg is None:
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                self.texts.append((time.monotonic(), msg.severity, msg.text))
+            elif math.isfinite(msg.z):
                 self._alt_m, self._alt_t = -msg.z, time.monotonic()
 
     def _send(self, fn) -> None:

@@ -56,6 +56,7 @@ class Stack:
     def __init__(self, cfg: StackConfig) -> None:
         self.cfg = cfg
         self.procs: dict[str, subprocess.Popen] = {}
+        self._out: tuple = (None, None)
 
     def _commands(self) -> dict[str, list[str]]:
         c = self.cfg
@@ -78,16 +79,34 @@ class Stack:
 
     def start(self, stdout=None, stderr=None) -> None:
         """Start the plant, then the flight controller (which talks first)."""
+        self._out = (stdout, stderr)
+        for name in self._commands():
+            self.restart(name)
+
+    def restart(self, name: str) -> None:
+        """Start child ``name`` ("sim" or "fc") again with the same command (it must
+        have exited: see `kill`); its output goes where `start` sent it."""
+        old = self.procs.get(name)
+        if old is not None and old.poll() is None:
+            raise RuntimeError(f"{name} is still running")
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parent.parent)
         env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
-        for name, cmd in self._commands().items():
-            self.procs[name] = subprocess.Popen(
-                cmd, stdout=stdout, stderr=stderr, env=env, start_new_session=True)
-            if name == "sim":
-                time.sleep(0.3)
-                if self.procs["sim"].poll() is not None:
-                    raise RuntimeError("the plant process exited at start (see its error)")
+        stdout, stderr = self._out
+        self.procs[name] = subprocess.Popen(
+            self._commands()[name], stdout=stdout, stderr=stderr, env=env,
+            start_new_session=True)
+        if name == "sim":
+            time.sleep(0.3)
+            if self.procs["sim"].poll() is not None:
+                raise RuntimeError("the plant process exited at start (see its error)")
+
+    def kill(self, name: str, timeout_s: float = 5.0) -> int:
+        """SIGKILL child ``name`` (a crash: nothing is flushed or closed); its status."""
+        p = self.procs[name]
+        if p.poll() is None:
+            p.kill()
+        return p.wait(timeout=timeout_s)
 
     def alive(self) -> dict[str, bool]:
         return {name: p.poll() is None for name, p in self.procs.items()}

@@ -31,6 +31,30 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{PROG}: error: {message}\n")
 
 
+def _drop_rate(text: str) -> float:
+    v = non_negative(text)
+    if v >= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text!r}")
+    return v
+
+
+def _fault_spec(text: str) -> tuple[float, object]:
+    """``T=TABLE``: a fault (a JSON table as a scenario's ``fault``) at sim time T [s]."""
+    from .faults import fault_from_dict
+
+    at, sep, table = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(
+            f'expected T=JSON, e.g. 5=\'{{"kind": "motor", "index": 0}}\', got {text!r}')
+    t = non_negative(at)
+    try:
+        return t, fault_from_dict(json.loads(table))
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"fault at {t:g} s: not JSON: {exc}") from None
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"fault at {t:g} s: {exc}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Quadrotor plant process: serves HIL_SENSOR/HIL_GPS to "
                 "a flight controller and flies its HIL_ACTUATOR_CONTROLS (PX4 simulator "
@@ -56,10 +80,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="home point: latitude, longitude [deg], altitude AMSL [m] (default "
                         "PX4's: 47.397742,8.545594,488; the magnetic field stays that site's)")
     p.add_argument("--bind", default="127.0.0.1", metavar="HOST",
-                   help="address to bind (default 127.0.0.1)")
+                   help="address to bind (default 127.0.0.1, loopback only; 0.0.0.0 makes "
+                        "the plant reachable from the network)")
     p.add_argument("--port", type=port, default=4560, help="UDP port (default 4560)")
     p.add_argument("--realtime", action="store_true",
                    help="pace with the wall clock instead of lockstep")
+    p.add_argument("--follow-any-fc", action="store_true",
+                   help="talk to the latest sender of valid MAVLink (Gazebo's rule) instead of "
+                        "locking onto the flight controller until it is silent for 2 s")
+    p.add_argument("--drop-rate", type=_drop_rate, default=0.0, metavar="P",
+                   help="test aid: lose this fraction of sensor datagrams sent and actuator "
+                        "messages received, at random (real time; default 0)")
+    p.add_argument("--drop-seed", type=int, default=0, help="seed of --drop-rate (default 0)")
+    p.add_argument("--fault", type=_fault_spec, action="append", default=[], metavar="T=JSON",
+                   help="inject a fault (a scenario's fault table as JSON) at simulated time "
+                        "T [s]; repeatable")
     p.add_argument("--fc-timeout", type=positive, default=0.5, metavar="S",
                    help="real time: motors off after this long without actuator messages "
                         "[s wall] (default 0.5)")
@@ -77,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epoch-time", action="store_true",
                    help="time_usec from the Unix time at start instead of 0")
     p.add_argument("--stats", default=None, metavar="FILE", help="write counters as JSON at exit")
+    p.add_argument("--stats-every", type=positive, default=None, metavar="S",
+                   help="also rewrite --stats every S of wall time while running, with the "
+                        "vehicle's position (a live view)")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     return p
 
@@ -126,6 +164,14 @@ def _check_rates(args) -> None:
                          f"{args.rate:g}")
 
 
+def reach_note(host: str) -> str:
+    """Who can reach a socket bound to ``host``: "loopback only" for 127.x (and ::1),
+    else a reminder that it is reachable from the network."""
+    if host.startswith("127.") or host in ("::1", "localhost"):
+        return "loopback only"
+    return "reachable from the network"
+
+
 def _bind_error(host: str, port: int, exc: OSError) -> str:
     if isinstance(exc, socket.gaierror):
         reason = str(exc.strerror or exc)
@@ -164,13 +210,26 @@ def main(argv: list[str] | None = None) -> int:
                            lockstep=not args.realtime, duration_s=args.duration,
                            epoch_time=args.epoch_time, fc_timeout_s=args.fc_timeout,
                            busy_poll_s=args.busy_poll_us * 1e-6,
-                           battery_rate_hz=args.battery_rate, progress_period_s=args.progress)
+                           battery_rate_hz=args.battery_rate, progress_period_s=args.progress,
+                           follow_any_fc=args.follow_any_fc, drop_rate=args.drop_rate,
+                           drop_seed=args.drop_seed,
+                           stats_path=args.stats if args.stats_every else None,
+                           stats_period_s=args.stats_every or 1.0)
+        if args.stats_every and not args.stats:
+            raise ValueError("--stats-every needs --stats FILE")
         wake_r, wake_w = socket.socketpair()
     except (ValueError, OSError) as exc:
         return _fail(str(exc))
     for s in (wake_r, wake_w):
         s.setblocking(False)
     server = HilServer(plant, cfg, wake_sock=wake_r)
+    try:
+        for at_s, fault in args.fault:
+            server.schedule_fault(at_s, fault)
+    except ValueError as exc:
+        wake_r.close()
+        wake_w.close()
+        return _fail(f"--fault: {exc}")
     try:
         try:
             host, port = server.bind()
@@ -191,9 +250,12 @@ def _serve(server, args, host: str, port: int, wake_w: socket.socket) -> int:
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     old_fd = signal.set_wakeup_fd(wake_w.fileno(), warn_on_full_buffer=False)
     mode = "real time" if args.realtime else "lockstep"
-    log.info("listening on udp %s:%d (%s, airframe %s, sensors %g Hz, physics %g Hz); "
-             "waiting for the flight controller", host, port, mode, server.plant.airframe.name,
-             args.rate, args.physics_rate)
+    log.info("listening on udp %s:%d, %s (%s, airframe %s, sensors %g Hz, physics %g Hz); "
+             "waiting for the flight controller", host, port, reach_note(host), mode,
+             server.plant.airframe.name, args.rate, args.physics_rate)
+    if args.drop_rate:
+        log.warning("test aid: losing %.0f %% of the HIL datagrams (seed %d)",
+                    100 * args.drop_rate, args.drop_seed)
     status = 0
     gc.collect()
     gc.freeze()  # the modules' objects leave the collector's scans: shorter pauses

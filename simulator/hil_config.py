@@ -55,6 +55,24 @@ class ServerConfig:
     fast_codec : bool
         Frame the outgoing HIL messages and decode HIL_ACTUATOR_CONTROLS with `frame_v2`
         / `decode_actuator_controls` (same bytes, ~6x faster) instead of pymavlink.
+    follow_any_fc : bool
+        Talk to the latest sender of valid MAVLink (the Gazebo plugin's rule) instead of
+        locking onto the first flight controller until it has been silent for
+        ``dead_fc_s``.
+    stranger_log_s : float
+        Datagrams from strangers (not the locked flight controller) are logged at most
+        once per this long [s wall].
+    drop_rate : float
+        Test aid: fraction in [0, 1) of outgoing sensor datagrams and incoming
+        HIL_ACTUATOR_CONTROLS dropped at random (a lossy link).
+    drop_seed : int
+        Seed of the drops.
+    stats_path : str or None
+        Write `ServerStats.to_dict` (plus the vehicle's position) as JSON to this file
+        every ``stats_period_s`` of wall time while running (a live view for tests and
+        benchmarks); None: only at exit, by the process.
+    stats_period_s : float
+        Period of those writes [s wall].
     """
 
     host: str = "127.0.0.1"
@@ -71,10 +89,18 @@ class ServerConfig:
     battery_rate_hz: float = field(default=5.0, metadata={"unit": "Hz"})
     progress_period_s: float = field(default=60.0, metadata={"unit": "s"})
     fast_codec: bool = True
+    follow_any_fc: bool = False
+    stranger_log_s: float = field(default=10.0, metadata={"unit": "s"})
+    drop_rate: float = field(default=0.0, metadata={"unit": "1"})
+    drop_seed: int = 0
+    stats_path: str | None = None
+    stats_period_s: float = field(default=1.0, metadata={"unit": "s"})
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.drop_rate) and 0.0 <= self.drop_rate < 1.0):
+            raise ValueError(f"drop_rate must be in [0, 1), got {self.drop_rate!r}")
         for name in ("sensor_rate_hz", "fc_timeout_s", "reply_timeout_s", "dead_fc_s",
-                     "heartbeat_period_s"):
+                     "heartbeat_period_s", "stranger_log_s", "stats_period_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
@@ -101,7 +127,10 @@ class ServerStats:
     (lockstep replies that advanced the plant), ``stale_replies``, ``late_samples``
     (unanswered within the reply timeout), ``nonfinite_controls`` / ``clamped_controls``
     (messages with such a channel). Link: ``fc_silences`` (dead-FC episodes),
-    ``fc_timeouts`` (real-time motor spin-downs), ``peer_changes``, ``send_errors``,
+    ``fc_timeouts`` (real-time motor spin-downs), ``peer_changes``, ``stranger_datagrams``
+    (from an address other than the locked flight controller's, dropped unread),
+    ``dropped_out`` / ``dropped_in`` (the ``drop_rate`` test aid), ``faults_injected`` /
+    ``faults_refused`` (MAV_CMD_INJECT_FAILURE), ``send_errors``,
     ``overruns`` (wall-clock pacing resynchronised), ``battery_sent``. Times [s]: ``*_s``
     sums per phase, ``jitter_*`` of the wall-clock pacing (how late each period's step
     was), ``latency_*`` from the first send of a HIL_SENSOR to the receipt of the first
@@ -135,6 +164,11 @@ class ServerStats:
     fc_silences: int = 0
     fc_timeouts: int = 0
     peer_changes: int = 0
+    stranger_datagrams: int = 0
+    dropped_out: int = 0
+    dropped_in: int = 0
+    faults_injected: int = 0
+    faults_refused: int = 0
     send_errors: int = 0
     overruns: int = 0
     battery_sent: int = 0
@@ -200,11 +234,17 @@ class ServerStats:
                                        self.jitter_hist)
         out["latency_us"] = _summary_us(self.latency_sum_s, self.latency_max_s,
                                         self.latency_n, self.latency_hist)
+        out["histograms_10us"] = {  # non-empty bins: {bin index: count}, see JITTER_BIN_S
+            "jitter": _sparse(self.jitter_hist), "latency": _sparse(self.latency_hist)}
         return out
 
 
 JITTER_BIN_S = 10e-6  # histograms of the pacing lateness and the latency: 10 us bins ...
 JITTER_BINS = 1000  # ... up to 10 ms, then one overflow bin
+
+
+def _sparse(hist: list) -> dict:
+    return {str(k): n for k, n in enumerate(hist) if n}
 
 
 def _count(hist: list, value_s: float) -> None:

@@ -6,9 +6,24 @@ firmware could fly this plant and our flight controller could fly PX4's.
 
 Link
     One UDP socket bound to 127.0.0.1:4560. The server waits for the flight controller's
-    first MAVLink datagram (PX4 sends HEARTBEAT first) and from then on talks to the
-    address of the latest sender of a valid MAVLink message (as PX4 and Gazebo do; a
-    restarted FC on a new port is followed, garbage from elsewhere is not).
+    first MAVLink datagram (PX4 sends HEARTBEAT first) and then locks onto its address:
+    datagrams from any other address (strangers) are counted, logged at most every
+    `ServerConfig.stranger_log_s`, and dropped unread, so another sender cannot take the
+    link, fly the motors or make them time out. A new flight controller (a restarted one
+    on a new port) is accepted once the current one has been silent for
+    `ServerConfig.dead_fc_s` (2 s), or at once with `ServerConfig.follow_any_fc` (the
+    Gazebo plugin's rule: the latest sender of valid MAVLink).
+
+Faults (MAV_CMD_INJECT_FAILURE, COMMAND_LONG 420, as PX4's ``failure`` command)
+    From the locked flight controller only: param1 FAILURE_UNIT, param2 FAILURE_TYPE,
+    param3 instance (param4..7 as `simulator.faults_mavlink`) are mapped with
+    `simulator.faults_mavlink.fault_from_mavlink` and applied to the plant at once; the
+    COMMAND_ACK says ACCEPTED, or UNSUPPORTED / DENIED with the reason in a STATUSTEXT.
+
+Test aid: packet loss
+    `ServerConfig.drop_rate` drops that fraction of the outgoing sensor datagrams and of
+    the incoming HIL_ACTUATOR_CONTROLS at random (seeded), as a lossy link would. Meant
+    for real-time mode; in lockstep every lost datagram costs a reply timeout.
 
 Out (system 1, component 200 = MAV_COMP_ID_IMU, the ids PX4's Gazebo plugin uses)
     HIL_SENSOR every sensor period (PX4 units, ``fields_updated`` as `simulator.hil`),
@@ -84,8 +99,11 @@ the adaptive busy poll (`ServerConfig.busy_poll_s`).
 
 from __future__ import annotations
 
+import json
 import logging
 import math
+import os
+import random
 import select
 import socket
 import struct
@@ -94,6 +112,8 @@ import time
 from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.generator import mavcrc
 
+from .faults import describe
+from .faults_mavlink import MAV_CMD_INJECT_FAILURE, Unsupported, fault_from_mavlink
 from .geo import LocalProjection
 from .hil import (
     PollChooser,
@@ -307,6 +327,12 @@ class HilServer:
         self._progress_every = round(cfg.progress_period_s * cfg.sensor_rate_hz)
         self._serve0: float | None = None  # when the first sample went out
         self._poll = PollChooser()
+        self._drop = random.Random(cfg.drop_seed) if cfg.drop_rate > 0.0 else None
+        self._stranger_log_at = -math.inf
+        self._strangers_logged = 0  # stranger_datagrams at the last log line
+        self._next_stats = now
+        self._scheduled: list[tuple[float, object]] = []  # (sim time [s], fault)
+        self._text_id = 0  # STATUSTEXT id of the latest chunked text
 
     # Socket ----------------------------------------------------------------------------
     def bind(self) -> tuple[str, int]:
@@ -330,6 +356,13 @@ class HilServer:
     def request_stop(self) -> None:
         """Ask `run` to return at its next wake-up (safe from a signal handler)."""
         self._stop = True
+
+    def _send_sensor(self, buf: bytes) -> None:
+        """Send a sensor datagram (or lose it, with the ``drop_rate`` test aid)."""
+        if self._drop is not None and self._drop.random() < self.cfg.drop_rate:
+            self.stats.dropped_out += 1
+            return
+        self._sendto(buf)
 
     def _sendto(self, buf: bytes) -> None:
         try:
@@ -363,6 +396,8 @@ class HilServer:
                     self._lockstep_wait()
                 else:
                     self._paced_wait()
+                if self.cfg.stats_path is not None and time.perf_counter() >= self._next_stats:
+                    self._write_live_stats()
         finally:
             end = time.perf_counter()
             first = end if self._serve0 is None else self._serve0
@@ -377,17 +412,55 @@ class HilServer:
         while self._peer is None and not self._stop:
             self._pump(1.0)
 
+    def _check_silence(self, now: float) -> bool:
+        """True while the flight controller has been silent for ``dead_fc_s`` (logged once
+        per episode)."""
+        silent = now - self._last_rx >= self.cfg.dead_fc_s
+        if silent and not self._fc_silent:
+            self._fc_silent = True
+            self.stats.fc_silences += 1
+            log.warning("no datagram from the flight controller for %.1f s (sim time %.3f s):"
+                        " waiting for it%s", now - self._last_rx, self.plant.time_s,
+                        "" if self.cfg.follow_any_fc else
+                        "; a new one may now take the link")
+        return silent
+
+    def live_stats(self) -> dict:
+        """`ServerStats.to_dict` now, with the vehicle's state (``vehicle``)."""
+        now = time.perf_counter()
+        st, plant = self.stats, self.plant
+        st.sim_time_s = plant.time_s
+        st.wall_time_s = 0.0 if self._serve0 is None else now - self._serve0
+        out = st.to_dict(self.cfg.lockstep)
+        out["vehicle"] = {
+            "sim_time_s": plant.time_s,
+            "position_ned_m": [float(v) for v in plant.position_ned_m],
+            "velocity_ned_m_s": [float(v) for v in plant.velocity_ned_m_s],
+            "rotor_speeds_rad_s": [float(v) for v in plant.rotor_speeds_rad_s],
+            "landed": bool(plant.landed),
+            "motors_enabled": bool(self._armed and not self._motors_timed_out),
+            "peer": list(self._peer[:2]) if self._peer is not None else None,
+        }
+        return out
+
+    def _write_live_stats(self) -> None:
+        """``stats_path`` rewritten atomically (readers never see half a file)."""
+        path = self.cfg.stats_path
+        self._next_stats = time.perf_counter() + self.cfg.stats_period_s
+        tmp = f"{path}.tmp"
+        try:
+            with open(tmp, "w", encoding="utf-8") as f:
+                json.dump(self.live_stats(), f)
+            os.replace(tmp, path)
+        except OSError as exc:
+            log.debug("cannot write %s: %s", path, exc)
+
     def _lockstep_wait(self) -> None:
         cfg = self.cfg
         now = time.perf_counter()
         if now >= self._next_hb:
             self._heartbeat(now)
-        silent = now - self._last_rx >= cfg.dead_fc_s
-        if silent and not self._fc_silent:
-            self._fc_silent = True
-            self.stats.fc_silences += 1
-            log.warning("no datagram from the flight controller for %.1f s (sim time %.3f s):"
-                        " waiting for it", now - self._last_rx, self.plant.time_s)
+        silent = self._check_silence(now)
         if now >= self._resend_at:
             if not self._late_counted:
                 self._late_counted = True
@@ -427,6 +500,8 @@ class HilServer:
         now = time.perf_counter()
         if now >= self._next_hb:
             self._heartbeat(now)
+        if self._got_actuators or self._peer is not None:
+            self._check_silence(now)
         if now < self._deadline:
             self._pump(min(self._deadline, self._next_hb) - now)
             return
@@ -479,10 +554,14 @@ class HilServer:
         t_rx = time.perf_counter()
         st = self.stats
         st.datagrams_received += 1
+        if addr != self._peer and self._is_stranger(addr, t_rx):
+            return
         if self.cfg.fast_codec:
             act = decode_actuator_controls(data)
             if act is not None:
                 st.decode_s += time.perf_counter() - t_rx
+                if self._lose_actuators():
+                    return
                 if addr != self._peer or self._fc_silent:
                     self._from_fc(addr, t_rx, True)
                 self._last_rx = t_rx
@@ -492,7 +571,13 @@ class HilServer:
         st.decode_s += time.perf_counter() - t_rx
         if not msgs:
             return
-        self._from_fc(addr, t_rx, any(m.get_msgId() == _ACT_ID for m in msgs))
+        has_act = any(m.get_msgId() == _ACT_ID for m in msgs)
+        if has_act and self._lose_actuators():
+            msgs = [m for m in msgs if m.get_msgId() != _ACT_ID]
+            has_act = False
+            if not msgs:
+                return
+        self._from_fc(addr, t_rx, has_act)
         for m in msgs:
             if self._done:
                 return
@@ -503,6 +588,36 @@ class HilServer:
                 self._command(m)
             elif mid != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
                 st.ignored_messages += 1
+
+    def _is_stranger(self, addr, t_rx: float) -> bool:
+        """True (counted, logged at most every ``stranger_log_s``) if a datagram from
+        ``addr`` must be dropped unread: another address than the locked flight
+        controller's while that one is alive (it talked within ``dead_fc_s``)."""
+        cfg = self.cfg
+        if self._peer is None or cfg.follow_any_fc or t_rx - self._last_rx >= cfg.dead_fc_s:
+            return False
+        st = self.stats
+        st.stranger_datagrams += 1
+        if t_rx - self._stranger_log_at >= cfg.stranger_log_s:
+            n = st.stranger_datagrams - self._strangers_logged
+            if self._strangers_logged == 0:
+                log.warning("datagram from %s:%d, not the flight controller at %s:%d: "
+                            "dropped (strangers are counted, logged at most every %g s)",
+                            *addr[:2], *self._peer[:2], cfg.stranger_log_s)
+            else:
+                log.warning("%d datagrams from strangers dropped in the last %.0f s "
+                            "(latest from %s:%d)", n, t_rx - self._stranger_log_at,
+                            *addr[:2])
+            self._stranger_log_at = t_rx
+            self._strangers_logged = st.stranger_datagrams
+        return True
+
+    def _lose_actuators(self) -> bool:
+        """The ``drop_rate`` test aid: True if this actuator message is lost."""
+        if self._drop is not None and self._drop.random() < self.cfg.drop_rate:
+            self.stats.dropped_in += 1
+            return True
+        return False
 
     def _parse(self, data, addr) -> list:
         """The valid messages of one datagram (pymavlink); bad and unknown ones are counted
@@ -620,7 +735,9 @@ class HilServer:
             self.stats.ignored_messages += 1
             return
         result = mavlink.MAV_RESULT_UNSUPPORTED
-        if m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+        if m.command == MAV_CMD_INJECT_FAILURE:
+            result = self._inject_failure(m)
+        elif m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._set_interval(m.param1, m.param2)
         elif m.command == mavlink.MAV_CMD_REQUEST_MESSAGE:
             result = mavlink.MAV_RESULT_DENIED
@@ -630,6 +747,64 @@ class HilServer:
         self.mav.send(self.mav.command_ack_encode(
             m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
         self.stats.acks_sent += 1
+
+    def _inject_failure(self, m) -> int:
+        """MAV_CMD_INJECT_FAILURE from the flight controller: the MAV_RESULT; what was
+        done (or why not) also goes back as a STATUSTEXT."""
+        faults = fault_from_mavlink(m.param1, m.param2, m.param3, self.plant.n_rotors,
+                                    (m.param4, m.param5, m.param6, m.param7))
+        if isinstance(faults, Unsupported):
+            return self._refuse_failure(mavlink.MAV_RESULT_UNSUPPORTED, faults.reason)
+        try:
+            texts = [self.inject_fault(f) for f in faults]
+        except ValueError as exc:  # the plant cannot apply it (e.g. no battery model)
+            return self._refuse_failure(mavlink.MAV_RESULT_DENIED, str(exc))
+        self._statustext(mavlink.MAV_SEVERITY_INFO, "Fault injected: " + "; ".join(texts))
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _refuse_failure(self, result: int, reason: str) -> int:
+        self.stats.faults_refused += 1
+        log.warning("MAV_CMD_INJECT_FAILURE refused: %s", reason)
+        self._statustext(mavlink.MAV_SEVERITY_WARNING, "Fault refused: " + reason)
+        return result
+
+    def _statustext(self, severity: int, text: str) -> None:
+        """STATUSTEXT to the flight controller; a text over 50 bytes goes in chunks of
+        50 with one non-zero ``id`` and ``chunk_seq`` 0, 1, ... (MAVLink 2's rule; the
+        last chunk is shorter than 50 bytes, or empty)."""
+        data = text.encode("utf-8", "replace")
+        if len(data) <= 50:
+            self.mav.send(self.mav.statustext_encode(severity, data))
+            return
+        self._text_id = self._text_id % 0xFFFF + 1
+        chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        for k, chunk in enumerate(chunks):
+            self.mav.send(self.mav.statustext_encode(severity, chunk, self._text_id, k))
+
+    def inject_fault(self, fault) -> str:
+        """Put ``fault`` (`simulator.faults`, or its dict form) in force now; its
+        description. ValueError (nothing changed) if the plant cannot apply it."""
+        text = self.plant.inject_fault(fault)
+        self.stats.faults_injected += 1
+        log.info("fault at sim time %.3f s: %s", self.plant.time_s, text)
+        return text
+
+    def schedule_fault(self, at_s: float, fault) -> None:
+        """Inject ``fault`` when simulated time reaches ``at_s`` [s] (checked now)."""
+        self.plant.faults.check(fault)
+        self._scheduled.append((float(at_s), fault))
+        self._scheduled.sort(key=lambda item: item[0])
+
+    def _due_faults(self) -> None:
+        while self._scheduled and self._scheduled[0][0] <= self.plant.time_s + 1e-9:
+            _, fault = self._scheduled.pop(0)
+            try:
+                self.inject_fault(fault)
+            except ValueError as exc:
+                self.stats.faults_refused += 1
+                log.warning("scheduled fault %s not applied: %s", describe(fault), exc)
 
     def _set_interval(self, message_id: float, interval_us: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: only HIL_STATE_QUATERNION (115) can be set."""
@@ -659,6 +834,8 @@ class HilServer:
         for _ in range(self.n_sub - 1):
             plant.step(h)
         self._k += 1
+        if self._scheduled:
+            self._due_faults()
         t1 = time.perf_counter()
         self.stats.physics_s += t1 - t0
         if self._progress_every and self._k % self._progress_every == 0:
@@ -702,7 +879,7 @@ class HilServer:
             buf = self._pack(self.mav.hil_sensor_encode(*fields))
         datagram = b"".join(frames) + buf if frames else buf
         t2 = time.perf_counter()
-        self._sendto(datagram)
+        self._send_sensor(datagram)
         t3 = time.perf_counter()
         st.samples_sent += 1
         st.sensors_s += t1 - t_start
@@ -754,7 +931,7 @@ class HilServer:
 
     def _resend(self, now: float, next_in_s: float) -> None:
         self.stats.resends += 1
-        self._sendto(self._last_sample)
+        self._send_sensor(self._last_sample)
         self._resend_at = now + next_in_s
 
     def _send_ground_truth(self, t_us: int) -> None:

@@ -448,8 +448,9 @@ def test_garbage_and_nan_commands_do_not_stop_it(start_sim, fc_for):
     assert s.zacc == pytest.approx(-G, abs=0.5)
     assert sim.stop() == 0
     stats = sim.stats()
-    assert stats["malformed_datagrams"] >= 6
-    assert stats["unknown_messages"] >= 2
+    assert stats["malformed_datagrams"] >= 3  # the FC's own junk, parsed and counted
+    assert stats["unknown_messages"] >= 1
+    assert stats["stranger_datagrams"] == 5  # junk from elsewhere: dropped unread
     assert stats["nonfinite_controls"] == 1
     assert stats["peer_changes"] == 0  # garbage from elsewhere does not take the link
 
@@ -641,3 +642,174 @@ def test_real_time_replies_are_timed_against_their_samples(start_sim, fc_for):
     assert stats["unmatched_replies"] == 1
     assert 0 < lat["p50"] <= lat["p99"] <= 10_000
     assert stats["jitter_us"]["p99"] is not None
+
+
+# Strangers, faults, loss ---------------------------------------------------------------
+def _command_long(fc: FakeFC, command: int, *params: float, target=(1, 200)) -> None:
+    p = list(params) + [0.0] * (7 - len(params))
+    fc.send(fc.mav.command_long_encode(*target, command, 0, *p))
+
+
+def _ack(fc: FakeFC, command: int, timeout_s: float = 2.0):
+    """The COMMAND_ACK for ``command`` (answering samples meanwhile, so lockstep goes on)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for m in fc.of_type("COMMAND_ACK"):
+            if m.command == command:
+                return m
+        fc.recv(0.05, want="COMMAND_ACK")
+    return None
+
+
+@pytest.mark.slow
+def test_a_stranger_cannot_take_the_link_or_fly_the_motors(start_sim, fc_for):
+    sim = start_sim("--noise-free")
+    fc = fc_for(sim)
+    fc.sync()
+    stranger = fc_for(sim)
+    for _ in range(20):  # valid MAVLink: heartbeats and a full-throttle, NaN command
+        stranger.heartbeat(armed=True)
+        stranger.reply((1.0, math.nan, 1.0, 1.0), time_usec=0) if stranger.sensor else \
+            stranger.send(stranger.mav.hil_actuator_controls_encode(
+                0, [1.0, math.nan, 1.0, 1.0] + [0.0] * 12, 128, 1))
+    for _ in range(50):  # our FC keeps the vehicle on the ground, disarmed
+        s = fc.step(armed=False)
+    assert s.zacc == pytest.approx(-G, abs=1e-3)
+    assert s.pressure_alt == pytest.approx(PX4_HOME[2], abs=0.05)
+    assert stranger.recv(0.2) is None  # nothing was sent to the stranger
+    assert sim.stop() == 0
+    stats = sim.stats()
+    assert stats["stranger_datagrams"] == 40
+    assert stats["peer_changes"] == 0 and stats["nonfinite_controls"] == 0
+    assert sim.log().count("not the flight controller") == 1  # logged once, not 40 times
+
+
+@pytest.mark.slow
+def test_a_new_flight_controller_takes_over_after_the_old_one_fell_silent(start_sim, fc_for):
+    sim = start_sim()
+    old = fc_for(sim)
+    old.sync()
+    pending = old.step()
+    new = fc_for(sim)
+    new.heartbeat()
+    assert new.recv(0.3) is None  # the old FC is alive (talked within 2 s): locked
+    time.sleep(2.3)  # the old FC is silent past the dead-FC limit
+    m = new.hello(timeout_s=3.0)
+    assert m.time_usec == pending.time_usec  # the pending sample, now sent to the new FC
+    new.drain(0.1)
+    nxt = new.step()
+    assert nxt.time_usec == pending.time_usec + PERIOD_US
+    assert sim.stop() == 0
+    assert sim.stats()["peer_changes"] == 1
+    assert "flight controller moved to" in sim.log()
+
+
+FAILURE_UNIT_MOTOR, FAILURE_OFF, FAILURE_OK, INJECT = 101, 1, 0, 420
+
+
+@pytest.mark.slow
+def test_injected_motor_failure_acts_at_once_and_is_acknowledged(start_sim, fc_for):
+    sim = start_sim("--noise-free")
+    fc = fc_for(sim)
+    fc.sync()
+    _command_long(fc, INJECT, FAILURE_UNIT_MOTOR, FAILURE_OFF, 0)  # every motor off
+    ack = _ack(fc, INJECT)
+    assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert ack.target_system == 1 and ack.target_component == 1
+    text = "".join(m.text for m in fc.of_type("STATUSTEXT"))
+    assert text.startswith("Fault injected: motor index=0 efficiency=0.0; motor index=1"), text
+    fc.drain(0.1)
+    for _ in range(125):  # 0.5 s at full throttle with every motor failed: no lift
+        s = fc.step((1.0,) * 4)
+    assert s.pressure_alt == pytest.approx(PX4_HOME[2], abs=0.05)
+    fc.received.clear()
+    _command_long(fc, INJECT, FAILURE_UNIT_MOTOR, FAILURE_OK, 0)  # repaired
+    assert _ack(fc, INJECT).result == mavlink.MAV_RESULT_ACCEPTED
+    fc.drain(0.1)
+    for _ in range(125):
+        s = fc.step((1.0,) * 4)
+    assert s.pressure_alt - PX4_HOME[2] > 0.2  # it climbs again
+    assert sim.stop() == 0
+    assert sim.stats()["faults_injected"] == 5  # four motors off, then one clear
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("params,result,needle", [
+    ((999, 1, 0), mavlink.MAV_RESULT_UNSUPPORTED, "FAILURE_UNIT 999"),
+    ((101, 1, 7), mavlink.MAV_RESULT_UNSUPPORTED, "4 motors"),
+    ((4, 4, 0), mavlink.MAV_RESULT_UNSUPPORTED, "gps failure WRONG is not simulated"),
+    ((math.nan, 1, 0), mavlink.MAV_RESULT_UNSUPPORTED, "integer"),
+])
+def test_impossible_failures_are_refused_with_the_reason(start_sim, fc_for, params, result,
+                                                        needle):
+    sim = start_sim()
+    fc = fc_for(sim)
+    fc.sync()
+    _command_long(fc, INJECT, *params)
+    ack = _ack(fc, INJECT)
+    assert ack is not None and ack.result == result
+    text = "".join(m.text for m in fc.of_type("STATUSTEXT"))  # 50-character chunks
+    assert text.startswith("Fault refused") and needle in text, text
+    assert sim.stop() == 0
+    assert sim.stats()["faults_injected"] == 0
+
+
+@pytest.mark.slow
+def test_a_stranger_cannot_inject_failures(start_sim, fc_for):
+    sim = start_sim()
+    fc = fc_for(sim)
+    fc.sync()
+    stranger = fc_for(sim)
+    _command_long(stranger, INJECT, FAILURE_UNIT_MOTOR, FAILURE_OFF, 0)
+    assert stranger.recv(0.5, want="COMMAND_ACK") is None
+    fc.step()
+    assert sim.stop() == 0
+    assert sim.stats()["faults_injected"] == 0
+
+
+@pytest.mark.slow
+def test_scheduled_fault_option_applies_at_its_time(start_sim, fc_for):
+    sim = start_sim("--noise-free", "--fault", '0.1={"kind": "motor", "index": 0}')
+    fc = fc_for(sim)
+    fc.sync()
+    for _ in range(30):
+        fc.step()
+    assert sim.stop() == 0
+    assert sim.stats()["faults_injected"] == 1
+    assert "fault at sim time 0.100 s: motor index=0" in sim.log()
+
+
+@pytest.mark.slow
+def test_drop_rate_loses_that_share_of_the_hil_datagrams(start_sim, fc_for):
+    sim = start_sim("--realtime", "--drop-rate", "0.2", "--drop-seed", "3")
+    fc = fc_for(sim)
+    fc.hello()
+    fc.received.clear()
+    t0 = time.monotonic()
+    replies = 0
+    while time.monotonic() - t0 < 2.0:
+        m = fc.recv(0.05)
+        if m is not None:
+            fc.reply((0.0,) * 4, armed=False)
+            replies += 1
+    n = len(fc.of_type("HIL_SENSOR"))
+    assert sim.stop() == 0
+    stats = sim.stats()
+    assert stats["dropped_out"] == stats["samples_sent"] - n or abs(
+        stats["dropped_out"] - (stats["samples_sent"] - n)) <= 3
+    assert 0.15 < stats["dropped_out"] / stats["samples_sent"] < 0.25
+    assert 0.15 < stats["dropped_in"] / replies < 0.25
+    assert "test aid: losing 20 % of the HIL datagrams" in sim.log()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("bind,note", [("127.0.0.1", "loopback only"),
+                                       ("0.0.0.0", "reachable from the network")])
+def test_the_plant_says_where_it_listens_and_who_can_reach_it(start_sim, bind, note):
+    sim = start_sim("--bind", bind)
+    deadline = time.monotonic() + 10
+    while "listening" not in sim.log() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    first = sim.log().splitlines()[0]
+    assert f"listening on udp {bind}:{sim.port}, {note}" in first
+    assert sim.stop() == 0

@@ -8,6 +8,7 @@ import json
 import re
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -156,3 +157,28 @@ def test_a_long_lockstep_hover_handles_every_sample_once_without_memory_growth(t
     start = rss[len(rss) // 3]
     end = rss[-1]
     assert end[1] - start[1] < 1024 and end[2] - start[2] < 1024, (start, end)
+
+
+@pytest.mark.parametrize("host,note", [("127.0.0.1", "(loopback only)"),
+                                       ("0.0.0.0", "(reachable from the network)")])
+def test_the_fc_says_where_each_socket_is_bound_and_who_can_reach_it(tmp_path, host, note):
+    gcs, api, sim = free_udp_port(), free_udp_port(), free_udp_port()
+    log = tmp_path / "fc.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "firmware_py", "--sim", f"127.0.0.1:{sim}",
+             "--gcs-bind", f"{host}:{gcs}", "--api-bind", f"127.0.0.1:{api}",
+             "--gcs", f"127.0.0.1:{free_udp_port()}", "--api", f"127.0.0.1:{free_udp_port()}"],
+            cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        try:
+            deadline = time.monotonic() + 20
+            while log.read_text().count("bound to") < 3 and time.monotonic() < deadline:
+                time.sleep(0.05)
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
+    lines = log.read_text().splitlines()
+    assert re.fullmatch(r"quad-fc: HIL link bound to 127\.0\.0\.1:\d+ \(loopback only\)",
+                        lines[0])
+    assert lines[1] == f"quad-fc: GCS link bound to {host}:{gcs} {note}"
+    assert lines[2] == f"quad-fc: API link bound to 127.0.0.1:{api} (loopback only)"

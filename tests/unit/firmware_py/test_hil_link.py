@@ -213,3 +213,108 @@ def test_the_pure_python_crc_fallback_is_mavlinks_crc():
     for n in (0, 1, 9, 64, 255):
         data = bytes(rng.randrange(256) for _ in range(n))
         assert _crc16_slow(data) == mavcrc.x25crc_slow(data).crc
+
+
+# The process's side of the link: plant watch, strangers, forwarded failures ----------
+from firmware_py.__main__ import FcProcess, PlantWatch, build_parser  # noqa: E402
+
+
+def test_plant_watch_reports_loss_then_cut_once_each_and_the_return():
+    w = PlantWatch(timeout_s=0.5, cut_s=2.0)
+    assert w.check(100.0) is None  # nothing heard yet: nothing to lose
+    assert w.sample(10.0, 4000) is None
+    assert w.check(10.49) is None
+    assert w.check(10.5) == "lost"
+    assert w.check(11.0) is None  # once per episode
+    assert w.check(12.0) == "cut"
+    assert w.check(13.0) is None
+    assert w.sample(13.0, 8000) == "back"
+    assert (w.lost, w.cut, w.losses) == (False, False, 1)
+
+
+def test_plant_watch_tells_a_restarted_plant_by_its_time_going_back():
+    w = PlantWatch(timeout_s=0.5, cut_s=2.0)
+    w.sample(1.0, 9_000_000)
+    w.check(4.0)
+    assert w.sample(4.1, 0) == "restarted"
+    assert w.restarts == 1
+    assert w.sample(4.104, 4000) is None
+
+
+@pytest.fixture
+def fc_process():
+    args = build_parser().parse_args([
+        "--sim", "127.0.0.1:9", "--gcs-bind", "127.0.0.1:0", "--api-bind", "127.0.0.1:0",
+        "--gcs", "127.0.0.1:9", "--api", "127.0.0.1:9"])
+    proc = FcProcess(args)
+    sent: list[bytes] = []
+    proc._send_sim = sent.append  # what would go to the simulator
+    yield proc, sent
+    for sock in proc.sockets.values():
+        sock.close()
+
+
+def _sensor_datagram(time_usec: int) -> bytes:
+    return pack(mavlink.MAVLink_hil_sensor_message(
+        time_usec, 0.0, 0.0, -9.80665, 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, 955.0, 0.0, 488.0,
+        12.0, 0x1FFF, 0))
+
+
+def test_hil_data_from_anyone_but_the_simulator_is_dropped_unread(fc_process):
+    proc, sent = fc_process
+    data = _sensor_datagram(4000)
+    proc._on_hil(data, len(data), ("127.0.0.1", 5555))
+    assert proc.strangers == 1 and proc.hil.counters.sensor_received == 0 and not sent
+    proc._on_hil(data, len(data), proc.sim_addr)
+    assert proc.hil.counters.sensor_received == 1
+    assert len(sent) == 1  # answered with HIL_ACTUATOR_CONTROLS
+    msgs = mavlink.MAVLink(None).parse_buffer(sent[0])
+    assert msgs[0].get_type() == "HIL_ACTUATOR_CONTROLS" and msgs[0].time_usec == 4000
+
+
+def test_a_forwarded_failure_relays_the_simulators_ack_and_text(fc_process):
+    proc, sent = fc_process
+    data = _sensor_datagram(4000)
+    proc._on_hil(data, len(data), proc.sim_addr)
+    sent.clear()
+    results = []
+    proc.inject_failure((101, 1, 2, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
+    cmd = mavlink.MAVLink(None).parse_buffer(sent[0])[0]
+    assert (cmd.get_type(), cmd.command, cmd.param1, cmd.param2, cmd.param3) == (
+        "COMMAND_LONG", 420, 101, 1, 2)
+    sim = packer(1, 200)
+    text = "Fault injected: motor index=1 efficiency=0.0 and a long tail"
+    reply = b"".join(pack(mavlink.MAVLink_statustext_message(6, text[i:i + 50].encode(), 7,
+                                                             k), sim)
+                     for k, i in enumerate(range(0, len(text), 50)))
+    reply += pack(mavlink.MAVLink_command_ack_message(420, 0, 0, 0, 1, 1), sim)
+    proc._on_hil(reply, len(reply), proc.sim_addr)
+    assert results == [(0, text)]
+
+
+def test_a_forwarded_failure_without_an_answer_fails_and_none_while_lost(fc_process):
+    proc, _ = fc_process
+    results = []
+    proc.inject_failure((101, 1, 1, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
+    assert results == [(1, "simulator not connected")]  # nothing heard from it yet
+    data = _sensor_datagram(4000)
+    proc._on_hil(data, len(data), proc.sim_addr)
+    proc.inject_failure((101, 1, 1, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
+    proc._housekeeping(proc._failure_waiters[0][0] + 0.01)
+    assert results[-1] == (4, "simulator did not answer")
+    with pytest.raises(ValueError, match="7 values"):
+        proc.inject_failure((101, 1), lambda r, t: None)
+
+
+def test_a_lost_plant_is_announced_on_every_gcs_link(fc_process):
+    proc, _ = fc_process
+    data = _sensor_datagram(4000)
+    proc._on_hil(data, len(data), proc.sim_addr)
+    queued = []
+    for link in proc.links.values():
+        link.statustext = lambda sev, text, tap=True, q=queued: q.append((sev, text))
+    t0 = proc.plant_watch.last_s
+    proc._housekeeping(t0 + 0.6)
+    proc._housekeeping(t0 + 2.1)
+    assert queued.count((2, "Simulator lost: no sensor data for 0.5 s")) == 2
+    assert queued.count((2, "Failsafe: no sensor data for 2 s")) == 2  # was not armed
