@@ -43,13 +43,16 @@ def split(scenario: str, gains: str, physics_rate_hz: float) -> dict:
 
     def build_plant(airframe, cfg):
         plant = original_build_plant(airframe, cfg)
-        timers["physics"] = plant.step = _Timed(plant.step)
-        timers["sensors"] = plant.read_sensors = _Timed(plant.read_sensors)
+        # Instance attributes that shadow the methods: this run's plant only is timed.
+        timers["physics"] = plant.step = _Timed(plant.step)  # type: ignore[method-assign]
+        timers["sensors"] = plant.read_sensors = _Timed(  # type: ignore[method-assign]
+            plant.read_sensors)
         return plant
 
     def build_fc(airframe, cfg, sensors):
         fc = original_build_fc(airframe, cfg, sensors)
-        timers["controller"] = fc.handle_sensor = _Timed(fc.handle_sensor)
+        timers["controller"] = fc.handle_sensor = _Timed(  # type: ignore[method-assign]
+            fc.handle_sensor)
         return fc
 
     runner._build_plant, runner._build_fc = build_plant, build_fc

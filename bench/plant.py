@@ -72,9 +72,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"real-time factor of the bare plant at 1 kHz:      {1e3 / us_base:7.1f} x")
     try:
         from rotorpy_ref import have_rotorpy, rotorpy_params_from_airframe, time_rotorpy_step
+        compare = have_rotorpy()
     except ImportError:  # pragma: no cover
-        have_rotorpy = None
-    if have_rotorpy is not None and have_rotorpy():
+        compare = False
+    if compare:
         us_rotorpy = time_rotorpy_step(rotorpy_params_from_airframe(frame), dt_s=0.001)
         print(f"RotorPy Multirotor.step, same airframe:           {us_rotorpy:7.2f} us")
         print(f"ratio RotorPy / plant:                            {us_rotorpy / us_base:7.1f} x")

@@ -58,6 +58,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = [
     "ROTORPY_GRAVITY_M_S2",
@@ -105,7 +106,7 @@ def _number(name: str, value, *, positive: bool = False) -> float:
     return value
 
 
-def _vector(name: str, value, length: int) -> np.ndarray:
+def _vector(name: str, value: ArrayLike, length: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (length,):
         raise ValueError(f"{name} must have shape ({length},), got {arr.shape}")
@@ -145,7 +146,7 @@ def hover_speed_rad_s(
 
 def rotorpy_params(
     mass_kg: float,
-    inertia_diag_kg_m2: Sequence[float],
+    inertia_diag_kg_m2: ArrayLike,
     rotor_positions_frd_m: Sequence[Sequence[float]],
     rotor_spins: Sequence[int],
     thrust_coeff_n_s2: float,
@@ -162,7 +163,7 @@ def rotorpy_params(
     ----------
     mass_kg : float
         Total mass [kg].
-    inertia_diag_kg_m2 : sequence of 3 float
+    inertia_diag_kg_m2 : array_like of 3 float
         Principal moments Ixx, Iyy, Izz about body FRD axes [kg m^2] (unchanged in FLU).
     rotor_positions_frd_m : sequence of 4 (x, y, z)
         Rotor hub positions, body FRD, relative to the centre of mass [m], in our

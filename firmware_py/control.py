@@ -215,7 +215,9 @@ class AttitudeController:
 
     def __init__(self, gains: GainSet, vehicle: VehicleConfig) -> None:
         self.gains = gains
-        self.inertia = vehicle.inertia_diag_kg_m2
+        inertia = vehicle.inertia_diag_kg_m2
+        assert inertia is not None, "VehicleConfig.__post_init__ fills it in"
+        self.inertia = inertia
         self.pids = (Pid(gains.roll), Pid(gains.pitch), Pid(gains.yaw))
         self._scale = _DEG if gains.angle_unit == "deg" else 1.0
 

@@ -164,7 +164,7 @@ class DetectorInputs:
         return cls(time_us, armed, att.roll_rad, att.pitch_rad, tuple(att.rates_frd_rad_s), sp,
                    tuple(mixer.commands) if mixer is not None else (), saturated,
                    alt.altitude_m, alt.climb_rate_m_s,
-                   None if accel_frd_m_s2 is None else tuple(accel_frd_m_s2))
+                   None if accel_frd_m_s2 is None else _vec3(accel_frd_m_s2))
 
 
 class _Timer:
@@ -300,3 +300,10 @@ def _finite(u: DetectorInputs) -> bool:
     values = (u.roll_rad, u.pitch_rad, *u.rates_frd_rad_s, u.altitude_m, u.climb_rate_m_s,
               *(u.accel_frd_m_s2 or ()), *u.motor_commands)
     return all(math.isfinite(v) for v in values)
+
+
+def _vec3(v: Sequence[float]) -> tuple[float, float, float]:
+    """A 3-vector as a tuple; ValueError if it has not three components."""
+    if len(v) != 3:
+        raise ValueError(f"accel_frd_m_s2: needs 3 values, got {len(v)}")
+    return v[0], v[1], v[2]

@@ -84,13 +84,21 @@ class ScenarioLike(Protocol):
     roll, pitch, yaw stick positions for ``input == "sticks"``).
     """
 
-    name: str
-    duration_s: float
-    input: str
-    start: str
-    initial_altitude_m: float
-    mode: str | None
-    events: Sequence[Any]
+    # read-only properties: a frozen dataclass (or anything with these attributes) fits
+    @property
+    def name(self) -> str: ...
+    @property
+    def duration_s(self) -> float: ...
+    @property
+    def input(self) -> str: ...
+    @property
+    def start(self) -> str: ...
+    @property
+    def initial_altitude_m(self) -> float: ...
+    @property
+    def mode(self) -> str | None: ...
+    @property
+    def events(self) -> Sequence[Any]: ...
 
     def setpoint(self, t_s: float) -> dict[str, float]: ...
 
@@ -272,7 +280,7 @@ class ScenarioDriver:
     @property
     def scenario_elapsed_s(self) -> float:
         """Sensor time covered by the scenario's samples so far [s] (samples x period)."""
-        if self._last_scenario_us is None:
+        if self._last_scenario_us is None or self.start_us is None:
             return 0.0
         return (self._last_scenario_us + (self._period_us or 0) - self.start_us) / 1e6
 
@@ -301,6 +309,7 @@ class ScenarioDriver:
                 return self._end_check(time_us)
             self._end_warmup(fc, time_us)
         if self.phase is Phase.SETTLE:
+            assert self.settle_us is not None, "set on entering SETTLE"
             if time_us - self.settle_us < self._settle_us:
                 return self._end_check(time_us)
             self.phase = Phase.SCENARIO
@@ -327,6 +336,7 @@ class ScenarioDriver:
         self.settle_us = time_us
 
     def _scenario_step(self, fc: Any, time_us: int) -> None:
+        assert self.start_us is not None, "set on entering SCENARIO"
         elapsed = time_us - self.start_us
         if elapsed >= self._duration_us and elapsed > 0:
             self.phase = Phase.DONE
@@ -347,7 +357,7 @@ class ScenarioDriver:
 
     def _end_check(self, time_us: int) -> Phase:
         """Mark the scenario's last sample (the next one would be past its end)."""
-        if (self.phase is Phase.SCENARIO and self._period_us
+        if (self.phase is Phase.SCENARIO and self._period_us and self.start_us is not None
                 and time_us + self._period_us - self.start_us >= self._duration_us):
             self._finished = True
         return self.phase

@@ -67,7 +67,7 @@ class TlogRecorder:
         self.records = 0
 
     def _stamp_us(self) -> int:
-        if self._now_us is None:
+        if self._now_us is None or self._epoch_us is None:  # (the epoch is set first)
             return int(self._wall() * 1e6)
         return self._epoch_us + self._now_us - self._t0_us
 

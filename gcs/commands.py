@@ -60,7 +60,8 @@ does this project's flight controller."""
 
 _PARAM_ID_LEN = 16
 # MAV_PARAM_TYPE (common.xml): 1 UINT8 ... 6 INT32, 9 REAL32.
-_INT_TYPES = {1: np.uint8, 2: np.int8, 3: np.uint16, 4: np.int16, 5: np.uint32, 6: np.int32}
+_INT_TYPES: dict[int, type[np.integer]] = {
+    1: np.uint8, 2: np.int8, 3: np.uint16, 4: np.int16, 5: np.uint32, 6: np.int32}
 _FLOAT32_REL_TOL = 1e-6
 
 

@@ -141,6 +141,7 @@ class Flight:
         if step.action == "land":
             return link.land_start()
         if step.action == "mode":
+            assert step.mode is not None, "the schedule names the mode of a mode step"
             return link.mode_start(step.mode)
         return None
 
@@ -230,6 +231,7 @@ class Flight:
         alt = steps[2].altitude_m
         self.queue.extend(s for s in steps if s.action != "settle")
         settle_s = steps[-1].duration_s
+        assert alt is not None and settle_s is not None, "preflight() gives both"
         start = time.monotonic()
         settle_until = None
         next_send = start

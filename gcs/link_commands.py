@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -136,7 +136,8 @@ class PendingCommand:
     @property
     def accepted(self) -> bool:
         """Done and ACCEPTED."""
-        return self.retry.done and self.retry.outcome.accepted
+        outcome = self.retry.outcome
+        return self.retry.done and outcome is not None and outcome.accepted
 
     def next_event_s(self) -> float:
         """When something is next due [s, monotonic]: a resend, the end of the wait or
@@ -148,9 +149,9 @@ class PendingCommand:
 
     def settled(self, now_s: float) -> bool:
         """Done, and for a refusal its reason came or had :data:`REASON_WAIT_S` to come."""
-        if not self.retry.done:
-            return False
         outcome = self.retry.outcome
+        if not self.retry.done or outcome is None:
+            return False
         if outcome.accepted or outcome.timed_out or self.reason():
             return True
         return now_s - (self.finished_s or now_s) >= REASON_WAIT_S
@@ -165,7 +166,7 @@ class PendingCommand:
         outcome = self.retry.outcome
         if outcome is None:
             return f"{self.label}: waiting"
-        if outcome.timed_out:
+        if outcome.result is None:  # timed out
             return (f"{self.label}: no answer from vehicle {self.link.target_system} after "
                     f"{outcome.attempts} attempts ({outcome.elapsed_s:.1f} s)")
         reason = "" if outcome.accepted else self.reason()
@@ -199,6 +200,9 @@ class CommandsMixin:
     target_system: int
     target_component: int
     _in_flight: list[PendingCommand]
+
+    if TYPE_CHECKING:  # provided by VehicleLink
+        def poll(self, timeout_s: float = 0.0) -> list[Any]: ...
 
     def _advance_commands(self, msgs: Sequence[Any]) -> None:
         """Feed what ``poll`` received to the commands in flight; forget finished ones."""

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import fnmatch
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -72,6 +73,10 @@ class ParamsMixin:
     target_system: int
     target_component: int
     bytewise_params: bool
+
+    if TYPE_CHECKING:  # provided by VehicleLink
+        def poll(self, timeout_s: float = 0.0) -> list[Any]: ...
+        def wait_state(self, predicate: Callable[[Any], bool], timeout_s: float) -> bool: ...
 
     def _poll_until(self, until_s: float) -> list[Any]:
         """Poll until a message arrives or ``until_s`` (monotonic) passes."""

@@ -47,6 +47,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 METRIC_CHANNELS = {"altitude": "m", "roll": "deg", "pitch": "deg", "yaw": "deg"}
 """Channels :func:`run_metrics` evaluates and their column unit suffix."""
@@ -61,7 +62,7 @@ def wrap_deg(angle_deg: np.ndarray) -> np.ndarray:
     return np.where(wrapped == -180.0, 180.0, wrapped)
 
 
-def step_metrics(t: Sequence[float], setpoint: Sequence[float], response: Sequence[float],
+def step_metrics(t: ArrayLike, setpoint: ArrayLike, response: ArrayLike,
                  t_step: float | None = None, band: float = 0.02, *,
                  angle_deg: bool = False, ss_fraction: float = 0.1,
                  min_step: float = 1e-6) -> dict[str, Any]:
@@ -120,7 +121,8 @@ def step_metrics(t: Sequence[float], setpoint: Sequence[float], response: Sequen
     return out
 
 
-def _validate(t, setpoint, response, band, ss_fraction):
+def _validate(t: ArrayLike, setpoint: ArrayLike, response: ArrayLike, band: float,
+              ss_fraction: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     arrays = []
     for name, values in (("t", t), ("setpoint", setpoint), ("response", response)):
         a = np.asarray(values, dtype=float)
@@ -225,7 +227,7 @@ def run_metrics(columns: Mapping[str, Any], channels: Sequence[str] | None = Non
     flight controller's estimate (``channels``, what the controller regulates, as PX4's
     flight review plots set-point against estimate) and of the true state
     (``channels_true``), the estimator's accuracy and the timing."""
-    result = {
+    result: dict[str, Any] = {
         "channels": channel_metrics(columns, channels, "est", band),
         "channels_true": channel_metrics(columns, channels, "true", band),
         "estimator": estimator_metrics(columns),
@@ -292,8 +294,9 @@ def estimator_metrics(columns: Mapping[str, Any]) -> dict[str, float | None]:
         if f"est_{angle}_deg" in columns and f"true_{angle}_deg" in columns:
             err = wrap_deg(_column(columns, f"est_{angle}_deg")
                            - _column(columns, f"true_{angle}_deg"))
-            out[key] = _rms(t, err)
-            squares.append(out[key] ** 2)
+            rms = _rms(t, err)
+            out[key] = rms
+            squares.append(rms**2)
     if len(squares) == 3:
         out["attitude_rms_deg"] = math.sqrt(sum(squares) / 3.0)
     if "est_altitude_m" in columns and "true_altitude_m" in columns:

@@ -200,8 +200,9 @@ class _Loop:
         faults: tuple = (fault,)
         params = fault_to_mavlink(fault) if self.cfg.wire_precision else None
         if isinstance(params, tuple):
-            f32 = _F32_7.unpack(_F32_7.pack(*params))
-            result = fault_from_mavlink(*f32[:3], self.plant.n_rotors, extra=f32[3:])
+            unit, failure_type, instance, *extra = _F32_7.unpack(_F32_7.pack(*params))
+            result = fault_from_mavlink(unit, failure_type, instance, self.plant.n_rotors,
+                                        extra=extra)
             if isinstance(result, Unsupported):  # a magnitude float32 cannot carry
                 raise ValueError(result.reason)
             faults = result
@@ -309,7 +310,9 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
                 scenario_wall0 = time.perf_counter()
             truth = loop.truth(t_us)
             loop.cycle(t_us)
-            log.add(driver.scenario_time_s, truth, fc, driver.setpoint)
+            t_s = driver.scenario_time_s
+            assert t_s is not None, "set by the driver for every scenario sample"
+            log.add(t_s, truth, fc, driver.setpoint)
             if observe is not None:
                 observe(plant, fc, loop.last_sample)
         else:
@@ -317,6 +320,9 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
     end = time.perf_counter()
     if driver.error:
         raise RuntimeError(driver.error)
+    # the driver finishes only after its scenario phase (at least one sample) has run
+    assert driver.start_us is not None and driver.first_us is not None
+    assert scenario_wall0 is not None
     t0 = (driver.start_us - driver.first_us) / 1e6
     return RunResult(log.columns(), scenario, driver.scenario_elapsed_s, end - scenario_wall0,
                      fc.cycles, driver.events, warmup_sim_s=t0,

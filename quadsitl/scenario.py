@@ -393,7 +393,8 @@ def _track(name: str, spec: Any, kind: str, duration: float) -> Track:
     points = spec.get("points")
     if not isinstance(points, list) or not points:
         raise ValueError(f"{where}.points: must be a non-empty list of [t_s, value]")
-    times, values = [], []
+    times: list[float] = []
+    values: list[float] = []
     for k, point in enumerate(points):
         field_name = f"{where}.points[{k}]"
         if not isinstance(point, list) or len(point) != 2:

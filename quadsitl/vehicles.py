@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from firmware_py.config import RotorConfig, VehicleConfig
-from simulator.airframe import Airframe
+from simulator.airframe import Airframe, Rotor
 
 __all__ = ["vehicle_config_for"]
 
 
-def vehicle_config_for(airframe: Airframe, **overrides) -> VehicleConfig:
+def vehicle_config_for(airframe: Airframe, **overrides: Any) -> VehicleConfig:
     """The flight controller's configuration for an airframe (what a user would enter)."""
     b = airframe.thrust_coeff_n_s2
     inertia = airframe.inertia_kg_m2
-    data = dict(
+    data: dict[str, Any] = dict(
         mass_kg=airframe.mass_kg,
-        rotors=tuple(RotorConfig(tuple(r.position_frd_m), r.spin) for r in airframe.rotors),
+        rotors=tuple(_rotor_config(r) for r in airframe.rotors),
         max_thrust_per_rotor_n=b * airframe.rotor_speed_max_rad_s**2,
         yaw_moment_per_thrust_m=airframe.torque_coeff_n_m_s2 / b,
         thrust_model_factor=0.0 if airframe.thrust_linear_esc else 1.0,
@@ -22,3 +24,8 @@ def vehicle_config_for(airframe: Airframe, **overrides) -> VehicleConfig:
     )
     data.update(overrides)
     return VehicleConfig(**data)
+
+
+def _rotor_config(rotor: Rotor) -> RotorConfig:
+    x, y, z = rotor.position_frd_m
+    return RotorConfig((x, y, z), rotor.spin)

@@ -356,8 +356,11 @@ def fault_from_dict(data: Mapping[str, Any]) -> Fault:
 
 def describe(fault: Fault) -> str:
     """A one-line description for logs: ``motor index=0 efficiency=0.5``."""
-    parts = [f"{f.name}={getattr(fault, f.name)!r}" for f in fields(fault)
-             if not (f.name == "duration_s" and math.isinf(fault.duration_s))]
+    parts = []
+    for f in fields(fault):
+        value = getattr(fault, f.name)
+        if not (f.name == "duration_s" and math.isinf(value)):  # held to the end: unsaid
+            parts.append(f"{f.name}={value!r}")
     return " ".join([fault.kind, *parts]).replace("'", "")
 
 
@@ -418,7 +421,7 @@ class FaultSet:
             self.active = (*kept, ActiveFault(fault, time_s, time_s + fault.duration_s))
         self._update_next_end()
 
-    def check(self, fault: Fault) -> None:
+    def check(self, fault: object) -> None:
         """ValueError if ``fault`` is no fault or names a motor this vehicle lacks."""
         if not isinstance(fault, tuple(KINDS.values())):
             raise ValueError(f"not a fault: {fault!r}")

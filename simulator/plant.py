@@ -364,7 +364,9 @@ class Plant:
         b = [0.0] * 4
         c = [0.0] * 4
         j0 = j1 = 0.0
-        for w_0, w_s, (cx, cy, cz, cj), k in zip(w0, ws, self._rotor_coeffs, self._eff):
+        eff = self._eff
+        assert eff is not None, "chosen by _apply_faults only while motor faults are in force"
+        for w_0, w_s, (cx, cy, cz, cj), k in zip(w0, ws, self._rotor_coeffs, eff):
             d = w_0 - w_s
             s2, sd, dd = w_s * w_s, 2.0 * w_s * d, d * d
             for axis, coeff in enumerate((k, k * cx, k * cy, k * cz)):
@@ -431,7 +433,9 @@ class Plant:
         self._terms_end = f1
 
     def _ge_scale(self, s, terms):
-        gain = self._ge(-s[2], self._rotor_radius)
+        ge = self._ge
+        assert ge is not None, "called only with ground effect on"
+        gain = ge(-s[2], self._rotor_radius)
         t, tx, ty, tz, hr = terms
         return t * gain, tx * gain, ty * gain, tz, hr
 
@@ -499,7 +503,7 @@ class Plant:
         self.faults.inject(fault, self.time_s)
         if isinstance(fault, MotorStuck):
             self._stuck_speed[fault.index] = self._w[fault.index]
-        elif isinstance(fault, BatterySag) and fault.capacity_loss:
+        elif isinstance(fault, BatterySag) and fault.capacity_loss and self.battery is not None:
             self.battery.state_of_charge *= 1.0 - fault.capacity_loss
         elif isinstance(fault, WindGust):
             if self.wind is None:  # still air: a wind block for the gust alone

@@ -18,9 +18,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
+from .faults import SensorFaults
 from .sensors import (
     Barometer,
     BaroParams,
@@ -126,10 +128,11 @@ class SensorSuite:
         self._baro_gate = _RateGate(c.baro_rate_hz)
         self._seed = seed
         self._fault_noise: _NormalPool | None = None  # spawned at the first noise burst
-        self.faults = None
-        self._stuck: dict[str, object] = {}
+        self.faults: SensorFaults | None = None
+        # per sensor: the value it repeats while stuck (a 3-vector or a sample)
+        self._stuck: dict[str, Any] = {}
 
-    def set_faults(self, faults) -> None:
+    def set_faults(self, faults: SensorFaults | None) -> None:
         """The sensor faults in force (:class:`simulator.faults.SensorFaults` or None).
 
         A sensor that stops being stuck forgets the value it repeated.
@@ -178,24 +181,26 @@ class SensorSuite:
         gps = self.gps.update(time_s, pos_ned_m, vel_ned_m_s)  # validates pos_ned_m
         baro = self.baro.sample(time_s, -pos_ned_m[2]) if self._baro_gate.due(time_s) else None
         if self.faults is not None:
-            return self._faulted(imu, mag, baro, gps, dt_s)
+            return self._faulted(self.faults, imu, mag, baro, gps, dt_s)
         return SensorReadings(imu, mag, baro, gps)
 
     # Faults ----------------------------------------------------------------------------
-    def _faulted(self, imu, mag, baro, gps, dt_s: float) -> SensorReadings:
-        f = self.faults
-        accel = self._vector("accel", imu.accel_frd_m_s2, self._sigma("accel", dt_s))
-        gyro = self._vector("gyro", imu.gyro_frd_rad_s, self._sigma("gyro", dt_s))
-        accel = self._hold("accel", accel)
-        gyro = self._hold("gyro", gyro)
+    def _faulted(self, f: SensorFaults, imu: ImuSample, mag: MagSample | None,
+                 baro: BaroSample | None, gps: GpsSample | None,
+                 dt_s: float) -> SensorReadings:
+        accel = self._vector(f, "accel", imu.accel_frd_m_s2, self._sigma("accel", dt_s))
+        gyro = self._vector(f, "gyro", imu.gyro_frd_rad_s, self._sigma("gyro", dt_s))
+        accel = self._hold(f, "accel", accel)
+        gyro = self._hold(f, "gyro", gyro)
         imu = ImuSample(imu.time_s, accel, gyro)
         if mag is not None:
-            field_frd = self._vector("mag", mag.field_frd_gauss, self._sigma("mag", dt_s))
-            mag = None if "mag" in f.off else MagSample(mag.time_s, self._hold("mag", field_frd))
+            field_frd = self._vector(f, "mag", mag.field_frd_gauss, self._sigma("mag", dt_s))
+            mag = (None if "mag" in f.off
+                   else MagSample(mag.time_s, self._hold(f, "mag", field_frd)))
         if baro is not None:
-            baro = None if "baro" in f.off else self._faulted_baro(baro)
+            baro = None if "baro" in f.off else self._faulted_baro(f, baro)
         if gps is not None:
-            gps = self._faulted_gps(gps)
+            gps = self._faulted_gps(f, gps)
         return SensorReadings(imu, mag, baro, gps)
 
     def _sigma(self, sensor: str, dt_s: float) -> float:
@@ -209,59 +214,61 @@ class SensorSuite:
             return c.imu.gyro_noise_density_rad_s_sqrt_hz / math.sqrt(dt_s)
         return c.mag.noise_std_gauss if sensor == "mag" else c.baro.noise_std_hpa
 
-    def _extra_noise(self, sensor: str, sigma: float, n: int) -> list[float]:
+    def _extra_noise(self, f: SensorFaults, sensor: str, sigma: float, n: int) -> list[float]:
         """Noise that, added to the sensor's own, multiplies its std by the burst's
         scale k: std sigma sqrt(k^2 - 1), independent of the sensor's stream."""
-        k = self.faults.noise_scale.get(sensor)
+        k = f.noise_scale.get(sensor)
         if k is None or sigma == 0.0 or k == 1.0:
             return [0.0] * n
+        pool = self._fault_noise
+        assert pool is not None, "set_faults spawns the pool with the first noise burst"
         s = sigma * math.sqrt(k * k - 1.0)
-        return [s * z for z in self._fault_noise.take(n)]
+        return [s * z for z in pool.take(n)]
 
-    def _vector(self, sensor: str, v, sigma: float) -> tuple[float, float, float]:
-        bias = self.faults.bias.get(sensor, (0.0, 0.0, 0.0))
-        n = self._extra_noise(sensor, sigma, 3)
+    def _vector(self, f: SensorFaults, sensor: str, v: Sequence[float],
+                sigma: float) -> tuple[float, float, float]:
+        bias = f.bias.get(sensor, (0.0, 0.0, 0.0))
+        n = self._extra_noise(f, sensor, sigma, 3)
         return (v[0] + bias[0] + n[0], v[1] + bias[1] + n[1], v[2] + bias[2] + n[2])
 
-    def _hold(self, sensor: str, value):
+    def _hold(self, f: SensorFaults, sensor: str, value: Any) -> Any:
         """The sensor's stuck value if it is stuck (the first one under the fault)."""
-        if sensor not in self.faults.stuck:
+        if sensor not in f.stuck:
             return value
         return self._stuck.setdefault(sensor, value)
 
-    def _faulted_baro(self, baro: BaroSample) -> BaroSample:
-        f = self.faults
+    def _faulted_baro(self, f: SensorFaults, baro: BaroSample) -> BaroSample:
         if "baro" in f.stuck and "baro" in self._stuck:
-            return replace(self._stuck["baro"], time_s=baro.time_s)
+            held: BaroSample = self._stuck["baro"]
+            return replace(held, time_s=baro.time_s)
         p = baro.abs_pressure_hpa + f.bias.get("baro", (0.0,))[0]
-        p += self._extra_noise("baro", self._sigma("baro", 1.0), 1)[0]
+        p += self._extra_noise(f, "baro", self._sigma("baro", 1.0), 1)[0]
         if p != baro.abs_pressure_hpa:
             baro = BaroSample(baro.time_s, p, isa_altitude_m(p), baro.temperature_degc)
-        return self._hold("baro", baro)
+        return self._hold(f, "baro", baro)
 
-    def _faulted_gps(self, gps: GpsSample) -> GpsSample | None:
-        f = self.faults
+    def _faulted_gps(self, f: SensorFaults, gps: GpsSample) -> GpsSample | None:
         if f.gps_mode == "no_data":
             return None
         if "gps" in f.stuck:
-            held = self._stuck.setdefault("gps", gps)
+            held: GpsSample = self._stuck.setdefault("gps", gps)
             gps = replace(held, time_s=gps.time_s)
         elif "gps" in f.noise_scale:
-            gps = self._noisy_gps(gps)
+            gps = self._noisy_gps(f, gps)
         if f.gps_mode == "no_fix":
             gps = replace(gps, fix_type=0, satellites_visible=0,
                           eph_m=GPS_NO_FIX_ACCURACY_M, epv_m=GPS_NO_FIX_ACCURACY_M)
         return gps
 
-    def _noisy_gps(self, gps: GpsSample) -> GpsSample:
+    def _noisy_gps(self, f: SensorFaults, gps: GpsSample) -> GpsSample:
         """Extra position (in NED, as the receiver's own) and velocity noise."""
         p = self.config.gps
         sh = 0.0 if self.noise_free else p.horizontal_noise_std_m
         sv = 0.0 if self.noise_free else p.vertical_noise_std_m
         su = 0.0 if self.noise_free else p.velocity_noise_std_m_s
-        dn, de = self._extra_noise("gps", sh, 2)
-        dd = self._extra_noise("gps", sv, 1)[0]
-        vel = self._extra_noise("gps", su, 3)
+        dn, de = self._extra_noise(f, "gps", sh, 2)
+        dd = self._extra_noise(f, "gps", sv, 1)[0]
+        vel = self._extra_noise(f, "gps", su, 3)
         proj = self.gps._proj
         n, e, d = proj.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m)
         lat, lon, alt = proj.to_geodetic(n + dn, e + de, d + dd)
