@@ -299,9 +299,11 @@ def test_the_first_vehicle_heard_is_picked_and_target_selects_the_other(port):
 def test_the_cli_says_which_vehicle_it_picked_when_it_heard_two(port, capsys):
     from gcs.cli import main
 
-    with (FakeVehicle(port, silent, sysid=2), FakeVehicle(port, silent, delay_s=0.3)):
+    # Vehicle 1 starts 1.5 s after vehicle 2 (heartbeats every 0.3 s), well after the CLI
+    # bound its port and heard vehicle 2, and well inside the 3 s of gathering.
+    with (FakeVehicle(port, silent, sysid=2), FakeVehicle(port, silent, delay_s=1.5)):
         code = main(["--url", f"udpin:127.0.0.1:{port}", "--timeout", "5", "status",
-                     "--wait", "1"])
+                     "--wait", "3"])
     out, err = capsys.readouterr()
     assert code == 0 and out.startswith("vehicle 2: ALT_HOLD")
     assert err.strip() == ("quad-gcs: note: talked to vehicle 2 (QUADROTOR, ARDUPILOTMEGA), "
