@@ -82,6 +82,7 @@ from .commander_types import (
     CommanderParams,
     CommandResult,
     Event,
+    FailureAction,
     FlightMode,
     LinkLossAction,
     MavResult,
@@ -99,6 +100,7 @@ __all__ = [
     "CommanderOutput",
     "CommanderParams",
     "Event",
+    "FailureAction",
     "FlightMode",
     "LinkLossAction",
     "MavResult",
@@ -120,6 +122,7 @@ class Commander(FailsafesMixin):
         "_p", "_state", "_mode", "_last", "_ground_m", "_takeoff_rel_m", "_takeoff_target_m",
         "_airborne", "_landed_since_us", "_ground_since_us", "_rc_latched", "_gcs_latched",
         "_battery_latched", "_events", "_hold_why", "_hold_since_us", "_hold_lands", "_watch",
+        "_failure_descent",
     )
 
     def __init__(self, params: CommanderParams | None = None) -> None:
@@ -378,6 +381,9 @@ class Commander(FailsafesMixin):
             return _no(MavResult.UNSUPPORTED, f"Mode change denied: unknown mode {mode!r}")
         if new is FlightMode.LAND:
             return self.request_land()
+        refusal = self._failure_mode_refusal(new)
+        if refusal is not None:
+            return refusal
         if self.armed and self._baro_failed() and new is not FlightMode.STABILIZE:
             return _no(MavResult.TEMPORARILY_REJECTED,
                        f"Mode change denied: barometer failed, no {new.name}")
@@ -491,6 +497,7 @@ class Commander(FailsafesMixin):
         self._set_state(VehicleState.DISARMED)
         self._clear_takeoff()
         self._end_hold()
+        self._failure_descent = False
         if self._mode in _TASK_MODES:
             self._mode = self._p.default_mode
         self._emit(severity, text)
@@ -512,7 +519,7 @@ class Commander(FailsafesMixin):
             landed=self._state in (VehicleState.DISARMED, VehicleState.ARMED),
             takeoff_target_m=self._takeoff_target_m, ground_altitude_m=self._ground_m,
             failsafe=self._failsafe_active(), events=events,
-            failsafe_hold=self.failsafe_hold)
+            failsafe_hold=self.failsafe_hold, failure_descent=self._failure_descent)
 
 
 def _elapsed_s(since_us: int | None, now_us: int) -> float:

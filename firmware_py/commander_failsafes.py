@@ -34,6 +34,17 @@ baro unhealthy          COM_BARO_FAIL_T (1 s) in the air: LAND, the descent rate
                         healthy again. Armed on the ground: disarm.
 mag unhealthy           COM_MAG_FAIL_T (1 s) while armed: a warning that the heading
                         may drift (gyro only); the vehicle keeps flying.
+motor failure or loss   confirmed by the failure detector (`firmware_py.failure_detector`,
+of control              thresholds FD_*) in the air: by FD_FAIL_ACT: nothing, a
+                        CRITICAL text naming the motor, a failure descent (default:
+                        LAND level at FD_DESC_SPEED with no heading to hold; mode
+                        changes other than LAND refused until disarmed; a quad
+                        cannot hold its heading on three rotors, so the mixer's
+                        thrust goes to staying level first) or flight
+                        termination (EMERGENCY, motors stopped, as PX4 with
+                        CBRK_FLIGHTTERM cleared). On the ground: a warning only.
+impact                  detected while armed, FD_IMP_DISARM set (default): disarm at
+                        once, so no motor runs on the ground after a crash.
 ======================= ============================================================
 
 Each sensor condition gives a WARNING text when it has lasted 0.1 s (a single bad
@@ -48,11 +59,16 @@ from .commander_types import (
     _AIR_STATES,
     _US_PER_S,
     CommanderInputs,
+    CommandResult,
+    FailureAction,
     FlightMode,
     LinkLossAction,
+    MavResult,
     Severity,
     VehicleState,
+    _no,
 )
+from .failure_detector import Detection, FailureKind
 
 __all__ = ["FailsafesMixin", "SensorWatch"]
 
@@ -89,15 +105,21 @@ class FailsafesMixin:
         self._hold_since_us: int | None = None
         self._hold_lands = False
         self._watch = {key: SensorWatch() for key in _SENSOR_NAMES}
+        self._failure_descent = False
 
     @property
     def failsafe_hold(self) -> bool:
         """A link-loss failsafe is holding (altitude, heading, level)."""
         return bool(self._hold_why)
 
+    @property
+    def failure_descent(self) -> bool:
+        """A failure descent is being flown (level, no yaw, LAND)."""
+        return self._failure_descent
+
     def _failsafe_active(self) -> bool:
         return (self._rc_latched or self._gcs_latched or self._battery_latched
-                or any(w.failed for w in self._watch.values()))
+                or self._failure_descent or any(w.failed for w in self._watch.values()))
 
     def _shift_failsafe_timers(self, offset_us: int) -> None:
         if self._hold_since_us is not None:
@@ -225,3 +247,46 @@ class FailsafesMixin:
 
     def _baro_failed(self) -> bool:
         return self._watch["baro"].failed
+
+    # ---------------------------------------------------------------- failures
+    def report_failure(self, detection: Detection) -> None:
+        """A failure the detector confirmed: respond by ``failure_action`` /
+        ``impact_disarms`` (see the module docstring); the texts come out with the
+        next :meth:`update`."""
+        what = _failure_text(detection)
+        if detection.kind is FailureKind.IMPACT:
+            if self._p.impact_disarms and self.armed:
+                self._disarm(Severity.CRITICAL, f"{what}: disarmed")
+            else:
+                self._emit(Severity.CRITICAL, what)
+            return
+        action = self._p.failure_action
+        if action is FailureAction.DISABLED:
+            return
+        if self._state not in _AIR_STATES or action is FailureAction.WARN:
+            self._emit(Severity.CRITICAL if self.armed else Severity.WARNING, what)
+        elif action is FailureAction.TERMINATE:
+            self._disarm(Severity.EMERGENCY, f"{what}: flight terminated, motors stopped")
+        elif self._failure_descent:
+            self._emit(Severity.CRITICAL, what)  # a further detection: said, no change
+        else:
+            self._enter_land()
+            self._failure_descent = True
+            self._emit(Severity.CRITICAL, f"{what}: failure descent")
+
+    def _failure_mode_refusal(self, mode: FlightMode) -> CommandResult | None:
+        """During a failure descent only LAND is accepted (the vehicle cannot fly a mode
+        that holds its heading); None otherwise."""
+        if not self._failure_descent or mode is FlightMode.LAND:
+            return None
+        return _no(MavResult.TEMPORARILY_REJECTED,
+                   f"Mode change denied: failure descent, no {mode.name} until disarmed")
+
+
+def _failure_text(detection: Detection) -> str:
+    """'Motor 1 failure (motor 1 at 1.00 ...)', 'Loss of control (...)', 'Impact (...)'."""
+    if detection.kind is FailureKind.MOTOR_FAILURE and detection.motor_index is not None:
+        head = f"Motor {detection.motor_index + 1} failure"
+    else:
+        head = detection.kind.value.capitalize()
+    return f"{head} ({detection.reason})" if detection.reason else head

@@ -21,6 +21,7 @@ __all__ = [
     "CommanderOutput",
     "CommanderParams",
     "Event",
+    "FailureAction",
     "FlightMode",
     "LinkLossAction",
     "MavResult",
@@ -89,6 +90,25 @@ class LinkLossAction(IntEnum):
     over by a mode change (PX4 1, "hold")."""
     LAND = 3
     """Hold for ``failsafe_hold_s``, then LAND (PX4 3, "land", after COM_FAIL_ACT_T)."""
+
+
+class FailureAction(IntEnum):
+    """What the vehicle does in the air when the failure detector confirms a motor
+    failure or a loss of control (the FD_FAIL_ACT parameter)."""
+
+    DISABLED = 0
+    """The detector does not run for these: nothing is reported (impacts still are,
+    see ``impact_disarms``)."""
+    WARN = 1
+    """Only a CRITICAL status text; the mode flies on."""
+    DESCEND = 2
+    """A CRITICAL status text and a failsafe descent: LAND level at
+    ``failure_descent_rate_m_s`` with no heading to hold (only the yaw rate is damped;
+    the mixer gives up yaw first when the motors saturate); mode changes other than
+    LAND are refused until disarmed."""
+    TERMINATE = 3
+    """An EMERGENCY status text and the motors stopped at once (PX4's flight
+    termination, FD_FAIL_R/P with CBRK_FLIGHTTERM cleared)."""
 
 
 class VehicleState(IntEnum):
@@ -237,6 +257,13 @@ class CommanderParams:
     mag_fail_time_s : float
         Magnetometer unhealthy this long while armed: a warning that the heading may
         drift; the vehicle keeps flying [s] of sensor time.
+    failure_action : FailureAction
+        Response in the air to a motor failure or a loss of control confirmed by the
+        failure detector (`firmware_py.failure_detector`).
+    failure_descent_rate_m_s : float
+        Descent-rate set-point of the failure descent [m/s], > 0.
+    impact_disarms : bool
+        An impact detected while armed disarms at once (no motor runs after a crash).
     """
 
     max_arming_tilt_rad: float = _param(math.radians(20.0), "rad", "max tilt to arm")
@@ -268,13 +295,18 @@ class CommanderParams:
     imu_fail_time_s: float = _param(0.5, "s", "IMU unhealthy this long: motors stopped")
     baro_fail_time_s: float = _param(1.0, "s", "baro unhealthy this long in the air: LAND")
     mag_fail_time_s: float = _param(1.0, "s", "mag unhealthy this long: heading warning")
+    failure_action: FailureAction = _param(
+        FailureAction.DESCEND, "-", "motor failure or loss of control in the air: "
+        "nothing, warn, descend level without yaw, or stop the motors")
+    failure_descent_rate_m_s: float = _param(1.0, "m/s", "failure descent speed set-point")
+    impact_disarms: bool = _param(True, "-", "an impact detected while armed disarms")
 
     def __post_init__(self) -> None:
         for name in ("max_arming_tilt_rad", "arm_throttle_max_norm", "hover_thrust_norm",
                      "landed_thrust_ratio", "landed_climb_rate_max_m_s", "landed_time_s",
                      "liftoff_height_m", "takeoff_altitude_min_m", "takeoff_tolerance_m",
                      "land_descent_rate_m_s", "imu_fail_time_s", "baro_fail_time_s",
-                     "mag_fail_time_s"):
+                     "mag_fail_time_s", "failure_descent_rate_m_s"):
             _require(name, getattr(self, name), finite=True)
         hold = self.failsafe_hold_s
         if not (_is_finite_number(hold) and hold >= 0.0):
@@ -282,6 +314,9 @@ class CommanderParams:
         for name in ("rc_loss_action", "gcs_loss_action"):
             if not isinstance(getattr(self, name), LinkLossAction):
                 raise ValueError(f"{name}: must be a LinkLossAction, got {getattr(self, name)!r}")
+        if not isinstance(self.failure_action, FailureAction):
+            raise ValueError(f"failure_action: must be a FailureAction, got "
+                             f"{self.failure_action!r}")
         for name in ("landed_max_height_m", "land_disarm_delay_s",
                      "ground_idle_disarm_delay_s", "takeoff_altitude_max_m"):
             _require(name, getattr(self, name), finite=False)
@@ -439,6 +474,9 @@ class CommanderOutput:
     failsafe_hold : bool
         A link-loss failsafe holds: the control layer holds altitude and heading,
         level, ignoring sticks and guided set-points.
+    failure_descent : bool
+        A failure descent is flown (``FailureAction.DESCEND``): the control layer
+        descends level at ``failure_descent_rate_m_s`` and gives up yaw.
     """
 
     time_us: int
@@ -451,6 +489,7 @@ class CommanderOutput:
     failsafe: bool
     events: tuple[Event, ...]
     failsafe_hold: bool = False
+    failure_descent: bool = False
 
 
 _AIR_STATES = frozenset({VehicleState.FLYING, VehicleState.LANDING})

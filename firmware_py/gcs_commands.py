@@ -27,13 +27,15 @@ from .commander import FlightMode, MavResult, Severity
 from .gcs_telemetry import BUILDERS, DATA_STREAMS
 from .gcs_wire import DEFAULT_RATES_HZ, FORCE_MAGIC, MAX_RATE_HZ, Destination, Output
 
-__all__ = ["COMMANDS", "CommandsMixin"]
+__all__ = ["COMMANDS", "MAV_CMD_INJECT_FAILURE", "CommandsMixin"]
 
 M = mavlink
 
+MAV_CMD_INJECT_FAILURE = 420
+"""MAVLink common's MAV_CMD_INJECT_FAILURE (PX4's failure injection)."""
 _STATEFUL_COMMANDS = frozenset({
     M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,
-    M.MAV_CMD_DO_SET_MODE,
+    M.MAV_CMD_DO_SET_MODE, MAV_CMD_INJECT_FAILURE,
 })
 _PX4_MAIN_MODES = {1: FlightMode.STABILIZE, 2: FlightMode.ALT_HOLD, 6: FlightMode.GUIDED,
                    7: FlightMode.STABILIZE}
@@ -191,6 +193,27 @@ class CommandsMixin:
             return MavResult.FAILED, "", ()
         return MavResult.ACCEPTED, "", (msg,)
 
+    def _cmd_inject_failure(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        """MAV_CMD_INJECT_FAILURE (param1 FAILURE_UNIT, param2 FAILURE_TYPE, param3
+        instance): refused unless SYS_FAILURE_EN; then the shell's ``failure_injector``
+        decides (it forwards the command to the plant)."""
+        if not self.link_params.failure_injection_enabled:
+            return MavResult.DENIED, "failure injection disabled (SYS_FAILURE_EN)", ()
+        values = []
+        for name, v in (("unit", p[0]), ("type", p[1]), ("instance", p[2])):
+            if not (math.isfinite(v) and v == int(v) and 0 <= v <= 0xFFFF):
+                return (MavResult.DENIED,
+                        f"Failure injection denied: {name} {v!r} not a whole number 0..65535",
+                        ())
+            values.append(int(v))
+        injector = self.failure_injector
+        if injector is None:
+            return MavResult.UNSUPPORTED, "no plant link for failure injection", ()
+        result = MavResult(int(injector(values[0], values[1], values[2],
+                                        (float(p[3]), float(p[4]), float(p[5]), float(p[6])))))
+        text = f"Failure injection unit {values[0]} type {values[1]} instance {values[2]}"
+        return result, f"{text}: {result.name}", ()
+
     def _on_set_mode(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         """SET_MODE (deprecated, still sent by some tools): as DO_SET_MODE, acked as such."""
         if not self._targets_me(msg.target_system):
@@ -263,4 +286,5 @@ COMMANDS: dict[int, Callable[..., tuple]] = {
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandsMixin._cmd_autopilot_capabilities,
     M.MAV_CMD_SET_MESSAGE_INTERVAL: CommandsMixin._cmd_set_message_interval,
     M.MAV_CMD_GET_MESSAGE_INTERVAL: CommandsMixin._cmd_get_message_interval,
+    MAV_CMD_INJECT_FAILURE: CommandsMixin._cmd_inject_failure,
 }

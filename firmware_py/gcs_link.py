@@ -68,7 +68,8 @@ above the ground reference at arming, as ArduPilot reads it; NaN = ``MIS_TAKEOFF
 COMMAND_INT in a global AMSL frame is converted with the home altitude), NAV_LAND,
 DO_SET_MODE (param1 base mode with CUSTOM_MODE_ENABLED, param2 custom mode),
 REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL,
-REQUEST_AUTOPILOT_CAPABILITIES; anything else is acked UNSUPPORTED. Mode numbers are
+REQUEST_AUTOPILOT_CAPABILITIES, INJECT_FAILURE (420; see below); anything else is acked
+UNSUPPORTED. Mode numbers are
 ArduCopter's and a take-off is reported as GUIDED (4), as ArduCopter takes off inside
 GUIDED (`firmware_py.gcs_commands`). Acks carry the
 sender's sysid/compid. A state-changing command repeated by the same sender with the
@@ -78,6 +79,17 @@ vehicle's state and mode are unchanged, gets the same ack and is not run again
 nothing, and a retransmission means the answer was lost). A command for another
 system or component gets no answer; target 0 is broadcast. Refusals also go out as
 STATUSTEXT with the reason.
+
+Failure injection (MAV_CMD_INJECT_FAILURE, as PX4: param1 FAILURE_UNIT, param2
+FAILURE_TYPE, param3 instance): refused with DENIED and the STATUSTEXT "failure
+injection disabled (SYS_FAILURE_EN)" unless the parameter SYS_FAILURE_EN is 1 (default
+0); unit, type or instance not a whole number 0..65535 (a NaN) is DENIED. When enabled
+it is handed to :attr:`GcsLink.failure_injector`, a hook the process shell sets:
+``failure_injector(unit, failure_type, instance, (param4, param5, param6, param7))``
+returns a ``MAV_RESULT`` (e.g. forwarding the command to the plant over the HIL link and
+answering ACCEPTED once it is sent); the link acks that result to the sender. With no
+hook (None, the default) the answer is UNSUPPORTED, "no plant link for failure
+injection". The hook runs in the shell's loop, like every handler, and must not block.
 
 Sticks (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) and GUIDED targets: see
 `firmware_py.gcs_inputs`. :meth:`GcsLink.rc_lost` tells when sticks stopped for
@@ -154,6 +166,9 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         A peer silent for this long [s, wall] stops getting telemetry.
     command_repeat_window_s : float
         Window [s, wall] in which a repeated command is answered from the cache.
+    failure_injector : callable or None
+        Attribute, set by the shell (see the module docstring): carries out an enabled
+        MAV_CMD_INJECT_FAILURE and returns its MAV_RESULT; None refuses it.
     tap : callable, optional
         ``tap(data)`` gets one copy of the traffic with peers that is not streamed: every
         datagram received, every reply, one packing of every broadcast except the
@@ -219,6 +234,8 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         self._refusal_texted: dict[str, float] = {}
         self._attitude_hold: tuple[float, float, float] | None = None
         self._handlers = _message_handlers()
+        self.failure_injector: Callable[[int, int, int, tuple[float, float, float, float]],
+                                        int] | None = None
 
     # ------------------------------------------------------------------ public API
     @property

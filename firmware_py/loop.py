@@ -12,6 +12,15 @@ A malformed sample or one with an unusable time stamp is skipped (the motors kee
 last output); a new time base (``IntakeResult.rebased``) runs the commander at once,
 which re-anchors its timers. The controllers run on IMU samples only: a cycle without
 one keeps the last motor output (until the IMU failsafe stops the motors).
+
+Failures: every cycle that runs the controllers also runs the failure detector
+(`firmware_py.failure_detector`) on what the cycle saw and commanded; a new detection
+goes to the commander (:meth:`Commander.report_failure`), which answers by
+``CommanderParams.failure_action`` and ``impact_disarms`` at the next cycle. In a
+failure descent the cycle flies LAND level at ``failure_descent_rate_m_s``, with no
+heading to hold (the yaw set-point follows the estimate, so only the yaw rate is damped,
+and the mixer gives up yaw first when the motors saturate).
+``FlightController.failures`` holds the detections of the flight (reset on disarm).
 """
 
 from __future__ import annotations
@@ -25,12 +34,19 @@ from .commander import (
     CommanderOutput,
     CommanderParams,
     CommandResult,
+    FailureAction,
     FlightMode,
     VehicleState,
 )
 from .config import VehicleConfig
 from .control import Controller, GainSet, Setpoint
 from .estimation import Estimator, EstimatorParams
+from .failure_detector import (
+    DetectorInputs,
+    DetectorStatus,
+    FailureDetector,
+    FailureDetectorParams,
+)
 from .intake import IntakeParams, SensorIntake
 from .messages import AltitudeEstimate, AttitudeEstimate, GpsSample
 from .mixer import Mixer, MixerOutput
@@ -121,6 +137,7 @@ class FlightController:
         estimator: EstimatorParams | None = None,
         commander: CommanderParams | None = None,
         loop: LoopParams | None = None,
+        detector: FailureDetectorParams | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.intake = SensorIntake(intake)
@@ -128,6 +145,7 @@ class FlightController:
         self.commander = Commander(commander or CommanderParams())
         self.controller = Controller(gains, vehicle)
         self.mixer = Mixer(vehicle)
+        self.detector = FailureDetector([r.position_frd_m for r in vehicle.rotors], detector)
         self.params = loop or LoopParams()
         self._n = len(vehicle.rotors)
         self.reset()
@@ -137,6 +155,9 @@ class FlightController:
         self.estimator.reset()
         self.controller.reset()
         self.mixer.reset()
+        self.detector.reset()
+        self._reported = 0
+        self._detector_armed = False
         self.sticks: Sticks | None = None
         self.rc_lost = False
         self._gcs_links: dict[object, bool] = {}
@@ -239,6 +260,12 @@ class FlightController:
         return self.estimator.altitude
 
     @property
+    def failures(self) -> DetectorStatus:
+        """The failure detector's detections of this flight (oldest first; cleared when
+        the vehicle disarms)."""
+        return self.detector.status
+
+    @property
     def output(self) -> ActuatorOutput:
         return self._last_output
 
@@ -270,6 +297,10 @@ class FlightController:
             self.status = self.commander.update(self._commander_inputs(result, att, alt))
         status = self.status
         self.cycles += 1
+        if not status.armed and self._detector_armed:
+            self.detector.reset()  # a new flight starts with no detections
+            self._reported = 0
+        self._detector_armed = status.armed
         entered_guided = status.mode is FlightMode.GUIDED and self._prev_mode is not (
             FlightMode.GUIDED)
         self._prev_mode = status.mode
@@ -295,7 +326,24 @@ class FlightController:
         mix = self.mixer.update(*u, armed=True)
         self._last_mix = mix
         self._last_output = ActuatorOutput(result.time_us, mix.commands, True, mix)
+        self._watch_failures(result, att, alt, sp, mix)
         return self._last_output
+
+    def _watch_failures(self, result, att, alt, sp: Setpoint, mix: MixerOutput) -> None:
+        """Run the failure detector on this cycle; hand new detections to the commander."""
+        p = self.commander.params
+        if p.failure_action is FailureAction.DISABLED and not p.impact_disarms:
+            return
+        imu = result.imu
+        status = self.detector.update(DetectorInputs.from_cycle(
+            result.time_us, True, att, alt, sp, mix,
+            imu.accel_frd_m_s2 if imu is not None else None))
+        detections = status.detections
+        if len(detections) > self._reported:
+            for detection in detections[self._reported:]:
+                self.commander.report_failure(detection)
+            self._reported = len(detections)
+            self._commander_due = True
 
     def guided_base(self) -> Setpoint:
         """The set-point a partial GUIDED target (only an altitude, only an attitude)
@@ -395,6 +443,9 @@ class FlightController:
             return self._guided_setpoint(dt)
         if mode is FlightMode.TAKEOFF:
             return self._takeoff_setpoint(status, att, alt, dt)
+        if mode is FlightMode.LAND and status.failure_descent:  # level, no heading to hold
+            rate = self.commander.params.failure_descent_rate_m_s
+            return Setpoint(altitude_m=None, climb_rate_m_s=-rate, yaw_rad=att.yaw_rad)
         if mode is FlightMode.LAND:
             yaw = self._hold_yaw(att.yaw_rad)
             rate = self.commander.params.land_descent_rate_m_s

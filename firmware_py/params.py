@@ -12,6 +12,7 @@ gains       ``GainSet`` (``fc.controller.gains``)    ``ALT_*``, ``ROLL_*``, ``PI
 commander   ``CommanderParams`` (``fc.commander``)   ``COM_*`` (+ aliases below)
 loop        ``LoopParams`` (``fc.params``)           ``MPC_*``
 attitude    ``AttitudeFilterParams`` (estimator)     ``ATT_*``
+detector    ``FailureDetectorParams`` (``fc.detector``) ``FD_*`` (aliases below)
 link        :class:`LinkParams` (the GCS link)       aliases below
 =========== ======================================== ===========================
 
@@ -68,6 +69,7 @@ from .commander import CommanderParams, FlightMode
 from .config import param as _param
 from .control import Controller, GainSet
 from .estimation import AttitudeFilter, AttitudeFilterParams
+from .failure_detector import FailureDetectorParams
 from .loop import LoopParams
 from .pid import PidParams
 
@@ -128,6 +130,9 @@ class LinkParams:
         A tilt set by SET_ATTITUDE_TARGET is levelled (roll and pitch 0, heading and
         altitude kept) after this long without a new attitude target, wall time [s],
         > 0 (ArduCopter's GUID_TIMEOUT).
+    failure_injection_enabled : bool
+        MAV_CMD_INJECT_FAILURE from a ground station is carried out (PX4's
+        SYS_FAILURE_EN; default off: refused with DENIED).
     """
 
     sysid_thismav: int = _param(1, "-", "MAVLink system id (takes effect at next start)")
@@ -135,6 +140,8 @@ class LinkParams:
     gcs_timeout_s: float = _param(5.0, "s", "GCS heartbeat lost after this long, wall time")
     guided_timeout_s: float = _param(3.0, "s",
                                      "attitude target levelled after this long, wall time")
+    failure_injection_enabled: bool = _param(False, "-",
+                                             "MAV_CMD_INJECT_FAILURE allowed (PX4 SYS_FAILURE_EN)")
 
     def __post_init__(self) -> None:
         s = self.sysid_thismav
@@ -184,6 +191,25 @@ ALIASES: dict[str, dict[str, str]] = {
         "rc_loss_action": "NAV_RCL_ACT",  # PX4's codes 0 (warn), 1 (hold), 3 (land)
         "gcs_loss_action": "NAV_DLL_ACT",  # PX4's codes 0 (warn), 1 (hold), 3 (land)
         "failsafe_hold_s": "COM_FAIL_ACT_T",  # PX4, s: hold before the failsafe lands
+        "failure_action": "FD_FAIL_ACT",  # 0 off, 1 warn, 2 descend, 3 terminate
+        "failure_descent_rate_m_s": "FD_DESC_SPEED",  # m/s
+        "impact_disarms": "FD_IMP_DISARM",
+    },
+    "detector": {
+        # PX4 has FD_FAIL_R and FD_FAIL_P in degrees; the detector has one limit for
+        # roll and pitch, in radians, and one time (PX4's FD_FAIL_R_TTRI/P_TTRI)
+        "max_tilt_rad": "FD_FAIL_RP",
+        "tilt_time_s": "FD_FAIL_RP_TTRI",
+        "max_attitude_error_rad": "FD_ATT_ERR",
+        "attitude_error_time_s": "FD_ATT_ERR_T",
+        "max_yaw_rate_rad_s": "FD_YAWRATE",
+        "yaw_rate_time_s": "FD_YAWRATE_T",
+        "motor_saturated_command": "FD_MOT_SAT",
+        "motor_sag_rad": "FD_MOT_SAG",
+        "motor_time_s": "FD_MOT_T",
+        "impact_accel_m_s2": "FD_IMP_ACC",
+        "near_ground_m": "FD_IMP_HGT",
+        "impact_descent_rate_m_s": "FD_IMP_DESC",
     },
     "attitude": {
         "mag_declination_rad": "ATT_DECL_RAD",  # not PX4's ATT_MAG_DECL, which is in deg
@@ -195,6 +221,7 @@ ALIASES: dict[str, dict[str, str]] = {
         "rc_timeout_s": "COM_RC_LOSS_T",  # PX4, s
         "gcs_timeout_s": "COM_DL_LOSS_T",  # PX4, s
         "guided_timeout_s": "GUID_TIMEOUT",  # ArduCopter, s
+        "failure_injection_enabled": "SYS_FAILURE_EN",  # PX4: MAV_CMD_INJECT_FAILURE
     },
 }
 """Per block: field name -> parameter name, overriding the rule."""
@@ -219,6 +246,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "ground_idle_disarm_delay_s": (0.0, _INF), "takeoff_altitude_max_m": (0.0, 10000.0),
     "takeoff_altitude_min_m": (0.0, 10000.0), "takeoff_altitude_default_m": (0.0, 10000.0),
     "failsafe_hold_s": (0.0, 600.0), "imu_fail_time_s": (0.01, 60.0),
+    "failure_descent_rate_m_s": (0.1, 10.0),
     "baro_fail_time_s": (0.01, 600.0), "mag_fail_time_s": (0.01, 600.0),
     # LoopParams (no __post_init__: the bounds are its only guard)
     "max_tilt_rad": (0.01, math.radians(80.0)), "max_yaw_rate_rad_s": (0.0, 20.0),
@@ -342,6 +370,7 @@ _BLOCKS = (
     _Block("commander", CommanderParams, "COM"),
     _Block("loop", LoopParams, "MPC"),
     _Block("attitude", AttitudeFilterParams, "ATT"),
+    _Block("detector", FailureDetectorParams, "FD"),
     _Block("link", LinkParams, ""),
 )
 _BLOCK_BY_KEY = {b.key: b for b in _BLOCKS}
@@ -592,6 +621,7 @@ class ParamTable:
             "commander": fc.commander.params,
             "loop": fc.params,
             "attitude": fc.estimator.params.attitude,
+            "detector": fc.detector.params,
             "link": link if link is not None else LinkParams(),
         })
 
@@ -853,5 +883,9 @@ def _push_attitude(fc: Any, new: AttitudeFilterParams) -> None:
     est.params = dataclasses.replace(est.params, attitude=new)
 
 
+def _push_detector(fc: Any, new: FailureDetectorParams) -> None:
+    fc.detector.params = new  # read every cycle; its timers and detections are kept
+
+
 _PUSHERS = {"gains": _push_gains, "commander": _push_commander, "loop": _push_loop,
-            "attitude": _push_attitude}
+            "attitude": _push_attitude, "detector": _push_detector}

@@ -1,12 +1,15 @@
 """Faults in closed loop: the real plant and the real flight controller in process, the
 faults injected by scenario events, the failure detector watching the FC's view.
 
-The flight controller is not told about the failure (it flies on unchanged): these
-tests state when the detector sees it and what the physics then does.
+Here the flight controller's own response is switched off (FD_FAIL_ACT 0, FD_IMP_DISARM
+0: it flies on unchanged): these tests state when the detector sees the failure and what
+the physics then does; `test_failure_response.py` flies the same faults with the
+response on.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -14,6 +17,7 @@ import math
 import numpy as np
 import pytest
 
+from firmware_py.commander import FailureAction
 from firmware_py.failure_detector import DetectorInputs, FailureDetector, FailureKind
 from quadsitl.cli import main as quadsitl_main
 from quadsitl.runner import RunConfig, run_scenario
@@ -51,6 +55,8 @@ def _fly(text: str):
 
     def observe(plant, fc, sample):
         if "detector" not in state:
+            fc.commander.params = dataclasses.replace(
+                fc.commander.params, failure_action=FailureAction.DISABLED, impact_disarms=False)
             state["detector"] = FailureDetector([r.position_frd_m for r in fc.vehicle.rotors])
             state["t0"] = plant.time_s - PERIOD_S  # the scenario's time 0, in plant time
         out = fc.output

@@ -855,3 +855,73 @@ def test_a_heading_only_target_during_a_takeoff_keeps_the_takeoff_altitude(fc, g
     assert fc.commander.mode is FlightMode.GUIDED
     assert fc.guided.altitude_m - fc.status.ground_altitude_m == pytest.approx(3.0, abs=1e-6)
     assert fc.guided.yaw_rad == pytest.approx(1.2, abs=1e-6)
+
+
+# Failure injection (MAV_CMD_INJECT_FAILURE) -------------------------------------------
+INJECT = 420  # MAV_CMD_INJECT_FAILURE
+MOTOR_OFF = (M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 1)
+
+
+def test_failure_injection_is_denied_while_sys_failure_en_is_off(link, gcs):
+    calls = []
+    link.failure_injector = lambda *a: calls.append(a) or M.MAV_RESULT_ACCEPTED
+    out = gcs.command(INJECT, *MOTOR_OFF)
+    (ack,) = of_type(out, "COMMAND_ACK")
+    assert (ack.command, ack.result) == (INJECT, M.MAV_RESULT_DENIED)
+    assert "failure injection disabled (SYS_FAILURE_EN)" in [t.text for t in of_type(
+        out, "STATUSTEXT")]
+    assert calls == [] and link.params.get("SYS_FAILURE_EN") == 0
+
+
+def test_enabled_failure_injection_goes_to_the_hook_and_its_result_is_acked(link, gcs):
+    calls = []
+
+    def injector(unit, failure_type, instance, rest):
+        calls.append((unit, failure_type, instance, rest))
+        return M.MAV_RESULT_ACCEPTED if instance == 1 else M.MAV_RESULT_FAILED
+
+    link.failure_injector = injector
+    assert link.params.set("SYS_FAILURE_EN", 1)[0]
+    (ack,) = of_type(gcs.command(INJECT, *MOTOR_OFF, 4.0), "COMMAND_ACK")
+    assert (ack.result, ack.target_system, ack.target_component) == (
+        M.MAV_RESULT_ACCEPTED, 255, 190)
+    assert calls == [(M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 1, (4.0, 0.0, 0.0, 0.0))]
+    (ack,) = of_type(gcs.command(INJECT, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 3),
+                     "COMMAND_ACK")
+    assert ack.result == M.MAV_RESULT_FAILED
+
+
+def test_enabled_failure_injection_without_a_plant_link_is_unsupported(link, gcs):
+    link.params.set("SYS_FAILURE_EN", 1)
+    out = gcs.command(INJECT, *MOTOR_OFF)
+    assert of_type(out, "COMMAND_ACK")[0].result == M.MAV_RESULT_UNSUPPORTED
+    assert "no plant link for failure injection" in [t.text for t in of_type(out,
+                                                                             "STATUSTEXT")]
+
+
+@pytest.mark.parametrize("params", [(math.nan, 0, 0), (0, math.nan, 0), (1.5, 0, 0),
+                                    (-1, 0, 0), (0, 0, 1e9)])
+def test_failure_injection_with_garbage_parameters_is_denied(link, gcs, params):
+    calls = []
+    link.failure_injector = lambda *a: calls.append(a) or M.MAV_RESULT_ACCEPTED
+    link.params.set("SYS_FAILURE_EN", 1)
+    assert of_type(gcs.command(INJECT, *params), "COMMAND_ACK")[0].result == (
+        M.MAV_RESULT_DENIED)
+    assert calls == []
+
+
+def test_failure_injection_for_another_system_is_ignored(link, gcs):
+    calls = []
+    link.failure_injector = lambda *a: calls.append(a) or M.MAV_RESULT_ACCEPTED
+    link.params.set("SYS_FAILURE_EN", 1)
+    assert gcs.command(INJECT, *MOTOR_OFF, target=(2, 1)) == []
+    assert calls == []
+
+
+def test_failure_injection_by_command_int_too(link, gcs):
+    calls = []
+    link.failure_injector = lambda *a: calls.append(a[:3]) or M.MAV_RESULT_ACCEPTED
+    link.params.set("SYS_FAILURE_EN", 1)
+    out = gcs.send(gcs.mav.command_int_encode(1, 1, 0, INJECT, 0, 0, *MOTOR_OFF, 0, 0, 0, 0))
+    assert of_type(out, "COMMAND_ACK")[0].result == M.MAV_RESULT_ACCEPTED
+    assert calls == [MOTOR_OFF]

@@ -209,6 +209,27 @@ def test_apply_pushes_commander_loop_and_estimator_params(table, fc):
     assert fc.estimator.params.attitude.accel_gain_1_s == 0.3
 
 
+def test_failure_detection_and_response_have_px4_style_parameters(table):
+    assert {n: table.get(n) for n in ("FD_FAIL_ACT", "FD_IMP_DISARM", "SYS_FAILURE_EN")} == {
+        "FD_FAIL_ACT": 2, "FD_IMP_DISARM": 1, "SYS_FAILURE_EN": 0}
+    assert table.get("FD_FAIL_RP") == pytest.approx(math.radians(60.0))
+    assert table.spec("FD_FAIL_RP").unit == "rad"
+    assert table.spec("FD_FAIL_RP_TTRI").unit == "s"
+    assert not table.set("FD_FAIL_ACT", 4)[0]
+    assert not table.set("FD_FAIL_RP", 0.0)[0]  # below the detector's range
+    assert not table.set("FD_DESC_SPEED", math.nan)[0]
+
+
+def test_apply_pushes_the_detector_and_failure_response_params(table, fc):
+    from firmware_py.commander import FailureAction
+
+    table.set("FD_FAIL_RP", 0.9)
+    table.set("FD_FAIL_ACT", 3)
+    assert set(table.apply_to(fc)) == {"detector", "commander"}
+    assert fc.detector.params.max_tilt_rad == pytest.approx(0.9)
+    assert fc.commander.params.failure_action is FailureAction.TERMINATE
+
+
 def test_apply_twice_pushes_nothing_the_second_time(table, fc):
     table.set("ALT_P", 7.0)
     table.apply_to(fc)
@@ -265,7 +286,8 @@ def test_load_can_skip_unknown_names(table, tmp_path):
 
 def test_a_table_holds_only_the_blocks_it_is_given():
     t = ParamTable({"link": LinkParams(sysid_thismav=9)})
-    assert set(t.names()) == {"SYSID_THISMAV", "COM_RC_LOSS_T", "COM_DL_LOSS_T", "GUID_TIMEOUT"}
+    assert set(t.names()) == {"SYSID_THISMAV", "COM_RC_LOSS_T", "COM_DL_LOSS_T", "GUID_TIMEOUT",
+                              "SYS_FAILURE_EN"}
     assert t.get("SYSID_THISMAV") == 9
 
 
