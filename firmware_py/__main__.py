@@ -22,7 +22,14 @@ the control loop.
 
 Fault injection: :meth:`FcProcess.inject_failure` forwards a MAV_CMD_INJECT_FAILURE
 (COMMAND_LONG 420, PX4's ``failure`` command) to the simulator over the HIL link and
-hands the simulator's COMMAND_ACK (and its STATUSTEXT) back to the caller.
+hands the simulator's COMMAND_ACK (and its STATUSTEXT) back to the caller. A ground
+station's MAV_CMD_INJECT_FAILURE (allowed by SYS_FAILURE_EN) reaches it through
+``GcsLink.failure_injector``: the command is checked here against this vehicle (unit,
+type, instance, magnitudes, as the simulator will read them; a refusal is answered at
+once, its reason in a STATUSTEXT), forwarded and answered ACCEPTED (forwarded); what the
+simulator then did goes to every ground station as a STATUSTEXT, "Fault injected: ..."
+(INFO) or "Fault refused: ..." (WARNING). The scenario's fault events (``--scenario``)
+use the same forwarder (see `firmware_py.onboard`).
 
 With ``--scenario`` it flies a scenario on board, on sensor time (warm-up, take-off for
 a hovering start, the scenario's set-points and events; see `firmware_py.onboard`), and
@@ -50,6 +57,7 @@ from simulator.cli_args import count, non_negative, triple
 log = logging.getLogger("quad-fc")
 
 MAV_CMD_INJECT_FAILURE = 420
+_SIM_COMMANDS = (MAV_CMD_INJECT_FAILURE, 31000)  # 31000: `firmware_py.onboard`'s extension
 _GCS_BATCH = 16  # ground-station datagrams per socket between looks at the HIL socket
 _GCS_BUDGET_S = 1e-3  # ... and at most this long [s]
 _STRANGER_LOG_S = 10.0  # HIL datagrams from strangers are logged at most this often [s]
@@ -259,7 +267,9 @@ class FcProcess:
             params.apply_to(self.fc)
             log.info("parameters loaded from %s", args.params)
         self.params = params
-        self.onboard = _onboard(args, self.fc)
+        self.onboard = _onboard(args, self.fc, self.forward_command)
+        for link in self.links.values():
+            link.failure_injector = self._gcs_failure
         self.exit_status = 0
         self.sim_addr = resolve_address("--sim", args.sim)
         self._next_hb = 0.0
@@ -275,7 +285,8 @@ class FcProcess:
         self.gcs_truncated = 0  # ground-station datagrams cut to GCS_MAX_DATAGRAM
         self._strangers_logged = 0
         self._stranger_log_at = -math.inf
-        self._failure_waiters: list[tuple[float, Callable[[int, str], None]]] = []
+        # commands forwarded to the simulator: (deadline [s, monotonic], command, callback)
+        self._failure_waiters: list[tuple[float, int, Callable[[int, str], None]]] = []
         self._sim_text = ""
 
     def _bind(self, what: str, addr: tuple[str, int]) -> socket.socket:
@@ -352,7 +363,7 @@ class FcProcess:
         if event is not None:
             self._plant_event(event, now)
         if self._failure_waiters and now >= self._failure_waiters[0][0]:
-            self._failure_waiters.pop(0)[1](4, "simulator did not answer")  # MAV_RESULT_FAILED
+            self._failure_waiters.pop(0)[2](4, "simulator did not answer")  # MAV_RESULT_FAILED
         if now >= self._next_hb:
             self._send_sim(self.hil.heartbeat(self.fc.output.armed))
             if self.onboard is not None and self.onboard.wants_ground_truth:
@@ -417,12 +428,20 @@ class FcProcess:
                 self._on_battery(msg)
             elif kind == 253:  # STATUSTEXT: what the simulator did with a command
                 self._on_sim_text(msg)
-            elif kind == 77 and msg.command == MAV_CMD_INJECT_FAILURE and \
-                    self._failure_waiters:  # COMMAND_ACK
-                text, self._sim_text = self._sim_text, ""
-                self._failure_waiters.pop(0)[1](msg.result, text)
+            elif kind == 77 and msg.command in _SIM_COMMANDS:  # COMMAND_ACK
+                self._on_sim_ack(msg)
             else:
                 self.hil.counters.other += 1
+
+    def _on_sim_ack(self, msg) -> None:
+        """The simulator's COMMAND_ACK of a forwarded command: to its oldest waiter."""
+        text, self._sim_text = self._sim_text, ""
+        for k, (_, command, callback) in enumerate(self._failure_waiters):
+            if command == msg.command:
+                del self._failure_waiters[k]
+                callback(msg.result, text)
+                return
+        self.hil.counters.other += 1  # an ack nobody waits for (a late one)
 
     def _on_sim_text(self, msg) -> None:
         """A STATUSTEXT (or one 50-byte chunk of one) from the simulator."""
@@ -529,14 +548,53 @@ class FcProcess:
             MAV_RESULT_FAILED (4) and a reason if it does not answer within 1.5 s;
             at once with MAV_RESULT_TEMPORARILY_REJECTED (1) while it is lost.
         """
+        self.forward_command(MAV_CMD_INJECT_FAILURE, params, on_result)
+
+    def forward_command(self, command: int, params,
+                        on_result: Callable[[int, str], None]) -> None:
+        """Send COMMAND_LONG ``command`` (param1..7 ``params``) to the simulator; then
+        ``on_result`` as :meth:`inject_failure` describes (acks are matched by command,
+        oldest first)."""
         p = [float(v) for v in params]
         if len(p) != 7:
             raise ValueError(f"params: 7 values (param1..7), got {len(p)}")
         if self.plant_watch.lost or not self._sim_heard:
             on_result(1, "simulator not connected")
             return
-        self._send_sim(self.hil.command_long(MAV_CMD_INJECT_FAILURE, p))
-        self._failure_waiters.append((time.monotonic() + _FAILURE_ACK_TIMEOUT_S, on_result))
+        self._send_sim(self.hil.command_long(command, p))
+        self._failure_waiters.append((time.monotonic() + _FAILURE_ACK_TIMEOUT_S, int(command),
+                                      on_result))
+
+    def _gcs_failure(self, unit: int, failure_type: int, instance: int, extra) -> int:
+        """``GcsLink.failure_injector``: a ground station's enabled MAV_CMD_INJECT_FAILURE.
+
+        Checked against this vehicle first (as the simulator will read it); refused at
+        once with the reason in a STATUSTEXT, else forwarded and ACCEPTED. The link's
+        hook is synchronous and returns one result, so the simulator's answer, which
+        comes later, goes out as a STATUSTEXT to every ground station."""
+        from simulator.faults_mavlink import Unsupported, fault_from_mavlink
+
+        params = _float32((unit, failure_type, instance, *extra))
+        faults = fault_from_mavlink(params[0], params[1], params[2],
+                                    len(self.fc.output.commands), extra=params[3:])
+        if isinstance(faults, Unsupported):
+            self._announce(4, f"Fault refused: {faults.reason}", logging.WARNING)
+            return 3  # MAV_RESULT_UNSUPPORTED
+        if self.plant_watch.lost or not self._sim_heard:
+            self._announce(4, "Fault refused: simulator not connected", logging.WARNING)
+            return 1  # MAV_RESULT_TEMPORARILY_REJECTED
+
+        def answer(result: int, text: str) -> None:
+            if result == 0:
+                self._announce(6, text or "Fault injected", logging.INFO)
+            else:
+                why = text or f"simulator answered MAV_RESULT {result}"
+                if not why.startswith("Fault refused"):
+                    why = f"Fault refused: {why}"
+                self._announce(4, why, logging.WARNING)
+
+        self.forward_command(MAV_CMD_INJECT_FAILURE, params, answer)
+        return 0  # MAV_RESULT_ACCEPTED: forwarded
 
     def _send_sim(self, data: bytes) -> None:
         try:
@@ -594,11 +652,18 @@ def _tlog_recorder(path, links):
     return recorder
 
 
-def _onboard(args, fc):
+def _float32(values) -> tuple[float, ...]:
+    """``values`` as COMMAND_LONG's float32 params carry them."""
+    import struct
+
+    return struct.unpack(f"<{len(values)}f", struct.pack(f"<{len(values)}f", *values))
+
+
+def _onboard(args, fc, forward):
     from firmware_py.onboard import Onboard
 
     try:
-        return Onboard.from_args(args, fc)
+        return Onboard.from_args(args, fc, forward=forward)
     except ValueError as exc:
         raise SystemExit(f"quad-fc: error: {exc}") from None
 

@@ -11,6 +11,18 @@ exactly as the in-process runner applies it: the same flight, sample for sample.
 The scenario file is read with `quadsitl.scenario` (its format lives there, once); the
 driver itself only reads the scenario's attributes.
 
+Faults: a scenario's ``fault`` events belong to the plant, so they cross the HIL link as
+COMMAND_LONGs (through the process's ``forward(command, params7, on_result)``), sent
+before the actuator reply of the sample they are due at. The simulator parses its
+datagrams in order, so in lockstep it applies the fault after that sample was taken and
+before the reply lets it step: the same plant time as the in-process runner, which
+injects the fault between the controller's cycle and the plant's step. Most faults are
+MAV_CMD_INJECT_FAILURE (420, `simulator.faults_mavlink`); a wind gust and clearing
+"all" faults (or the gust) have no MAVLink failure unit and go as this project's
+extension :data:`FAULT_EXTENSION_CMD` (see :func:`fault_extension_params`). The line
+for the run's log is the fault's description, as in process; a COMMAND_ACK other than
+ACCEPTED is logged and added to the run's events as ``fault: refused by the simulator``.
+
 Ground truth: with ``--log-csv`` the process asks the simulator for HIL_STATE_QUATERNION
 (MAV_CMD_SET_MESSAGE_INTERVAL for id 115, interval 0 = at the simulator's default rate,
 which for ours is every sample; as PX4 asks for it) with every HIL-link heartbeat until
@@ -29,7 +41,9 @@ from __future__ import annotations
 
 import logging
 import os
+import struct
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -38,11 +52,104 @@ import numpy as np
 from .flight_log import FlightLog
 from .scenario_driver import Phase, ProcedureParams, ScenarioDriver
 
-__all__ = ["GROUND_TRUTH_ID", "Onboard", "read_log_csv", "write_log_csv"]
+__all__ = ["FAULT_EXTENSION_CMD", "GROUND_TRUTH_ID", "Onboard", "fault_command",
+           "fault_extension_params", "fault_from_extension", "read_log_csv",
+           "write_log_csv"]
 
 log = logging.getLogger("quad-fc")
 
 GROUND_TRUTH_ID = 115  # HIL_STATE_QUATERNION
+MAV_CMD_INJECT_FAILURE = 420
+FAULT_EXTENSION_CMD = 31000
+"""MAV_CMD_USER_1 (common.xml leaves 31000-31014 to users): this project's fault command
+for what MAV_CMD_INJECT_FAILURE cannot say. param1 is the kind:
+
+===  ==========  ==========================================================================
+p1   fault       param2 .. param7
+===  ==========  ==========================================================================
+1    wind gust   amplitude_m_s, from_direction_deg, duration_s, down_m_s, shape (0 1-cos,
+                 1 step), 0
+2    clear       target (index in :data:`CLEAR_TARGETS`: 0 all, ... 8 gust), motor index
+                 + 1 (0: every motor, or not a motor), 0, 0, 0, 0
+===  ==========  ==========================================================================
+
+Values cross as float32, like every COMMAND_LONG parameter."""
+EXT_GUST, EXT_CLEAR = 1.0, 2.0
+GUST_SHAPES = ("1-cos", "step")
+CLEAR_TARGETS = ("all", "motor", "accel", "gyro", "mag", "baro", "gps", "battery", "gust")
+"""The targets of a ``clear`` fault, in the order of their extension codes."""
+_F32_7 = struct.Struct("<7f")
+
+
+def _float32(params) -> tuple[float, ...]:
+    return _F32_7.unpack(_F32_7.pack(*params))
+
+
+def fault_extension_params(fault: Any) -> tuple[float, ...]:
+    """param1..7 of the :data:`FAULT_EXTENSION_CMD` for a gust or a clear.
+
+    Raises
+    ------
+    ValueError
+        Another kind of fault (those go as MAV_CMD_INJECT_FAILURE).
+    """
+    kind = getattr(fault, "kind", None)
+    if kind == "gust":
+        return (EXT_GUST, fault.amplitude_m_s, fault.from_direction_deg, fault.duration_s,
+                fault.down_m_s, float(GUST_SHAPES.index(fault.shape)), 0.0)
+    if kind == "clear":
+        index = 0.0 if fault.index is None else fault.index + 1.0
+        return (EXT_CLEAR, float(CLEAR_TARGETS.index(fault.target)), index, 0.0, 0.0, 0.0,
+                0.0)
+    raise ValueError(f"{kind}: not carried by the fault extension command")
+
+
+def fault_from_extension(params) -> Any:
+    """The fault a :data:`FAULT_EXTENSION_CMD`'s param1..7 describe (the plant's side of
+    :func:`fault_extension_params`); ValueError says what is wrong."""
+    from simulator.faults import ClearFaults, WindGust
+
+    p = [float(v) for v in params]
+    if len(p) != 7:
+        raise ValueError(f"params: 7 values (param1..7), got {len(p)}")
+    if p[0] == EXT_GUST:
+        shape = int(p[5]) if p[5] in (0.0, 1.0) else None
+        if shape is None:
+            raise ValueError(f"gust shape: 0 (1-cos) or 1 (step), got {p[5]!r}")
+        return WindGust(amplitude_m_s=p[1], from_direction_deg=p[2], duration_s=p[3],
+                        down_m_s=p[4], shape=GUST_SHAPES[shape])
+    if p[0] == EXT_CLEAR:
+        if not (p[1].is_integer() and 0 <= p[1] < len(CLEAR_TARGETS)):
+            raise ValueError(f"clear target: 0..{len(CLEAR_TARGETS) - 1}, got {p[1]!r}")
+        if not (p[2].is_integer() and p[2] >= 0):
+            raise ValueError(f"clear motor: an index + 1 >= 0, got {p[2]!r}")
+        return ClearFaults(CLEAR_TARGETS[int(p[1])], None if p[2] == 0 else int(p[2]) - 1)
+    raise ValueError(f"unknown fault extension kind {p[0]!r} (1 gust, 2 clear)")
+
+
+def fault_command(fault: Any, n_motors: int) -> tuple[int, tuple[float, ...]]:
+    """The COMMAND_LONG (command, param1..7) that makes the simulator apply ``fault``.
+
+    MAV_CMD_INJECT_FAILURE where MAVLink has a failure unit for it (checked: its float32
+    parameters must read back as a fault, as the simulator will read them), else
+    :data:`FAULT_EXTENSION_CMD`.
+
+    Raises
+    ------
+    ValueError
+        The fault cannot be sent (e.g. a magnitude float32 cannot carry, a motor this
+        vehicle does not have).
+    """
+    from simulator.faults_mavlink import Unsupported, fault_from_mavlink, fault_to_mavlink
+
+    params = fault_to_mavlink(fault)
+    if isinstance(params, Unsupported):
+        return FAULT_EXTENSION_CMD, _float32(fault_extension_params(fault))
+    wire = _float32(params)
+    back = fault_from_mavlink(wire[0], wire[1], wire[2], n_motors, extra=wire[3:])
+    if isinstance(back, Unsupported):
+        raise ValueError(back.reason)
+    return MAV_CMD_INJECT_FAILURE, wire
 
 
 def write_log_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
@@ -84,18 +191,28 @@ class Onboard:
         One row every this many samples.
     home : (float, float, float)
         Latitude, longitude [deg] and altitude AMSL [m] of the simulator's home point.
+    forward : callable or None
+        ``forward(command, params7, on_result)`` sends a COMMAND_LONG to the simulator
+        and later calls ``on_result(mav_result, text)`` once (the process's
+        ``FcProcess.forward_command``); the scenario's faults go through it. None: fault
+        events are logged as not applied.
     """
 
     def __init__(self, fc: Any, scenario: Any = None, procedure: ProcedureParams | None = None,
                  log_csv: Path | None = None, log_every: int = 1,
-                 home: tuple[float, float, float] | None = None) -> None:
+                 home: tuple[float, float, float] | None = None,
+                 forward: Callable[..., None] | None = None) -> None:
         from simulator.geo import LocalProjection
         from simulator.hil import state_from_hil_state_quaternion
         from simulator.sensors import PX4_HOME
 
         self.fc = fc
         self.scenario = scenario
-        self.driver = ScenarioDriver(scenario, procedure) if scenario is not None else None
+        self._forward = forward
+        sink = self._send_fault if forward is not None else None
+        self.driver = (ScenarioDriver(scenario, procedure, fault_sink=sink)
+                       if scenario is not None else None)
+        self.faults: list[dict[str, Any]] = []  # each fault sent and the simulator's answer
         self.log_csv = Path(log_csv) if log_csv is not None else None
         setpoints = scenario is not None and scenario.input == "setpoint"
         self.log = FlightLog(log_every, setpoints=setpoints) if log_csv is not None else None
@@ -112,7 +229,8 @@ class Onboard:
         self.exit_status = 0
 
     @classmethod
-    def from_args(cls, args: Any, fc: Any) -> Onboard | None:
+    def from_args(cls, args: Any, fc: Any,
+                  forward: Callable[..., None] | None = None) -> Onboard | None:
         """From the process's options (``--scenario``, ``--log-csv``, ...); None if unused."""
         if args.scenario is None and args.log_csv is None:
             return None
@@ -122,7 +240,37 @@ class Onboard:
 
             scenario = load_scenario(args.scenario)
         procedure = ProcedureParams(warmup_s=args.warmup, hover_settle_s=args.hover_settle)
-        return cls(fc, scenario, procedure, args.log_csv, args.log_every, args.home)
+        return cls(fc, scenario, procedure, args.log_csv, args.log_every, args.home,
+                   forward=forward)
+
+    # Faults ------------------------------------------------------------------------------
+    def _send_fault(self, event: Any) -> str:
+        """The driver's fault sink: send the event's fault to the simulator now (before
+        this sample's actuator reply); its description for the log."""
+        from simulator.faults import describe
+
+        fault = event.fault_spec
+        command, params = fault_command(fault, len(self.fc.output.commands))
+        record: dict[str, Any] = {"t_s": self.driver.scenario_time_s,
+                                  "fault": describe(fault), "command": command,
+                                  "result": None, "text": ""}
+        self.faults.append(record)
+        self._forward(command, params, lambda result, text: self._fault_answer(record,
+                                                                               result, text))
+        return record["fault"]
+
+    def _fault_answer(self, record: dict[str, Any], result: int, text: str) -> None:
+        """The simulator's COMMAND_ACK for a fault sent by :meth:`_send_fault`."""
+        record["result"], record["text"] = int(result), text
+        if result == 0:  # MAV_RESULT_ACCEPTED
+            return
+        names = {1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
+        why = text or names.get(int(result), f"MAV_RESULT {int(result)}")
+        log.warning("fault %s refused by the simulator: %s", record["fault"], why)
+        if self.driver is not None:
+            t = self.driver.scenario_time_s
+            self.driver.events.append((record["t_s"] if t is None else t,
+                                       f"fault: refused by the simulator: {why}"))
 
     # Hooks of the process's loop ---------------------------------------------------------
     @property
@@ -194,6 +342,7 @@ class Onboard:
             "ground_truth": {"received": self.truth_received,
                              "mismatched": self.truth_mismatched},
             "cycles": self.fc.cycles,
+            "faults": self.faults,
         }
         if d is None:
             return out

@@ -6,7 +6,7 @@ Common options (before the subcommand): ``--url`` (pymavlink connection string, 
 vehicle's heartbeat, 10), ``--tlog FILE`` (append the session's messages).
 
 Subcommands: ``status``, ``watch``, ``arm``, ``disarm``, ``takeoff``, ``land``, ``mode``,
-``wait``, ``param list|get|set|save|load``; ``stick``, ``fly`` and ``plot`` come from
+``wait``, ``param list|get|set|save|load``, ``failure``; ``stick``, ``fly`` and ``plot`` come from
 :mod:`gcs.sticks_cmd`, :mod:`gcs.fly` and :mod:`gcs.plot`, each registered by its
 ``register(subparsers)``, which adds a subparser with ``func=run``, ``run(args) -> int``
 (the common options are on ``args``; :func:`gcs.link.open_link` opens the link).
@@ -29,6 +29,7 @@ from collections.abc import Callable
 from typing import Any
 
 from .commands import ParamFileError, ParamValueError, UnknownModeError
+from .failures import FailureSpecError
 from .link import DEFAULT_URL, CommandError, LinkError, ParamError
 
 __all__ = ["EXIT_FAILED", "EXIT_NO_VEHICLE", "EXIT_OK", "EXIT_TIMEOUT", "EXIT_USAGE",
@@ -81,6 +82,16 @@ def _count(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
+    return value
+
+
+def _instance(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be 0..255 (0: all)")
     return value
 
 
@@ -208,6 +219,24 @@ def _add_core_commands(sub: Any) -> None:
                    help="give up after S seconds (default %(default)g)")
     p.set_defaults(func=r.wait)
 
+    from .failures import ENABLE_PARAM, FAILURE_TYPES, FAILURE_UNITS
+
+    p = _parser(sub, "failure", "inject a failure (MAV_CMD_INJECT_FAILURE, as PX4's "
+                "'failure')",
+                "Inject a failure into the vehicle (MAV_CMD_INJECT_FAILURE with MAVLink's "
+                "FAILURE_UNIT and FAILURE_TYPE, as PX4's 'failure' command): e.g. "
+                "'failure motor off --instance 1', 'failure gps off', 'failure baro ok' "
+                f"(clears). The vehicle refuses unless its {ENABLE_PARAM} parameter is 1 "
+                f"('quad-gcs param set {ENABLE_PARAM} 1'); it may refuse a type it does not "
+                "simulate.")
+    p.add_argument("unit", metavar="UNIT", type=str.lower, choices=list(FAILURE_UNITS),
+                   help="what fails: " + ", ".join(FAILURE_UNITS))
+    p.add_argument("type", metavar="TYPE", type=str.lower, choices=list(FAILURE_TYPES),
+                   help="how: " + ", ".join(FAILURE_TYPES) + " (ok: back to normal)")
+    p.add_argument("--instance", "-i", type=_instance, default=0, metavar="N",
+                   help="which one: 0 all, 1 the first (motors 1..n in ESC order); default 0")
+    p.set_defaults(func=r.failure)
+
     p = _parser(sub, "param", "vehicle parameters: list, get, set, save, load",
                 "Read and write the vehicle's parameters (PARAM_* with retries; a set is "
                 "verified by the vehicle's echo).")
@@ -285,7 +314,7 @@ def _run(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) ->
     except ParamError as exc:
         _error(str(exc))
         return EXIT_TIMEOUT if "no answer" in str(exc) else EXIT_FAILED
-    except (UnknownModeError, ParamValueError, ParamFileError) as exc:
+    except (UnknownModeError, ParamValueError, ParamFileError, FailureSpecError) as exc:
         _error(str(exc))
         return EXIT_USAGE
     except OSError as exc:

@@ -23,11 +23,22 @@ from .commands import (
     parse_param_value,
 )
 from .display import CSV_COLUMNS, csv_row, status_lines
+from .failures import (
+    MAV_CMD_INJECT_FAILURE,
+    enable_hint,
+    failure_label,
+    failure_params,
+    simulator_result,
+)
 from .link import VehicleLink, open_link
 
-__all__ = ["arm", "disarm", "land", "mode", "param_get", "param_list", "param_load",
-           "param_save", "param_set", "status", "takeoff", "wait", "watch"]
+__all__ = ["arm", "disarm", "failure", "inject_failure", "land", "mode", "param_get",
+           "param_list", "param_load", "param_save", "param_set", "status", "takeoff", "wait",
+           "watch"]
 
+FAILURE_RESULT_WAIT_S = 2.0
+"""After an ACCEPTED failure injection, how long to wait for the STATUSTEXT that says
+what the vehicle's simulator did [s]."""
 SILENT_S = 5.0
 """A vehicle whose heartbeat is older than this is reported lost by ``wait`` [s]."""
 _CLEAR = "\x1b[H\x1b[2J"
@@ -143,6 +154,66 @@ def mode(args: argparse.Namespace) -> int:
             raise _failure(f"mode {args.name.upper()} accepted, but the vehicle still reports "
                            f"{link.state.mode_name}")
         print(f"Mode {link.state.mode_name}")
+    return 0
+
+
+def inject_failure(link: VehicleLink, unit: str, failure_type: str,
+                   instance: int = 0) -> str:
+    """Send one MAV_CMD_INJECT_FAILURE and wait for its outcome; the one-line result.
+
+    After an ACCEPTED ack, waits up to :data:`FAILURE_RESULT_WAIT_S` for the vehicle's
+    STATUSTEXT about what its simulator did (``Fault injected: ...``); a vehicle that
+    sends none (it injected at once) is reported as ACCEPTED.
+
+    Raises
+    ------
+    gcs.failures.FailureSpecError
+        An unknown unit or type, a bad instance (nothing is sent).
+    gcs.cli.CliError
+        Refused, by the vehicle (with its reason, and the hint to set SYS_FAILURE_EN
+        when that is why) or by its simulator.
+    gcs.link.CommandError
+        No answer.
+    """
+    params = failure_params(unit, failure_type, instance)
+    label = failure_label(unit, failure_type, instance)
+    link.poll()  # acks and texts from before the command are not its answer
+    pending = link.command_start(MAV_CMD_INJECT_FAILURE, params, label=label)
+    while not pending.settled(time.monotonic()):
+        link.poll(max(0.0, min(pending.next_event_s() - time.monotonic(), 0.1)))
+    outcome = pending.outcome
+    assert outcome is not None, "settled commands have an outcome"
+    if outcome.timed_out:
+        pending.result()  # raises CommandError: exit 4
+    texts = link.state.texts_since(pending.sent_s)
+    if not outcome.accepted:
+        found = simulator_result(texts)
+        reason = found[1] if found is not None else pending.reason()
+        text = f"{label}: {outcome.name}" + (f": {reason}" if reason else "")
+        raise _failure(text + enable_hint(reason))
+    end = time.monotonic() + FAILURE_RESULT_WAIT_S
+    found = simulator_result(texts)
+    while found is None and time.monotonic() < end:
+        link.poll(min(0.1, max(0.0, end - time.monotonic())))
+        found = simulator_result(link.state.texts_since(pending.sent_s))
+    if found is None:
+        return f"{label}: ACCEPTED"
+    if not found[0]:
+        raise _failure(f"{label}: {found[1]}")
+    return f"{label}: {found[1]}"
+
+
+def failure(args: argparse.Namespace) -> int:
+    """Inject a failure (MAV_CMD_INJECT_FAILURE), as PX4's ``failure`` command."""
+    from .cli import EXIT_USAGE
+    from .failures import FailureSpecError
+
+    try:
+        failure_params(args.unit, args.type, args.instance)
+    except FailureSpecError as exc:
+        raise _failure(f"failure: {exc}", EXIT_USAGE) from None
+    with open_link(args) as link:
+        print(inject_failure(link, args.unit, args.type, args.instance))
     return 0
 
 

@@ -8,7 +8,10 @@ what to send when. The procedure:
    ``--ready-timeout``, until the vehicle reports its pre-arm checks passing
    (SYS_STATUS PREARM_CHECK; the estimator converges in a few seconds after start);
    ask for the telemetry rates of :data:`RATES_HZ` (SET_MESSAGE_INTERVAL);
-2. for a hovering start: GUIDED, arm, take off to the initial altitude, ``--settle``
+2. if the scenario has fault events: read the vehicle's ``SYS_FAILURE_EN`` and stop,
+   before anything flies, when it is 0 (the vehicle would refuse every one; the message
+   says to run ``quad-gcs param set SYS_FAILURE_EN 1``);
+   for a hovering start: GUIDED, arm, take off to the initial altitude, ``--settle``
    seconds (the flight controller's own scenario driver does the same on board);
 3. the scenario in wall time: events sent once each at their time, one command at a time
    (the link's non-blocking :class:`gcs.link_commands.PendingCommand`, so set-points
@@ -25,7 +28,10 @@ Columns ``sp_*`` are the scenario's set-points in force (what was commanded, as 
 vehicle's own targets (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED) are kept as
 ``target_*``. A refused or unanswered arm, take-off or mode change stops the run (exit
 1, the folder is still written); the vehicle is left as it is (in a stick mode its
-RC-loss failsafe then lands it).
+RC-loss failsafe then lands it). Fault events are sent as MAV_CMD_INJECT_FAILURE
+(:mod:`gcs.failures`); the vehicle's STATUSTEXTs about them ("Fault injected: ...",
+"Fault refused: ...") join the run's events; a refused fault does not stop the flight,
+but the run exits 1 at its end, naming it.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ from pymavlink import mavutil
 from quadsitl.scenario import Scenario, load_scenario
 
 from .cli import non_negative_number, positive_number
+from .failures import ENABLE_PARAM, INJECTED, MAV_CMD_INJECT_FAILURE, REFUSED
 from .link import PendingCommand, VehicleLink, open_link
 from .plot import TLOG_NAME, series_from_tlog, write_series_folder
 from .scenario_timing import (
@@ -110,6 +117,9 @@ class Flight:
         self._first = ScenarioSchedule(scenario, params)  # the sticks before the start
         self._next_stick_s = time.monotonic()
         self.wall0: float | None = None
+        self.fault_refusals: list[str] = []
+        self._texts_seen: set[tuple[float, str]] = set()
+        self._fault_texts_from: float | None = None  # when the first fault was sent
 
     # ---------------------------------------------------------------- sending
     def send_tick(self, tick: Tick) -> None:
@@ -143,6 +153,12 @@ class Flight:
         if step.action == "mode":
             assert step.mode is not None, "the schedule names the mode of a mode step"
             return link.mode_start(step.mode)
+        if step.action == "fault":
+            assert step.params is not None, "the schedule gives a fault step its params"
+            if self._fault_texts_from is None:
+                self._fault_texts_from = time.monotonic()
+            return link.command_start(MAV_CMD_INJECT_FAILURE, step.params,
+                                      label=f"fault {step.note}")
         return None
 
     def _start_next(self, t_s: float) -> None:
@@ -175,7 +191,43 @@ class Flight:
                 self._record(t_s, step, command.message())
                 if not command.accepted and step.action in _FATAL:
                     raise FlyError(command.message())
+                if not command.accepted and step.action == "fault":
+                    self.fault_refusals.append(command.message())
+        self._fault_texts(t_s)
         self._start_next(t_s)
+
+    def _fault_texts(self, t_s: float) -> None:
+        """The vehicle's STATUSTEXTs about injected faults, as events (once each)."""
+        if self._fault_texts_from is None:
+            return
+        for text in self.link.state.texts_since(self._fault_texts_from):
+            key = (text.time_s, text.text)
+            if key in self._texts_seen or not text.text.startswith((INJECTED, REFUSED)):
+                continue
+            self._texts_seen.add(key)
+            self.events.append({"t_s": round(t_s, 3), "event": text.text})
+            self.progress.event(t_s, text.text)
+            if text.text.startswith(REFUSED):
+                self.fault_refusals.append(text.text)
+
+    def check_faults_enabled(self) -> None:
+        """Before anything flies: a scenario with fault events needs the vehicle's
+        SYS_FAILURE_EN at 1 (FlyError when it is 0). A vehicle without the parameter
+        (not PX4-like) is tried anyway; that is noted in the events."""
+        if not any(step.action == "fault" for step in self.schedule.steps):
+            return
+        from .link import ParamError
+
+        try:
+            value = self.link.param_get(ENABLE_PARAM).value
+        except ParamError as exc:
+            self.events.append({"t_s": None, "event": f"{ENABLE_PARAM}: {exc}; fault events "
+                                                       "are sent anyway"})
+            return
+        if value == 0:
+            raise FlyError(f"the scenario injects faults but the vehicle refuses them "
+                           f"({ENABLE_PARAM} is 0): run 'quad-gcs param set {ENABLE_PARAM} "
+                           f"1' first")
 
     def _record(self, t_s: float, step: EventStep, text: str) -> None:
         self.events.append({"t_s": round(t_s, 3), "event": text})
@@ -421,9 +473,13 @@ def run(args: argparse.Namespace) -> int:
     error, wall, interrupted = None, None, None
     try:
         flight.wait_ready(args.ready_timeout)
+        flight.check_faults_enabled()
         flight.request_rates()
         flight.preflight()
         wall = flight.fly()
+        if flight.fault_refusals:
+            error = (f"{len(flight.fault_refusals)} fault event(s) not applied: "
+                     + "; ".join(flight.fault_refusals))
     except FlyError as exc:
         error = str(exc)
     except (KeyboardInterrupt, TerminatedError) as exc:

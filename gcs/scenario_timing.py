@@ -12,8 +12,10 @@ does not import it) and asked, at each wall-clock tick, what is due at scenario 
   event ``takeoff`` (the on-board TAKEOFF mode, which the vehicle reports as GUIDED
   with the landed state TAKEOFF and does not offer as a mode over the link) becomes a
   NAV_TAKEOFF to the vehicle's default altitude;
-  ``fault`` events are not sent (a ground station cannot inject faults) and are
-  reported as skipped. A vehicle flies GUIDED targets only in the air (ArduCopter's
+  ``fault`` events become MAV_CMD_INJECT_FAILURE (`gcs.failures`; the vehicle must
+  allow them: SYS_FAILURE_EN) with the event's magnitudes; a fault MAVLink has no
+  failure unit for (a wind gust, clearing every fault at once) is reported as skipped
+  with the reason. A vehicle flies GUIDED targets only in the air (ArduCopter's
   rule, and this flight controller's), so for set-point input without a ``takeoff``
   event and a ground start, ``arm`` is followed by a take-off to the altitude
   set-point of that time (if above 0), as a pilot would: GUIDED, arm, take off;
@@ -37,6 +39,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from .failures import fault_event_command
 from .sticks import Sticks
 
 __all__ = [
@@ -147,8 +150,9 @@ class EventStep:
     t_s : float
         Scenario time it is due [s] (before time 0 for the preflight steps: negative).
     action : str
-        ``"arm"``, ``"disarm"``, ``"takeoff"``, ``"land"``, ``"mode"``, ``"settle"``
-        (wait ``duration_s``) or ``"skip"`` (an event a ground station cannot send).
+        ``"arm"``, ``"disarm"``, ``"takeoff"``, ``"land"``, ``"mode"``, ``"fault"``
+        (MAV_CMD_INJECT_FAILURE with ``params``), ``"settle"`` (wait ``duration_s``) or
+        ``"skip"`` (an event a ground station cannot send).
     altitude_m : float or None
         Take-off altitude [m] above home (``"takeoff"``: None for the vehicle's default).
     mode : str or None
@@ -156,7 +160,10 @@ class EventStep:
     duration_s : float or None
         ``"settle"``: how long to wait [s].
     note : str
-        Why a ``"skip"`` is skipped, or why a step was added (an implicit take-off).
+        Why a ``"skip"`` is skipped, why a step was added (an implicit take-off), or
+        what a ``"fault"`` injects.
+    params : tuple of 7 float or None
+        ``"fault"``: param1..7 of its MAV_CMD_INJECT_FAILURE.
     """
 
     t_s: float
@@ -165,6 +172,7 @@ class EventStep:
     mode: str | None = None
     duration_s: float | None = None
     note: str = ""
+    params: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -331,5 +339,9 @@ class ScenarioSchedule:
             return (EventStep(t, "mode", mode=vehicle_mode_name(ev.name)),)
         if ev.action in ("disarm", "land"):
             return (EventStep(t, ev.action),)
-        return (EventStep(t, "skip", note=f"{ev.action}: not sent over the link "
-                                          "(fault injection needs the simulator)"),)
+        if ev.action == "fault":
+            params, text = fault_event_command(ev.fault_spec)
+            if params is None:
+                return (EventStep(t, "skip", note=f"fault {text}: not sent"),)
+            return (EventStep(t, "fault", note=text, params=params),)
+        return (EventStep(t, "skip", note=f"{ev.action}: not sent over the link"),)

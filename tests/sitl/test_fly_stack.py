@@ -181,3 +181,40 @@ def test_a_run_past_its_timeout_stops_both_processes(tmp_path, monkeypatch):
     procs = started[0].procs
     assert set(procs) == {"sim", "fc"}
     assert all(p.poll() is not None for p in procs.values())
+
+
+# Faults through the stack: the FC process sends each fault event to the plant process
+# over the HIL link (COMMAND_LONG 420) before the reply that lets it step, so the plant
+# applies it at the same simulated time as the in-process runner does.
+FAULT_SCENARIOS = ("motor-failure", "gps-loss")
+
+
+@pytest.fixture(scope="module", params=FAULT_SCENARIOS)
+def fault_runs(request, tmp_path_factory):
+    """One scenario with fault events through the stack and in process (HIL truth)."""
+    name = request.param
+    folder = tmp_path_factory.mktemp(f"fly-{name}") / "run"
+    assert quadsitl_main(["fly", name, "--out", str(folder), "--timeout", TIMEOUT_S]) == 0
+    return name, folder, run_scenario(name, RunConfig(truth="hil"))
+
+
+def test_a_stack_flight_with_faults_is_bit_identical_to_in_process(fault_runs):
+    name, folder, local = fault_runs
+    stack = _fc_columns(folder)
+    assert set(stack) == set(local.columns)
+    for column, values in local.columns.items():
+        np.testing.assert_array_equal(stack[column], values, err_msg=f"{name}: {column}")
+    assert _without_timing(_metrics(folder)) == _without_timing(_in_process_metrics(local))
+
+
+def test_the_plant_process_applies_every_fault_event_of_a_stack_flight(fault_runs):
+    name, folder, local = fault_runs
+    events = [e["event"] for e in _metrics(folder)["events"]]
+    faults = [e for e in events if e.startswith("fault:")]
+    assert faults and all(e.startswith("fault: injected ") for e in faults), events
+    sent = json.loads((folder / "stack" / stack_runner.FC_STATS).read_text())["onboard"]
+    assert [f["result"] for f in sent["faults"]] == [0] * len(faults)  # ACCEPTED
+    assert all(f["text"].startswith("Fault injected: ") for f in sent["faults"])
+    sim = json.loads((folder / "stack" / stack_runner.SIM_STATS).read_text())
+    assert sim["faults_injected"] == len(faults) and sim["faults_refused"] == 0
+    assert "not applied" not in (folder / "stack" / stack_runner.STACK_LOG).read_text()

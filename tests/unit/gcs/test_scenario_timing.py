@@ -65,7 +65,7 @@ def test_each_event_fires_once_at_the_first_tick_at_or_after_its_time():
     fired = [(t, ev.action) for t, tick in _run(sched, np.arange(0.0, 10.5, 0.3))
              for ev in tick.events]
     assert fired == [(0.0, "arm"), (0.0, "takeoff"), (pytest.approx(4.2), "mode"),
-                     (pytest.approx(8.1), "land"), (pytest.approx(9.0), "skip")]
+                     (pytest.approx(8.1), "land"), (pytest.approx(9.0), "fault")]
 
 
 def test_arm_selects_guided_for_setpoints_and_the_scenario_mode_for_sticks():
@@ -75,10 +75,34 @@ def test_arm_selects_guided_for_setpoints_and_the_scenario_mode_for_sticks():
     assert ScenarioSchedule(s).steps[0].mode == "STABILIZE"
 
 
-def test_mode_events_carry_the_vehicle_name_and_faults_are_skipped_with_a_reason():
+def test_mode_events_carry_the_vehicle_name():
     steps = ScenarioSchedule(parse_scenario(STEP)).steps
     assert steps[2].mode == "ALT_HOLD"
-    assert steps[-1].action == "skip" and "fault" in steps[-1].note
+
+
+@pytest.mark.parametrize("fault, params", [
+    ('{ kind = "motor", index = 0 }', (101, 1, 1, 0, 0, 0, 0)),  # MOTOR OFF, motor 1
+    ('{ kind = "motor", index = 2, efficiency = 0.5 }', (101, 4, 3, 0.5, 0, 0, 0)),
+    ('{ kind = "gps_loss", mode = "no_data", duration_s = 8.0 }', (4, 1, 1, 0, 0, 0, 8.0)),
+    ('{ kind = "sensor_off", sensor = "baro" }', (3, 1, 1, 0, 0, 0, 0)),
+    ('{ kind = "clear", target = "motor" }', (101, 0, 0, 0, 0, 0, 0)),
+])
+def test_fault_events_become_inject_failure_commands_with_their_magnitudes(fault, params):
+    text = STICKS + f'[[events]]\nt_s = 1.0\naction = "fault"\nfault = {fault}\n'
+    (step,) = ScenarioSchedule(parse_scenario(text)).steps
+    assert (step.t_s, step.action, step.params) == (1.0, "fault", params)
+    assert step.note.split()[0] in ("motor", "gps_loss", "sensor_off", "clear")
+
+
+@pytest.mark.parametrize("fault, why", [
+    ('{ kind = "gust", amplitude_m_s = 8.0, duration_s = 4.0 }', "wind"),
+    ('{ kind = "clear", target = "all" }', "no 'all'"),
+])
+def test_faults_mavlink_cannot_carry_are_skipped_with_the_reason(fault, why):
+    text = STICKS + f'[[events]]\nt_s = 1.0\naction = "fault"\nfault = {fault}\n'
+    (step,) = ScenarioSchedule(parse_scenario(text)).steps
+    assert step.action == "skip" and step.params is None
+    assert why in step.note and "not sent" in step.note
 
 
 def test_setpoints_are_resent_at_the_rate_and_at_once_on_a_change():
@@ -124,7 +148,7 @@ def test_the_end_fires_remaining_events_and_reports_finished():
     sched = ScenarioSchedule(parse_scenario(STEP))
     sched.tick(0.0)
     end = sched.tick(10.0)
-    assert end.finished and [ev.action for ev in end.events] == ["mode", "land", "skip"]
+    assert end.finished and [ev.action for ev in end.events] == ["mode", "land", "fault"]
     assert end.altitude is None and sched.pending_events == 0
 
 
