@@ -23,6 +23,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -34,7 +35,8 @@ MAX_DEVIATION_M = 0.3
 QUIET_S = 5.0  # the loop's figures without an attack first, for comparison
 
 
-def attack(hs: HoveringStack, port: str, count: int, seed: int, kinds) -> dict:
+def attack(hs: HoveringStack, port: str, count: int, seed: int,
+           kinds: tuple[str, ...] | None) -> dict[str, Any]:
     """Fuzz one port of the hovering stack; the figures of that attack."""
     fuzzer = DatagramFuzzer(seed, kinds=kinds)
     batch = (fuzzer.next()[1] for _ in range(count))
@@ -50,11 +52,11 @@ def attack(hs: HoveringStack, port: str, count: int, seed: int, kinds) -> dict:
             "alive": alive, "counts": dict(fuzzer.counts), "loop": loop}
 
 
-def _ms(us) -> str:
+def _ms(us: float | None) -> str:
     return "-" if us is None else f"{us / 1000:.2f} ms"
 
 
-def _loop_line(lp: dict) -> str:
+def _loop_line(lp: dict[str, Any]) -> str:
     return (f"{lp['samples']} samples, {lp['answered']} answered, {lp['late']} not answered "
             f"within 4 ms; slowest reply {_ms(lp['max_latency_us'])} (10 ms = the "
             f"histogram's top), worst pacing lateness {_ms(lp['max_pacing_late_us'])}")

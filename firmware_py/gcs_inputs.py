@@ -39,7 +39,7 @@ a STATUSTEXT (the same text at most once a second) and changes nothing.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -48,6 +48,11 @@ from .control import Setpoint
 from .gcs_wire import INT16_MAX, UINT16_MAX, Destination, Output
 from .guided import GuidedTargetError, VehicleNow, attitude_target, position_target
 from .loop import Sticks
+
+if TYPE_CHECKING:
+    from .gcs_wire import LinkStats
+    from .loop import FlightController
+    from .params import LinkParams
 
 __all__ = ["InputsMixin"]
 
@@ -59,12 +64,32 @@ _REPEAT_TEXT_S = 1.0  # the same refusal at most once per this much wall time [s
 class InputsMixin:
     """MANUAL_CONTROL, RC_CHANNELS_OVERRIDE and the guided targets of ``GcsLink``."""
 
+    # Set by GcsLink.__init__.
+    fc: FlightController
+    stats: LinkStats
+    _rc_last: float | None
+    _rc_reported_lost: bool
+    _mode_seen: int | None  # the custom mode last seen (None before any)
+    _mode_entries: int
+    _guided_noted: dict[str, int]  # text -> the mode entry it was sent in
+    _refusal_texted: dict[str, float]  # text -> when it was last sent [s, wall]
+    _attitude_hold: tuple[float, float, float] | None  # roll, pitch [rad], when [s, wall]
+
+    if TYPE_CHECKING:  # provided by GcsLink and TelemetryMixin
+        @property
+        def link_params(self) -> LinkParams: ...
+        def rc_lost(self, now_wall_s: float | None = None) -> bool: ...
+        def statustext(self, severity: int, text: str, tap: bool = True) -> None: ...
+        def _targets_me(self, system: int, component: int | None = None) -> bool: ...
+        def _texts_now(self, severity: int, text: str) -> list[Output]: ...
+        def _home_altitude_m(self) -> float: ...
+
     # ------------------------------------------------------------------ sticks
     def _on_manual_control(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         if not self._targets_me(msg.target):
             return []
         prev = self.fc.sticks
-        values = []
+        values: list[float | None] = []
         for name, raw, lo in (("x", msg.x, -1000), ("y", msg.y, -1000), ("z", msg.z, 0),
                               ("r", msg.r, -1000)):
             if raw == INT16_MAX:
@@ -75,9 +100,12 @@ class InputsMixin:
                                            now)
             values.append(raw / 1000.0)
         pitch, roll, throttle, yaw = values
-        if throttle is None and prev is None:
-            return self._refuse_sticks("Sticks refused: z (throttle) unused, none before", now)
-        sticks = Sticks(throttle=prev.throttle if throttle is None else throttle,
+        if throttle is None:  # unused: the previous throttle stays
+            if prev is None:
+                return self._refuse_sticks("Sticks refused: z (throttle) unused, none before",
+                                           now)
+            throttle = prev.throttle
+        sticks = Sticks(throttle=throttle,
                         roll=0.0 if roll is None else roll,
                         pitch=0.0 if pitch is None else pitch,
                         yaw=0.0 if yaw is None else yaw)
@@ -90,7 +118,8 @@ class InputsMixin:
         if all(v in (0, UINT16_MAX) for v in raw):
             return []
         prev = self.fc.sticks or Sticks()
-        pwm, clamped = [], False
+        pwm: list[int | None] = []
+        clamped = False
         for channel, v in enumerate(raw, start=1):
             if v in (0, UINT16_MAX):
                 pwm.append(None)

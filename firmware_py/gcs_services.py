@@ -25,13 +25,18 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from .commander import Severity
 from .gcs_wire import Destination, Output
 from .params import ParamType, UnknownParameterError
+
+if TYPE_CHECKING:
+    from .gcs_wire import LinkStats
+    from .loop import FlightController
+    from .params import ParamTable
 
 __all__ = ["ServicesMixin"]
 
@@ -50,6 +55,18 @@ _FTP_SESSION_OPS = (1, 2)  # TerminateSession, ResetSessions: nothing to do, ACK
 
 class ServicesMixin:
     """Parameters, mission and MAVFTP requests of ``GcsLink``."""
+
+    # Set by GcsLink.__init__.
+    fc: FlightController
+    params: ParamTable
+    param_encoding: str  # "cast" or "bytewise"
+    stats: LinkStats
+
+    if TYPE_CHECKING:  # provided by GcsLink
+        def _targets_me(self, system: int, component: int | None = None) -> bool: ...
+        def _reply(self, peer: Destination, msg: Any) -> Output: ...
+        def _broadcast(self, msg: Any, tap: bool = True) -> list[Output]: ...
+        def _texts_now(self, severity: int, text: str) -> list[Output]: ...
 
     def _on_ftp(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         """Refuse every MAVFTP request at once (no file system), so tools fall back."""

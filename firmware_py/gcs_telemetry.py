@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -33,6 +33,10 @@ from .gcs_wire import (
     cm_or_unknown,
 )
 from .messages import GpsSample
+
+if TYPE_CHECKING:
+    from .gcs_wire import Address, Destination, LinkStats
+    from .loop import FlightController
 
 __all__ = ["BUILDERS", "DATA_STREAMS", "TelemetryMixin"]
 
@@ -64,9 +68,28 @@ _POSITION_TARGET_HORIZONTAL_IGNORED = (
 class TelemetryMixin:
     """Builders of the streamed and requested messages, and home, for ``GcsLink``."""
 
+    # Set by GcsLink.__init__.
+    fc: FlightController
+    stats: LinkStats
+    sysid: int
+    autopilot: int  # MAV_AUTOPILOT_ARDUPILOTMEGA or MAV_AUTOPILOT_GENERIC
+    param_encoding: str  # "cast" or "bytewise"
+    home: Home | None
+    _dests: dict[Address, Destination]
+    _gps: GpsSample | None  # the last healthy GPS sample
+    _t0_us: int | None  # sensor time of the first control cycle [us]
+    _last_status: Any  # the commander output last collected (None before any)
+    _rc_last: float | None
+    _battery: tuple[float | None, float | None, float | None]  # V, A, remaining 0..1
+
+    if TYPE_CHECKING:  # provided by GcsLink
+        def rc_lost(self, now_wall_s: float | None = None) -> bool: ...
+
     # ------------------------------------------------------------------ telemetry
     def _set_home(self) -> None:
         gps = self._gps
+        if gps is None:  # the callers have a fix; home needs one
+            return
         status = getattr(self.fc, "status", None)
         if status is not None:
             ref = status.ground_altitude_m
@@ -247,7 +270,7 @@ class TelemetryMixin:
 
     def _local_position(self) -> Any:
         rel, alt = self._relative_alt_m(), self.fc.altitude
-        if rel is None:
+        if rel is None or alt is None:
             return None
         north, east, vn, ve = self._horizontal()
         return mavlink.MAVLink_local_position_ned_message(
@@ -255,7 +278,7 @@ class TelemetryMixin:
 
     def _global_position(self) -> Any:
         gps, rel, alt = self._fresh_gps(), self._relative_alt_m(), self.fc.altitude
-        if gps is None or rel is None:
+        if gps is None or rel is None or alt is None:
             return None
         amsl = self.home.alt_amsl_m + rel if self.home is not None else gps.alt_amsl_m
         vn, ve, _ = gps.vel_ned_m_s
@@ -359,7 +382,7 @@ def _mav_type(n_rotors: int) -> int:
         n_rotors, M.MAV_TYPE_QUADROTOR)
 
 
-BUILDERS: dict[int, Callable[[Any], Any]] = {
+BUILDERS: dict[int, Callable[[TelemetryMixin], Any]] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: TelemetryMixin._heartbeat,
     M.MAVLINK_MSG_ID_SYS_STATUS: TelemetryMixin._sys_status,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: TelemetryMixin._extended_sys_state,

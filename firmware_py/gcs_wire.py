@@ -99,8 +99,10 @@ class Destination:
             next_due = self.next_due.get(msg_id)
             if next_due is not None and now < next_due:
                 continue
-            late = next_due is None or now - next_due >= interval
-            self.next_due[msg_id] = now + interval if late else next_due + interval
+            if next_due is None or now - next_due >= interval:  # first, or a stall
+                self.next_due[msg_id] = now + interval
+            else:
+                self.next_due[msg_id] = next_due + interval
             due.append(msg_id)
         return due
 

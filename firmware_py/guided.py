@@ -119,7 +119,7 @@ def position_target(current: Setpoint, now: VehicleNow, frame: int, z_m: float |
     if z_m is None and yaw_rad is None:
         raise GuidedTargetError("neither z nor yaw set (velocity and acceleration targets "
                                 "are not supported)")
-    changes: dict[str, float] = {}
+    sp = replace(current, throttle=None)
     if z_m is not None:
         z = _finite("z", z_m)
         base = now.altitude_m if frame in _OFFSET_FRAMES else now.home_altitude_m
@@ -127,13 +127,13 @@ def position_target(current: Setpoint, now: VehicleNow, frame: int, z_m: float |
         above_home = altitude - now.home_altitude_m
         if above_home < 0.0:
             raise GuidedTargetError(f"altitude {above_home:.2f} m is below home")
-        changes.update(altitude_m=altitude, climb_rate_m_s=0.0)
+        sp = replace(sp, altitude_m=altitude, climb_rate_m_s=0.0)
     if yaw_rad is not None:
         yaw = _finite("yaw", yaw_rad)
         if frame in _RELATIVE_YAW_FRAMES:
             yaw += now.yaw_rad
-        changes.update(yaw_rad=_wrap(yaw), yaw_rate_rad_s=None)
-    return replace(current, throttle=None, **changes)
+        sp = replace(sp, yaw_rad=_wrap(yaw), yaw_rate_rad_s=None)
+    return sp
 
 
 def attitude_target(current: Setpoint, now: VehicleNow,

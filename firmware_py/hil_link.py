@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import struct
 from collections import namedtuple
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.generator import mavcrc
@@ -78,8 +80,12 @@ class _Spec:
     """How to check and decode one message id (from pymavlink's message class)."""
 
     __slots__ = ("crc_extra", "make", "size", "unpack")
+    crc_extra: bytes
+    make: Callable[[Sequence[Any]], Any]
+    size: int
+    unpack: Callable[[bytes], tuple[Any, ...]]
 
-    def __init__(self, cls) -> None:
+    def __init__(self, cls: Any) -> None:
         self.crc_extra = bytes((cls.crc_extra,))
         self.size = cls.unpacker.size
         self.unpack = cls.unpacker.unpack
@@ -91,10 +97,11 @@ class _Spec:
             self.make = lambda values: record._make(_regroup(values, lengths))
 
 
-def _regroup(values: tuple, lengths: tuple) -> list:
+def _regroup(values: Sequence[Any], lengths: Sequence[int]) -> list[Any]:
     """Struct values with each array's items gathered into one tuple (``lengths`` per
     field in wire order, 0 for a scalar)."""
-    out, i = [], 0
+    out: list[Any] = []
+    i = 0
     for n in lengths:
         if n:
             out.append(values[i:i + n])
@@ -105,10 +112,12 @@ def _regroup(values: tuple, lengths: tuple) -> list:
     return out
 
 
-def _record_type(cls):
+def _record_type(cls: Any) -> type[Any]:
     """A named tuple of the message's fields (wire order) that answers ``get_msgId`` and
     ``get_type`` as pymavlink's messages do."""
-    base = namedtuple(cls.msgname.title().replace("_", ""), cls.ordered_fieldnames)
+    # The name and the fields come from the dialect at run time, not from literals.
+    base = namedtuple(cls.msgname.title().replace("_", ""),  # type: ignore[misc]
+                      cls.ordered_fieldnames)
     msg_id, name = cls.id, cls.msgname
     return type(base.__name__, (base,), {
         "__slots__": (),
@@ -128,13 +137,13 @@ _ACT = mavlink.MAVLink_hil_actuator_controls_message
 _ACT_PACK = _ACT.unpacker.pack  # time_usec, flags, controls[16], mode (wire order)
 
 
-def decode_frames(data: bytes) -> list | None:
+def decode_frames(data: bytes) -> list[Any] | None:
     """The messages of a datagram made only of unsigned MAVLink 2 frames of HIL_SENSOR,
     HIL_GPS, HIL_STATE_QUATERNION or BATTERY_STATUS with good checksums, as named tuples
     of their fields (trailing-zero-trimmed payloads padded back); None if the datagram
     holds anything else (empty, truncated, a bad CRC, another id, MAVLink 1, signed)."""
     n = len(data)
-    out = []
+    out: list[Any] = []
     i = 0
     while i < n:
         if n - i < _MIN_FRAME or data[i] != _MAGIC_V2 or data[i + 2]:
@@ -177,7 +186,7 @@ class BatteryReading:
 _CELL_UNKNOWN = 0xFFFF  # voltages[]: UINT16_MAX = cell not present / unknown
 
 
-def battery_reading(msg) -> BatteryReading:
+def battery_reading(msg: Any) -> BatteryReading:
     """A `BatteryReading` from a BATTERY_STATUS (voltages mV per cell, UINT16_MAX for
     none, cells 11-14 in voltages_ext with 0 for none; current_battery cA, -1 unknown;
     battery_remaining %, -1 unknown). ValueError if it reports nothing usable."""
@@ -213,7 +222,7 @@ class HilCounters:
     fast_decoded: int = 0
     reply_s: float = 0.0
     cycle_s: float = 0.0
-    by_type: dict = field(default_factory=dict)
+    by_type: dict[str, int] = field(default_factory=dict)
 
 
 class _Capture:
@@ -259,7 +268,7 @@ class HilLink:
         self.counters.heartbeats_sent += 1
         return self._cap.data
 
-    def actuator_controls(self, time_usec: int, commands, armed: bool) -> bytes:
+    def actuator_controls(self, time_usec: int, commands: Sequence[float], armed: bool) -> bytes:
         """HIL_ACTUATOR_CONTROLS for one handled sensor sample."""
         controls = (*map(float, commands), *_ZEROS[len(commands):])
         mode = _ARMED if armed else 0
@@ -282,7 +291,7 @@ class HilLink:
             float(message_id), float(interval_us), 0.0, 0.0, 0.0, 0.0, 0.0)
         return self._cap.data
 
-    def command_long(self, command: int, params, target_system: int = 0,
+    def command_long(self, command: int, params: Iterable[float], target_system: int = 0,
                      target_component: int = 0) -> bytes:
         """A COMMAND_LONG for the simulator (``params``: param1..7; target 0: any)."""
         p = [float(v) for v in params]
@@ -291,7 +300,7 @@ class HilLink:
         self.mav.command_long_send(target_system, target_component, int(command), 0, *p)
         return self._cap.data
 
-    def parse(self, data: bytes) -> list:
+    def parse(self, data: bytes) -> list[Any]:
         """Messages in one datagram; a malformed datagram is counted and gives []."""
         if self.fast_codec:
             msgs = decode_frames(data)
@@ -307,7 +316,7 @@ class HilLink:
         if self.parser.buf_len() > 0:  # a truncated frame: never joins the next datagram
             self.counters.malformed += 1
             self._reset_parser()
-        out = []
+        out: list[Any] = []
         for m in msgs:
             if m.get_type() == "BAD_DATA":
                 self.counters.malformed += 1
@@ -321,7 +330,7 @@ class HilLink:
         p.buf_index = 0
         p.expected_length = mavlink.HEADER_LEN_V1 + 2
 
-    def gps_sample(self, msg) -> GpsSample | None:
+    def gps_sample(self, msg: Any) -> GpsSample | None:
         """A typed GPS sample from HIL_GPS, or None if its fields are unusable."""
         self.counters.gps_received += 1
         try:
@@ -330,7 +339,7 @@ class HilLink:
             self.counters.malformed += 1
             return None
 
-    def battery(self, msg) -> BatteryReading | None:
+    def battery(self, msg: Any) -> BatteryReading | None:
         """A battery reading from BATTERY_STATUS, or None if it reports nothing usable."""
         self.counters.battery_received += 1
         try:

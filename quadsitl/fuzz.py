@@ -27,7 +27,8 @@ import math
 import random
 import socket
 import struct
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
+from typing import Any
 
 from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink
@@ -136,7 +137,7 @@ class DatagramFuzzer:
         cls = self.rng.choice(self._classes)
         return self._pack(cls)
 
-    def _pack(self, cls, wire_v1: bool = False) -> bytes:
+    def _pack(self, cls: Any, wire_v1: bool = False) -> bytes:
         lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))  # wire order
         args = [self._value(cls, name, ftype, lengths[name])
                 for name, ftype in zip(cls.fieldnames, cls.fieldtypes)]
@@ -150,7 +151,7 @@ class DatagramFuzzer:
         mav.seq = self._seq
         return msg.pack(mav)
 
-    def _value(self, cls, name: str, ftype: str, n: int):
+    def _value(self, cls: Any, name: str, ftype: str, n: int) -> Any:
         if name in _TARGET_FIELDS and cls.id in _ADDRESSED:
             return OTHER_TARGET
         if ftype == "char":
@@ -230,11 +231,12 @@ class DatagramFuzzer:
         return head + self.rng.randbytes(size - len(head))
 
 
-def _has_target(cls) -> bool:
+def _has_target(cls: Any) -> bool:
     return any(f in cls.fieldnames for f in _TARGET_FIELDS)
 
 
-def flood(address: tuple[str, int], datagrams, *, sock: socket.socket | None = None) -> int:
+def flood(address: tuple[str, int], datagrams: Iterable[bytes], *,
+          sock: socket.socket | None = None) -> int:
     """Send ``datagrams`` to ``address`` as fast as the socket takes them; how many sent.
 
     A refused send (nobody listening yet, a full buffer) is counted as not sent, never

@@ -21,6 +21,7 @@ import math
 import subprocess
 import threading
 import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,11 +48,12 @@ def distinct_free_ports(n: int) -> list[int]:
     return ports
 
 
-def _diff(after: dict, before: dict) -> dict[int, int]:
+def _diff(after: dict[str, int], before: dict[str, int]) -> dict[int, int]:
     return {int(k): n - before.get(k, 0) for k, n in after.items() if n - before.get(k, 0) > 0}
 
 
-def loop_figures(before: dict, after: dict, period_s: float = 0.004) -> dict:
+def loop_figures(before: dict[str, Any], after: dict[str, Any],
+                 period_s: float = 0.004) -> dict[str, Any]:
     """The control loop between two of the plant's live stats (real time).
 
     Returns ``samples`` (HIL_SENSOR sent), ``answered`` (first replies matched to them),
@@ -106,6 +108,7 @@ class HoveringStack:
             gcs_port=gcs, api_bind_port=api_bind, api_port=api, stats_dir=Path(log_dir),
             fc_args=["--hil-bind", f"127.0.0.1:{hil}", *(fc_args or [])],
             sim_args=["--stats-every", str(STATS_PERIOD_S), *(sim_args or [])])
+        self._stats_path = Path(log_dir) / "sim_stats.json"  # the plant's live stats
         self.ports = {"plant": sim, "fc-hil": hil, "fc-gcs": gcs_bind, "fc-api": api_bind}
         self.stack = Stack(self.cfg)
         self.conn: Any = None  # the pymavlink connection, once entered
@@ -131,7 +134,7 @@ class HoveringStack:
         self._reader.start()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self._stop.set()
         if self._reader is not None:
             self._reader.join(timeout=2.0)
@@ -147,18 +150,18 @@ class HoveringStack:
             self._log.flush()
         return self.log_path.read_text(errors="replace")
 
-    def plant_stats(self) -> dict | None:
+    def plant_stats(self) -> dict[str, Any] | None:
         """The plant's latest live stats (`simulator.hil_server.HilServer.live_stats`:
         counters, histograms, ``vehicle``), or None if none was written yet."""
-        path = Path(self.cfg.stats_dir) / "sim_stats.json"
         try:
-            return json.loads(path.read_text())
+            stats: dict[str, Any] = json.loads(self._stats_path.read_text())
+            return stats
         except (OSError, ValueError):
             return None
 
-    def fresh_plant_stats(self, timeout_s: float = 2.0) -> dict:
+    def fresh_plant_stats(self, timeout_s: float = 2.0) -> dict[str, Any]:
         """Plant stats written after this call (waits up to ``timeout_s``)."""
-        path = Path(self.cfg.stats_dir) / "sim_stats.json"
+        path = self._stats_path
         t0 = time.time()
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
@@ -192,7 +195,7 @@ class HoveringStack:
             elif math.isfinite(msg.z):
                 self._alt_m, self._alt_t = -msg.z, time.monotonic()
 
-    def _send(self, fn) -> None:
+    def _send(self, fn: Callable[[Any], object]) -> None:
         with self._lock:
             fn(self.conn.mav)
 
@@ -240,7 +243,8 @@ class HoveringStack:
         return bool(hb and hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
     @contextmanager
-    def watch(self, reference_alt_m: float | None = None, period_s: float = 0.05):
+    def watch(self, reference_alt_m: float | None = None,
+              period_s: float = 0.05) -> Iterator[Watch]:
         """Sample the altitude while the body runs; yields the :class:`Watch`."""
         ref = reference_alt_m if reference_alt_m is not None else self.altitude_m()
         if ref is None:

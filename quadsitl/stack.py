@@ -16,6 +16,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO, Any
 
 __all__ = ["Stack", "StackConfig", "free_udp_port"]
 
@@ -50,13 +51,18 @@ class StackConfig:
     fc_args: list[str] = field(default_factory=list)
 
 
+Redirect = int | IO[Any] | None
+"""Where a child's output goes: a file descriptor, a file, ``subprocess.DEVNULL`` or
+``subprocess.PIPE``, or None (this process's own)."""
+
+
 class Stack:
     """The two processes of a running stack."""
 
     def __init__(self, cfg: StackConfig) -> None:
         self.cfg = cfg
-        self.procs: dict[str, subprocess.Popen] = {}
-        self._out: tuple = (None, None)
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self._out: tuple[Redirect, Redirect] = (None, None)  # the children's stdout, stderr
 
     def _commands(self) -> dict[str, list[str]]:
         c = self.cfg
@@ -77,7 +83,7 @@ class Stack:
             fc += ["--stats", str(Path(c.stats_dir) / "fc_stats.json")]
         return {"sim": sim + c.sim_args, "fc": fc + c.fc_args}
 
-    def start(self, stdout=None, stderr=None) -> None:
+    def start(self, stdout: Redirect = None, stderr: Redirect = None) -> None:
         """Start the plant, then the flight controller (which talks first)."""
         self._out = (stdout, stderr)
         for name in self._commands():
@@ -144,7 +150,7 @@ class Stack:
         self.start()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
 

@@ -17,8 +17,14 @@ import os
 import signal
 import socket
 import sys
+from types import FrameType
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from .cli_args import non_negative, port, positive, triple
+
+if TYPE_CHECKING:  # imported where used, after the options are checked
+    from .hil_server import HilServer
+    from .plant import Plant
 
 PROG = "quad-sim"
 TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
@@ -27,7 +33,7 @@ TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (``quad-sim: error: ...``, exit 2)."""
 
-    def error(self, message: str):  # noqa: D102
+    def error(self, message: str) -> NoReturn:  # noqa: D102
         self.exit(2, f"{PROG}: error: {message}\n")
 
 
@@ -119,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _build_plant(args):
+def _build_plant(args: argparse.Namespace) -> Plant:
     """The plant for the parsed options (ValueError / OSError for bad values)."""
     from .airframe import get_airframe
     from .environment import Wind, WindParams, ground_effect_gain
@@ -152,7 +158,7 @@ def _build_plant(args):
     return plant
 
 
-def _check_rates(args) -> None:
+def _check_rates(args: argparse.Namespace) -> None:
     ratio = args.physics_rate / args.rate
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise ValueError(f"--physics-rate {args.physics_rate:g} must be a whole multiple of "
@@ -241,10 +247,11 @@ def main(argv: list[str] | None = None) -> int:
         wake_w.close()
 
 
-def _serve(server, args, host: str, port: int, wake_w: socket.socket) -> int:
+def _serve(server: HilServer, args: argparse.Namespace, host: str, port: int,
+           wake_w: socket.socket) -> int:
     log = logging.getLogger(PROG)
 
-    def _on_signal(signum, _frame):
+    def _on_signal(signum: int, _frame: FrameType | None) -> None:
         server.request_stop()
 
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -285,7 +292,7 @@ def _serve(server, args, host: str, port: int, wake_w: socket.socket) -> int:
     return status
 
 
-def _log_summary(log, s: dict) -> None:
+def _log_summary(log: logging.Logger, s: dict[str, Any]) -> None:
     rtf = s["realtime_factor"]
     c = s["cycle_us"]
     log.info("stopped: %.3f s simulated in %.3f s wall from the first sample (%s); %d "

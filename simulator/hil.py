@@ -21,11 +21,19 @@ current_consumed mAh, energy_consumed hJ, battery_remaining %, temperature cdegC
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from .environment import GRAVITY_M_S2
 from .sensors import ISA_EXPONENT, ISA_LAPSE_RATE_K_M, ISA_SEA_LEVEL_TEMPERATURE_K
+
+if TYPE_CHECKING:  # annotations only: the codec takes any object with these fields
+    from .airframe import BatterySpec
+    from .battery import BatteryState
+    from .geo import LocalProjection
+    from .sensor_suite import SensorReadings
+    from .sensors import BaroSample, GpsSample, MagSample
 
 __all__ = [
     "BATTERY_LOW",
@@ -124,7 +132,8 @@ class HilStateQuaternion:
     zacc: int
 
 
-def hil_sensor(time_usec: int, readings, last_mag=None, last_baro=None) -> HilSensor:
+def hil_sensor(time_usec: int, readings: SensorReadings, last_mag: MagSample | None = None,
+               last_baro: BaroSample | None = None) -> HilSensor:
     """HIL_SENSOR fields from :class:`simulator.sensor_suite.SensorReadings`.
 
     A sensor that has no new sample repeats ``last_mag`` / ``last_baro`` (the previous
@@ -133,7 +142,9 @@ def hil_sensor(time_usec: int, readings, last_mag=None, last_baro=None) -> HilSe
     return HilSensor(*hil_sensor_fields(time_usec, readings, last_mag, last_baro))
 
 
-def hil_sensor_fields(time_usec: int, readings, last_mag=None, last_baro=None) -> tuple:
+def hil_sensor_fields(time_usec: int, readings: SensorReadings,
+                      last_mag: MagSample | None = None,
+                      last_baro: BaroSample | None = None) -> tuple[Any, ...]:
     """The fields of :func:`hil_sensor` as a plain tuple in MAVLink's field order.
 
     ``(time_usec, xacc, ..., temperature, fields_updated, id)``: what
@@ -160,7 +171,7 @@ def hil_sensor_fields(time_usec: int, readings, last_mag=None, last_baro=None) -
     return (time_usec, ax, ay, az, gx, gy, gz, mx, my, mz, p, 0.0, alt, temp, bits, 0)
 
 
-def hil_gps(time_usec: int, gps) -> HilGps:
+def hil_gps(time_usec: int, gps: GpsSample) -> HilGps:
     """HIL_GPS fields from a :class:`simulator.sensors.GpsSample`."""
     vn, ve, vd = gps.vel_ned_m_s
     return HilGps(
@@ -186,10 +197,10 @@ def _clamp_int(value: float, lo: int, hi: int) -> int:
 
 def hil_state_quaternion(
     time_usec: int,
-    state,
-    specific_force_frd_m_s2,
-    projection,
-    wind_ned_m_s=(0.0, 0.0, 0.0),
+    state: Sequence[float],
+    specific_force_frd_m_s2: Sequence[float],
+    projection: LocalProjection,
+    wind_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
 ) -> HilStateQuaternion:
     """HIL_STATE_QUATERNION (ground truth) fields from the plant's true state.
 
@@ -218,8 +229,11 @@ def hil_state_quaternion(
     return HilStateQuaternion(f[0], f[1:5], *f[5:])
 
 
-def hil_state_quaternion_fields(time_usec: int, state, specific_force_frd_m_s2, projection,
-                                wind_ned_m_s=(0.0, 0.0, 0.0)) -> tuple:
+def hil_state_quaternion_fields(time_usec: int, state: Sequence[float],
+                                specific_force_frd_m_s2: Sequence[float],
+                                projection: LocalProjection,
+                                wind_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
+                                ) -> tuple[Any, ...]:
     """The fields of :func:`hil_state_quaternion` as one flat tuple in MAVLink's wire
     order, the quaternion's four floats inline: ``(time_usec, qw, qx, qy, qz, rollspeed,
     ..., zacc)`` (the plant process's hot path packs it without building a record)."""
@@ -258,7 +272,7 @@ class BatteryStatus(NamedTuple):
     fault_bitmask: int
 
 
-def battery_status(reading, spec) -> BatteryStatus:
+def battery_status(reading: BatteryState, spec: BatterySpec) -> BatteryStatus:
     """BATTERY_STATUS fields from a :class:`simulator.battery.BatteryState`.
 
     Parameters
@@ -307,11 +321,12 @@ def battery_status(reading, spec) -> BatteryStatus:
         current_consumed=round(reading.consumed_mah),
         energy_consumed=round(energy_j / 100.0),
         battery_remaining=_clamp_int(100.0 * soc, 0, 100),
-        time_remaining=0, charge_state=charge_state, voltages_ext=tuple(ext), mode=0,
+        time_remaining=0, charge_state=charge_state,
+        voltages_ext=(ext[0], ext[1], ext[2], ext[3]), mode=0,
         fault_bitmask=0)
 
 
-def state_from_hil_state_quaternion(msg, projection) -> tuple[float, ...]:
+def state_from_hil_state_quaternion(msg: Any, projection: LocalProjection) -> tuple[float, ...]:
     """The 13-float state (as :attr:`simulator.plant.Plant.state`) that a
     HIL_STATE_QUATERNION reports: the inverse of :func:`hil_state_quaternion` up to the
     message's resolution (position via lat/lon degE7 and alt mm: about 1 cm and 1 mm;
@@ -384,9 +399,10 @@ class PollChooser:
         self.mean_cycle_s[arm] = per if m is None else m + 0.5 * (per - m)
         self.epochs[arm] += 1
         self._start, self._n = now_s, 0
-        other = self.mean_cycle_s[1 - arm]
-        if other is None or sum(self.epochs) % self.explore_every == 0:
-            self.spin = not self.spin
+        blocking_s, spinning_s = self.mean_cycle_s
+        if (blocking_s is None or spinning_s is None
+                or sum(self.epochs) % self.explore_every == 0):
+            self.spin = not self.spin  # the other mode is unmeasured, or its turn
         else:
-            self.spin = self.mean_cycle_s[1] < self.mean_cycle_s[0]
+            self.spin = spinning_s < blocking_s
         return self.spin

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 __all__ = ["JITTER_BINS", "JITTER_BIN_S", "ServerConfig", "ServerStats"]
 
@@ -182,16 +183,16 @@ class ServerStats:
     jitter_sum_s: float = 0.0
     jitter_max_s: float = 0.0
     jitter_n: int = 0
-    jitter_hist: list = field(default_factory=lambda: [0] * (JITTER_BINS + 1))
+    jitter_hist: list[int] = field(default_factory=lambda: [0] * (JITTER_BINS + 1))
     latency_sum_s: float = 0.0
     latency_max_s: float = 0.0
     latency_n: int = 0
-    latency_hist: list = field(default_factory=lambda: [0] * (JITTER_BINS + 1))
+    latency_hist: list[int] = field(default_factory=lambda: [0] * (JITTER_BINS + 1))
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     startup_wait_s: float = 0.0
-    progress: list = field(default_factory=list)
-    poll_epochs: dict = field(default_factory=dict)
+    progress: list[list[float]] = field(default_factory=list)
+    poll_epochs: dict[str, int] = field(default_factory=dict)
     fc_lockstep_flag: bool | None = None
 
     def add_jitter(self, late_s: float) -> None:
@@ -210,7 +211,7 @@ class ServerStats:
         if latency_s > self.latency_max_s:
             self.latency_max_s = latency_s
 
-    def to_dict(self, lockstep: bool) -> dict:
+    def to_dict(self, lockstep: bool) -> dict[str, Any]:
         """The counters plus derived figures: mean cost per sample (physics, sensors,
         encode, send) or per actuator message (decode) or lockstep reply (wait) [us],
         pacing jitter [us], real-time factor."""
@@ -243,23 +244,24 @@ JITTER_BIN_S = 10e-6  # histograms of the pacing lateness and the latency: 10 us
 JITTER_BINS = 1000  # ... up to 10 ms, then one overflow bin
 
 
-def _sparse(hist: list) -> dict:
+def _sparse(hist: list[int]) -> dict[str, int]:
     return {str(k): n for k, n in enumerate(hist) if n}
 
 
-def _count(hist: list, value_s: float) -> None:
+def _count(hist: list[int], value_s: float) -> None:
     k = int(value_s / JITTER_BIN_S)
     hist[k if 0 <= k < JITTER_BINS else (0 if k < 0 else JITTER_BINS)] += 1
 
 
-def _summary_us(sum_s: float, max_s: float, n: int, hist: list) -> dict:
+def _summary_us(sum_s: float, max_s: float, n: int,
+                hist: list[int]) -> dict[str, float | None]:
     """Mean, max, p50, p99 [us] and the count of a histogrammed duration."""
     return {"mean": 1e6 * sum_s / n if n else None, "max": 1e6 * max_s if n else None,
             "p50": _percentile_us(hist, 0.50), "p99": _percentile_us(hist, 0.99),
             "samples": n}
 
 
-def _percentile_us(hist: list, q: float) -> float | None:
+def _percentile_us(hist: list[int], q: float) -> float | None:
     """The ``q`` quantile [us] of a lateness histogram (upper edge of its bin); None
     when empty; the overflow bin reads as its lower edge (10 ms)."""
     total = sum(hist)

@@ -108,14 +108,18 @@ import select
 import socket
 import struct
 import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.generator import mavcrc
 
-from .faults import describe
+from .faults import Fault, describe
 from .faults_mavlink import MAV_CMD_INJECT_FAILURE, Unsupported, fault_from_mavlink
 from .geo import LocalProjection
 from .hil import (
+    BatteryStatus,
+    HilGps,
     PollChooser,
     battery_status,
     hil_gps,
@@ -123,6 +127,14 @@ from .hil import (
     hil_state_quaternion_fields,
 )
 from .hil_config import JITTER_BIN_S, JITTER_BINS, ServerConfig, ServerStats
+
+if TYPE_CHECKING:
+    from .battery import Battery
+    from .plant import Plant
+    from .sensors import BaroSample, GpsSample, MagSample
+
+Address = tuple[str, int]  # (host, port) of a UDP peer
+Buffer = bytes | bytearray | memoryview
 
 __all__ = [
     "JITTER_BINS",
@@ -148,14 +160,14 @@ _RECENT_SAMPLES = 256  # how far back a reply's time_usec is recognised as stale
 _RECV_BUFFER = 65536
 
 
-def sanitize_controls(controls, n: int) -> tuple[tuple[float, ...], bool, bool]:
+def sanitize_controls(controls: Sequence[float], n: int) -> tuple[tuple[float, ...], bool, bool]:
     """ESC commands in [0, 1] from the first ``n`` HIL_ACTUATOR_CONTROLS channels.
 
     Returns ``(commands, nonfinite, clamped)``: a non-finite value (NaN, +-inf) gives 0
     (motor stopped) and sets ``nonfinite``; a finite value outside [0, 1] is clamped and
     sets ``clamped``.
     """
-    out = []
+    out: list[float] = []
     nonfinite = clamped = False
     for c in controls[:n]:
         if c - c != 0.0:  # NaN or +-inf
@@ -212,7 +224,7 @@ def frame_v2(msg_id: int, crc_extra: int, payload: bytes, seq: int,
     return b"\xfd" + core + _CRC_STRUCT.pack(_crc16(core + bytes((crc_extra,))))
 
 
-def decode_actuator_controls(data) -> tuple | None:
+def decode_actuator_controls(data: Buffer) -> tuple[int, int, tuple[float, ...], int] | None:
     """(time_usec, flags, controls (16), mode) of a datagram holding exactly one unsigned
     MAVLink 2 HIL_ACTUATOR_CONTROLS with a valid checksum; None for anything else."""
     n = len(data)
@@ -228,13 +240,13 @@ def decode_actuator_controls(data) -> tuple | None:
     return v[0], v[1], v[2:18], v[18]
 
 
-def pack_hil_gps(g) -> bytes:
+def pack_hil_gps(g: HilGps) -> bytes:
     """HIL_GPS payload (wire order) from a `simulator.hil.HilGps`."""
     return _GPS_PACK(g.time_usec, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel, g.vn, g.ve,
                      g.vd, g.cog, g.fix_type, g.satellites_visible, g.id, g.yaw)
 
 
-def pack_battery_status(b) -> bytes:
+def pack_battery_status(b: BatteryStatus) -> bytes:
     """BATTERY_STATUS payload (wire order) from a `simulator.hil.BatteryStatus`."""
     return _BAT_PACK(b.current_consumed, b.energy_consumed, b.temperature, *b.voltages,
                      b.current_battery, b.id, b.battery_function, b.type,
@@ -267,7 +279,8 @@ class HilServer:
         `request_stop`.
     """
 
-    def __init__(self, plant, config: ServerConfig | None = None, wake_sock=None):
+    def __init__(self, plant: Plant, config: ServerConfig | None = None,
+                 wake_sock: socket.socket | None = None) -> None:
         self.plant = plant
         self.cfg = cfg = config or ServerConfig()
         if plant.sensors is None:
@@ -297,10 +310,11 @@ class HilServer:
         self._view = memoryview(self._buf)
         self._stop = False
         self._done = False
-        self._peer = None
+        self._peer: Address | None = None  # the flight controller, once it spoke
         self._k = 0  # index of the newest sample sent
         self._t0_us = 0
-        self._last_mag = self._last_baro = None
+        self._last_mag: MagSample | None = None
+        self._last_baro: BaroSample | None = None
         self._cmd = (0.0,) * plant.n_rotors
         self._armed = False
         self._got_actuators = False
@@ -331,7 +345,7 @@ class HilServer:
         self._stranger_log_at = -math.inf
         self._strangers_logged = 0  # stranger_datagrams at the last log line
         self._next_stats = now
-        self._scheduled: list[tuple[float, object]] = []  # (sim time [s], fault)
+        self._scheduled: list[tuple[float, Fault]] = []  # (sim time [s], fault)
         self._text_id = 0  # STATUSTEXT id of the latest chunked text
 
     # Socket ----------------------------------------------------------------------------
@@ -365,8 +379,11 @@ class HilServer:
         self._sendto(buf)
 
     def _sendto(self, buf: bytes) -> None:
+        sock, peer = self.sock, self._peer
+        if sock is None or peer is None:
+            raise RuntimeError("nothing to send to: not bound, or no flight controller yet")
         try:
-            self.sock.sendto(buf, self._peer)
+            sock.sendto(buf, peer)
         except OSError as exc:  # e.g. ECONNREFUSED reported for an earlier datagram
             self.stats.send_errors += 1
             log.debug("send failed: %s", exc)
@@ -425,7 +442,7 @@ class HilServer:
                         "; a new one may now take the link")
         return silent
 
-    def live_stats(self) -> dict:
+    def live_stats(self) -> dict[str, Any]:
         """`ServerStats.to_dict` now, with the vehicle's state (``vehicle``)."""
         now = time.perf_counter()
         st, plant = self.stats, self.plant
@@ -446,6 +463,8 @@ class HilServer:
     def _write_live_stats(self) -> None:
         """``stats_path`` rewritten atomically (readers never see half a file)."""
         path = self.cfg.stats_path
+        if path is None:
+            return
         self._next_stats = time.perf_counter() + self.cfg.stats_period_s
         tmp = f"{path}.tmp"
         try:
@@ -482,6 +501,8 @@ class HilServer:
     def _busy_poll(self, until: float) -> bool:
         """Receive without blocking until ``until``; True if a datagram was handled."""
         sock, view, perf = self.sock, self._view, time.perf_counter
+        if sock is None:
+            raise RuntimeError("not bound: call bind() first")
         while True:
             try:
                 n, addr = sock.recvfrom_into(view)
@@ -525,8 +546,10 @@ class HilServer:
 
     def _pump(self, timeout_s: float) -> None:
         """Block up to ``timeout_s`` for datagrams (or the wake fd); handle all queued."""
-        wake = self.wake_sock
-        fds = [self.sock] if wake is None else [self.sock, wake]
+        sock, wake = self.sock, self.wake_sock
+        if sock is None:
+            raise RuntimeError("not bound: call bind() first")
+        fds = [sock] if wake is None else [sock, wake]
         ready, _, _ = select.select(fds, [], [], max(0.0, timeout_s))
         if wake is not None and wake in ready:
             try:
@@ -534,11 +557,13 @@ class HilServer:
                     pass
             except OSError:  # BlockingIOError: drained
                 pass
-        if self.sock in ready:
+        if sock in ready:
             self._drain()
 
     def _drain(self) -> None:
         sock, view = self.sock, self._view
+        if sock is None:
+            raise RuntimeError("not bound: call bind() first")
         while not self._done:
             try:
                 n, addr = sock.recvfrom_into(view)
@@ -550,7 +575,7 @@ class HilServer:
             self._datagram(view[:n], addr)
 
     # Incoming --------------------------------------------------------------------------
-    def _datagram(self, data, addr) -> None:
+    def _datagram(self, data: Buffer, addr: Address) -> None:
         t_rx = time.perf_counter()
         st = self.stats
         st.datagrams_received += 1
@@ -589,7 +614,7 @@ class HilServer:
             elif mid != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
                 st.ignored_messages += 1
 
-    def _is_stranger(self, addr, t_rx: float) -> bool:
+    def _is_stranger(self, addr: Address, t_rx: float) -> bool:
         """True (counted, logged at most every ``stranger_log_s``) if a datagram from
         ``addr`` must be dropped unread: another address than the locked flight
         controller's while that one is alive (it talked within ``dead_fc_s``)."""
@@ -619,7 +644,7 @@ class HilServer:
             return True
         return False
 
-    def _parse(self, data, addr) -> list:
+    def _parse(self, data: Buffer, addr: Address) -> list[Any]:
         """The valid messages of one datagram (pymavlink); bad and unknown ones are counted
         (an unknown message id cannot be checked, so it never counts as the FC talking)."""
         rx, st = self.rx, self.stats
@@ -633,7 +658,7 @@ class HilServer:
             rx.buf = bytearray()
             rx.buf_index = 0
             rx.expected_length = mavlink.HEADER_LEN_V1 + 2
-        valid = []
+        valid: list[Any] = []
         for m in msgs or ():
             if isinstance(m, mavlink.MAVLink_unknown):  # an id not in the dialect: no CRC
                 st.unknown_messages += 1
@@ -646,7 +671,7 @@ class HilServer:
             log.debug("malformed datagram from %s (%d bytes)", addr, len(data))
         return valid
 
-    def _from_fc(self, addr, t_rx: float, has_reply: bool) -> None:
+    def _from_fc(self, addr: Address, t_rx: float, has_reply: bool) -> None:
         """Book-keeping for a datagram with valid MAVLink from ``addr``."""
         if addr != self._peer:
             if self._peer is None:
@@ -664,7 +689,8 @@ class HilServer:
                 self._resend(t_rx, self.cfg.reply_timeout_s)
         self._last_rx = t_rx
 
-    def _actuators(self, time_usec: int, flags: int, controls, mode: int, t_rx: float) -> None:
+    def _actuators(self, time_usec: int, flags: int, controls: Sequence[float], mode: int,
+                   t_rx: float) -> None:
         """One HIL_ACTUATOR_CONTROLS: take its commands; in lockstep, advance if fresh."""
         st = self.stats
         st.actuator_messages += 1
@@ -730,7 +756,7 @@ class HilServer:
         return (max(0, self._k - _RECENT_SAMPLES) <= j < self._k
                 and self._t0_us + round(j * self.period_us) == time_usec)
 
-    def _command(self, m) -> None:
+    def _command(self, m: Any) -> None:
         if m.target_system not in (0, SYSTEM_ID) or m.target_component not in (0, COMPONENT_ID):
             self.stats.ignored_messages += 1
             return
@@ -748,7 +774,7 @@ class HilServer:
             m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
         self.stats.acks_sent += 1
 
-    def _inject_failure(self, m) -> int:
+    def _inject_failure(self, m: Any) -> int:
         """MAV_CMD_INJECT_FAILURE from the flight controller: the MAV_RESULT; what was
         done (or why not) also goes back as a STATUSTEXT."""
         faults = fault_from_mavlink(m.param1, m.param2, m.param3, self.plant.n_rotors,
@@ -783,7 +809,7 @@ class HilServer:
         for k, chunk in enumerate(chunks):
             self.mav.send(self.mav.statustext_encode(severity, chunk, self._text_id, k))
 
-    def inject_fault(self, fault) -> str:
+    def inject_fault(self, fault: Fault | dict[str, Any]) -> str:
         """Put ``fault`` (`simulator.faults`, or its dict form) in force now; its
         description. ValueError (nothing changed) if the plant cannot apply it."""
         text = self.plant.inject_fault(fault)
@@ -791,7 +817,7 @@ class HilServer:
         log.info("fault at sim time %.3f s: %s", self.plant.time_s, text)
         return text
 
-    def schedule_fault(self, at_s: float, fault) -> None:
+    def schedule_fault(self, at_s: float, fault: Fault) -> None:
         """Inject ``fault`` when simulated time reaches ``at_s`` [s] (checked now)."""
         self.plant.faults.check(fault)
         self._scheduled.append((float(at_s), fault))
@@ -840,7 +866,8 @@ class HilServer:
         self.stats.physics_s += t1 - t0
         if self._progress_every and self._k % self._progress_every == 0:
             st = self.stats
-            st.progress.append([plant.time_s, t1 - self._serve0,
+            serve0 = t1 if self._serve0 is None else self._serve0  # set before any step
+            st.progress.append([plant.time_s, t1 - serve0,
                                 st.physics_s + st.sensors_s + st.encode_s + st.decode_s])
         if self.cfg.duration_s is not None and \
                 self._k * self.period_s >= self.cfg.duration_s - 1e-9:
@@ -858,7 +885,7 @@ class HilServer:
         t_us = self._sample_time_us()
         readings = plant.read_sensors(self.period_s)
         t1 = time.perf_counter()
-        frames = []
+        frames: list[bytes] = []
         if readings.gps is not None:
             frames.append(self._gps_frame(t_us, readings.gps))
             st.gps_sent += 1
@@ -866,8 +893,9 @@ class HilServer:
             frames.append(self._ground_truth_frame(t_us))
             while self._gt_next_us <= t_us:
                 self._gt_next_us += self._gt_interval_us
-        if self._battery is not None and self._k % self._battery_every == 0:
-            frames.append(self._battery_frame())
+        battery = self._battery
+        if battery is not None and self._k % self._battery_every == 0:
+            frames.append(self._battery_frame(battery))
         if readings.mag is not None:
             self._last_mag = readings.mag
         if readings.baro is not None:
@@ -899,13 +927,13 @@ class HilServer:
         mav.seq = (mav.seq + 1) & 0xFF
         return buf
 
-    def _pack(self, msg) -> bytes:
+    def _pack(self, msg: Any) -> bytes:
         """A pymavlink-packed message with the next sequence number."""
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) & 0xFF
         return buf
 
-    def _gps_frame(self, t_us: int, gps) -> bytes:
+    def _gps_frame(self, t_us: int, gps: GpsSample) -> bytes:
         g = hil_gps(t_us, gps)
         if self.cfg.fast_codec:
             return self._frame(_GPS.id, _GPS.crc_extra, pack_hil_gps(g))
@@ -922,8 +950,8 @@ class HilServer:
             return self._frame(_GT.id, _GT.crc_extra, _GT_PACK(*f))
         return self._pack(self.mav.hil_state_quaternion_encode(f[0], f[1:5], *f[5:]))
 
-    def _battery_frame(self) -> bytes:
-        b = battery_status(self._battery.reading(), self._battery.spec)
+    def _battery_frame(self, battery: Battery) -> bytes:
+        b = battery_status(battery.reading(), battery.spec)
         self.stats.battery_sent += 1
         if self.cfg.fast_codec:
             return self._frame(_BAT.id, _BAT.crc_extra, pack_battery_status(b))
