@@ -19,7 +19,7 @@ before the reply lets it step: the same plant time as the in-process runner, whi
 injects the fault between the controller's cycle and the plant's step. Most faults are
 MAV_CMD_INJECT_FAILURE (420, `simulator.faults_mavlink`); a wind gust and clearing
 "all" faults (or the gust) have no MAVLink failure unit and go as this project's
-extension :data:`FAULT_EXTENSION_CMD` (see :func:`fault_extension_params`). The line
+extension ``FAULT_EXTENSION_CMD`` (``simulator.faults_mavlink``). The line
 for the run's log is the fault's description, as in process; a COMMAND_ACK other than
 ACCEPTED is logged and added to the run's events as ``fault: refused by the simulator``.
 
@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import logging
 import os
-import struct
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -52,81 +51,13 @@ import numpy as np
 from .flight_log import FlightLog
 from .scenario_driver import Phase, ProcedureParams, ScenarioDriver
 
-__all__ = ["FAULT_EXTENSION_CMD", "GROUND_TRUTH_ID", "Onboard", "fault_command",
-           "fault_extension_params", "fault_from_extension", "read_log_csv",
+__all__ = ["GROUND_TRUTH_ID", "Onboard", "fault_command", "read_log_csv",
            "write_log_csv"]
 
 log = logging.getLogger("quad-fc")
 
 GROUND_TRUTH_ID = 115  # HIL_STATE_QUATERNION
 MAV_CMD_INJECT_FAILURE = 420
-FAULT_EXTENSION_CMD = 31000
-"""MAV_CMD_USER_1 (common.xml leaves 31000-31014 to users): this project's fault command
-for what MAV_CMD_INJECT_FAILURE cannot say. param1 is the kind:
-
-===  ==========  ==========================================================================
-p1   fault       param2 .. param7
-===  ==========  ==========================================================================
-1    wind gust   amplitude_m_s, from_direction_deg, duration_s, down_m_s, shape (0 1-cos,
-                 1 step), 0
-2    clear       target (index in :data:`CLEAR_TARGETS`: 0 all, ... 8 gust), motor index
-                 + 1 (0: every motor, or not a motor), 0, 0, 0, 0
-===  ==========  ==========================================================================
-
-Values cross as float32, like every COMMAND_LONG parameter."""
-EXT_GUST, EXT_CLEAR = 1.0, 2.0
-GUST_SHAPES = ("1-cos", "step")
-CLEAR_TARGETS = ("all", "motor", "accel", "gyro", "mag", "baro", "gps", "battery", "gust")
-"""The targets of a ``clear`` fault, in the order of their extension codes."""
-_F32_7 = struct.Struct("<7f")
-
-
-def _float32(params) -> tuple[float, ...]:
-    return _F32_7.unpack(_F32_7.pack(*params))
-
-
-def fault_extension_params(fault: Any) -> tuple[float, ...]:
-    """param1..7 of the :data:`FAULT_EXTENSION_CMD` for a gust or a clear.
-
-    Raises
-    ------
-    ValueError
-        Another kind of fault (those go as MAV_CMD_INJECT_FAILURE).
-    """
-    kind = getattr(fault, "kind", None)
-    if kind == "gust":
-        return (EXT_GUST, fault.amplitude_m_s, fault.from_direction_deg, fault.duration_s,
-                fault.down_m_s, float(GUST_SHAPES.index(fault.shape)), 0.0)
-    if kind == "clear":
-        index = 0.0 if fault.index is None else fault.index + 1.0
-        return (EXT_CLEAR, float(CLEAR_TARGETS.index(fault.target)), index, 0.0, 0.0, 0.0,
-                0.0)
-    raise ValueError(f"{kind}: not carried by the fault extension command")
-
-
-def fault_from_extension(params) -> Any:
-    """The fault a :data:`FAULT_EXTENSION_CMD`'s param1..7 describe (the plant's side of
-    :func:`fault_extension_params`); ValueError says what is wrong."""
-    from simulator.faults import ClearFaults, WindGust
-
-    p = [float(v) for v in params]
-    if len(p) != 7:
-        raise ValueError(f"params: 7 values (param1..7), got {len(p)}")
-    if p[0] == EXT_GUST:
-        shape = int(p[5]) if p[5] in (0.0, 1.0) else None
-        if shape is None:
-            raise ValueError(f"gust shape: 0 (1-cos) or 1 (step), got {p[5]!r}")
-        return WindGust(amplitude_m_s=p[1], from_direction_deg=p[2], duration_s=p[3],
-                        down_m_s=p[4], shape=GUST_SHAPES[shape])
-    if p[0] == EXT_CLEAR:
-        if not (p[1].is_integer() and 0 <= p[1] < len(CLEAR_TARGETS)):
-            raise ValueError(f"clear target: 0..{len(CLEAR_TARGETS) - 1}, got {p[1]!r}")
-        if not (p[2].is_integer() and p[2] >= 0):
-            raise ValueError(f"clear motor: an index + 1 >= 0, got {p[2]!r}")
-        return ClearFaults(CLEAR_TARGETS[int(p[1])], None if p[2] == 0 else int(p[2]) - 1)
-    raise ValueError(f"unknown fault extension kind {p[0]!r} (1 gust, 2 clear)")
-
-
 def fault_command(fault: Any, n_motors: int) -> tuple[int, tuple[float, ...]]:
     """The COMMAND_LONG (command, param1..7) that makes the simulator apply ``fault``.
 
@@ -140,12 +71,19 @@ def fault_command(fault: Any, n_motors: int) -> tuple[int, tuple[float, ...]]:
         The fault cannot be sent (e.g. a magnitude float32 cannot carry, a motor this
         vehicle does not have).
     """
-    from simulator.faults_mavlink import Unsupported, fault_from_mavlink, fault_to_mavlink
+    from simulator.faults_mavlink import (
+        FAULT_EXTENSION_CMD,
+        Unsupported,
+        fault_extension_params,
+        fault_from_mavlink,
+        fault_to_mavlink,
+        float32_params,
+    )
 
     params = fault_to_mavlink(fault)
     if isinstance(params, Unsupported):
-        return FAULT_EXTENSION_CMD, _float32(fault_extension_params(fault))
-    wire = _float32(params)
+        return FAULT_EXTENSION_CMD, float32_params(fault_extension_params(fault))
+    wire = float32_params(params)
     back = fault_from_mavlink(wire[0], wire[1], wire[2], n_motors, extra=wire[3:])
     if isinstance(back, Unsupported):
         raise ValueError(back.reason)

@@ -39,7 +39,14 @@ from firmware_py.scenario_driver import Phase, ProcedureParams, ScenarioDriver, 
 from simulator.airframe import Airframe, get_airframe
 from simulator.environment import Wind, WindParams, ground_effect_gain
 from simulator.faults import BatterySag, describe
-from simulator.faults_mavlink import Unsupported, fault_from_mavlink, fault_to_mavlink
+from simulator.faults_mavlink import (
+    Unsupported,
+    fault_extension_params,
+    fault_from_extension,
+    fault_from_mavlink,
+    fault_to_mavlink,
+    float32_params,
+)
 from simulator.geo import LocalProjection
 from simulator.hil import (
     HilSensor,
@@ -194,12 +201,15 @@ class _Loop:
         the plant after this cycle's sensor sample and before its step, as a plant
         process applies a fault command that arrives with the reply to a sample. With
         ``wire_precision`` its magnitudes are rounded as MAV_CMD_INJECT_FAILURE's float32
-        params would carry them (a gust, which has no such command, is not)."""
+        params would carry them (a gust or a clear as the project's extension command's
+        float32 params)."""
         fault = event.fault_spec
         self.plant.faults.check(fault)
         faults: tuple = (fault,)
         params = fault_to_mavlink(fault) if self.cfg.wire_precision else None
-        if isinstance(params, tuple):
+        if isinstance(params, Unsupported):  # a gust or a clear: the project's extension
+            faults = (fault_from_extension(float32_params(fault_extension_params(fault))),)
+        elif isinstance(params, tuple):
             unit, failure_type, instance, *extra = _F32_7.unpack(_F32_7.pack(*params))
             result = fault_from_mavlink(unit, failure_type, instance, self.plant.n_rotors,
                                         extra=extra)

@@ -28,10 +28,12 @@ params), so 0.3 arrives as 0.30000001.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from .faults import (
+    CLEAR_TARGETS,
     BatterySag,
     ClearFaults,
     Fault,
@@ -45,7 +47,8 @@ from .faults import (
     WindGust,
 )
 
-__all__ = ["MAV_CMD_INJECT_FAILURE", "Unsupported", "fault_from_mavlink", "fault_to_mavlink"]
+__all__ = ["FAULT_EXTENSION_CMD", "MAV_CMD_INJECT_FAILURE", "Unsupported", "fault_extension_params",
+           "fault_from_extension", "fault_from_mavlink", "fault_to_mavlink", "float32_params"]
 
 MAV_CMD_INJECT_FAILURE = 420
 # FAILURE_UNIT and FAILURE_TYPE values of MAVLink's common.xml.
@@ -245,3 +248,68 @@ def _clear_to_mavlink(fault: ClearFaults) -> tuple[float, ...] | Unsupported:
     if fault.target in _SENSOR_UNIT:
         return (_SENSOR_UNIT[fault.target], FAILURE_TYPE_OK, 0, 0, 0, 0, 0)
     return Unsupported(f"clear {fault.target}: one command per unit (MAVLink has no 'all')")
+
+
+# The project's extension for what MAV_CMD_INJECT_FAILURE cannot say -----------------
+FAULT_EXTENSION_CMD = 31000
+"""MAV_CMD_USER_1 (common.xml leaves 31000-31014 to users): this project's fault command
+for what MAV_CMD_INJECT_FAILURE cannot say. param1 is the kind:
+
+===  ==========  ==========================================================================
+p1   fault       param2 .. param7
+===  ==========  ==========================================================================
+1    wind gust   amplitude_m_s, from_direction_deg, duration_s, down_m_s, shape (0 1-cos,
+                 1 step), 0
+2    clear       target (index in ``faults.CLEAR_TARGETS``: 0 all, ... 8 gust), motor index
+                 + 1 (0: every motor, or not a motor), 0, 0, 0, 0
+===  ==========  ==========================================================================
+
+Values cross as float32, like every COMMAND_LONG parameter."""
+EXT_GUST, EXT_CLEAR = 1.0, 2.0
+GUST_SHAPES = ("1-cos", "step")
+_F32_7 = struct.Struct("<7f")
+
+
+def float32_params(params: Sequence[float]) -> tuple[float, ...]:
+    """param1..7 as COMMAND_LONG carries them (float32)."""
+    return _F32_7.unpack(_F32_7.pack(*params))
+
+
+def fault_extension_params(fault: Fault) -> tuple[float, ...]:
+    """param1..7 of the :data:`FAULT_EXTENSION_CMD` for a gust or a clear.
+
+    Raises
+    ------
+    ValueError
+        Another kind of fault (those go as MAV_CMD_INJECT_FAILURE).
+    """
+    if isinstance(fault, WindGust):
+        return (EXT_GUST, fault.amplitude_m_s, fault.from_direction_deg, fault.duration_s,
+                fault.down_m_s, float(GUST_SHAPES.index(fault.shape)), 0.0)
+    if isinstance(fault, ClearFaults):
+        index = 0.0 if fault.index is None else fault.index + 1.0
+        return (EXT_CLEAR, float(CLEAR_TARGETS.index(fault.target)), index, 0.0, 0.0, 0.0,
+                0.0)
+    kind = getattr(fault, "kind", type(fault).__name__)
+    raise ValueError(f"{kind}: not carried by the fault extension command")
+
+
+def fault_from_extension(params: Sequence[float]) -> Fault:
+    """The fault a :data:`FAULT_EXTENSION_CMD`'s param1..7 describe (the plant's side of
+    :func:`fault_extension_params`); ValueError says what is wrong."""
+    p = [float(v) for v in params]
+    if len(p) != 7:
+        raise ValueError(f"params: 7 values (param1..7), got {len(p)}")
+    if p[0] == EXT_GUST:
+        shape = int(p[5]) if p[5] in (0.0, 1.0) else None
+        if shape is None:
+            raise ValueError(f"gust shape: 0 (1-cos) or 1 (step), got {p[5]!r}")
+        return WindGust(amplitude_m_s=p[1], from_direction_deg=p[2], duration_s=p[3],
+                        down_m_s=p[4], shape=GUST_SHAPES[shape])
+    if p[0] == EXT_CLEAR:
+        if not (p[1].is_integer() and 0 <= p[1] < len(CLEAR_TARGETS)):
+            raise ValueError(f"clear target: 0..{len(CLEAR_TARGETS) - 1}, got {p[1]!r}")
+        if not (p[2].is_integer() and p[2] >= 0):
+            raise ValueError(f"clear motor: an index + 1 >= 0, got {p[2]!r}")
+        return ClearFaults(CLEAR_TARGETS[int(p[1])], None if p[2] == 0 else int(p[2]) - 1)
+    raise ValueError(f"unknown fault extension kind {p[0]!r} (1 gust, 2 clear)")

@@ -115,7 +115,13 @@ from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.generator import mavcrc
 
 from .faults import Fault, describe
-from .faults_mavlink import MAV_CMD_INJECT_FAILURE, Unsupported, fault_from_mavlink
+from .faults_mavlink import (
+    FAULT_EXTENSION_CMD,
+    MAV_CMD_INJECT_FAILURE,
+    Unsupported,
+    fault_from_extension,
+    fault_from_mavlink,
+)
 from .geo import LocalProjection
 from .hil import (
     BatteryStatus,
@@ -763,6 +769,8 @@ class HilServer:
         result = mavlink.MAV_RESULT_UNSUPPORTED
         if m.command == MAV_CMD_INJECT_FAILURE:
             result = self._inject_failure(m)
+        elif m.command == FAULT_EXTENSION_CMD:
+            result = self._fault_extension(m)
         elif m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._set_interval(m.param1, m.param2)
         elif m.command == mavlink.MAV_CMD_REQUEST_MESSAGE:
@@ -786,6 +794,18 @@ class HilServer:
         except ValueError as exc:  # the plant cannot apply it (e.g. no battery model)
             return self._refuse_failure(mavlink.MAV_RESULT_DENIED, str(exc))
         self._statustext(mavlink.MAV_SEVERITY_INFO, "Fault injected: " + "; ".join(texts))
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _fault_extension(self, m: Any) -> int:
+        """This project's fault command (a gust, clearing faults: what
+        MAV_CMD_INJECT_FAILURE cannot say; ``simulator.faults_mavlink``)."""
+        try:
+            fault = fault_from_extension((m.param1, m.param2, m.param3, m.param4, m.param5,
+                                          m.param6, m.param7))
+            text = self.inject_fault(fault)
+        except ValueError as exc:
+            return self._refuse_failure(mavlink.MAV_RESULT_UNSUPPORTED, str(exc))
+        self._statustext(mavlink.MAV_SEVERITY_INFO, "Fault injected: " + text)
         return mavlink.MAV_RESULT_ACCEPTED
 
     def _refuse_failure(self, result: int, reason: str) -> int:

@@ -20,14 +20,14 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from firmware_py.onboard import (
+from firmware_py.onboard import fault_command
+from quadsitl.stack import Stack, StackConfig, free_udp_port
+from simulator.faults import ClearFaults, GpsLoss, MotorFault, SensorBias, WindGust
+from simulator.faults_mavlink import (
     FAULT_EXTENSION_CMD,
-    fault_command,
     fault_extension_params,
     fault_from_extension,
 )
-from quadsitl.stack import Stack, StackConfig, free_udp_port
-from simulator.faults import ClearFaults, GpsLoss, MotorFault, SensorBias, WindGust
 
 CMD_TIMEOUT_S = 90.0
 READY_S = 40.0

@@ -186,7 +186,7 @@ def test_a_run_past_its_timeout_stops_both_processes(tmp_path, monkeypatch):
 # Faults through the stack: the FC process sends each fault event to the plant process
 # over the HIL link (COMMAND_LONG 420) before the reply that lets it step, so the plant
 # applies it at the same simulated time as the in-process runner does.
-FAULT_SCENARIOS = ("motor-failure", "gps-loss")
+FAULT_SCENARIOS = ("motor-failure", "gps-loss", "gust")
 
 
 @pytest.fixture(scope="module", params=FAULT_SCENARIOS)
