@@ -142,7 +142,8 @@ class VehicleLink(CommandsMixin, ParamsMixin):
     @classmethod
     def connect(cls, url: str = DEFAULT_URL, *, sysid: int = 255, compid: int = 190,
                 target: int | None = None, timeout_s: float = 10.0,
-                tlog_path: str | Path | None = None) -> VehicleLink:
+                tlog_path: str | Path | None = None,
+                on_listen: Callable[[str], None] | None = None) -> VehicleLink:
         """Open ``url`` and wait for a vehicle's heartbeat.
 
         Parameters
@@ -157,6 +158,9 @@ class VehicleLink(CommandsMixin, ParamsMixin):
             How long to wait for the vehicle's heartbeat [s] (> 0).
         tlog_path : path or None
             Append every message to this tlog.
+        on_listen : callable or None
+            Called with a one-line note when ``url`` listens on an address other than
+            loopback (reachable from the network).
 
         Raises
         ------
@@ -174,6 +178,9 @@ class VehicleLink(CommandsMixin, ParamsMixin):
                                               autoreconnect=False)
         except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
             raise LinkError(f"cannot open {url!r}: {exc}") from None
+        exposed = network_listen_address(url)
+        if exposed is not None and on_listen is not None:
+            on_listen(f"listening on {exposed}: reachable from the network")
         tlog = None
         if tlog_path is not None:
             Path(tlog_path).parent.mkdir(parents=True, exist_ok=True)
@@ -304,13 +311,28 @@ class VehicleLink(CommandsMixin, ParamsMixin):
 def open_link(args: Any, *, tlog_path: str | Path | None = None) -> VehicleLink:
     """:meth:`VehicleLink.connect` with the CLI's common options (``args.url``,
     ``args.sysid``, ``args.compid``, ``args.target``, ``args.timeout``, ``args.tlog``;
-    ``tlog_path`` instead of ``args.tlog`` when given)."""
+    ``tlog_path`` instead of ``args.tlog`` when given). A listening URL bound to
+    anything but loopback is announced on stderr (everything binds 127.0.0.1 unless
+    told otherwise, and says so when it does not)."""
     link = VehicleLink.connect(args.url, sysid=args.sysid, compid=args.compid,
                                target=args.target, timeout_s=args.timeout,
-                               tlog_path=tlog_path or getattr(args, "tlog", None))
+                               tlog_path=tlog_path or getattr(args, "tlog", None),
+                               on_listen=_stderr_note)
     if args.target is None:  # the vehicle was picked: say so if it was not the only one
         link.on_close_note = _stderr_note
     return link
+
+
+def network_listen_address(url: str) -> str | None:
+    """``HOST:PORT`` if ``url`` listens (``udpin:``, ``udp:``, ``tcpin:``) on an address
+    other than loopback, else None."""
+    scheme, _, rest = url.partition(":")
+    if scheme not in ("udpin", "udp", "tcpin") or not rest:
+        return None
+    host = rest.rpartition(":")[0] or rest
+    if host == "localhost" or host.startswith("127.") or host == "::1":
+        return None
+    return rest
 
 
 def _stderr_note(text: str) -> None:

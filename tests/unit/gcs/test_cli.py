@@ -158,3 +158,29 @@ def test_values_that_cannot_work_fail_before_connecting(argv, words, capsys):
     assert time.monotonic() - start < 5
     err = capsys.readouterr().err.strip()
     assert err.startswith("quad-gcs: ") and words in err and "\n" not in err
+
+
+@pytest.mark.parametrize(("url", "exposed"), [
+    ("udpin:127.0.0.1:14550", None),
+    ("udpin:localhost:14550", None),
+    ("udpout:10.0.0.5:14550", None),
+    ("tcp:10.0.0.5:5760", None),
+    ("udpin:0.0.0.0:14550", "0.0.0.0:14550"),
+    ("udp:192.168.1.2:14550", "192.168.1.2:14550"),
+    ("tcpin:0.0.0.0:5760", "0.0.0.0:5760"),
+])
+def test_a_listening_url_off_loopback_is_named(url, exposed):
+    from gcs.link import network_listen_address
+
+    assert network_listen_address(url) == exposed
+
+
+def test_the_cli_says_when_it_listens_off_loopback(capsys):
+    from gcs.cli import main
+
+    port = free_udp_port()
+    code = main(["--url", f"udpin:0.0.0.0:{port}", "--timeout", "0.5", "status"])
+    err = capsys.readouterr().err
+    assert code == 3
+    assert err.splitlines()[0] == (f"quad-gcs: note: listening on 0.0.0.0:{port}: "
+                                   "reachable from the network")
