@@ -166,7 +166,8 @@ def resolve_address(what: str, addr: tuple[str, int]) -> tuple[str, int]:
     except OSError as exc:
         raise SystemExit(f"quad-fc: error: cannot resolve {what} address {host}:{port}: "
                          f"{exc.strerror or exc}") from None
-    return infos[0][4][:2]
+    sockaddr = infos[0][4]  # AF_INET: (host, port)
+    return str(sockaddr[0]), int(sockaddr[1])
 
 
 class _Stop(Exception):  # noqa: N818 - a signal, not an error
@@ -236,6 +237,7 @@ class FcProcess:
         from firmware_py.gcs_link import GcsLink
         from firmware_py.hil_link import HilLink
         from firmware_py.loop import FlightController
+        from firmware_py.params import ParamTable
         from simulator.hil import PollChooser
 
         self.args = args
@@ -253,14 +255,13 @@ class FcProcess:
         specs = [("gcs", args.gcs_bind, resolve_address("--gcs", args.gcs))]
         if not args.no_api:
             specs.append(("api", args.api_bind, resolve_address("--api", args.api)))
-        params = None
+        params = ParamTable.from_flight_controller(self.fc)  # both links share it
         for name, bind, dest in specs:
             sock = self._bind(name.upper(), bind)
             self.sockets[name] = sock
-            link = GcsLink(self.fc, params=params, sysid=args.sysid, autopilot=autopilot,
-                           destinations=(dest,), send=self._sender(sock))
-            params = link.params  # both links share one parameter table
-            self.links[name] = link
+            self.links[name] = GcsLink(self.fc, params=params, sysid=args.sysid,
+                                       autopilot=autopilot, destinations=(dest,),
+                                       send=self._sender(sock))
         self._tlog = _tlog_recorder(args.tlog, self.links)
         if args.params is not None and args.params.exists():
             params.load(args.params)

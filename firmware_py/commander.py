@@ -120,10 +120,8 @@ class Commander(FailsafesMixin):
 
     __slots__ = (
         "_p", "_state", "_mode", "_last", "_ground_m", "_takeoff_rel_m", "_takeoff_target_m",
-        "_airborne", "_landed_since_us", "_ground_since_us", "_rc_latched", "_gcs_latched",
-        "_battery_latched", "_events", "_hold_why", "_hold_since_us", "_hold_lands", "_watch",
-        "_failure_descent",
-    )
+        "_airborne", "_landed_since_us", "_ground_since_us", "_events",
+    )  # and the failsafes' slots (FailsafesMixin.__slots__)
 
     def __init__(self, params: CommanderParams | None = None) -> None:
         params = CommanderParams() if params is None else params
@@ -332,10 +330,11 @@ class Commander(FailsafesMixin):
 
     def _manual_arming_refusal(self, inp: CommanderInputs) -> str | None:
         limit = self._p.arm_throttle_max_norm
-        if not inp.rc_present:  # ALT_HOLD without RC: sticks centred (hold)
+        throttle = inp.throttle_stick_norm  # None without RC
+        if throttle is None or not inp.rc_present:  # ALT_HOLD without RC: sticks centred
             return "STABILIZE needs RC" if self._mode is FlightMode.STABILIZE else None
-        if inp.throttle_stick_norm > limit:
-            return f"throttle not low ({inp.throttle_stick_norm:.2f} > {limit:.2f})"
+        if throttle > limit:
+            return f"throttle not low ({throttle:.2f} > {limit:.2f})"
         return None
 
     def request_disarm(self, force: bool = False) -> CommandResult:

@@ -55,6 +55,8 @@ healthy again; SYS_STATUS shows the health bits throughout.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .commander_types import (
     _AIR_STATES,
     _US_PER_S,
@@ -69,6 +71,9 @@ from .commander_types import (
     _no,
 )
 from .failure_detector import Detection, FailureKind
+
+if TYPE_CHECKING:
+    from .commander_types import CommanderParams
 
 __all__ = ["FailsafesMixin", "SensorWatch"]
 
@@ -92,16 +97,39 @@ class SensorWatch:
 class FailsafesMixin:
     """Link-loss and sensor failsafes of ``Commander`` (see the module docstring).
 
-    Uses the commander's ``_p``, ``_state``, ``_mode``, ``_emit``, ``_enter_land``,
-    ``_disarm`` and the slots listed in ``Commander.__slots__``.
+    Uses the commander's ``_p``, ``_state``, ``_mode``, ``_emit``, ``_enter_land``
+    and ``_disarm``; its own state is set by :meth:`_reset_failsafes`.
     """
 
-    __slots__ = ()
+    __slots__ = ("_rc_latched", "_gcs_latched", "_battery_latched", "_hold_why",
+                 "_hold_since_us", "_hold_lands", "_watch", "_failure_descent")
+
+    # Slots of Commander, set by Commander.__init__ and Commander.reset.
+    _p: CommanderParams
+    _state: VehicleState
+    _mode: FlightMode
+
+    _rc_latched: bool
+    _gcs_latched: bool
+    _battery_latched: bool
+    _hold_why: list[str]  # the losses being held for, in the order they came
+    _hold_since_us: int | None  # sensor time the hold started [us]
+    _hold_lands: bool
+    _watch: dict[str, SensorWatch]  # by sensor key ("imu", "baro", "mag")
+    _failure_descent: bool
+
+    if TYPE_CHECKING:  # provided by Commander
+        @property
+        def armed(self) -> bool: ...
+        def _emit(self, severity: Severity, text: str) -> None: ...
+        def _enter_land(self) -> None: ...
+        def _disarm(self, severity: Severity, text: str) -> None: ...
+        def _now_us(self) -> int | None: ...
 
     def _reset_failsafes(self) -> None:
         self._rc_latched = self._gcs_latched = False
         self._battery_latched = False
-        self._hold_why: list[str] = []
+        self._hold_why = []
         self._hold_since_us: int | None = None
         self._hold_lands = False
         self._watch = {key: SensorWatch() for key in _SENSOR_NAMES}

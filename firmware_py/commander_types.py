@@ -340,7 +340,8 @@ class CommanderParams:
 
 def _require(name: str, value: Any, *, finite: bool) -> None:
     """Raise ValueError unless ``value`` is a number > 0 (and finite if asked)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value > 0:
+    if (isinstance(value, bool) or not isinstance(value, numbers.Real)
+            or value <= 0 or value != value):  # not > 0: NaN fails too
         raise ValueError(f"{name}: must be a number > 0, got {value!r}")
     if finite and not math.isfinite(value):
         raise ValueError(f"{name}: must be finite, got {value!r}")

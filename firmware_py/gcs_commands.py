@@ -19,13 +19,18 @@ import math
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from .commander import FlightMode, MavResult, Severity
 from .gcs_telemetry import BUILDERS, DATA_STREAMS
 from .gcs_wire import DEFAULT_RATES_HZ, FORCE_MAGIC, MAX_RATE_HZ, Destination, Output
+
+if TYPE_CHECKING:
+    from .gcs_wire import Home, LinkStats
+    from .loop import FlightController
+    from .params import LinkParams
 
 __all__ = ["COMMANDS", "MAV_CMD_INJECT_FAILURE", "CommandsMixin"]
 
@@ -62,6 +67,25 @@ class _Cached:
 
 class CommandsMixin:
     """COMMAND_LONG/COMMAND_INT, SET_MODE and REQUEST_DATA_STREAM of ``GcsLink``."""
+
+    # Set by GcsLink.__init__ (``home`` by TelemetryMixin once GPS is healthy).
+    fc: FlightController
+    stats: LinkStats
+    autopilot: int  # MAV_AUTOPILOT_ARDUPILOTMEGA or MAV_AUTOPILOT_GENERIC
+    command_repeat_window_s: float  # an accepted command repeated within this is a dup [s]
+    home: Home | None
+    _cmd_cache: dict[tuple[int, int, int], _Cached]  # (sysid, compid, command) -> entry
+    # (unit, type, instance, params 4..7) -> MAV_RESULT; None: no plant link
+    failure_injector: Callable[[int, int, int, tuple[float, float, float, float]], int] | None
+
+    if TYPE_CHECKING:  # provided by GcsLink and TelemetryMixin
+        @property
+        def link_params(self) -> LinkParams: ...
+        def build(self, msg_id: int) -> Any: ...
+        def _autopilot_version(self) -> Any: ...
+        def _targets_me(self, system: int, component: int | None = None) -> bool: ...
+        def _reply(self, peer: Destination, msg: Any) -> Output: ...
+        def _texts_now(self, severity: int, text: str) -> list[Output]: ...
 
     # ------------------------------------------------------------------ commands
     def _on_command_long(self, msg: Any, peer: Destination, now: float) -> list[Output]:

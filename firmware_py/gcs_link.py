@@ -218,7 +218,7 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
             self._dests[address] = Destination(address, sysid, compid, permanent=True)
         self._texts: deque[tuple[int, str, bool]] = deque(maxlen=64)
         self._text_id = 0
-        self._cmd_cache: dict[tuple[int, int, int], Any] = {}
+        self._cmd_cache = {}  # typed by CommandsMixin
         self._last_status: Any = None
         self._was_armed = False
         self._t0_us: int | None = None

@@ -292,10 +292,12 @@ class FlightController:
             self._commander_due = True
         att, alt = self.estimator.update(result)
         dt = result.dt_s
-        if self._commander_due or self.cycles % self.params.commander_every == 0:
-            self._commander_due = False
-            self.status = self.commander.update(self._commander_inputs(result, att, alt))
         status = self.status
+        if (status is None or self._commander_due
+                or self.cycles % self.params.commander_every == 0):
+            self._commander_due = False
+            status = self.status = self.commander.update(
+                self._commander_inputs(result, att, alt))
         self.cycles += 1
         if not status.armed and self._detector_armed:
             self.detector.reset()  # a new flight starts with no detections

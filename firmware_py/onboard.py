@@ -187,13 +187,15 @@ class Onboard:
         this sample's actuator reply); its description for the log."""
         from simulator.faults import describe
 
+        driver, forward = self.driver, self._forward
+        assert driver is not None and forward is not None, "the sink needs both"
         fault = event.fault_spec
         command, params = fault_command(fault, len(self.fc.output.commands))
-        record: dict[str, Any] = {"t_s": self.driver.scenario_time_s,
+        record: dict[str, Any] = {"t_s": driver.scenario_time_s,
                                   "fault": describe(fault), "command": command,
                                   "result": None, "text": ""}
         self.faults.append(record)
-        self._forward(command, params, lambda result, text: self._fault_answer(record,
+        forward(command, params, lambda result, text: self._fault_answer(record,
                                                                                result, text))
         return record["fault"]
 
@@ -242,12 +244,14 @@ class Onboard:
         """After the cycle (and its reply) for the sample at ``time_us``; True: stop now."""
         if not self._fresh:
             return False
-        d = self.driver
-        if self.log is not None:
+        d, flight_log = self.driver, self.log
+        if flight_log is not None:
             if d is None:
-                self._add_row((time_us - self._first_us) / 1e6, time_us, None)
+                assert self._first_us is not None, "set by before_sensor"
+                self._add_row(flight_log, (time_us - self._first_us) / 1e6, time_us, None)
             elif self._phase is Phase.SCENARIO:
-                self._add_row(d.scenario_time_s, time_us, d.setpoint)
+                assert d.scenario_time_s is not None, "set by the driver in SCENARIO"
+                self._add_row(flight_log, d.scenario_time_s, time_us, d.setpoint)
         if d is None or not d.finished:
             return False
         self._wall["end"] = time.perf_counter()
@@ -259,7 +263,8 @@ class Onboard:
                      time_us / 1e6)
         return True
 
-    def _add_row(self, t_s: float, time_us: int, sp) -> None:
+    def _add_row(self, flight_log: FlightLog, t_s: float, time_us: int,
+                 sp: dict[str, float] | None) -> None:
         truth = self._truth
         if truth is None:
             state = None
@@ -268,7 +273,7 @@ class Onboard:
             if truth.time_usec != time_us:
                 self.truth_mismatched += 1
             state = self._decode(truth, self._projection)
-        self.log.add(t_s, state, self.fc, sp)
+        flight_log.add(t_s, state, self.fc, sp)
 
     # Exit ------------------------------------------------------------------------------
     def summary(self) -> dict:
@@ -292,8 +297,8 @@ class Onboard:
             first_us=d.first_us, start_us=d.start_us, period_us=d.period_us,
             sim_time_s=d.scenario_elapsed_s,
             wall_time_s=end - start if start is not None else 0.0,
-            warmup_sim_s=((d.start_us - d.first_us) / 1e6 if d.start_us is not None
-                          else 0.0),
+            warmup_sim_s=((d.start_us - d.first_us) / 1e6
+                          if d.start_us is not None and d.first_us is not None else 0.0),
             warmup_wall_s=(start - wall["first"]) if start is not None else 0.0,
         )
         return out

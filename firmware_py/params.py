@@ -59,7 +59,7 @@ import math
 import numbers
 import re
 import typing
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from enum import IntEnum
 from pathlib import Path
@@ -887,5 +887,8 @@ def _push_detector(fc: Any, new: FailureDetectorParams) -> None:
     fc.detector.params = new  # read every cycle; its timers and detections are kept
 
 
-_PUSHERS = {"gains": _push_gains, "commander": _push_commander, "loop": _push_loop,
-            "attitude": _push_attitude, "detector": _push_detector}
+# block key -> how its new value goes into a flight controller (fc, the block's dataclass)
+_PUSHERS: dict[str, Callable[[Any, Any], None]] = {
+    "gains": _push_gains, "commander": _push_commander, "loop": _push_loop,
+    "attitude": _push_attitude, "detector": _push_detector,
+}
