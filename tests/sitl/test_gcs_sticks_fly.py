@@ -402,6 +402,8 @@ def test_plot_reads_a_tlog_recorded_by_mavproxy(stack, tmp_path):
             proc.wait(timeout=5)
     _ok(gcs(None, "plot", str(tlog), timeout_s=60.0))
     metrics = json.loads((tmp_path / "mav-plots" / "metrics.json").read_text())
-    assert metrics["rows"] > 40 and metrics["vehicle"]["system"] == 1
+    # MAVProxy asks for its streams at 4 Hz (REQUEST_DATA_STREAM), so the rows come at
+    # 4-20 Hz over the >= 3 s recorded: at least 12 of them.
+    assert metrics["rows"] >= 12 and metrics["vehicle"]["system"] == 1
     assert metrics["modes"][0]["name"] == "ALT_HOLD"
     assert (tmp_path / "mav-plots" / "attitude.png").stat().st_size > 1000
