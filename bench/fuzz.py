@@ -14,11 +14,17 @@ the attack, from the plant's live latency and pacing histograms (``quad-sim --st
 --stats-every``): the slowest sensor-to-actuator reply, the number of sensor periods whose
 sample got no reply within one period (4 ms), and the plant's worst pacing lateness.
 Exit status 1 when a floor is missed.
+
+The sender runs at ``--sender-nice`` (default 10) once the stack is up: an attacker sends
+from another machine, while here it shares the two cores with the plant and the FC, and at
+equal priority the figures would measure the scheduler's sharing rather than the stack.
+``--sender-nice 0`` gives the figures of an attacker on the same cores.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -69,18 +75,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--port", choices=PORTS, action="append",
                     help="fuzz only this port (repeatable; default: all)")
     ap.add_argument("--kinds", help=f"comma-separated subset of {','.join(KINDS)}")
+    ap.add_argument("--sender-nice", type=int, default=10,
+                    help="niceness of this sending process once the stack runs (0-19)")
     args = ap.parse_args(argv)
     if args.count <= 0:
         ap.error("--count must be > 0")
+    if not 0 <= args.sender_nice <= 19:
+        ap.error("--sender-nice must be in 0..19")
     kinds = tuple(args.kinds.split(",")) if args.kinds else None
     results = []
     with tempfile.TemporaryDirectory() as tmp, HoveringStack(Path(tmp)) as hs:
         alt = hs.hover(2.0)
+        if args.sender_nice:  # the stack's processes keep their own priority
+            os.nice(args.sender_nice)
         before = hs.fresh_plant_stats()
         time.sleep(QUIET_S)
         quiet = loop_figures(before, hs.fresh_plant_stats())
         print(f"hovering at {alt:.2f} m; no attack for {QUIET_S:g} s:", _loop_line(quiet))
-        print(f"fuzzing {args.count} datagrams per port")
+        print(f"fuzzing {args.count} datagrams per port (sender at nice "
+              f"{args.sender_nice})")
         for i, port in enumerate(args.port or PORTS):
             r = attack(hs, port, args.count, args.seed + i, kinds)
             results.append(r)
@@ -92,6 +105,11 @@ def main(argv: list[str] | None = None) -> int:
             if not r["alive"]:
                 break
         tracebacks = hs.log_text().count("Traceback")
+    kinds_sent: dict[str, int] = {}
+    for r in results:
+        for kind, n in r["counts"].items():
+            kinds_sent[kind] = kinds_sent.get(kind, 0) + n
+    print("by kind:", ", ".join(f"{k} {n}" for k, n in sorted(kinds_sent.items())))
     worst = max(r["max_dev_m"] for r in results)
     ok = (all(r["alive"] for r in results) and tracebacks == 0 and worst < MAX_DEVIATION_M)
     print(f"total sent {sum(r['sent'] for r in results)}; tracebacks {tracebacks}; "
