@@ -1,4 +1,5 @@
-"""Data services of the ground-station link: parameters, the (empty) mission, MAVFTP.
+"""Data services of the ground-station link: parameters, the (empty) mission, MAVFTP,
+and the answers of message signing (refusals of unsigned messages, SETUP_SIGNING).
 
 :class:`ServicesMixin` is part of :class:`firmware_py.gcs_link.GcsLink`.
 
@@ -19,6 +20,9 @@
   every mission type), an empty upload or a clear is accepted, items are refused.
 - MAVFTP: every request is refused at once (no file system), so tools fall back to the
   parameter protocol without waiting for a time-out.
+- Signing (the gate is `firmware_py.gcs_link`'s, the rules `firmware_py.signing`'s):
+  the refusal of an unsigned message that would change something, the STATUSTEXT of a
+  dropped bad or replayed frame, and SETUP_SIGNING.
 """
 
 from __future__ import annotations
@@ -32,9 +36,10 @@ from pymavlink.dialects.v20 import common as mavlink
 from .commander import Severity
 from .gcs_wire import Destination, Output
 from .params import ParamType, UnknownParameterError
+from .signing import Verdict
 
 if TYPE_CHECKING:
-    from .gcs_wire import LinkStats
+    from .gcs_wire import LinkStats, OutgoingSigning
     from .loop import FlightController
     from .params import ParamTable
 
@@ -51,6 +56,14 @@ _SETTABLE_TYPES = frozenset(_INT_TYPES) | {int(ParamType.REAL32)}
 _FTP_ACK, _FTP_NAK = 128, 129
 _FTP_ERR_FILE_NOT_FOUND = 10
 _FTP_SESSION_OPS = (1, 2)  # TerminateSession, ResetSessions: nothing to do, ACK
+_MISSION_WRITES = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT",
+                             "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
+                             "MISSION_WRITE_PARTIAL_LIST"})
+_DROPPED_TEXTS = {
+    Verdict.BAD_SIGNATURE: "Badly signed message dropped (wrong key?)",
+    Verdict.REPLAYED: "Replayed signed message dropped",
+    Verdict.TOO_OLD: "Signed message over a minute old dropped",
+}
 
 
 class ServicesMixin:
@@ -61,12 +74,14 @@ class ServicesMixin:
     params: ParamTable
     param_encoding: str  # "cast" or "bytewise"
     stats: LinkStats
+    signing: OutgoingSigning
 
-    if TYPE_CHECKING:  # provided by GcsLink
+    if TYPE_CHECKING:  # provided by GcsLink and InputsMixin
         def _targets_me(self, system: int, component: int | None = None) -> bool: ...
         def _reply(self, peer: Destination, msg: Any) -> Output: ...
         def _broadcast(self, msg: Any, tap: bool = True) -> list[Output]: ...
         def _texts_now(self, severity: int, text: str) -> list[Output]: ...
+        def _refusal_text(self, text: str, now: float) -> list[Output]: ...
 
     def _on_ftp(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         """Refuse every MAVFTP request at once (no file system), so tools fall back."""
@@ -181,3 +196,59 @@ class ServicesMixin:
     def _on_mission_other(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         return self._mission_ack(msg, peer, M.MAV_MISSION_UNSUPPORTED)
 
+
+    # ------------------------------------------------------------------ signing
+    def _signature_dropped(self, verdict: Verdict, now: float) -> list[Output]:
+        """A frame with a bad signature or an old time stamp: counted, and a STATUSTEXT
+        (the same at most once a second)."""
+        if verdict is Verdict.BAD_SIGNATURE:
+            self.stats.bad_signature += 1
+        else:
+            self.stats.replayed += 1
+        return self._refusal_text(_DROPPED_TEXTS[verdict], now)
+
+    def _refuse_unsigned(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        """An unsigned message that is not a read-only request, with signing on: nothing
+        changes; the MAVLink refusal of its protocol and a STATUSTEXT saying why."""
+        msg_type = msg.get_type()
+        if msg_type == "HEARTBEAT":
+            return []  # no read-only service: unsigned heartbeats are ignored, silently
+        system = getattr(msg, "target_system", getattr(msg, "target", 0))
+        if not self._targets_me(system, getattr(msg, "target_component", None)):
+            return []
+        self.stats.unsigned_refused += 1
+        name, out = msg_type, []
+        if msg_type in ("COMMAND_LONG", "COMMAND_INT"):
+            entry = M.enums["MAV_CMD"].get(int(msg.command))
+            name = entry.name.removeprefix("MAV_CMD_") if entry else f"command {msg.command}"
+            out.append(self._reply(peer, mavlink.MAVLink_command_ack_message(
+                int(msg.command), M.MAV_RESULT_DENIED, 0, 0, peer.sysid, peer.compid)))
+        elif msg_type == "PARAM_SET":
+            param = self._param_name(msg.param_id)
+            name = f"{param}: unsigned PARAM_SET"  # "Param set: NAME" explains a set
+            if param in self.params and self.signing.state.unsigned_read_only:
+                out.append(self._reply(peer, self._param_value(param)))
+        elif msg_type in _MISSION_WRITES:
+            out.extend(self._mission_ack(msg, peer, M.MAV_MISSION_DENIED))
+        text = f"{name} refused: signing required"
+        text = f"Param set: {text}" if msg_type == "PARAM_SET" else f"Unsigned {text}"
+        return self._refusal_text(text, now) + out
+
+    def _on_setup_signing(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        """SETUP_SIGNING from a validly signed peer (the gate refuses unsigned ones):
+        the new key (all zeros and time stamp 0: signing off) for the rest of this run.
+        With signing off there is no signed peer: refused."""
+        if not self._targets_me(msg.target_system, msg.target_component):
+            return []
+        state = self.signing.state
+        if not state.enabled:
+            return self._refusal_text("SETUP_SIGNING refused: signing is off here", now)
+        key = bytes(msg.secret_key)
+        stamp = int(msg.initial_timestamp)
+        if stamp == 0 and not any(key):
+            state.set_key(None)
+            return self._texts_now(Severity.NOTICE, "Signing turned off by SETUP_SIGNING "
+                                   "(until restart)")
+        state.set_key(key, stamp)
+        return self._texts_now(Severity.NOTICE, "Signing key changed by SETUP_SIGNING "
+                               "(until restart)")

@@ -2,22 +2,25 @@
 
 Shared by :mod:`firmware_py.gcs_link` and the modules it is split into (telemetry,
 commands, parameters, inputs): constants of the wire, the ``(bytes, address)`` output
-type, one :class:`Destination` per address we send to, :class:`LinkStats` and
-:class:`Home`.
+type, one :class:`Destination` per address we send to, :class:`LinkStats`,
+:class:`Home` and :class:`OutgoingSigning` (how a link signs what it sends).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Hashable
+import time
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from .signing import Signing
+
 __all__ = [
     "DEFAULT_DESTINATIONS", "DEFAULT_RATES_HZ", "Address", "Destination", "Home", "LinkStats",
-    "Output", "clip", "cm_or_unknown",
+    "OutgoingSigning", "Output", "clip", "cm_or_unknown",
 ]
 
 Address = Hashable
@@ -63,17 +66,44 @@ class _Capture:
         self.data = bytes(data)
 
 
+class OutgoingSigning:
+    """How one link signs what it sends: the shared :class:`~firmware_py.signing.Signing`
+    state (its key, None: unsigned), this link's MAVLink link id (0..255) and the clock
+    of the time stamps (seconds since the Unix epoch, default ``time.time``)."""
+
+    def __init__(self, state: Signing, link_id: int = 0,
+                 unix_clock: Callable[[], float] | None = None) -> None:
+        if isinstance(link_id, bool) or not isinstance(link_id, int) or not 0 <= link_id <= 255:
+            raise ValueError(f"link_id: an int in 0..255, got {link_id!r}")
+        self.state = state
+        self.link_id = link_id
+        self.unix_clock = unix_clock or time.time
+
+    def prepare(self, mav: Any) -> None:
+        """Set up pymavlink ``mav`` to sign its next packet (or not, without a key),
+        with a time stamp above every one handed out before, on any link."""
+        signing, key = mav.signing, self.state.key
+        if key is None:
+            signing.sign_outgoing = False
+            return
+        signing.secret_key, signing.link_id, signing.sign_outgoing = key, self.link_id, True
+        signing.timestamp = self.state.outgoing_timestamp(self.unix_clock())
+
+
 class Destination:
     """One address we send to: its packer, its stream schedule and what we know of it.
 
     ``intervals_s`` [s] (None: off) start at :data:`DEFAULT_RATES_HZ`; ``next_due`` is
     on the clock of whoever schedules the streams; ``sysid``/``compid`` are the peer's
-    ids as last heard (0 before).
+    ids as last heard (0 before). With ``signing``, every packet is signed (the parser
+    does not check signatures: the link does, see `firmware_py.signing`).
     """
 
-    def __init__(self, address: Address, sysid: int, compid: int, permanent: bool) -> None:
+    def __init__(self, address: Address, sysid: int, compid: int, permanent: bool,
+                 signing: OutgoingSigning | None = None) -> None:
         self.address = address
         self.permanent = permanent
+        self.signing = signing
         self._cap = _Capture()
         self.mav = mavlink.MAVLink(self._cap, srcSystem=sysid, srcComponent=compid)
         self.parser = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
@@ -86,6 +116,8 @@ class Destination:
         self.compid = 0
 
     def pack(self, msg: Any) -> bytes:
+        if self.signing is not None:
+            self.signing.prepare(self.mav)
         self.mav.send(msg)
         return self._cap.data
 
@@ -119,6 +151,10 @@ class LinkStats:
     sticks_refused: int = 0
     params_refused: int = 0
     telemetry_skipped: int = 0
+    signed: int = 0  # validly signed frames (signing on)
+    unsigned_refused: int = 0  # unsigned frames that were not read-only requests
+    bad_signature: int = 0  # signed with another key, tampered or malformed: dropped
+    replayed: int = 0  # old time stamp (a replay, or a new stream over a minute old)
 
 
 @dataclass(frozen=True)
