@@ -3,8 +3,9 @@
 One recorder for both shells: the in-process runner feeds it the plant's state, the
 flight-controller process the plant's HIL_STATE_QUATERNION ground truth (decoded to the
 same 13-float state). :meth:`FlightLog.add` keeps raw rows (cheap inside the control
-loop); :meth:`FlightLog.columns` converts them once, at the end, into the named columns
-that `quadsitl.metrics` and `quadsitl.plots` read.
+loop); :meth:`FlightLog.columns` converts them (all at the end, or the new ones in
+batches for a streamed CSV) into the named columns that `quadsitl.metrics` and
+`quadsitl.plots` read.
 
 Each row belongs to one sensor sample: the true state at the sample's time, the estimate
 and the motor commands of the cycle that handled it, and the set-point in force for it.
@@ -80,9 +81,13 @@ class FlightLog:
             else:
                 self.sp_rows.append((sp["altitude"], sp["roll"], sp["pitch"], sp["yaw"]))
 
-    def columns(self) -> dict[str, np.ndarray]:
-        """The rows as named float columns (:data:`COLUMNS`, then :data:`SETPOINT_COLUMNS`)."""
-        rows = self.rows
+    def columns(self, start: int = 0) -> dict[str, np.ndarray]:
+        """The rows from row ``start`` on as named float columns (:data:`COLUMNS`, then
+        :data:`SETPOINT_COLUMNS`): all of them by default, the new ones for a writer
+        that streams the log."""
+        if isinstance(start, bool) or not isinstance(start, int) or start < 0:
+            raise ValueError(f"start: must be an integer >= 0, got {start!r}")
+        rows = self.rows[start:]
         n = len(rows)
         t = np.array([r[0] for r in rows], dtype=float)
         state = np.array([r[1] for r in rows], dtype=float).reshape(n, 13)
@@ -105,7 +110,7 @@ class FlightLog:
         ]
         cols = dict(zip(COLUMNS, values, strict=True))
         if self.setpoints:
-            sp = np.array(self.sp_rows, dtype=float).reshape(n, 4)
+            sp = np.array(self.sp_rows[start:], dtype=float).reshape(n, 4)
             for name, k in zip(SETPOINT_COLUMNS, range(4)):
                 cols[name] = sp[:, k]
         return cols

@@ -19,9 +19,10 @@ before the reply lets it step: the same plant time as the in-process runner, whi
 injects the fault between the controller's cycle and the plant's step. Most faults are
 MAV_CMD_INJECT_FAILURE (420, `simulator.faults_mavlink`); a wind gust and clearing
 "all" faults (or the gust) have no MAVLink failure unit and go as this project's
-extension ``FAULT_EXTENSION_CMD`` (``simulator.faults_mavlink``). The line
-for the run's log is the fault's description, as in process; a COMMAND_ACK other than
-ACCEPTED is logged and added to the run's events as ``fault: refused by the simulator``.
+extension, MAV_CMD_USER_1 (31010, ``simulator.faults_mavlink.FAULT_EXTENSION_CMD``).
+The line for the run's log is the fault's description, as in process; a COMMAND_ACK
+other than ACCEPTED is logged and added to the run's events as ``fault: refused by the
+simulator``.
 
 Ground truth: with ``--log-csv`` the process asks the simulator for HIL_STATE_QUATERNION
 (MAV_CMD_SET_MESSAGE_INTERVAL for id 115, interval 0 = at the simulator's default rate,
@@ -32,9 +33,13 @@ has another time is counted (``ground_truth.mismatched``). The truth's lat/lon/a
 turned into NED around ``home`` (the simulator's home point, PX4's by default).
 
 CSV: header of names, then one row per logged sample with every value at full float64
-precision (``%.17g``, lossless), written when the process stops (rows are kept in memory
-while flying: cheap in the loop). The time column is scenario time [s] (sample time since
-the first sample without a scenario).
+precision (``%.17g``, lossless). The time column is scenario time [s] (sample time since
+the first sample without a scenario). The header is written at start; the loop only
+keeps rows in memory (cheap) and they are formatted and appended in batches, at most
+:data:`~quadsitl.recording.FLUSH_INTERVAL_S` (0.5 s of wall time) apart and when the
+process stops (SIGINT, SIGTERM, the scenario's end). A killed process leaves a CSV of
+whole rows up to at most that interval before it died (:func:`read_log_csv` drops a
+torn last row, should a write have been cut).
 """
 
 from __future__ import annotations
@@ -47,6 +52,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from quadsitl.recording import FLUSH_INTERVAL_S, RecordFile
 
 from .flight_log import FlightLog
 from .scenario_driver import Phase, ProcedureParams, ScenarioDriver
@@ -104,10 +111,23 @@ def write_log_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
 
 
 def read_log_csv(path: Path) -> dict[str, np.ndarray]:
-    """The columns of a CSV written by :func:`write_log_csv` (bit-exact)."""
+    """The columns of a CSV written by :func:`write_log_csv` or streamed by
+    :class:`Onboard` (bit-exact); a last row without its newline (a writer killed in the
+    middle of it) is left out.
+
+    Raises
+    ------
+    ValueError
+        The file has no complete header line.
+    """
     with Path(path).open() as fh:
-        names = fh.readline().strip().split(",")
+        header = fh.readline()
+        if not header.endswith("\n"):
+            raise ValueError(f"{path}: no header line (empty or cut short)")
+        names = header.strip().split(",")
         rows = [line for line in fh if line.strip()]
+    if rows and not rows[-1].endswith("\n"):
+        rows.pop()
     if not rows:
         return {n: np.empty(0) for n in names}
     table = np.loadtxt(rows, delimiter=",", ndmin=2)
@@ -124,7 +144,8 @@ class Onboard:
         Fly this scenario (None: only log, from the first sample, until stopped).
     procedure : ProcedureParams or None
     log_csv : Path or None
-        Where to write the time series at exit (None: no log, no ground truth).
+        Where to stream the time series (None: no log, no ground truth); truncated and
+        given its header at once.
     log_every : int
         One row every this many samples.
     home : (float, float, float)
@@ -134,12 +155,16 @@ class Onboard:
         and later calls ``on_result(mav_result, text)`` once (the process's
         ``FcProcess.forward_command``); the scenario's faults go through it. None: fault
         events are logged as not applied.
+    clock : callable, optional
+        Wall time [s] for the run's timing and the CSV's batches (default
+        ``time.perf_counter``).
     """
 
     def __init__(self, fc: Any, scenario: Any = None, procedure: ProcedureParams | None = None,
                  log_csv: Path | None = None, log_every: int = 1,
                  home: tuple[float, float, float] | None = None,
-                 forward: Callable[..., None] | None = None) -> None:
+                 forward: Callable[..., None] | None = None,
+                 clock: Callable[[], float] | None = None) -> None:
         from simulator.geo import LocalProjection
         from simulator.hil import state_from_hil_state_quaternion
         from simulator.sensors import PX4_HOME
@@ -164,7 +189,14 @@ class Onboard:
         self._first_us: int | None = None
         self._last_us: int | None = None
         self._wall: dict[str, float] = {}
+        self._clock = clock or time.perf_counter
         self.exit_status = 0
+        self._csv: RecordFile | None = None
+        self._csv_rows = 0  # rows of the log already in the file
+        self._csv_format = ""
+        self._csv_due_s = 0.0  # clock time of the next batch [s]
+        if self.log is not None and self.log_csv is not None:
+            self._open_csv(self.log, self.log_csv)
 
     @classmethod
     def from_args(cls, args: Any, fc: Any,
@@ -180,6 +212,38 @@ class Onboard:
         procedure = ProcedureParams(warmup_s=args.warmup, hover_settle_s=args.hover_settle)
         return cls(fc, scenario, procedure, args.log_csv, args.log_every, args.home,
                    forward=forward)
+
+    # The streamed CSV -------------------------------------------------------------------
+    def _open_csv(self, flight_log: FlightLog, path: Path) -> None:
+        names = list(flight_log.columns())
+        try:
+            self._csv = RecordFile(path, truncate=True)
+            self._csv.write((",".join(names) + "\n").encode())
+            self._csv.flush()
+        except OSError as exc:
+            raise ValueError(f"--log-csv {path}: cannot write: {exc.strerror or exc}") from None
+        self._csv_format = ",".join(["%.17g"] * len(names)) + "\n"
+
+    def _write_rows(self, now: float) -> None:
+        """Append the rows logged since the last batch (formatted as :func:`write_log_csv`
+        formats them); the next batch is due :data:`FLUSH_INTERVAL_S` after ``now``."""
+        self._csv_due_s = now + FLUSH_INTERVAL_S
+        csv, flight_log = self._csv, self.log
+        if csv is None or flight_log is None or len(flight_log) == self._csv_rows:
+            return
+        table = np.column_stack(list(flight_log.columns(self._csv_rows).values()))
+        self._csv_rows = len(flight_log)
+        fmt = self._csv_format
+        try:
+            csv.write("".join(fmt % tuple(row) for row in table.tolist()).encode())
+            csv.flush()
+        except OSError as exc:
+            log.error("cannot write %s: %s; the flight log stops here", self.log_csv, exc)
+            self._csv, self.exit_status = None, self.exit_status or 1
+            try:
+                csv.close()  # what it still holds cannot be written either
+            except OSError:
+                pass
 
     # Faults ------------------------------------------------------------------------------
     def _send_fault(self, event: Any) -> str:
@@ -228,7 +292,9 @@ class Onboard:
         self._fresh = self._last_us is None or time_us > self._last_us
         if not self._fresh:
             return  # a resent sample: already handled
-        now = time.perf_counter()
+        now = self._clock()
+        if now >= self._csv_due_s:
+            self._write_rows(now)
         if self._first_us is None:
             self._first_us = time_us
             self._wall["first"] = now
@@ -254,7 +320,7 @@ class Onboard:
                 self._add_row(flight_log, d.scenario_time_s, time_us, d.setpoint)
         if d is None or not d.finished:
             return False
-        self._wall["end"] = time.perf_counter()
+        self._wall["end"] = self._clock()
         if d.error:
             log.error("scenario %s: %s", self.scenario.name, d.error)
             self.exit_status = 1
@@ -289,7 +355,7 @@ class Onboard:
         }
         if d is None:
             return out
-        end = wall.get("end", time.perf_counter())
+        end = wall.get("end", self._clock())
         start = wall.get("scenario")
         out.update(
             name=self.scenario.name, phase=d.phase.value, finished=d.finished, error=d.error,
@@ -304,11 +370,15 @@ class Onboard:
         return out
 
     def close(self) -> None:
-        """Write the CSV (what was logged so far, if stopped early)."""
-        if self.log is None or self.log_csv is None:
+        """Append the CSV's last rows and close it (what was logged so far, if stopped
+        early; idempotent)."""
+        csv = self._csv
+        if csv is None:
             return
+        self._write_rows(self._clock())
+        self._csv = None
         try:
-            write_log_csv(self.log_csv, self.log.columns())
+            csv.close()
         except OSError as exc:
             log.error("cannot write %s: %s", self.log_csv, exc)
             self.exit_status = self.exit_status or 1

@@ -22,6 +22,15 @@ so they increase with simulated time, never go backwards, and a lockstep run's l
 against simulated time; in real time sensor time follows the wall clock (within the
 plant's pacing). Records before the first cycle carry the wall clock.
 
+Nothing lost: records go through :class:`quadsitl.recording.RecordFile`, flushed to the
+file at most :data:`~quadsitl.recording.FLUSH_INTERVAL_S` (0.5 s of wall time) after they
+are written and always as whole records, never one system call per record in the
+lockstep loop. SIGINT and SIGTERM close the file (the process's ``close``); a killed
+process leaves a log that pymavlink reads to the end and that covers the run up to at
+most one flush interval before its last record. When the records pause because the
+simulator went away, the flight controller's "Simulator lost" text (0.5 s later, on
+every link's tap) is a record too and flushes what waited.
+
 A shell module (file and wall clock); the messages come from
 :class:`~firmware_py.gcs_link.GcsLink`'s builders.
 """
@@ -32,6 +41,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from quadsitl.recording import FLUSH_INTERVAL_S, RecordFile
 
 from .gcs_wire import Destination
 
@@ -52,13 +63,20 @@ class TlogRecorder:
     wall_clock : callable, optional
         Wall time [s since the epoch] (default ``time.time``): read once, at the first
         cycle, and for records before it.
+    flush_interval_s : float
+        Longest time [s, wall] a record waits in memory (default 0.5 s).
+    flush_clock : callable, optional
+        Monotonic time [s] the flush interval is measured on (default
+        ``time.monotonic``).
     """
 
     def __init__(self, path: Path | str, link: Any,
-                 wall_clock: Callable[[], float] | None = None) -> None:
+                 wall_clock: Callable[[], float] | None = None,
+                 flush_interval_s: float = FLUSH_INTERVAL_S,
+                 flush_clock: Callable[[], float] | None = None) -> None:
         self.link = link
         self._wall = wall_clock or time.time
-        self._fh = open(path, "ab")  # noqa: SIM115 - closed by close()
+        self._fh = RecordFile(path, interval_s=flush_interval_s, clock=flush_clock)
         self._dest = Destination(_ADDRESS, link.sysid, link.compid, permanent=True)
         self._epoch_us: int | None = None
         self._t0_us = 0
@@ -108,5 +126,5 @@ class TlogRecorder:
                 self._write(self._dest.pack(chunk))
 
     def close(self) -> None:
-        if not self._fh.closed:
-            self._fh.close()
+        """Flush and close the file (idempotent)."""
+        self._fh.close()

@@ -28,10 +28,21 @@ Columns ``sp_*`` are the scenario's set-points in force (what was commanded, as 
 vehicle's own targets (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED) are kept as
 ``target_*``. A refused or unanswered arm, take-off or mode change stops the run (exit
 1, the folder is still written); the vehicle is left as it is (in a stick mode its
-RC-loss failsafe then lands it). Fault events are sent as MAV_CMD_INJECT_FAILURE
+RC-loss failsafe then lands it). Fault events are sent as the flight controller's own
+scenario driver sends them to its simulator: MAV_CMD_INJECT_FAILURE, or this project's
+extension MAV_CMD_USER_1 (31010) for a gust or a clear of every fault
 (:mod:`gcs.failures`); the vehicle's STATUSTEXTs about them ("Fault injected: ...",
 "Fault refused: ...") join the run's events; a refused fault does not stop the flight,
 but the run exits 1 at its end, naming it.
+
+Nothing lost: the tlog is flushed at most 0.5 s after a message (`quadsitl.recording`,
+in whole records) and closed on any stop. SIGINT
+or SIGTERM stops the run, and the folder is written from what was flown so far
+(``metrics.json``: ``complete`` false, ``interrupted`` the signal's name; exit 130). A
+vehicle that goes away mid-run is noticed: no HEARTBEAT for :data:`VEHICLE_SILENT_S`
+(its flight controller died) or its clock (ATTITUDE ``time_boot_ms``, the vehicle's
+sensor time) standing still for :data:`CLOCK_STALLED_S` (its simulator or its sensors
+stopped) stops the run with that error; the folder is written all the same (exit 1).
 """
 
 from __future__ import annotations
@@ -50,7 +61,7 @@ from pymavlink import mavutil
 from quadsitl.scenario import Scenario, load_scenario
 
 from .cli import non_negative_number, positive_number
-from .failures import ENABLE_PARAM, INJECTED, MAV_CMD_INJECT_FAILURE, REFUSED
+from .failures import ENABLE_PARAM, INJECTED, REFUSED
 from .link import PendingCommand, VehicleLink, open_link
 from .plot import TLOG_NAME, series_from_tlog, write_series_folder
 from .scenario_timing import (
@@ -82,6 +93,13 @@ ATTITUDE_MASK = (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
                  | M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
                  | M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
 _FATAL = ("arm", "takeoff", "mode")
+VEHICLE_SILENT_S = 3.0
+"""No HEARTBEAT for this long [s, wall] (three missed at 1 Hz): the vehicle is gone."""
+CLOCK_STALLED_S = 2.0
+"""The vehicle's ATTITUDE ``time_boot_ms`` has not advanced for this long [s, wall]
+while it keeps talking: its time stands still (a SITL simulator that died, sensors that
+stopped)."""
+_STILL_TALKING_S = 0.5  # an ATTITUDE this recent: the vehicle still streams [s]
 RATES_HZ = {
     M.MAVLINK_MSG_ID_ATTITUDE: 20.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
@@ -120,6 +138,10 @@ class Flight:
         self.fault_refusals: list[str] = []
         self._texts_seen: set[tuple[float, str]] = set()
         self._fault_texts_from: float | None = None  # when the first fault was sent
+        self._reasons_used: set[tuple[float, str]] = set()  # refusal texts of final acks
+        self._boot_ms: int | None = None  # the vehicle's latest ATTITUDE time_boot_ms
+        self._clock_moved_s = 0.0  # when it last advanced [s, monotonic]
+        self._attitude_rx_s = 0.0  # when the latest ATTITUDE came [s, monotonic]
 
     # ---------------------------------------------------------------- sending
     def send_tick(self, tick: Tick) -> None:
@@ -157,8 +179,7 @@ class Flight:
             assert step.params is not None, "the schedule gives a fault step its params"
             if self._fault_texts_from is None:
                 self._fault_texts_from = time.monotonic()
-            return link.command_start(MAV_CMD_INJECT_FAILURE, step.params,
-                                      label=f"fault {step.note}")
+            return link.command_start(step.command, step.params, label=f"fault {step.note}")
         return None
 
     def _start_next(self, t_s: float) -> None:
@@ -182,8 +203,11 @@ class Flight:
             self.pending = (step, command)
 
     def handle(self, msgs: list[Any], t_s: float) -> None:
-        """Advance the command in flight; start the next queued one."""
+        """Advance the command in flight; start the next queued one. FlyError when a
+        command that the run needs is refused or the vehicle has gone (see
+        :meth:`check_alive`)."""
         now = time.monotonic()
+        self.check_alive(msgs, now)
         if self.pending is not None:
             step, command = self.pending
             if command.settled(now):
@@ -192,9 +216,38 @@ class Flight:
                 if not command.accepted and step.action in _FATAL:
                     raise FlyError(command.message())
                 if not command.accepted and step.action == "fault":
-                    self.fault_refusals.append(command.message())
+                    self._fault_refused(command)
         self._fault_texts(t_s)
         self._start_next(t_s)
+
+    def check_alive(self, msgs: list[Any], now: float) -> None:
+        """FlyError when the vehicle's heartbeat stopped for :data:`VEHICLE_SILENT_S` or
+        its clock stood still for :data:`CLOCK_STALLED_S` while its ATTITUDE stream
+        still comes (``msgs``: those just received; ``now`` [s, monotonic])."""
+        system = self.link.target_system
+        for msg in msgs:
+            if msg.get_type() == "ATTITUDE" and msg.get_srcSystem() == system:
+                boot_ms = int(msg.time_boot_ms)
+                self._attitude_rx_s = now
+                if self._boot_ms is None or boot_ms != self._boot_ms:
+                    self._boot_ms, self._clock_moved_s = boot_ms, now
+        silent = self.link.state.heartbeat_age_s(now)
+        if silent > VEHICLE_SILENT_S:
+            raise FlyError(f"vehicle {system} is gone: no heartbeat for {silent:.1f} s")
+        stalled = now - self._clock_moved_s
+        talking = now - self._attitude_rx_s < _STILL_TALKING_S
+        if self._boot_ms is not None and stalled > CLOCK_STALLED_S and talking:
+            raise FlyError(f"vehicle {system} stopped in time: its clock (ATTITUDE "
+                           f"time_boot_ms {self._boot_ms}) has not moved for {stalled:.1f} s "
+                           "while it still talks (its simulator or sensors stopped?)")
+
+    def _fault_refused(self, command: PendingCommand) -> None:
+        """A fault command the vehicle did not carry out: noted with its reason, the
+        STATUSTEXT that :meth:`_fault_texts` then does not count a second time."""
+        self.fault_refusals.append(command.message())
+        reasons = [t for t in self.link.state.texts_since(command.sent_s) if t.severity <= 4]
+        if reasons:
+            self._reasons_used.add((reasons[-1].time_s, reasons[-1].text))
 
     def _fault_texts(self, t_s: float) -> None:
         """The vehicle's STATUSTEXTs about injected faults, as events (once each)."""
@@ -207,7 +260,10 @@ class Flight:
             self._texts_seen.add(key)
             self.events.append({"t_s": round(t_s, 3), "event": text.text})
             self.progress.event(t_s, text.text)
-            if text.text.startswith(REFUSED):
+            pending = self.pending
+            if pending is not None and pending[0].action == "fault" and pending[1].progressed:
+                continue  # its final ack is on the way and says it (IN_PROGRESS came)
+            if text.text.startswith(REFUSED) and key not in self._reasons_used:
                 self.fault_refusals.append(text.text)
 
     def check_faults_enabled(self) -> None:
@@ -422,8 +478,10 @@ def _guided_in_force(t: np.ndarray, scenario: Scenario) -> np.ndarray:
 
 
 def write_run(tlog: Path, out: Path, flight: Flight, wall: tuple[float, float],
-              error: str | None) -> dict[str, Any]:
-    """The run folder from the session's tlog; the metrics."""
+              error: str | None, *, complete: bool = True,
+              interrupted: str | None = None) -> dict[str, Any]:
+    """The run folder from the session's tlog; the metrics (``complete``: the scenario
+    ran to its end; ``interrupted``: the name of the signal that stopped it)."""
     scenario = flight.scenario
     series = series_from_tlog(tlog, system=flight.link.target_system, start_s=wall[0],
                               end_s=wall[1])
@@ -433,6 +491,7 @@ def write_run(tlog: Path, out: Path, flight: Flight, wall: tuple[float, float],
         "scenario_source": scenario.source, "events": flight.events, "sent": flight.sent,
         "setpoint_source": sources, "wall_time_s": wall[1] - wall[0],
         "sim_time_s": series.duration_s, "realtime_factor": 1.0, "error": error,
+        "complete": complete, "interrupted": interrupted,
     }
     return write_series_folder(series, out, scenario=scenario, channels=scenario.channels,
                                extra=extra)
@@ -441,6 +500,8 @@ def write_run(tlog: Path, out: Path, flight: Flight, wall: tuple[float, float],
 def _print_summary(metrics: dict[str, Any], out: Path) -> None:
     print(f"{metrics['scenario']}: {metrics['wall_time_s']:.1f} s flown in real time, "
           f"{metrics['rows']} telemetry rows")
+    if not metrics.get("complete", True):
+        print(f"  run cut short: {metrics['error']}; the folder holds what was flown")
     for channel, m in metrics["channels"].items():
         print(f"  {channel}: " + ", ".join(
             f"{k}={m[k]:.3g}" for k in ("rise_time_s", "overshoot_pct", "settling_time_s",
@@ -470,7 +531,7 @@ def run(args: argparse.Namespace) -> int:
     flight = Flight(link, scenario, params, progress)
     from .cli import TerminatedError
 
-    error, wall, interrupted = None, None, None
+    error, wall, interrupted, signal_name = None, None, None, None
     try:
         flight.wait_ready(args.ready_timeout)
         flight.check_faults_enabled()
@@ -483,20 +544,42 @@ def run(args: argparse.Namespace) -> int:
     except FlyError as exc:
         error = str(exc)
     except (KeyboardInterrupt, TerminatedError) as exc:
-        interrupted, error = exc, "interrupted"
+        signal_name = "SIGTERM" if isinstance(exc, TerminatedError) else "SIGINT"
+        interrupted, error = exc, f"interrupted ({signal_name})"
     finally:
         progress.close()
-        link.close()
+        link.close()  # flushes and closes the tlog
+    complete = wall is not None
     if wall is None and flight.wall0 is not None:  # stopped during the scenario
         wall = (flight.wall0, time.time())
     if wall is not None and wall[1] - wall[0] > 0.5:
-        metrics = write_run(tlog, out, flight, wall, error)
-        _print_summary(metrics, out)
+        _write_and_summarise(tlog, out, flight, wall, error, complete, signal_name)
+    elif error is not None:
+        print(f"fly: stopped before the scenario started ({error}); the session's log is "
+              f"{tlog}", file=sys.stderr)
     if interrupted is not None:
         raise interrupted
     if error is not None:
         raise _cli_error(f"fly: {error}", EXIT_FAILED)
     return 0
+
+
+def _write_and_summarise(tlog: Path, out: Path, flight: Flight, wall: tuple[float, float],
+                         error: str | None, complete: bool, signal_name: str | None) -> None:
+    """:func:`write_run` and the summary; a log too short to plot is said, not raised
+    (the run's own error, if any, is what the exit code reports)."""
+    from .tlog import TlogError
+
+    try:
+        metrics = write_run(tlog, out, flight, wall, error, complete=complete,
+                            interrupted=signal_name)
+    except TlogError as exc:
+        print(f"fly: no run folder written: {exc}; the session's log is {tlog}",
+              file=sys.stderr)
+        if error is None:
+            raise _cli_error(f"fly: {exc}", EXIT_FAILED) from None
+        return
+    _print_summary(metrics, out)
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:

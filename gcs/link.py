@@ -3,7 +3,8 @@
 Interface (kept stable for the other ``gcs`` modules)::
 
     link = VehicleLink.connect(url, *, sysid=255, compid=190, target=None,
-                               timeout_s=10.0, tlog_path=None)   # or open_link(args)
+                               timeout_s=10.0, tlog_path=None,
+                               signing_key=None)                  # or open_link(args)
     link.conn                 # the pymavlink mavutil connection
     link.target_system, link.target_component
     link.state                # gcs.state.VehicleState, refreshed by poll()
@@ -30,6 +31,11 @@ components (a camera, a gimbal, a companion computer) are never taken for the ve
 Other vehicles heard later are listed in :attr:`VehicleLink.other_vehicles`. Without a
 vehicle in time :class:`LinkError` is raised with a one-line message.
 
+With ``signing_key`` (32 bytes, `firmware_py.signing`) every message sent is signed
+(MAVLink 2 signing: link id 0, time stamps from the clock, raised to the newest signed
+message heard from the vehicle, as pymavlink does); what arrives is taken signed or
+unsigned alike (the vehicle's checks are what keep strangers out).
+
 This module is the connection (heartbeat, receiving, tlog, sticks);
 :mod:`gcs.link_commands` adds the commands (:class:`~gcs.link_commands.PendingCommand`,
 driven by every :meth:`VehicleLink.poll`, so a streaming loop never blocks on an ack)
@@ -37,7 +43,9 @@ and :mod:`gcs.link_params` the parameters.
 
 Every message received and sent is appended to ``tlog_path`` (when given) in the tlog
 format of pymavlink and MAVProxy: an 8-byte big-endian time stamp [us since the Unix
-epoch], then the raw MAVLink frame; ``mavlogdump.py`` reads it.
+epoch], then the raw MAVLink frame; ``mavlogdump.py`` reads it. It is flushed at most
+:data:`quadsitl.recording.FLUSH_INTERVAL_S` (0.5 s) after a message and on close, in
+whole records, so a killed ground station leaves a log readable to the end.
 """
 
 from __future__ import annotations
@@ -53,6 +61,8 @@ from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: send MAVLink 2
 from pymavlink import mavutil  # noqa: E402
+
+from quadsitl.recording import RecordFile  # noqa: E402
 
 from .commands import ARDUCOPTER, ModeTable  # noqa: E402
 from .link_commands import CommandError, CommandsMixin, PendingCommand  # noqa: E402
@@ -143,7 +153,8 @@ class VehicleLink(CommandsMixin, ParamsMixin):
     def connect(cls, url: str = DEFAULT_URL, *, sysid: int = 255, compid: int = 190,
                 target: int | None = None, timeout_s: float = 10.0,
                 tlog_path: str | Path | None = None,
-                on_listen: Callable[[str], None] | None = None) -> VehicleLink:
+                on_listen: Callable[[str], None] | None = None,
+                signing_key: bytes | None = None) -> VehicleLink:
         """Open ``url`` and wait for a vehicle's heartbeat.
 
         Parameters
@@ -161,6 +172,8 @@ class VehicleLink(CommandsMixin, ParamsMixin):
         on_listen : callable or None
             Called with a one-line note when ``url`` listens on an address other than
             loopback (reachable from the network).
+        signing_key : bytes or None
+            Sign every message with this 32-byte MAVLink 2 key (None: unsigned).
 
         Raises
         ------
@@ -173,18 +186,23 @@ class VehicleLink(CommandsMixin, ParamsMixin):
             _check_id("target", target)
         if not (math.isfinite(timeout_s) and timeout_s > 0):
             raise ValueError(f"timeout_s: must be a finite number > 0, got {timeout_s!r}")
+        if signing_key is not None and len(signing_key) != 32:
+            raise ValueError(f"signing_key: 32 bytes, got {len(signing_key)}")
         try:
             conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid,
                                               autoreconnect=False)
         except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
             raise LinkError(f"cannot open {url!r}: {exc}") from None
+        if signing_key is not None:  # before the first heartbeat goes out
+            conn.setup_signing(bytes(signing_key), sign_outgoing=True, link_id=0,
+                               allow_unsigned_callback=_accept_unsigned)
         exposed = network_listen_address(url)
         if exposed is not None and on_listen is not None:
             on_listen(f"listening on {exposed}: reachable from the network")
         tlog = None
         if tlog_path is not None:
             Path(tlog_path).parent.mkdir(parents=True, exist_ok=True)
-            tlog = open(tlog_path, "ab")  # noqa: SIM115 - closed by close()
+            tlog = RecordFile(tlog_path)  # flushed at a bounded interval; close() closes
         link = cls(conn, target_system=target or 0, target_component=0, tlog=tlog)
         try:
             link._wait_for_vehicle(url, target, timeout_s)
@@ -311,13 +329,24 @@ class VehicleLink(CommandsMixin, ParamsMixin):
 def open_link(args: Any, *, tlog_path: str | Path | None = None) -> VehicleLink:
     """:meth:`VehicleLink.connect` with the CLI's common options (``args.url``,
     ``args.sysid``, ``args.compid``, ``args.target``, ``args.timeout``, ``args.tlog``;
-    ``tlog_path`` instead of ``args.tlog`` when given). A listening URL bound to
+    ``tlog_path`` instead of ``args.tlog`` when given; the signing key of
+    ``args.signing_key_file`` or else $QUADSITL_SIGNING_KEY). A listening URL bound to
     anything but loopback is announced on stderr (everything binds 127.0.0.1 unless
-    told otherwise, and says so when it does not)."""
+    told otherwise, and says so when it does not).
+
+    Raises
+    ------
+    firmware_py.signing.SigningKeyError
+        The key file cannot be read or holds no key.
+    """
+    from firmware_py.signing import load_key
+
+    loaded = load_key(getattr(args, "signing_key_file", None), os.environ)
     link = VehicleLink.connect(args.url, sysid=args.sysid, compid=args.compid,
                                target=args.target, timeout_s=args.timeout,
                                tlog_path=tlog_path or getattr(args, "tlog", None),
-                               on_listen=_stderr_note)
+                               on_listen=_stderr_note,
+                               signing_key=None if loaded is None else loaded[0])
     if args.target is None:  # the vehicle was picked: say so if it was not the only one
         link.on_close_note = _stderr_note
     return link
@@ -333,6 +362,11 @@ def network_listen_address(url: str) -> str | None:
     if host == "localhost" or host.startswith("127.") or host == "::1":
         return None
     return rest
+
+
+def _accept_unsigned(mav: Any, msg_id: int) -> bool:
+    """pymavlink's hook for messages that are unsigned (or fail its check): take them."""
+    return True
 
 
 def _stderr_note(text: str) -> None:

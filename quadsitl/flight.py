@@ -8,6 +8,16 @@ counters and their log) and, in ``metrics.json``, ``samples`` (HIL_SENSOR sample
 by the plant, handled and answered by the FC: equal in lockstep) and ``stack`` (the
 plant's figures for the whole run, warm-up included). ``stack=False`` flies in process
 (`quadsitl.runner`): no ``.tlog``, as there is no MAVLink link to record.
+
+A run cut short (SIGINT or SIGTERM, a process of the stack that died or failed, a
+timeout) still gets its folder, from what was flown so far: ``timeseries.csv`` and the
+plots of the scenario's rows up to the stop (through the stack: the flight controller's
+CSV, which it streams, so a killed FC leaves its rows up to at most 0.5 s before its
+death; `quadsitl.recording`), the ``flight.tlog`` as its writer left it, and
+``metrics.json`` with ``complete`` false, ``error`` saying why and ``interrupted`` the
+signal's name (None for a failure). :func:`fly_to_folder` then raises the
+:class:`~quadsitl.runner.RunStoppedError` with the folder's metrics attached. A
+complete run's ``metrics.json`` says ``complete`` true.
 """
 
 from __future__ import annotations
@@ -17,10 +27,10 @@ from pathlib import Path
 
 from .metrics import run_metrics
 from .plots import make_plots, write_timeseries_csv
-from .runner import RunConfig, RunResult, run_scenario
+from .runner import RunConfig, RunResult, RunStoppedError, run_scenario
 from .scenario import Scenario, load_scenario
 
-__all__ = ["TLOG_NAME", "fly_to_folder", "write_run"]
+__all__ = ["TLOG_NAME", "fly_to_folder", "write_run", "write_stopped_run"]
 
 TLOG_NAME = "flight.tlog"
 
@@ -45,6 +55,35 @@ def write_run(result: RunResult, out_dir: Path, extra: dict | None = None) -> di
     return metrics
 
 
+def write_stopped_run(stopped: RunStoppedError, out_dir: Path, extra: dict) -> dict:
+    """The folder of a run cut short (see the module docstring); its metrics.
+
+    With fewer than two scenario rows there is nothing to measure or plot: only
+    ``metrics.json`` (``rows`` 0) and a ``timeseries.csv`` of the header are written;
+    so too, with the rows in the CSV, when the rows cannot be measured (``metrics_error``
+    says why).
+    """
+    info = {**extra, **stopped.extra, "complete": False, "error": stopped.reason,
+            "interrupted": stopped.interrupted}
+    result = stopped.partial
+    out_dir = Path(out_dir)
+    rows = 0 if result is None else len(result.columns.get("time_s", ()))
+    if result is not None and rows >= 2:
+        try:
+            return write_run(result, out_dir, info)
+        except ValueError as exc:  # e.g. a metric that JSON cannot carry
+            info["metrics_error"] = str(exc)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if result is not None and rows:
+        write_timeseries_csv(out_dir / "timeseries.csv", result.columns)
+    else:
+        names = list(result.columns) if result is not None else ["time_s"]
+        (out_dir / "timeseries.csv").write_text(",".join(names) + "\n")
+    info["rows"] = rows
+    (out_dir / "metrics.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+    return info
+
+
 def fly_to_folder(scenario: Scenario | str, cfg: RunConfig, out_dir: Path, *,
                   stack: bool = False, timeout_s: float | None = None) -> dict:
     """Fly ``scenario`` with ``cfg`` and write its run folder; return the metrics.
@@ -56,6 +95,12 @@ def fly_to_folder(scenario: Scenario | str, cfg: RunConfig, out_dir: Path, *,
     timeout_s : float or None
         Stack only: wall-clock bound of the run [s] (see
         :func:`quadsitl.stack_runner.run_scenario_stack`).
+
+    Raises
+    ------
+    quadsitl.runner.RunStoppedError
+        The run was cut short (interrupted, a process died or failed, a timeout); the
+        partial folder is written first and its metrics are the error's ``metrics``.
     """
     name = scenario
     if isinstance(scenario, str):
@@ -68,13 +113,19 @@ def fly_to_folder(scenario: Scenario | str, cfg: RunConfig, out_dir: Path, *,
         "control_rate_hz": cfg.control_rate_hz,
         "physics_rate_hz": cfg.physics_rate_hz,
     }
-    if not stack:
-        return write_run(run_scenario(scenario, cfg), out_dir, extra)
-    from .stack_runner import run_scenario_stack
-
     out_dir = Path(out_dir)
-    run = run_scenario_stack(name, cfg, out_dir / "stack", tlog=out_dir / TLOG_NAME,
-                             timeout_s=timeout_s)
+    try:
+        if not stack:
+            return write_run(run_scenario(scenario, cfg), out_dir,
+                             {**extra, "complete": True})
+        from .stack_runner import run_scenario_stack
+
+        run = run_scenario_stack(name, cfg, out_dir / "stack", tlog=out_dir / TLOG_NAME,
+                                 timeout_s=timeout_s)
+    except RunStoppedError as exc:
+        exc.metrics = write_stopped_run(exc, out_dir, extra)
+        raise
+    extra["complete"] = True
     s = run.sim_stats
     extra["samples"] = run.samples
     extra["stack"] = {

@@ -61,7 +61,8 @@ from simulator.sensor_suite import SensorConfig, SensorSuite
 from .scenario import Scenario, load_scenario
 from .vehicles import vehicle_config_for
 
-__all__ = ["RunConfig", "RunResult", "mode_from_name", "run_scenario", "vehicle_config_for"]
+__all__ = ["Interrupted", "RunConfig", "RunStoppedError", "RunResult", "interrupt_name",
+           "mode_from_name", "run_scenario", "vehicle_config_for"]
 
 TRUTH_SOURCES = ("exact", "hil")
 _F32_13 = struct.Struct("<13f")  # HIL_SENSOR's float fields, xacc .. temperature
@@ -142,6 +143,51 @@ class RunConfig:
         return ProcedureParams(warmup_s=self.warmup_s, hover_settle_s=self.hover_settle_s)
 
 
+class Interrupted(KeyboardInterrupt):
+    """A stop signal turned into an exception by the command line's handler, like the
+    KeyboardInterrupt of SIGINT (so every ``except KeyboardInterrupt`` takes it)."""
+
+    def __init__(self, signal_name: str = "SIGINT") -> None:
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
+def interrupt_name(exc: BaseException) -> str:
+    """The signal's name of a KeyboardInterrupt (an :class:`Interrupted` or SIGINT's)."""
+    return getattr(exc, "signal_name", "SIGINT")
+
+
+class RunStoppedError(RuntimeError):
+    """The run stopped before the scenario's end; what was flown comes with it.
+
+    Attributes
+    ----------
+    reason : str
+        One line: why (``"interrupted (SIGTERM)"``, ``"the plant process was killed
+        (SIGKILL)"``, ...); the message adds ``details`` (e.g. the processes' last log
+        lines).
+    interrupted : str or None
+        The name of the signal that stopped the run (its exit code is then 130), None
+        for a failure.
+    partial : RunResult or None
+        The scenario's rows so far (None: it had not started).
+    extra : dict
+        More for ``metrics.json`` (the stack's counters, as far as they were written).
+    metrics : dict or None
+        Set once the partial run folder is written (`quadsitl.flight`).
+    """
+
+    def __init__(self, reason: str, *, interrupted: str | None = None,
+                 partial: RunResult | None = None, extra: dict | None = None,
+                 details: str = "") -> None:
+        super().__init__(reason + details)
+        self.reason = reason
+        self.interrupted = interrupted
+        self.partial = partial
+        self.extra = dict(extra or {})
+        self.metrics: dict | None = None
+
+
 @dataclass
 class RunResult:
     """Columns of the logged time series and the run's bookkeeping."""
@@ -150,7 +196,7 @@ class RunResult:
     scenario: Scenario
     sim_time_s: float
     wall_time_s: float
-    cycles: int
+    cycles: int | None  # control cycles run (None: unknown, a killed FC's partial run)
     events: list[tuple[float, str]]
     warmup_sim_s: float = 0.0
     warmup_wall_s: float = 0.0
@@ -289,6 +335,9 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
 
     Raises
     ------
+    RunStoppedError
+        SIGINT or SIGTERM (a KeyboardInterrupt) stopped the run: the rows flown so far
+        come with it.
     RuntimeError
         The take-off of a hovering start was refused after the warm-up.
     ValueError
@@ -308,16 +357,36 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
     _check_faults(scenario, plant)
     driver = ScenarioDriver(scenario, cfg.procedure, fault_sink=loop.queue_fault)
     log = FlightLog(cfg.log_every, setpoints=scenario.input == "setpoint")
-    wall0 = time.perf_counter()
-    scenario_wall0 = None
+    marks = {"start": time.perf_counter()}
+    try:
+        _fly(loop, driver, log, observe, marks)
+    except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM through the CLI's handler
+        name = interrupt_name(exc)
+        partial = None
+        if "scenario" in marks and len(log):
+            partial = _result(scenario, driver, log, fc, marks, time.perf_counter())
+        raise RunStoppedError(f"interrupted ({name})", interrupted=name, partial=partial) from None
+    end = time.perf_counter()
+    if driver.error:
+        raise RuntimeError(driver.error)
+    # the driver finishes only after its scenario phase (at least one sample) has run
+    return _result(scenario, driver, log, fc, marks, end)
+
+
+def _fly(loop: _Loop, driver: ScenarioDriver, log: FlightLog,
+         observe: Callable[[Plant, FlightController, HilSensor], None] | None,
+         marks: dict[str, float]) -> None:
+    """The lockstep loop until the driver is done; ``marks["scenario"]`` gets the wall
+    time [s, perf_counter] of the scenario's first sample."""
+    plant, fc = loop.plant, loop.fc
     while not driver.finished:
         t_us = loop.sample_time_us()
         phase = driver.before_sample(fc, t_us)
         if phase is Phase.DONE:
             break
         if phase is Phase.SCENARIO:
-            if scenario_wall0 is None:
-                scenario_wall0 = time.perf_counter()
+            if "scenario" not in marks:
+                marks["scenario"] = time.perf_counter()
             truth = loop.truth(t_us)
             loop.cycle(t_us)
             t_s = driver.scenario_time_s
@@ -327,13 +396,14 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
                 observe(plant, fc, loop.last_sample)
         else:
             loop.cycle(t_us)
-    end = time.perf_counter()
-    if driver.error:
-        raise RuntimeError(driver.error)
-    # the driver finishes only after its scenario phase (at least one sample) has run
+
+
+def _result(scenario: Scenario, driver: ScenarioDriver, log: FlightLog, fc: FlightController,
+            marks: dict[str, float], end: float) -> RunResult:
+    """The run's result from its log (all of it, or what was flown when it stopped)."""
     assert driver.start_us is not None and driver.first_us is not None
-    assert scenario_wall0 is not None
     t0 = (driver.start_us - driver.first_us) / 1e6
-    return RunResult(log.columns(), scenario, driver.scenario_elapsed_s, end - scenario_wall0,
+    start = marks["scenario"]
+    return RunResult(log.columns(), scenario, driver.scenario_elapsed_s, end - start,
                      fc.cycles, driver.events, warmup_sim_s=t0,
-                     warmup_wall_s=scenario_wall0 - wall0)
+                     warmup_wall_s=start - marks["start"])

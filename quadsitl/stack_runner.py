@@ -28,16 +28,21 @@ message and then the whole time series is identical.
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from firmware_py.onboard import read_log_csv
 from firmware_py.scenario_driver import procedure_samples
 from simulator.environment import WindParams
 
-from .runner import RunConfig, RunResult
+from .recording import FLUSH_INTERVAL_S
+from .runner import RunConfig, RunResult, RunStoppedError, interrupt_name
 from .scenario import Scenario, load_scenario, shipped_scenarios
 from .stack import Stack, StackConfig, free_udp_port
 
@@ -48,6 +53,7 @@ SIM_STATS = "sim_stats.json"
 FC_STATS = "fc_stats.json"
 STACK_LOG = "stack.log"
 _EXIT_GRACE_S = 3.0  # one process done, the other still running: how long to wait for it
+_NAMES = {"sim": "plant", "fc": "flight controller"}
 
 
 @dataclass
@@ -120,7 +126,8 @@ def stack_config_for(scenario: Scenario, cfg: RunConfig, work_dir: Path,
     period_s = 1.0 / cfg.control_rate_hz
     duration_s = procedure_samples(scenario, cfg.procedure, period_s) * period_s
     sim_args = ["--rate", repr(cfg.control_rate_hz), "--physics-rate",
-                repr(cfg.physics_rate_hz), "--duration", repr(duration_s)]
+                repr(cfg.physics_rate_hz), "--duration", repr(duration_s),
+                "--stats-every", repr(FLUSH_INTERVAL_S)]
     if cfg.noise_free:
         sim_args.append("--noise-free")
     if cfg.ground_effect:
@@ -140,20 +147,37 @@ def stack_config_for(scenario: Scenario, cfg: RunConfig, work_dir: Path,
     return stack_cfg, duration_s
 
 
-def _wait(stack: Stack, timeout_s: float) -> bool:
-    """Both processes exited within ``timeout_s`` (or one of them plus a grace time)."""
+def _how(code: int | None) -> str:
+    """``"was killed (SIGKILL)"`` or ``"exited with status 1"`` for an exit code."""
+    if code is not None and code < 0:
+        try:
+            return f"was killed ({signal.Signals(-code).name})"
+        except ValueError:
+            return f"was killed (signal {-code})"
+    return f"exited with status {code}"
+
+
+def _wait(stack: Stack, timeout_s: float) -> str | None:
+    """None when both processes exited within ``timeout_s``; else why not, as soon as
+    that is known: a process that exits with a failure (a crash) is noticed within 20 ms;
+    one that exits cleanly gets the other :data:`_EXIT_GRACE_S` to follow."""
     end = time.monotonic() + timeout_s
     one_done_at = None
     while time.monotonic() < end:
         alive = stack.alive()
         if not any(alive.values()):
-            return True
+            return None
+        for name, p in stack.procs.items():
+            if not alive[name] and p.returncode != 0:
+                return f"the {_NAMES[name]} process {_how(p.returncode)}"
         if not all(alive.values()):
             one_done_at = one_done_at or time.monotonic()
             if time.monotonic() - one_done_at > _EXIT_GRACE_S:
-                return False
+                done = next(n for n, up in alive.items() if not up)
+                return (f"the {_NAMES[done]} process finished but the other did not within "
+                        f"{_EXIT_GRACE_S:g} s")
         time.sleep(0.02)
-    return False
+    return f"the stack did not finish within {timeout_s:g} s"
 
 
 def _tail(path: Path, lines: int = 15) -> str:
@@ -185,9 +209,13 @@ def run_scenario_stack(scenario: Scenario | str, cfg: RunConfig | None = None,
 
     Raises
     ------
-    RuntimeError
-        A process failed or the run did not finish in time (both are stopped; the
-        message ends with the processes' last log lines).
+    quadsitl.runner.RunStoppedError
+        Interrupted (SIGINT, SIGTERM: a KeyboardInterrupt here), a process failed or
+        died, or the run did not finish in time. Both processes are stopped first (the
+        flight controller's SIGINT makes it write its log and stats); the error carries
+        what was flown so far (the FC's CSV, streamed, so even a killed FC leaves its
+        rows up to the last flush) and its message ends with the processes' last log
+        lines.
     """
     cfg = cfg or RunConfig()
     scenario_obj = load_scenario(scenario) if isinstance(scenario, str) else scenario
@@ -202,19 +230,82 @@ def run_scenario_stack(scenario: Scenario | str, cfg: RunConfig | None = None,
     timeout_s = 30.0 + duration_s if timeout_s is None else float(timeout_s)
     log_path = work_dir / STACK_LOG
     stack = Stack(stack_cfg)
+    why, interrupted = None, None
+    started = time.monotonic()
     with log_path.open("w") as log_fh:
         try:
             stack.start(stdout=subprocess.DEVNULL, stderr=log_fh)
-            finished = _wait(stack, timeout_s)
+            why = _wait(stack, timeout_s)
+        except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM through the CLI's handler
+            interrupted = interrupt_name(exc)
+            why = f"interrupted ({interrupted})"
         finally:
-            codes = stack.stop()
-    if not finished:  # we stopped them: their exit codes say how, not why
-        raise RuntimeError(f"the stack did not finish within {timeout_s:g} s (stopped); "
-                           f"last lines of {log_path}:\n{_tail(log_path)}")
-    if codes.get("fc") != 0 or codes.get("sim") != 0:
-        raise RuntimeError(f"stack processes failed (exit codes {codes}); last lines of "
-                           f"{log_path}:\n{_tail(log_path)}")
-    return _collect(scenario_obj, work_dir, codes)
+            try:
+                codes = stack.stop()  # we stop them: their exit codes say how, not why
+            except KeyboardInterrupt as exc:  # it came while they stopped; they are stopped
+                codes = {name: p.returncode for name, p in stack.procs.items()}
+                interrupted = interrupted or interrupt_name(exc)
+                why = why or f"interrupted ({interrupted})"
+    if why is None and (codes.get("fc") != 0 or codes.get("sim") != 0):
+        why = f"stack processes failed (exit codes {codes})"
+    if why is not None:
+        stopped = _stopped(scenario_obj, work_dir, codes, time.monotonic() - started)
+        tail = "" if interrupted else f"; last lines of {log_path}:\n{_tail(log_path)}"
+        raise RunStoppedError(why, interrupted=interrupted, partial=stopped[0],
+                              extra=stopped[1], details=tail)
+    try:
+        return _collect(scenario_obj, work_dir, codes)
+    except RuntimeError as exc:
+        partial, extra = _stopped(scenario_obj, work_dir, codes, time.monotonic() - started)
+        raise RunStoppedError(str(exc), partial=partial, extra=extra) from None
+
+
+def _read_json(path: Path) -> dict:
+    """A stats file, or {} if it is missing or cut short (its writer was killed)."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def _stopped(scenario: Scenario, work_dir: Path, codes: dict, wall_s: float
+             ) -> tuple[RunResult | None, dict]:
+    """What a stopped run leaves: the rows of the FC's CSV (None if no scenario row was
+    written) and the counters both processes wrote, for ``metrics.json``.
+
+    The FC's own timing and events are used when its stats file was written (it was
+    stopped, not killed); else the simulated time is that of the last row and the wall
+    time is the whole run's as measured here (``timing`` says which).
+    """
+    sim, fc = _read_json(work_dir / SIM_STATS), _read_json(work_dir / FC_STATS)
+    onboard = fc.get("onboard") or {}
+    extra: dict[str, Any] = {
+        "exit_codes": codes,
+        "samples": {"sent": sim.get("samples_sent"), "handled": fc.get("sensor_handled"),
+                    "answered": fc.get("actuator_sent")},
+        "stack": {k: sim.get(k) for k in ("mode", "sim_time_s", "wall_time_s",
+                                          "realtime_factor", "late_samples")}}
+    try:
+        columns = read_log_csv(work_dir / FC_LOG)
+    except (OSError, ValueError):
+        return None, extra
+    t = columns.get("time_s", np.empty(0))
+    if len(t) < 2:
+        return None, extra
+    if onboard.get("sim_time_s") is not None:
+        sim_time_s, wall_time_s = onboard["sim_time_s"], onboard["wall_time_s"]
+        extra["timing"] = "scenario, as the flight controller measured it"
+    else:
+        sim_time_s, wall_time_s = float(t[-1] + (t[1] - t[0])), wall_s
+        extra["timing"] = ("simulated: the last row; wall: the whole run, measured by "
+                           "quadsitl (the flight controller's figures were lost with it)")
+    result = RunResult(
+        columns, scenario, sim_time_s, wall_time_s, onboard.get("cycles"),
+        [(e["t_s"], e["event"]) for e in onboard.get("events", [])],
+        warmup_sim_s=onboard.get("warmup_sim_s", 0.0),
+        warmup_wall_s=onboard.get("warmup_wall_s", 0.0))
+    return result, extra
 
 
 def _collect(scenario: Scenario, work_dir: Path, codes: dict) -> StackRun:

@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_py.gcs_link import GcsLink
 from firmware_py.loop import FlightController
 from firmware_py.tlog_recorder import TlogRecorder
+from quadsitl.recording import FLUSH_INTERVAL_S
 from quadsitl.runner import vehicle_config_for
 from simulator.airframe import PRESETS
 from simulator.hil import HilSensor
@@ -28,13 +29,13 @@ def sample(t_us: int) -> HilSensor:
 class Rig:
     """A flight controller with its two links and the recorder, fed 250 Hz samples."""
 
-    def __init__(self, path) -> None:
+    def __init__(self, path, flush_clock=None) -> None:
         self.fc = FlightController(vehicle_config_for(PRESETS["report"]))
         gcs = GcsLink(self.fc, clock=lambda: 0.0)
         api = GcsLink(self.fc, params=gcs.params, clock=lambda: 0.0,
                       destinations=(("127.0.0.1", 14540),))
         self.links = (gcs, api)
-        self.tlog = TlogRecorder(path, gcs, wall_clock=lambda: WALL_S)
+        self.tlog = TlogRecorder(path, gcs, wall_clock=lambda: WALL_S, flush_clock=flush_clock)
         for link in self.links:
             link.tap = self.tlog.record
         self.t_us = 5_000_000
@@ -99,3 +100,22 @@ def test_a_sample_from_the_past_does_not_turn_the_log_back(tmp_path):
     rig.tlog.close()
     stamps = [m._timestamp for m in read(tmp_path / "flight.tlog")]
     assert stamps == sorted(stamps)
+
+
+def test_a_killed_recorder_leaves_the_log_up_to_one_flush_interval_before(tmp_path):
+    """What is on disk while the recorder is open is what SIGKILL would leave."""
+    path = tmp_path / "flight.tlog"
+    wall = [50.0]
+    rig = Rig(path, flush_clock=lambda: wall[0])
+    worst_s = 0.0
+    for _ in range(80):
+        rig.fly(0.1)  # real time: the flush clock moves with sensor time
+        wall[0] += 0.1
+        on_disk = read(path)
+        flown_s = (rig.t_us - 5_000_000) * 1e-6
+        last_s = on_disk[-1]._timestamp - WALL_S if on_disk else 0.0
+        worst_s = max(worst_s, flown_s - last_s)
+    assert worst_s <= FLUSH_INTERVAL_S + 0.1  # + the 0.1 s between looks
+    assert worst_s > FLUSH_INTERVAL_S - 0.15  # it is buffered, not written per record
+    rig.tlog.close()
+    assert read(path)[-1]._timestamp - WALL_S == pytest.approx(8.0, abs=0.06)
