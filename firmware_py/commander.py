@@ -72,8 +72,11 @@ from typing import Any
 from .commander_failsafes import FailsafesMixin
 from .commander_types import (
     _AIR_STATES,
+    _ARMED,
+    _DISARMED,
     _MANUAL_MODES,
     _SAME_ALTITUDE_M,
+    _TAKEOFF,
     _TASK_MODES,
     _TRANSITIONS,
     _US_PER_S,
@@ -176,7 +179,7 @@ class Commander(FailsafesMixin):
     @property
     def armed(self) -> bool:
         """True unless DISARMED."""
-        return self._state is not VehicleState.DISARMED
+        return self._state is not _DISARMED
 
     # ----------------------------------------------------------------- cycle
     def update(self, inputs: CommanderInputs) -> CommanderOutput:
@@ -206,7 +209,7 @@ class Commander(FailsafesMixin):
         self._check_links(inputs)
         self._check_battery(inputs)
         self._check_sensor_failsafes(inputs)
-        if self._state is VehicleState.ARMED:
+        if self._state is _ARMED:
             self._step_on_ground(inputs)
         elif self._state in _AIR_STATES:
             self._step_in_air(inputs)
@@ -222,8 +225,7 @@ class Commander(FailsafesMixin):
 
     def _track_ground(self, inp: CommanderInputs, first: bool) -> None:
         idle = inp.thrust_cmd_norm < self._p.landed_thrust_max_norm
-        if first or self._state is VehicleState.DISARMED or (
-                self._state is VehicleState.ARMED and idle):
+        if first or self._state is _DISARMED or (self._state is _ARMED and idle):
             self._ground_m = inp.altitude_m
 
     def _step_on_ground(self, inp: CommanderInputs) -> None:
@@ -246,7 +248,7 @@ class Commander(FailsafesMixin):
         height_m = inp.altitude_m - self._ground_m
         if height_m > self._p.liftoff_height_m:
             self._airborne = True
-        if self._mode is FlightMode.TAKEOFF and self._takeoff_target_m is not None and (
+        if self._mode is _TAKEOFF and self._takeoff_target_m is not None and (
                 inp.altitude_m >= self._takeoff_target_m - self._p.takeoff_tolerance_m):
             self._mode = self._p.hold_mode  # keeps the target as the hold set-point
             self._emit(Severity.INFO, f"Takeoff complete, {self._mode.name}")
@@ -258,7 +260,7 @@ class Commander(FailsafesMixin):
 
     def _landed_for_long_enough(self, inp: CommanderInputs, height_m: float) -> bool:
         p = self._p
-        waiting_for_liftoff = self._mode is FlightMode.TAKEOFF and not self._airborne
+        waiting_for_liftoff = self._mode is _TAKEOFF and not self._airborne
         landed_now = (abs(inp.climb_rate_m_s) < p.landed_climb_rate_max_m_s
                       and inp.thrust_cmd_norm < p.landed_thrust_max_norm
                       and height_m < p.landed_max_height_m)
@@ -515,7 +517,7 @@ class Commander(FailsafesMixin):
         self._events.clear()
         return CommanderOutput(
             time_us=inp.time_us, state=self._state, mode=self._mode, armed=self.armed,
-            landed=self._state in (VehicleState.DISARMED, VehicleState.ARMED),
+            landed=self._state is _DISARMED or self._state is _ARMED,
             takeoff_target_m=self._takeoff_target_m, ground_altitude_m=self._ground_m,
             failsafe=self._failsafe_active(), events=events,
             failsafe_hold=self.failsafe_hold, failure_descent=self._failure_descent)

@@ -59,6 +59,7 @@ from typing import TYPE_CHECKING
 
 from .commander_types import (
     _AIR_STATES,
+    _DISARMED,
     _US_PER_S,
     CommanderInputs,
     CommandResult,
@@ -146,8 +147,10 @@ class FailsafesMixin:
         return self._failure_descent
 
     def _failsafe_active(self) -> bool:
+        w = self._watch  # keys: _SENSOR_NAMES
         return (self._rc_latched or self._gcs_latched or self._battery_latched
-                or self._failure_descent or any(w.failed for w in self._watch.values()))
+                or self._failure_descent or w["imu"].failed or w["baro"].failed
+                or w["mag"].failed)
 
     def _shift_failsafe_timers(self, offset_us: int) -> None:
         if self._hold_since_us is not None:
@@ -169,13 +172,13 @@ class FailsafesMixin:
     def _check_link(self, name: str, lost: bool, latched: bool, action: LinkLossAction,
                     exempt: bool, on_ground_disarms: bool) -> bool:
         """One link's loss and regain; returns the new latch."""
-        why = f"{name} lost"
         if not lost:
             if latched:
-                self._regained(name, why)
+                self._regained(name, f"{name} lost")
             return False
         if latched:
             return True
+        why = f"{name} lost"
         in_air = self._state in _AIR_STATES and self._mode is not FlightMode.LAND
         if in_air and not exempt and action is not LinkLossAction.WARN:
             self._start_hold(why, action is LinkLossAction.LAND)
@@ -255,6 +258,8 @@ class FailsafesMixin:
                       inp: CommanderInputs) -> bool:
         """Track one sensor; True once, when it has been unhealthy for ``fail_s``."""
         w = self._watch[key]
+        if w.since_us is None and (healthy or self._state is _DISARMED):
+            return False  # nothing watched, nothing to say (the per-cycle case)
         if healthy or not self.armed:
             if w.announced and self.armed:
                 self._emit(Severity.INFO, f"{_SENSOR_NAMES[key]} healthy again")

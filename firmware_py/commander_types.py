@@ -413,9 +413,14 @@ class CommanderInputs:
             raise ValueError(f"time_us: must be an int >= 0, got {t!r}")
         if t < 0:
             raise ValueError(f"time_us: must be an int >= 0, got {t!r}")
-        for name in ("roll_rad", "pitch_rad", "altitude_m", "climb_rate_m_s"):
-            if not _is_finite_number(getattr(self, name)):
-                raise ValueError(f"{name}: must be a finite number, got {getattr(self, name)!r}")
+        r, p, a, c = self.roll_rad, self.pitch_rad, self.altitude_m, self.climb_rate_m_s
+        total = r + p + a + c if (type(r) is float and type(p) is float and type(a) is float
+                                  and type(c) is float) else math.nan
+        if total - total != 0.0:  # not four floats, or one is NaN or inf: name it
+            for name in ("roll_rad", "pitch_rad", "altitude_m", "climb_rate_m_s"):
+                if not _is_finite_number(getattr(self, name)):
+                    raise ValueError(
+                        f"{name}: must be a finite number, got {getattr(self, name)!r}")
         _require_unit_interval("thrust_cmd_norm", self.thrust_cmd_norm)
         if self.throttle_stick_norm is not None:
             _require_unit_interval("throttle_stick_norm", self.throttle_stick_norm)
@@ -494,5 +499,9 @@ class CommanderOutput:
 
 
 _AIR_STATES = frozenset({VehicleState.FLYING, VehicleState.LANDING})
+_DISARMED, _ARMED = VehicleState.DISARMED, VehicleState.ARMED
+_TAKEOFF = FlightMode.TAKEOFF
+"""Members the per-cycle code compares with, as module constants: on CPython 3.11 looking
+a member up on its Enum class costs ~0.16 us, a module global ~0.03 us."""
 _SAME_ALTITUDE_M = 1e-3
 """Takeoff altitudes closer than this are the same request (retransmission)."""

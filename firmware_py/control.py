@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass, field
 
 from .config import VehicleConfig
+from .mixer import NO_SATURATION
 from .pid import Pid, PidParams
 
 __all__ = [
@@ -47,9 +48,10 @@ REPORT_UNITS = {
 
 _DEG = 180.0 / math.pi
 _MIN_TILT_COS = 0.5  # tilt compensation stops growing beyond 60 degrees
+_NO_LIMITS = (False, False, False)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Setpoint:
     """What the commander asks the controllers for (SI units, radians).
 
@@ -259,22 +261,26 @@ class AttitudeController:
         return out[0], out[1], out[2]
 
     def _cascade(self, sp, euler_rad, rates, dt_s, limits_upper, limits_lower):
+        """Angle P -> rate PID per axis (unrolled: this runs every control cycle)."""
         g = self.gains
         roll, pitch, yaw = euler_rad
-        errors = (sp.roll_rad - roll, sp.pitch_rad - pitch, _wrap_pi(sp.yaw_rad - yaw))
-        out = []
-        for axis in range(3):
-            lim = g.max_rate_rad_s[axis]
-            if axis == 2 and sp.yaw_rate_rad_s is not None:
-                rate_sp = sp.yaw_rate_rad_s
-            else:
-                rate_sp = g.angle_p_1_s[axis] * errors[axis]
-            rate_sp = _clamp(rate_sp, -lim, lim)
-            accel = self.pids[axis].update(
-                rate_sp, rates[axis], dt_s, limits_upper[axis], limits_lower[axis]
-            )
-            out.append(accel * self.inertia[axis])
-        return out[0], out[1], out[2]
+        kp, lim, inertia = g.angle_p_1_s, g.max_rate_rad_s, self.inertia
+        pid_roll, pid_pitch, pid_yaw = self.pids
+        m = lim[0]
+        v = kp[0] * (sp.roll_rad - roll)
+        v = -m if v < -m else (m if v > m else v)
+        u_roll = pid_roll.update(v, rates[0], dt_s, limits_upper[0], limits_lower[0])
+        m = lim[1]
+        v = kp[1] * (sp.pitch_rad - pitch)
+        v = -m if v < -m else (m if v > m else v)
+        u_pitch = pid_pitch.update(v, rates[1], dt_s, limits_upper[1], limits_lower[1])
+        m = lim[2]
+        v = sp.yaw_rate_rad_s
+        if v is None:
+            v = kp[2] * _wrap_pi(sp.yaw_rad - yaw)
+        v = -m if v < -m else (m if v > m else v)
+        u_yaw = pid_yaw.update(v, rates[2], dt_s, limits_upper[2], limits_lower[2])
+        return u_roll * inertia[0], u_pitch * inertia[1], u_yaw * inertia[2]
 
 
 class Controller:
@@ -302,8 +308,8 @@ class Controller:
         """
         roll, pitch, _ = euler_rad
         tilt_cos = math.cos(roll) * math.cos(pitch)
-        if limits is None:
-            up = lo = (False, False, False)
+        if limits is None or limits is NO_SATURATION:  # the mixer's interned "none"
+            up = lo = _NO_LIMITS
             t_up = t_lo = False
         else:
             up = (limits.roll_upper, limits.pitch_upper, limits.yaw_upper)

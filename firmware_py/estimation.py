@@ -944,7 +944,8 @@ class Estimator:
                 att.set_gyro_bias(bias)
         att.update(dt, imu.gyro_frd_rad_s, imu.accel_frd_m_s2,
                    None if mag is None else mag.field_frd_gauss)
-        if not att.initialised:
+        # The filters' own fields below, not their properties: this runs every cycle.
+        if not att._initialised:
             return None, None
         t = imu.time_us
         gps = self._pending_gps
@@ -957,6 +958,6 @@ class Estimator:
         alt.update(dt, att.accel_down_m_s2, baro)
         if gps is not None:
             alt.update_gps_climb(-gps.vel_ned_m_s[2])
-        if alt.initialised:
-            self._altitude = AltitudeEstimate(t, alt.altitude_m, alt.climb_rate_m_s)
+        if alt._initialised:
+            self._altitude = AltitudeEstimate(t, alt._h, alt._v)
         return self._attitude, self._altitude

@@ -167,23 +167,6 @@ class DetectorInputs:
                    None if accel_frd_m_s2 is None else _vec3(accel_frd_m_s2))
 
 
-class _Timer:
-    """How long a condition has held, in sensor time."""
-
-    __slots__ = ("since_us",)
-
-    def __init__(self) -> None:
-        self.since_us: int | None = None
-
-    def held_s(self, condition: bool, time_us: int) -> float:
-        if not condition:
-            self.since_us = None
-            return -1.0
-        if self.since_us is None:
-            self.since_us = time_us
-        return (time_us - self.since_us) / 1e6
-
-
 class FailureDetector:
     """Watches each control cycle for a motor failure, a loss of control or an impact.
 
@@ -192,6 +175,13 @@ class FailureDetector:
     rotor_positions_frd_m : sequence of (x, y[, z])
         The rotors' positions in ESC output order [m], as the mixer has them.
     params : FailureDetectorParams, optional
+
+    Notes
+    -----
+    The control loop calls :meth:`observe` with the cycle's numbers (no
+    :class:`DetectorInputs` is built in the cycle); :meth:`update` takes the same values
+    as one record. A condition's timer holds the sensor time it began [us] (None: not
+    holding).
     """
 
     def __init__(self, rotor_positions_frd_m: Sequence[Sequence[float]],
@@ -211,94 +201,168 @@ class FailureDetector:
 
     def reset(self) -> None:
         """Forget every detection and timer (on disarm, or a new flight)."""
-        self._tilt = _Timer()
-        self._error = _Timer()
-        self._yaw = _Timer()
-        self._motor = [_Timer() for _ in self._arms]
+        self._stop_timers()
         self.status = DetectorStatus()
+
+    def _stop_timers(self) -> None:
+        self._tilt_us: int | None = None
+        self._error_us: int | None = None
+        self._yaw_us: int | None = None
+        self._motor_us: list[int | None] = [None] * len(self._arms)
+        self._motor_timing = False  # a motor timer holds a start time
 
     def update(self, u: DetectorInputs) -> DetectorStatus:
         """Check one cycle's inputs; the (latched) detections so far."""
         if not u.armed:
-            for t in (self._tilt, self._error, self._yaw, *self._motor):
-                t.since_us = None
+            self._stop_timers()
             return self.status
-        if not _finite(u):
+        return self.observe(u.time_us, u.roll_rad, u.pitch_rad, u.rates_frd_rad_s,
+                            u.attitude_sp_rad, u.motor_commands, u.saturated, u.altitude_m,
+                            u.climb_rate_m_s, u.accel_frd_m_s2)
+
+    def observe(self, time_us: int, roll_rad: float, pitch_rad: float,
+                rates_frd_rad_s: Sequence[float], attitude_sp_rad: Sequence[float] | None,
+                motor_commands: Sequence[float], saturated: bool, altitude_m: float,
+                climb_rate_m_s: float, accel_frd_m_s2: Sequence[float] | None = None,
+                ) -> DetectorStatus:
+        """Check one armed cycle, given as the fields of :class:`DetectorInputs`
+        (the control loop's call); the (latched) detections so far. A cycle with a
+        value that is not finite is skipped.
+
+        The common case (nothing near a limit, no timer running) is a handful of
+        comparisons; each check runs in full only when its condition holds or its timer
+        is running."""
+        p_rate, q_rate, yaw_rate = rates_frd_rad_s
+        total = roll_rad + pitch_rad + p_rate + q_rate + yaw_rate + altitude_m + (
+            climb_rate_m_s + sum(motor_commands))
+        if accel_frd_m_s2 is None:
+            force = 0.0
+        else:
+            ax, ay, az = accel_frd_m_s2
+            total += ax + ay + az
+            force = math.sqrt(ax * ax + ay * ay + az * az)
+        if total - total != 0.0 and not _all_finite(  # NaN or inf, or only an overflow
+                (roll_rad, pitch_rad, p_rate, q_rate, yaw_rate, altitude_m, climb_rate_m_s,
+                 *(accel_frd_m_s2 or ()), *motor_commands)):
             return self.status
-        self._check_motors(u)
-        self._check_control(u)
-        self._check_impact(u)
+        p = self.params
+        a_roll = roll_rad if roll_rad >= 0.0 else -roll_rad
+        a_pitch = pitch_rad if pitch_rad >= 0.0 else -pitch_rad
+        tilt = a_roll if a_roll >= a_pitch else a_pitch
+        if attitude_sp_rad is not None:
+            e_roll = roll_rad - attitude_sp_rad[0]
+            e_pitch = pitch_rad - attitude_sp_rad[1]
+            if len(motor_commands) != len(self._arms):
+                self._stop_motor_timers()
+            elif self._motor_timing or max(motor_commands) >= p.motor_saturated_command:
+                self._check_motors(time_us, e_roll, e_pitch, motor_commands)
+            if saturated or self._error_us is not None:
+                self._check_error(time_us, e_roll, e_pitch, saturated)
+        else:
+            self._stop_motor_timers()
+        if tilt > p.max_tilt_rad or self._tilt_us is not None:
+            self._check_tilt(time_us, tilt)
+        if yaw_rate > p.max_yaw_rate_rad_s or -yaw_rate > p.max_yaw_rate_rad_s or (
+                self._yaw_us is not None):
+            self._check_yaw(time_us, yaw_rate if yaw_rate >= 0.0 else -yaw_rate)
+        if force > p.impact_accel_m_s2 or altitude_m < p.near_ground_m:
+            self._check_impact(time_us, tilt, force, altitude_m, climb_rate_m_s)
         return self.status
 
-    def _latch(self, kind: FailureKind, onset_us: int | None, u: DetectorInputs,
+    def _latch(self, kind: FailureKind, onset_us: int | None, time_us: int,
                reason: str, motor: int | None = None) -> None:
         if self.status.first(kind) is not None:
             return
-        det = Detection(kind, u.time_us if onset_us is None else onset_us, u.time_us,
+        det = Detection(kind, time_us if onset_us is None else onset_us, time_us,
                         motor, reason)
         self.status = DetectorStatus((*self.status.detections, det))
 
-    def _check_motors(self, u: DetectorInputs) -> None:
+    def _stop_motor_timers(self) -> None:
+        if self._motor_timing:
+            self._motor_us = [None] * len(self._arms)
+            self._motor_timing = False
+
+    def _check_motors(self, time_us: int, e_roll: float, e_pitch: float,
+                      commands: Sequence[float]) -> None:
+        """A motor at full whose corner sags (see the module docstring)."""
         p = self.params
-        if u.attitude_sp_rad is None or len(u.motor_commands) != len(self._arms):
-            for t in self._motor:
-                t.since_us = None
-            return
-        e_roll = u.roll_rad - u.attitude_sp_rad[0]
-        e_pitch = u.pitch_rad - u.attitude_sp_rad[1]
-        for i, ((x, y), cmd, timer) in enumerate(zip(self._arms, u.motor_commands,
-                                                     self._motor)):
+        full, sag_limit = p.motor_saturated_command, p.motor_sag_rad
+        timers = self._motor_us
+        timing = False
+        for i, (x, y) in enumerate(self._arms):
+            cmd = commands[i]
             sag = y * e_roll - x * e_pitch
-            held = timer.held_s(cmd >= p.motor_saturated_command and sag > p.motor_sag_rad,
-                                u.time_us)
+            if not (cmd >= full and sag > sag_limit):
+                timers[i] = None
+                continue
+            since = timers[i]
+            if since is None:
+                timers[i] = since = time_us
+            timing = True
+            held = (time_us - since) / 1e6
             if held >= p.motor_time_s:
-                self._latch(FailureKind.MOTOR_FAILURE, timer.since_us, u,
+                self._latch(FailureKind.MOTOR_FAILURE, since, time_us,
                             f"motor {i + 1} at {cmd:.2f} for {held:.2f} s, its corner "
                             f"{math.degrees(sag):.0f} deg low", motor=i)
+        self._motor_timing = timing
 
-    def _check_control(self, u: DetectorInputs) -> None:
+    def _check_error(self, time_us: int, e_roll: float, e_pitch: float,
+                     saturated: bool) -> None:
+        """An attitude error beyond the limit with the mixer saturated."""
         p = self.params
-        tilt = max(abs(u.roll_rad), abs(u.pitch_rad))
-        if self._tilt.held_s(tilt > p.max_tilt_rad, u.time_us) >= p.tilt_time_s:
-            self._latch(FailureKind.LOSS_OF_CONTROL, self._tilt.since_us, u,
+        a_roll = e_roll if e_roll >= 0.0 else -e_roll
+        a_pitch = e_pitch if e_pitch >= 0.0 else -e_pitch
+        err = a_roll if a_roll >= a_pitch else a_pitch
+        since = self._error_us = _held_since(
+            self._error_us, saturated and err > p.max_attitude_error_rad, time_us)
+        held = -1.0 if since is None else (time_us - since) / 1e6
+        if held >= p.attitude_error_time_s:
+            self._latch(FailureKind.LOSS_OF_CONTROL, since, time_us,
+                        f"attitude error {math.degrees(err):.0f} deg with the "
+                        f"motors saturated for {held:.2f} s")
+
+    def _check_tilt(self, time_us: int, tilt: float) -> None:
+        p = self.params
+        since = self._tilt_us = _held_since(self._tilt_us, tilt > p.max_tilt_rad, time_us)
+        if since is not None and (time_us - since) / 1e6 >= p.tilt_time_s:
+            self._latch(FailureKind.LOSS_OF_CONTROL, since, time_us,
                         f"tilt {math.degrees(tilt):.0f} deg beyond "
                         f"{math.degrees(p.max_tilt_rad):.0f} deg")
-        if u.attitude_sp_rad is not None:
-            err = max(abs(u.roll_rad - u.attitude_sp_rad[0]),
-                      abs(u.pitch_rad - u.attitude_sp_rad[1]))
-            held = self._error.held_s(err > p.max_attitude_error_rad and u.saturated,
-                                      u.time_us)
-            if held >= p.attitude_error_time_s:
-                self._latch(FailureKind.LOSS_OF_CONTROL, self._error.since_us, u,
-                            f"attitude error {math.degrees(err):.0f} deg with the "
-                            f"motors saturated for {held:.2f} s")
-        yaw_rate = abs(u.rates_frd_rad_s[2])
-        if self._yaw.held_s(yaw_rate > p.max_yaw_rate_rad_s, u.time_us) >= p.yaw_rate_time_s:
-            self._latch(FailureKind.LOSS_OF_CONTROL, self._yaw.since_us, u,
+
+    def _check_yaw(self, time_us: int, yaw_rate: float) -> None:
+        p = self.params
+        since = self._yaw_us = _held_since(self._yaw_us, yaw_rate > p.max_yaw_rate_rad_s,
+                                           time_us)
+        if since is not None and (time_us - since) / 1e6 >= p.yaw_rate_time_s:
+            self._latch(FailureKind.LOSS_OF_CONTROL, since, time_us,
                         f"yaw rate {math.degrees(yaw_rate):.0f} deg/s beyond "
                         f"{math.degrees(p.max_yaw_rate_rad_s):.0f} deg/s")
 
-    def _check_impact(self, u: DetectorInputs) -> None:
+    def _check_impact(self, time_us: int, tilt: float, force: float, altitude_m: float,
+                      climb_rate_m_s: float) -> None:
         p = self.params
-        f = 0.0 if u.accel_frd_m_s2 is None else math.sqrt(sum(a * a for a in u.accel_frd_m_s2))
-        if f > p.impact_accel_m_s2:
-            self._latch(FailureKind.IMPACT, None, u,
-                        f"specific force {f:.0f} m/s^2 ({f / 9.80665:.1f} g)")
+        if force > p.impact_accel_m_s2:
+            self._latch(FailureKind.IMPACT, None, time_us,
+                        f"specific force {force:.0f} m/s^2 ({force / 9.80665:.1f} g)")
             return
-        near = u.altitude_m < p.near_ground_m
-        tilt = max(abs(u.roll_rad), abs(u.pitch_rad))
-        if near and -u.climb_rate_m_s > p.impact_descent_rate_m_s:
-            self._latch(FailureKind.IMPACT, None, u,
-                        f"descending at {-u.climb_rate_m_s:.1f} m/s at "
-                        f"{u.altitude_m:.2f} m")
-        elif near and tilt > p.max_tilt_rad:
-            self._latch(FailureKind.IMPACT, None, u,
-                        f"tilted {math.degrees(tilt):.0f} deg at {u.altitude_m:.2f} m")
+        if altitude_m >= p.near_ground_m:
+            return
+        if -climb_rate_m_s > p.impact_descent_rate_m_s:
+            self._latch(FailureKind.IMPACT, None, time_us,
+                        f"descending at {-climb_rate_m_s:.1f} m/s at {altitude_m:.2f} m")
+        elif tilt > p.max_tilt_rad:
+            self._latch(FailureKind.IMPACT, None, time_us,
+                        f"tilted {math.degrees(tilt):.0f} deg at {altitude_m:.2f} m")
 
 
-def _finite(u: DetectorInputs) -> bool:
-    values = (u.roll_rad, u.pitch_rad, *u.rates_frd_rad_s, u.altitude_m, u.climb_rate_m_s,
-              *(u.accel_frd_m_s2 or ()), *u.motor_commands)
+def _held_since(since_us: int | None, condition: bool, time_us: int) -> int | None:
+    """A condition's timer after this cycle: its start [us], None when it does not hold."""
+    if not condition:
+        return None
+    return time_us if since_us is None else since_us
+
+
+def _all_finite(values: Sequence[float]) -> bool:
     return all(math.isfinite(v) for v in values)
 
 

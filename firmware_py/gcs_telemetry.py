@@ -159,29 +159,33 @@ class TelemetryMixin:
             0, self.stats.malformed & 0xFFFF, 0, 0, 0, 0, 0, 0, 0)
 
     def _sensor_bits(self) -> tuple[int, int, int]:
+        """SYS_STATUS's present, enabled and health bits (PX4's meaning): a part's
+        health bit is cleared while the flight controller finds it unhealthy
+        (:meth:`FlightController.health`: a rejected or silent sensor, a failed motor,
+        a loss of control, every sensor while the plant is lost); the controllers are
+        enabled while armed; the pre-arm bit says whether arming would be accepted."""
         fc = self.fc
-        h = fc.intake.health
+        h = fc.health()
         armed = fc.commander.armed
-        converged = fc.estimator.attitude_filter.converged
+        gps_seen = self._gps is not None
         rc_seen = self._rc_last is not None
         rc_ok = rc_seen and not self.rc_lost()
-        prearm_ok = fc.commander.armed or fc.commander.arming_refusal() is None
+        prearm_ok = armed or fc.arming_refusal() is None
+        battery_seen = self._battery[0] is not None
         items = (  # (bit, present, enabled, healthy)
-            (M.MAV_SYS_STATUS_SENSOR_3D_GYRO, True, True, h.gyro.healthy),
-            (M.MAV_SYS_STATUS_SENSOR_3D_ACCEL, True, True, h.accel.healthy),
-            (M.MAV_SYS_STATUS_SENSOR_3D_MAG, True, True, h.mag.healthy),
-            (M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE, True, True, h.baro.healthy),
-            (M.MAV_SYS_STATUS_SENSOR_GPS, self._gps is not None, self._gps is not None,
-             h.gps.healthy),
-            (M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL, True, armed, True),
-            (M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION, True, armed, True),
+            (M.MAV_SYS_STATUS_SENSOR_3D_GYRO, True, True, h.gyro),
+            (M.MAV_SYS_STATUS_SENSOR_3D_ACCEL, True, True, h.accel),
+            (M.MAV_SYS_STATUS_SENSOR_3D_MAG, True, True, h.mag),
+            (M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE, True, True, h.baro),
+            (M.MAV_SYS_STATUS_SENSOR_GPS, gps_seen, gps_seen, h.gps),
+            (M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL, True, armed, h.attitude_control),
+            (M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION, True, armed, h.attitude_control),
             (M.MAV_SYS_STATUS_SENSOR_YAW_POSITION, True, armed, True),
             (M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL, True, armed, True),
-            (M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS, True, armed, True),
+            (M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS, True, armed, h.motors),
             (M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER, rc_seen, rc_seen, rc_ok),
-            (M.MAV_SYS_STATUS_AHRS, True, True, converged),
-            (M.MAV_SYS_STATUS_SENSOR_BATTERY, self._battery[0] is not None,
-             self._battery[0] is not None, True),
+            (M.MAV_SYS_STATUS_AHRS, True, True, h.ahrs),
+            (M.MAV_SYS_STATUS_SENSOR_BATTERY, battery_seen, battery_seen, True),
             (M.MAV_SYS_STATUS_PREARM_CHECK, True, True, prearm_ok),
         )
         present = enabled = health = 0

@@ -36,22 +36,28 @@ from .commander import (
     CommandResult,
     FailureAction,
     FlightMode,
+    MavResult,
     VehicleState,
 )
 from .config import VehicleConfig
 from .control import Controller, GainSet, Setpoint
 from .estimation import Estimator, EstimatorParams
-from .failure_detector import (
-    DetectorInputs,
-    DetectorStatus,
-    FailureDetector,
-    FailureDetectorParams,
-)
+from .failure_detector import DetectorStatus, FailureDetector, FailureDetectorParams
+from .health import VehicleHealth, vehicle_health
 from .intake import IntakeParams, SensorIntake
 from .messages import AltitudeEstimate, AttitudeEstimate, GpsSample
-from .mixer import Mixer, MixerOutput
+from .mixer import NO_SATURATION, Mixer, MixerOutput
 
 __all__ = ["ActuatorOutput", "FlightController", "LoopParams", "Sticks"]
+
+# The enum members the cycle compares with, as module constants: on CPython 3.11 looking
+# a member up on its Enum class costs ~0.16 us, a module global ~0.03 us, and a cycle
+# makes up to ten such comparisons.
+_GUIDED, _TAKEOFF, _LAND = FlightMode.GUIDED, FlightMode.TAKEOFF, FlightMode.LAND
+_STABILIZE, _ALT_HOLD = FlightMode.STABILIZE, FlightMode.ALT_HOLD
+_ARMED, _FLYING = VehicleState.ARMED, VehicleState.FLYING
+_FAILURE_DISABLED = FailureAction.DISABLED
+_SIM_LOST_REFUSAL = "no sensor data (simulator lost)"
 
 
 @dataclass(frozen=True)
@@ -95,7 +101,7 @@ class Sticks:
     yaw: float = 0.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ActuatorOutput:
     """What one cycle sends to the motors."""
 
@@ -160,6 +166,7 @@ class FlightController:
         self._detector_armed = False
         self.sticks: Sticks | None = None
         self.rc_lost = False
+        self.sim_lost = False
         self._gcs_links: dict[object, bool] = {}
         self.malformed = 0
         self.guided = Setpoint(altitude_m=0.0)
@@ -188,6 +195,13 @@ class FlightController:
         if bool(lost) != self.rc_lost:
             self._commander_due = True
         self.rc_lost = bool(lost)
+
+    def set_sim_lost(self, lost: bool) -> None:
+        """The plant's sensor stream stopped (True) or is back (False), measured by the
+        shell in wall time. Meanwhile every sensor counts as unhealthy (:meth:`health`,
+        SYS_STATUS; the intake only judges the samples that arrive) and arming is
+        refused."""
+        self.sim_lost = bool(lost)
 
     def set_gcs_lost(self, lost: bool, source: object = None) -> None:
         """A ground-station link's heartbeat timed out (True) or is fresh (False),
@@ -231,8 +245,19 @@ class FlightController:
             self.estimator.update_gps(accepted)
 
     def arm(self, force: bool = False) -> CommandResult:
+        """Arm (see :meth:`Commander.request_arm`); refused, even forced, while the plant
+        is lost (nothing can fly without sensor data)."""
+        if self.sim_lost and not self.commander.armed:
+            return CommandResult(False, f"Arming denied: {_SIM_LOST_REFUSAL}",
+                                 MavResult.TEMPORARILY_REJECTED)
         self._commander_due = True
         return self.commander.request_arm(force)
+
+    def arming_refusal(self) -> str | None:
+        """Why an arm request would be refused now (None: it would be accepted)."""
+        if self.sim_lost and not self.commander.armed:
+            return _SIM_LOST_REFUSAL
+        return self.commander.arming_refusal()
 
     def disarm(self, force: bool = False) -> CommandResult:
         self._commander_due = True
@@ -258,6 +283,13 @@ class FlightController:
     @property
     def altitude(self) -> AltitudeEstimate | None:
         return self.estimator.altitude
+
+    def health(self) -> VehicleHealth:
+        """What is healthy now, for SYS_STATUS (see :mod:`firmware_py.health`)."""
+        return vehicle_health(
+            self.intake.health, ahrs_converged=self.estimator.attitude_filter.converged,
+            baro_in_use=not self.estimator.altitude_filter.baro_fallback,
+            failures=self.detector.status, sim_lost=self.sim_lost)
 
     @property
     def failures(self) -> DetectorStatus:
@@ -303,16 +335,15 @@ class FlightController:
             self.detector.reset()  # a new flight starts with no detections
             self._reported = 0
         self._detector_armed = status.armed
-        entered_guided = status.mode is FlightMode.GUIDED and self._prev_mode is not (
-            FlightMode.GUIDED)
+        entered_guided = status.mode is _GUIDED and self._prev_mode is not _GUIDED
         self._prev_mode = status.mode
         if not status.armed or att is None or alt is None:
             return self._idle(result.time_us, armed=status.armed)
-        if status.state is VehicleState.ARMED and not self._wants_to_fly(status):
+        if status.state is _ARMED and not self._wants_to_fly(status):
             return self._idle(result.time_us, armed=True)
         if result.imu is None and self._last_mix is not None:
             return self._last_output  # no new attitude: hold the output (IMU failsafe)
-        if status.mode is FlightMode.GUIDED and status.state is VehicleState.FLYING:
+        if status.mode is _GUIDED and status.state is _FLYING:
             self._fly_guided(status, att, alt, entered_guided)
         if status.failsafe_hold:
             sp = self._failsafe_setpoint(att, alt)
@@ -334,12 +365,15 @@ class FlightController:
     def _watch_failures(self, result, att, alt, sp: Setpoint, mix: MixerOutput) -> None:
         """Run the failure detector on this cycle; hand new detections to the commander."""
         p = self.commander.params
-        if p.failure_action is FailureAction.DISABLED and not p.impact_disarms:
+        if p.failure_action is _FAILURE_DISABLED and not p.impact_disarms:
             return
         imu = result.imu
-        status = self.detector.update(DetectorInputs.from_cycle(
-            result.time_us, True, att, alt, sp, mix,
-            imu.accel_frd_m_s2 if imu is not None else None))
+        limits = mix.limits  # interned: NO_SATURATION is the unsaturated case
+        status = self.detector.observe(
+            result.time_us, att.roll_rad, att.pitch_rad, att.rates_frd_rad_s,
+            (sp.roll_rad, sp.pitch_rad), mix.commands,
+            limits is not NO_SATURATION and limits != NO_SATURATION, alt.altitude_m,
+            alt.climb_rate_m_s, None if imu is None else imu.accel_frd_m_s2)
         detections = status.detections
         if len(detections) > self._reported:
             for detection in detections[self._reported:]:
@@ -354,7 +388,7 @@ class FlightController:
         just after a switch) holding the current altitude (the take-off target while
         taking off) and heading, which is what entering GUIDED would do."""
         att, alt, status = self.attitude, self.altitude, self.status
-        if (self._prev_mode is FlightMode.GUIDED or not self._guided_flown or att is None
+        if (self._prev_mode is _GUIDED or not self._guided_flown or att is None
                 or alt is None or status is None):
             return self.guided
         return _hold(status, att, alt)
@@ -384,16 +418,16 @@ class FlightController:
     def _wants_to_fly(self, status: CommanderOutput) -> bool:
         """On the ground and armed: does the mode ask for thrust?"""
         mode = status.mode
-        if mode in (FlightMode.TAKEOFF,):
+        if mode is _TAKEOFF:
             return True
-        if mode is FlightMode.GUIDED:
+        if mode is _GUIDED:
             return self.guided.altitude_m is None or self.guided.altitude_m > 0.05
         s = None if self.rc_lost else self.sticks
         if s is None:
             return False
-        if mode is FlightMode.STABILIZE:
+        if mode is _STABILIZE:
             return s.throttle > 0.05
-        if mode is FlightMode.ALT_HOLD:
+        if mode is _ALT_HOLD:
             return s.throttle > 0.5 + self.params.throttle_deadband
         return False
 
@@ -440,15 +474,15 @@ class FlightController:
     # Set-points per mode -------------------------------------------------------------
     def _setpoint(self, status: CommanderOutput, att, alt, dt: float) -> Setpoint:
         mode = status.mode
-        if mode is FlightMode.GUIDED:
+        if mode is _GUIDED:
             self._hold_yaw_rad = None  # a later LAND or hold keeps the heading of then
             return self._guided_setpoint(dt)
-        if mode is FlightMode.TAKEOFF:
+        if mode is _TAKEOFF:
             return self._takeoff_setpoint(status, att, alt, dt)
-        if mode is FlightMode.LAND and status.failure_descent:  # level, no heading to hold
+        if mode is _LAND and status.failure_descent:  # level, no heading to hold
             rate = self.commander.params.failure_descent_rate_m_s
             return Setpoint(altitude_m=None, climb_rate_m_s=-rate, yaw_rad=att.yaw_rad)
-        if mode is FlightMode.LAND:
+        if mode is _LAND:
             yaw = self._hold_yaw(att.yaw_rad)
             rate = self.commander.params.land_descent_rate_m_s
             return Setpoint(altitude_m=None, climb_rate_m_s=-rate, yaw_rad=yaw)
@@ -490,32 +524,34 @@ class FlightController:
     def _stick_setpoint(self, mode: FlightMode, att, alt) -> Setpoint:
         p = self.params
         s = self.sticks
-        if s is None or (self.rc_lost and mode is FlightMode.ALT_HOLD):
-            s = Sticks(throttle=0.5 if mode is FlightMode.ALT_HOLD else 0.0)  # centred
-        roll = _clamp1(s.roll) * p.max_tilt_rad
-        pitch = -_clamp1(s.pitch) * p.max_tilt_rad
-        yaw_rate = _clamp1(s.yaw) * p.max_yaw_rate_rad_s
-        if abs(s.yaw) > 0.02:
-            self._hold_yaw_rad = None
-            yaw_kwargs = dict(yaw_rate_rad_s=yaw_rate)
+        if s is None or (self.rc_lost and mode is _ALT_HOLD):  # centred
+            throttle, roll_in, pitch_in, yaw_in = (
+                0.5 if mode is _ALT_HOLD else 0.0), 0.0, 0.0, 0.0
         else:
-            yaw_kwargs = dict(yaw_rad=self._hold_yaw(att.yaw_rad))
-        if mode is FlightMode.STABILIZE:
-            return Setpoint(throttle=min(max(s.throttle, 0.0), 1.0), roll_rad=roll,
-                            pitch_rad=pitch, **yaw_kwargs)
+            throttle, roll_in, pitch_in, yaw_in = s.throttle, s.roll, s.pitch, s.yaw
+        roll = _clamp1(roll_in) * p.max_tilt_rad
+        pitch = -_clamp1(pitch_in) * p.max_tilt_rad
+        yaw_rad: float = 0.0
+        yaw_rate: float | None = None
+        if abs(yaw_in) > 0.02:
+            self._hold_yaw_rad = None
+            yaw_rate = _clamp1(yaw_in) * p.max_yaw_rate_rad_s
+        else:
+            yaw_rad = self._hold_yaw(att.yaw_rad)
+        throttle = min(max(throttle, 0.0), 1.0)
+        if mode is _STABILIZE:
+            return Setpoint(0.0, 0.0, roll, pitch, yaw_rad, yaw_rate, throttle)
         # ALT_HOLD: throttle stick -> climb rate outside the dead-band, hold inside it.
-        offset = min(max(s.throttle, 0.0), 1.0) - 0.5
+        offset = throttle - 0.5
         band = p.throttle_deadband
         if abs(offset) <= band:
             if self._hold_alt_m is None:
                 self._hold_alt_m = alt.altitude_m
-            return Setpoint(altitude_m=self._hold_alt_m, roll_rad=roll, pitch_rad=pitch,
-                            **yaw_kwargs)
+            return Setpoint(self._hold_alt_m, 0.0, roll, pitch, yaw_rad, yaw_rate, None)
         self._hold_alt_m = None
         scale = (abs(offset) - band) / (0.5 - band)
         rate = scale * (p.max_climb_rate_m_s if offset > 0 else -p.max_descent_rate_m_s)
-        return Setpoint(altitude_m=None, climb_rate_m_s=rate, roll_rad=roll, pitch_rad=pitch,
-                        **yaw_kwargs)
+        return Setpoint(None, rate, roll, pitch, yaw_rad, yaw_rate, None)
 
 
 def _hold(status: CommanderOutput, att: AttitudeEstimate, alt: AltitudeEstimate) -> Setpoint:

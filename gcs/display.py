@@ -73,11 +73,21 @@ def status_lines(state: VehicleState, now_s: float, *, system: int | None = None
         f"   GPS {fix}, {_num(s.gps_satellites, 'd')} sats, hdop {_num(s.gps_hdop, '.1f')}",
         f"throttle {_num(s.throttle_pct, '.0f', ' %')}   motors "
         + (" ".join(str(v) for v in s.motor_outputs_us) + " us" if s.motor_outputs_us else "-"),
+        _health_line(s),
     ]
     shown = s.texts[-texts:] if texts > 0 else ()
     lines.append("messages:" + ("" if shown else " -"))
     lines += [f"  [{t.severity_name}] {t.text}" for t in shown]
     return lines
+
+
+def _health_line(s: VehicleState) -> str:
+    """``health: all OK``, ``health: unhealthy gyro, accel, AHRS`` (SYS_STATUS), or
+    ``health: -`` before the first SYS_STATUS."""
+    bad = s.unhealthy_sensors
+    if bad is None:
+        return "health: -"
+    return "health: " + ("unhealthy " + ", ".join(bad) if bad else "all OK")
 
 
 def _cell(value: Any) -> str:

@@ -12,7 +12,8 @@ Messages used: HEARTBEAT (mode, armed, system status, heartbeat time), SYS_STATU
 LOCAL_POSITION_NED, GLOBAL_POSITION_INT (relative and AMSL altitude, lat/lon), GPS_RAW_INT,
 VFR_HUD (climb, throttle, ground speed), SERVO_OUTPUT_RAW (first four outputs),
 BATTERY_STATUS, STATUSTEXT (chunked texts joined by id), ATTITUDE_TARGET and
-POSITION_TARGET_LOCAL_NED (set-points, when the vehicle streams them).
+POSITION_TARGET_LOCAL_NED (set-points, when the vehicle streams them). SYS_STATUS also
+gives the sensor and controller health bits.
 """
 
 from __future__ import annotations
@@ -38,6 +39,17 @@ SEVERITY_NAMES = {0: "EMERGENCY", 1: "ALERT", 2: "CRITICAL", 3: "ERROR", 4: "WAR
 SYSTEM_STATUS_NAMES = {0: "UNINIT", 1: "BOOT", 2: "CALIBRATING", 3: "STANDBY", 4: "ACTIVE",
                        5: "CRITICAL", 6: "EMERGENCY", 7: "POWEROFF", 8: "FLIGHT_TERMINATION"}
 """MAV_STATE (common.xml)."""
+SENSOR_NAMES = {
+    0x1: "gyro", 0x2: "accel", 0x4: "mag", 0x8: "baro", 0x10: "airspeed", 0x20: "GPS",
+    0x40: "optical flow", 0x80: "vision", 0x100: "laser", 0x200: "ground truth",
+    0x400: "rate control", 0x800: "attitude control", 0x1000: "yaw control",
+    0x2000: "altitude control", 0x4000: "position control", 0x8000: "motors",
+    0x10000: "RC", 0x20000: "gyro 2", 0x40000: "accel 2", 0x80000: "mag 2",
+    0x100000: "geofence", 0x200000: "AHRS", 0x400000: "terrain", 0x800000: "reverse motor",
+    0x1000000: "logging", 0x2000000: "battery", 0x4000000: "proximity", 0x8000000: "satcom",
+    0x10000000: "pre-arm checks", 0x20000000: "obstacle avoidance", 0x40000000: "propulsion",
+}
+"""MAV_SYS_STATUS_SENSOR bits (common.xml) by the short name the status shows."""
 _TEXT_CHUNK = 50  # STATUSTEXT.text length: a shorter chunk ends a multi-chunk text
 _UINT16_MAX = 65535
 _INT16_MAX = 32767
@@ -97,6 +109,8 @@ class VehicleState:
         Horizontal dilution of precision (GPS_RAW_INT.eph / 100).
     battery_voltage_v, battery_current_a, battery_remaining_pct : float or None
         Battery from SYS_STATUS (BATTERY_STATUS refines current and remaining).
+    sensors_present, sensors_enabled, sensors_health : int or None
+        SYS_STATUS ``onboard_control_sensors_*`` bits (MAV_SYS_STATUS_SENSOR).
     motor_outputs_us : tuple of int, or None
         SERVO_OUTPUT_RAW servo1..4 [us].
     target_roll_deg, target_pitch_deg, target_yaw_deg, target_altitude_m : float or None
@@ -137,6 +151,9 @@ class VehicleState:
     battery_voltage_v: float | None = None
     battery_current_a: float | None = None
     battery_remaining_pct: float | None = None
+    sensors_present: int | None = None
+    sensors_enabled: int | None = None
+    sensors_health: int | None = None
     motor_outputs_us: tuple[int, ...] | None = None
     target_roll_deg: float | None = None
     target_pitch_deg: float | None = None
@@ -183,6 +200,17 @@ class VehicleState:
             return None
         return SYSTEM_STATUS_NAMES.get(self.system_status, str(self.system_status))
 
+    @property
+    def unhealthy_sensors(self) -> tuple[str, ...] | None:
+        """Names of the parts SYS_STATUS reports present and enabled but not healthy
+        (:data:`SENSOR_NAMES`, lowest bit first; ``()``: all healthy; None before a
+        SYS_STATUS)."""
+        if self.sensors_present is None or self.sensors_enabled is None or (
+                self.sensors_health is None):
+            return None
+        bad = self.sensors_present & self.sensors_enabled & ~self.sensors_health
+        return tuple(SENSOR_NAMES.get(1 << b, f"bit {b}") for b in range(32) if bad >> b & 1)
+
     def heartbeat_age_s(self, now_s: float) -> float:
         """Seconds since the last heartbeat (inf when none came)."""
         return math.inf if self.heartbeat_time_s is None else now_s - self.heartbeat_time_s
@@ -218,6 +246,10 @@ def _heartbeat(s: VehicleState, m: Any, now: float) -> dict:
 
 def _sys_status(s: VehicleState, m: Any, now: float) -> dict:
     out: dict[str, Any] = {}
+    for k in ("present", "enabled", "health"):
+        bits = getattr(m, f"onboard_control_sensors_{k}", None)
+        if bits is not None:
+            out[f"sensors_{k}"] = int(bits)
     if int(m.voltage_battery) != _UINT16_MAX:
         out["battery_voltage_v"] = m.voltage_battery / 1000.0
     if int(m.current_battery) >= 0:
