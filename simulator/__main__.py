@@ -17,10 +17,25 @@ import os
 import signal
 import socket
 import sys
+from collections.abc import Callable
 from types import FrameType
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, Any
 
-from .cli_args import non_negative, port, positive, triple
+from quadsitl.parent_watch import ParentWatch, add_parent_pid
+from quadsitl.process_args import (
+    OneLineErrorParser,
+    add_airframe,
+    add_busy_poll,
+    add_home,
+    add_stats,
+    add_verbose,
+    non_negative,
+    port,
+    positive,
+    triple,
+)
+
+from .cli_args import drop_rate, fault_spec
 
 if TYPE_CHECKING:  # imported where used, after the options are checked
     from .hil_server import HilServer
@@ -30,44 +45,13 @@ PROG = "quad-sim"
 TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (``quad-sim: error: ...``, exit 2)."""
-
-    def error(self, message: str) -> NoReturn:  # noqa: D102
-        self.exit(2, f"{PROG}: error: {message}\n")
-
-
-def _drop_rate(text: str) -> float:
-    v = non_negative(text)
-    if v >= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text!r}")
-    return v
-
-
-def _fault_spec(text: str) -> tuple[float, object]:
-    """``T=TABLE``: a fault (a JSON table as a scenario's ``fault``) at sim time T [s]."""
-    from .faults import fault_from_dict
-
-    at, sep, table = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(
-            f'expected T=JSON, e.g. 5=\'{{"kind": "motor", "index": 0}}\', got {text!r}')
-    t = non_negative(at)
-    try:
-        return t, fault_from_dict(json.loads(table))
-    except json.JSONDecodeError as exc:
-        raise argparse.ArgumentTypeError(f"fault at {t:g} s: not JSON: {exc}") from None
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"fault at {t:g} s: {exc}") from None
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Quadrotor plant process: serves HIL_SENSOR/HIL_GPS to "
-                "a flight controller and flies its HIL_ACTUATOR_CONTROLS (PX4 simulator "
-                "conventions, MAVLink 2 over UDP).")
-    p.add_argument("--airframe", default="report",
-                   help="airframe preset (report, report-plus, quad250, iris) or TOML file "
-                        "(default: report)")
+    p = OneLineErrorParser(
+        prog=PROG, description="Quadrotor plant process: serves HIL_SENSOR/HIL_GPS to a "
+        "flight controller and flies its HIL_ACTUATOR_CONTROLS (PX4 simulator conventions, "
+        "MAVLink 2 over UDP).")
+    add_airframe(p, "airframe preset (report, report-plus, quad250, iris) or TOML file "
+                    "(default: report)")
     p.add_argument("--rate", type=positive, default=250.0, metavar="HZ",
                    help="HIL_SENSOR rate [Hz] (default 250)")
     p.add_argument("--gps-rate", type=positive, default=10.0, metavar="HZ",
@@ -82,9 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--turbulence", choices=TURBULENCE_LEVELS, default="none",
                    help="Dryden turbulence level (default none)")
     p.add_argument("--ground-effect", action="store_true", help="thrust gain near the ground")
-    p.add_argument("--home", type=triple, default=None, metavar="LAT,LON,ALT",
-                   help="home point: latitude, longitude [deg], altitude AMSL [m] (default "
-                        "PX4's: 47.397742,8.545594,488; the magnetic field stays that site's)")
+    add_home(p, "home point: latitude, longitude [deg], altitude AMSL [m] (default PX4's: "
+                "47.397742,8.545594,488; the magnetic field stays that site's)")
     p.add_argument("--bind", default="127.0.0.1", metavar="HOST",
                    help="address to bind (default 127.0.0.1, loopback only; 0.0.0.0 makes "
                         "the plant reachable from the network)")
@@ -94,19 +77,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--follow-any-fc", action="store_true",
                    help="talk to the latest sender of valid MAVLink (Gazebo's rule) instead of "
                         "locking onto the flight controller until it is silent for 2 s")
-    p.add_argument("--drop-rate", type=_drop_rate, default=0.0, metavar="P",
+    p.add_argument("--drop-rate", type=drop_rate, default=0.0, metavar="P",
                    help="test aid: lose this fraction of sensor datagrams sent and actuator "
                         "messages received, at random (real time; default 0)")
     p.add_argument("--drop-seed", type=int, default=0, help="seed of --drop-rate (default 0)")
-    p.add_argument("--fault", type=_fault_spec, action="append", default=[], metavar="T=JSON",
+    p.add_argument("--fault", type=fault_spec, action="append", default=[], metavar="T=JSON",
                    help="inject a fault (a scenario's fault table as JSON) at simulated time "
                         "T [s]; repeatable")
     p.add_argument("--fc-timeout", type=positive, default=0.5, metavar="S",
                    help="real time: motors off after this long without actuator messages "
                         "[s wall] (default 0.5)")
-    p.add_argument("--busy-poll-us", type=non_negative, default=300.0, metavar="US",
-                   help="lockstep: longest non-blocking poll for a reply before a blocking "
-                        "wait, adapted to the FC's reply time; 0: off (default 300)")
+    add_busy_poll(p, "lockstep: longest non-blocking poll for a reply before a blocking "
+                     "wait, adapted to the FC's reply time; 0: off (default 300)")
     p.add_argument("--battery-rate", type=non_negative, default=5.0, metavar="HZ",
                    help="BATTERY_STATUS rate [Hz of simulated time]; 0: none, as PX4's "
                         "Gazebo (default 5)")
@@ -117,11 +99,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after this much simulated time [s]")
     p.add_argument("--epoch-time", action="store_true",
                    help="time_usec from the Unix time at start instead of 0")
-    p.add_argument("--stats", default=None, metavar="FILE", help="write counters as JSON at exit")
+    add_stats(p)
+    add_parent_pid(p)
     p.add_argument("--stats-every", type=positive, default=None, metavar="S",
                    help="also rewrite --stats every S of wall time while running, with the "
                         "vehicle's position (a live view)")
-    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    add_verbose(p)
     return p
 
 
@@ -199,6 +182,21 @@ def _setup_logging(verbose: bool) -> None:
     logger.propagate = False
 
 
+def _parent_check(parent_pid: int | None) -> Callable[[float], bool] | None:
+    """The server's ``stop_check`` for ``--parent-pid`` (None without it): True, logged
+    once, when the parent has died (`quadsitl.parent_watch`)."""
+    if parent_pid is None:
+        return None
+    watch = ParentWatch(parent_pid)
+
+    def check(now_s: float) -> bool:
+        if watch.new_parent_pid is None and watch.gone(now_s):
+            logging.getLogger(PROG).warning("%s", watch.message)
+        return watch.new_parent_pid is not None
+
+    return check
+
+
 def _fail(message: str) -> int:
     print(f"{PROG}: error: {message}", file=sys.stderr, flush=True)
     return 2
@@ -219,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
                            battery_rate_hz=args.battery_rate, progress_period_s=args.progress,
                            follow_any_fc=args.follow_any_fc, drop_rate=args.drop_rate,
                            drop_seed=args.drop_seed,
-                           stats_path=args.stats if args.stats_every else None,
+                           stats_path=str(args.stats) if args.stats_every else None,
                            stats_period_s=args.stats_every or 1.0)
         if args.stats_every and not args.stats:
             raise ValueError("--stats-every needs --stats FILE")
@@ -228,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(str(exc))
     for s in (wake_r, wake_w):
         s.setblocking(False)
-    server = HilServer(plant, cfg, wake_sock=wake_r)
+    server = HilServer(plant, cfg, wake_sock=wake_r, stop_check=_parent_check(args.parent_pid))
     try:
         for at_s, fault in args.fault:
             server.schedule_fault(at_s, fault)

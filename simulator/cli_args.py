@@ -1,64 +1,40 @@
-"""Argument types shared by the process shells (``quad-sim``, ``quad-fc``): each turns a
-bad value into argparse's one-line error instead of a traceback."""
+"""Argument types of the plant process (``quad-sim``) alone; those both process shells
+take are `quadsitl.process_args`. Each turns a bad value into argparse's one-line error."""
 
 from __future__ import annotations
 
 import argparse
-import math
+import json
+from typing import TYPE_CHECKING
 
-__all__ = ["count", "non_negative", "port", "positive", "triple"]
+from quadsitl.process_args import non_negative
+
+if TYPE_CHECKING:
+    from .faults import Fault
+
+__all__ = ["drop_rate", "fault_spec"]
 
 
-def _number(text: str) -> float:
+def drop_rate(text: str) -> float:
+    """A fraction of datagrams to lose, in [0, 1)."""
+    v = non_negative(text)
+    if v >= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text!r}")
+    return v
+
+
+def fault_spec(text: str) -> tuple[float, Fault]:
+    """``T=TABLE``: a fault (a JSON table as a scenario's ``fault``) at sim time T [s]."""
+    from .faults import fault_from_dict  # numpy: loaded only when the option is given
+
+    at, sep, table = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(
+            f'expected T=JSON, e.g. 5=\'{{"kind": "motor", "index": 0}}\', got {text!r}')
+    t = non_negative(at)
     try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return v
-
-
-def positive(text: str) -> float:
-    v = _number(text)
-    if v <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return v
-
-
-def non_negative(text: str) -> float:
-    v = _number(text)
-    if v < 0.0:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return v
-
-
-def count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = 0
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return v
-
-
-def port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {v}")
-    return v
-
-
-def triple(text: str) -> tuple[float, float, float]:
-    """Three finite numbers separated by commas (N,E,D or LAT,LON,ALT)."""
-    try:
-        values = tuple(float(p) for p in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"needs three numbers separated by commas, got {text!r}")
-    return values
+        return t, fault_from_dict(json.loads(table))
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"fault at {t:g} s: not JSON: {exc}") from None
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"fault at {t:g} s: {exc}") from None

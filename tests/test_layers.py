@@ -12,7 +12,9 @@ ROOT = Path(__file__).resolve().parent.parent
 FORBIDDEN = {"socket", "time", "threading", "pymavlink", "select", "subprocess", "logging",
              "asyncio", "signal"}
 SHELLS = {
-    "simulator/__main__.py", "simulator/hil_server.py",
+    "simulator/__main__.py", "simulator/hil_server.py", "simulator/hil_codec.py",
+    "simulator/hil_commands.py", "simulator/hil_peer.py", "simulator/hil_sampler.py",
+    "simulator/hil_schedulers.py", "simulator/hil_stats.py",
     "firmware_py/__main__.py", "firmware_py/gcs_link.py", "firmware_py/hil_link.py",
     "firmware_py/gcs_wire.py", "firmware_py/gcs_telemetry.py", "firmware_py/gcs_commands.py",
     "firmware_py/gcs_services.py", "firmware_py/gcs_inputs.py", "firmware_py/tlog_recorder.py",

@@ -1,4 +1,5 @@
-"""The process shells' argument types: a bad value is a clear error, never a crash."""
+"""The plant process's own argument types (`simulator.cli_args`): a bad value is a clear
+error, never a crash."""
 
 from __future__ import annotations
 
@@ -6,13 +7,16 @@ import argparse
 
 import pytest
 
-from simulator.cli_args import count, non_negative, port, positive, triple
+from simulator.cli_args import drop_rate, fault_spec
+from simulator.faults import MotorFault
 
 
 @pytest.mark.parametrize("fn, text, message", [
-    (positive, "0", "positive"), (positive, "nan", "finite"), (positive, "x", "not a number"),
-    (non_negative, "-1", ">= 0"), (count, "0", ">= 1"), (port, "70000", "0..65535"),
-    (triple, "1,2", "three numbers"), (triple, "1,inf,2", "three numbers"),
+    (drop_rate, "1", r"\[0, 1\)"), (drop_rate, "-0.1", ">= 0"), (drop_rate, "x", "not a number"),
+    (fault_spec, '{"kind": "motor"}', "expected T=JSON"),
+    (fault_spec, "5={kind", "fault at 5 s: not JSON"),
+    (fault_spec, '-1={"kind": "motor", "index": 0}', ">= 0"),
+    (fault_spec, '2={"kind": "warp"}', "fault at 2 s:"),
 ])
 def test_bad_values_are_refused_with_a_reason(fn, text, message):
     with pytest.raises(argparse.ArgumentTypeError, match=message):
@@ -20,5 +24,7 @@ def test_bad_values_are_refused_with_a_reason(fn, text, message):
 
 
 def test_good_values_pass():
-    assert positive("2.5") == 2.5 and non_negative("0") == 0.0 and count("3") == 3
-    assert port("4560") == 4560 and triple("47.4,8.5,488") == (47.4, 8.5, 488.0)
+    assert drop_rate("0") == 0.0 and drop_rate("0.2") == 0.2
+    at_s, fault = fault_spec('1.5={"kind": "motor", "index": 2, "efficiency": 0.5}')
+    assert at_s == 1.5 and isinstance(fault, MotorFault)
+    assert fault.index == 2 and fault.efficiency == 0.5

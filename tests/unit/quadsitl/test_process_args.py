@@ -1,0 +1,74 @@
+"""The option types and shapes both process shells share (`quadsitl.process_args`): a bad
+value is a clear one-line error, never a crash, and each process parses its options
+without loading the other's code."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from firmware_py.__main__ import build_parser as fc_parser
+from quadsitl.process_args import count, host_port, non_negative, port, positive, triple
+from simulator.__main__ import build_parser as sim_parser
+
+ROOT = Path(__file__).resolve().parents[3]
+
+
+@pytest.mark.parametrize("fn, text, message", [
+    (positive, "0", "positive"), (positive, "nan", "finite"), (positive, "x", "not a number"),
+    (non_negative, "-1", ">= 0"), (count, "0", ">= 1"), (port, "70000", "0..65535"),
+    (triple, "1,2", "three numbers"), (triple, "1,inf,2", "three numbers"),
+    (host_port, "localhost", "HOST:PORT"), (host_port, "h:70000", "out of range"),
+])
+def test_bad_values_are_refused_with_a_reason(fn, text, message):
+    with pytest.raises(argparse.ArgumentTypeError, match=message):
+        fn(text)
+
+
+def test_good_values_pass():
+    assert positive("2.5") == 2.5 and non_negative("0") == 0.0 and count("3") == 3
+    assert port("4560") == 4560 and triple("47.4,8.5,488") == (47.4, 8.5, 488.0)
+    assert host_port("10.0.0.2:14550") == ("10.0.0.2", 14550)
+    assert host_port(":18570") == ("127.0.0.1", 18570)  # no host: loopback
+
+
+@pytest.mark.parametrize("parser, prog, argv, needle", [
+    (sim_parser, "quad-sim", ["--busy-poll-us", "-1"], "argument --busy-poll-us"),
+    (fc_parser, "quad-fc", ["--busy-poll-us", "-1"], "argument --busy-poll-us"),
+    (sim_parser, "quad-sim", ["--home", "1,2"], "argument --home"),
+    (fc_parser, "quad-fc", ["--home", "1,2"], "argument --home"),
+    (fc_parser, "quad-fc", ["--sim", "nowhere"], "argument --sim: expected HOST:PORT"),
+    (fc_parser, "quad-fc", ["--sim-cut", "0"], "argument --sim-cut: must be a positive"),
+    (fc_parser, "quad-fc", ["--no-such-option"], "unrecognized arguments"),
+])
+def test_both_processes_refuse_a_bad_option_in_one_line_with_status_2(parser, prog, argv,
+                                                                       needle, capsys):
+    with pytest.raises(SystemExit) as exc:
+        parser().parse_args(argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2
+    assert err.count("\n") == 1 and err.startswith(f"{prog}: error: ") and needle in err
+
+
+@pytest.mark.parametrize("parser", [sim_parser, fc_parser])
+def test_the_shared_options_have_the_same_defaults_in_both_processes(parser):
+    args = parser().parse_args([])
+    assert args.airframe == "report" and args.home is None and args.stats is None
+    assert args.busy_poll_us == 300.0 and args.verbose is False
+    args = parser().parse_args(["--stats", "out.json", "--home", "47.4,8.5,488", "-v"])
+    assert args.stats == Path("out.json") and args.home == (47.4, 8.5, 488.0) and args.verbose
+
+
+@pytest.mark.parametrize("module, other", [("firmware_py", "simulator"),
+                                           ("simulator", "firmware_py")])
+def test_a_process_parses_its_options_without_loading_the_other_process(module, other):
+    code = (f"import sys; from {module}.__main__ import build_parser; "
+            "build_parser().parse_args(['--home', '47.4,8.5,488']); "
+            f"print(sorted(m for m in sys.modules if m.split('.')[0] == {other!r}))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, timeout=60, check=True).stdout
+    assert out.strip() == "[]"
