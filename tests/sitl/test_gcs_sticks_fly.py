@@ -1,12 +1,12 @@
 """``quad-gcs stick``, ``stick --interactive``, ``fly`` and ``plot`` against the real stack.
 
 Each stack test starts its own real-time stack (the plant and flight-controller
-processes, `quadsitl.stack.Stack`) on free 127.0.0.1 ports and stops exactly those two
-processes after (a vehicle that lost its sticks once refuses to arm until they come
-back, so each flight gets a fresh vehicle). Commands run as a user runs them,
-``python -m gcs --url udpin:127.0.0.1:PORT ...`` in a subprocess with a bounded
-timeout; what the vehicle did is read back independently, with pymavlink, from the
-session's tlog.
+processes, the ``stack`` fixture of ``conftest.py``) on free 127.0.0.1 ports and stops
+exactly those two processes after (a vehicle that lost its sticks once refuses to arm
+until they come back, so each flight gets a fresh vehicle). Commands run as a user runs
+them, ``python -m gcs --url udpin:127.0.0.1:PORT ...`` in a subprocess with a bounded
+timeout (``stack.gcs``, or ``offline_gcs`` where no vehicle is needed); what the vehicle
+did is read back independently, with pymavlink, from the session's tlog.
 """
 
 from __future__ import annotations
@@ -25,11 +25,8 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from quadsitl.stack import Stack, StackConfig, free_udp_port
-
 ROOT = Path(__file__).resolve().parents[2]
-CMD_TIMEOUT_S = 90.0
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_USAGE = 0, 2
 
 STEP_SCENARIO = """
 name = "gcs-altitude-step"
@@ -50,57 +47,6 @@ action = "arm"
 t_s = 8.0
 action = "land"
 """
-
-
-def _tail(path: Path, n: int = 30) -> str:
-    try:
-        return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
-    except OSError:
-        return "(no log)"
-
-
-@pytest.fixture
-def stack(tmp_path):
-    """A fresh plant and FC on five distinct free ports; stopped (those two only) after."""
-    ports: list[int] = []
-    while len(ports) < 5:
-        port = free_udp_port()
-        if port not in ports:
-            ports.append(port)
-    cfg = StackConfig(realtime=True, sim_port=ports[0], gcs_bind_port=ports[1],
-                      gcs_port=ports[2], api_bind_port=ports[3], api_port=ports[4])
-    s = Stack(cfg)
-    out = tmp_path / "stack.log"
-    with open(out, "w") as log:
-        try:
-            s.start(stdout=log, stderr=subprocess.STDOUT)
-            yield s
-            assert s.alive() == {"sim": True, "fc": True}, _tail(out)
-        finally:
-            codes = s.stop()
-            print(f"stack exit codes {codes}; log:\n{_tail(out)}")
-
-
-def _cmd(stack: Stack | None, *argv: str, tlog: Path | None = None) -> list[str]:
-    port = stack.cfg.gcs_port if stack is not None else free_udp_port()
-    cmd = [sys.executable, "-m", "gcs", "--url", f"udpin:127.0.0.1:{port}", "--timeout", "10"]
-    if tlog is not None:
-        cmd += ["--tlog", str(tlog)]
-    return cmd + list(argv)
-
-
-def gcs(stack: Stack | None, *argv: str, tlog: Path | None = None,
-        timeout_s: float = CMD_TIMEOUT_S) -> subprocess.CompletedProcess:
-    """Run ``python -m gcs`` against the stack's GCS port (a dead port without a stack)."""
-    proc = subprocess.run(_cmd(stack, *argv, tlog=tlog), capture_output=True, text=True,
-                          timeout=timeout_s, cwd=ROOT)
-    print(f"$ quad-gcs {' '.join(argv)}  -> {proc.returncode}\n{proc.stdout}{proc.stderr}")
-    return proc
-
-
-def _ok(proc: subprocess.CompletedProcess) -> str:
-    assert proc.returncode == EXIT_OK, (proc.stdout, proc.stderr)
-    return proc.stdout
 
 
 def _messages(tlog: Path) -> list:
@@ -125,18 +71,11 @@ def _vehicle_series(msgs: list, kind: str, field: str, t0: float, t1: float) -> 
             and m.get_srcSystem() == 1 and t0 <= m._timestamp <= t1]
 
 
-def _fly_to(stack: Stack, altitude_m: float) -> None:
-    arm = None
-    deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline:  # the estimator converges a few seconds after start
-        arm = gcs(stack, "arm")
-        if arm.returncode == EXIT_OK:
-            break
-        time.sleep(1.0)
-    assert arm is not None and arm.returncode == EXIT_OK, arm.stderr
-    _ok(gcs(stack, "mode", "GUIDED"))
-    _ok(gcs(stack, "takeoff", str(altitude_m)))
-    _ok(gcs(stack, "wait", "--alt", str(altitude_m), "--within", "0.3", "--max", "30"))
+def _fly_to(stack, altitude_m: float) -> None:
+    stack.gcs.arm_when_ready(30.0)  # the estimator converges a few seconds after start
+    stack.gcs.ok("mode", "GUIDED")
+    stack.gcs.ok("takeoff", str(altitude_m))
+    stack.gcs.ok("wait", "--alt", str(altitude_m), "--within", "0.3", "--max", "30")
 
 
 # Fast: bad input never needs a vehicle ------------------------------------------------
@@ -148,32 +87,30 @@ def _fly_to(stack: Stack, altitude_m: float) -> None:
     (("--throttle", "0.5", "--for", "1", "--rate", "500"), "--rate must be in"),
     (("--interactive",), "stdin is not a terminal"),
 ])
-def test_bad_stick_values_exit_2_with_a_one_line_reason(argv, words):
-    proc = gcs(None, "stick", *argv, timeout_s=30.0)
+def test_bad_stick_values_exit_2_with_a_one_line_reason(offline_gcs, argv, words):
+    proc = offline_gcs("stick", *argv, timeout_s=30.0)
     assert proc.returncode == EXIT_USAGE
     err = proc.stderr.strip()
     assert words in err and "\n" not in err and proc.stdout == ""
 
 
-def test_stick_without_a_vehicle_says_so():
-    cmd = [sys.executable, "-m", "gcs", "--url", f"udpin:127.0.0.1:{free_udp_port()}",
-           "--timeout", "1", "stick", "--throttle", "0.5", "--for", "1"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=30, cwd=ROOT)
+def test_stick_without_a_vehicle_says_so(offline_gcs):
+    proc = offline_gcs("--timeout", "1", "stick", "--throttle", "0.5", "--for", "1",
+                       timeout_s=30.0)
     assert proc.returncode == 3 and "no vehicle" in proc.stderr
     assert proc.stderr.strip().count("\n") == 0
 
 
-def test_fly_refuses_an_unknown_scenario_before_connecting(tmp_path):
-    proc = gcs(None, "fly", str(tmp_path / "missing.toml"), timeout_s=30.0)
+def test_fly_refuses_an_unknown_scenario_before_connecting(offline_gcs, tmp_path):
+    proc = offline_gcs("fly", str(tmp_path / "missing.toml"), timeout_s=30.0)
     assert proc.returncode == EXIT_USAGE and "not found" in proc.stderr
 
 
-def test_plot_of_an_in_process_quadsitl_run_folder(tmp_path):
+def test_plot_of_an_in_process_quadsitl_run_folder(offline_gcs, tmp_path):
     run = tmp_path / "hover"
     subprocess.run([sys.executable, "-m", "quadsitl", "fly", "hover", "--in-process",
                     "--out", str(run)], check=True, capture_output=True, timeout=120, cwd=ROOT)
-    proc = gcs(None, "plot", str(run), timeout_s=60.0)
-    _ok(proc)
+    offline_gcs.ok("plot", str(run), timeout_s=60.0)
     metrics = json.loads((run / "plots" / "metrics.json").read_text())
     assert metrics["source"] == "csv"
     assert metrics["channels"]["altitude"]["steady_state_error"] < 0.1  # hover at 2 m
@@ -186,8 +123,8 @@ def test_sticks_in_alt_hold_and_stabilize_move_the_vehicle_the_right_way(stack, 
     _fly_to(stack, 5.0)
     # ALT_HOLD: throttle stick up -> climbs
     climb = tmp_path / "climb.tlog"
-    out = _ok(gcs(stack, "stick", "--mode", "ALT_HOLD", "--throttle", "0.85", "--for", "2.5",
-                  tlog=climb))
+    out = stack.gcs.ok("stick", "--mode", "ALT_HOLD", "--throttle", "0.85", "--for", "2.5",
+                  tlog=climb)
     assert "sent" in out and "MANUAL_CONTROL" in out
     msgs = _messages(climb)
     t0, t1 = _stick_window(msgs)
@@ -196,8 +133,8 @@ def test_sticks_in_alt_hold_and_stabilize_move_the_vehicle_the_right_way(stack, 
     assert alt[-1] - alt[0] > 1.0, alt
     # STABILIZE: roll stick right -> positive roll
     right = tmp_path / "roll.tlog"
-    _ok(gcs(stack, "stick", "--mode", "STABILIZE", "--throttle", "0.55", "--roll", "0.3",
-            "--for", "1.5", tlog=right))
+    stack.gcs.ok("stick", "--mode", "STABILIZE", "--throttle", "0.55", "--roll", "0.3",
+            "--for", "1.5", tlog=right)
     msgs = _messages(right)
     t0, t1 = _stick_window(msgs)
     roll = _vehicle_series(msgs, "ATTITUDE", "roll", t1 - 0.6, t1)
@@ -205,15 +142,15 @@ def test_sticks_in_alt_hold_and_stabilize_move_the_vehicle_the_right_way(stack, 
     assert min(roll) > 0.1 and max(abs(p) for p in pitch) < 0.05, (roll, pitch)  # [rad]
     # STABILIZE over RC_CHANNELS_OVERRIDE: pitch stick forward -> nose down
     fwd = tmp_path / "pitch.tlog"
-    _ok(gcs(stack, "stick", "--mode", "STABILIZE", "--throttle", "0.55", "--pitch", "0.3",
-            "--for", "1.5", "--rc-override", tlog=fwd))
+    stack.gcs.ok("stick", "--mode", "STABILIZE", "--throttle", "0.55", "--pitch", "0.3",
+            "--for", "1.5", "--rc-override", tlog=fwd)
     msgs = _messages(fwd)
     t0, t1 = _stick_window(msgs, "RC_CHANNELS_OVERRIDE")
     pitch = _vehicle_series(msgs, "ATTITUDE", "pitch", t1 - 0.6, t1)
     assert max(pitch) < -0.1, pitch
     # the sticks stopped: the RC-loss failsafe lands and the vehicle disarms
-    _ok(gcs(stack, "wait", "--landed", "--max", "40"))
-    _ok(gcs(stack, "wait", "--disarmed", "--max", "20"))
+    stack.gcs.ok("wait", "--landed", "--max", "40")
+    stack.gcs.ok("wait", "--disarmed", "--max", "20")
     dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
                            "MANUAL_CONTROL", str(climb)], capture_output=True, text=True,
                           timeout=60)
@@ -222,7 +159,7 @@ def test_sticks_in_alt_hold_and_stabilize_move_the_vehicle_the_right_way(stack, 
 
 @pytest.mark.slow
 def test_an_unknown_mode_for_the_sticks_exits_2(stack):
-    proc = gcs(stack, "stick", "--mode", "ACROBATIC", "--throttle", "0", "--for", "1")
+    proc = stack.gcs("stick", "--mode", "ACROBATIC", "--throttle", "0", "--for", "1")
     assert proc.returncode == EXIT_USAGE and "ACROBATIC" in proc.stderr
 
 
@@ -260,12 +197,12 @@ def _run_with_terminal_stderr(argv: list[str], timeout_s: float) -> tuple[int, s
 
 
 @pytest.mark.slow
-def test_fly_a_step_scenario_in_real_time_writes_the_run_folder(stack, tmp_path):
+def test_fly_a_step_scenario_in_real_time_writes_the_run_folder(stack, offline_gcs, tmp_path):
     scenario = tmp_path / "step.toml"
     scenario.write_text(STEP_SCENARIO)
     run = tmp_path / "run"
     code, out, term = _run_with_terminal_stderr(
-        _cmd(stack, "fly", str(scenario), "--out", str(run), "--settle", "6"), 120.0)
+        stack.gcs.argv("fly", str(scenario), "--out", str(run), "--settle", "6"), 120.0)
     print(out, term)
     assert code == EXIT_OK and "run folder" in out
     # the progress bar on the terminal: redrawn in place, ended by a newline, no garbage
@@ -303,17 +240,17 @@ def test_fly_a_step_scenario_in_real_time_writes_the_run_folder(stack, tmp_path)
     assert dump.stdout.count("ATTITUDE {") > 100
     assert dump.stdout.count("SET_POSITION_TARGET_LOCAL_NED") > 100
     # the same pipeline re-plots the folder from its tlog
-    _ok(gcs(None, "plot", str(run), timeout_s=60.0))
+    offline_gcs.ok("plot", str(run), timeout_s=60.0)
     again = json.loads((run / "plots" / "metrics.json").read_text())
     assert again["rows"] > metrics["rows"]  # the whole session, not only the scenario
 
 
 @pytest.mark.slow
-def test_plot_of_a_quadsitl_stack_run_folder_reads_its_tlog(tmp_path):
+def test_plot_of_a_quadsitl_stack_run_folder_reads_its_tlog(offline_gcs, tmp_path):
     run = tmp_path / "step"
     subprocess.run([sys.executable, "-m", "quadsitl", "fly", "report-altitude-step",
                     "--out", str(run)], check=True, capture_output=True, timeout=180, cwd=ROOT)
-    _ok(gcs(None, "plot", str(run), timeout_s=60.0))
+    offline_gcs.ok("plot", str(run), timeout_s=60.0)
     metrics = json.loads((run / "plots" / "metrics.json").read_text())
     assert metrics["source"] == "tlog" and metrics["vehicle"]["autopilot"] == 3
     assert "GUIDED" in [m["name"] for m in metrics["modes"]]
@@ -326,7 +263,7 @@ def test_plot_of_a_quadsitl_stack_run_folder_reads_its_tlog(tmp_path):
 def test_interactive_sticks_fly_from_the_keyboard_and_restore_the_terminal(stack):
     master, slave = pty.openpty()
     before = termios.tcgetattr(slave)
-    proc = subprocess.Popen(_cmd(stack, "stick", "--interactive"), stdin=slave, stdout=slave,
+    proc = subprocess.Popen(stack.gcs.argv("stick", "--interactive"), stdin=slave, stdout=slave,
                             stderr=slave, cwd=ROOT, start_new_session=True)
     screen = b""
 
@@ -373,7 +310,7 @@ def test_interactive_sticks_fly_from_the_keyboard_and_restore_the_terminal(stack
 
 
 @pytest.mark.slow
-def test_plot_reads_a_tlog_recorded_by_mavproxy(stack, tmp_path):
+def test_plot_reads_a_tlog_recorded_by_mavproxy(stack, offline_gcs, tmp_path):
     pytest.importorskip("MAVProxy", reason="needs MAVProxy 1.8 (pip install --no-deps "
                                            "'mavproxy==1.8.*')")
     tlog = tmp_path / "mav.tlog"
@@ -400,7 +337,7 @@ def test_plot_reads_a_tlog_recorded_by_mavproxy(stack, tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=5)
-    _ok(gcs(None, "plot", str(tlog), timeout_s=60.0))
+    offline_gcs.ok("plot", str(tlog), timeout_s=60.0)
     metrics = json.loads((tmp_path / "mav-plots" / "metrics.json").read_text())
     # MAVProxy asks for its streams at 4 Hz (REQUEST_DATA_STREAM), so the rows come at
     # 4-20 Hz over the >= 3 s recorded: at least 12 of them.

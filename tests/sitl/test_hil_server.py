@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadsitl.stack import free_udp_port
 from simulator.__main__ import _build_plant, build_parser
 from simulator.__main__ import main as sim_main
 from simulator.geo import LocalProjection
@@ -41,17 +42,11 @@ G = 9.80665
 
 
 # Helpers -------------------------------------------------------------------------------
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Sim:
     """``python -m simulator`` on a free port; killed (that process only) on exit."""
 
     def __init__(self, tmp_path: Path, *args: str) -> None:
-        self.port = free_port()
+        self.port = free_udp_port()
         self.stats_path = tmp_path / "stats.json"
         self.log_path = tmp_path / "sim.log"
         env = dict(os.environ, PYTHONPATH=str(ROOT))

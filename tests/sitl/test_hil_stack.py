@@ -6,18 +6,18 @@ from __future__ import annotations
 
 import json
 import re
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.scenario_driver import ProcedureParams, procedure_samples
+from quadsitl.hover_check import distinct_free_ports
 from quadsitl.scenario import load_scenario
-from quadsitl.stack import Stack, StackConfig, free_udp_port
 from quadsitl.stack_runner import FC_STATS, SIM_STATS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -25,55 +25,39 @@ UNKNOWN_MV = 0xFFFF
 pytestmark = pytest.mark.slow
 
 
-def _config(tmp_path: Path, realtime: bool, **kw) -> StackConfig:
-    return StackConfig(realtime=realtime, sim_port=free_udp_port(),
-                       gcs_bind_port=free_udp_port(), gcs_port=free_udp_port(),
-                       api_bind_port=free_udp_port(), api_port=free_udp_port(),
-                       stats_dir=tmp_path, **kw)
-
-
 class Telemetry:
-    """What the FC's ground-station link sends to its first destination (we bind it)."""
+    """What the FC's ground-station link sends to its first destination (we listen there)."""
 
     def __init__(self, port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", port))
-        self.rx = mavlink.MAVLink(None)
-        self.rx.robust_parsing = True
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
 
     def until(self, accept, timeout_s: float):
         """The first message for which ``accept(msg)`` is true, or None at the timeout."""
         deadline = time.monotonic() + timeout_s
         while (left := deadline - time.monotonic()) > 0:
-            self.sock.settimeout(left)
-            try:
-                data = self.sock.recv(65536)
-            except TimeoutError:
-                return None
-            for m in self.rx.parse_buffer(data) or []:
-                if accept(m):
-                    return m
+            m = self.conn.recv_match(blocking=True, timeout=left)
+            if m is not None and accept(m):
+                return m
         return None
 
     def close(self) -> None:
-        self.sock.close()
+        self.conn.close()
 
 
 @pytest.fixture
-def realtime_stack(tmp_path):
-    started: list[tuple[Stack, Telemetry]] = []
+def realtime_stack(make_stack, tmp_path):
+    """``start(*sim_args)``: a real-time stack, listened to where its telemetry goes."""
+    listening: list[Telemetry] = []
 
     def start(*sim_args: str) -> Telemetry:
-        cfg = _config(tmp_path, realtime=True, sim_args=list(sim_args))
-        telemetry = Telemetry(cfg.gcs_port)
-        stack = Stack(cfg)
-        started.append((stack, telemetry))
-        stack.start(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        stack = make_stack(stats_dir=tmp_path, sim_args=list(sim_args))
+        telemetry = Telemetry(stack.cfg.gcs_port)  # before the FC sends its first message
+        listening.append(telemetry)
+        stack.launch()
         return telemetry
 
     yield start
-    for stack, telemetry in started:
-        stack.stop(timeout_s=5.0)
+    for telemetry in listening:
         telemetry.close()
 
 
@@ -113,34 +97,32 @@ def _rss_kib(pid: int) -> int | None:
     return int(match.group(1)) if match else None
 
 
-def test_a_long_lockstep_hover_handles_every_sample_once_without_memory_growth(tmp_path):
+def test_a_long_lockstep_hover_handles_every_sample_once_without_memory_growth(make_stack,
+                                                                               tmp_path):
     hover_s = 90.0
     text = (ROOT / "quadsitl" / "scenarios" / "hover.toml").read_text()
     scenario_file = tmp_path / "long-hover.toml"
     scenario_file.write_text(re.sub(r"(?m)^duration_s = .*$", f"duration_s = {hover_s}", text))
     samples = procedure_samples(load_scenario(str(scenario_file)), ProcedureParams(),
                                 1 / 250)
-    cfg = _config(tmp_path, realtime=False,
-                  sim_args=["--duration", repr(samples / 250), "--progress", "10"],
-                  fc_args=["--scenario", str(scenario_file), "--log-csv",
-                           str(tmp_path / "log.csv"), "--log-every", "2500"])
-    stack = Stack(cfg)
+    stack = make_stack(realtime=False, stats_dir=tmp_path,
+                       sim_args=["--duration", repr(samples / 250), "--progress", "10"],
+                       fc_args=["--scenario", str(scenario_file), "--log-csv",
+                                str(tmp_path / "log.csv"), "--log-every", "2500"])
     rss: list[tuple[float, int, int]] = []
     t0 = time.monotonic()
-    try:
-        stack.start(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        pids = [stack.procs["sim"].pid, stack.procs["fc"].pid]
-        while all(stack.alive().values()) and time.monotonic() - t0 < 150.0:
-            sizes = [_rss_kib(p) for p in pids]
-            if None not in sizes:
-                rss.append((time.monotonic() - t0, *sizes))
-            time.sleep(0.25)
-        deadline = time.monotonic() + 5.0
-        while any(stack.alive().values()) and time.monotonic() < deadline:
-            time.sleep(0.05)
-    finally:
-        codes = stack.stop()
-    assert codes == {"sim": 0, "fc": 0}
+    stack.launch()
+    pids = [stack.procs["sim"].pid, stack.procs["fc"].pid]
+    while all(stack.alive().values()) and time.monotonic() - t0 < 150.0:
+        sizes = [_rss_kib(p) for p in pids]
+        if None not in sizes:
+            rss.append((time.monotonic() - t0, *sizes))
+        time.sleep(0.25)
+    deadline = time.monotonic() + 5.0
+    while any(stack.alive().values()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    codes = stack.close()
+    assert codes == {"sim": 0, "fc": 0}, stack.log_tail()
     sim = json.loads((tmp_path / SIM_STATS).read_text())
     fc = json.loads((tmp_path / FC_STATS).read_text())
     assert sim["samples_sent"] == samples
@@ -162,13 +144,13 @@ def test_a_long_lockstep_hover_handles_every_sample_once_without_memory_growth(t
 @pytest.mark.parametrize("host,note", [("127.0.0.1", "(loopback only)"),
                                        ("0.0.0.0", "(reachable from the network)")])
 def test_the_fc_says_where_each_socket_is_bound_and_who_can_reach_it(tmp_path, host, note):
-    gcs, api, sim = free_udp_port(), free_udp_port(), free_udp_port()
+    gcs, api, sim, gcs_to, api_to = distinct_free_ports(5)
     log = tmp_path / "fc.log"
     with open(log, "w") as out:
         proc = subprocess.Popen(
             [sys.executable, "-m", "firmware_py", "--sim", f"127.0.0.1:{sim}",
              "--gcs-bind", f"{host}:{gcs}", "--api-bind", f"127.0.0.1:{api}",
-             "--gcs", f"127.0.0.1:{free_udp_port()}", "--api", f"127.0.0.1:{free_udp_port()}"],
+             "--gcs", f"127.0.0.1:{gcs_to}", "--api", f"127.0.0.1:{api_to}"],
             cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
         try:
             deadline = time.monotonic() + 20
@@ -177,7 +159,9 @@ def test_the_fc_says_where_each_socket_is_bound_and_who_can_reach_it(tmp_path, h
         finally:
             proc.terminate()
             proc.wait(timeout=10)
-    lines = log.read_text().splitlines()
+    # the socket lines, in the order the FC binds them (other start-up notes may come between)
+    lines = [line for line in log.read_text().splitlines() if " link bound to " in line]
+    assert len(lines) == 3, log.read_text()
     assert re.fullmatch(r"quad-fc: HIL link bound to 127\.0\.0\.1:\d+ \(loopback only\)",
                         lines[0])
     assert lines[1] == f"quad-fc: GCS link bound to {host}:{gcs} {note}"

@@ -3,15 +3,12 @@ saved at a clean exit (a value set over MAVLink is in the file afterwards)."""
 
 from __future__ import annotations
 
-import subprocess
 import time
 
 import pytest
 from pymavlink import mavutil
 
 from firmware_py.params import ParamTable
-from quadsitl.hover_check import distinct_free_ports
-from quadsitl.stack import Stack, StackConfig
 
 pytestmark = pytest.mark.slow
 
@@ -26,7 +23,7 @@ def _read(conn, name: str, timeout_s: float = 5.0) -> float:
     raise AssertionError(f"no PARAM_VALUE for {name}")
 
 
-def test_a_params_file_is_loaded_at_start_and_saved_at_exit(tmp_path):
+def test_a_params_file_is_loaded_at_start_and_saved_at_exit(make_stack, tmp_path):
     from firmware_py.loop import FlightController
     from quadsitl.vehicles import vehicle_config_for
     from simulator.airframe import get_airframe
@@ -37,23 +34,19 @@ def test_a_params_file_is_loaded_at_start_and_saved_at_exit(tmp_path):
     path = tmp_path / "vehicle.params"
     table.save(path)
 
-    sim, gcs_bind, gcs, api_bind, api = distinct_free_ports(5)
-    cfg = StackConfig(realtime=True, sim_port=sim, gcs_bind_port=gcs_bind, gcs_port=gcs,
-                      api_bind_port=api_bind, api_port=api, fc_args=["--params", str(path)])
-    stack = Stack(cfg)
-    with open(tmp_path / "stack.log", "w") as log:
-        stack.start(stdout=log, stderr=subprocess.STDOUT)
-        conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs}", source_system=255)
-        try:
-            assert conn.wait_heartbeat(timeout=15) is not None
-            assert _read(conn, "ALT_P") == pytest.approx(6.5)
-            conn.mav.param_set_send(conn.target_system, 1, b"ALT_P", 5.25,
-                                    mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
-            assert _read(conn, "ALT_P") == pytest.approx(5.25)
-        finally:
-            conn.close()
-            codes = stack.stop()
-    assert codes["fc"] == 0, (tmp_path / "stack.log").read_text()[-2000:]
+    stack = make_stack(fc_args=["--params", str(path)]).launch()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.cfg.gcs_port}",
+                                      source_system=255)
+    try:
+        assert conn.wait_heartbeat(timeout=15) is not None
+        assert _read(conn, "ALT_P") == pytest.approx(6.5)
+        conn.mav.param_set_send(conn.target_system, 1, b"ALT_P", 5.25,
+                                mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        assert _read(conn, "ALT_P") == pytest.approx(5.25)
+    finally:
+        conn.close()
+        codes = stack.close()  # a clean exit: the FC saves the file
+    assert codes["fc"] == 0, stack.log_tail()
     saved = {line.split("\t")[2]: float(line.split("\t")[3])
              for line in path.read_text().splitlines() if not line.startswith("#")}
     assert saved["ALT_P"] == pytest.approx(5.25)

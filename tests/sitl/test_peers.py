@@ -1,9 +1,10 @@
 """Real ground stations against the running stack: MAVProxy 1.8.x and MAVSDK-Python 4.x.
 
-Each test starts the plant and the flight controller (`quadsitl.stack.Stack`, real time)
-on free 127.0.0.1 ports, drives the peer as a user would and stops exactly what it
-started. They need the ``sitl`` test dependencies (MAVProxy without its GUI extras,
-MAVSDK-Python); a test whose peer cannot be imported is skipped with the reason.
+Each test starts the plant and the flight controller (real time, the ``stack`` fixture of
+``conftest.py``) on free 127.0.0.1 ports, drives the peer as a user would and stops
+exactly what it started. They need the ``sitl`` test dependencies (MAVProxy without its
+GUI extras, MAVSDK-Python); a test whose peer cannot be imported is skipped with the
+reason.
 
 MAVProxy is driven through its interactive shell on a pipe: commands go to its stdin
 (its ``--cmd`` runs before a ``udpin:`` link is up, so only settings go there) and the
@@ -27,11 +28,11 @@ from pathlib import Path
 
 import pytest
 
-from quadsitl.stack import Stack, StackConfig, free_udp_port
+from quadsitl.stack import StackConfig
 
 pytestmark = pytest.mark.slow
 
-AIRFRAME = "report"
+AIRFRAME = StackConfig().airframe  # the stack's: the FC serves its parameter table
 HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0  # the plant's default
 ARM_TIMEOUT_S = 20.0  # the FC refuses to arm until its estimator converged (~6-8 s)
 MAVPROXY_MODULES = "param,mode,arm,cmdlong"  # console mode, no GUI, no logs
@@ -49,40 +50,6 @@ def _param_count() -> int:
 
     fc = FlightController(vehicle_config_for(get_airframe(AIRFRAME)), "default")
     return len(GcsLink(fc).params)
-
-
-def _tail(path: Path, n: int = 30) -> str:
-    try:
-        return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
-    except OSError:
-        return "(no log)"
-
-
-@pytest.fixture
-def stack(request, tmp_path):
-    """The plant and the FC on five distinct free ports; stopped (those two only) after.
-
-    Indirect parameter: the FC's ``--autopilot`` (default "ardupilot").
-    """
-    autopilot = getattr(request, "param", "ardupilot")
-    ports: list[int] = []
-    while len(ports) < 5:
-        port = free_udp_port()
-        if port not in ports:
-            ports.append(port)
-    cfg = StackConfig(airframe=AIRFRAME, realtime=True, sim_port=ports[0],
-                      gcs_bind_port=ports[1], gcs_port=ports[2], api_bind_port=ports[3],
-                      api_port=ports[4], autopilot=autopilot)
-    s = Stack(cfg)
-    out = tmp_path / "stack.log"
-    with open(out, "w") as log:
-        try:
-            s.start(stdout=log, stderr=subprocess.STDOUT)
-            yield s
-            assert s.alive() == {"sim": True, "fc": True}, _tail(out)
-        finally:
-            codes = s.stop()
-            print(f"stack exit codes {codes}; log:\n{_tail(out)}")
 
 
 # MAVProxy ------------------------------------------------------------------------------
@@ -144,6 +111,11 @@ class MavProxy:
 
     def command(self, line: str, pattern: str, timeout_s: float = 5.0) -> re.Match:
         return self.expect(pattern, timeout_s, self.send(line))
+
+    def tail(self, n: int = 60) -> str:
+        """The last ``n`` lines MAVProxy printed."""
+        with self._lock:
+            return "\n".join(self._text.splitlines()[-n:])
 
     def close(self) -> int | None:
         """``exit``, then SIGTERM and SIGKILL to its process group (ours only)."""
@@ -219,7 +191,7 @@ def test_mavproxy_sees_vehicle_fetches_params_arms_changes_mode_disarms(stack, t
         mp.expect(r"DISARMED", 5.0, start)
     finally:
         code = mp.close()
-        print(f"MAVProxy exit code {code}; output:\n{_tail(mp.log_path, 60)}")
+        print(f"MAVProxy exit code {code}; output:\n{mp.tail()}")
 
 
 # MAVSDK --------------------------------------------------------------------------------
@@ -346,7 +318,8 @@ async def _mavsdk_flight(api_port: int, autopilot: str) -> dict:
     return times
 
 
-@pytest.mark.parametrize("stack", ["ardupilot", "generic"], indirect=True)
+@pytest.mark.parametrize("stack", [{"autopilot": "ardupilot"}, {"autopilot": "generic"}],
+                         ids=["ardupilot", "generic"], indirect=True)
 def test_mavsdk_discovers_reads_telemetry_takes_off_holds_lands(stack):
     pytest.importorskip("mavsdk.asyncio",
                         reason="MAVSDK-Python 4 is not installed (pip install 'mavsdk>=4,<5')")
