@@ -11,6 +11,20 @@ runs inside GUIDED (4), as in ArduCopter, so DO_SET_MODE 4 during a take-off is 
 and changes nothing (MAVSDK's ``takeoff()`` sends it before NAV_TAKEOFF, and a
 retransmission must not end the climb). 12, the commander's internal TAKEOFF id, is no
 ArduCopter mode and is refused like any unknown number; NAV_TAKEOFF starts a take-off.
+
+Fault commands (MAV_CMD_INJECT_FAILURE 420 and the project's extension MAV_CMD_USER_1
+31010, see `simulator.faults_mavlink`) follow MAVLink's command protocol for
+long-running commands: refused at once (DENIED while SYS_FAILURE_EN is 0, DENIED for
+garbage parameters, or what the shell's :data:`FailureInjector` refuses at once), or
+acked IN_PROGRESS (progress 0) at once and, when the plant has answered, acked again
+with the final result, addressed to the ground station (system, component and
+address) that sent the command, after a STATUSTEXT to everyone saying what the plant
+did (INFO) or why not (WARNING). A retransmission while the command is in progress is
+answered IN_PROGRESS and not forwarded again; one after an ACCEPTED final answer
+(confirmation above 0: a retry of a ground station whose final ack was lost) is
+answered from the cache like any accepted state-changing command, while the same
+command sent afresh (confirmation 0: a second gust on purpose, MAVProxy's ``long``
+twice) is carried out again.
 """
 
 from __future__ import annotations
@@ -32,16 +46,36 @@ if TYPE_CHECKING:
     from .loop import FlightController
     from .params import LinkParams
 
-__all__ = ["COMMANDS", "MAV_CMD_INJECT_FAILURE", "CommandsMixin"]
+__all__ = ["COMMANDS", "FAULT_EXTENSION_CMD", "MAV_CMD_INJECT_FAILURE", "CommandsMixin",
+           "FailureDone", "FailureInjector"]
 
 M = mavlink
 
 MAV_CMD_INJECT_FAILURE = 420
 """MAVLink common's MAV_CMD_INJECT_FAILURE (PX4's failure injection)."""
+FAULT_EXTENSION_CMD = int(M.MAV_CMD_USER_1)
+"""The project's fault command (gust, clear; `simulator.faults_mavlink`): MAV_CMD_USER_1
+(31010), the first of common.xml's general user commands."""
+FAULT_COMMANDS = frozenset({MAV_CMD_INJECT_FAILURE, FAULT_EXTENSION_CMD})
+IN_PROGRESS = int(M.MAV_RESULT_IN_PROGRESS)
+_IN_PROGRESS_HOLD_S = 10.0
+"""How long a command in progress answers its retransmissions with IN_PROGRESS at most
+[s] (the shell answers within about a second; this only frees a hook that never does)."""
 _STATEFUL_COMMANDS = frozenset({
     M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,
-    M.MAV_CMD_DO_SET_MODE, MAV_CMD_INJECT_FAILURE,
+    M.MAV_CMD_DO_SET_MODE, *FAULT_COMMANDS,
 })
+
+FailureDone = Callable[[int, str], None]
+"""``done(result, text)``: the final MAV_RESULT of a forwarded fault command and the
+plant's text (what it did, or why not)."""
+FailureInjector = Callable[[int, tuple[float, ...], FailureDone], tuple[int, str]]
+"""``injector(command, params7, done) -> (result, reason)``, set by the process shell:
+carries out an enabled fault command (420 or 31010, param1..7 as received). It returns
+MAV_RESULT_IN_PROGRESS when it has forwarded the command, and then calls ``done``
+exactly once, later, from the shell's loop (within a bounded time: FAILED when the
+plant does not answer); any other result is final at once, with ``reason`` for the
+STATUSTEXT, and ``done`` is not called."""
 _PX4_MAIN_MODES = {1: FlightMode.STABILIZE, 2: FlightMode.ALT_HOLD, 6: FlightMode.GUIDED,
                    7: FlightMode.STABILIZE}
 _PX4_AUTO_SUB_MODES = {2: FlightMode.TAKEOFF, 6: FlightMode.LAND}
@@ -62,7 +96,13 @@ def _message_id(value: float) -> int | None:
 class _Cached:
     signature: bytes
     expires: float
-    snapshot: tuple
+    snapshot: tuple | None  # None: in progress, matches whatever the vehicle does
+    result: int = MavResult.ACCEPTED
+
+
+def _signature(p: tuple, frame: int | None) -> bytes:
+    """What makes a command a retransmission of another (same sender, same number)."""
+    return struct.pack("<7f", *(float(v) for v in p)) + bytes([frame or 0])
 
 
 class CommandsMixin:
@@ -75,8 +115,8 @@ class CommandsMixin:
     command_repeat_window_s: float  # an accepted command repeated within this is a dup [s]
     home: Home | None
     _cmd_cache: dict[tuple[int, int, int], _Cached]  # (sysid, compid, command) -> entry
-    # (unit, type, instance, params 4..7) -> MAV_RESULT; None: no plant link
-    failure_injector: Callable[[int, int, int, tuple[float, float, float, float]], int] | None
+    _clock: Callable[[], float]  # wall time [s]
+    failure_injector: FailureInjector | None  # None: no plant link
 
     if TYPE_CHECKING:  # provided by GcsLink and TelemetryMixin
         @property
@@ -86,6 +126,8 @@ class CommandsMixin:
         def _targets_me(self, system: int, component: int | None = None) -> bool: ...
         def _reply(self, peer: Destination, msg: Any) -> Output: ...
         def _texts_now(self, severity: int, text: str) -> list[Output]: ...
+        def _emit(self, out: list[Output]) -> list[Output]: ...
+        def statustext(self, severity: int, text: str, tap: bool = True) -> None: ...
 
     # ------------------------------------------------------------------ commands
     def _on_command_long(self, msg: Any, peer: Destination, now: float) -> list[Output]:
@@ -104,10 +146,12 @@ class CommandsMixin:
         if handler is None:
             return [self._ack(peer, command, MavResult.UNSUPPORTED)]
         key = (peer.sysid, peer.compid, command)
-        signature = struct.pack("<7f", *(float(v) for v in p)) + bytes([frame or 0])
-        if self._is_repeat(key, signature, now):
+        signature = _signature(p, frame)
+        repeat = self._repeat_result(key, signature, now,
+                                     fresh=not getattr(msg, "confirmation", 0))
+        if repeat is not None:
             self.stats.duplicate_commands += 1
-            return [self._ack(peer, command, MavResult.ACCEPTED)]
+            return [self._ack(peer, command, repeat)]
         try:
             result, reason, extra = handler(self, p, frame, peer)
         except (ArithmeticError, ValueError, TypeError) as exc:  # e.g. absurd parameters
@@ -116,7 +160,8 @@ class CommandsMixin:
             self._remember(key, signature, result, now)
         out = [self._ack(peer, command, result)]
         out.extend(self._reply(peer, m) for m in extra)
-        if result != MavResult.ACCEPTED and reason and command in _STATEFUL_COMMANDS:
+        if result not in (MavResult.ACCEPTED, IN_PROGRESS) and reason and (
+                command in _STATEFUL_COMMANDS):
             # (refused requests for messages or rates are not worth a line in the GCS log)
             severity = Severity.CRITICAL if command == M.MAV_CMD_COMPONENT_ARM_DISARM else (
                 Severity.WARNING)
@@ -127,16 +172,28 @@ class CommandsMixin:
         c = self.fc.commander
         return c.state, c.mode
 
-    def _is_repeat(self, key: tuple[int, int, int], signature: bytes, now: float) -> bool:
-        """Same accepted command from the same sender, in the window, nothing changed since.
+    def _repeat_result(self, key: tuple[int, int, int], signature: bytes, now: float,
+                       fresh: bool = False) -> int | None:
+        """The answer to a retransmission (None: not one, run the command).
 
-        Only accepted commands are remembered (a refused one did nothing, so running it
-        again is safe and lets a retry succeed); and an entry stops matching once the
-        vehicle's state or mode has changed (e.g. an auto-disarm after an accepted arm).
+        A retransmission is the same command from the same sender while it is in
+        progress (answered IN_PROGRESS), or within the window after it was accepted
+        while nothing changed since (answered ACCEPTED; for a fault command only when it
+        is not ``fresh``, i.e. its ``confirmation`` is above 0, as MAVLink's ground
+        stations count it up on a resend: the same gust sent again with confirmation 0 is
+        a second gust, not a retry after a lost ack). Only accepted and in-progress
+        commands are remembered (a refused one did nothing, so running it again is safe
+        and lets a retry succeed); an accepted entry stops matching once the vehicle's
+        state or mode has changed (e.g. an auto-disarm after an accepted arm).
         """
         cached = self._cmd_cache.get(key)
-        return (cached is not None and cached.signature == signature and now < cached.expires
-                and cached.snapshot == self._vehicle_snapshot())
+        if cached is None or cached.signature != signature or now >= cached.expires:
+            return None
+        if cached.snapshot is not None and cached.snapshot != self._vehicle_snapshot():
+            return None
+        if fresh and cached.result == MavResult.ACCEPTED and key[2] in FAULT_COMMANDS:
+            return None  # a fault again on purpose (a gust adds to the one before)
+        return cached.result
 
     def _remember(self, key: tuple[int, int, int], signature: bytes, result: int,
                   now: float) -> None:
@@ -145,12 +202,18 @@ class CommandsMixin:
         if result == MavResult.ACCEPTED:
             self._cmd_cache[key] = _Cached(signature, now + self.command_repeat_window_s,
                                            self._vehicle_snapshot())
+        elif result == IN_PROGRESS:
+            self._cmd_cache[key] = _Cached(signature, now + _IN_PROGRESS_HOLD_S, None,
+                                           IN_PROGRESS)
         else:
             self._cmd_cache.pop(key, None)
 
-    def _ack(self, peer: Destination, command: int, result: int) -> Output:
+    def _ack(self, peer: Destination, command: int, result: int,
+             ids: tuple[int, int] | None = None) -> Output:
+        """COMMAND_ACK to ``peer``, addressed to ``ids`` (default: its ids as last heard)."""
+        system, component = ids if ids is not None else (peer.sysid, peer.compid)
         return self._reply(peer, mavlink.MAVLink_command_ack_message(
-            command, int(result), 0, 0, peer.sysid, peer.compid))
+            command, int(result), 0, 0, system, component))
 
     def _cmd_arm_disarm(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
         force = abs(p[1] - FORCE_MAGIC) < 0.5
@@ -217,26 +280,55 @@ class CommandsMixin:
             return MavResult.FAILED, "", ()
         return MavResult.ACCEPTED, "", (msg,)
 
-    def _cmd_inject_failure(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
-        """MAV_CMD_INJECT_FAILURE (param1 FAILURE_UNIT, param2 FAILURE_TYPE, param3
-        instance): refused unless SYS_FAILURE_EN; then the shell's ``failure_injector``
-        decides (it forwards the command to the plant)."""
+    def _cmd_inject_failure(self, p: tuple, frame: int | None, peer: Destination,
+                            command: int = MAV_CMD_INJECT_FAILURE) -> tuple:
+        """A fault command (MAV_CMD_INJECT_FAILURE: param1 FAILURE_UNIT, param2
+        FAILURE_TYPE, param3 instance; or :data:`FAULT_EXTENSION_CMD`): refused unless
+        SYS_FAILURE_EN; then the shell's ``failure_injector`` decides, IN_PROGRESS while
+        it forwards the command to the plant (the final ack follows, :meth:`_fault_done`).
+        """
         if not self.link_params.failure_injection_enabled:
             return MavResult.DENIED, "failure injection disabled (SYS_FAILURE_EN)", ()
-        values = []
-        for name, v in (("unit", p[0]), ("type", p[1]), ("instance", p[2])):
+        names = (("unit", "type", "instance") if command == MAV_CMD_INJECT_FAILURE
+                 else ("kind",))
+        for name, v in zip(names, p):
             if not (math.isfinite(v) and v == int(v) and 0 <= v <= 0xFFFF):
                 return (MavResult.DENIED,
                         f"Failure injection denied: {name} {v!r} not a whole number 0..65535",
                         ())
-            values.append(int(v))
         injector = self.failure_injector
         if injector is None:
             return MavResult.UNSUPPORTED, "no plant link for failure injection", ()
-        result = MavResult(int(injector(values[0], values[1], values[2],
-                                        (float(p[3]), float(p[4]), float(p[5]), float(p[6])))))
-        text = f"Failure injection unit {values[0]} type {values[1]} instance {values[2]}"
-        return result, f"{text}: {result.name}", ()
+        request = _FaultRequest(self, peer, command, _signature(p, frame))
+        result, reason = injector(command, tuple(float(v) for v in p), request.done)
+        if request.early is not None:  # answered while the hook ran: that is final
+            result, reason = request.early
+        elif int(result) == IN_PROGRESS:
+            request.phase = "waiting"
+            return IN_PROGRESS, "", ()
+        request.phase = "over"
+        result = int(result)
+        if result == MavResult.ACCEPTED:
+            if reason:
+                self.statustext(Severity.INFO, reason)
+            return result, "", ()
+        return result, reason or _result_text(command, result), ()
+
+    def _fault_done(self, peer: Destination, key: tuple[int, int, int], signature: bytes,
+                    result: int, text: str) -> None:
+        """The final answer of an in-progress fault command: the plant's text to
+        everyone, then the COMMAND_ACK to the ground station that sent it."""
+        now = self._clock()
+        cached = self._cmd_cache.get(key)
+        if cached is not None and cached.result == IN_PROGRESS and (
+                cached.signature == signature):
+            self._remember(key, signature, result, now)
+        accepted = result == MavResult.ACCEPTED
+        text = text or ("" if accepted else _result_text(key[2], result))
+        out = self._texts_now(Severity.INFO if accepted else Severity.WARNING,
+                              text) if text else []
+        out.append(self._ack(peer, key[2], result, ids=key[:2]))
+        self._emit(out)
 
     def _on_set_mode(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         """SET_MODE (deprecated, still sent by some tools): as DO_SET_MODE, acked as such."""
@@ -301,6 +393,45 @@ class CommandsMixin:
         return []
 
 
+class _FaultRequest:
+    """One fault command handed to the shell's injector: who sent it, and its ``done``.
+
+    ``phase`` is "calling" while the hook runs (an answer then is kept in ``early`` and
+    is the command's result), "waiting" after an IN_PROGRESS (the first answer becomes
+    the final ack) and "over" after that (later answers are ignored).
+    """
+
+    def __init__(self, link: CommandsMixin, peer: Destination, command: int,
+                 signature: bytes) -> None:
+        self.link, self.peer, self.signature = link, peer, signature
+        self.key = (peer.sysid, peer.compid, command)
+        self.phase = "calling"
+        self.early: tuple[int, str] | None = None
+
+    def done(self, result: int, text: str) -> None:
+        """:data:`FailureDone`: the final result and the plant's text."""
+        if self.phase == "calling" and self.early is None:
+            self.early = (int(result), str(text))
+        elif self.phase == "waiting":
+            self.phase = "over"
+            self.link._fault_done(self.peer, self.key, self.signature, int(result), str(text))
+
+
+def _fault_handler(command: int) -> Callable[..., tuple]:
+    """The handler of a fault command, bound to its number (one handler for both)."""
+    def handle(link: CommandsMixin, p: tuple, frame: int | None, peer: Destination) -> tuple:
+        return link._cmd_inject_failure(p, frame, peer, command)
+    return handle
+
+
+def _result_text(command: int, result: int) -> str:
+    """``"Failure injection: DENIED"``-style text for a result that came without one."""
+    entry = M.enums["MAV_RESULT"].get(int(result))
+    name = entry.name.removeprefix("MAV_RESULT_") if entry is not None else str(result)
+    what = "Failure injection" if command == MAV_CMD_INJECT_FAILURE else "Fault command"
+    return f"{what}: {name}"
+
+
 COMMANDS: dict[int, Callable[..., tuple]] = {
     M.MAV_CMD_COMPONENT_ARM_DISARM: CommandsMixin._cmd_arm_disarm,
     M.MAV_CMD_NAV_TAKEOFF: CommandsMixin._cmd_takeoff,
@@ -310,5 +441,6 @@ COMMANDS: dict[int, Callable[..., tuple]] = {
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandsMixin._cmd_autopilot_capabilities,
     M.MAV_CMD_SET_MESSAGE_INTERVAL: CommandsMixin._cmd_set_message_interval,
     M.MAV_CMD_GET_MESSAGE_INTERVAL: CommandsMixin._cmd_get_message_interval,
-    MAV_CMD_INJECT_FAILURE: CommandsMixin._cmd_inject_failure,
+    MAV_CMD_INJECT_FAILURE: _fault_handler(MAV_CMD_INJECT_FAILURE),
+    FAULT_EXTENSION_CMD: _fault_handler(FAULT_EXTENSION_CMD),
 }

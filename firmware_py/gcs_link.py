@@ -20,7 +20,8 @@ dispatch, status texts) combines:
 =============================== ========================================================
 `firmware_py.gcs_telemetry`     streamed and requested messages, home, units on the wire
 `firmware_py.gcs_commands`      COMMAND_LONG/INT, DO_SET_MODE/SET_MODE, stream rates
-`firmware_py.gcs_services`      parameters, the (empty) mission, MAVFTP refusals
+`firmware_py.gcs_services`      parameters, the (empty) mission, MAVFTP refusals, the
+                                answers of signing (refusals, SETUP_SIGNING)
 `firmware_py.gcs_inputs`        sticks and GUIDED targets (SET_POSITION_TARGET_LOCAL_NED,
                                 SET_ATTITUDE_TARGET; checks in `firmware_py.guided`)
 `firmware_py.gcs_wire`          per-destination packers, counters, constants
@@ -68,7 +69,8 @@ above the ground reference at arming, as ArduPilot reads it; NaN = ``MIS_TAKEOFF
 COMMAND_INT in a global AMSL frame is converted with the home altitude), NAV_LAND,
 DO_SET_MODE (param1 base mode with CUSTOM_MODE_ENABLED, param2 custom mode),
 REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL,
-REQUEST_AUTOPILOT_CAPABILITIES, INJECT_FAILURE (420; see below); anything else is acked
+REQUEST_AUTOPILOT_CAPABILITIES, INJECT_FAILURE (420) and USER_1 (31010, the project's
+fault extension; both see below); anything else is acked
 UNSUPPORTED. Mode numbers are
 ArduCopter's and a take-off is reported as GUIDED (4), as ArduCopter takes off inside
 GUIDED (`firmware_py.gcs_commands`). Acks carry the
@@ -84,10 +86,13 @@ Failure injection (MAV_CMD_INJECT_FAILURE, as PX4: param1 FAILURE_UNIT, param2
 FAILURE_TYPE, param3 instance): refused with DENIED and the STATUSTEXT "failure
 injection disabled (SYS_FAILURE_EN)" unless the parameter SYS_FAILURE_EN is 1 (default
 0); unit, type or instance not a whole number 0..65535 (a NaN) is DENIED. When enabled
-it is handed to :attr:`GcsLink.failure_injector`, a hook the process shell sets:
-``failure_injector(unit, failure_type, instance, (param4, param5, param6, param7))``
-returns a ``MAV_RESULT`` (e.g. forwarding the command to the plant over the HIL link and
-answering ACCEPTED once it is sent); the link acks that result to the sender. With no
+it is handed to :attr:`GcsLink.failure_injector`, a hook the process shell sets
+(:data:`firmware_py.gcs_commands.FailureInjector`: ``failure_injector(command,
+params7, done)``); the project's fault extension (MAV_CMD_USER_1, 31010: a gust,
+clearing faults) goes the same way. The hook refuses at once or forwards the command to
+the plant and says IN_PROGRESS; the link acks IN_PROGRESS to the sender and, when the
+hook calls ``done(result, text)``, sends the text to everyone and the final COMMAND_ACK
+to the sender (its address, system and component); this needs ``send``. With no
 hook (None, the default) the answer is UNSUPPORTED, "no plant link for failure
 injection". The hook runs in the shell's loop, like every handler, and must not block.
 
@@ -98,6 +103,26 @@ Sticks (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) and GUIDED targets: see
 ``COM_DL_LOSS_T``, which :meth:`GcsLink.periodic` passes to ``fc.set_gcs_lost`` once
 a heartbeat was heard on this link (the commander's failsafes then act, see
 `firmware_py.commander_failsafes`).
+
+Signing (MAVLink 2, `firmware_py.signing`; off unless the shell passes a key): every
+packet sent is signed, so tools without the key still read it (they ignore signatures)
+and tools with it can verify it. Every frame received is checked against the state all
+the links share (one replay rule for every socket and sender address): a bad signature
+(wrong key, tampered) or a replay (an old time stamp, a new stream over a minute old) is
+dropped, counted in :attr:`GcsLink.stats` and reported by a STATUSTEXT (the same one at
+most once a second). A validly signed frame may do anything; an unsigned one only what
+`firmware_py.signing.READ_ONLY_MESSAGES` and ``READ_ONLY_COMMANDS`` list (telemetry and
+parameter reads, stream rates towards the asker), and nothing at all when unsigned
+peers get no read-only service. Anything else unsigned (commands, PARAM_SET, sticks,
+modes, guided targets, mission writes, SETUP_SIGNING) is refused, changes nothing and
+says why: COMMAND_ACK DENIED to a command, MISSION_ACK DENIED to a mission write, the
+unchanged PARAM_VALUE to a PARAM_SET, and for each a STATUSTEXT "Unsigned ... refused:
+signing required" (at most once a second). An unsigned HEARTBEAT makes its sender a
+telemetry destination (with read-only service; else it is ignored) but does not count
+as a ground station for the datalink-loss failsafe. SETUP_SIGNING from a validly signed
+peer changes the key (all zeros with time stamp 0: signing off) until the process ends;
+with signing off it is refused (turning signing on is the process's configuration, not
+any peer's).
 
 Nothing that arrives makes :meth:`GcsLink.handle` raise: bad messages are counted in
 :attr:`GcsLink.stats` and dropped. Well-formed messages with bad content change
@@ -129,10 +154,12 @@ from .gcs_wire import (
     Destination,
     Home,
     LinkStats,
+    OutgoingSigning,
     Output,
 )
 from .messages import GpsSample
 from .params import LinkParams, ParamTable
+from .signing import Signing, Verdict
 
 __all__ = ["DEFAULT_DESTINATIONS", "DEFAULT_RATES_HZ", "GcsLink", "Home", "LinkStats"]
 
@@ -168,11 +195,15 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         Window [s, wall] in which a repeated command is answered from the cache.
     failure_injector : callable or None
         Attribute, set by the shell (see the module docstring): carries out an enabled
-        MAV_CMD_INJECT_FAILURE and returns its MAV_RESULT; None refuses it.
+        fault command, at once or IN_PROGRESS with a later final answer; None refuses it.
     tap : callable, optional
         ``tap(data)`` gets one copy of the traffic with peers that is not streamed: every
         datagram received, every reply, one packing of every broadcast except the
         commander's status texts (a tlog recorder writes streams and those itself).
+    signing : OutgoingSigning, optional
+        Message signing: the state shared by all the links of this flight controller,
+        this link's link id and the Unix clock of the time stamps (default: signing off,
+        a state of its own).
 
     Notes
     -----
@@ -189,7 +220,8 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
                  destinations: Iterable[Address] = DEFAULT_DESTINATIONS,
                  send: Callable[[bytes, Address], Any] | None = None,
                  peer_timeout_s: float = 10.0, command_repeat_window_s: float = 3.0,
-                 tap: Callable[[bytes], Any] | None = None) -> None:
+                 tap: Callable[[bytes], Any] | None = None,
+                 signing: OutgoingSigning | None = None) -> None:
         for name, value in (("sysid", sysid), ("compid", compid)):
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 255:
                 raise ValueError(f"{name}: must be an int in 1..255, got {value!r}")
@@ -213,9 +245,11 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         self.peer_timeout_s = peer_timeout_s
         self.command_repeat_window_s = command_repeat_window_s
         self.stats = LinkStats()
+        self.signing = signing if signing is not None else OutgoingSigning(Signing())
         self._dests: dict[Address, Destination] = {}
         for address in destinations:
-            self._dests[address] = Destination(address, sysid, compid, permanent=True)
+            self._dests[address] = Destination(address, sysid, compid, permanent=True,
+                                               signing=self.signing)
         self._texts: deque[tuple[int, str, bool]] = deque(maxlen=64)
         self._text_id = 0
         self._cmd_cache = {}  # typed by CommandsMixin
@@ -234,8 +268,7 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         self._refusal_texted: dict[str, float] = {}
         self._attitude_hold: tuple[float, float, float] | None = None
         self._handlers = _message_handlers()
-        self.failure_injector: Callable[[int, int, int, tuple[float, float, float, float]],
-                                        int] | None = None
+        self.failure_injector = None  # typed by CommandsMixin
 
     # ------------------------------------------------------------------ public API
     @property
@@ -370,7 +403,7 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
     def _destination(self, address: Address, permanent: bool) -> Destination:
         dest = self._dests.get(address)
         if dest is None:
-            dest = Destination(address, self.sysid, self.compid, permanent)
+            dest = Destination(address, self.sysid, self.compid, permanent, self.signing)
             self._dests[address] = dest
         return dest
 
@@ -426,10 +459,26 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
             return []  # our own packets echoed back
         self.stats.received += 1
         now = self._clock()
+        state = self.signing.state
+        verdict = state.check(msg.get_msgbuf(), self.signing.unix_clock())
+        if verdict in (Verdict.BAD_SIGNATURE, Verdict.REPLAYED, Verdict.TOO_OLD):
+            return self._signature_dropped(verdict, now)  # before it counts as a peer
+        command = msg.command if msg_type in ("COMMAND_LONG", "COMMAND_INT") else None
+        admitted = state.admits(verdict, msg_type, command)
         peer = self._destination(sender, permanent=False)
-        peer.last_seen, peer.sysid, peer.compid = now, src_system, src_component
+        peer.sysid, peer.compid = src_system, src_component
+        if admitted or state.unsigned_read_only:
+            peer.last_seen = now  # a telemetry destination
+        if verdict is Verdict.SIGNED:
+            self.stats.signed += 1
         handler = self._handlers.get(msg_type)
-        return [] if handler is None else handler(self, msg, peer, now)
+        if handler is None:
+            return []
+        if not admitted:
+            return self._refuse_unsigned(msg, peer, now)
+        if msg_type == "HEARTBEAT" and state.enabled and verdict is not Verdict.SIGNED:
+            return []  # served telemetry, but no ground station for the link-loss failsafe
+        return handler(self, msg, peer, now)
 
     def _reply(self, peer: Destination, msg: Any) -> Output:
         data = peer.pack(msg)
@@ -473,6 +522,7 @@ def _message_handlers() -> dict[str, Callable[..., list[Output]]]:
         "MANUAL_CONTROL": g._on_manual_control, "RC_CHANNELS_OVERRIDE": g._on_rc_override,
         "SET_POSITION_TARGET_LOCAL_NED": g._on_set_position_target_local_ned,
         "SET_ATTITUDE_TARGET": g._on_set_attitude_target,
+        "SETUP_SIGNING": g._on_setup_signing,
     }
     handlers.update({name: g._on_mission_other for name in mission_other})
     return handlers

@@ -24,21 +24,24 @@ from .commands import (
 )
 from .display import CSV_COLUMNS, csv_row, status_lines
 from .failures import (
-    MAV_CMD_INJECT_FAILURE,
+    FaultCommand,
+    clear_command,
     enable_hint,
-    failure_label,
-    failure_params,
+    failure_command,
+    gust_command,
+    gust_from_ned,
     simulator_result,
 )
 from .link import VehicleLink, open_link
+from .link_commands import REASON_WAIT_S
 
-__all__ = ["arm", "disarm", "failure", "inject_failure", "land", "mode", "param_get",
-           "param_list", "param_load", "param_save", "param_set", "status", "takeoff", "wait",
-           "watch"]
+__all__ = ["arm", "disarm", "failure", "gust", "inject_failure", "land", "mode", "param_get",
+           "param_list", "param_load", "param_save", "param_set", "send_fault_command",
+           "status", "takeoff", "wait", "watch"]
 
 FAILURE_RESULT_WAIT_S = 2.0
-"""After an ACCEPTED failure injection, how long to wait for the STATUSTEXT that says
-what the vehicle's simulator did [s]."""
+"""After a failure injection acked ACCEPTED at once (no IN_PROGRESS first), how long to
+wait for a STATUSTEXT that says what the vehicle's simulator did [s]."""
 SILENT_S = 5.0
 """A vehicle whose heartbeat is older than this is reported lost by ``wait`` [s]."""
 _CLEAR = "\x1b[H\x1b[2J"
@@ -68,7 +71,10 @@ def status(args: argparse.Namespace) -> int:
 
 def watch(args: argparse.Namespace) -> int:
     """Refresh the state ``args.rate`` times a second until Ctrl-C/SIGTERM, ``--count``
-    refreshes or ``--for`` seconds (exit 0 in every case)."""
+    refreshes or ``--for`` seconds (exit 0 in every case). Each refresh (``--csv``: each
+    row) is flushed as it is written, in one piece: a live view, so a reader of the
+    stream, or of the file it goes to, has every row up to the stop, whole, even when
+    the process is killed."""
     from .cli import TerminatedError
 
     out = sys.stdout
@@ -159,61 +165,110 @@ def mode(args: argparse.Namespace) -> int:
 
 def inject_failure(link: VehicleLink, unit: str, failure_type: str,
                    instance: int = 0) -> str:
-    """Send one MAV_CMD_INJECT_FAILURE and wait for its outcome; the one-line result.
-
-    After an ACCEPTED ack, waits up to :data:`FAILURE_RESULT_WAIT_S` for the vehicle's
-    STATUSTEXT about what its simulator did (``Fault injected: ...``); a vehicle that
-    sends none (it injected at once) is reported as ACCEPTED.
+    """Send one MAV_CMD_INJECT_FAILURE and wait for its final answer; the one-line result
+    (:func:`send_fault_command`).
 
     Raises
     ------
     gcs.failures.FailureSpecError
         An unknown unit or type, a bad instance (nothing is sent).
-    gcs.cli.CliError
-        Refused, by the vehicle (with its reason, and the hint to set SYS_FAILURE_EN
-        when that is why) or by its simulator.
-    gcs.link.CommandError
-        No answer.
     """
-    params = failure_params(unit, failure_type, instance)
-    label = failure_label(unit, failure_type, instance)
+    return send_fault_command(link, failure_command(unit, failure_type, instance))
+
+
+def send_fault_command(link: VehicleLink, fault: FaultCommand) -> str:
+    """Send one fault command (MAV_CMD_INJECT_FAILURE, or the fault extension
+    MAV_CMD_USER_1) and wait for its final answer; ``"LABEL: RESULT"``.
+
+    This flight controller answers IN_PROGRESS at once and, when its simulator has
+    answered, the final result after a STATUSTEXT saying what was done (``Fault
+    injected: ...``) or why not; that text is printed with the result. A vehicle that
+    acks ACCEPTED at once (PX4, which injects in its own process) may still report a
+    refusal later: then up to :data:`FAILURE_RESULT_WAIT_S` is given for such a text,
+    and a vehicle that sends none is reported as ACCEPTED.
+
+    Raises
+    ------
+    gcs.cli.CliError
+        Refused or failed (DENIED, UNSUPPORTED, FAILED, ...: exit 1), by the vehicle
+        (with its reason, and the hint to set SYS_FAILURE_EN when that is why) or by its
+        simulator.
+    gcs.link.CommandError
+        No answer (exit 4).
+    """
+    label = fault.label
     link.poll()  # acks and texts from before the command are not its answer
-    pending = link.command_start(MAV_CMD_INJECT_FAILURE, params, label=label)
+    pending = link.command_start(fault.command, fault.params, label=label)
     while not pending.settled(time.monotonic()):
         link.poll(max(0.0, min(pending.next_event_s() - time.monotonic(), 0.1)))
     outcome = pending.outcome
     assert outcome is not None, "settled commands have an outcome"
     if outcome.timed_out:
         pending.result()  # raises CommandError: exit 4
-    texts = link.state.texts_since(pending.sent_s)
+    found = simulator_result(link.state.texts_since(pending.sent_s))
     if not outcome.accepted:
-        found = simulator_result(texts)
-        reason = found[1] if found is not None else pending.reason()
+        reason = found[1] if found is not None and not found[0] else pending.reason()
         text = f"{label}: {outcome.name}" + (f": {reason}" if reason else "")
         raise _failure(text + enable_hint(reason))
-    end = time.monotonic() + FAILURE_RESULT_WAIT_S
-    found = simulator_result(texts)
-    while found is None and time.monotonic() < end:
+    wait_s = REASON_WAIT_S if pending.progressed else FAILURE_RESULT_WAIT_S
+    end = time.monotonic() + wait_s
+    while found is None and time.monotonic() < end:  # the text comes before the final ack
         link.poll(min(0.1, max(0.0, end - time.monotonic())))
         found = simulator_result(link.state.texts_since(pending.sent_s))
     if found is None:
         return f"{label}: ACCEPTED"
-    if not found[0]:
+    if not found[0]:  # accepted at once, refused later (a vehicle without IN_PROGRESS)
         raise _failure(f"{label}: {found[1]}")
     return f"{label}: {found[1]}"
 
 
 def failure(args: argparse.Namespace) -> int:
-    """Inject a failure (MAV_CMD_INJECT_FAILURE), as PX4's ``failure`` command."""
+    """Inject a failure (MAV_CMD_INJECT_FAILURE), as PX4's ``failure`` command; ``failure
+    clear [TARGET]`` ends faults (the fault extension, MAV_CMD_USER_1)."""
     from .cli import EXIT_USAGE
     from .failures import FailureSpecError
 
     try:
-        failure_params(args.unit, args.type, args.instance)
+        if args.unit == "clear":
+            fault = clear_command(args.type or "all", args.instance)
+        else:
+            if args.type is None:
+                raise FailureSpecError(f"{args.unit}: a TYPE is needed (e.g. 'failure "
+                                       f"{args.unit} off'; 'ok' ends the failure)")
+            fault = failure_command(args.unit, args.type, args.instance)
     except FailureSpecError as exc:
         raise _failure(f"failure: {exc}", EXIT_USAGE) from None
     with open_link(args) as link:
-        print(inject_failure(link, args.unit, args.type, args.instance))
+        print(send_fault_command(link, fault))
+    return 0
+
+
+def gust(args: argparse.Namespace) -> int:
+    """A wind gust now (the fault extension, MAV_CMD_USER_1): ``--speed``/``--from`` or
+    the air velocity's ``--north``/``--east`` components, ``--down``, ``--duration``."""
+    from .cli import EXIT_USAGE
+    from .failures import FailureSpecError
+
+    polar = (args.speed, args.from_deg)
+    ned = (args.north, args.east)
+    try:
+        if any(v is not None for v in polar) and any(v is not None for v in ned):
+            raise FailureSpecError("use --speed and --from, or --north and --east, not both")
+        if any(v is not None for v in polar):
+            if None in polar:
+                raise FailureSpecError("--speed and --from go together (from: where the "
+                                       "gust comes from, deg clockwise from north)")
+            speed, from_deg = polar
+        elif any(v is not None for v in ned) or args.down:
+            speed, from_deg = gust_from_ned(args.north or 0.0, args.east or 0.0)
+        else:
+            raise FailureSpecError("say how strong: --speed M/S --from DEG, or --north, "
+                                   "--east, --down [m/s]")
+        fault = gust_command(speed, from_deg, args.duration, args.down or 0.0, args.shape)
+    except FailureSpecError as exc:
+        raise _failure(f"gust: {exc}", EXIT_USAGE) from None
+    with open_link(args) as link:
+        print(send_fault_command(link, fault))
     return 0
 
 

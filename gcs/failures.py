@@ -15,25 +15,48 @@ A vehicle may refuse what it does not simulate (this project's plant has no ``sl
 ``delayed`` or ``intermittent`` failures); PX4 and this flight controller refuse every
 injection unless the parameter ``SYS_FAILURE_EN`` is 1.
 
-Results: this flight controller acks ACCEPTED once it has checked the command against
-the vehicle and forwarded it to its simulator; what the simulator then did comes as a
-STATUSTEXT, ``Fault injected: ...`` or ``Fault refused: ...`` (:func:`simulator_result`).
+Results (MAVLink's command protocol): this flight controller checks the command against
+the vehicle and refuses it at once, or forwards it to its simulator and acks IN_PROGRESS;
+when the simulator has answered, a STATUSTEXT says what it did, ``Fault injected: ...``
+or ``Fault refused: ...`` (:func:`simulator_result`), and the final COMMAND_ACK carries
+the simulator's result (ACCEPTED, UNSUPPORTED, DENIED; FAILED when it did not answer in
+time). PX4 acks ACCEPTED at once.
 
-A scenario's ``fault`` events (``quad-gcs fly``) become the same command with the
-magnitudes of the event (:func:`fault_event_command`).
+Gusts and clearing faults have no FAILURE_UNIT: ``quad-gcs gust`` and ``quad-gcs
+failure clear [TARGET]`` send this project's fault extension, MAV_CMD_USER_1 (31010,
+`simulator.faults_mavlink.FAULT_EXTENSION_CMD`: param1 1 a gust with its speed,
+direction, duration, vertical speed and shape; 2 a clear with its target and motor),
+which this flight controller checks, forwards and answers as it does 420
+(:func:`gust_command`, :func:`clear_command`).
+
+A scenario's ``fault`` events (``quad-gcs fly``) become the command the flight
+controller's own scenario driver sends its simulator (`firmware_py.onboard`):
+MAV_CMD_INJECT_FAILURE with the magnitudes of the event where MAVLink has a failure
+unit, else the extension (a gust; clearing every fault or the gust) with the same
+parameters (:func:`fault_event_command`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
+from dataclasses import dataclass
 from typing import Any
 
-from simulator.faults import describe
-from simulator.faults_mavlink import Unsupported, fault_to_mavlink
+from simulator.faults import CLEAR_TARGETS, ClearFaults, WindGust, describe
+from simulator.faults_mavlink import (
+    FAULT_EXTENSION_CMD,
+    GUST_SHAPES,
+    Unsupported,
+    fault_extension_params,
+    fault_to_mavlink,
+)
 
-__all__ = ["ENABLE_PARAM", "FAILURE_TYPES", "FAILURE_UNITS", "MAV_CMD_INJECT_FAILURE",
-           "FailureSpecError", "enable_hint", "failure_label", "failure_params",
-           "fault_event_command", "simulator_result"]
+__all__ = ["CLEAR_TARGETS", "ENABLE_PARAM", "FAILURE_TYPES", "FAILURE_UNITS",
+           "FAULT_EXTENSION_CMD", "GUST_SHAPES", "MAV_CMD_INJECT_FAILURE", "FailureSpecError",
+           "FaultCommand", "clear_command", "enable_hint", "failure_command", "failure_label",
+           "failure_params",
+           "fault_event_command", "gust_command", "gust_from_ned", "simulator_result"]
 
 MAV_CMD_INJECT_FAILURE = 420
 ENABLE_PARAM = "SYS_FAILURE_EN"
@@ -48,7 +71,26 @@ INJECTED, REFUSED = "Fault injected", "Fault refused"
 
 
 class FailureSpecError(ValueError):
-    """A unit, type or instance that cannot be sent."""
+    """A unit, type, instance or fault that cannot be sent."""
+
+
+@dataclass(frozen=True)
+class FaultCommand:
+    """One fault command to send.
+
+    Attributes
+    ----------
+    command : int
+        :data:`MAV_CMD_INJECT_FAILURE` or :data:`FAULT_EXTENSION_CMD`.
+    params : tuple of 7 float
+        param1..7.
+    label : str
+        What the ground station calls it (``"gust 8 m/s from 270 deg, 4 s (1-cos)"``).
+    """
+
+    command: int
+    params: tuple[float, ...]
+    label: str
 
 
 def _lookup(kind: str, name: str, table: dict[str, int]) -> int:
@@ -83,6 +125,12 @@ def failure_params(unit: str, failure_type: str, instance: int = 0) -> tuple[flo
     return (float(u), float(t), float(instance), 0.0, 0.0, 0.0, 0.0)
 
 
+def failure_command(unit: str, failure_type: str, instance: int = 0) -> FaultCommand:
+    """:func:`failure_params` with :func:`failure_label` (FailureSpecError likewise)."""
+    return FaultCommand(MAV_CMD_INJECT_FAILURE, failure_params(unit, failure_type, instance),
+                        failure_label(unit, failure_type, instance))
+
+
 def failure_label(unit: str, failure_type: str, instance: int = 0) -> str:
     """``"failure motor off (instance 1)"`` (``"(all)"`` for instance 0)."""
     which = "all" if instance == 0 else f"instance {instance}"
@@ -110,11 +158,97 @@ def simulator_result(texts: Iterable[Any]) -> tuple[bool, str] | None:
     return found
 
 
-def fault_event_command(fault: Any) -> tuple[tuple[float, ...] | None, str]:
-    """A scenario fault as MAV_CMD_INJECT_FAILURE: ``(param1..7, description)``, or
-    ``(None, why not)`` for a fault MAVLink has no failure unit for (a wind gust,
-    clearing every fault at once)."""
+def fault_event_command(fault: Any) -> FaultCommand:
+    """A scenario fault as the command the flight controller's scenario driver sends its
+    simulator: MAV_CMD_INJECT_FAILURE where MAVLink has a failure unit for it, else the
+    fault extension (a gust; clearing every fault, or the gust); the label is the
+    fault's description.
+
+    Raises
+    ------
+    FailureSpecError
+        Neither command can carry it (e.g. a zero sensor bias: 0 means the default).
+    """
+    text = describe(fault)
     params = fault_to_mavlink(fault)
-    if isinstance(params, Unsupported):
-        return None, f"{describe(fault)}: {params.reason}"
-    return tuple(float(v) for v in params), describe(fault)
+    if not isinstance(params, Unsupported):
+        return FaultCommand(MAV_CMD_INJECT_FAILURE, tuple(float(v) for v in params), text)
+    try:
+        extension = fault_extension_params(fault)
+    except ValueError:
+        raise FailureSpecError(f"{text}: {params.reason}") from None
+    return FaultCommand(FAULT_EXTENSION_CMD, tuple(float(v) for v in extension), text)
+
+
+def gust_from_ned(north_m_s: float, east_m_s: float) -> tuple[float, float]:
+    """``(speed [m/s], from_direction [deg, 0..360))`` of a horizontal air velocity whose
+    north and east components [m/s] are given (the air moves *toward* them): 8 m/s east
+    is a gust from 270 deg. A zero velocity is said to come from 0 deg."""
+    speed = math.hypot(north_m_s, east_m_s)
+    if speed == 0.0:
+        return 0.0, 0.0
+    return speed, math.degrees(math.atan2(-east_m_s, -north_m_s)) % 360.0
+
+
+def gust_command(speed_m_s: float, from_direction_deg: float, duration_s: float,
+                 down_m_s: float = 0.0, shape: str = "1-cos") -> FaultCommand:
+    """The fault extension's gust (as `simulator.faults.WindGust` reads it).
+
+    Parameters
+    ----------
+    speed_m_s : float
+        Horizontal peak air speed [m/s], >= 0.
+    from_direction_deg : float
+        Where it blows from [deg], clockwise from north (270: from the west).
+    duration_s : float
+        Length [s], > 0 and finite.
+    down_m_s : float
+        Vertical peak air speed [m/s], positive down.
+    shape : str
+        ``"1-cos"`` (peak at half the duration) or ``"step"``.
+
+    Raises
+    ------
+    FailureSpecError
+        A value out of range, naming it.
+    """
+    if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s)
+            and duration_s > 0.0):
+        raise FailureSpecError(f"gust duration: a finite number of seconds > 0, got "
+                               f"{duration_s!r}")
+    try:
+        gust = WindGust(amplitude_m_s=speed_m_s, from_direction_deg=from_direction_deg,
+                        duration_s=duration_s, down_m_s=down_m_s, shape=shape)
+    except (TypeError, ValueError) as exc:
+        raise FailureSpecError(f"gust: {exc}") from None
+    label = (f"gust {gust.amplitude_m_s:g} m/s from {gust.from_direction_deg:g} deg"
+             + (f", down {gust.down_m_s:g} m/s" if gust.down_m_s else "")
+             + f", {gust.duration_s:g} s ({gust.shape})")
+    return FaultCommand(FAULT_EXTENSION_CMD, fault_extension_params(gust), label)
+
+
+def clear_command(target: str = "all", instance: int = 0) -> FaultCommand:
+    """The fault extension's clear: end the faults of ``target`` (one of
+    :data:`CLEAR_TARGETS`, any case; ``"all"`` every fault and the gust) now;
+    ``instance`` 1..n one motor (target ``motor`` only), 0 every one.
+
+    Raises
+    ------
+    FailureSpecError
+        An unknown target, or an instance for another target than ``motor``.
+    """
+    key = str(target).strip().lower()
+    if key not in CLEAR_TARGETS:
+        raise FailureSpecError(f"unknown clear target {target!r} (use one of "
+                               f"{', '.join(CLEAR_TARGETS)})")
+    if isinstance(instance, bool) or not isinstance(instance, int) or not (
+            0 <= instance <= MAX_INSTANCE):
+        raise FailureSpecError(f"instance: a whole number 0..{MAX_INSTANCE} (0: all), "
+                               f"got {instance!r}")
+    if instance and key != "motor":
+        raise FailureSpecError(f"clear {key}: an instance only picks a motor (clear motor "
+                               f"-i N)")
+    fault = ClearFaults(key, instance - 1 if instance else None)
+    which = f" (instance {instance})" if instance else ""
+    return FaultCommand(FAULT_EXTENSION_CMD, fault_extension_params(fault),
+                        f"failure clear {key}{which}")

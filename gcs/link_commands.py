@@ -9,9 +9,12 @@ declares its sticks lost after 0.5 s, shorter than a command's wait). The blocki
 ``VehicleLink.command`` is a loop over the same object.
 
 The retry rules (MAVLink command protocol): the command is resent with ``confirmation``
-+ 1 about every second, ``retries`` times; an ack IN_PROGRESS extends the wait by
-``timeout_s``. A refusal's message names the command, the MAV_RESULT and the vehicle's
-reason: the latest warning-or-worse STATUSTEXT since the command was sent, awaited for
++ 1 about every second, ``retries`` times; an ack IN_PROGRESS stops the resending and
+extends the wait by ``timeout_s`` (each one again) until the final ack
+(:attr:`PendingCommand.progressed` tells that one came, :attr:`PendingCommand.progress`
+its latest percentage: the flight controller answers fault injection this way). A
+refusal's message names the command, the MAV_RESULT and the vehicle's reason: the latest
+warning-or-worse STATUSTEXT since the command was sent, awaited for
 :data:`REASON_WAIT_S` after the ack when it has not come yet.
 
 :class:`CommandsMixin` is the command half of ``VehicleLink``: ``command_start`` /
@@ -28,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .commands import CommandOutcome, CommandRetry, result_name
+from .commands import MAV_RESULT_IN_PROGRESS, CommandOutcome, CommandRetry, result_name
 
 __all__ = ["COMMAND_INTERVAL_S", "FORCE_MAGIC", "REASON_WAIT_S", "CommandError",
            "CommandsMixin", "PendingCommand", "command_name"]
@@ -87,6 +90,11 @@ class PendingCommand:
     params : list of 7 floats
     sent_s : float
         When it was first sent [s, monotonic].
+    progressed : bool
+        An IN_PROGRESS ack came (the vehicle is carrying the command out; its next ack
+        is the final answer).
+    progress : int or None
+        The latest IN_PROGRESS ack's ``progress`` (0..100 percent, 255 unknown).
     """
 
     def __init__(self, link: Any, command: int, params7: Sequence[float], *, label: str,
@@ -99,6 +107,8 @@ class PendingCommand:
                                   progress_timeout_s=timeout_s)
         self.sent_s = time.monotonic()
         self.finished_s: float | None = None
+        self.progressed = False
+        self.progress: int | None = None
         self._send(self.retry.start(self.sent_s))
 
     def _send(self, confirmation: int) -> None:
@@ -116,6 +126,9 @@ class PendingCommand:
         for msg in msgs:
             if (msg.get_type() == "COMMAND_ACK" and msg.get_srcSystem() == link.target_system
                     and msg.target_system in (0, link.conn.source_system)):
+                if (msg.command == self.command and msg.result == MAV_RESULT_IN_PROGRESS
+                        and not self.retry.done):
+                    self.progressed, self.progress = True, int(msg.progress)
                 self.retry.on_ack(msg.command, msg.result, now_s)
         confirmation = self.retry.tick(now_s)
         if confirmation is not None:

@@ -12,10 +12,13 @@ does not import it) and asked, at each wall-clock tick, what is due at scenario 
   event ``takeoff`` (the on-board TAKEOFF mode, which the vehicle reports as GUIDED
   with the landed state TAKEOFF and does not offer as a mode over the link) becomes a
   NAV_TAKEOFF to the vehicle's default altitude;
-  ``fault`` events become MAV_CMD_INJECT_FAILURE (`gcs.failures`; the vehicle must
-  allow them: SYS_FAILURE_EN) with the event's magnitudes; a fault MAVLink has no
-  failure unit for (a wind gust, clearing every fault at once) is reported as skipped
-  with the reason. A vehicle flies GUIDED targets only in the air (ArduCopter's
+  ``fault`` events become the command the flight controller's own scenario driver
+  sends its simulator (`gcs.failures.fault_event_command`; the vehicle must allow them:
+  SYS_FAILURE_EN): MAV_CMD_INJECT_FAILURE with the event's magnitudes, or, for what
+  MAVLink has no failure unit for (a wind gust, clearing every fault or the gust), this
+  project's extension MAV_CMD_USER_1 (31010) with the same parameters; a fault neither
+  can carry is reported as skipped with the reason. A vehicle flies GUIDED targets only
+  in the air (ArduCopter's
   rule, and this flight controller's), so for set-point input without a ``takeoff``
   event and a ground start, ``arm`` is followed by a take-off to the altitude
   set-point of that time (if above 0), as a pilot would: GUIDED, arm, take off;
@@ -39,7 +42,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from .failures import fault_event_command
+from .failures import MAV_CMD_INJECT_FAILURE, FailureSpecError, fault_event_command
 from .sticks import Sticks
 
 __all__ = [
@@ -151,8 +154,8 @@ class EventStep:
         Scenario time it is due [s] (before time 0 for the preflight steps: negative).
     action : str
         ``"arm"``, ``"disarm"``, ``"takeoff"``, ``"land"``, ``"mode"``, ``"fault"``
-        (MAV_CMD_INJECT_FAILURE with ``params``), ``"settle"`` (wait ``duration_s``) or
-        ``"skip"`` (an event a ground station cannot send).
+        (COMMAND_LONG ``command`` with ``params``), ``"settle"`` (wait ``duration_s``)
+        or ``"skip"`` (an event a ground station cannot send).
     altitude_m : float or None
         Take-off altitude [m] above home (``"takeoff"``: None for the vehicle's default).
     mode : str or None
@@ -163,7 +166,10 @@ class EventStep:
         Why a ``"skip"`` is skipped, why a step was added (an implicit take-off), or
         what a ``"fault"`` injects.
     params : tuple of 7 float or None
-        ``"fault"``: param1..7 of its MAV_CMD_INJECT_FAILURE.
+        ``"fault"``: param1..7 of its command.
+    command : int
+        ``"fault"``: the command, MAV_CMD_INJECT_FAILURE (420) or the fault extension
+        MAV_CMD_USER_1 (31010, `gcs.failures.FAULT_EXTENSION_CMD`).
     """
 
     t_s: float
@@ -173,6 +179,7 @@ class EventStep:
     duration_s: float | None = None
     note: str = ""
     params: tuple[float, ...] | None = None
+    command: int = MAV_CMD_INJECT_FAILURE
 
 
 @dataclass(frozen=True)
@@ -340,8 +347,10 @@ class ScenarioSchedule:
         if ev.action in ("disarm", "land"):
             return (EventStep(t, ev.action),)
         if ev.action == "fault":
-            params, text = fault_event_command(ev.fault_spec)
-            if params is None:
-                return (EventStep(t, "skip", note=f"fault {text}: not sent"),)
-            return (EventStep(t, "fault", note=text, params=params),)
+            try:
+                sent = fault_event_command(ev.fault_spec)
+            except FailureSpecError as exc:
+                return (EventStep(t, "skip", note=f"fault {exc}: not sent"),)
+            return (EventStep(t, "fault", note=sent.label, params=sent.params,
+                              command=sent.command),)
         return (EventStep(t, "skip", note=f"{ev.action}: not sent over the link"),)

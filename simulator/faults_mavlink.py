@@ -23,6 +23,13 @@ BATTERY         WRONG            voltage drop V, extra ohm, capacity loss   3.7 
 
 param7 is the duration [s] (0: until cleared). Values cross as float32 (COMMAND_LONG's
 params), so 0.3 arrives as 0.30000001.
+
+:func:`fault_command_faults` reads either command (this one or the project's
+:data:`FAULT_EXTENSION_CMD`, below) as the plant will: a flight controller checks a
+ground station's command with it before forwarding. The plant answers a forwarded
+command with a STATUSTEXT saying what it did (``Fault injected: ...``) or why not
+(``Fault refused: ...``) and then a COMMAND_ACK: ACCEPTED, UNSUPPORTED (not simulated,
+bad parameters) or DENIED (this plant cannot apply it, e.g. no battery model).
 """
 
 from __future__ import annotations
@@ -47,8 +54,9 @@ from .faults import (
     WindGust,
 )
 
-__all__ = ["FAULT_EXTENSION_CMD", "MAV_CMD_INJECT_FAILURE", "Unsupported", "fault_extension_params",
-           "fault_from_extension", "fault_from_mavlink", "fault_to_mavlink", "float32_params"]
+__all__ = ["FAULT_EXTENSION_CMD", "MAV_CMD_INJECT_FAILURE", "Unsupported", "fault_command_faults",
+           "fault_extension_params", "fault_from_extension", "fault_from_mavlink",
+           "fault_to_mavlink", "float32_params"]
 
 MAV_CMD_INJECT_FAILURE = 420
 # FAILURE_UNIT and FAILURE_TYPE values of MAVLink's common.xml.
@@ -251,9 +259,13 @@ def _clear_to_mavlink(fault: ClearFaults) -> tuple[float, ...] | Unsupported:
 
 
 # The project's extension for what MAV_CMD_INJECT_FAILURE cannot say -----------------
-FAULT_EXTENSION_CMD = 31000
-"""MAV_CMD_USER_1 (common.xml leaves 31000-31014 to users): this project's fault command
-for what MAV_CMD_INJECT_FAILURE cannot say. param1 is the kind:
+FAULT_EXTENSION_CMD = 31010
+"""MAV_CMD_USER_1 (31010), the first of common.xml's general user commands (31010-31014;
+31000-31009, MAV_CMD_WAYPOINT_USER_* and MAV_CMD_SPATIAL_USER_*, are user commands of
+the waypoint and spatial kinds, which ground stations treat as mission items): this
+project's fault command for what MAV_CMD_INJECT_FAILURE cannot say. pymavlink names it
+``MAV_CMD_USER_1``, so MAVProxy sends it as ``long USER_1 1 8 270 4`` (an 8 m/s gust
+from the west, 4 s). param1 is the kind:
 
 ===  ==========  ==========================================================================
 p1   fault       param2 .. param7
@@ -313,3 +325,41 @@ def fault_from_extension(params: Sequence[float]) -> Fault:
             raise ValueError(f"clear motor: an index + 1 >= 0, got {p[2]!r}")
         return ClearFaults(CLEAR_TARGETS[int(p[1])], None if p[2] == 0 else int(p[2]) - 1)
     raise ValueError(f"unknown fault extension kind {p[0]!r} (1 gust, 2 clear)")
+
+
+def fault_command_faults(command: int, params: Sequence[float],
+                         n_motors: int) -> tuple[Fault, ...] | Unsupported:
+    """The faults a fault command asks for, read as the plant reads it.
+
+    Parameters
+    ----------
+    command : int
+        :data:`MAV_CMD_INJECT_FAILURE` or :data:`FAULT_EXTENSION_CMD`.
+    params : sequence of 7 float
+        param1..7 as they arrive (float32 values).
+    n_motors : int
+        Motors of the vehicle.
+
+    Returns
+    -------
+    tuple of Fault or Unsupported
+        What the plant will apply, or why it cannot (an unknown command, bad
+        parameters): a flight controller checks a ground station's command with this
+        before it forwards it.
+    """
+    p = [float(v) for v in params]
+    if len(p) != 7:
+        return Unsupported(f"params: 7 values (param1..7), got {len(p)}")
+    if command == MAV_CMD_INJECT_FAILURE:
+        return fault_from_mavlink(p[0], p[1], p[2], n_motors, extra=p[3:])
+    if command == FAULT_EXTENSION_CMD:
+        try:
+            fault = fault_from_extension(p)
+        except ValueError as exc:
+            return Unsupported(str(exc))
+        if isinstance(fault, ClearFaults) and fault.index is not None and (
+                fault.index >= n_motors):
+            return Unsupported(f"clear motor {fault.index + 1}: this vehicle has {n_motors} "
+                               "motors")
+        return (fault,)
+    return Unsupported(f"command {command} is no fault command (420 or {FAULT_EXTENSION_CMD})")

@@ -301,7 +301,7 @@ def test_a_forwarded_failure_without_an_answer_fails_and_none_while_lost(fc_proc
     proc._on_hil(data, len(data), proc.sim_addr)
     proc.inject_failure((101, 1, 1, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
     proc._housekeeping(proc._failure_waiters[0][0] + 0.01)
-    assert results[-1] == (4, "simulator did not answer")
+    assert results[-1] == (4, "simulator silent for 1 s")
     with pytest.raises(ValueError, match="7 values"):
         proc.inject_failure((101, 1), lambda r, t: None)
 

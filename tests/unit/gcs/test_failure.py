@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from test_link import FakeVehicle  # the same directory (pytest puts it on sys.path)
@@ -180,3 +182,111 @@ def test_fly_without_fault_events_does_not_ask_for_the_parameter(port, tmp_path)
         reads = vehicle.of_type("PARAM_REQUEST_READ")
     assert code == 1  # the fake refuses to arm
     assert reads == []
+
+
+# ------------------------------------------------------------------ IN_PROGRESS, then final
+def _progress_vehicle(final: int | None, *texts):
+    """Acks MAV_CMD_INJECT_FAILURE IN_PROGRESS; then, 1.5 s later (past a resend), sends
+    ``texts`` and the final ack ``final`` (None: never), as this flight controller does."""
+    def respond(v, m):
+        if m.get_type() != "COMMAND_LONG" or m.command != INJECT:
+            return []
+        if final is not None:
+            replies = [_text(s, t) for s, t in texts] + [_ack(final)]
+            threading.Timer(1.5, lambda: [v.send(r) for r in replies]).start()
+        return [M.MAVLink_command_ack_message(INJECT, M.MAV_RESULT_IN_PROGRESS, 0, 0, 255,
+                                              190)]
+    return respond
+
+
+def test_the_final_ack_after_in_progress_is_the_result_and_nothing_is_resent(port, capsys):
+    respond = _progress_vehicle(0, (6, "Fault injected: motor index=0 efficiency=0.0"))
+    with FakeVehicle(port, respond) as vehicle:
+        code = _run(port, "failure", "motor", "off", "--instance", "1")
+        sent = [m for m in vehicle.of_type("COMMAND_LONG") if m.command == INJECT]
+    assert code == 0
+    assert capsys.readouterr().out.strip() == ("failure motor off (instance 1): Fault "
+                                               "injected: motor index=0 efficiency=0.0")
+    assert len(sent) == 1  # IN_PROGRESS stops the resending
+
+
+@pytest.mark.parametrize("final, text, tail", [
+    (M.MAV_RESULT_UNSUPPORTED, "Fault refused: motor failure SLOW is not simulated",
+     "UNSUPPORTED: Fault refused: motor failure SLOW is not simulated"),
+    (M.MAV_RESULT_DENIED, "Fault refused: this plant has no battery model",
+     "DENIED: Fault refused: this plant has no battery model"),
+    (M.MAV_RESULT_FAILED, "Fault injection failed: simulator silent for 1 s",
+     "FAILED: Fault injection failed: simulator silent for 1 s"),
+])
+def test_a_final_refusal_after_in_progress_exits_1_with_the_reason(port, capsys, final, text,
+                                                                   tail):
+    with FakeVehicle(port, _progress_vehicle(final, (4, text))):
+        code = _run(port, "failure", "motor", "slow", "-i", "1")
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and len(err.splitlines()) == 1
+    assert err == f"quad-gcs: failure motor slow (instance 1): {tail}"
+
+
+def _refusals_of_one_fault_event(port: int, answer) -> list[str]:
+    """``quad-gcs fly``'s bookkeeping of one fault event (`gcs.fly.Flight`) against a
+    vehicle that answers as ``answer(vehicle)`` says once the command has come."""
+    import io
+    import time
+
+    from gcs.fly import Flight, Progress
+    from gcs.link import VehicleLink
+    from gcs.scenario_timing import EventStep, TimingParams
+    from quadsitl.scenario import parse_scenario
+
+    def respond(v, m):
+        if m.get_type() == "COMMAND_LONG" and m.command == INJECT:
+            threading.Thread(target=answer, args=(v,), daemon=True).start()
+        return []
+
+    with FakeVehicle(port, respond):
+        link = VehicleLink.connect(f"udpin:127.0.0.1:{port}", timeout_s=5.0)
+        try:
+            flight = Flight(link, parse_scenario(FAULT_SCENARIO), TimingParams(),
+                            Progress(io.StringIO()))
+            flight.queue.append(EventStep(1.0, "fault", note="motor 0 out",
+                                          params=failure_params("motor", "off", 1)))
+            end = time.monotonic() + 8.0
+            flight.handle([], 1.0)
+            while (flight.pending is not None or flight.queue) and time.monotonic() < end:
+                flight.handle(link.poll(0.05), 1.0)
+            flight.handle(link.poll(0.5), 1.0)  # texts that come after the final answer
+        finally:
+            link.close()
+    assert flight.pending is None
+    return flight.fault_refusals
+
+
+def _in_progress_then_refused(v):
+    import time
+
+    v.send(M.MAVLink_command_ack_message(INJECT, M.MAV_RESULT_IN_PROGRESS, 0, 0, 255, 190))
+    time.sleep(0.3)
+    v.send(_text(4, "Fault refused: motor failure OFF is not simulated"))
+    time.sleep(0.3)  # the final ack in a later poll than its text
+    v.send(_ack(M.MAV_RESULT_UNSUPPORTED))
+
+
+def _refused_at_once(v):
+    v.send(_ack(M.MAV_RESULT_UNSUPPORTED))
+    v.send(_text(4, "Fault refused: motor failure OFF is not simulated"))
+
+
+def _accepted_then_refused(v):  # a vehicle without IN_PROGRESS
+    import time
+
+    v.send(_ack(M.MAV_RESULT_ACCEPTED))
+    time.sleep(0.2)
+    v.send(_text(4, "Fault refused: motor failure OFF is not simulated"))
+
+
+@pytest.mark.parametrize("answer", [_in_progress_then_refused, _refused_at_once,
+                                    _accepted_then_refused])
+def test_fly_counts_a_refused_fault_event_once_however_the_vehicle_says_it(port, answer):
+    refusals = _refusals_of_one_fault_event(port, answer)
+    assert len(refusals) == 1, refusals
+    assert "Fault refused: motor failure OFF is not simulated" in refusals[0]

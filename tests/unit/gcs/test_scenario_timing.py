@@ -91,18 +91,50 @@ def test_fault_events_become_inject_failure_commands_with_their_magnitudes(fault
     text = STICKS + f'[[events]]\nt_s = 1.0\naction = "fault"\nfault = {fault}\n'
     (step,) = ScenarioSchedule(parse_scenario(text)).steps
     assert (step.t_s, step.action, step.params) == (1.0, "fault", params)
+    assert step.command == 420  # MAV_CMD_INJECT_FAILURE
     assert step.note.split()[0] in ("motor", "gps_loss", "sensor_off", "clear")
 
 
-@pytest.mark.parametrize("fault, why", [
-    ('{ kind = "gust", amplitude_m_s = 8.0, duration_s = 4.0 }', "wind"),
-    ('{ kind = "clear", target = "all" }', "no 'all'"),
+@pytest.mark.parametrize("fault, params", [
+    ('{ kind = "gust", amplitude_m_s = 8.0, from_direction_deg = 270.0, duration_s = 4.0 }',
+     (1, 8.0, 270.0, 4.0, 0, 0, 0)),
+    ('{ kind = "gust", amplitude_m_s = 3.0, duration_s = 1.5, down_m_s = -1.0, '
+     'shape = "step" }', (1, 3.0, 0, 1.5, -1.0, 1, 0)),
+    ('{ kind = "clear", target = "all" }', (2, 0, 0, 0, 0, 0, 0)),
+    ('{ kind = "clear", target = "gust" }', (2, 8, 0, 0, 0, 0, 0)),
 ])
-def test_faults_mavlink_cannot_carry_are_skipped_with_the_reason(fault, why):
+def test_gusts_and_clearing_everything_go_as_the_fault_extension_mav_cmd_user_1(fault,
+                                                                                params):
+    text = STICKS + f'[[events]]\nt_s = 1.0\naction = "fault"\nfault = {fault}\n'
+    (step,) = ScenarioSchedule(parse_scenario(text)).steps
+    assert (step.t_s, step.action, step.command) == (1.0, "fault", 31010)
+    assert step.params == pytest.approx(params)
+    assert step.note.split()[0] == ("gust" if "gust" in fault.split(",")[0] else "clear")
+
+
+def test_each_fault_event_is_the_command_the_flight_controllers_driver_sends():
+    from firmware_py.onboard import fault_command
+
+    checked = []
+    for name in ("gust", "motor-failure", "gps-loss"):
+        scenario = load_scenario(name)
+        events = [e for e in scenario.events if e.action == "fault"]
+        steps = [s for s in ScenarioSchedule(scenario).steps if s.action == "fault"]
+        assert len(steps) == len(events), name
+        for ev, step in zip(events, steps):
+            command, params = fault_command(ev.fault_spec, 4)
+            assert (step.t_s, step.command) == (ev.t_s, command)
+            assert step.params == pytest.approx(params)
+            checked.append(command)
+    assert checked == [31010, 420, 420, 420]  # the gust; two motor faults; the GPS loss
+
+
+def test_a_fault_neither_command_can_carry_is_skipped_with_the_reason():
+    fault = '{ kind = "bias", sensor = "gyro", bias = [0.0, 0.0, 0.0] }'
     text = STICKS + f'[[events]]\nt_s = 1.0\naction = "fault"\nfault = {fault}\n'
     (step,) = ScenarioSchedule(parse_scenario(text)).steps
     assert step.action == "skip" and step.params is None
-    assert why in step.note and "not sent" in step.note
+    assert "zero bias" in step.note and "not sent" in step.note
 
 
 def test_setpoints_are_resent_at_the_rate_and_at_once_on_a_change():
