@@ -23,13 +23,24 @@ the control loop.
 Fault injection: :meth:`FcProcess.inject_failure` forwards a MAV_CMD_INJECT_FAILURE
 (COMMAND_LONG 420, PX4's ``failure`` command) to the simulator over the HIL link and
 hands the simulator's COMMAND_ACK (and its STATUSTEXT) back to the caller. A ground
-station's MAV_CMD_INJECT_FAILURE (allowed by SYS_FAILURE_EN) reaches it through
-``GcsLink.failure_injector``: the command is checked here against this vehicle (unit,
-type, instance, magnitudes, as the simulator will read them; a refusal is answered at
-once, its reason in a STATUSTEXT), forwarded and answered ACCEPTED (forwarded); what the
-simulator then did goes to every ground station as a STATUSTEXT, "Fault injected: ..."
-(INFO) or "Fault refused: ..." (WARNING). The scenario's fault events (``--scenario``)
-use the same forwarder (see `firmware_py.onboard`).
+station's MAV_CMD_INJECT_FAILURE or fault extension (31010; allowed by SYS_FAILURE_EN)
+reaches it through ``GcsLink.failure_injector``: the command is checked here against
+this vehicle (unit, type, instance, magnitudes, as the simulator will read them; a
+refusal is answered at once, its reason in a STATUSTEXT), forwarded and answered
+IN_PROGRESS; when the simulator answers, what it did goes to every ground station as a
+STATUSTEXT, "Fault injected: ..." (INFO) or "Fault refused: ..." (WARNING), and its
+result to the ground station that asked as the final COMMAND_ACK (FAILED, "Fault
+injection failed: ...", when it does not answer within 1 s). The scenario's fault
+events (``--scenario``) use the same forwarder (see `firmware_py.onboard`).
+
+MAVLink 2 signing (`firmware_py.signing`): with a key (``--signing-key-file FILE``, a
+file whose first line is a passphrase or 64 hex digits, or else the environment variable
+QUADSITL_SIGNING_KEY; a key on the command line would show in ``ps``) everything sent to
+ground stations is signed, and commands, parameter sets, sticks, modes and guided
+targets are taken only validly signed; unsigned peers get read-only service (telemetry,
+parameter and mission reads) unless ``--unsigned-peers none``. The key of a passphrase
+is SHA-256 of it, as MAVProxy's ``signing key PASSPHRASE``. The start line says whether
+signing is on.
 
 With ``--scenario`` it flies a scenario on board, on sensor time (warm-up, take-off for
 a hovering start, the scenario's set-points and events; see `firmware_py.onboard`), and
@@ -52,16 +63,28 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from simulator.cli_args import count, non_negative, triple
+from quadsitl.parent_watch import ParentWatch, add_parent_pid
+from quadsitl.process_args import (
+    OneLineErrorParser,
+    add_airframe,
+    add_busy_poll,
+    add_home,
+    add_stats,
+    add_verbose,
+    count,
+    host_port,
+    non_negative,
+    positive,
+)
 
 log = logging.getLogger("quad-fc")
 
 MAV_CMD_INJECT_FAILURE = 420
-_SIM_COMMANDS = (MAV_CMD_INJECT_FAILURE, 31000)  # 31000: `firmware_py.onboard`'s extension
+_SIM_COMMANDS = (MAV_CMD_INJECT_FAILURE, 31010)  # 31010 MAV_CMD_USER_1: the fault extension
 _GCS_BATCH = 16  # ground-station datagrams per socket between looks at the HIL socket
 _GCS_BUDGET_S = 1e-3  # ... and at most this long [s]
 _STRANGER_LOG_S = 10.0  # HIL datagrams from strangers are logged at most this often [s]
-_FAILURE_ACK_TIMEOUT_S = 1.5  # a forwarded failure without a simulator ACK fails [s]
+_FAILURE_ACK_TIMEOUT_S = 1.0  # a forwarded failure without a simulator ACK fails [s]
 GCS_MAX_DATAGRAM = 1600
 """Ground-station datagrams are cut to this many bytes before parsing (counted as
 ``gcs_truncated``): room for five full MAVLink 2 frames (280 bytes at most each; the
@@ -77,37 +100,25 @@ def reach_note(host: str) -> str:
     return " (reachable from the network)"
 
 
-def _hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
-    host, _, port = text.rpartition(":")
-    try:
-        p = int(port)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}") from None
-    if not 0 <= p <= 65535:
-        raise argparse.ArgumentTypeError(f"port out of range in {text!r}")
-    return (host or default_host, p)
-
-
 def build_parser() -> argparse.ArgumentParser:
     from firmware_py.scenario_driver import ProcedureParams
 
     procedure = ProcedureParams()
-    p = argparse.ArgumentParser(prog="quad-fc", description=__doc__.splitlines()[0])
-    p.add_argument("--sim", type=_hostport, default=("127.0.0.1", 4560),
+    p = OneLineErrorParser(prog="quad-fc", description=__doc__.splitlines()[0])
+    p.add_argument("--sim", type=host_port, default=("127.0.0.1", 4560),
                    help="simulator HOST:PORT (default 127.0.0.1:4560)")
-    p.add_argument("--hil-bind", type=_hostport, default=("127.0.0.1", 0),
+    p.add_argument("--hil-bind", type=host_port, default=("127.0.0.1", 0),
                    help="local HOST:PORT of the HIL socket (default 127.0.0.1, any port)")
-    p.add_argument("--gcs-bind", type=_hostport, default=("127.0.0.1", 18570),
+    p.add_argument("--gcs-bind", type=host_port, default=("127.0.0.1", 18570),
                    help="local HOST:PORT of the ground-station link (default :18570)")
-    p.add_argument("--gcs", type=_hostport, default=("127.0.0.1", 14550),
+    p.add_argument("--gcs", type=host_port, default=("127.0.0.1", 14550),
                    help="where telemetry goes first (QGroundControl/MAVProxy, default :14550)")
-    p.add_argument("--api-bind", type=_hostport, default=("127.0.0.1", 14580),
+    p.add_argument("--api-bind", type=host_port, default=("127.0.0.1", 14580),
                    help="local HOST:PORT of the API link (default :14580)")
-    p.add_argument("--api", type=_hostport, default=("127.0.0.1", 14540),
+    p.add_argument("--api", type=host_port, default=("127.0.0.1", 14540),
                    help="where API telemetry goes first (MAVSDK, default :14540)")
     p.add_argument("--no-api", action="store_true", help="no second (MAVSDK) link")
-    p.add_argument("--airframe", default="report",
-                   help="airframe preset or TOML file the controller is configured for")
+    add_airframe(p, "airframe preset or TOML file the controller is configured for")
     p.add_argument("--vehicle", type=Path, default=None,
                    help="flight-controller vehicle config TOML (overrides --airframe)")
     p.add_argument("--gains", choices=["default", "report"], default="default")
@@ -118,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="parameter file loaded at start and saved at exit (.params)")
     p.add_argument("--declination", type=float, default=2.9,
                    help="magnetic declination at the site [deg, east positive]")
-    p.add_argument("--stats", type=Path, default=None, help="write counters as JSON at exit")
+    add_stats(p)
+    add_parent_pid(p)
     p.add_argument("--tlog", type=Path, default=None,
                    help="record telemetry (paced on sensor time) and ground-station "
                         "traffic to this .tlog (see firmware_py/tlog_recorder.py)")
@@ -134,27 +146,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write truth, estimate, set-points and ESC commands per sample")
     p.add_argument("--log-every", type=count, default=1, metavar="N",
                    help="log one sample in N (default 1)")
-    p.add_argument("--home", type=triple, default=None, metavar="LAT,LON,ALT",
-                   help="the simulator's home point, origin of the logged NED position "
-                        "(default PX4's: 47.397742,8.545594,488)")
-    p.add_argument("--sim-timeout", type=_positive, default=0.5, metavar="S",
+    add_home(p, "the simulator's home point, origin of the logged NED position (default "
+                "PX4's: 47.397742,8.545594,488)")
+    p.add_argument("--sim-timeout", type=positive, default=0.5, metavar="S",
                    help="report the simulator lost after this long without HIL_SENSOR "
                         "[s wall] (default 0.5)")
-    p.add_argument("--sim-cut", type=_positive, default=2.0, metavar="S",
+    p.add_argument("--sim-cut", type=positive, default=2.0, metavar="S",
                    help="disarm (motors cut) after this long without HIL_SENSOR [s wall] "
                         "(default 2)")
-    p.add_argument("--busy-poll-us", type=non_negative, default=300.0,
-                   help="lockstep: poll for the next sample this long before blocking [us] "
-                        "(0: off)")
-    p.add_argument("-v", "--verbose", action="store_true")
+    add_busy_poll(p, "lockstep: poll for the next sample this long before blocking [us] "
+                     "(0: off)")
+    p.add_argument("--signing-key-file", type=Path, default=None, metavar="FILE",
+                   help="MAVLink 2 signing on with the key in FILE (first line: a "
+                        "passphrase, as MAVProxy's 'signing key PASSPHRASE', or 64 hex "
+                        "digits); default: $QUADSITL_SIGNING_KEY if set, else signing off")
+    p.add_argument("--unsigned-peers", choices=["read-only", "none"], default="read-only",
+                   help="with signing on, what unsigned peers get: read-only service "
+                        "(telemetry, parameter and mission reads; the default) or none "
+                        "(only the telemetry sent to --gcs and --api anyway)")
+    add_verbose(p)
     return p
-
-
-def _positive(text: str) -> float:
-    v = non_negative(text)
-    if v <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return v
 
 
 def resolve_address(what: str, addr: tuple[str, int]) -> tuple[str, int]:
@@ -235,6 +246,7 @@ class FcProcess:
 
         from firmware_py.estimation import AttitudeFilterParams, EstimatorParams
         from firmware_py.gcs_link import GcsLink
+        from firmware_py.gcs_wire import OutgoingSigning
         from firmware_py.hil_link import HilLink
         from firmware_py.loop import FlightController
         from firmware_py.params import ParamTable
@@ -256,12 +268,14 @@ class FcProcess:
         if not args.no_api:
             specs.append(("api", args.api_bind, resolve_address("--api", args.api)))
         params = ParamTable.from_flight_controller(self.fc)  # both links share it
-        for name, bind, dest in specs:
+        self.signing = _signing(args)  # one replay state for every socket and sender
+        for link_id, (name, bind, dest) in enumerate(specs):
             sock = self._bind(name.upper(), bind)
             self.sockets[name] = sock
             self.links[name] = GcsLink(self.fc, params=params, sysid=args.sysid,
                                        autopilot=autopilot, destinations=(dest,),
-                                       send=self._sender(sock))
+                                       send=self._sender(sock),
+                                       signing=OutgoingSigning(self.signing, link_id))
         self._tlog = _tlog_recorder(args.tlog, self.links)
         if args.params is not None and args.params.exists():
             params.load(args.params)
@@ -282,6 +296,7 @@ class FcProcess:
         self._hil_buf = memoryview(bytearray(65536))  # one receive buffer, no per-cycle alloc
         self._poll = PollChooser()  # spin or block, whichever gives the shorter cycle
         self.plant_watch = PlantWatch(args.sim_timeout, args.sim_cut)
+        self.parent_watch = ParentWatch(args.parent_pid)  # --parent-pid
         self.strangers = 0  # HIL datagrams from another address than --sim
         self.gcs_truncated = 0  # ground-station datagrams cut to GCS_MAX_DATAGRAM
         self._strangers_logged = 0
@@ -360,11 +375,15 @@ class FcProcess:
         return False
 
     def _housekeeping(self, now: float) -> None:
+        if self.parent_watch.gone(now):  # quadsitl died: stop as on SIGTERM
+            log.warning("%s", self.parent_watch.message)
+            raise _Stop
         event = self.plant_watch.check(now)
         if event is not None:
             self._plant_event(event, now)
         if self._failure_waiters and now >= self._failure_waiters[0][0]:
-            self._failure_waiters.pop(0)[2](4, "simulator did not answer")  # MAV_RESULT_FAILED
+            self._failure_waiters.pop(0)[2](  # MAV_RESULT_FAILED
+                4, f"simulator silent for {_FAILURE_ACK_TIMEOUT_S:g} s")
         if now >= self._next_hb:
             self._send_sim(self.hil.heartbeat(self.fc.output.armed))
             if self.onboard is not None and self.onboard.wants_ground_truth:
@@ -499,6 +518,7 @@ class FcProcess:
     def _plant_event(self, event: str, now: float) -> None:
         """Act on a `PlantWatch` event: report, cut the motors, restart the estimator."""
         watch = self.plant_watch
+        self.fc.set_sim_lost(watch.lost)  # SYS_STATUS: the sensors unhealthy while lost
         if event == "lost":
             self._announce(2, f"Simulator lost: no sensor data for {watch.timeout_s:g} s",
                            logging.WARNING)
@@ -546,7 +566,7 @@ class FcProcess:
         on_result : callable(result: int, text: str)
             Called exactly once, later, from the loop: with the simulator's COMMAND_ACK
             result (MAV_RESULT) and its STATUSTEXT (what it did, or why not), or with
-            MAV_RESULT_FAILED (4) and a reason if it does not answer within 1.5 s;
+            MAV_RESULT_FAILED (4) and a reason if it does not answer within 1 s;
             at once with MAV_RESULT_TEMPORARILY_REJECTED (1) while it is lost.
         """
         self.forward_command(MAV_CMD_INJECT_FAILURE, params, on_result)
@@ -566,36 +586,42 @@ class FcProcess:
         self._failure_waiters.append((time.monotonic() + _FAILURE_ACK_TIMEOUT_S, int(command),
                                       on_result))
 
-    def _gcs_failure(self, unit: int, failure_type: int, instance: int, extra) -> int:
-        """``GcsLink.failure_injector``: a ground station's enabled MAV_CMD_INJECT_FAILURE.
+    def _gcs_failure(self, command: int, params, done: Callable[[int, str], None]
+                     ) -> tuple[int, str]:
+        """``GcsLink.failure_injector``: a ground station's enabled fault command
+        (MAV_CMD_INJECT_FAILURE or the project's extension, MAV_CMD_USER_1 31010).
 
-        Checked against this vehicle first (as the simulator will read it); refused at
-        once with the reason in a STATUSTEXT, else forwarded and ACCEPTED. The link's
-        hook is synchronous and returns one result, so the simulator's answer, which
-        comes later, goes out as a STATUSTEXT to every ground station."""
-        from simulator.faults_mavlink import Unsupported, fault_from_mavlink
+        Checked against this vehicle first, as the simulator will read it: refused at
+        once (UNSUPPORTED with the reason; TEMPORARILY_REJECTED while the simulator is
+        not connected). Else forwarded: IN_PROGRESS now, and ``done`` gets the
+        simulator's COMMAND_ACK result with its STATUSTEXT ("Fault injected: ..." or
+        "Fault refused: ..."), or FAILED if it does not answer in time; the link sends
+        the final COMMAND_ACK to the ground station that asked."""
+        from simulator.faults_mavlink import Unsupported, fault_command_faults
 
-        params = _float32((unit, failure_type, instance, *extra))
-        faults = fault_from_mavlink(params[0], params[1], params[2],
-                                    len(self.fc.output.commands), extra=params[3:])
+        p = _float32(params)
+        faults = fault_command_faults(command, p, len(self.fc.output.commands))
         if isinstance(faults, Unsupported):
-            self._announce(4, f"Fault refused: {faults.reason}", logging.WARNING)
-            return 3  # MAV_RESULT_UNSUPPORTED
+            log.warning("fault command %d refused: %s", command, faults.reason)
+            return 3, f"Fault refused: {faults.reason}"  # MAV_RESULT_UNSUPPORTED
         if self.plant_watch.lost or not self._sim_heard:
-            self._announce(4, "Fault refused: simulator not connected", logging.WARNING)
-            return 1  # MAV_RESULT_TEMPORARILY_REJECTED
+            return 1, "Fault refused: simulator not connected"  # TEMPORARILY_REJECTED
 
         def answer(result: int, text: str) -> None:
             if result == 0:
-                self._announce(6, text or "Fault injected", logging.INFO)
-            else:
-                why = text or f"simulator answered MAV_RESULT {result}"
-                if not why.startswith("Fault refused"):
-                    why = f"Fault refused: {why}"
-                self._announce(4, why, logging.WARNING)
+                log.info("fault command %d: %s", command, text or "accepted")
+                done(0, text or "Fault injected")
+                return
+            why = text or f"simulator answered MAV_RESULT {result}"
+            if result == 4 and not text.startswith("Fault"):  # no answer in time
+                why = f"Fault injection failed: {why}"
+            elif not why.startswith("Fault refused"):
+                why = f"Fault refused: {why}"
+            log.warning("fault command %d: %s", command, why)
+            done(result, why)
 
-        self.forward_command(MAV_CMD_INJECT_FAILURE, params, answer)
-        return 0  # MAV_RESULT_ACCEPTED: forwarded
+        self.forward_command(command, p, answer)
+        return 5, ""  # MAV_RESULT_IN_PROGRESS: forwarded
 
     def _send_sim(self, data: bytes) -> None:
         try:
@@ -651,6 +677,28 @@ def _tlog_recorder(path, links):
     for link in links.values():
         link.tap = recorder.record
     return recorder
+
+
+def _signing(args):
+    """The signing state of ``--signing-key-file`` / $QUADSITL_SIGNING_KEY (logged: on,
+    with where the key came from, or off)."""
+    import os
+
+    from firmware_py.signing import Signing, SigningKeyError, load_key
+
+    try:
+        loaded = load_key(args.signing_key_file, os.environ)
+    except SigningKeyError as exc:
+        raise SystemExit(f"quad-fc: error: {exc}") from None
+    if loaded is None:
+        log.info("MAVLink signing off: any peer may command the vehicle "
+                 "(--signing-key-file turns it on)")
+        return Signing()
+    read_only = args.unsigned_peers == "read-only"
+    log.info("MAVLink signing on (key from %s): commands only from signed peers; "
+             "unsigned peers get %s", loaded[1],
+             "read-only service" if read_only else "nothing but telemetry")
+    return Signing(loaded[0], unsigned_read_only=read_only)
 
 
 def _float32(values) -> tuple[float, ...]:

@@ -6,10 +6,12 @@ Common options (before the subcommand): ``--url`` (pymavlink connection string, 
 vehicle's heartbeat, 10), ``--tlog FILE`` (append the session's messages).
 
 Subcommands: ``status``, ``watch``, ``arm``, ``disarm``, ``takeoff``, ``land``, ``mode``,
-``wait``, ``param list|get|set|save|load``, ``failure``; ``stick``, ``fly`` and ``plot`` come from
-:mod:`gcs.sticks_cmd`, :mod:`gcs.fly` and :mod:`gcs.plot`, each registered by its
-``register(subparsers)``, which adds a subparser with ``func=run``, ``run(args) -> int``
-(the common options are on ``args``; :func:`gcs.link.open_link` opens the link).
+``wait``, ``param list|get|set|save|load``, ``failure``, ``gust``; ``stick``, ``fly`` and
+``plot`` come from :mod:`gcs.sticks_cmd`, :mod:`gcs.fly` and :mod:`gcs.plot`, each
+registered by its ``register(subparsers)``, which adds a subparser with ``func=run``,
+``run(args) -> int`` (the common options are on ``args``; :func:`gcs.link.open_link`
+opens the link). A subparser may also set ``check(args)``, called after parsing: it
+exits 2 with the subcommand's usage for arguments that do not go together.
 
 Exit codes: 0 success; 1 the vehicle refused or did not do it (DENIED,
 TEMPORARILY_REJECTED, UNSUPPORTED, FAILED, a refused parameter, a wait that ran out);
@@ -23,10 +25,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import signal
 import sys
 from collections.abc import Callable
 from typing import Any
+
+from firmware_py.signing import SigningKeyError
+from quadsitl.process_args import count, non_negative, positive
 
 from .commands import ParamFileError, ParamValueError, UnknownModeError
 from .failures import FailureSpecError
@@ -55,33 +61,21 @@ class CliError(Exception):
 
 
 # ------------------------------------------------------------------ argument types
-def positive_number(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (value > 0 and value != float("inf")):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
-    return value
+# The number types are the process shells' (`quadsitl.process_args`): one wording of a
+# bad value for every command of the project.
+positive_number = positive
+non_negative_number = non_negative
+_count = count
 
 
 def finite_number(text: str) -> float:
+    """Any finite number (negative too)."""
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if value != value or value in (float("inf"), float("-inf")):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be finite")
-    return value
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
     return value
 
 
@@ -116,13 +110,6 @@ EXIT_CODES_HELP = """exit codes:
 MODES_HELP = "STABILIZE, ALT_HOLD, GUIDED, LAND"
 
 
-def non_negative_number(text: str) -> float:
-    value = finite_number(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 0")
-    return value
-
-
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--url", default=DEFAULT_URL,
                    help="pymavlink connection string: udpin:HOST:PORT (listen), "
@@ -140,6 +127,12 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tlog", default=None, metavar="FILE",
                    help="append every message received and sent to this tlog "
                         "(for mavlogdump.py or 'quad-gcs plot')")
+    p.add_argument("--signing-key-file", default=None, metavar="FILE",
+                   help="sign every message (MAVLink 2 signing) with the key in FILE: its "
+                        "first line, a passphrase (MAVProxy's 'signing key PASSPHRASE') "
+                        "or 64 hex digits; default: $QUADSITL_SIGNING_KEY if set, else "
+                        "unsigned. A vehicle that requires signing refuses unsigned "
+                        "commands ('signing required')")
 
 
 def _parser(sub: Any, name: str, summary: str, description: str = "") -> Any:
@@ -219,23 +212,7 @@ def _add_core_commands(sub: Any) -> None:
                    help="give up after S seconds (default %(default)g)")
     p.set_defaults(func=r.wait)
 
-    from .failures import ENABLE_PARAM, FAILURE_TYPES, FAILURE_UNITS
-
-    p = _parser(sub, "failure", "inject a failure (MAV_CMD_INJECT_FAILURE, as PX4's "
-                "'failure')",
-                "Inject a failure into the vehicle (MAV_CMD_INJECT_FAILURE with MAVLink's "
-                "FAILURE_UNIT and FAILURE_TYPE, as PX4's 'failure' command): e.g. "
-                "'failure motor off --instance 1', 'failure gps off', 'failure baro ok' "
-                f"(clears). The vehicle refuses unless its {ENABLE_PARAM} parameter is 1 "
-                f"('quad-gcs param set {ENABLE_PARAM} 1'); it may refuse a type it does not "
-                "simulate.")
-    p.add_argument("unit", metavar="UNIT", type=str.lower, choices=list(FAILURE_UNITS),
-                   help="what fails: " + ", ".join(FAILURE_UNITS))
-    p.add_argument("type", metavar="TYPE", type=str.lower, choices=list(FAILURE_TYPES),
-                   help="how: " + ", ".join(FAILURE_TYPES) + " (ok: back to normal)")
-    p.add_argument("--instance", "-i", type=_instance, default=0, metavar="N",
-                   help="which one: 0 all, 1 the first (motors 1..n in ESC order); default 0")
-    p.set_defaults(func=r.failure)
+    _add_fault_commands(sub)
 
     p = _parser(sub, "param", "vehicle parameters: list, get, set, save, load",
                 "Read and write the vehicle's parameters (PARAM_* with retries; a set is "
@@ -263,6 +240,75 @@ def _add_core_commands(sub: Any) -> None:
                 "before anything is set.")
     q.add_argument("file", metavar="FILE", help="the file to read")
     q.set_defaults(func=r.param_load)
+
+
+def _add_fault_commands(sub: Any) -> None:
+    from . import cli_run as r
+    from .failures import CLEAR_TARGETS, ENABLE_PARAM, FAILURE_TYPES, FAILURE_UNITS, GUST_SHAPES
+
+    enable = (f"The vehicle refuses unless its {ENABLE_PARAM} parameter is 1 ('quad-gcs "
+              f"param set {ENABLE_PARAM} 1').")
+    p = _parser(sub, "failure", "inject a failure (MAV_CMD_INJECT_FAILURE, as PX4's "
+                "'failure'), or clear faults",
+                "Inject a failure into the vehicle (MAV_CMD_INJECT_FAILURE with MAVLink's "
+                "FAILURE_UNIT and FAILURE_TYPE, as PX4's 'failure' command): e.g. "
+                "'failure motor off --instance 1', 'failure gps off', 'failure baro ok' "
+                "(clears). 'failure clear [TARGET]' ends faults at once, every one and a "
+                "gust by default ('failure clear motor -i 2': motor 2 only; this "
+                f"project's fault extension MAV_CMD_USER_1, 31010). {enable} It may refuse "
+                "a type it does not simulate.")
+    p.add_argument("unit", metavar="UNIT", type=str.lower,
+                   choices=[*FAILURE_UNITS, "clear"],
+                   help="what fails: " + ", ".join(FAILURE_UNITS) + "; or clear")
+    p.add_argument("type", metavar="TYPE", type=str.lower, nargs="?", default=None,
+                   help="how: " + ", ".join(FAILURE_TYPES) + " (ok: back to normal); after "
+                        "clear, what to clear: " + ", ".join(CLEAR_TARGETS) + " (default all)")
+    p.add_argument("--instance", "-i", type=_instance, default=0, metavar="N",
+                   help="which one: 0 all, 1 the first (motors 1..n in ESC order); default 0")
+    p.set_defaults(func=r.failure, check=_failure_check(p))
+
+    p = _parser(sub, "gust", "a wind gust now (the fault extension MAV_CMD_USER_1)",
+                "Blow a gust at the vehicle now (this project's fault extension, "
+                "MAV_CMD_USER_1 31010, param1 1; MAVProxy: 'long USER_1 1 SPEED FROM "
+                "DURATION DOWN SHAPE', SHAPE 0 1-cos, 1 step): give its horizontal speed "
+                "and where it comes from (--speed 8 --from 270: 8 m/s from the west) or "
+                "the air velocity's "
+                "components (--north 0 --east 8: the same), and --down. "
+                f"1-cos: the speed peaks at half the duration; step: all along. {enable}")
+    p.add_argument("--speed", type=non_negative_number, default=None, metavar="M/S",
+                   help="horizontal peak air speed [m/s] (with --from)")
+    p.add_argument("--from", dest="from_deg", type=finite_number, default=None, metavar="DEG",
+                   help="where it comes from [deg], clockwise from north (270: from the west)")
+    p.add_argument("--north", type=finite_number, default=None, metavar="M/S",
+                   help="the air's peak velocity north [m/s] (negative: south)")
+    p.add_argument("--east", type=finite_number, default=None, metavar="M/S",
+                   help="the air's peak velocity east [m/s] (negative: west)")
+    p.add_argument("--down", type=finite_number, default=None, metavar="M/S",
+                   help="the air's peak velocity down [m/s] (negative: up; default 0)")
+    p.add_argument("--duration", type=positive_number, default=2.0, metavar="S",
+                   help="how long it blows [s] (default %(default)g)")
+    p.add_argument("--shape", type=str.lower, choices=list(GUST_SHAPES), default="1-cos",
+                   help="1-cos or step (default %(default)s)")
+    p.set_defaults(func=r.gust)
+
+
+def _failure_check(p: argparse.ArgumentParser) -> Callable[[argparse.Namespace], None]:
+    """A usage error (exit 2, the subcommand's usage) for a TYPE or instance that does
+    not go with UNIT, before anything connects."""
+    from .failures import clear_command, failure_command
+
+    def check(args: argparse.Namespace) -> None:
+        try:
+            if args.unit == "clear":
+                clear_command(args.type or "all", args.instance)
+            elif args.type is None:
+                p.error(f"{args.unit}: a TYPE is needed (e.g. 'failure {args.unit} off'; "
+                        "'ok' ends the failure)")
+            else:
+                failure_command(args.unit, args.type, args.instance)
+        except FailureSpecError as exc:
+            p.error(str(exc))
+    return check
 
 
 def _register_plugins(sub: Any) -> None:
@@ -314,7 +360,8 @@ def _run(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) ->
     except ParamError as exc:
         _error(str(exc))
         return EXIT_TIMEOUT if "no answer" in str(exc) else EXIT_FAILED
-    except (UnknownModeError, ParamValueError, ParamFileError, FailureSpecError) as exc:
+    except (UnknownModeError, ParamValueError, ParamFileError, FailureSpecError,
+            SigningKeyError) as exc:
         _error(str(exc))
         return EXIT_USAGE
     except OSError as exc:
@@ -328,6 +375,9 @@ def _run(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) ->
 def main(argv: list[str] | None = None) -> int:
     """Run ``quad-gcs`` with ``argv`` (default: the process's arguments); the exit code."""
     args = build_parser().parse_args(argv)
+    check = getattr(args, "check", None)
+    if check is not None:
+        check(args)  # a usage error exits 2 here, as argparse does
     previous = None
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)

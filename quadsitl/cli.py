@@ -3,29 +3,81 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import closed_loop_demo, open_loop_demo
+    """Fly the demo; 130 when SIGINT or SIGTERM stops it (what was finished stays, the
+    flight it cut gets its partial folder), 1 when a flight fails."""
+    from .demo import DemoStoppedError, closed_loop_demo, open_loop_demo
 
     out = Path(args.out)
-    if args.open_loop:
-        open_loop_demo(out, airframe=args.airframe)
-        print(f"open-loop demo written to {out}")
-        return 0
-    try:
-        for line in closed_loop_demo(out, airframe=args.airframe, stack=not args.in_process):
-            print(line, flush=True)
-    except RuntimeError as exc:
-        print(f"quadsitl: error: {exc}", file=sys.stderr)
-        return 1
+    done = 0
+    with _stop_signals():
+        try:
+            if args.open_loop:
+                open_loop_demo(out, airframe=args.airframe)
+                print(f"open-loop demo written to {out}")
+                return 0
+            for line in closed_loop_demo(out, airframe=args.airframe,
+                                         stack=not args.in_process):
+                print(line, flush=True)
+                done += 1
+        except DemoStoppedError as exc:
+            print(f"quadsitl: {exc}" if exc.interrupted else f"quadsitl: error: {exc}",
+                  file=sys.stderr)
+            print(exc.summary(), flush=True)
+            return EXIT_INTERRUPTED if exc.interrupted else 1
+        except KeyboardInterrupt as exc:  # between two flights, or in the open-loop demo
+            from .runner import interrupt_name
+
+            what = (f"the open-loop demo in {out} is unfinished" if args.open_loop
+                    else f"demo stopped after {done} flight(s), each complete in {out}")
+            print(f"quadsitl: interrupted ({interrupt_name(exc)}): {what}", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except RuntimeError as exc:
+            print(f"quadsitl: error: {exc}", file=sys.stderr)
+            return 1
     return 0
 
 
+EXIT_INTERRUPTED = 130
+"""Exit code of a run stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report)."""
+
+
+@contextlib.contextmanager
+def _stop_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM raise :class:`quadsitl.runner.Interrupted` (a KeyboardInterrupt
+    naming the signal) the first time; later ones are ignored, so that stopping the
+    stack and writing the partial run folder, which take a few seconds at most, are not
+    cut short. The previous handlers come back afterwards."""
+    from .runner import Interrupted
+
+    seen: list[int] = []
+
+    def on_signal(signum: int, frame: Any) -> None:
+        if not seen:
+            seen.append(signum)
+            raise Interrupted(signal.Signals(signum).name)
+
+    try:
+        previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread: leave the signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
 def _cmd_fly(args: argparse.Namespace) -> int:
-    from .flight import fly_to_folder
     from .runner import RunConfig
     from .scenario import load_scenario
 
@@ -39,16 +91,40 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         noise_free=args.noise_free,
     )
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{gains}"
-    try:
-        metrics = fly_to_folder(args.scenario, cfg, out, stack=not args.in_process,
-                                timeout_s=args.timeout)
-    except RuntimeError as exc:
-        print(f"quadsitl: error: {exc}", file=sys.stderr)
-        return 1
     how = "in process" if args.in_process else "through the stack (lockstep)"
-    print(f"{scenario.name} ({gains} gains, {how}): {metrics['sim_time_s']:.1f} s simulated "
+    return _fly_and_report(args, scenario.name, cfg, out, f"{gains} gains, {how}")
+
+
+def _fly_and_report(args: argparse.Namespace, name: str, cfg: Any, out: Path,
+                    how: str) -> int:
+    """Fly into ``out`` and print the summary; 130 when interrupted, 1 on a failure
+    (a run cut short prints what its partial folder holds, then why)."""
+    from .flight import fly_to_folder
+    from .runner import RunStoppedError
+
+    with _stop_signals():
+        try:
+            metrics = fly_to_folder(args.scenario, cfg, out, stack=not args.in_process,
+                                    timeout_s=args.timeout)
+        except RunStoppedError as exc:
+            if exc.metrics is not None and exc.metrics.get("channels") is not None:
+                _print_metrics(name, how, exc.metrics)
+            print(f"quadsitl: {exc}" if exc.interrupted else f"quadsitl: error: {exc}",
+                  file=sys.stderr)
+            print(f"run cut short ({exc.reason}): partial run folder: {out}")
+            return EXIT_INTERRUPTED if exc.interrupted else 1
+        except RuntimeError as exc:
+            print(f"quadsitl: error: {exc}", file=sys.stderr)
+            return 1
+    _print_metrics(name, how, metrics)
+    print(f"run folder: {out}")
+    return 0
+
+
+def _print_metrics(name: str, how: str, metrics: dict) -> None:
+    print(f"{name} ({how}): {metrics['sim_time_s']:.1f} s simulated "
           f"in {metrics['wall_time_s']:.2f} s ({metrics['realtime_factor']:.1f}x real time)")
-    if "samples" in metrics:
+    if "samples" in metrics and metrics.get("complete", True):
         n, st = metrics["samples"], metrics["stack"]
         print(f"  samples: {n['sent']} sent, {n['handled']} handled, {n['answered']} answered;"
               f" whole run {st['sim_time_s']:.1f} s in {st['wall_time_s']:.2f} s "
@@ -59,51 +135,91 @@ def _cmd_fly(args: argparse.Namespace) -> int:
                                          "steady_state_error", "tracking_rms")
             if m.get(k) is not None))
     est = metrics["estimator"]
-    print(f"  estimator: attitude RMS {est['attitude_rms_deg']:.2f} deg, "
-          f"altitude RMS {est['altitude_rms_m']:.3f} m")
-    print(f"run folder: {out}")
-    return 0
+    print(f"  estimator: attitude RMS {_fmt(est['attitude_rms_deg'], '.2f')} deg, "
+          f"altitude RMS {_fmt(est['altitude_rms_m'], '.3f')} m")
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
 
 
 def _cmd_up(args: argparse.Namespace) -> int:
-    import signal
+    """Run the stack until SIGINT or SIGTERM (exit 0: the normal end of ``up``) or until a
+    process exits on its own (exit 1; the other is stopped). Either way both processes
+    are stopped with bounded waits (SIGINT, then SIGTERM, then SIGKILL) and their last
+    log lines are out before this returns; were this process killed instead, they stop
+    themselves (`quadsitl.parent_watch`)."""
+    import os
 
-    from .stack import Stack, StackConfig, connection_help
+    from firmware_py.signing import SigningKeyError, load_key
+
+    from .stack import Stack, StackConfig
 
     cfg = StackConfig(airframe=args.airframe, gains=args.gains, realtime=not args.lockstep,
                       seed=args.seed, sysid=args.sysid, sim_port=args.sim_port,
-                      gcs_port=args.gcs_port, api_port=args.api_port,
+                      gcs_bind_port=args.gcs_bind_port, gcs_port=args.gcs_port,
+                      api_bind_port=args.api_bind_port, api_port=args.api_port,
                       bind_host=args.bind, gcs_host=args.gcs_host,
-                      tlog=Path(args.tlog) if args.tlog else None)
-    stack = Stack(cfg)
-    stopping = []
+                      tlog=Path(args.tlog) if args.tlog else None,
+                      signing_key_file=args.signing_key_file,
+                      unsigned_peers=args.unsigned_peers)
+    try:  # the FC reads the same sources (it inherits the environment)
+        signing = load_key(cfg.signing_key_file, os.environ)
+    except SigningKeyError as exc:
+        print(f"quadsitl: error: {exc}", file=sys.stderr)
+        return 2
+    stopping: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, frame: stopping.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _serve_stack(Stack(cfg), args.lockstep, signing, stopping)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
-    def on_signal(signum, frame):
-        stopping.append(signum)
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+def _serve_stack(stack: Any, lockstep: bool, signing: Any, stopping: list[int]) -> int:
+    """`_cmd_up` once the signals are caught (``stopping`` gets their numbers)."""
+    from .stack import connection_help
+
+    cfg = stack.cfg
     try:
         stack.start()
     except RuntimeError as exc:
         print(f"quadsitl: error: {exc}", file=sys.stderr)
         stack.stop()
         return 1
-    mode = "lockstep" if args.lockstep else "real time"
-    print(f"quadsitl: stack up ({mode}, airframe {cfg.airframe}, {cfg.gains} gains, "
-          f"bound to {cfg.bind_host}); connect with:")
-    print(connection_help(cfg))
-    print("Ctrl-C stops both processes.", flush=True)
     dead = None
+    if not stopping:
+        mode = "lockstep" if lockstep else "real time"
+        print(f"quadsitl: stack up ({mode}, airframe {cfg.airframe}, {cfg.gains} gains, "
+              f"bound to {cfg.bind_host}, signing {'on' if signing else 'off'}); connect "
+              "with:")
+        print(connection_help(cfg, None if signing is None else signing[1]))
+        print(f"processes: plant pid {stack.procs['sim'].pid}, flight controller pid "
+              f"{stack.procs['fc'].pid}; Ctrl-C (or SIGTERM) stops both.", flush=True)
     while not stopping and dead is None:
-        dead = stack.wait_any(timeout_s=0.5)
+        dead = stack.wait_any(timeout_s=0.2)
     codes = stack.stop()
     if dead is not None:
         print(f"quadsitl: the {dead} process exited ({codes[dead]}); stopped the stack",
-              file=sys.stderr)
+              file=sys.stderr, flush=True)
         return 1
-    print("quadsitl: stopped")
+    print(f"quadsitl: stopped ({signal.Signals(stopping[0]).name}; exit codes: plant "
+          f"{codes.get('sim')}, flight controller {codes.get('fc')})", flush=True)
     return 0
+
+
+def _fixed_port(text: str) -> int:
+    """A UDP port 1..65535 (the other process must know it: 0, any free port, cannot
+    be told to it)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be in 1..65535, got {value}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -143,13 +259,28 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--sysid", type=int, default=1)
     up.add_argument("--lockstep", action="store_true",
                     help="lockstep instead of real time (as fast as the CPUs allow)")
-    up.add_argument("--sim-port", type=int, default=4560)
-    up.add_argument("--gcs-port", type=int, default=14550)
-    up.add_argument("--api-port", type=int, default=14540)
+    up.add_argument("--sim-port", type=_fixed_port, default=4560, metavar="PORT",
+                    help="the plant's UDP port (default 4560)")
+    up.add_argument("--gcs-port", type=_fixed_port, default=14550, metavar="PORT",
+                    help="where ground-station telemetry goes (default 14550)")
+    up.add_argument("--gcs-bind-port", type=_fixed_port, default=18570, metavar="PORT",
+                    help="the flight controller's ground-station socket (default 18570)")
+    up.add_argument("--api-port", type=_fixed_port, default=14540, metavar="PORT",
+                    help="where API (MAVSDK) telemetry goes (default 14540)")
+    up.add_argument("--api-bind-port", type=_fixed_port, default=14580, metavar="PORT",
+                    help="the flight controller's API socket (default 14580)")
     up.add_argument("--bind", default="127.0.0.1", help="address the processes bind to")
     up.add_argument("--gcs-host", default="127.0.0.1",
                     help="host that telemetry is sent to (default 127.0.0.1)")
     up.add_argument("--tlog", default=None, help="record the GCS traffic to this .tlog")
+    up.add_argument("--signing-key-file", type=Path, default=None, metavar="FILE",
+                    help="MAVLink 2 signing: the flight controller takes commands only "
+                         "signed with the key in FILE (first line: a passphrase, as "
+                         "MAVProxy's 'signing key PASSPHRASE', or 64 hex digits); default: "
+                         "$QUADSITL_SIGNING_KEY if set, else signing off")
+    up.add_argument("--unsigned-peers", choices=["read-only", "none"], default="read-only",
+                    help="with signing on, what unsigned peers get (default read-only: "
+                         "telemetry, parameter and mission reads)")
     up.set_defaults(func=_cmd_up)
     return parser
 

@@ -25,19 +25,64 @@ DEMO_FLIGHTS = (
 )
 
 
+class DemoStoppedError(RuntimeError):
+    """The closed-loop demo stopped before its last flight.
+
+    Attributes
+    ----------
+    reason : str
+        Why the flight stopped (``"interrupted (SIGTERM)"``, a process that died, ...).
+    interrupted : str or None
+        The signal's name when SIGINT or SIGTERM stopped it, else None (a failure).
+    folder : Path
+        The run folder of the flight it stopped: written from what was flown (see
+        `quadsitl.flight`; ``metrics.json`` says ``complete`` false), or as far as its
+        writing got when the signal came while it was written.
+    done : list of Path
+        The run folders of the flights finished before it.
+    """
+
+    def __init__(self, reason: str, interrupted: str | None, folder: Path,
+                 done: list[Path]) -> None:
+        super().__init__(reason)
+        self.reason, self.interrupted, self.folder, self.done = reason, interrupted, folder, done
+
+    def summary(self) -> str:
+        """One line: what the demo left."""
+        done = ", ".join(str(d) for d in self.done) or "none"
+        return (f"demo stopped in flight {len(self.done) + 1} of {len(DEMO_FLIGHTS)}: "
+                f"partial run folder {self.folder}; finished: {done}")
+
+
 def closed_loop_demo(out_dir: Path, airframe: str = "report", stack: bool = True):
     """Fly :data:`DEMO_FLIGHTS` into ``out_dir/<scenario>-<gains>``; yield summary lines.
 
     ``stack``: through the plant and flight-controller processes in lockstep (default),
     else in process.
+
+    Raises
+    ------
+    DemoStoppedError
+        A flight was cut short (SIGINT or SIGTERM turned into a KeyboardInterrupt, a
+        process of the stack that died, a timeout): its partial folder is written, and
+        the folders of the flights before it are complete.
     """
     from .flight import fly_to_folder
-    from .runner import RunConfig
+    from .runner import RunConfig, RunStoppedError, interrupt_name
 
+    done: list[Path] = []
     for scenario, gains in DEMO_FLIGHTS:
         folder = Path(out_dir) / f"{scenario}-{gains}"
-        m = fly_to_folder(scenario, RunConfig(gains=gains, airframe=airframe), folder,
-                          stack=stack)
+        try:
+            m = fly_to_folder(scenario, RunConfig(gains=gains, airframe=airframe), folder,
+                              stack=stack)
+        except RunStoppedError as exc:
+            raise DemoStoppedError(str(exc), exc.interrupted, folder, done) from exc
+        except KeyboardInterrupt as exc:  # a signal while the run folder was written
+            name = interrupt_name(exc)
+            raise DemoStoppedError(f"interrupted ({name}) while writing {folder}", name,
+                                   folder, done) from exc
+        done.append(folder)
         parts = []
         for channel, cm in m["channels"].items():
             settle = cm.get("settling_time_s")

@@ -1,9 +1,12 @@
 """Start and stop the SITL stack: the plant process and the flight-controller process.
 
 ``Stack`` launches ``python -m simulator`` and ``python -m firmware_py`` as children
-(their own process group each, so a Ctrl-C reaches them once, from us), waits for them
-with bounded timeouts and stops them with SIGINT, then SIGTERM, then SIGKILL: nothing is
-left behind.
+(their own session each, so a Ctrl-C in the terminal reaches them once, from us), waits
+for them with bounded timeouts and stops them with SIGINT, then SIGTERM, then SIGKILL:
+nothing is left behind. Should this process die without stopping them (SIGKILL, a
+crash), they stop themselves: each is started with ``--parent-pid`` (this process's
+pid) and exits cleanly, within about a second, once its parent is gone
+(`quadsitl.parent_watch`).
 """
 
 from __future__ import annotations
@@ -46,6 +49,8 @@ class StackConfig:
     gcs_host: str = "127.0.0.1"
     autopilot: str = "ardupilot"
     tlog: Path | None = None
+    signing_key_file: Path | None = None  # the FC's --signing-key-file (MAVLink 2 signing)
+    unsigned_peers: str = "read-only"  # with signing: what unsigned peers get ("none")
     stats_dir: Path | None = None
     sim_args: list[str] = field(default_factory=list)
     fc_args: list[str] = field(default_factory=list)
@@ -78,10 +83,15 @@ class Stack:
               "--api", f"{c.gcs_host}:{c.api_port}", "--autopilot", c.autopilot]
         if c.tlog is not None:
             fc += ["--tlog", str(c.tlog)]
+        if c.signing_key_file is not None:
+            fc += ["--signing-key-file", str(c.signing_key_file)]
+        if c.unsigned_peers != "read-only":
+            fc += ["--unsigned-peers", c.unsigned_peers]
         if c.stats_dir is not None:
             sim += ["--stats", str(Path(c.stats_dir) / "sim_stats.json")]
             fc += ["--stats", str(Path(c.stats_dir) / "fc_stats.json")]
-        return {"sim": sim + c.sim_args, "fc": fc + c.fc_args}
+        parent = ["--parent-pid", str(os.getpid())]  # they stop if we die
+        return {"sim": sim + parent + c.sim_args, "fc": fc + parent + c.fc_args}
 
     def start(self, stdout: Redirect = None, stderr: Redirect = None) -> None:
         """Start the plant, then the flight controller (which talks first)."""
@@ -128,7 +138,14 @@ class Stack:
         return None
 
     def stop(self, timeout_s: float = 5.0) -> dict[str, int]:
-        """SIGINT each child (FC first), then SIGTERM, then SIGKILL; their exit codes."""
+        """SIGINT each child (FC first), then SIGTERM, then SIGKILL; their exit codes.
+
+        Each wait is bounded (``timeout_s``, then 2 s, 2 s). A KeyboardInterrupt while it
+        waits (SIGINT, or SIGTERM through the command line's handler) only moves that
+        child on to the next signal: the stop is finished, then the interrupt is raised
+        again, so that an impatient user never leaves a child running.
+        """
+        pending: KeyboardInterrupt | None = None
         for name in ("fc", "sim"):
             p = self.procs.get(name)
             if p is None or p.poll() is not None:
@@ -137,13 +154,16 @@ class Stack:
                               (signal.SIGKILL, 2.0)):
                 try:
                     p.send_signal(sig)
-                except ProcessLookupError:
-                    break
-                try:
                     p.wait(timeout=wait)
+                    break
+                except ProcessLookupError:
                     break
                 except subprocess.TimeoutExpired:
                     continue
+                except KeyboardInterrupt as exc:
+                    pending = pending or exc
+        if pending is not None:
+            raise pending
         return {name: p.returncode for name, p in self.procs.items()}
 
     def __enter__(self) -> Stack:
@@ -154,12 +174,28 @@ class Stack:
         self.stop()
 
 
-def connection_help(cfg: StackConfig) -> str:
-    """What to type to connect the usual tools to this stack."""
-    return "\n".join([
+def connection_help(cfg: StackConfig, signing: str | None = None) -> str:
+    """What to type to connect the usual tools to this stack; ``signing`` is where the
+    flight controller's signing key comes from ("file K", "$QUADSITL_SIGNING_KEY"), None
+    when signing is off. The key itself is never shown."""
+    mavproxy = f"mavproxy.py --master=udpin:127.0.0.1:{cfg.gcs_port}"
+    gcs = f"quad-gcs --url udpin:127.0.0.1:{cfg.gcs_port} status"
+    if signing is not None:
+        mavproxy += ", then type: signing key PASSPHRASE"
+        if cfg.signing_key_file is not None:
+            gcs = gcs.replace(" status", f" --signing-key-file {cfg.signing_key_file} status")
+    lines = [
         f"  QGroundControl: listens on UDP {cfg.gcs_port} by default: just start it",
-        f"  MAVProxy:       mavproxy.py --master=udpin:127.0.0.1:{cfg.gcs_port}",
+        f"  MAVProxy:       {mavproxy}",
         f"  MAVSDK:         await drone.connect('udpin://0.0.0.0:{cfg.api_port}')"
         f"  (4.x: add_any_connection(\"udpin://0.0.0.0:{cfg.api_port}\"))",
-        f"  quad-gcs:       quad-gcs --url udpin:127.0.0.1:{cfg.gcs_port} status",
-    ])
+        f"  quad-gcs:       {gcs}",
+    ]
+    if signing is not None:
+        unsigned = ("can still watch telemetry and read parameters"
+                    if cfg.unsigned_peers == "read-only" else "get telemetry only")
+        lines.append(f"MAVLink signing is on (key from {signing}): only signed peers can "
+                     f"command the vehicle; tools without the key {unsigned}. MAVProxy's "
+                     "PASSPHRASE is the key's passphrase (one word; MAVProxy cannot take "
+                     "a hex key); quad-gcs also reads $QUADSITL_SIGNING_KEY.")
+    return "\n".join(lines)
