@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from firmware_py.__main__ import resolve_address
+import firmware_py.__main__ as fc_main
+from firmware_py.__main__ import build_parser, resolve_address
 
 
 def test_host_names_are_resolved_once_to_numeric_addresses():
@@ -15,3 +16,7 @@ def test_host_names_are_resolved_once_to_numeric_addresses():
 def test_an_unresolvable_host_is_a_one_line_error():
     with pytest.raises(SystemExit, match="cannot resolve --sim address"):
         resolve_address("--sim", ("no-such-host.invalid", 4560))
+
+
+def test_the_help_starts_with_the_first_line_of_the_process_docstring():
+    assert build_parser().description == fc_main.__doc__.splitlines()[0]

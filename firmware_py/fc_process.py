@@ -1,0 +1,278 @@
+"""The flight-controller process: its sockets, the select loop and the control cycle.
+
+`FcProcess` binds the HIL socket and the ground-station links, wires the core
+(`firmware_py.loop.FlightController`) to them and runs one thread: housekeeping on the
+wall clock (parent and plant watch, heartbeats, the links' periodic work), then the HIL
+socket's datagrams (one control cycle per HIL_SENSOR, answered by HIL_ACTUATOR_CONTROLS),
+then the ground stations' in bounded batches. The simulator side (plant health, fault
+forwarding) is `firmware_py.fc_sim_link.SimLinkSide`; the objects made from the options
+come from `firmware_py.fc_setup`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import select
+import socket
+import time
+
+from firmware_py.fc_args import resolve_address
+from firmware_py.fc_setup import (
+    bind_udp,
+    onboard_from_args,
+    signing_from_args,
+    tlog_recorder,
+    udp_sender,
+    vehicle_config,
+)
+from firmware_py.fc_sim_link import SimLinkSide
+from quadsitl.parent_watch import ParentWatch
+
+log = logging.getLogger("quad-fc")
+
+_GCS_BATCH = 16  # ground-station datagrams per socket between looks at the HIL socket
+_GCS_BUDGET_S = 1e-3  # ... and at most this long [s]
+GCS_MAX_DATAGRAM = 1600
+"""Ground-station datagrams are cut to this many bytes before parsing (counted as
+``gcs_truncated``): room for five full MAVLink 2 frames (280 bytes at most each; the
+tools send one message per datagram). pymavlink takes 3-11 ms to comb a 64 KiB datagram
+of garbage (measured), which would stall the one-thread control loop."""
+
+
+class _Stop(Exception):  # noqa: N818 - a signal, not an error
+    pass
+
+
+class FcProcess(SimLinkSide):
+    """Sockets, the select loop and the wiring of the core to its links.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of `firmware_py.fc_args.build_parser`. A bad one (an address that
+        does not resolve or bind, an unreadable file) raises ``SystemExit`` with a
+        one-line message.
+    """
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from firmware_py.estimation import AttitudeFilterParams, EstimatorParams
+        from firmware_py.hil_link import HilLink
+        from firmware_py.loop import FlightController
+        from firmware_py.params import ParamTable
+        from simulator.hil import PollChooser
+
+        self.args = args
+        vehicle = vehicle_config(args)
+        estimator = EstimatorParams(
+            attitude=AttitudeFilterParams(mag_declination_rad=math.radians(args.declination)))
+        self.fc = FlightController(vehicle, args.gains, estimator=estimator)
+        self.hil = HilLink(sysid=args.sysid)
+        self.sockets: dict[str, socket.socket] = {}
+        self.hil_sock = bind_udp("HIL", args.hil_bind)
+        self.sockets["hil"] = self.hil_sock
+        params = ParamTable.from_flight_controller(self.fc)  # both links share it
+        self.links = self._open_links(args, params)
+        self._tlog = tlog_recorder(args.tlog, self.links)
+        if args.params is not None and args.params.exists():
+            params.load(args.params)
+            params.apply_to(self.fc)
+            log.info("parameters loaded from %s", args.params)
+        self.params = params
+        self.onboard = onboard_from_args(args, self.fc, self.forward_command)
+        for link in self.links.values():
+            link.failure_injector = self._gcs_failure
+        self.exit_status = 0
+        self._init_sim_side(resolve_address("--sim", args.sim), args.sim_timeout, args.sim_cut)
+        self._next_hb = 0.0
+        self._next_periodic = 0.0
+        self._busy_poll_s = max(0.0, args.busy_poll_us * 1e-6)
+        self._replied_at: float | None = None
+        self._gap_s = 0.0
+        self._hil_buf = memoryview(bytearray(65536))  # one receive buffer, no per-cycle alloc
+        self._poll = PollChooser()  # spin or block, whichever gives the shorter cycle
+        self.parent_watch = ParentWatch(args.parent_pid)  # --parent-pid
+        self.gcs_truncated = 0  # ground-station datagrams cut to GCS_MAX_DATAGRAM
+
+    def _open_links(self, args: argparse.Namespace, params) -> dict:
+        """The ground-station links (``gcs``, and ``api`` unless ``--no-api``), each on
+        a socket of its own, sharing ``params`` and one signing state."""
+        from pymavlink.dialects.v20 import common as mavlink
+
+        from firmware_py.gcs_link import GcsLink
+        from firmware_py.gcs_wire import OutgoingSigning
+
+        autopilot = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if args.autopilot == "ardupilot"
+                     else mavlink.MAV_AUTOPILOT_GENERIC)
+        specs = [("gcs", args.gcs_bind, resolve_address("--gcs", args.gcs))]
+        if not args.no_api:
+            specs.append(("api", args.api_bind, resolve_address("--api", args.api)))
+        self.signing = signing_from_args(args)  # one replay state for every socket and sender
+        links = {}
+        for link_id, (name, bind, dest) in enumerate(specs):
+            sock = bind_udp(name.upper(), bind)
+            self.sockets[name] = sock
+            links[name] = GcsLink(self.fc, params=params, sysid=args.sysid,
+                                  autopilot=autopilot, destinations=(dest,),
+                                  send=udp_sender(sock),
+                                  signing=OutgoingSigning(self.signing, link_id))
+        return links
+
+    # The loop --------------------------------------------------------------------
+    def run(self) -> int:
+        socks = list(self.sockets.values())
+        names = {s: n for n, s in self.sockets.items()}
+        try:
+            while True:
+                now = time.monotonic()
+                self._housekeeping(now)
+                if self._spin_for_sample():
+                    continue
+                timeout = max(0.0, min(self._next_hb, self._next_periodic) - time.monotonic())
+                ready, _, _ = select.select(socks, [], [], timeout)
+                if self.hil_sock in ready:  # the control loop first
+                    self._drain(self.hil_sock, "hil")
+                for sock in ready:
+                    if sock is not self.hil_sock:
+                        self._drain(sock, names[sock])
+        except _Stop:
+            pass
+        finally:
+            self.close()
+        return self.exit_status
+
+    def _spin_for_sample(self) -> bool:
+        """Lockstep: poll the HIL socket for the next sample for a short while before
+        blocking (a blocking receive costs a wake-up of 50-200 us on two cores; the
+        plant answers in about the time it takes to step its physics). Adaptive like
+        the plant's: spin 1.5 x the recent reply-to-sample gap + 30 us, at most
+        ``--busy-poll-us``, and not at all when the plant is slower than that or when
+        blocking has lately given the shorter cycle (`simulator.hil.PollChooser`)."""
+        cap = self._busy_poll_s
+        if cap <= 0.0 or self._replied_at is None or self._gap_s > cap or not self._poll.spin:
+            return False
+        until = self._replied_at + min(cap, 1.5 * self._gap_s + 30e-6)
+        sock, buf = self.hil_sock, self._hil_buf
+        clock = time.perf_counter
+        while clock() < until:
+            try:
+                n, addr = sock.recvfrom_into(buf)
+            except (BlockingIOError, InterruptedError):
+                continue
+            except OSError:
+                return False
+            self._on_hil(buf, n, addr)
+            return True
+        self._replied_at = None  # the plant is slow now: block until it sends
+        return False
+
+    def _housekeeping(self, now: float) -> None:
+        if self.parent_watch.gone(now):  # quadsitl died: stop as on SIGTERM
+            log.warning("%s", self.parent_watch.message)
+            raise _Stop
+        event = self.plant_watch.check(now)
+        if event is not None:
+            self._plant_event(event, now)
+        self._expire_failures(now)
+        if now >= self._next_hb:
+            self._send_sim(self.hil.heartbeat(self.fc.output.armed))
+            if self.onboard is not None and self.onboard.wants_ground_truth:
+                self._send_sim(self.hil.set_message_interval(115, 0))
+            self._next_hb = now + 1.0
+        if now >= self._next_periodic:
+            lost = any(link.rc_lost(now) for link in self.links.values())
+            self.fc.set_rc_lost(lost)
+            for link in self.links.values():
+                link.periodic(now)
+            self._next_periodic = now + 0.02
+
+    def _drain(self, sock: socket.socket, name: str) -> None:
+        """Handle queued datagrams: up to 256 on the HIL socket, and on a ground-station
+        socket up to `_GCS_BATCH` or `_GCS_BUDGET_S` (then the loop looks at the HIL
+        socket again: a flooded GCS port cannot delay a sensor sample by more)."""
+        hil, buf = name == "hil", self._hil_buf
+        end = time.perf_counter() + _GCS_BUDGET_S
+        for _ in range(256 if hil else _GCS_BATCH):
+            if not hil and time.perf_counter() > end:
+                return
+            try:
+                if hil:
+                    n, addr = sock.recvfrom_into(buf)
+                else:
+                    data, addr = sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return  # e.g. ICMP port unreachable from a peer not yet up
+            if hil:
+                self._on_hil(buf, n, addr)
+            else:
+                if len(data) > GCS_MAX_DATAGRAM:
+                    self.gcs_truncated += 1
+                    data = data[:GCS_MAX_DATAGRAM]
+                self.links[name].handle_datagram(data, addr)
+
+
+    def _on_sensor(self, msg, t_rx: float) -> None:
+        c = self.hil.counters
+        c.sensor_received += 1
+        event = self.plant_watch.sample(time.monotonic(), msg.time_usec)
+        if event is not None:
+            self._plant_event(event, time.monotonic())
+        if self._replied_at is not None:  # how long the plant took to send this one
+            self._gap_s += 0.1 * (t_rx - self._replied_at - self._gap_s)
+        self._poll.cycle(t_rx)
+        onboard = self.onboard
+        if onboard is not None:
+            onboard.before_sensor(msg.time_usec)
+        try:
+            out = self.fc.handle_sensor(msg)
+        except Exception:  # noqa: BLE001 - the core never should; never die on a datagram
+            c.bad_sensor += 1
+            log.exception("control cycle failed; motors held at the last safe output")
+            out = self.fc.output
+        else:
+            c.sensor_handled += 1
+        reply = self.hil.actuator_controls(msg.time_usec, out.commands, out.armed)
+        self._replied_at = ready = time.perf_counter()  # before the send, which may yield
+        self._send_sim(reply)
+        c.reply_s += ready - t_rx
+        for link in self.links.values():
+            link.after_cycle()
+        if self._tlog is not None:
+            self._tlog.after_cycle(msg.time_usec)
+        done = onboard is not None and onboard.after_sensor(msg.time_usec)
+        c.cycle_s += time.perf_counter() - t_rx
+        if done and onboard is not None:
+            self.exit_status = onboard.exit_status
+            raise _Stop  # the scenario is over: close() writes the log and the stats
+
+
+    def close(self) -> None:
+        if self.args.params is not None and self.params is not None:
+            try:
+                self.params.save(self.args.params)
+            except OSError as exc:
+                log.error("could not save parameters to %s: %s", self.args.params, exc)
+        if self.onboard is not None:
+            self.onboard.close()
+            self.exit_status = self.exit_status or self.onboard.exit_status
+        if self.args.stats is not None:
+            stats = dict(vars(self.hil.counters))
+            stats["poll_epochs"] = dict(zip(("blocking", "spinning"), self._poll.epochs))
+            w = self.plant_watch
+            stats["link"] = {"strangers": self.strangers, "gcs_truncated": self.gcs_truncated,
+                             "sim_losses": w.losses,
+                             "sim_restarts": w.restarts}
+            stats["gcs"] = {n: vars(link.stats) for n, link in self.links.items()}
+            if self.onboard is not None:
+                stats["onboard"] = self.onboard.summary()
+            self.args.stats.write_text(json.dumps(stats, indent=2, default=str) + "\n")
+        for sock in self.sockets.values():
+            sock.close()
+        if self._tlog is not None:
+            self._tlog.close()
+        logging.shutdown()
+
