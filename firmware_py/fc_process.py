@@ -29,12 +29,17 @@ from firmware_py.fc_setup import (
     vehicle_config,
 )
 from firmware_py.fc_sim_link import SimLinkSide
+from firmware_py.load_shed import ShareLimiter
 from quadsitl.parent_watch import ParentWatch
 
 log = logging.getLogger("quad-fc")
 
 _GCS_BATCH = 16  # ground-station datagrams per socket between looks at the HIL socket
 _GCS_BUDGET_S = 1e-3  # ... and at most this long [s]
+GCS_SHARE = 0.1
+"""Largest share of wall time spent on ground-station input (`firmware_py.load_shed`):
+under a flood the ground-station sockets go unread for a while, so the control loop is
+never starved of the CPU by them."""
 GCS_MAX_DATAGRAM = 1600
 """Ground-station datagrams are cut to this many bytes before parsing (counted as
 ``gcs_truncated``): room for five full MAVLink 2 frames (280 bytes at most each; the
@@ -95,6 +100,7 @@ class FcProcess(SimLinkSide):
         self._poll = PollChooser()  # spin or block, whichever gives the shorter cycle
         self.parent_watch = ParentWatch(args.parent_pid)  # --parent-pid
         self.gcs_truncated = 0  # ground-station datagrams cut to GCS_MAX_DATAGRAM
+        self.gcs_share = ShareLimiter(GCS_SHARE)
 
     def _open_links(self, args: argparse.Namespace, params) -> dict:
         """The ground-station links (``gcs``, and ``api`` unless ``--no-api``), each on
@@ -122,7 +128,8 @@ class FcProcess(SimLinkSide):
 
     # The loop --------------------------------------------------------------------
     def run(self) -> int:
-        socks = list(self.sockets.values())
+        every = list(self.sockets.values())
+        hil_only = [self.hil_sock]
         names = {s: n for n, s in self.sockets.items()}
         try:
             while True:
@@ -130,7 +137,14 @@ class FcProcess(SimLinkSide):
                 self._housekeeping(now)
                 if self._spin_for_sample():
                     continue
-                timeout = max(0.0, min(self._next_hb, self._next_periodic) - time.monotonic())
+                now = time.monotonic()
+                wake = min(self._next_hb, self._next_periodic)
+                socks = every
+                pc = time.perf_counter()
+                if not self.gcs_share.allowed(pc):
+                    socks = hil_only  # the ground stations' budget is spent: wait it out
+                    wake = min(wake, now + self.gcs_share.resume_at(pc) - pc)
+                timeout = max(0.0, wake - now)
                 ready, _, _ = select.select(socks, [], [], timeout)
                 if self.hil_sock in ready:  # the control loop first
                     self._drain(self.hil_sock, "hil")
@@ -191,9 +205,18 @@ class FcProcess(SimLinkSide):
     def _drain(self, sock: socket.socket, name: str) -> None:
         """Handle queued datagrams: up to 256 on the HIL socket, and on a ground-station
         socket up to `_GCS_BATCH` or `_GCS_BUDGET_S` (then the loop looks at the HIL
-        socket again: a flooded GCS port cannot delay a sensor sample by more)."""
+        socket again: a flooded GCS port cannot delay a sensor sample by more; the time
+        spent is taken from `gcs_share`)."""
         hil, buf = name == "hil", self._hil_buf
-        end = time.perf_counter() + _GCS_BUDGET_S
+        start = time.perf_counter()
+        end = start + _GCS_BUDGET_S
+        try:
+            self._drain_batch(sock, name, hil, buf, end)
+        finally:
+            if not hil:
+                self.gcs_share.spend(start, time.perf_counter())
+
+    def _drain_batch(self, sock: socket.socket, name: str, hil: bool, buf, end: float) -> None:
         for _ in range(256 if hil else _GCS_BATCH):
             if not hil and time.perf_counter() > end:
                 return
@@ -264,6 +287,8 @@ class FcProcess(SimLinkSide):
             stats["poll_epochs"] = dict(zip(("blocking", "spinning"), self._poll.epochs))
             w = self.plant_watch
             stats["link"] = {"strangers": self.strangers, "gcs_truncated": self.gcs_truncated,
+                             "gcs_paused_s": round(self.gcs_share.paused_s, 3),
+                             "gcs_pauses": self.gcs_share.pauses,
                              "sim_losses": w.losses,
                              "sim_restarts": w.restarts}
             stats["gcs"] = {n: vars(link.stats) for n, link in self.links.items()}
