@@ -15,9 +15,11 @@ import argparse
 import json
 import logging
 import math
+import os
 import select
 import socket
 import time
+from pathlib import Path
 
 from firmware_py.fc_args import resolve_address
 from firmware_py.fc_setup import (
@@ -40,6 +42,9 @@ GCS_SHARE = 0.1
 """Largest share of wall time spent on ground-station input (`firmware_py.load_shed`):
 under a flood the ground-station sockets go unread for a while, so the control loop is
 never starved of the CPU by them."""
+STATS_EVERY_S = 1.0
+"""``--stats`` is rewritten this often [s, wall time] while running, so a killed flight
+controller leaves its counters at most this old (``"final": false``)."""
 GCS_MAX_DATAGRAM = 1600
 """Ground-station datagrams are cut to this many bytes before parsing (counted as
 ``gcs_truncated``): room for five full MAVLink 2 frames (280 bytes at most each; the
@@ -101,6 +106,7 @@ class FcProcess(SimLinkSide):
         self.parent_watch = ParentWatch(args.parent_pid)  # --parent-pid
         self.gcs_truncated = 0  # ground-station datagrams cut to GCS_MAX_DATAGRAM
         self.gcs_share = ShareLimiter(GCS_SHARE)
+        self._next_stats = time.monotonic() + STATS_EVERY_S
 
     def _open_links(self, args: argparse.Namespace, params) -> dict:
         """The ground-station links (``gcs``, and ``api`` unless ``--no-api``), each on
@@ -201,6 +207,9 @@ class FcProcess(SimLinkSide):
             for link in self.links.values():
                 link.periodic(now)
             self._next_periodic = now + 0.02
+        if self.args.stats is not None and now >= self._next_stats:
+            self._write_stats(final=False)
+            self._next_stats = now + STATS_EVERY_S
 
     def _drain(self, sock: socket.socket, name: str) -> None:
         """Handle queued datagrams: up to 256 on the HIL socket, and on a ground-station
@@ -273,6 +282,29 @@ class FcProcess(SimLinkSide):
             raise _Stop  # the scenario is over: close() writes the log and the stats
 
 
+    def _write_stats(self, final: bool) -> None:
+        """Write ``--stats`` whole (a temporary file renamed over it, so a reader or a
+        kill never sees half a file); ``final`` at exit, when the on-board summary joins."""
+        stats = dict(vars(self.hil.counters))
+        stats["final"] = final
+        stats["poll_epochs"] = dict(zip(("blocking", "spinning"), self._poll.epochs))
+        w = self.plant_watch
+        stats["link"] = {"strangers": self.strangers, "gcs_truncated": self.gcs_truncated,
+                         "gcs_paused_s": round(self.gcs_share.paused_s, 3),
+                         "gcs_pauses": self.gcs_share.pauses,
+                         "sim_losses": w.losses,
+                         "sim_restarts": w.restarts}
+        stats["gcs"] = {n: vars(link.stats) for n, link in self.links.items()}
+        if final and self.onboard is not None:
+            stats["onboard"] = self.onboard.summary()
+        path = Path(self.args.stats)
+        tmp = path.with_name(path.name + ".tmp")
+        try:
+            tmp.write_text(json.dumps(stats, indent=2, default=str) + "\n")
+            os.replace(tmp, path)
+        except OSError as exc:
+            log.error("could not write the stats to %s: %s", path, exc)
+
     def close(self) -> None:
         if self.args.params is not None and self.params is not None:
             try:
@@ -283,18 +315,7 @@ class FcProcess(SimLinkSide):
             self.onboard.close()
             self.exit_status = self.exit_status or self.onboard.exit_status
         if self.args.stats is not None:
-            stats = dict(vars(self.hil.counters))
-            stats["poll_epochs"] = dict(zip(("blocking", "spinning"), self._poll.epochs))
-            w = self.plant_watch
-            stats["link"] = {"strangers": self.strangers, "gcs_truncated": self.gcs_truncated,
-                             "gcs_paused_s": round(self.gcs_share.paused_s, 3),
-                             "gcs_pauses": self.gcs_share.pauses,
-                             "sim_losses": w.losses,
-                             "sim_restarts": w.restarts}
-            stats["gcs"] = {n: vars(link.stats) for n, link in self.links.items()}
-            if self.onboard is not None:
-                stats["onboard"] = self.onboard.summary()
-            self.args.stats.write_text(json.dumps(stats, indent=2, default=str) + "\n")
+            self._write_stats(final=True)
         for sock in self.sockets.values():
             sock.close()
         if self._tlog is not None:
