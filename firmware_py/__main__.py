@@ -61,9 +61,10 @@ import logging
 import signal
 import sys
 
-from firmware_py.fc_args import build_parser, reach_note, resolve_address
+from firmware_py.fc_args import build_parser, resolve_address
 from firmware_py.fc_process import GCS_MAX_DATAGRAM, FcProcess, _Stop
 from firmware_py.fc_sim_link import MAV_CMD_INJECT_FAILURE, PlantWatch
+from quadsitl.process_args import reach_note
 
 __all__ = ["GCS_MAX_DATAGRAM", "MAV_CMD_INJECT_FAILURE", "FcProcess", "PlantWatch",
            "build_parser", "main", "reach_note", "resolve_address"]

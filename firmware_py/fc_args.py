@@ -28,14 +28,6 @@ DESCRIPTION = "``quad-fc`` / ``python -m firmware_py``: the flight-controller pr
 """The first line of ``quad-fc --help`` (and of `firmware_py.__main__`'s docstring)."""
 
 
-def reach_note(host: str) -> str:
-    """" (loopback only)" for 127.x, else a note that the socket is reachable from the
-    network."""
-    if host.startswith("127.") or host == "::1":
-        return " (loopback only)"
-    return " (reachable from the network)"
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The ``quad-fc`` argument parser (errors in one line, exit status 2)."""
     from firmware_py.scenario_driver import ProcedureParams

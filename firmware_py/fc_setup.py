@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from firmware_py.fc_args import reach_note
+from quadsitl.process_args import reach_note
 
 log = logging.getLogger("quad-fc")
 
@@ -31,7 +31,7 @@ def bind_udp(what: str, addr: tuple[str, int]) -> socket.socket:
                          f"{addr[0]}:{addr[1]}: {exc.strerror or exc}") from None
     sock.setblocking(False)
     host, port = sock.getsockname()
-    log.info("%s link bound to %s:%d%s", what, host, port, reach_note(host))
+    log.info("%s link bound to %s:%d (%s)", what, host, port, reach_note(host))
     return sock
 
 

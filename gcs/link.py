@@ -62,6 +62,7 @@ from typing import Any
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: send MAVLink 2
 from pymavlink import mavutil  # noqa: E402
 
+from quadsitl.process_args import is_loopback  # noqa: E402
 from quadsitl.recording import RecordFile  # noqa: E402
 
 from .commands import ARDUCOPTER, ModeTable  # noqa: E402
@@ -359,7 +360,7 @@ def network_listen_address(url: str) -> str | None:
     if scheme not in ("udpin", "udp", "tcpin") or not rest:
         return None
     host = rest.rpartition(":")[0] or rest
-    if host == "localhost" or host.startswith("127.") or host == "::1":
+    if is_loopback(host):
         return None
     return rest
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import NoReturn
 
 __all__ = [
+    "is_loopback", "reach_note",
     "DEFAULT_AIRFRAME",
     "DEFAULT_BUSY_POLL_US",
     "OneLineErrorParser",
@@ -49,6 +50,18 @@ class OneLineErrorParser(argparse.ArgumentParser):
 
 
 # Types -----------------------------------------------------------------------------------
+def is_loopback(host: str) -> bool:
+    """Whether a socket bound to ``host`` is reachable from this machine only (127.x,
+    ::1, localhost)."""
+    return host.startswith("127.") or host in ("::1", "localhost")
+
+
+def reach_note(host: str) -> str:
+    """Who can reach a socket bound to ``host``: "loopback only", or a reminder that it
+    is "reachable from the network"."""
+    return "loopback only" if is_loopback(host) else "reachable from the network"
+
+
 def _number(text: str) -> float:
     try:
         v = float(text)

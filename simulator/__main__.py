@@ -32,6 +32,7 @@ from quadsitl.process_args import (
     non_negative,
     port,
     positive,
+    reach_note,
     triple,
 )
 
@@ -151,14 +152,6 @@ def _check_rates(args: argparse.Namespace) -> None:
     if args.battery_rate > args.rate:
         raise ValueError(f"--battery-rate {args.battery_rate:g} must not exceed --rate "
                          f"{args.rate:g}")
-
-
-def reach_note(host: str) -> str:
-    """Who can reach a socket bound to ``host``: "loopback only" for 127.x (and ::1),
-    else a reminder that it is reachable from the network."""
-    if host.startswith("127.") or host in ("::1", "localhost"):
-        return "loopback only"
-    return "reachable from the network"
 
 
 def _bind_error(host: str, port: int, exc: OSError) -> str:

@@ -72,3 +72,12 @@ def test_a_process_parses_its_options_without_loading_the_other_process(module, 
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, timeout=60, check=True).stdout
     assert out.strip() == "[]"
+
+
+@pytest.mark.parametrize("host, local", [("127.0.0.1", True), ("127.5.0.1", True),
+                                         ("::1", True), ("localhost", True),
+                                         ("0.0.0.0", False), ("192.168.1.5", False)])
+def test_both_processes_and_the_gcs_share_one_loopback_rule(host, local):
+    from quadsitl.process_args import is_loopback, reach_note
+    assert is_loopback(host) is local
+    assert reach_note(host) == ("loopback only" if local else "reachable from the network")
