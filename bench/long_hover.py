@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from firmware_py.scenario_driver import ProcedureParams, procedure_samples  # noqa: E402
-from quadsitl.scenario import load_scenario  # noqa: E402
+from quadbase.scenario import load_scenario  # noqa: E402
 from quadsitl.stack import Stack, StackConfig, free_udp_port  # noqa: E402
 from quadsitl.stack_runner import FC_STATS, SIM_STATS  # noqa: E402
 
@@ -46,7 +46,7 @@ RATE_HZ = 250.0
 
 def hover_scenario(path: Path, hover_s: float) -> Path:
     """The shipped ``hover`` scenario (start hovering at 2 m, hold it) for ``hover_s``."""
-    text = (ROOT / "quadsitl" / "scenarios" / "hover.toml").read_text()
+    text = (ROOT / "quadbase" / "scenarios" / "hover.toml").read_text()
     text = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {hover_s!r}", text, count=1)
     text = re.sub(r'(?m)^name = .*$', 'name = "long-hover"', text, count=1)
     path.write_text(text)

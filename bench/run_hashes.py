@@ -23,7 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENARIO_DIR = ROOT / "quadsitl" / "scenarios"
+SCENARIO_DIR = ROOT / "quadbase" / "scenarios"
 
 
 def _scenarios() -> list[str]:

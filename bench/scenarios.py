@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from quadsitl.metrics import run_metrics  # noqa: E402
+from quadbase.metrics import run_metrics  # noqa: E402
 from quadsitl.runner import RunConfig, run_scenario  # noqa: E402
 
 SCENARIOS = (

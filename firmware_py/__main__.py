@@ -33,7 +33,7 @@ result to the ground station that asked as the final COMMAND_ACK (FAILED, "Fault
 injection failed: ...", when it does not answer within 1 s). The scenario's fault
 events (``--scenario``) use the same forwarder (see `firmware_py.onboard`).
 
-MAVLink 2 signing (`firmware_py.signing`): with a key (``--signing-key-file FILE``, a
+MAVLink 2 signing (`quadbase.signing`): with a key (``--signing-key-file FILE``, a
 file whose first line is a passphrase or 64 hex digits, or else the environment variable
 QUADSITL_SIGNING_KEY; a key on the command line would show in ``ps``) everything sent to
 ground stations is signed, and commands, parameter sets, sticks, modes and guided
@@ -64,7 +64,7 @@ import sys
 from firmware_py.fc_args import build_parser, resolve_address
 from firmware_py.fc_process import GCS_MAX_DATAGRAM, FcProcess, _Stop
 from firmware_py.fc_sim_link import MAV_CMD_INJECT_FAILURE, PlantWatch
-from quadsitl.process_args import reach_note
+from quadbase.process_args import reach_note
 
 __all__ = ["GCS_MAX_DATAGRAM", "MAV_CMD_INJECT_FAILURE", "FcProcess", "PlantWatch",
            "build_parser", "main", "reach_note", "resolve_address"]

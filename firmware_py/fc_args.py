@@ -10,8 +10,8 @@ import argparse
 import socket
 from pathlib import Path
 
-from quadsitl.parent_watch import add_parent_pid
-from quadsitl.process_args import (
+from quadbase.parent_watch import add_parent_pid
+from quadbase.process_args import (
     OneLineErrorParser,
     add_airframe,
     add_busy_poll,

@@ -32,7 +32,7 @@ from firmware_py.fc_setup import (
 )
 from firmware_py.fc_sim_link import SimLinkSide
 from firmware_py.load_shed import ShareLimiter
-from quadsitl.parent_watch import ParentWatch
+from quadbase.parent_watch import ParentWatch
 
 log = logging.getLogger("quad-fc")
 

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from quadsitl.process_args import reach_note
+from quadbase.process_args import reach_note
 
 log = logging.getLogger("quad-fc")
 
@@ -67,7 +67,7 @@ def vehicle_config(args):
 def signing_from_args(args):
     """The signing state of ``--signing-key-file`` / $QUADSITL_SIGNING_KEY (logged: on,
     with where the key came from, or off)."""
-    from firmware_py.signing import Signing, SigningKeyError, load_key
+    from quadbase.signing import Signing, SigningKeyError, load_key
 
     try:
         loaded = load_key(args.signing_key_file, os.environ)

@@ -227,7 +227,7 @@ class SimLinkSide:
         ----------
         params : sequence of 7 float
             param1..7 of the ground station's COMMAND_LONG 420 (FAILURE_UNIT,
-            FAILURE_TYPE, instance, then the magnitudes of `simulator.faults_mavlink`).
+            FAILURE_TYPE, instance, then the magnitudes of `quadbase.fault_wire`).
         on_result : callable(result: int, text: str)
             Called exactly once, later, from the loop: with the simulator's COMMAND_ACK
             result (MAV_RESULT) and its STATUSTEXT (what it did, or why not), or with
@@ -262,7 +262,7 @@ class SimLinkSide:
         simulator's COMMAND_ACK result with its STATUSTEXT ("Fault injected: ..." or
         "Fault refused: ..."), or FAILED if it does not answer in time; the link sends
         the final COMMAND_ACK to the ground station that asked."""
-        from simulator.faults_mavlink import Unsupported, fault_command_faults
+        from quadbase.fault_wire import Unsupported, fault_command_faults
 
         p = _float32(params)
         faults = fault_command_faults(command, p, len(self.fc.output.commands))

@@ -4,8 +4,8 @@ One recorder for both shells: the in-process runner feeds it the plant's state, 
 flight-controller process the plant's HIL_STATE_QUATERNION ground truth (decoded to the
 same 13-float state). :meth:`FlightLog.add` keeps raw rows (cheap inside the control
 loop); :meth:`FlightLog.columns` converts them (all at the end, or the new ones in
-batches for a streamed CSV) into the named columns that `quadsitl.metrics` and
-`quadsitl.plots` read.
+batches for a streamed CSV) into the named columns that `quadbase.metrics` and
+`quadbase.plots` read.
 
 Each row belongs to one sensor sample: the true state at the sample's time, the estimate
 and the motor commands of the cycle that handled it, and the set-point in force for it.

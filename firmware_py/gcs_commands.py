@@ -13,7 +13,7 @@ retransmission must not end the climb). 12, the commander's internal TAKEOFF id,
 ArduCopter mode and is refused like any unknown number; NAV_TAKEOFF starts a take-off.
 
 Fault commands (MAV_CMD_INJECT_FAILURE 420 and the project's extension MAV_CMD_USER_1
-31010, see `simulator.faults_mavlink`) follow MAVLink's command protocol for
+31010, see `quadbase.fault_wire`) follow MAVLink's command protocol for
 long-running commands: refused at once (DENIED while SYS_FAILURE_EN is 0, DENIED for
 garbage parameters, or what the shell's :data:`FailureInjector` refuses at once), or
 acked IN_PROGRESS (progress 0) at once and, when the plant has answered, acked again
@@ -54,7 +54,7 @@ M = mavlink
 MAV_CMD_INJECT_FAILURE = 420
 """MAVLink common's MAV_CMD_INJECT_FAILURE (PX4's failure injection)."""
 FAULT_EXTENSION_CMD = int(M.MAV_CMD_USER_1)
-"""The project's fault command (gust, clear; `simulator.faults_mavlink`): MAV_CMD_USER_1
+"""The project's fault command (gust, clear; `quadbase.fault_wire`): MAV_CMD_USER_1
 (31010), the first of common.xml's general user commands."""
 FAULT_COMMANDS = frozenset({MAV_CMD_INJECT_FAILURE, FAULT_EXTENSION_CMD})
 IN_PROGRESS = int(M.MAV_RESULT_IN_PROGRESS)

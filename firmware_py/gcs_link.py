@@ -104,14 +104,14 @@ Sticks (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) and GUIDED targets: see
 a heartbeat was heard on this link (the commander's failsafes then act, see
 `firmware_py.commander_failsafes`).
 
-Signing (MAVLink 2, `firmware_py.signing`; off unless the shell passes a key): every
+Signing (MAVLink 2, `quadbase.signing`; off unless the shell passes a key): every
 packet sent is signed, so tools without the key still read it (they ignore signatures)
 and tools with it can verify it. Every frame received is checked against the state all
 the links share (one replay rule for every socket and sender address): a bad signature
 (wrong key, tampered) or a replay (an old time stamp, a new stream over a minute old) is
 dropped, counted in :attr:`GcsLink.stats` and reported by a STATUSTEXT (the same one at
 most once a second). A validly signed frame may do anything; an unsigned one only what
-`firmware_py.signing.READ_ONLY_MESSAGES` and ``READ_ONLY_COMMANDS`` list (telemetry and
+`quadbase.signing.READ_ONLY_MESSAGES` and ``READ_ONLY_COMMANDS`` list (telemetry and
 parameter reads, stream rates towards the asker), and nothing at all when unsigned
 peers get no read-only service. Anything else unsigned (commands, PARAM_SET, sticks,
 modes, guided targets, mission writes, SETUP_SIGNING) is refused, changes nothing and
@@ -143,6 +143,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadbase.signing import Signing, Verdict
+
 from .gcs_commands import CommandsMixin
 from .gcs_inputs import InputsMixin
 from .gcs_services import ServicesMixin
@@ -159,7 +161,6 @@ from .gcs_wire import (
 )
 from .messages import GpsSample
 from .params import LinkParams, ParamTable
-from .signing import Signing, Verdict
 
 __all__ = ["DEFAULT_DESTINATIONS", "DEFAULT_RATES_HZ", "GcsLink", "Home", "LinkStats"]
 

@@ -20,7 +20,7 @@ and the answers of message signing (refusals of unsigned messages, SETUP_SIGNING
   every mission type), an empty upload or a clear is accepted, items are refused.
 - MAVFTP: every request is refused at once (no file system), so tools fall back to the
   parameter protocol without waiting for a time-out.
-- Signing (the gate is `firmware_py.gcs_link`'s, the rules `firmware_py.signing`'s):
+- Signing (the gate is `firmware_py.gcs_link`'s, the rules `quadbase.signing`'s):
   the refusal of an unsigned message that would change something, the STATUSTEXT of a
   dropped bad or replayed frame, and SETUP_SIGNING.
 """
@@ -33,10 +33,11 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadbase.signing import Verdict
+
 from .commander import Severity
 from .gcs_wire import Destination, Output
 from .params import ParamType, UnknownParameterError
-from .signing import Verdict
 
 if TYPE_CHECKING:
     from .gcs_wire import LinkStats, OutgoingSigning

@@ -16,7 +16,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .signing import Signing
+from quadbase.signing import Signing
 
 __all__ = [
     "DEFAULT_DESTINATIONS", "DEFAULT_RATES_HZ", "Address", "Destination", "Home", "LinkStats",
@@ -67,7 +67,7 @@ class _Capture:
 
 
 class OutgoingSigning:
-    """How one link signs what it sends: the shared :class:`~firmware_py.signing.Signing`
+    """How one link signs what it sends: the shared :class:`~quadbase.signing.Signing`
     state (its key, None: unsigned), this link's MAVLink link id (0..255) and the clock
     of the time stamps (seconds since the Unix epoch, default ``time.time``)."""
 
@@ -96,7 +96,7 @@ class Destination:
     ``intervals_s`` [s] (None: off) start at :data:`DEFAULT_RATES_HZ`; ``next_due`` is
     on the clock of whoever schedules the streams; ``sysid``/``compid`` are the peer's
     ids as last heard (0 before). With ``signing``, every packet is signed (the parser
-    does not check signatures: the link does, see `firmware_py.signing`).
+    does not check signatures: the link does, see `quadbase.signing`).
     """
 
     def __init__(self, address: Address, sysid: int, compid: int, permanent: bool,

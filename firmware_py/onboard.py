@@ -8,7 +8,7 @@ in flight when its datagram arrives, so two runs would differ. Run in the FC pro
 the scenario is applied just before the cycle of the sample whose time it is due at,
 exactly as the in-process runner applies it: the same flight, sample for sample.
 
-The scenario file is read with `quadsitl.scenario` (its format lives there, once); the
+The scenario file is read with `quadbase.scenario` (its format lives there, once); the
 driver itself only reads the scenario's attributes.
 
 Faults: a scenario's ``fault`` events belong to the plant, so they cross the HIL link as
@@ -17,9 +17,9 @@ before the actuator reply of the sample they are due at. The simulator parses it
 datagrams in order, so in lockstep it applies the fault after that sample was taken and
 before the reply lets it step: the same plant time as the in-process runner, which
 injects the fault between the controller's cycle and the plant's step. Most faults are
-MAV_CMD_INJECT_FAILURE (420, `simulator.faults_mavlink`); a wind gust and clearing
+MAV_CMD_INJECT_FAILURE (420, `quadbase.fault_wire`); a wind gust and clearing
 "all" faults (or the gust) have no MAVLink failure unit and go as this project's
-extension, MAV_CMD_USER_1 (31010, ``simulator.faults_mavlink.FAULT_EXTENSION_CMD``).
+extension, MAV_CMD_USER_1 (31010, ``quadbase.fault_wire.FAULT_EXTENSION_CMD``).
 The line for the run's log is the fault's description, as in process; a COMMAND_ACK
 other than ACCEPTED is logged and added to the run's events as ``fault: refused by the
 simulator``.
@@ -36,7 +36,7 @@ CSV: header of names, then one row per logged sample with every value at full fl
 precision (``%.17g``, lossless). The time column is scenario time [s] (sample time since
 the first sample without a scenario). The header is written at start; the loop only
 keeps rows in memory (cheap) and they are formatted and appended in batches, at most
-:data:`~quadsitl.recording.FLUSH_INTERVAL_S` (0.5 s of wall time) apart and when the
+:data:`~quadbase.recording.FLUSH_INTERVAL_S` (0.5 s of wall time) apart and when the
 process stops (SIGINT, SIGTERM, the scenario's end). A killed process leaves a CSV of
 whole rows up to at most that interval before it died (:func:`read_log_csv` drops a
 torn last row, should a write have been cut).
@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from quadsitl.recording import FLUSH_INTERVAL_S, RecordFile
+from quadbase.recording import FLUSH_INTERVAL_S, RecordFile
 
 from .flight_log import FlightLog
 from .scenario_driver import Phase, ProcedureParams, ScenarioDriver
@@ -78,7 +78,7 @@ def fault_command(fault: Any, n_motors: int) -> tuple[int, tuple[float, ...]]:
         The fault cannot be sent (e.g. a magnitude float32 cannot carry, a motor this
         vehicle does not have).
     """
-    from simulator.faults_mavlink import (
+    from quadbase.fault_wire import (
         FAULT_EXTENSION_CMD,
         Unsupported,
         fault_extension_params,
@@ -165,7 +165,7 @@ class Onboard:
                  home: tuple[float, float, float] | None = None,
                  forward: Callable[..., None] | None = None,
                  clock: Callable[[], float] | None = None) -> None:
-        from simulator.geo import LocalProjection
+        from quadbase.geo import LocalProjection
         from simulator.hil import state_from_hil_state_quaternion
         from simulator.sensors import PX4_HOME
 
@@ -206,7 +206,7 @@ class Onboard:
             return None
         scenario = None
         if args.scenario is not None:
-            from quadsitl.scenario import load_scenario
+            from quadbase.scenario import load_scenario
 
             scenario = load_scenario(args.scenario)
         procedure = ProcedureParams(warmup_s=args.warmup, hover_settle_s=args.hover_settle)
@@ -249,7 +249,7 @@ class Onboard:
     def _send_fault(self, event: Any) -> str:
         """The driver's fault sink: send the event's fault to the simulator now (before
         this sample's actuator reply); its description for the log."""
-        from simulator.faults import describe
+        from quadbase.faults import describe
 
         driver, forward = self.driver, self._forward
         assert driver is not None and forward is not None, "the sink needs both"

@@ -32,7 +32,7 @@ is taken from the last two sample times (the plant's fixed sensor period), which
 the driver that a sample is the scenario's last one without waiting for the next.
 
 A scenario is anything with the attributes of :class:`ScenarioLike` (the loader and the
-file format live in `quadsitl.scenario`; this core does not import it).
+file format live in `quadbase.scenario`; this core does not import it).
 
 ``fault`` events are not the flight controller's: they go to the ``fault_sink`` the
 driver is given (the in-process runner's hands them to its plant; a flight-controller
@@ -76,7 +76,7 @@ _MODE_ALIASES = {
 
 
 class ScenarioLike(Protocol):
-    """What the driver reads from a scenario (see `quadsitl.scenario.Scenario`).
+    """What the driver reads from a scenario (see `quadbase.scenario.Scenario`).
 
     ``events`` are objects with ``t_s`` [s], ``action`` and, per action, ``altitude_m``
     or ``name``; ``setpoint(t_s)`` returns every channel's value at scenario time ``t_s``

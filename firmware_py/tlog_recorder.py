@@ -22,8 +22,8 @@ so they increase with simulated time, never go backwards, and a lockstep run's l
 against simulated time; in real time sensor time follows the wall clock (within the
 plant's pacing). Records before the first cycle carry the wall clock.
 
-Nothing lost: records go through :class:`quadsitl.recording.RecordFile`, flushed to the
-file at most :data:`~quadsitl.recording.FLUSH_INTERVAL_S` (0.5 s of wall time) after they
+Nothing lost: records go through :class:`quadbase.recording.RecordFile`, flushed to the
+file at most :data:`~quadbase.recording.FLUSH_INTERVAL_S` (0.5 s of wall time) after they
 are written and always as whole records, never one system call per record in the
 lockstep loop. SIGINT and SIGTERM close the file (the process's ``close``); a killed
 process leaves a log that pymavlink reads to the end and that covers the run up to at
@@ -42,7 +42,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from quadsitl.recording import FLUSH_INTERVAL_S, RecordFile
+from quadbase.recording import FLUSH_INTERVAL_S, RecordFile
 
 from .gcs_wire import Destination
 

@@ -31,8 +31,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from firmware_py.signing import SigningKeyError
-from quadsitl.process_args import count, non_negative, positive
+from quadbase.process_args import count, non_negative, positive
+from quadbase.signing import SigningKeyError
 
 from .commands import ParamFileError, ParamValueError, UnknownModeError
 from .failures import FailureSpecError
@@ -61,7 +61,7 @@ class CliError(Exception):
 
 
 # ------------------------------------------------------------------ argument types
-# The number types are the process shells' (`quadsitl.process_args`): one wording of a
+# The number types are the process shells' (`quadbase.process_args`): one wording of a
 # bad value for every command of the project.
 positive_number = positive
 non_negative_number = non_negative

@@ -5,7 +5,7 @@ link: one COMMAND_LONG MAV_CMD_INJECT_FAILURE (420) with param1 the FAILURE_UNIT
 param2 the FAILURE_TYPE and param3 the instance (0: all of that unit, 1: the first, ...;
 motors are numbered 1..n in the vehicle's ESC order), param4..7 left at 0 (the
 vehicle's defaults; this project's simulator reads them as magnitudes, see
-`simulator.faults_mavlink`). The numbers are MAVLink common.xml's:
+`quadbase.fault_wire`). The numbers are MAVLink common.xml's:
 
 units (FAILURE_UNIT): gyro 0, accel 1, mag 2, baro 3, gps 4, battery 100, motor 101;
 types (FAILURE_TYPE): ok 0 (back to normal), off 1, stuck 2, garbage 3, wrong 4, slow 5,
@@ -24,7 +24,7 @@ time). PX4 acks ACCEPTED at once.
 
 Gusts and clearing faults have no FAILURE_UNIT: ``quad-gcs gust`` and ``quad-gcs
 failure clear [TARGET]`` send this project's fault extension, MAV_CMD_USER_1 (31010,
-`simulator.faults_mavlink.FAULT_EXTENSION_CMD`: param1 1 a gust with its speed,
+`quadbase.fault_wire.FAULT_EXTENSION_CMD`: param1 1 a gust with its speed,
 direction, duration, vertical speed and shape; 2 a clear with its target and motor),
 which this flight controller checks, forwards and answers as it does 420
 (:func:`gust_command`, :func:`clear_command`).
@@ -43,14 +43,14 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from simulator.faults import CLEAR_TARGETS, ClearFaults, WindGust, describe
-from simulator.faults_mavlink import (
+from quadbase.fault_wire import (
     FAULT_EXTENSION_CMD,
     GUST_SHAPES,
     Unsupported,
     fault_extension_params,
     fault_to_mavlink,
 )
+from quadbase.faults import CLEAR_TARGETS, ClearFaults, WindGust, describe
 
 __all__ = ["CLEAR_TARGETS", "ENABLE_PARAM", "FAILURE_TYPES", "FAILURE_UNITS",
            "FAULT_EXTENSION_CMD", "GUST_SHAPES", "MAV_CMD_INJECT_FAILURE", "FailureSpecError",
@@ -192,7 +192,7 @@ def gust_from_ned(north_m_s: float, east_m_s: float) -> tuple[float, float]:
 
 def gust_command(speed_m_s: float, from_direction_deg: float, duration_s: float,
                  down_m_s: float = 0.0, shape: str = "1-cos") -> FaultCommand:
-    """The fault extension's gust (as `simulator.faults.WindGust` reads it).
+    """The fault extension's gust (as `quadbase.faults.WindGust` reads it).
 
     Parameters
     ----------

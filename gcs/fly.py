@@ -1,6 +1,6 @@
 """``quad-gcs fly SCENARIO``: fly a scenario over the live link in real time.
 
-Shell (clock, link, files). The scenario is a `quadsitl.scenario` file or shipped name,
+Shell (clock, link, files). The scenario is a `quadbase.scenario` file or shipped name,
 the same as ``quadsitl fly`` takes; :class:`gcs.scenario_timing.ScenarioSchedule` says
 what to send when. The procedure:
 
@@ -35,7 +35,7 @@ extension MAV_CMD_USER_1 (31010) for a gust or a clear of every fault
 "Fault refused: ...") join the run's events; a refused fault does not stop the flight,
 but the run exits 1 at its end, naming it.
 
-Nothing lost: the tlog is flushed at most 0.5 s after a message (`quadsitl.recording`,
+Nothing lost: the tlog is flushed at most 0.5 s after a message (`quadbase.recording`,
 in whole records) and closed on any stop. SIGINT
 or SIGTERM stops the run, and the folder is written from what was flown so far
 (``metrics.json``: ``complete`` false, ``interrupted`` the signal's name; exit 130). A
@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 from pymavlink import mavutil
 
-from quadsitl.scenario import Scenario, load_scenario
+from quadbase.scenario import Scenario, load_scenario
 
 from .cli import non_negative_number, positive_number
 from .failures import ENABLE_PARAM, INJECTED, REFUSED

@@ -31,7 +31,7 @@ components (a camera, a gimbal, a companion computer) are never taken for the ve
 Other vehicles heard later are listed in :attr:`VehicleLink.other_vehicles`. Without a
 vehicle in time :class:`LinkError` is raised with a one-line message.
 
-With ``signing_key`` (32 bytes, `firmware_py.signing`) every message sent is signed
+With ``signing_key`` (32 bytes, `quadbase.signing`) every message sent is signed
 (MAVLink 2 signing: link id 0, time stamps from the clock, raised to the newest signed
 message heard from the vehicle, as pymavlink does); what arrives is taken signed or
 unsigned alike (the vehicle's checks are what keep strangers out).
@@ -44,7 +44,7 @@ and :mod:`gcs.link_params` the parameters.
 Every message received and sent is appended to ``tlog_path`` (when given) in the tlog
 format of pymavlink and MAVProxy: an 8-byte big-endian time stamp [us since the Unix
 epoch], then the raw MAVLink frame; ``mavlogdump.py`` reads it. It is flushed at most
-:data:`quadsitl.recording.FLUSH_INTERVAL_S` (0.5 s) after a message and on close, in
+:data:`quadbase.recording.FLUSH_INTERVAL_S` (0.5 s) after a message and on close, in
 whole records, so a killed ground station leaves a log readable to the end.
 """
 
@@ -62,8 +62,8 @@ from typing import Any
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: send MAVLink 2
 from pymavlink import mavutil  # noqa: E402
 
-from quadsitl.process_args import is_loopback  # noqa: E402
-from quadsitl.recording import RecordFile  # noqa: E402
+from quadbase.process_args import is_loopback  # noqa: E402
+from quadbase.recording import RecordFile  # noqa: E402
 
 from .commands import ARDUCOPTER, ModeTable  # noqa: E402
 from .link_commands import CommandError, CommandsMixin, PendingCommand  # noqa: E402
@@ -337,10 +337,10 @@ def open_link(args: Any, *, tlog_path: str | Path | None = None) -> VehicleLink:
 
     Raises
     ------
-    firmware_py.signing.SigningKeyError
+    quadbase.signing.SigningKeyError
         The key file cannot be read or holds no key.
     """
-    from firmware_py.signing import load_key
+    from quadbase.signing import load_key
 
     loaded = load_key(getattr(args, "signing_key_file", None), os.environ)
     link = VehicleLink.connect(args.url, sysid=args.sysid, compid=args.compid,

@@ -2,13 +2,13 @@
 
 Shell: decodes a .tlog with pymavlink (any tlog: this ground station's, MAVProxy's,
 ``quadsitl fly``/``demo``'s ``flight.tlog``), hands the messages to the pure
-:mod:`gcs.tlog` and writes, with `quadsitl.plots`, a folder like a run folder of
+:mod:`gcs.tlog` and writes, with `quadbase.plots`, a folder like a run folder of
 ``quadsitl fly``:
 
 - ``timeseries.csv``: the vehicle's estimate, set-points, motor outputs, mode, armed
   (the columns of :mod:`gcs.tlog`);
 - ``metrics.json``: ``channels.<altitude|roll|pitch|yaw>`` step metrics of the
-  estimate against the set-point (`quadsitl.metrics`, for the channels with a
+  estimate against the set-point (`quadbase.metrics`, for the channels with a
   set-point), ``duration_s``, ``rows``, the vehicle, the mode changes and STATUSTEXTs,
   message counts;
 - ``altitude.png``, ``attitude.png``, ``motors.png``, ``trajectory_3d.png``.
@@ -33,8 +33,8 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from quadsitl.metrics import channel_metrics, estimator_metrics
-from quadsitl.plots import make_plots, read_timeseries_csv, write_timeseries_csv
+from quadbase.metrics import channel_metrics, estimator_metrics
+from quadbase.plots import make_plots, read_timeseries_csv, write_timeseries_csv
 
 from .commands import ARDUCOPTER_MODES
 from .tlog import TlogError, TlogRecord, VehicleSeries, series_metrics, vehicle_series
@@ -52,7 +52,7 @@ ESTIMATE_LABEL = "vehicle estimate"
 
 @dataclass(frozen=True)
 class PlotTitle:
-    """What `quadsitl.plots.make_plots` reads of a scenario for its titles only."""
+    """What `quadbase.plots.make_plots` reads of a scenario for its titles only."""
 
     name: str
     description: str = ""

@@ -1,7 +1,7 @@
 """What a ground station sends, and when, to fly a scenario over a live link in real time.
 
 Pure core of ``quad-gcs fly`` (`gcs.fly` is the shell). A :class:`ScenarioSchedule` is
-built from a `quadsitl.scenario.Scenario` (anything with its attributes; this module
+built from a `quadbase.scenario.Scenario` (anything with its attributes; this module
 does not import it) and asked, at each wall-clock tick, what is due at scenario time
 ``t_s``:
 
@@ -240,7 +240,7 @@ class ScenarioSchedule:
     ----------
     scenario : Scenario-like
         ``duration_s``, ``input``, ``start``, ``initial_altitude_m``, ``mode``,
-        ``channels``, ``events`` and ``setpoint(t_s)``, as `quadsitl.scenario.Scenario`.
+        ``channels``, ``events`` and ``setpoint(t_s)``, as `quadbase.scenario.Scenario`.
     params : TimingParams or None
     """
 

@@ -4,7 +4,7 @@ Pure core of ``quad-gcs plot`` and of the end of ``quad-gcs fly``: the shell
 (`gcs.plot`) decodes the file with pymavlink into :class:`TlogRecord` objects (the tlog
 time stamp, the sender and the message, any object with the message's fields as
 attributes); :func:`vehicle_series` turns them into the columns that
-`quadsitl.metrics` and `quadsitl.plots` read, and :func:`series_metrics` measures them.
+`quadbase.metrics` and `quadbase.plots` read, and :func:`series_metrics` measures them.
 
 Which vehicle
     The sender of the first HEARTBEAT of an autopilot (component 1, ``type`` !=
@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from quadsitl.metrics import DEFAULT_MIN_STEP, METRIC_CHANNELS, channel_metrics
+from quadbase.metrics import DEFAULT_MIN_STEP, METRIC_CHANNELS, channel_metrics
 
 __all__ = ["TlogError", "TlogRecord", "VehicleSeries", "series_metrics", "vehicle_series"]
 
@@ -397,12 +397,12 @@ def _texts(streams, t0, grid) -> list[tuple[float, int, str]]:
 
 def series_metrics(columns: Mapping[str, np.ndarray], channels: Sequence[str] | None = None,
                    band: float = 0.02) -> dict[str, Any]:
-    """`quadsitl.metrics.channel_metrics` of the estimate for each channel with a
+    """`quadbase.metrics.channel_metrics` of the estimate for each channel with a
     set-point column (of ``channels`` if given), over the rows where both the set-point
     and the estimate are known.
 
     A vehicle's own targets wander (a held heading re-latched, float32 quaternions), so
-    set-point moves smaller than `quadsitl.metrics.DEFAULT_MIN_STEP` (5 cm, 0.5 deg)
+    set-point moves smaller than `quadbase.metrics.DEFAULT_MIN_STEP` (5 cm, 0.5 deg)
     from the value last held are not counted as transitions: the measured set-point
     holds until it moves further than that.
 

@@ -78,8 +78,9 @@ def _stop_signals() -> Iterator[None]:
 
 
 def _cmd_fly(args: argparse.Namespace) -> int:
+    from quadbase.scenario import load_scenario
+
     from .runner import RunConfig
-    from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     gains = args.gains or scenario.gains or "default"
@@ -148,10 +149,10 @@ def _cmd_up(args: argparse.Namespace) -> int:
     process exits on its own (exit 1; the other is stopped). Either way both processes
     are stopped with bounded waits (SIGINT, then SIGTERM, then SIGKILL) and their last
     log lines are out before this returns; were this process killed instead, they stop
-    themselves (`quadsitl.parent_watch`)."""
+    themselves (`quadbase.parent_watch`)."""
     import os
 
-    from firmware_py.signing import SigningKeyError, load_key
+    from quadbase.signing import SigningKeyError, load_key
 
     from .stack import Stack, StackConfig
 

@@ -13,7 +13,7 @@ A run cut short (SIGINT or SIGTERM, a process of the stack that died or failed, 
 timeout) still gets its folder, from what was flown so far: ``timeseries.csv`` and the
 plots of the scenario's rows up to the stop (through the stack: the flight controller's
 CSV, which it streams, so a killed FC leaves its rows up to at most 0.5 s before its
-death; `quadsitl.recording`), the ``flight.tlog`` as its writer left it, and
+death; `quadbase.recording`), the ``flight.tlog`` as its writer left it, and
 ``metrics.json`` with ``complete`` false, ``error`` saying why and ``interrupted`` the
 signal's name (None for a failure). :func:`fly_to_folder` then raises the
 :class:`~quadsitl.runner.RunStoppedError` with the folder's metrics attached. A
@@ -25,10 +25,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .metrics import run_metrics
-from .plots import make_plots, write_timeseries_csv
+from quadbase.metrics import run_metrics
+from quadbase.plots import make_plots, write_timeseries_csv
+from quadbase.scenario import Scenario, load_scenario
+
 from .runner import RunConfig, RunResult, RunStoppedError, run_scenario
-from .scenario import Scenario, load_scenario
 
 __all__ = ["TLOG_NAME", "fly_to_folder", "write_run", "write_stopped_run"]
 

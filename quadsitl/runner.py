@@ -36,10 +36,7 @@ from firmware_py.flight_log import FlightLog
 from firmware_py.intake import gps_sample_from_hil_gps
 from firmware_py.loop import FlightController
 from firmware_py.scenario_driver import Phase, ProcedureParams, ScenarioDriver, mode_from_name
-from simulator.airframe import Airframe, get_airframe
-from simulator.environment import Wind, WindParams, ground_effect_gain
-from simulator.faults import BatterySag, describe
-from simulator.faults_mavlink import (
+from quadbase.fault_wire import (
     Unsupported,
     fault_extension_params,
     fault_from_extension,
@@ -47,7 +44,11 @@ from simulator.faults_mavlink import (
     fault_to_mavlink,
     float32_params,
 )
-from simulator.geo import LocalProjection
+from quadbase.faults import BatterySag, describe
+from quadbase.geo import LocalProjection
+from quadbase.scenario import Scenario, load_scenario
+from simulator.airframe import Airframe, get_airframe
+from simulator.environment import Wind, WindParams, ground_effect_gain
 from simulator.hil import (
     HilSensor,
     hil_gps,
@@ -58,7 +59,6 @@ from simulator.hil import (
 from simulator.plant import Plant, PlantConfig
 from simulator.sensor_suite import SensorConfig, SensorSuite
 
-from .scenario import Scenario, load_scenario
 from .vehicles import vehicle_config_for
 
 __all__ = ["Interrupted", "RunConfig", "RunStoppedError", "RunResult", "interrupt_name",

@@ -6,7 +6,7 @@ for them with bounded timeouts and stops them with SIGINT, then SIGTERM, then SI
 nothing is left behind. Should this process die without stopping them (SIGKILL, a
 crash), they stop themselves: each is started with ``--parent-pid`` (this process's
 pid) and exits cleanly, within about a second, once its parent is gone
-(`quadsitl.parent_watch`).
+(`quadbase.parent_watch`).
 """
 
 from __future__ import annotations

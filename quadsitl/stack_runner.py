@@ -39,11 +39,11 @@ import numpy as np
 
 from firmware_py.onboard import read_log_csv
 from firmware_py.scenario_driver import procedure_samples
+from quadbase.recording import FLUSH_INTERVAL_S
+from quadbase.scenario import Scenario, load_scenario, shipped_scenarios
 from simulator.environment import WindParams
 
-from .recording import FLUSH_INTERVAL_S
 from .runner import RunConfig, RunResult, RunStoppedError, interrupt_name
-from .scenario import Scenario, load_scenario, shipped_scenarios
 from .stack import Stack, StackConfig, free_udp_port
 
 __all__ = ["StackRun", "run_scenario_stack", "stack_config_for"]

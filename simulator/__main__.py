@@ -21,8 +21,8 @@ from collections.abc import Callable
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
-from quadsitl.parent_watch import ParentWatch, add_parent_pid
-from quadsitl.process_args import (
+from quadbase.parent_watch import ParentWatch, add_parent_pid
+from quadbase.process_args import (
     OneLineErrorParser,
     add_airframe,
     add_busy_poll,
@@ -177,7 +177,7 @@ def _setup_logging(verbose: bool) -> None:
 
 def _parent_check(parent_pid: int | None) -> Callable[[float], bool] | None:
     """The server's ``stop_check`` for ``--parent-pid`` (None without it): True, logged
-    once, when the parent has died (`quadsitl.parent_watch`)."""
+    once, when the parent has died (`quadbase.parent_watch`)."""
     if parent_pid is None:
         return None
     watch = ParentWatch(parent_pid)

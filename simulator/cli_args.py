@@ -1,5 +1,5 @@
 """Argument types of the plant process (``quad-sim``) alone; those both process shells
-take are `quadsitl.process_args`. Each turns a bad value into argparse's one-line error."""
+take are `quadbase.process_args`. Each turns a bad value into argparse's one-line error."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import argparse
 import json
 from typing import TYPE_CHECKING
 
-from quadsitl.process_args import non_negative
+from quadbase.process_args import non_negative
 
 if TYPE_CHECKING:
-    from .faults import Fault
+    from quadbase.faults import Fault
 
 __all__ = ["drop_rate", "fault_spec"]
 
@@ -25,7 +25,7 @@ def drop_rate(text: str) -> float:
 
 def fault_spec(text: str) -> tuple[float, Fault]:
     """``T=TABLE``: a fault (a JSON table as a scenario's ``fault``) at sim time T [s]."""
-    from .faults import fault_from_dict  # numpy: loaded only when the option is given
+    from quadbase.faults import fault_from_dict  # numpy: loaded only when the option is given
 
     at, sep, table = text.partition("=")
     if not sep:

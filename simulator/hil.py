@@ -29,9 +29,10 @@ from .environment import GRAVITY_M_S2
 from .sensors import ISA_EXPONENT, ISA_LAPSE_RATE_K_M, ISA_SEA_LEVEL_TEMPERATURE_K
 
 if TYPE_CHECKING:  # annotations only: the codec takes any object with these fields
+    from quadbase.geo import LocalProjection
+
     from .airframe import BatterySpec
     from .battery import BatteryState
-    from .geo import LocalProjection
     from .sensor_suite import SensorReadings
     from .sensors import BaroSample, GpsSample, MagSample
 
@@ -213,7 +214,7 @@ def hil_state_quaternion(
         FRD into NED, body rates FRD [rad/s] (:attr:`simulator.plant.Plant.state`).
     specific_force_frd_m_s2 : sequence of 3 float
         True specific force, body FRD [m/s^2] (sent in mG).
-    projection : simulator.geo.LocalProjection
+    projection : quadbase.geo.LocalProjection
         Home point: NED position to latitude, longitude, altitude AMSL.
     wind_ned_m_s : sequence of 3 float
         Air velocity NED [m/s]; airspeed is the speed relative to it.
@@ -337,7 +338,7 @@ def state_from_hil_state_quaternion(msg: Any, projection: LocalProjection) -> tu
     msg : object
         The message's fields by attribute (a :class:`HilStateQuaternion` or a decoded
         pymavlink message).
-    projection : simulator.geo.LocalProjection
+    projection : quadbase.geo.LocalProjection
         The home point the sender used (the NED origin).
     """
     n, e, d = projection.to_ned(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)

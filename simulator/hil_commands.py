@@ -6,11 +6,11 @@ COMMAND_ACK addressed to its sender; COMMAND_LONGs for anyone else are ignored.
 
 Faults (MAV_CMD_INJECT_FAILURE, COMMAND_LONG 420, as PX4's ``failure`` command)
     From the locked flight controller only (`simulator.hil_peer`): param1 FAILURE_UNIT,
-    param2 FAILURE_TYPE, param3 instance (param4..7 as `simulator.faults_mavlink`) are
-    mapped with `simulator.faults_mavlink.fault_from_mavlink` and applied to the plant
+    param2 FAILURE_TYPE, param3 instance (param4..7 as `quadbase.fault_wire`) are
+    mapped with `quadbase.fault_wire.fault_from_mavlink` and applied to the plant
     at once; the COMMAND_ACK says ACCEPTED, or UNSUPPORTED / DENIED with the reason in a
     STATUSTEXT. This project's extension, MAV_CMD_USER_1 (31010,
-    `simulator.faults_mavlink.FAULT_EXTENSION_CMD`), carries what 420 cannot say (a
+    `quadbase.fault_wire.FAULT_EXTENSION_CMD`), carries what 420 cannot say (a
     gust, clearing faults) and is answered the same way; any other command number,
     31000 included, is UNSUPPORTED. Faults can also be scheduled
     on simulated time (``quad-sim --fault``).
@@ -30,14 +30,15 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .faults import Fault, describe
-from .faults_mavlink import (
+from quadbase.fault_wire import (
     FAULT_EXTENSION_CMD,
     MAV_CMD_INJECT_FAILURE,
     Unsupported,
     fault_from_extension,
     fault_from_mavlink,
 )
+from quadbase.faults import Fault, describe
+
 from .hil_codec import COMPONENT_ID, GROUND_TRUTH_ID, SYSTEM_ID
 from .hil_config import ServerStats
 
@@ -104,7 +105,7 @@ class CommandsMixin:
 
     def _fault_extension(self, m: Any) -> int:
         """This project's fault command, MAV_CMD_USER_1 (a gust, clearing faults: what
-        MAV_CMD_INJECT_FAILURE cannot say; ``simulator.faults_mavlink``)."""
+        MAV_CMD_INJECT_FAILURE cannot say; ``quadbase.fault_wire``)."""
         try:
             fault = fault_from_extension((m.param1, m.param2, m.param3, m.param4, m.param5,
                                           m.param6, m.param7))
@@ -137,7 +138,7 @@ class CommandsMixin:
             self.mav.send(self.mav.statustext_encode(severity, chunk, self._text_id, k))
 
     def inject_fault(self, fault: Fault | dict[str, Any]) -> str:
-        """Put ``fault`` (`simulator.faults`, or its dict form) in force now; its
+        """Put ``fault`` (`quadbase.faults`, or its dict form) in force now; its
         description. ValueError (nothing changed) if the plant cannot apply it."""
         text = self.plant.inject_fault(fault)
         self.stats.faults_injected += 1

@@ -29,7 +29,8 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .geo import LocalProjection
+from quadbase.geo import LocalProjection
+
 from .hil import battery_status, hil_gps, hil_sensor_fields, hil_state_quaternion_fields
 from .hil_codec import (
     BATTERY,
@@ -47,8 +48,9 @@ from .hil_config import ServerConfig, ServerStats
 from .hil_schedulers import RECENT_SAMPLES
 
 if TYPE_CHECKING:
+    from quadbase.faults import Fault
+
     from .battery import Battery
-    from .faults import Fault
     from .plant import Plant
     from .sensors import BaroSample, GpsSample, MagSample
 

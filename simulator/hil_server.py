@@ -44,7 +44,8 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .geo import LocalProjection
+from quadbase.geo import LocalProjection
+
 from .hil import PollChooser
 from .hil_codec import (
     COMPONENT_ID,
@@ -63,7 +64,8 @@ from .hil_schedulers import RECENT_SAMPLES, SchedulerMixin
 from .hil_stats import StatsMixin
 
 if TYPE_CHECKING:
-    from .faults import Fault
+    from quadbase.faults import Fault
+
     from .plant import Plant
     from .sensors import BaroSample, MagSample
 
@@ -111,7 +113,7 @@ class HilServer(PeerMixin, SchedulerMixin, SamplerMixin, CommandsMixin, StatsMix
     stop_check : callable(now_s: float) -> bool, or None
         Called with the wall time [s, ``time.perf_counter``] at every wake-up of the
         loop (at least once a second); True stops the server as `request_stop` does
-        (the process's ``--parent-pid`` watch, `quadsitl.parent_watch`).
+        (the process's ``--parent-pid`` watch, `quadbase.parent_watch`).
     """
 
     def __init__(self, plant: Plant, config: ServerConfig | None = None,

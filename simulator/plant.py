@@ -10,7 +10,7 @@ Ground contact (report 5.3): the ground is the plane at altitude 0 (NED z = 0). 
 that reaches it stops there: no sinking, no sliding, no bounce; its attitude settles
 level on its legs (yaw kept) and it stays landed until its thrust lifts it off.
 
-Faults (:mod:`simulator.faults`): ``Plant.inject_fault(fault)`` puts a fault in force
+Faults (:mod:`quadbase.faults`): ``Plant.inject_fault(fault)`` puts a fault in force
 from the plant's current time; ``Plant.faults`` holds them. With none in force the step
 runs exactly the code (and gives exactly the numbers) it does without fault support.
 """
@@ -23,13 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .airframe import Airframe
-from .battery import Battery, BatteryState
-from .environment import GRAVITY_M_S2, Wind, WindParams
-from .faults import (
+from quadbase.faults import (
     BatterySag,
     ClearFaults,
-    FaultSet,
     MotorStuck,
     SensorBias,
     SensorOff,
@@ -38,6 +34,11 @@ from .faults import (
     describe,
     fault_from_dict,
 )
+
+from .airframe import Airframe
+from .battery import Battery, BatteryState
+from .environment import GRAVITY_M_S2, Wind, WindParams
+from .fault_set import FaultSet
 from .motors import MotorBank
 from .rigid_body import RigidBody, euler_to_quat, quat_to_euler, quat_to_rotmat
 
@@ -487,9 +488,9 @@ class Plant:
 
     # Faults --------------------------------------------------------------------------
     def inject_fault(self, fault) -> str:
-        """Put a fault (:mod:`simulator.faults`, or its dict form) in force from now.
+        """Put a fault (:mod:`quadbase.faults`, or its dict form) in force from now.
 
-        Returns a one-line description for logs. A :class:`~simulator.faults.ClearFaults`
+        Returns a one-line description for logs. A :class:`~quadbase.faults.ClearFaults`
         ends faults instead. A fault this plant cannot apply (a battery fault without a
         battery model, a sensor fault without a sensor suite, a motor index out of range)
         raises ValueError and changes nothing.

@@ -6,7 +6,7 @@ own rates, the GPS at its rate and delay. Each sensor draws from its own indepen
 stream spawned from one ``numpy.random.SeedSequence``, so changing one sensor's use of
 randomness (or switching it to noise-free) does not change the others' noise.
 
-Faults (:class:`simulator.faults.SensorFaults`, handed in by the plant with
+Faults (:class:`simulator.fault_set.SensorFaults`, handed in by the plant with
 :meth:`SensorSuite.set_faults`) are applied to the samples after they are drawn: a bias
 step, extra noise from a fifth stream of the same seed (so the sensors' own streams are
 untouched), a stuck output, a sensor without data, a lost GPS. With no fault the samples
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .faults import SensorFaults
+from .fault_set import SensorFaults
 from .sensors import (
     Barometer,
     BaroParams,
@@ -133,7 +133,7 @@ class SensorSuite:
         self._stuck: dict[str, Any] = {}
 
     def set_faults(self, faults: SensorFaults | None) -> None:
-        """The sensor faults in force (:class:`simulator.faults.SensorFaults` or None).
+        """The sensor faults in force (:class:`simulator.fault_set.SensorFaults` or None).
 
         A sensor that stops being stuck forgets the value it repeated.
         """

@@ -41,8 +41,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quadbase.geo import LocalProjection
+
 from .environment import GRAVITY_M_S2
-from .geo import LocalProjection
 
 __all__ = [
     "BaroParams",
@@ -620,7 +621,7 @@ class Gps:
     buffered state at or before ``time_s - delay_s`` (zero-order hold on the caller's
     step grid), so the delay resolution is the caller's step. No fix is output until
     ``delay_s`` of history exists. Position noise is added in NED, then projected to
-    latitude/longitude with `simulator.geo.LocalProjection` (spherical earth).
+    latitude/longitude with `quadbase.geo.LocalProjection` (spherical earth).
 
     Parameters are as for `Imu` (``params``, ``rng``, ``noise_free``). In noise-free
     mode the fix is exact but still rate-gated and delayed.

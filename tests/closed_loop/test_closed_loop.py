@@ -14,7 +14,7 @@ import functools
 import numpy as np
 import pytest
 
-from quadsitl.metrics import run_metrics
+from quadbase.metrics import run_metrics
 from quadsitl.runner import RunConfig, run_scenario
 
 

@@ -17,8 +17,8 @@ import pytest
 
 from firmware_py.commander import FailureAction, Severity
 from firmware_py.failure_detector import FailureKind
+from quadbase.scenario import load_scenario, parse_scenario, shipped_scenarios
 from quadsitl.runner import RunConfig, run_scenario
-from quadsitl.scenario import load_scenario, parse_scenario, shipped_scenarios
 
 PERIOD_S = 1 / 250
 FAULT_AT_S = 1.0

@@ -19,9 +19,9 @@ import pytest
 
 from firmware_py.commander import FailureAction
 from firmware_py.failure_detector import DetectorInputs, FailureDetector, FailureKind
+from quadbase.scenario import load_scenario, parse_scenario
 from quadsitl.cli import main as quadsitl_main
 from quadsitl.runner import RunConfig, run_scenario
-from quadsitl.scenario import load_scenario, parse_scenario
 
 PERIOD_S = 1 / 250
 

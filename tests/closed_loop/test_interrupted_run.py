@@ -8,7 +8,7 @@ import json
 import pytest
 
 import quadsitl.flight as flight
-from quadsitl.plots import read_timeseries_csv
+from quadbase.plots import read_timeseries_csv
 from quadsitl.runner import Interrupted, RunConfig, RunStoppedError, run_scenario
 
 CFG = RunConfig()

@@ -20,12 +20,12 @@ import pytest
 from pymavlink import mavutil
 
 from firmware_py.onboard import fault_command
-from simulator.faults import ClearFaults, GpsLoss, MotorFault, SensorBias, WindGust
-from simulator.faults_mavlink import (
+from quadbase.fault_wire import (
     FAULT_EXTENSION_CMD,
     fault_extension_params,
     fault_from_extension,
 )
+from quadbase.faults import ClearFaults, GpsLoss, MotorFault, SensorBias, WindGust
 
 READY_S = 40.0
 

@@ -30,11 +30,11 @@ from pymavlink import mavutil
 
 from firmware_py.onboard import read_log_csv
 from firmware_py.scenario_driver import procedure_samples
+from quadbase.metrics import run_metrics
+from quadbase.scenario import load_scenario
 from quadsitl import stack_runner
 from quadsitl.cli import main as quadsitl_main
-from quadsitl.metrics import run_metrics
 from quadsitl.runner import RunConfig, run_scenario
-from quadsitl.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
 

@@ -16,8 +16,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.scenario_driver import ProcedureParams, procedure_samples
+from quadbase.scenario import load_scenario
 from quadsitl.hover_check import distinct_free_ports
-from quadsitl.scenario import load_scenario
 from quadsitl.stack_runner import FC_STATS, SIM_STATS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -100,7 +100,7 @@ def _rss_kib(pid: int) -> int | None:
 def test_a_long_lockstep_hover_handles_every_sample_once_without_memory_growth(make_stack,
                                                                                tmp_path):
     hover_s = 90.0
-    text = (ROOT / "quadsitl" / "scenarios" / "hover.toml").read_text()
+    text = (ROOT / "quadbase" / "scenarios" / "hover.toml").read_text()
     scenario_file = tmp_path / "long-hover.toml"
     scenario_file.write_text(re.sub(r"(?m)^duration_s = .*$", f"duration_s = {hover_s}", text))
     samples = procedure_samples(load_scenario(str(scenario_file)), ProcedureParams(),

@@ -1,7 +1,7 @@
 """Nothing lost: the run data of real processes stopped by SIGINT and SIGTERM or killed.
 
 Every writer flushes at most ``FLUSH_INTERVAL_S`` (0.5 s of wall time) after it wrote
-(`quadsitl.recording`). Checked here with the real processes on free 127.0.0.1 ports, as
+(`quadbase.recording`). Checked here with the real processes on free 127.0.0.1 ports, as
 a user runs them, stopped in the middle of a long hover:
 
 * ``quadsitl fly`` (through the lockstep stack) and ``quad-gcs fly`` (against a real-time
@@ -38,9 +38,9 @@ from pymavlink import mavutil
 from firmware_py.onboard import read_log_csv
 from firmware_py.scenario_driver import ProcedureParams
 from gcs.fly import CLOCK_STALLED_S, VEHICLE_SILENT_S
+from quadbase.plots import read_timeseries_csv
+from quadbase.recording import FLUSH_INTERVAL_S
 from quadsitl.hover_check import distinct_free_ports
-from quadsitl.plots import read_timeseries_csv
-from quadsitl.recording import FLUSH_INTERVAL_S
 from quadsitl.stack import Stack, StackConfig
 
 pytestmark = pytest.mark.slow

@@ -3,7 +3,7 @@
 Real processes on free 127.0.0.1 ports, as a user runs them:
 
 * ``quadsitl up`` killed (SIGKILL: nothing of it runs any more): both children notice
-  that their parent is gone (``--parent-pid``, `quadsitl.parent_watch`), stop cleanly
+  that their parent is gone (``--parent-pid``, `quadbase.parent_watch`), stop cleanly
   (they say why; the plant writes its summary) within a bounded time, and the ports they
   held can be bound again;
 * ``quadsitl up`` stopped by SIGINT or SIGTERM: it stops both children (bounded waits)

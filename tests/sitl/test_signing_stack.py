@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from test_peers import ARM_TIMEOUT_S, MavProxy
 
-from firmware_py.signing import KEY_ENV
+from quadbase.signing import KEY_ENV
 
 pytestmark = pytest.mark.slow
 

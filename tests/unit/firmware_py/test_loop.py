@@ -12,8 +12,8 @@ import pytest
 
 from firmware_py.commander import FlightMode
 from firmware_py.control import Setpoint
+from quadbase.scenario import parse_scenario
 from quadsitl.runner import RunConfig, _build_fc, _build_plant, _Loop, run_scenario
-from quadsitl.scenario import parse_scenario
 from simulator.airframe import get_airframe
 
 TAKEOFF_YAW_LAND = """

@@ -8,7 +8,7 @@ import pytest
 from firmware_py.flight_log import COLUMNS
 from firmware_py.loop import FlightController
 from firmware_py.onboard import Onboard, read_log_csv, write_log_csv
-from quadsitl.recording import FLUSH_INTERVAL_S
+from quadbase.recording import FLUSH_INTERVAL_S
 from quadsitl.runner import vehicle_config_for
 from simulator.airframe import PRESETS
 from simulator.hil import HilSensor

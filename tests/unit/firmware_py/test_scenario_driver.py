@@ -15,7 +15,7 @@ from firmware_py.scenario_driver import (
     mode_from_name,
     procedure_samples,
 )
-from quadsitl.scenario import scenario_from_dict
+from quadbase.scenario import scenario_from_dict
 
 PERIOD_US = 4000
 

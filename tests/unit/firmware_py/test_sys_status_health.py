@@ -19,7 +19,7 @@ from firmware_py.health import vehicle_health
 from firmware_py.messages import SensorHealth, SensorStatus
 from gcs.display import status_lines
 from gcs.state import VehicleState
-from simulator.faults import fault_from_dict
+from quadbase.faults import fault_from_dict
 from simulator.hil import BITS_BARO
 
 M = mavlink

@@ -236,7 +236,7 @@ def _refusals_of_one_fault_event(port: int, answer) -> list[str]:
     from gcs.fly import Flight, Progress
     from gcs.link import VehicleLink
     from gcs.scenario_timing import EventStep, TimingParams
-    from quadsitl.scenario import parse_scenario
+    from quadbase.scenario import parse_scenario
 
     def respond(v, m):
         if m.get_type() == "COMMAND_LONG" and m.command == INJECT:

@@ -11,7 +11,7 @@ import pytest
 from gcs.fly import CLOCK_STALLED_S, VEHICLE_SILENT_S, Flight, FlyError
 from gcs.scenario_timing import TimingParams
 from gcs.state import VehicleState
-from quadsitl.scenario import load_scenario
+from quadbase.scenario import load_scenario
 
 
 class Msg:

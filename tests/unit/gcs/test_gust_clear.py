@@ -11,9 +11,9 @@ from test_link import FakeVehicle  # the same directory (pytest puts it on sys.p
 
 from gcs.cli import main
 from gcs.failures import FailureSpecError, clear_command, gust_command, gust_from_ned
+from quadbase.fault_wire import fault_from_extension
+from quadbase.faults import ClearFaults, WindGust
 from quadsitl.stack import free_udp_port
-from simulator.faults import ClearFaults, WindGust
-from simulator.faults_mavlink import fault_from_extension
 
 M = mavlink
 USER_1 = M.MAV_CMD_USER_1

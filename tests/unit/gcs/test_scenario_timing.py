@@ -18,7 +18,7 @@ from gcs.scenario_timing import (
 )
 from gcs.sticks import Sticks
 from gcs.tlog import _euler_deg
-from quadsitl.scenario import load_scenario, parse_scenario
+from quadbase.scenario import load_scenario, parse_scenario
 
 STEP = """
 duration_s = 10.0

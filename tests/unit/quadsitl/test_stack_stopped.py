@@ -11,8 +11,8 @@ import pytest
 
 from firmware_py.flight_log import COLUMNS
 from firmware_py.onboard import write_log_csv
+from quadbase.scenario import load_scenario
 from quadsitl import stack_runner
-from quadsitl.scenario import load_scenario
 
 SCENARIO = load_scenario("hover")
 

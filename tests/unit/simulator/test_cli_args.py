@@ -7,8 +7,8 @@ import argparse
 
 import pytest
 
+from quadbase.faults import MotorFault
 from simulator.cli_args import drop_rate, fault_spec
-from simulator.faults import MotorFault
 
 
 @pytest.mark.parametrize("fn, text, message", [

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from simulator.geo import LocalProjection
+from quadbase.geo import LocalProjection
 from simulator.hil import hil_state_quaternion, state_from_hil_state_quaternion
 from simulator.rigid_body import euler_to_quat
 from simulator.sensors import PX4_HOME

@@ -6,9 +6,9 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadbase.geo import LocalProjection
 from simulator.airframe import BatterySpec
 from simulator.battery import BatteryState
-from simulator.geo import LocalProjection
 from simulator.hil import HilGps, battery_status, hil_state_quaternion_fields
 from simulator.hil_config import JITTER_BINS, ServerConfig, ServerStats, _percentile_us
 from simulator.hil_server import frame_v2, pack_battery_status, pack_hil_gps

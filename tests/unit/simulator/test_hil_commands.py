@@ -9,9 +9,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadbase.fault_wire import FAULT_EXTENSION_CMD, fault_extension_params
+from quadbase.faults import WindGust
 from simulator.__main__ import _build_plant, build_parser
-from simulator.faults import WindGust
-from simulator.faults_mavlink import FAULT_EXTENSION_CMD, fault_extension_params
 from simulator.hil_server import HilServer, ServerConfig
 
 FC = ("127.0.0.1", 14998)

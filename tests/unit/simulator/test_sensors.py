@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from simulator.geo import EARTH_RADIUS_M, geodetic_to_ned
+from quadbase.geo import EARTH_RADIUS_M, geodetic_to_ned
 from simulator.sensors import (
     Barometer,
     BaroParams,

@@ -1,4 +1,4 @@
-"""quadsitl.recording: records reach the file within the flush interval, whole; the
+"""quadbase.recording: records reach the file within the flush interval, whole; the
 readers of a log cut in the middle of a record (a killed writer, a full disk) stop
 cleanly before it."""
 
@@ -12,7 +12,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.plot import read_tlog
-from quadsitl.recording import FLUSH_INTERVAL_S, RecordFile
+from quadbase.recording import FLUSH_INTERVAL_S, RecordFile
 
 
 class Clock:

@@ -1,4 +1,4 @@
-"""The option types and shapes both process shells share (`quadsitl.process_args`): a bad
+"""The option types and shapes both process shells share (`quadbase.process_args`): a bad
 value is a clear one-line error, never a crash, and each process parses its options
 without loading the other's code."""
 
@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from firmware_py.__main__ import build_parser as fc_parser
-from quadsitl.process_args import count, host_port, non_negative, port, positive, triple
+from quadbase.process_args import count, host_port, non_negative, port, positive, triple
 from simulator.__main__ import build_parser as sim_parser
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -78,6 +78,6 @@ def test_a_process_parses_its_options_without_loading_the_other_process(module, 
                                          ("::1", True), ("localhost", True),
                                          ("0.0.0.0", False), ("192.168.1.5", False)])
 def test_both_processes_and_the_gcs_share_one_loopback_rule(host, local):
-    from quadsitl.process_args import is_loopback, reach_note
+    from quadbase.process_args import is_loopback, reach_note
     assert is_loopback(host) is local
     assert reach_note(host) == ("loopback only" if local else "reachable from the network")

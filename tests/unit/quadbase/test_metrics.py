@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from quadsitl.metrics import run_metrics, step_metrics, wrap_deg
+from quadbase.metrics import run_metrics, step_metrics, wrap_deg
 
 DT = 1e-3
 TAU = 0.8

@@ -9,9 +9,8 @@ import struct
 import numpy as np
 import pytest
 
-from simulator.airframe import get_airframe
-from simulator.environment import Wind, WindParams
-from simulator.faults import (
+from quadbase.fault_wire import Unsupported, fault_from_mavlink, fault_to_mavlink
+from quadbase.faults import (
     BatterySag,
     ClearFaults,
     GpsLoss,
@@ -24,7 +23,8 @@ from simulator.faults import (
     WindGust,
     fault_from_dict,
 )
-from simulator.faults_mavlink import Unsupported, fault_from_mavlink, fault_to_mavlink
+from simulator.airframe import get_airframe
+from simulator.environment import Wind, WindParams
 from simulator.plant import Plant, PlantConfig
 from simulator.sensor_suite import SensorSuite
 
@@ -371,7 +371,7 @@ def test_a_sensor_fault_needs_a_sensor_suite_and_a_battery_fault_a_battery():
 
 def test_the_failure_unit_and_type_numbers_are_mavlinks():
     mavlink = pytest.importorskip("pymavlink.dialects.v20.common")
-    from simulator import faults_mavlink
+    from quadbase import fault_wire as faults_mavlink
     names = [n for n in dir(faults_mavlink) if n.startswith(("FAILURE_UNIT_", "FAILURE_TYPE_"))]
     assert len(names) == 15
     for name in names:

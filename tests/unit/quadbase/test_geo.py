@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from simulator.geo import EARTH_RADIUS_M, LocalProjection, geodetic_to_ned, ned_to_geodetic
+from quadbase.geo import EARTH_RADIUS_M, LocalProjection, geodetic_to_ned, ned_to_geodetic
 
 M_PER_DEG = EARTH_RADIUS_M * math.pi / 180.0  # 111 194.9 m per degree of great circle
 HOMES = [

@@ -1,6 +1,6 @@
 """Scenarios: timed set-point or stick schedules, like the report's Simulink signal builder.
 
-A scenario is a TOML file. Shipped ones live in ``quadsitl/scenarios/`` and are found by
+A scenario is a TOML file. Shipped ones live in ``quadbase/scenarios/`` and are found by
 name (``load_scenario("report-altitude-step")``); any other file is loaded by path.
 
 Layout::
@@ -46,7 +46,7 @@ holds, after the last one the last value holds. A channel the file does not list
 returns its neutral value: 0 for angles and sticks, the initial altitude for altitude.
 
 Fault events: ``fault`` is a table with a ``kind`` and that kind's fields, as the
-dataclasses of :mod:`simulator.faults` define them (units in the names)::
+dataclasses of :mod:`quadbase.faults` define them (units in the names)::
 
     { kind = "motor", index = 0, efficiency = 0.5 }     # 0: failed; duration_s optional
     { kind = "motor_stuck", index = 2 }
@@ -83,7 +83,7 @@ from typing import Any
 
 import numpy as np
 
-from simulator.faults import Fault, fault_from_dict
+from quadbase.faults import Fault, fault_from_dict
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -173,7 +173,7 @@ class Event:
         Flight-mode name (``mode`` only).
     fault : dict or None
         The fault's table as written (``fault`` only), validated against
-        :mod:`simulator.faults`; :attr:`fault_spec` is the typed fault.
+        :mod:`quadbase.faults`; :attr:`fault_spec` is the typed fault.
     """
 
     t_s: float
@@ -290,8 +290,8 @@ class Scenario:
 # Loading -----------------------------------------------------------------------------
 
 def shipped_scenarios() -> list[str]:
-    """Names of the scenarios packaged with ``quadsitl``."""
-    folder = resources.files("quadsitl") / _PACKAGE_DIR
+    """Names of the scenarios shipped with the project (``quadbase/scenarios/``)."""
+    folder = resources.files("quadbase") / _PACKAGE_DIR
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -305,7 +305,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         the file and the field).
     """
     key = str(name_or_path)
-    packaged = resources.files("quadsitl") / _PACKAGE_DIR / f"{key}.toml"
+    packaged = resources.files("quadbase") / _PACKAGE_DIR / f"{key}.toml"
     if "/" not in key and "\\" not in key and packaged.is_file():
         return _parse(packaged.read_text(encoding="utf-8"), f"{key}.toml", key)
     path = Path(key)

@@ -1,4 +1,4 @@
-"""MAVLink 2 signing: the pure rules of firmware_py.signing against pymavlink's own
+"""MAVLink 2 signing: the pure rules of quadbase.signing against pymavlink's own
 signing, and the gate of the ground-station link (unsigned peers may read, not command;
 bad signatures and replays are dropped, from any address)."""
 
@@ -16,7 +16,7 @@ from firmware_py.commander import FlightMode
 from firmware_py.gcs_link import GcsLink
 from firmware_py.gcs_wire import OutgoingSigning
 from firmware_py.loop import FlightController
-from firmware_py.signing import (
+from quadbase.signing import (
     EPOCH_2015_UNIX_S,
     KEY_ENV,
     SIGNATURE_BLOCK_LEN,

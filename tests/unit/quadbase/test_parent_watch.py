@@ -1,4 +1,4 @@
-"""The ``--parent-pid`` watch (`quadsitl.parent_watch`): a process started with it stops
+"""The ``--parent-pid`` watch (`quadbase.parent_watch`): a process started with it stops
 once its parent is gone, looking at most once a period, and a parent that was gone
 before the first look is seen at once (no start-up race)."""
 
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from quadsitl.parent_watch import ParentWatch, add_parent_pid
+from quadbase.parent_watch import ParentWatch, add_parent_pid
 from quadsitl.stack import free_udp_port
 
 ROOT = Path(__file__).resolve().parents[3]

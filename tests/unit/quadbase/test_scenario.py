@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from quadsitl.scenario import (
+from quadbase.scenario import (
     SETPOINT_CHANNELS,
     Event,
     load_scenario,

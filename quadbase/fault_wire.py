@@ -1,4 +1,4 @@
-"""MAV_CMD_INJECT_FAILURE (id 420) <-> the faults of :mod:`simulator.faults`.
+"""MAV_CMD_INJECT_FAILURE (id 420) <-> the faults of :mod:`quadbase.faults`.
 
 PX4's ``failure`` command sends COMMAND_LONG 420 with param1 FAILURE_UNIT, param2
 FAILURE_TYPE and param3 the instance (0: all, 1: the first). :func:`fault_from_mavlink`

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadsitl.metrics import run_metrics
-from quadsitl.plots import as_columns, make_plots, read_timeseries_csv, write_timeseries_csv
-from quadsitl.scenario import load_scenario
+from quadbase.metrics import run_metrics
+from quadbase.plots import as_columns, make_plots, read_timeseries_csv, write_timeseries_csv
+from quadbase.scenario import load_scenario
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

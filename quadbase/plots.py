@@ -72,7 +72,7 @@ def make_plots(columns: Any, scenario: Any | None, out_dir: str | Path,
     out_dir : path
         Folder, created if needed.
     metrics : mapping, optional
-        The :func:`quadsitl.metrics.run_metrics` result; its per-channel numbers are
+        The :func:`quadbase.metrics.run_metrics` result; its per-channel numbers are
         printed on the response plots.
     trajectory_label : str
         What the position columns are, for the 3D plot's title: ``"true"`` (a simulated
