@@ -39,7 +39,7 @@ def _fly(scenario: str, gains: str, runner: str, airframe: str, out: Path) -> st
     csv = out / "timeseries.csv"
     if not csv.exists():
         tail = (proc.stdout + proc.stderr).strip().splitlines()[-5:]
-        return "failed (exit %d): %s" % (proc.returncode, " / ".join(tail))
+        return f"failed (exit {proc.returncode}): {' / '.join(tail)}"
     return hashlib.sha256(csv.read_bytes()).hexdigest()
 
 
