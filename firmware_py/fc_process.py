@@ -72,7 +72,7 @@ class FcProcess(SimLinkSide):
         from firmware_py.hil_link import HilLink
         from firmware_py.loop import FlightController
         from firmware_py.params import ParamTable
-        from simulator.hil import PollChooser
+        from quadbase.poll_chooser import PollChooser
 
         self.args = args
         vehicle = vehicle_config(args)
@@ -169,7 +169,7 @@ class FcProcess(SimLinkSide):
         plant answers in about the time it takes to step its physics). Adaptive like
         the plant's: spin 1.5 x the recent reply-to-sample gap + 30 us, at most
         ``--busy-poll-us``, and not at all when the plant is slower than that or when
-        blocking has lately given the shorter cycle (`simulator.hil.PollChooser`)."""
+        blocking has lately given the shorter cycle (`quadbase.poll_chooser.PollChooser`)."""
         cap = self._busy_poll_s
         if cap <= 0.0 or self._replied_at is None or self._gap_s > cap or not self._poll.spin:
             return False

@@ -166,7 +166,7 @@ class Onboard:
                  forward: Callable[..., None] | None = None,
                  clock: Callable[[], float] | None = None) -> None:
         from quadbase.geo import LocalProjection
-        from simulator.hil import state_from_hil_state_quaternion
+        from quadbase.hil_messages import state_from_hil_state_quaternion
         from simulator.sensors import PX4_HOME
 
         self.fc = fc

@@ -46,16 +46,11 @@ from quadbase.fault_wire import (
 )
 from quadbase.faults import BatterySag, describe
 from quadbase.geo import LocalProjection
+from quadbase.hil_messages import HilSensor, state_from_hil_state_quaternion
 from quadbase.scenario import Scenario, load_scenario
 from simulator.airframe import Airframe, get_airframe
 from simulator.environment import Wind, WindParams, ground_effect_gain
-from simulator.hil import (
-    HilSensor,
-    hil_gps,
-    hil_sensor_fields,
-    hil_state_quaternion,
-    state_from_hil_state_quaternion,
-)
+from simulator.hil_fields import hil_gps, hil_sensor_fields, hil_state_quaternion
 from simulator.plant import Plant, PlantConfig
 from simulator.sensor_suite import SensorConfig, SensorSuite
 

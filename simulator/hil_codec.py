@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.generator import mavcrc
 
-from .hil import BatteryStatus, HilGps
+from quadbase.hil_messages import BatteryStatus, HilGps
 
 __all__ = [
     "ARMED_FLAG",
@@ -90,13 +90,13 @@ def decode_actuator_controls(data: Buffer) -> tuple[int, int, tuple[float, ...],
 
 
 def pack_hil_gps(g: HilGps) -> bytes:
-    """HIL_GPS payload (wire order) from a `simulator.hil.HilGps`."""
+    """HIL_GPS payload (wire order) from a `quadbase.hil_messages.HilGps`."""
     return _GPS_PACK(g.time_usec, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel, g.vn, g.ve,
                      g.vd, g.cog, g.fix_type, g.satellites_visible, g.id, g.yaw)
 
 
 def pack_battery_status(b: BatteryStatus) -> bytes:
-    """BATTERY_STATUS payload (wire order) from a `simulator.hil.BatteryStatus`."""
+    """BATTERY_STATUS payload (wire order) from a `quadbase.hil_messages.BatteryStatus`."""
     return _BAT_PACK(b.current_consumed, b.energy_consumed, b.temperature, *b.voltages,
                      b.current_battery, b.id, b.battery_function, b.type,
                      b.battery_remaining, b.time_remaining, b.charge_state,

@@ -43,7 +43,7 @@ class ServerConfig:
         this, so a slow or dead FC costs no spinning. On the 2-core test machine it
         took an echo FC from 15.5x to 21x real time (median of 5) when the cores were
         free, and halved the speed of the stack when other jobs kept them busy, so
-        whether to poll at all is measured as the run goes (`simulator.hil.PollChooser`:
+        whether to poll at all is measured as the run goes (`quadbase.poll_chooser.PollChooser`:
         the mode with the shorter recent lockstep cycle; ``poll_epochs`` in the stats).
     heartbeat_period_s : float
         HEARTBEAT period [s wall].

@@ -3,12 +3,12 @@
 :class:`SamplerMixin` is part of :class:`simulator.hil_server.HilServer`.
 
 Out (system 1, component 200 = MAV_COMP_ID_IMU, the ids PX4's Gazebo plugin uses)
-    HIL_SENSOR every sensor period (PX4 units, ``fields_updated`` as `simulator.hil`),
+    HIL_SENSOR every sensor period (PX4 units, ``fields_updated`` as `quadbase.hil_messages`),
     HIL_GPS at the GPS rate, HIL_STATE_QUATERNION (ground truth) only after the FC asks
     for message 115 (`simulator.hil_commands`), HEARTBEAT at 1 Hz of wall time
     (MAV_TYPE_GENERIC, MAV_AUTOPILOT_INVALID, as the Gazebo plugin's). BATTERY_STATUS
     (an extra that PX4's Gazebo plugin does not send: cell voltages, current, charge
-    used, energy, remaining charge; `simulator.hil`) at `ServerConfig.battery_rate_hz`
+    used, energy, remaining charge; `quadbase.hil_messages`) at `ServerConfig.battery_rate_hz`
     of simulated time (5 Hz) when the plant models a battery. The messages of one sample
     go out as one datagram of MAVLink frames (PX4 parses a datagram frame after frame),
     HIL_GPS, HIL_STATE_QUATERNION and BATTERY_STATUS before HIL_SENSOR, so an FC that
@@ -31,7 +31,6 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from quadbase.geo import LocalProjection
 
-from .hil import battery_status, hil_gps, hil_sensor_fields, hil_state_quaternion_fields
 from .hil_codec import (
     BATTERY,
     GPS,
@@ -45,6 +44,7 @@ from .hil_codec import (
     pack_hil_gps,
 )
 from .hil_config import ServerConfig, ServerStats
+from .hil_fields import battery_status, hil_gps, hil_sensor_fields, hil_state_quaternion_fields
 from .hil_schedulers import RECENT_SAMPLES
 
 if TYPE_CHECKING:

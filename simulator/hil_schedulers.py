@@ -30,7 +30,7 @@ Lockstep (default), as PX4's simulators
 
     The wait for a reply first polls without blocking for a while adapted to the FC's
     recent reply time (`ServerConfig.busy_poll_s`; a blocking receive costs a wake-up),
-    when that has lately given the shorter cycle (`simulator.hil.PollChooser`).
+    when that has lately given the shorter cycle (`quadbase.poll_chooser.PollChooser`).
 
 Real-time mode
     Samples are paced by the wall clock (the jitter is measured), the last actuator
@@ -59,7 +59,8 @@ import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from .hil import PollChooser
+from quadbase.poll_chooser import PollChooser
+
 from .hil_codec import ARMED_FLAG, LOCKSTEP_FLAG, Buffer, sanitize_controls
 from .hil_config import ServerConfig, ServerStats
 

@@ -45,8 +45,8 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink
 
 from quadbase.geo import LocalProjection
+from quadbase.poll_chooser import PollChooser
 
-from .hil import PollChooser
 from .hil_codec import (
     COMPONENT_ID,
     SYSTEM_ID,

@@ -15,7 +15,8 @@ import os
 import time
 from typing import TYPE_CHECKING, Any
 
-from .hil import PollChooser
+from quadbase.poll_chooser import PollChooser
+
 from .hil_config import ServerConfig, ServerStats
 
 if TYPE_CHECKING:

@@ -8,9 +8,9 @@ from __future__ import annotations
 import math
 
 from firmware_py.commander import FlightMode, VehicleState
+from quadbase.hil_messages import BITS_BARO
 from quadsitl.runner import RunConfig, _build_fc, _build_plant, _Loop
 from simulator.airframe import get_airframe
-from simulator.hil import BITS_BARO
 
 RATE_HZ = 250
 

@@ -22,10 +22,11 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from quadbase.geo import LocalProjection
+from quadbase.hil_messages import BITS_ACCEL, BITS_BARO, BITS_GYRO, BITS_MAG
 from quadsitl.stack import free_udp_port
 from simulator.__main__ import _build_plant, build_parser
 from simulator.__main__ import main as sim_main
-from simulator.hil import BITS_ACCEL, BITS_BARO, BITS_GYRO, BITS_MAG, hil_state_quaternion
+from simulator.hil_fields import hil_state_quaternion
 from simulator.hil_server import (
     HilServer,
     ServerConfig,

@@ -12,9 +12,9 @@ import functools
 from collections.abc import Callable
 
 from firmware_py.loop import FlightController
+from quadbase.hil_messages import HilSensor
 from quadsitl.runner import RunConfig, _build_fc, _build_plant, _Loop
 from simulator.airframe import get_airframe
-from simulator.hil import HilSensor
 
 RATE_HZ = 250
 Filter = Callable[[HilSensor], HilSensor | None]

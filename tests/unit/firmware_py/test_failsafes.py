@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_py.commander import FlightMode, LinkLossAction, Severity, VehicleState
 from firmware_py.gcs_link import GcsLink
 from firmware_py.loop import Sticks
-from simulator.hil import BITS_ACCEL, BITS_BARO, BITS_GYRO, BITS_MAG
+from quadbase.hil_messages import BITS_ACCEL, BITS_BARO, BITS_GYRO, BITS_MAG
 
 M = mavlink
 

@@ -15,9 +15,9 @@ from firmware_py.estimation import quaternion_from_euler
 from firmware_py.gcs_link import DEFAULT_RATES_HZ, GcsLink
 from firmware_py.loop import FlightController
 from firmware_py.messages import GpsSample
+from quadbase.hil_messages import HilSensor
 from quadsitl.runner import vehicle_config_for
 from simulator.airframe import PRESETS
-from simulator.hil import HilSensor
 
 M = mavlink
 GCS_ADDRESS = ("127.0.0.1", 45000)

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from firmware_py.commander import FlightMode, VehicleState
 from firmware_py.intake import RESET_BIT
-from simulator.hil import HilSensor
+from quadbase.hil_messages import HilSensor
 
 _FLOATS = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True, width=32),

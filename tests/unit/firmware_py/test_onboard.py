@@ -8,10 +8,10 @@ import pytest
 from firmware_py.flight_log import COLUMNS
 from firmware_py.loop import FlightController
 from firmware_py.onboard import Onboard, read_log_csv, write_log_csv
+from quadbase.hil_messages import HilSensor
 from quadbase.recording import FLUSH_INTERVAL_S
 from quadsitl.runner import vehicle_config_for
 from simulator.airframe import PRESETS
-from simulator.hil import HilSensor
 
 G = 9.80665
 PERIOD_US = 4000

@@ -20,7 +20,7 @@ from firmware_py.messages import SensorHealth, SensorStatus
 from gcs.display import status_lines
 from gcs.state import VehicleState
 from quadbase.faults import fault_from_dict
-from simulator.hil import BITS_BARO
+from quadbase.hil_messages import BITS_BARO
 
 M = mavlink
 SENSORS = {  # SYS_STATUS bit: what quad-gcs calls it

@@ -9,10 +9,10 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_py.gcs_link import GcsLink
 from firmware_py.loop import FlightController
 from firmware_py.tlog_recorder import TlogRecorder
+from quadbase.hil_messages import HilSensor
 from quadbase.recording import FLUSH_INTERVAL_S
 from quadsitl.runner import vehicle_config_for
 from simulator.airframe import PRESETS
-from simulator.hil import HilSensor
 
 M = mavlink
 G = 9.80665

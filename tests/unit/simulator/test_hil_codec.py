@@ -7,10 +7,11 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from quadbase.geo import LocalProjection
+from quadbase.hil_messages import HilGps
 from simulator.airframe import BatterySpec
 from simulator.battery import BatteryState
-from simulator.hil import HilGps, battery_status, hil_state_quaternion_fields
 from simulator.hil_config import JITTER_BINS, ServerConfig, ServerStats, _percentile_us
+from simulator.hil_fields import battery_status, hil_state_quaternion_fields
 from simulator.hil_server import frame_v2, pack_battery_status, pack_hil_gps
 from simulator.sensors import PX4_HOME
 

@@ -7,7 +7,8 @@ import math
 import pytest
 
 from quadbase.geo import LocalProjection
-from simulator.hil import hil_state_quaternion, state_from_hil_state_quaternion
+from quadbase.hil_messages import state_from_hil_state_quaternion
+from simulator.hil_fields import hil_state_quaternion
 from simulator.rigid_body import euler_to_quat
 from simulator.sensors import PX4_HOME
 
@@ -52,7 +53,7 @@ def _run_chooser(chooser, cycle_s, epochs: int, t0: float = 0.0) -> float:
 
 
 def test_poll_chooser_settles_on_the_faster_mode_and_keeps_checking_the_other():
-    from simulator.hil import PollChooser
+    from quadbase.poll_chooser import PollChooser
 
     chooser = PollChooser(epoch_cycles=50, explore_every=10)
     chooser.cycle(0.0)
@@ -63,7 +64,7 @@ def test_poll_chooser_settles_on_the_faster_mode_and_keeps_checking_the_other():
 
 
 def test_poll_chooser_follows_a_change_of_load():
-    from simulator.hil import PollChooser
+    from quadbase.poll_chooser import PollChooser
 
     chooser = PollChooser(epoch_cycles=50, explore_every=10)
     chooser.cycle(0.0)
@@ -75,7 +76,7 @@ def test_poll_chooser_follows_a_change_of_load():
 
 
 def test_poll_chooser_refuses_bad_settings():
-    from simulator.hil import PollChooser
+    from quadbase.poll_chooser import PollChooser
 
     with pytest.raises(ValueError, match="epoch_cycles"):
         PollChooser(epoch_cycles=0)

@@ -1,4 +1,4 @@
-"""Sensor readings as the fields of MAVLink HIL_SENSOR and HIL_GPS (PX4 units).
+"""The plant's readings as HIL message records (:mod:`quadbase.hil_messages`; PX4 units).
 
 Pure data conversion, no pymavlink: the in-process runner hands these records straight
 to the flight controller (which reads them by attribute, as it reads a pymavlink
@@ -22,8 +22,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
+
+from quadbase.hil_messages import (
+    BATTERY_LOW,
+    BITS_ACCEL,
+    BITS_BARO,
+    BITS_GYRO,
+    BITS_MAG,
+    BatteryStatus,
+    HilGps,
+    HilSensor,
+    HilStateQuaternion,
+)
 
 from .environment import GRAVITY_M_S2
 from .sensors import ISA_EXPONENT, ISA_LAPSE_RATE_K_M, ISA_SEA_LEVEL_TEMPERATURE_K
@@ -37,100 +48,16 @@ if TYPE_CHECKING:  # annotations only: the codec takes any object with these fie
     from .sensors import BaroSample, GpsSample, MagSample
 
 __all__ = [
-    "BATTERY_LOW",
-    "BITS_ACCEL",
-    "BITS_BARO",
-    "BITS_GYRO",
-    "BITS_MAG",
-    "BatteryStatus",
-    "HilGps",
-    "HilSensor",
-    "HilStateQuaternion",
-    "PollChooser",
     "battery_status",
     "hil_gps",
     "hil_sensor",
     "hil_sensor_fields",
     "hil_state_quaternion",
     "hil_state_quaternion_fields",
-    "state_from_hil_state_quaternion",
 ]
 
-BITS_ACCEL = 0b111
-BITS_GYRO = 0b111 << 3
-BITS_MAG = 0b111 << 6
-BITS_BARO = (1 << 9) | (1 << 11) | (1 << 12)  # abs_pressure, pressure_alt, temperature
-BATTERY_LOW = (0.15, 0.07, 0.05)  # charge thresholds LOW, CRITICAL, EMERGENCY (PX4's
-#                                   BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR defaults)
 _UINT16_MAX = 0xFFFF
 _INT16_MAX = 0x7FFF
-
-
-class HilSensor(NamedTuple):
-    """The fields of one HIL_SENSOR message (MAVLink names and units).
-
-    A named tuple: built once per control cycle, so it must be cheap.
-    """
-
-    time_usec: int
-    xacc: float
-    yacc: float
-    zacc: float
-    xgyro: float
-    ygyro: float
-    zgyro: float
-    xmag: float
-    ymag: float
-    zmag: float
-    abs_pressure: float
-    diff_pressure: float
-    pressure_alt: float
-    temperature: float
-    fields_updated: int
-    id: int = 0
-
-
-@dataclass(frozen=True, slots=True)
-class HilGps:
-    """The fields of one HIL_GPS message (MAVLink names and units)."""
-
-    time_usec: int
-    fix_type: int
-    lat: int
-    lon: int
-    alt: int
-    eph: int
-    epv: int
-    vel: int
-    vn: int
-    ve: int
-    vd: int
-    cog: int
-    satellites_visible: int
-    id: int = 0
-    yaw: int = 0
-
-
-@dataclass(frozen=True, slots=True)
-class HilStateQuaternion:
-    """The fields of one HIL_STATE_QUATERNION message (MAVLink names, order and units)."""
-
-    time_usec: int
-    attitude_quaternion: tuple[float, float, float, float]
-    rollspeed: float
-    pitchspeed: float
-    yawspeed: float
-    lat: int
-    lon: int
-    alt: int
-    vx: int
-    vy: int
-    vz: int
-    ind_airspeed: int
-    true_airspeed: int
-    xacc: int
-    yacc: int
-    zacc: int
 
 
 def hil_sensor(time_usec: int, readings: SensorReadings, last_mag: MagSample | None = None,
@@ -253,26 +180,6 @@ def hil_state_quaternion_fields(time_usec: int, state: Sequence[float],
             _clamp_int(tas * 100.0, 0, 65535), _clamp_int(ax * to_mg, -32768, 32767),
             _clamp_int(ay * to_mg, -32768, 32767), _clamp_int(az * to_mg, -32768, 32767))
 
-
-class BatteryStatus(NamedTuple):
-    """The fields of one BATTERY_STATUS message (MAVLink names, order and units)."""
-
-    id: int
-    battery_function: int
-    type: int
-    temperature: int
-    voltages: tuple[int, ...]
-    current_battery: int
-    current_consumed: int
-    energy_consumed: int
-    battery_remaining: int
-    time_remaining: int
-    charge_state: int
-    voltages_ext: tuple[int, int, int, int]
-    mode: int
-    fault_bitmask: int
-
-
 def battery_status(reading: BatteryState, spec: BatterySpec) -> BatteryStatus:
     """BATTERY_STATUS fields from a :class:`simulator.battery.BatteryState`.
 
@@ -326,84 +233,3 @@ def battery_status(reading: BatteryState, spec: BatterySpec) -> BatteryStatus:
         voltages_ext=(ext[0], ext[1], ext[2], ext[3]), mode=0,
         fault_bitmask=0)
 
-
-def state_from_hil_state_quaternion(msg: Any, projection: LocalProjection) -> tuple[float, ...]:
-    """The 13-float state (as :attr:`simulator.plant.Plant.state`) that a
-    HIL_STATE_QUATERNION reports: the inverse of :func:`hil_state_quaternion` up to the
-    message's resolution (position via lat/lon degE7 and alt mm: about 1 cm and 1 mm;
-    velocity 1 cm/s; quaternion and rates float32 on the wire).
-
-    Parameters
-    ----------
-    msg : object
-        The message's fields by attribute (a :class:`HilStateQuaternion` or a decoded
-        pymavlink message).
-    projection : quadbase.geo.LocalProjection
-        The home point the sender used (the NED origin).
-    """
-    n, e, d = projection.to_ned(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
-    qw, qx, qy, qz = msg.attitude_quaternion
-    return (n, e, d, msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01, float(qw), float(qx),
-            float(qy), float(qz), float(msg.rollspeed), float(msg.pitchspeed),
-            float(msg.yawspeed))
-
-
-class PollChooser:
-    """Whether a lockstep process busy-polls for its next datagram or blocks: the mode
-    that gave the shorter lockstep cycle lately (the two modes as a two-armed bandit).
-
-    Busy-polling saves the wake-up of a blocking receive (50-200 us on two virtual
-    cores) when a core is free for it, and costs more than it saves when other work
-    needs that core (on the 2-core test machine, both processes spinning ran the stack
-    at half the speed of both blocking while other jobs were running, and faster when
-    the machine was quiet). So each process measures: it runs epochs of
-    ``epoch_cycles`` lockstep cycles, keeps a smoothed mean cycle time per mode, uses
-    the better mode and tries the other one every ``explore_every`` epochs (and at the
-    start, once each).
-
-    Parameters
-    ----------
-    epoch_cycles : int
-        Cycles per measurement epoch.
-    explore_every : int
-        Every this many epochs, run one in the other mode.
-    """
-
-    def __init__(self, epoch_cycles: int = 250, explore_every: int = 10) -> None:
-        if epoch_cycles < 1 or explore_every < 2:
-            raise ValueError(f"epoch_cycles must be >= 1 and explore_every >= 2, got "
-                             f"{epoch_cycles!r}, {explore_every!r}")
-        self.epoch_cycles = epoch_cycles
-        self.explore_every = explore_every
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the measurements; start spinning."""
-        self.spin = True
-        self.mean_cycle_s: list[float | None] = [None, None]  # blocking, spinning
-        self.epochs = [0, 0]  # epochs run blocking, spinning
-        self._start: float | None = None
-        self._n = 0
-
-    def cycle(self, now_s: float) -> bool:
-        """One lockstep cycle ended at ``now_s`` [s, any monotonic clock]; whether to
-        busy-poll from now on."""
-        if self._start is None:
-            self._start = now_s
-            return self.spin
-        self._n += 1
-        if self._n < self.epoch_cycles:
-            return self.spin
-        arm = int(self.spin)
-        per = (now_s - self._start) / self._n
-        m = self.mean_cycle_s[arm]
-        self.mean_cycle_s[arm] = per if m is None else m + 0.5 * (per - m)
-        self.epochs[arm] += 1
-        self._start, self._n = now_s, 0
-        blocking_s, spinning_s = self.mean_cycle_s
-        if (blocking_s is None or spinning_s is None
-                or sum(self.epochs) % self.explore_every == 0):
-            self.spin = not self.spin  # the other mode is unmeasured, or its turn
-        else:
-            self.spin = spinning_s < blocking_s
-        return self.spin
