@@ -63,7 +63,8 @@ import sys
 
 from firmware_py.fc_args import build_parser, resolve_address
 from firmware_py.fc_process import GCS_MAX_DATAGRAM, FcProcess, _Stop
-from firmware_py.fc_sim_link import MAV_CMD_INJECT_FAILURE, PlantWatch
+from firmware_py.fc_sim_link import PlantWatch
+from quadbase.mav_commands import MAV_CMD_INJECT_FAILURE
 from quadbase.process_args import reach_note
 
 __all__ = ["GCS_MAX_DATAGRAM", "MAV_CMD_INJECT_FAILURE", "FcProcess", "PlantWatch",

@@ -19,6 +19,8 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
+
 if TYPE_CHECKING:
     from firmware_py.gcs_link import GcsLink
     from firmware_py.hil_link import HilLink
@@ -27,8 +29,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("quad-fc")
 
-MAV_CMD_INJECT_FAILURE = 420
-_SIM_COMMANDS = (MAV_CMD_INJECT_FAILURE, 31010)  # 31010 MAV_CMD_USER_1: the fault extension
+_SIM_COMMANDS = (MAV_CMD_INJECT_FAILURE, FAULT_EXTENSION_CMD)
 _STRANGER_LOG_S = 10.0  # HIL datagrams from strangers are logged at most this often [s]
 _FAILURE_ACK_TIMEOUT_S = 1.0  # a forwarded failure without a simulator ACK fails [s]
 

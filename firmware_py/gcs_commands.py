@@ -37,6 +37,8 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
+
 from .commander import FlightMode, MavResult, Severity
 from .gcs_telemetry import BUILDERS, DATA_STREAMS
 from .gcs_wire import DEFAULT_RATES_HZ, FORCE_MAGIC, MAX_RATE_HZ, Destination, Output
@@ -51,11 +53,6 @@ __all__ = ["COMMANDS", "FAULT_EXTENSION_CMD", "MAV_CMD_INJECT_FAILURE", "Command
 
 M = mavlink
 
-MAV_CMD_INJECT_FAILURE = 420
-"""MAVLink common's MAV_CMD_INJECT_FAILURE (PX4's failure injection)."""
-FAULT_EXTENSION_CMD = int(M.MAV_CMD_USER_1)
-"""The project's fault command (gust, clear; `quadbase.fault_wire`): MAV_CMD_USER_1
-(31010), the first of common.xml's general user commands."""
 FAULT_COMMANDS = frozenset({MAV_CMD_INJECT_FAILURE, FAULT_EXTENSION_CMD})
 IN_PROGRESS = int(M.MAV_RESULT_IN_PROGRESS)
 _IN_PROGRESS_HOLD_S = 10.0

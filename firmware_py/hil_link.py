@@ -26,56 +26,24 @@ is plug-compatible with PX4's counterpart and neither imports the other.
 
 from __future__ import annotations
 
-import struct
 from collections import namedtuple
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
-from pymavlink.generator import mavcrc
+
+from quadbase.mavlink_frame import HEADER_LEN, MAGIC_V2, MIN_FRAME_LEN, crc16, frame_v2
 
 from .intake import gps_sample_from_hil_gps
 from .messages import GpsSample
 
 __all__ = ["BatteryReading", "HilCounters", "HilLink", "LOCKSTEP_FLAG", "battery_reading",
-           "decode_frames", "frame_v2"]
+           "decode_frames"]
 
 LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0, as PX4 sets it in lockstep
 _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 _ZEROS = (0.0,) * 16
-_MAGIC_V2 = 0xFD
-_HEADER_LEN = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes)
-_MIN_FRAME = _HEADER_LEN + 2  # + CRC
-
-
-def _crc16_slow(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/MCRF4XX (poly 0x1021 reflected, init 0xFFFF), byte by byte (the MAVLink
-    spec's ``crc_accumulate``), for when pymavlink has no compiled CRC."""
-    for b in data:
-        tmp = (b ^ crc) & 0xFF
-        tmp = (tmp ^ (tmp << 4)) & 0xFF
-        crc = (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
-    return crc
-
-
-_crc16 = mavcrc.mcrf4xx or _crc16_slow
-_CRC = struct.Struct("<H")
-
-
-def frame_v2(msg_id: int, crc_extra: int, payload: bytes, seq: int, sysid: int,
-             compid: int) -> bytes:
-    """One unsigned MAVLink 2 frame: header, payload without trailing zeros, CRC.
-
-    Byte for byte what pymavlink's ``pack`` produces for the same message, sequence and
-    ids (MAVLink 2 trims trailing zero bytes of the payload, keeping at least one).
-    """
-    body = payload.rstrip(b"\0") or b"\0"
-    core = bytes((len(body), 0, 0, seq, sysid, compid,
-                  msg_id & 0xFF, (msg_id >> 8) & 0xFF, msg_id >> 16)) + body
-    return b"\xfd" + core + _CRC.pack(_crc16(core + bytes((crc_extra,))))
-
-
 class _Spec:
     """How to check and decode one message id (from pymavlink's message class)."""
 
@@ -146,17 +114,17 @@ def decode_frames(data: bytes) -> list[Any] | None:
     out: list[Any] = []
     i = 0
     while i < n:
-        if n - i < _MIN_FRAME or data[i] != _MAGIC_V2 or data[i + 2]:
+        if n - i < MIN_FRAME_LEN or data[i] != MAGIC_V2 or data[i + 2]:
             return None
         plen = data[i + 1]
-        end = i + _MIN_FRAME + plen
+        end = i + MIN_FRAME_LEN + plen
         spec = _FAST.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
         if end > n or spec is None or plen > spec.size:
             return None
-        body = i + _HEADER_LEN + plen
-        if _crc16(data[i + 1:body] + spec.crc_extra) != data[body] | (data[body + 1] << 8):
+        body = i + HEADER_LEN + plen
+        if crc16(data[i + 1:body] + spec.crc_extra) != data[body] | (data[body + 1] << 8):
             return None
-        payload = data[i + _HEADER_LEN:body]
+        payload = data[i + HEADER_LEN:body]
         if plen < spec.size:
             payload += bytes(spec.size - plen)
         out.append(spec.make(spec.unpack(payload)))

@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 from quadbase.recording import FLUSH_INTERVAL_S, RecordFile
 
 from .flight_log import FlightLog
@@ -64,7 +65,6 @@ __all__ = ["GROUND_TRUTH_ID", "Onboard", "fault_command", "read_log_csv",
 log = logging.getLogger("quad-fc")
 
 GROUND_TRUTH_ID = 115  # HIL_STATE_QUATERNION
-MAV_CMD_INJECT_FAILURE = 420
 def fault_command(fault: Any, n_motors: int) -> tuple[int, tuple[float, ...]]:
     """The COMMAND_LONG (command, param1..7) that makes the simulator apply ``fault``.
 
@@ -79,7 +79,6 @@ def fault_command(fault: Any, n_motors: int) -> tuple[int, tuple[float, ...]]:
         vehicle does not have).
     """
     from quadbase.fault_wire import (
-        FAULT_EXTENSION_CMD,
         Unsupported,
         fault_extension_params,
         fault_from_mavlink,

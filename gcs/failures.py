@@ -43,14 +43,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from quadbase.fault_wire import (
-    FAULT_EXTENSION_CMD,
-    GUST_SHAPES,
-    Unsupported,
-    fault_extension_params,
-    fault_to_mavlink,
-)
+from quadbase.fault_wire import GUST_SHAPES, Unsupported, fault_extension_params, fault_to_mavlink
 from quadbase.faults import CLEAR_TARGETS, ClearFaults, WindGust, describe
+from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 
 __all__ = ["CLEAR_TARGETS", "ENABLE_PARAM", "FAILURE_TYPES", "FAILURE_UNITS",
            "FAULT_EXTENSION_CMD", "GUST_SHAPES", "MAV_CMD_INJECT_FAILURE", "FailureSpecError",
@@ -58,7 +53,6 @@ __all__ = ["CLEAR_TARGETS", "ENABLE_PARAM", "FAILURE_TYPES", "FAILURE_UNITS",
            "failure_params",
            "fault_event_command", "gust_command", "gust_from_ned", "simulator_result"]
 
-MAV_CMD_INJECT_FAILURE = 420
 ENABLE_PARAM = "SYS_FAILURE_EN"
 FAILURE_UNITS: dict[str, int] = {"gyro": 0, "accel": 1, "mag": 2, "baro": 3, "gps": 4,
                                  "battery": 100, "motor": 101}

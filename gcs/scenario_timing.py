@@ -42,7 +42,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from .failures import MAV_CMD_INJECT_FAILURE, FailureSpecError, fault_event_command
+from quadbase.mav_commands import MAV_CMD_INJECT_FAILURE
+
+from .failures import FailureSpecError, fault_event_command
 from .sticks import Sticks
 
 __all__ = [

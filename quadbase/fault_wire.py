@@ -53,12 +53,11 @@ from .faults import (
     SensorStuck,
     WindGust,
 )
+from .mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 
-__all__ = ["FAULT_EXTENSION_CMD", "MAV_CMD_INJECT_FAILURE", "Unsupported", "fault_command_faults",
-           "fault_extension_params", "fault_from_extension", "fault_from_mavlink",
-           "fault_to_mavlink", "float32_params"]
+__all__ = ["Unsupported", "fault_command_faults", "fault_extension_params",
+           "fault_from_extension", "fault_from_mavlink", "fault_to_mavlink", "float32_params"]
 
-MAV_CMD_INJECT_FAILURE = 420
 # FAILURE_UNIT and FAILURE_TYPE values of MAVLink's common.xml.
 FAILURE_UNIT_SENSOR_GYRO = 0
 FAILURE_UNIT_SENSOR_ACCEL = 1
@@ -259,24 +258,6 @@ def _clear_to_mavlink(fault: ClearFaults) -> tuple[float, ...] | Unsupported:
 
 
 # The project's extension for what MAV_CMD_INJECT_FAILURE cannot say -----------------
-FAULT_EXTENSION_CMD = 31010
-"""MAV_CMD_USER_1 (31010), the first of common.xml's general user commands (31010-31014;
-31000-31009, MAV_CMD_WAYPOINT_USER_* and MAV_CMD_SPATIAL_USER_*, are user commands of
-the waypoint and spatial kinds, which ground stations treat as mission items): this
-project's fault command for what MAV_CMD_INJECT_FAILURE cannot say. pymavlink names it
-``MAV_CMD_USER_1``, so MAVProxy sends it as ``long USER_1 1 8 270 4`` (an 8 m/s gust
-from the west, 4 s). param1 is the kind:
-
-===  ==========  ==========================================================================
-p1   fault       param2 .. param7
-===  ==========  ==========================================================================
-1    wind gust   amplitude_m_s, from_direction_deg, duration_s, down_m_s, shape (0 1-cos,
-                 1 step), 0
-2    clear       target (index in ``faults.CLEAR_TARGETS``: 0 all, ... 8 gust), motor index
-                 + 1 (0: every motor, or not a motor), 0, 0, 0, 0
-===  ==========  ==========================================================================
-
-Values cross as float32, like every COMMAND_LONG parameter."""
 EXT_GUST, EXT_CLEAR = 1.0, 2.0
 GUST_SHAPES = ("1-cos", "step")
 _F32_7 = struct.Struct("<7f")

@@ -33,6 +33,8 @@ from typing import Any
 from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadbase.mavlink_frame import crc16
+
 __all__ = ["KINDS", "DatagramFuzzer", "flood"]
 
 KINDS = ("random", "truncated", "bitflip", "bad_crc", "unknown_id", "mavlink1", "mixed",
@@ -70,21 +72,14 @@ _INT_RANGES = {
 _ODD_FLOATS = (math.nan, math.inf, -math.inf, 0.0, -0.0, 1e38, -1e38, 1e-45, 3.4e38)
 
 
-def x25_crc(data: bytes, crc: int = 0xFFFF) -> int:
-    """MAVLink's CRC-16/MCRF4XX (X.25) over ``data``."""
-    for b in data:
-        tmp = b ^ (crc & 0xFF)
-        tmp = (tmp ^ (tmp << 4)) & 0xFF
-        crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
-    return crc
-
-
-def frame_v2(msg_id: int, payload: bytes, crc_extra: int, *, seq: int = 0,
-             sysid: int = STRANGER_SYSID, compid: int = 1, incompat: int = 0) -> bytes:
-    """A MAVLink 2 frame (no signature bytes even if ``incompat`` says signed)."""
+def raw_frame_v2(msg_id: int, payload: bytes, crc_extra: int, *, seq: int = 0,
+                 sysid: int = STRANGER_SYSID, compid: int = 1, incompat: int = 0) -> bytes:
+    """A MAVLink 2 frame with the payload as given (not trimmed, unlike
+    :func:`quadbase.mavlink_frame.frame_v2`) and any incompatibility flags (no signature
+    bytes even if ``incompat`` says signed): a hostile peer's frame."""
     header = struct.pack("<BBBBBB", len(payload), incompat, 0, seq & 0xFF, sysid, compid)
     header += struct.pack("<I", msg_id)[:3]
-    crc = x25_crc(bytes([crc_extra]), x25_crc(header + payload))
+    crc = crc16(header + payload + bytes((crc_extra,)))
     return b"\xfd" + header + payload + struct.pack("<H", crc)
 
 
@@ -204,7 +199,7 @@ class DatagramFuzzer:
             if msg_id not in mavlink.mavlink_map:
                 break
         payload = self.rng.randbytes(self.rng.randint(1, 255))
-        return frame_v2(msg_id, payload, self.rng.randint(0, 255), seq=self._seq,
+        return raw_frame_v2(msg_id, payload, self.rng.randint(0, 255), seq=self._seq,
                         sysid=self.sysid)
 
     def _mavlink1(self) -> bytes:

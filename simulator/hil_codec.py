@@ -13,13 +13,12 @@ The ids are those PX4's Gazebo plugin uses: system 1, component 200 (MAV_COMP_ID
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
-from pymavlink.generator import mavcrc
 
 from quadbase.hil_messages import BatteryStatus, HilGps
+from quadbase.mavlink_frame import crc16
 
 __all__ = [
     "ARMED_FLAG",
@@ -28,7 +27,6 @@ __all__ = [
     "LOCKSTEP_FLAG",
     "SYSTEM_ID",
     "decode_actuator_controls",
-    "frame_v2",
     "pack_battery_status",
     "pack_hil_gps",
     "sanitize_controls",
@@ -42,7 +40,6 @@ LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
 ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 GROUND_TRUTH_ID = mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION  # 115
 
-_crc16 = mavcrc.mcrf4xx or (lambda data, crc=0xFFFF: mavcrc.x25crc(data).crc)
 HIL_SENSOR = mavlink.MAVLink_hil_sensor_message
 HS_ID = HIL_SENSOR.id
 HS_CRC_EXTRA = HIL_SENSOR.crc_extra
@@ -58,19 +55,6 @@ ACT_ID = _ACT.id
 _ACT_CRC_EXTRA = bytes((_ACT.crc_extra,))
 _ACT_STRUCT = _ACT.unpacker  # time_usec, flags, controls[16], mode (wire order)
 _ACT_LEN = _ACT_STRUCT.size
-_CRC_STRUCT = struct.Struct("<H")
-
-
-def frame_v2(msg_id: int, crc_extra: int, payload: bytes, seq: int,
-             sysid: int = SYSTEM_ID, compid: int = COMPONENT_ID) -> bytes:
-    """One unsigned MAVLink 2 frame: header, payload without trailing zeros, CRC.
-
-    Byte for byte what pymavlink's ``pack`` produces for the same message and sequence.
-    """
-    body = payload.rstrip(b"\0") or b"\0"
-    core = bytes((len(body), 0, 0, seq, sysid, compid,
-                  msg_id & 0xFF, (msg_id >> 8) & 0xFF, msg_id >> 16)) + body
-    return b"\xfd" + core + _CRC_STRUCT.pack(_crc16(core + bytes((crc_extra,))))
 
 
 def decode_actuator_controls(data: Buffer) -> tuple[int, int, tuple[float, ...], int] | None:
@@ -83,7 +67,7 @@ def decode_actuator_controls(data: Buffer) -> tuple[int, int, tuple[float, ...],
     if n != plen + 12 or plen > _ACT_LEN:
         return None
     raw = bytes(data)
-    if _crc16(raw[1:10 + plen] + _ACT_CRC_EXTRA) != raw[10 + plen] | (raw[11 + plen] << 8):
+    if crc16(raw[1:10 + plen] + _ACT_CRC_EXTRA) != raw[10 + plen] | (raw[11 + plen] << 8):
         return None
     v = _ACT_STRUCT.unpack(raw[10:10 + plen] + bytes(_ACT_LEN - plen))
     return v[0], v[1], v[2:18], v[18]

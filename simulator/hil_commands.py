@@ -30,14 +30,9 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from quadbase.fault_wire import (
-    FAULT_EXTENSION_CMD,
-    MAV_CMD_INJECT_FAILURE,
-    Unsupported,
-    fault_from_extension,
-    fault_from_mavlink,
-)
+from quadbase.fault_wire import Unsupported, fault_from_extension, fault_from_mavlink
 from quadbase.faults import Fault, describe
+from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 
 from .hil_codec import COMPONENT_ID, GROUND_TRUTH_ID, SYSTEM_ID
 from .hil_config import ServerStats

@@ -30,16 +30,18 @@ from typing import TYPE_CHECKING, Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from quadbase.geo import LocalProjection
+from quadbase.mavlink_frame import frame_v2
 
 from .hil_codec import (
     BATTERY,
+    COMPONENT_ID,
     GPS,
     GROUND_TRUTH,
     GT_PACK,
     HS_CRC_EXTRA,
     HS_ID,
     HS_PACK,
-    frame_v2,
+    SYSTEM_ID,
     pack_battery_status,
     pack_hil_gps,
 )
@@ -174,7 +176,7 @@ class SamplerMixin:
     def _frame(self, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
         """A hand-framed message with the next sequence number."""
         mav = self.mav
-        buf = frame_v2(msg_id, crc_extra, payload, mav.seq)
+        buf = frame_v2(msg_id, crc_extra, payload, mav.seq, SYSTEM_ID, COMPONENT_ID)
         mav.seq = (mav.seq + 1) & 0xFF
         return buf
 

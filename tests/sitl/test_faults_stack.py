@@ -20,12 +20,9 @@ import pytest
 from pymavlink import mavutil
 
 from firmware_py.onboard import fault_command
-from quadbase.fault_wire import (
-    FAULT_EXTENSION_CMD,
-    fault_extension_params,
-    fault_from_extension,
-)
+from quadbase.fault_wire import fault_extension_params, fault_from_extension
 from quadbase.faults import ClearFaults, GpsLoss, MotorFault, SensorBias, WindGust
+from quadbase.mav_commands import FAULT_EXTENSION_CMD
 
 READY_S = 40.0
 

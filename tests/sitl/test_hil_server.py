@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from quadbase.geo import LocalProjection
 from quadbase.hil_messages import BITS_ACCEL, BITS_BARO, BITS_GYRO, BITS_MAG
+from quadbase.mavlink_frame import frame_v2
 from quadsitl.stack import free_udp_port
 from simulator.__main__ import _build_plant, build_parser
 from simulator.__main__ import main as sim_main
@@ -31,7 +32,6 @@ from simulator.hil_server import (
     HilServer,
     ServerConfig,
     decode_actuator_controls,
-    frame_v2,
     sanitize_controls,
 )
 from simulator.sensors import PX4_HOME, isa_pressure_hpa
@@ -210,7 +210,7 @@ def test_hil_sensor_frame_is_byte_identical_to_pymavlink(seq, fields):
     mav.seq = seq
     expected = mav.hil_sensor_encode(*fields).pack(mav)
     cls = mavlink.MAVLink_hil_sensor_message
-    assert frame_v2(cls.id, cls.crc_extra, cls.unpacker.pack(*fields), seq) == expected
+    assert frame_v2(cls.id, cls.crc_extra, cls.unpacker.pack(*fields), seq, 1, 200) == expected
 
 
 @pytest.mark.parametrize("controls,mode,flags", [

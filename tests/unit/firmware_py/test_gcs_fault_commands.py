@@ -15,9 +15,9 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from test_gcs_link import QGC, Clock, Gcs, of_type  # the same directory
 
-from firmware_py.gcs_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 from firmware_py.gcs_link import GcsLink
 from firmware_py.loop import FlightController
+from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 from quadsitl.runner import vehicle_config_for
 from simulator.airframe import PRESETS
 

@@ -204,17 +204,6 @@ def test_decoded_records_are_plain_named_tuples_with_mavlink_names():
     assert m.lat == 473_977_421 and m.vy == -34
 
 
-def test_the_pure_python_crc_fallback_is_mavlinks_crc():
-    from pymavlink.generator import mavcrc
-
-    from firmware_py.hil_link import _crc16_slow
-
-    rng = random.Random(3)
-    for n in (0, 1, 9, 64, 255):
-        data = bytes(rng.randrange(256) for _ in range(n))
-        assert _crc16_slow(data) == mavcrc.x25crc_slow(data).crc
-
-
 # The process's side of the link: plant watch, strangers, forwarded failures ----------
 from firmware_py.__main__ import FcProcess, PlantWatch, build_parser  # noqa: E402
 

@@ -11,8 +11,7 @@ from quadsitl.fuzz import (
     MAX_UDP_PAYLOAD,
     OTHER_TARGET,
     DatagramFuzzer,
-    frame_v2,
-    x25_crc,
+    raw_frame_v2,
 )
 
 
@@ -97,17 +96,13 @@ def test_oversized_datagrams_fit_udp_but_not_mavlink():
     assert min(sizes) >= 1500 and max(sizes) <= MAX_UDP_PAYLOAD
 
 
-def test_frame_v2_matches_pymavlink():
+def test_raw_frame_v2_matches_pymavlink():
     msg = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
     mav = mavlink.MAVLink(None, srcSystem=77, srcComponent=1)
     mav.seq = 5
     ref = msg.pack(mav)
     payload = ref[10:-2]
-    assert frame_v2(0, payload, msg.crc_extra, seq=5, sysid=77, compid=1) == ref
-
-
-def test_x25_check_value():
-    assert x25_crc(b"123456789") == 0x6F91  # CRC-16/MCRF4XX check value
+    assert raw_frame_v2(0, payload, msg.crc_extra, seq=5, sysid=77, compid=1) == ref
 
 
 def test_unknown_kind_is_refused():

@@ -8,11 +8,12 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from quadbase.geo import LocalProjection
 from quadbase.hil_messages import HilGps
+from quadbase.mavlink_frame import frame_v2
 from simulator.airframe import BatterySpec
 from simulator.battery import BatteryState
 from simulator.hil_config import JITTER_BINS, ServerConfig, ServerStats, _percentile_us
 from simulator.hil_fields import battery_status, hil_state_quaternion_fields
-from simulator.hil_server import frame_v2, pack_battery_status, pack_hil_gps
+from simulator.hil_server import pack_battery_status, pack_hil_gps
 from simulator.sensors import PX4_HOME
 
 GPS = HilGps(time_usec=4000, fix_type=3, lat=473_977_420, lon=85_455_940, alt=488_000,
@@ -33,7 +34,7 @@ def test_hil_gps_frame_is_byte_identical_to_pymavlink(seq, g):
     expected = reference(seq).hil_gps_encode(
         g.time_usec, g.fix_type, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel, g.vn, g.ve, g.vd,
         g.cog, g.satellites_visible, g.id, g.yaw).pack(reference(seq))
-    ours = frame_v2(cls.id, cls.crc_extra, pack_hil_gps(g), seq)
+    ours = frame_v2(cls.id, cls.crc_extra, pack_hil_gps(g), seq, 1, 200)
     assert ours == expected
     back = mavlink.MAVLink(None).parse_buffer(ours)[0]
     assert (back.lat, back.vn, back.cog, back.fix_type) == (g.lat, g.vn, g.cog, g.fix_type)
@@ -49,7 +50,7 @@ def test_ground_truth_frame_is_byte_identical_to_pymavlink(state):
     cls = mavlink.MAVLink_hil_state_quaternion_message
     mav = reference(9)
     expected = mav.hil_state_quaternion_encode(f[0], f[1:5], *f[5:]).pack(mav)
-    ours = frame_v2(cls.id, cls.crc_extra, cls.unpacker.pack(*f), 9)
+    ours = frame_v2(cls.id, cls.crc_extra, cls.unpacker.pack(*f), 9, 1, 200)
     assert ours == expected
     back = mavlink.MAVLink(None).parse_buffer(ours)[0]
     assert back.time_usec == 8000 and back.zacc == f[-1]
@@ -68,7 +69,7 @@ def test_battery_status_frame_is_byte_identical_to_pymavlink(reading):
     cls = mavlink.MAVLink_battery_status_message
     mav = reference(3)
     expected = mav.battery_status_encode(*b).pack(mav)
-    ours = frame_v2(cls.id, cls.crc_extra, pack_battery_status(b), 3)
+    ours = frame_v2(cls.id, cls.crc_extra, pack_battery_status(b), 3, 1, 200)
     assert ours == expected
     back = mavlink.MAVLink(None).parse_buffer(ours)[0]
     assert sum(v for v in back.voltages if v != 0xFFFF) == pytest.approx(

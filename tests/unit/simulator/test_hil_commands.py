@@ -9,8 +9,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from quadbase.fault_wire import FAULT_EXTENSION_CMD, fault_extension_params
+from quadbase.fault_wire import fault_extension_params
 from quadbase.faults import WindGust
+from quadbase.mav_commands import FAULT_EXTENSION_CMD
 from simulator.__main__ import _build_plant, build_parser
 from simulator.hil_server import HilServer, ServerConfig
 
