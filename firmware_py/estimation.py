@@ -39,6 +39,7 @@ from firmware_py.messages import (
     Quat,
     Vec3,
 )
+from quadbase.rotations import euler_to_quat, quat_to_euler
 
 from .config import STANDARD_GRAVITY_M_S2
 from .config import param as _param
@@ -163,24 +164,6 @@ class AttitudeFilterParams:
             raise ValueError("bias_learn_delay_s must be >= 0")
 
 
-def euler_from_quaternion(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """Z-Y-X Euler angles (roll, pitch, yaw) [rad] of a unit quaternion (w, x, y, z)."""
-    s = 2.0 * (w * y - x * z)
-    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-    return (math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-            math.asin(s),
-            math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
-
-
-def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> Quat:
-    """Unit quaternion (w, x, y, z) of Z-Y-X Euler angles [rad] (body FRD -> NED)."""
-    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
-    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
-
-
 def attitude_from_accel_mag(accel_frd_m_s2: Vec3, mag_frd_gauss: Vec3,
                             declination_rad: float = 0.0) -> Quat:
     """Attitude of a vehicle at rest from its specific force and magnetic field.
@@ -206,7 +189,7 @@ def attitude_from_accel_mag(accel_frd_m_s2: Vec3, mag_frd_gauss: Vec3,
         raise ValueError("mag_frd_gauss has no horizontal component: no heading")
     yaw = math.atan2(-hy, hx) + declination_rad
     yaw = math.remainder(yaw, _TWO_PI)
-    return quaternion_from_euler(roll, pitch, yaw)
+    return euler_to_quat(roll, pitch, yaw)
 
 
 class AttitudeFilter:
@@ -403,7 +386,7 @@ class AttitudeFilter:
 
     def euler_rad(self) -> tuple[float, float, float]:
         """(roll, pitch, yaw) [rad], Z-Y-X."""
-        return euler_from_quaternion(self._w, self._x, self._y, self._z)
+        return quat_to_euler((self._w, self._x, self._y, self._z))
 
     def down_component(self, v_frd: Vec3) -> float:
         """NED down component of a body FRD vector, rotated by the current attitude."""
@@ -413,13 +396,9 @@ class AttitudeFilter:
 
     def estimate(self, time_us: int) -> AttitudeEstimate:
         """The current state as an :class:`AttitudeEstimate` stamped ``time_us``."""
-        w, x, y, z = self._w, self._x, self._y, self._z
-        s = 2.0 * (w * y - x * z)  # euler_from_quaternion, inlined for speed
-        s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-        return AttitudeEstimate(
-            time_us, (w, x, y, z), math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-            math.asin(s), math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
-            self._rates, (self._bx, self._by, self._bz))
+        q = (self._w, self._x, self._y, self._z)
+        return AttitudeEstimate(time_us, q, *quat_to_euler(q), self._rates,
+                                (self._bx, self._by, self._bz))
 
     def update(self, dt_s: float, gyro_frd_rad_s: Vec3, accel_frd_m_s2: Vec3,
                mag_frd_gauss: Vec3 | None = None) -> None:

@@ -22,8 +22,9 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadbase.rotations import euler_to_quat
+
 from .commander import FlightMode, VehicleState
-from .estimation import quaternion_from_euler
 from .gcs_wire import (
     EARTH_RADIUS_M,
     FIRMWARE_VERSION,
@@ -227,7 +228,7 @@ class TelemetryMixin:
             mask |= M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
         else:
             yaw, yaw_rate = att.yaw_rad, sp.yaw_rate_rad_s
-        q = quaternion_from_euler(sp.roll_rad, sp.pitch_rad, yaw)
+        q = euler_to_quat(sp.roll_rad, sp.pitch_rad, yaw)
         return mavlink.MAVLink_attitude_target_message(
             self._boot_ms(), mask, q, 0.0, 0.0, yaw_rate, self.fc.collective_thrust_norm)
 

@@ -29,8 +29,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from quadbase.rotations import quat_to_euler
+
 from .control import Setpoint
-from .estimation import euler_from_quaternion
 
 __all__ = [
     "FRAME_BODY_NED",
@@ -159,7 +160,7 @@ def attitude_target(current: Setpoint, now: VehicleNow,
     norm = math.sqrt(sum(v * v for v in q))
     if norm < _MIN_QUATERNION_NORM:
         raise GuidedTargetError("quaternion has zero norm")
-    roll, pitch, yaw = euler_from_quaternion(*(v / norm for v in q))
+    roll, pitch, yaw = quat_to_euler(tuple(v / norm for v in q))
     limit = now.max_tilt_rad
     for name, angle in (("roll", roll), ("pitch", pitch)):
         if abs(angle) > limit + _ANGLE_TOLERANCE_RAD:

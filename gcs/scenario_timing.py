@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from quadbase.mav_commands import MAV_CMD_INJECT_FAILURE
+from quadbase.rotations import euler_to_quat
 
 from .failures import FailureSpecError, fault_event_command
 from .sticks import Sticks
@@ -54,7 +55,6 @@ __all__ = [
     "ScenarioSchedule",
     "Tick",
     "TimingParams",
-    "euler_to_quaternion",
     "vehicle_mode_name",
     "GUIDED_TIMEOUT_S",
     "MIN_SETPOINT_RATE_HZ",
@@ -100,16 +100,6 @@ def _is_takeoff(ev: Any) -> bool:
     """A ``takeoff`` event, or a ``mode`` event to the on-board take-off mode."""
     return ev.action == "takeoff" or (
         ev.action == "mode" and str(ev.name).strip().lower() == TAKEOFF_MODE)
-
-
-def euler_to_quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float
-                        ) -> tuple[float, float, float, float]:
-    """Quaternion ``(w, x, y, z)`` of Z-Y-X Euler angles [rad] (body FRD to NED)."""
-    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
-    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
-    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 @dataclass(frozen=True)
@@ -208,7 +198,7 @@ class AttitudeTarget:
     @property
     def quaternion_wxyz(self) -> tuple[float, float, float, float]:
         """``(w, x, y, z)`` of the Z-Y-X angles (body FRD to NED)."""
-        return euler_to_quaternion(math.radians(self.roll_deg), math.radians(self.pitch_deg),
+        return euler_to_quat(math.radians(self.roll_deg), math.radians(self.pitch_deg),
                                    math.radians(self.yaw_deg))
 
 

@@ -22,6 +22,8 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any
 
+from quadbase.rotations import quat_to_euler
+
 from .commands import ARDUCOPTER, ModeTable
 
 __all__ = ["LANDED_STATE_NAMES", "SEVERITY_NAMES", "StatusText", "VehicleState"]
@@ -311,9 +313,7 @@ def _attitude_target(s: VehicleState, m: Any, now: float) -> dict:
     w, x, y, z = (float(v) for v in m.q)
     if not all(math.isfinite(v) for v in (w, x, y, z)) or (w, x, y, z) == (0, 0, 0, 0):
         return {}
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    roll, pitch, yaw = quat_to_euler((w, x, y, z))
     return {"target_roll_deg": math.degrees(roll), "target_pitch_deg": math.degrees(pitch),
             "target_yaw_deg": math.degrees(yaw)}
 

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from quadbase.metrics import DEFAULT_MIN_STEP, METRIC_CHANNELS, channel_metrics
+from quadbase.rotations import quat_to_euler
 
 __all__ = ["TlogError", "TlogRecord", "VehicleSeries", "series_metrics", "vehicle_series"]
 
@@ -345,10 +346,7 @@ def _target_columns(cols, streams, grid) -> None:
 
 def _euler_deg(q: Sequence[float]) -> tuple[float, float, float]:
     """Z-Y-X Euler angles [deg] of a quaternion ``(w, x, y, z)``."""
-    w, x, y, z = (float(v) for v in q)
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    roll, pitch, yaw = quat_to_euler([float(v) for v in q])
     return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
 
 

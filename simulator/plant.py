@@ -34,13 +34,14 @@ from quadbase.faults import (
     describe,
     fault_from_dict,
 )
+from quadbase.rotations import euler_to_quat, quat_to_euler, quat_to_rotmat
 
 from .airframe import Airframe
 from .battery import Battery, BatteryState
 from .environment import GRAVITY_M_S2, Wind, WindParams
 from .fault_set import FaultSet
 from .motors import MotorBank
-from .rigid_body import RigidBody, euler_to_quat, quat_to_euler, quat_to_rotmat
+from .rigid_body import RigidBody
 
 __all__ = ["Plant", "PlantConfig"]
 

@@ -33,8 +33,9 @@ from __future__ import annotations
 
 import math
 
+from quadbase.rotations import euler_to_quat, quat_to_euler
+
 from .plant import Plant
-from .rigid_body import euler_to_quat, quat_to_euler
 
 __all__ = ["ReportModel"]
 

@@ -25,10 +25,9 @@ than the arithmetic it does.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
-__all__ = ["RigidBody", "State", "quat_to_euler", "euler_to_quat", "quat_to_rotmat"]
+__all__ = ["RigidBody", "State"]
 
 State = tuple[float, ...]
 # Derivative(state, thrust_n, tau_x, tau_y, tau_z, h_rotor_z, wind_n, wind_e, wind_d)
@@ -213,39 +212,3 @@ class RigidBody:
             )
 
         return derivative
-
-
-# Attitude conversions ----------------------------------------------------------------
-
-
-def quat_to_rotmat(q) -> tuple[tuple[float, float, float], ...]:
-    """Rotation matrix body FRD -> NED from a unit quaternion (w, x, y, z)."""
-    qw, qx, qy, qz = q
-    return (
-        (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)),
-        (2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)),
-        (2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)),
-    )
-
-
-def quat_to_euler(q) -> tuple[float, float, float]:
-    """Roll, pitch, yaw [rad] (Z-Y-X order) from (w, x, y, z); each in [-pi, pi]."""
-    qw, qx, qy, qz = q
-    roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-    sp = 2.0 * (qw * qy - qz * qx)
-    pitch = math.asin(max(-1.0, min(1.0, sp)))
-    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-    return roll, pitch, yaw
-
-
-def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z) from roll, pitch, yaw [rad] (Z-Y-X order)."""
-    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
-    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
-    return (
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    )

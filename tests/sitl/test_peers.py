@@ -385,9 +385,9 @@ class _Gcs:
                                                       0, 0, 0, 0, 0, 0, 0, 0)
 
     def attitude_target(self, roll_rad: float, pitch_rad: float, yaw_rad: float) -> None:
-        from firmware_py.estimation import quaternion_from_euler
+        from quadbase.rotations import euler_to_quat
 
-        q = quaternion_from_euler(roll_rad, pitch_rad, yaw_rad)
+        q = euler_to_quat(roll_rad, pitch_rad, yaw_rad)
         self.m.mav.set_attitude_target_send(0, 1, 1, 0b00000111, q, 0, 0, 0, 0.5)
 
 
@@ -453,9 +453,9 @@ def test_pymavlink_flies_guided_altitude_and_attitude_targets(stack):
 
 
 def _quat(roll_deg: float, pitch_deg: float, yaw_deg: float):
-    from firmware_py.estimation import quaternion_from_euler
+    from quadbase.rotations import euler_to_quat
 
-    return quaternion_from_euler(*(math.radians(a) for a in (roll_deg, pitch_deg, yaw_deg)))
+    return euler_to_quat(*(math.radians(a) for a in (roll_deg, pitch_deg, yaw_deg)))
 
 
 # The flight log a ground-station tool reads --------------------------------------------

@@ -22,8 +22,6 @@ from firmware_py.estimation import (
     Estimator,
     EstimatorParams,
     attitude_from_accel_mag,
-    euler_from_quaternion,
-    quaternion_from_euler,
 )
 from firmware_py.intake import SensorIntake
 from firmware_py.messages import GpsSample
@@ -109,13 +107,6 @@ def test_initial_attitude_includes_the_declination():
     q = attitude_from_accel_mag(tuple(accel), tuple(mag), declination)
     assert error_deg(q, truth) < 1e-9
 
-
-def test_euler_quaternion_conversions_match_scipy():
-    rng = np.random.default_rng(SEED)
-    for rot in Rotation.random(50, random_state=rng):
-        yaw, pitch, roll = rot.as_euler("ZYX")
-        assert euler_from_quaternion(*as_q_wxyz(rot)) == pytest.approx((roll, pitch, yaw))
-        assert error_deg(quaternion_from_euler(roll, pitch, yaw), rot) < 1e-9
 
 
 @pytest.mark.parametrize("offset_deg", [(20, 20, 20), (-20, -20, -20), (20, 0, 0),

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from firmware_py.flight_log import COLUMNS, SETPOINT_COLUMNS, FlightLog
-from simulator.rigid_body import euler_to_quat
+from quadbase.rotations import euler_to_quat
 
 
 @dataclass

@@ -11,11 +11,11 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.commander import FlightMode
 from firmware_py.control import Setpoint
-from firmware_py.estimation import quaternion_from_euler
 from firmware_py.gcs_link import DEFAULT_RATES_HZ, GcsLink
 from firmware_py.loop import FlightController
 from firmware_py.messages import GpsSample
 from quadbase.hil_messages import HilSensor
+from quadbase.rotations import euler_to_quat
 from quadsitl.runner import vehicle_config_for
 from simulator.airframe import PRESETS
 
@@ -691,7 +691,7 @@ def test_attitude_target_sets_roll_pitch_yaw_and_holds_the_altitude(fc, gcs):
     _take_off(fc, gcs)
     position_target(gcs, z=-4.0)
     altitude = fc.guided.altitude_m
-    q = quaternion_from_euler(math.radians(8.0), math.radians(-4.0), math.radians(20.0))
+    q = euler_to_quat(math.radians(8.0), math.radians(-4.0), math.radians(20.0))
     assert texts(attitude_target(gcs, q)) == []
     sp = fc.guided
     assert [math.degrees(a) for a in (sp.roll_rad, sp.pitch_rad, sp.yaw_rad)] == pytest.approx(
@@ -702,7 +702,7 @@ def test_attitude_target_sets_roll_pitch_yaw_and_holds_the_altitude(fc, gcs):
 @pytest.mark.parametrize(("q", "why"), [
     ((0.0, 0.0, 0.0, 0.0), "zero norm"),
     ((math.nan, 0.0, 0.0, 1.0), "not finite"),
-    (quaternion_from_euler(math.radians(60.0), 0.0, 0.0), "roll 60.0 deg beyond"),
+    (euler_to_quat(math.radians(60.0), 0.0, 0.0), "roll 60.0 deg beyond"),
 ])
 def test_bad_attitude_targets_are_refused_and_change_nothing(fc, gcs, q, why):
     _take_off(fc, gcs)
@@ -766,7 +766,7 @@ def test_no_targets_are_streamed_on_the_ground(fc, link, gcs, clock):
 def test_targets_streamed_are_what_the_controller_tracks(fc, link, gcs, clock):
     _take_off(fc, gcs)
     position_target(gcs, z=-5.0, yaw=0.4, mask=IGNORE_ALL_BUT_Z_YAW)
-    q = quaternion_from_euler(math.radians(6.0), 0.0, 0.4)
+    q = euler_to_quat(math.radians(6.0), 0.0, 0.4)
     attitude_target(gcs, q)
     feed(fc, 1, t0_us=2_100_000)
     msgs = [m for m, a in gcs.decode(link.periodic(clock.t)) if a == QGC]
@@ -823,7 +823,7 @@ def test_the_largest_float_is_an_ordinary_number_where_the_range_is_closed(fc, g
 def test_a_tilt_is_levelled_when_attitude_targets_stop(fc, link, gcs, clock):
     _take_off(fc, gcs)
     position_target(gcs, z=-4.0)
-    q = quaternion_from_euler(math.radians(8.0), 0.0, 0.3)
+    q = euler_to_quat(math.radians(8.0), 0.0, 0.3)
     attitude_target(gcs, q)
     clock.t += 2.0
     attitude_target(gcs, q)  # a companion streaming its target keeps the tilt
@@ -842,7 +842,7 @@ def test_a_tilt_is_levelled_when_attitude_targets_stop(fc, link, gcs, clock):
 
 def test_a_tilt_set_by_someone_else_is_not_levelled(fc, link, gcs, clock):
     _take_off(fc, gcs)
-    attitude_target(gcs, quaternion_from_euler(math.radians(8.0), 0.0, 0.0))
+    attitude_target(gcs, euler_to_quat(math.radians(8.0), 0.0, 0.0))
     fc.set_guided(Setpoint(altitude_m=3.0, roll_rad=0.05))  # e.g. an on-board scenario
     clock.t += 10.0
     link.periodic(clock.t)

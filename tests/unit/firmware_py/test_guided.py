@@ -7,7 +7,6 @@ import math
 import pytest
 
 from firmware_py.control import Setpoint
-from firmware_py.estimation import quaternion_from_euler
 from firmware_py.guided import (
     FRAME_BODY_NED,
     FRAME_LOCAL_NED,
@@ -17,6 +16,7 @@ from firmware_py.guided import (
     attitude_target,
     position_target,
 )
+from quadbase.rotations import euler_to_quat
 
 NOW = VehicleNow(altitude_m=12.0, home_altitude_m=10.0, yaw_rad=0.5,
                  max_tilt_rad=math.radians(35.0))
@@ -62,7 +62,7 @@ def test_bad_position_targets_are_refused_with_the_reason(frame, z, yaw, why):
 
 
 def test_attitude_target_takes_roll_pitch_yaw_and_keeps_the_altitude():
-    q = quaternion_from_euler(math.radians(10.0), math.radians(-5.0), math.radians(30.0))
+    q = euler_to_quat(math.radians(10.0), math.radians(-5.0), math.radians(30.0))
     sp = attitude_target(HOLD, NOW, tuple(2.0 * v for v in q))  # any norm: normalised
     assert math.degrees(sp.roll_rad) == pytest.approx(10.0)
     assert math.degrees(sp.pitch_rad) == pytest.approx(-5.0)
@@ -71,15 +71,15 @@ def test_attitude_target_takes_roll_pitch_yaw_and_keeps_the_altitude():
 
 
 def test_attitude_exactly_at_the_tilt_limit_is_accepted():
-    q = quaternion_from_euler(NOW.max_tilt_rad, 0.0, 0.0)
+    q = euler_to_quat(NOW.max_tilt_rad, 0.0, 0.0)
     assert attitude_target(HOLD, NOW, q).roll_rad == pytest.approx(NOW.max_tilt_rad)
 
 
 @pytest.mark.parametrize(("q", "why"), [
     ((0.0, 0.0, 0.0, 0.0), "zero norm"),
     ((1.0, math.nan, 0.0, 0.0), "not finite"),
-    (quaternion_from_euler(math.radians(40.0), 0.0, 0.0), "roll 40.0 deg beyond the 35.0"),
-    (quaternion_from_euler(0.0, math.radians(-50.0), 1.0), "pitch -50.0 deg beyond"),
+    (euler_to_quat(math.radians(40.0), 0.0, 0.0), "roll 40.0 deg beyond the 35.0"),
+    (euler_to_quat(0.0, math.radians(-50.0), 1.0), "pitch -50.0 deg beyond"),
     ((1.0, 0.0, 0.0), "4 components"),
 ])
 def test_bad_attitude_targets_are_refused_with_the_reason(q, why):

@@ -13,7 +13,6 @@ from gcs.scenario_timing import (
     AttitudeTarget,
     ScenarioSchedule,
     TimingParams,
-    euler_to_quaternion,
     vehicle_mode_name,
 )
 from gcs.sticks import Sticks
@@ -212,13 +211,6 @@ def test_scenario_mode_names_map_to_the_vehicle_names(name, vehicle):
 def test_an_unknown_mode_name_is_refused_listing_the_known_ones():
     with pytest.raises(ValueError, match="unknown flight mode 'acro'.*althold"):
         vehicle_mode_name("acro")
-
-
-@pytest.mark.parametrize("angles", [(0.3, -0.2, 1.0), (-1.0, 0.5, -2.5), (0.0, 0.0, 3.0)])
-def test_quaternion_round_trips_through_euler_angles(angles):
-    q = euler_to_quaternion(*angles)
-    assert sum(v * v for v in q) == pytest.approx(1.0)
-    assert _euler_deg(q) == pytest.approx(tuple(math.degrees(a) for a in angles), abs=1e-9)
 
 
 @pytest.mark.parametrize("kwargs", [{"setpoint_rate_hz": 0.0}, {"stick_rate_hz": math.nan},

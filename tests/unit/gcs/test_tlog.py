@@ -13,8 +13,8 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs import plot
-from gcs.scenario_timing import euler_to_quaternion
 from gcs.tlog import TlogError, TlogRecord, series_metrics, vehicle_series
+from quadbase.rotations import euler_to_quat
 
 WALL0 = 1.7e9
 
@@ -130,7 +130,7 @@ def test_metrics_skip_rows_before_the_first_set_point():
 
 def test_attitude_targets_give_roll_pitch_yaw_set_points():
     recs = _flight(n=10)
-    q = euler_to_quaternion(math.radians(12.0), math.radians(-5.0), math.radians(30.0))
+    q = euler_to_quat(math.radians(12.0), math.radians(-5.0), math.radians(30.0))
     recs.append(_rec(0.35, "ATTITUDE_TARGET", time_boot_ms=100_350, type_mask=7, q=q))
     s = vehicle_series(sorted(recs, key=lambda r: r.t_s))
     c = s.columns

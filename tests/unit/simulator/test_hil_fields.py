@@ -8,8 +8,8 @@ import pytest
 
 from quadbase.geo import LocalProjection
 from quadbase.hil_messages import state_from_hil_state_quaternion
+from quadbase.rotations import euler_to_quat
 from simulator.hil_fields import hil_state_quaternion
-from simulator.rigid_body import euler_to_quat
 from simulator.sensors import PX4_HOME
 
 

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from quadbase.rotations import quat_to_rotmat
 from simulator.airframe import PRESETS, Rotor
 from simulator.plant import Plant, PlantConfig
-from simulator.rigid_body import euler_to_quat, quat_to_euler, quat_to_rotmat
 
 G = 9.80665
 NO_BATTERY = PlantConfig(battery=False)
@@ -170,9 +170,3 @@ def test_rk4_error_drops_sixteen_fold_when_dt_halves():
     err_fine = np.abs(_final_state(1.0 / 500) - reference).max()
     ratio = err_coarse / err_fine
     assert 12.0 <= ratio <= 20.0, ratio
-
-
-def test_euler_quaternion_round_trip():
-    for roll, pitch, yaw in [(0.1, -0.2, 0.3), (-3.0, 1.2, 3.1), (2.0, -1.5, -2.5)]:
-        back = quat_to_euler(euler_to_quat(roll, pitch, yaw))
-        assert back == pytest.approx((roll, pitch, yaw), abs=1e-12)
