@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
 
-from .config import param as _param
+from quadbase.units import param as _param
 
 __all__ = [
     "CommandResult",

@@ -22,8 +22,10 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Mapping
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, fields
 from typing import Any
+
+from quadbase.units import param
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -32,12 +34,6 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 STANDARD_GRAVITY_M_S2 = 9.80665
 """Standard gravity [m/s^2] (CGPM 1901, ISO 80000-3)."""
-
-
-def param(default: Any, unit: str, doc: str) -> Any:
-    """Declare a dataclass field with its unit and meaning next to it (shared by every
-    parameter dataclass of the flight controller; the MAVLink table reads the metadata)."""
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 def _require_finite(name: str, value: float, *, positive: bool = False) -> None:

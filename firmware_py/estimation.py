@@ -40,9 +40,9 @@ from firmware_py.messages import (
     Vec3,
 )
 from quadbase.rotations import euler_to_quat, quat_to_euler
+from quadbase.units import param as _param
 
 from .config import STANDARD_GRAVITY_M_S2
-from .config import param as _param
 
 """Standard gravity [m/s^2] (CGPM 1901)."""
 

@@ -31,9 +31,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from enum import Enum
-from typing import Any
+
+from quadbase.units import param as _param
 
 __all__ = [
     "Detection",
@@ -45,35 +46,34 @@ __all__ = [
 ]
 
 
-def _param(default: float, unit: str, lo: float, hi: float, doc: str) -> Any:
-    return field(default=default, metadata={"unit": unit, "min": lo, "max": hi, "doc": doc})
 
 
 @dataclass(frozen=True)
 class FailureDetectorParams:
     """Thresholds and confirmation times (each field: unit, range, meaning)."""
 
-    max_tilt_rad: float = _param(
-        math.radians(60.0), "rad", 0.1, math.pi, "roll or pitch limit (PX4 FD_FAIL_R/P 60 deg)")
-    tilt_time_s: float = _param(0.3, "s", 0.0, 5.0, "time beyond max_tilt_rad to confirm")
-    max_attitude_error_rad: float = _param(
-        math.radians(30.0), "rad", 0.05, math.pi, "attitude error limit while saturated")
-    attitude_error_time_s: float = _param(
-        0.5, "s", 0.0, 5.0, "time beyond max_attitude_error_rad, saturated, to confirm")
-    max_yaw_rate_rad_s: float = _param(
-        math.radians(250.0), "rad/s", 0.5, 50.0, "yaw rate limit (above any commanded)")
-    yaw_rate_time_s: float = _param(0.3, "s", 0.0, 5.0, "time beyond the yaw-rate limit")
-    motor_saturated_command: float = _param(
-        0.95, "1", 0.5, 1.0, "a motor command at or above this is at full")
-    motor_sag_rad: float = _param(
-        math.radians(10.0), "rad", 0.01, 1.0, "sag of a full motor's corner to suspect it")
-    motor_time_s: float = _param(
-        0.15, "s", 0.0, 5.0, "time at full with its corner sagging to confirm a motor failure")
-    impact_accel_m_s2: float = _param(
-        3.0 * 9.80665, "m/s^2", 10.0, 1000.0, "specific-force magnitude of an impact")
-    near_ground_m: float = _param(0.3, "m", 0.0, 10.0, "altitude estimate counted as ground")
-    impact_descent_rate_m_s: float = _param(
-        2.0, "m/s", 0.1, 50.0, "descent rate near the ground counted as an impact")
+    max_tilt_rad: float = _param(math.radians(60.0), "rad", lo=0.1, hi=math.pi,
+        doc="roll or pitch limit (PX4 FD_FAIL_R/P 60 deg)")
+    tilt_time_s: float = _param(0.3, "s", lo=0.0, hi=5.0, doc="time beyond max_tilt_rad to confirm")
+    max_attitude_error_rad: float = _param(math.radians(30.0), "rad", lo=0.05, hi=math.pi,
+        doc="attitude error limit while saturated")
+    attitude_error_time_s: float = _param(0.5, "s", lo=0.0, hi=5.0,
+        doc="time beyond max_attitude_error_rad, saturated, to confirm")
+    max_yaw_rate_rad_s: float = _param(math.radians(250.0), "rad/s", lo=0.5, hi=50.0,
+        doc="yaw rate limit (above any commanded)")
+    yaw_rate_time_s: float = _param(0.3, "s", lo=0.0, hi=5.0, doc="time beyond the yaw-rate limit")
+    motor_saturated_command: float = _param(0.95, "1", lo=0.5, hi=1.0,
+        doc="a motor command at or above this is at full")
+    motor_sag_rad: float = _param(math.radians(10.0), "rad", lo=0.01, hi=1.0,
+        doc="sag of a full motor's corner to suspect it")
+    motor_time_s: float = _param(0.15, "s", lo=0.0, hi=5.0,
+        doc="time at full with its corner sagging to confirm a motor failure")
+    impact_accel_m_s2: float = _param(3.0 * 9.80665, "m/s^2", lo=10.0, hi=1000.0,
+        doc="specific-force magnitude of an impact")
+    near_ground_m: float = _param(0.3, "m", lo=0.0, hi=10.0,
+        doc="altitude estimate counted as ground")
+    impact_descent_rate_m_s: float = _param(2.0, "m/s", lo=0.1, hi=50.0,
+        doc="descent rate near the ground counted as an impact")
 
     def __post_init__(self) -> None:
         for f in fields(self):

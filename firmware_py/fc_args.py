@@ -10,6 +10,7 @@ import argparse
 import socket
 from pathlib import Path
 
+from quadbase.geo import PX4_HOME_DECLINATION_DEG
 from quadbase.parent_watch import add_parent_pid
 from quadbase.process_args import (
     OneLineErrorParser,
@@ -56,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="HEARTBEAT autopilot type (see firmware_py/gcs_link.py)")
     p.add_argument("--params", type=Path, default=None,
                    help="parameter file loaded at start and saved at exit (.params)")
-    p.add_argument("--declination", type=float, default=2.9,
+    p.add_argument("--declination", type=float, default=PX4_HOME_DECLINATION_DEG,
                    help="magnetic declination at the site [deg, east positive]")
     add_stats(p)
     add_parent_pid(p)

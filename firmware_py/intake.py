@@ -37,9 +37,9 @@ from firmware_py.messages import (
     SensorHealth,
     SensorStatus,
 )
+from quadbase.units import param as _param
 
 from .config import STANDARD_GRAVITY_M_S2
-from .config import param as _param
 
 """Standard gravity [m/s^2] (CGPM 1901)."""
 

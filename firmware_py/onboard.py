@@ -19,7 +19,7 @@ before the reply lets it step: the same plant time as the in-process runner, whi
 injects the fault between the controller's cycle and the plant's step. Most faults are
 MAV_CMD_INJECT_FAILURE (420, `quadbase.fault_wire`); a wind gust and clearing
 "all" faults (or the gust) have no MAVLink failure unit and go as this project's
-extension, MAV_CMD_USER_1 (31010, ``quadbase.fault_wire.FAULT_EXTENSION_CMD``).
+extension, MAV_CMD_USER_1 (31010, ``quadbase.mav_commands.FAULT_EXTENSION_CMD``).
 The line for the run's log is the fault's description, as in process; a COMMAND_ACK
 other than ACCEPTED is logged and added to the run's events as ``fault: refused by the
 simulator``.
@@ -53,49 +53,18 @@ from typing import Any
 
 import numpy as np
 
-from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
+from quadbase.fault_wire import fault_command
 from quadbase.recording import FLUSH_INTERVAL_S, RecordFile
 
 from .flight_log import FlightLog
 from .scenario_driver import Phase, ProcedureParams, ScenarioDriver
 
-__all__ = ["GROUND_TRUTH_ID", "Onboard", "fault_command", "read_log_csv",
+__all__ = ["GROUND_TRUTH_ID", "Onboard", "read_log_csv",
            "write_log_csv"]
 
 log = logging.getLogger("quad-fc")
 
 GROUND_TRUTH_ID = 115  # HIL_STATE_QUATERNION
-def fault_command(fault: Any, n_motors: int) -> tuple[int, tuple[float, ...]]:
-    """The COMMAND_LONG (command, param1..7) that makes the simulator apply ``fault``.
-
-    MAV_CMD_INJECT_FAILURE where MAVLink has a failure unit for it (checked: its float32
-    parameters must read back as a fault, as the simulator will read them), else
-    :data:`FAULT_EXTENSION_CMD`.
-
-    Raises
-    ------
-    ValueError
-        The fault cannot be sent (e.g. a magnitude float32 cannot carry, a motor this
-        vehicle does not have).
-    """
-    from quadbase.fault_wire import (
-        Unsupported,
-        fault_extension_params,
-        fault_from_mavlink,
-        fault_to_mavlink,
-        float32_params,
-    )
-
-    params = fault_to_mavlink(fault)
-    if isinstance(params, Unsupported):
-        return FAULT_EXTENSION_CMD, float32_params(fault_extension_params(fault))
-    wire = float32_params(params)
-    back = fault_from_mavlink(wire[0], wire[1], wire[2], n_motors, extra=wire[3:])
-    if isinstance(back, Unsupported):
-        raise ValueError(back.reason)
-    return MAV_CMD_INJECT_FAILURE, wire
-
-
 def write_log_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
     """Columns as CSV at full precision, written to a temporary file then renamed."""
     path = Path(path)
@@ -164,9 +133,8 @@ class Onboard:
                  home: tuple[float, float, float] | None = None,
                  forward: Callable[..., None] | None = None,
                  clock: Callable[[], float] | None = None) -> None:
-        from quadbase.geo import LocalProjection
+        from quadbase.geo import PX4_HOME, LocalProjection
         from quadbase.hil_messages import state_from_hil_state_quaternion
-        from simulator.sensors import PX4_HOME
 
         self.fc = fc
         self.scenario = scenario

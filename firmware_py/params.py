@@ -65,8 +65,9 @@ from enum import IntEnum
 from pathlib import Path
 from typing import Any
 
+from quadbase.units import param as _param
+
 from .commander import CommanderParams, FlightMode
-from .config import param as _param
 from .control import Controller, GainSet
 from .estimation import AttitudeFilter, AttitudeFilterParams
 from .failure_detector import FailureDetectorParams

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .config import param as _param
+from quadbase.units import param as _param
 
 _isfinite = math.isfinite
 _TWO_PI = 2.0 * math.pi

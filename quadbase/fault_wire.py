@@ -55,7 +55,7 @@ from .faults import (
 )
 from .mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 
-__all__ = ["Unsupported", "fault_command_faults", "fault_extension_params",
+__all__ = ["Unsupported", "fault_command", "fault_command_faults", "fault_extension_params",
            "fault_from_extension", "fault_from_mavlink", "fault_to_mavlink", "float32_params"]
 
 # FAILURE_UNIT and FAILURE_TYPE values of MAVLink's common.xml.
@@ -306,6 +306,29 @@ def fault_from_extension(params: Sequence[float]) -> Fault:
             raise ValueError(f"clear motor: an index + 1 >= 0, got {p[2]!r}")
         return ClearFaults(CLEAR_TARGETS[int(p[1])], None if p[2] == 0 else int(p[2]) - 1)
     raise ValueError(f"unknown fault extension kind {p[0]!r} (1 gust, 2 clear)")
+
+
+def fault_command(fault: Fault, n_motors: int) -> tuple[int, tuple[float, ...]]:
+    """The COMMAND_LONG (command, param1..7) that makes the plant apply ``fault``.
+
+    MAV_CMD_INJECT_FAILURE where MAVLink has a failure unit for it (checked: its float32
+    parameters must read back as a fault, as the simulator will read them), else
+    :data:`FAULT_EXTENSION_CMD`.
+
+    Raises
+    ------
+    ValueError
+        The fault cannot be sent (e.g. a magnitude float32 cannot carry, a motor this
+        vehicle does not have).
+    """
+    params = fault_to_mavlink(fault)
+    if isinstance(params, Unsupported):
+        return FAULT_EXTENSION_CMD, float32_params(fault_extension_params(fault))
+    wire = float32_params(params)
+    back = fault_from_mavlink(wire[0], wire[1], wire[2], n_motors, extra=wire[3:])
+    if isinstance(back, Unsupported):
+        raise ValueError(back.reason)
+    return MAV_CMD_INJECT_FAILURE, wire
 
 
 def fault_command_faults(command: int, params: Sequence[float],

@@ -29,8 +29,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any, ClassVar
+
+from .units import param as _p
 
 __all__ = [
     "BIAS_UNITS",
@@ -55,8 +57,6 @@ BIAS_UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "gauss", "baro": "hPa"}
 CLEAR_TARGETS = ("all", "motor", "accel", "gyro", "mag", "baro", "gps", "battery", "gust")
 
 
-def _p(default, unit: str, doc: str):
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 def _number(name: str, value: Any) -> float:

@@ -21,6 +21,8 @@ from collections.abc import Sequence
 
 __all__ = [
     "EARTH_RADIUS_M",
+    "PX4_HOME",
+    "PX4_HOME_DECLINATION_DEG",
     "LocalProjection",
     "geodetic_to_ned",
     "ned_to_geodetic",
@@ -28,6 +30,13 @@ __all__ = [
 
 EARTH_RADIUS_M = 6_371_000.0
 """Mean earth radius of the spherical model [m]."""
+PX4_HOME = (47.397742, 8.545594, 488.0)
+"""PX4 SITL's default home point (Zurich): latitude [deg], longitude [deg], altitude
+AMSL [m]. The plant's default site and the flight controller's default home."""
+PX4_HOME_DECLINATION_DEG = 2.9
+"""Magnetic declination at :data:`PX4_HOME` [deg, east positive], approximately, from
+the World Magnetic Model for the early 2020s: the plant's earth field and the flight
+controller's default ``--declination``."""
 
 
 def _finite(name: str, value: float) -> float:

@@ -36,14 +36,7 @@ from firmware_py.flight_log import FlightLog
 from firmware_py.intake import gps_sample_from_hil_gps
 from firmware_py.loop import FlightController
 from firmware_py.scenario_driver import Phase, ProcedureParams, ScenarioDriver, mode_from_name
-from quadbase.fault_wire import (
-    Unsupported,
-    fault_extension_params,
-    fault_from_extension,
-    fault_from_mavlink,
-    fault_to_mavlink,
-    float32_params,
-)
+from quadbase.fault_wire import Unsupported, fault_command, fault_command_faults
 from quadbase.faults import BatterySag, describe
 from quadbase.geo import LocalProjection
 from quadbase.hil_messages import HilSensor, state_from_hil_state_quaternion
@@ -63,7 +56,6 @@ TRUTH_SOURCES = ("exact", "hil")
 _F32_13 = struct.Struct("<13f")  # HIL_SENSOR's float fields, xacc .. temperature
 _F32_4 = struct.Struct("<4f")
 _F32_3 = struct.Struct("<3f")
-_F32_7 = struct.Struct("<7f")  # COMMAND_LONG's params
 
 
 @dataclass(frozen=True)
@@ -247,14 +239,10 @@ class _Loop:
         fault = event.fault_spec
         self.plant.faults.check(fault)
         faults: tuple = (fault,)
-        params = fault_to_mavlink(fault) if self.cfg.wire_precision else None
-        if isinstance(params, Unsupported):  # a gust or a clear: the project's extension
-            faults = (fault_from_extension(float32_params(fault_extension_params(fault))),)
-        elif isinstance(params, tuple):
-            unit, failure_type, instance, *extra = _F32_7.unpack(_F32_7.pack(*params))
-            result = fault_from_mavlink(unit, failure_type, instance, self.plant.n_rotors,
-                                        extra=extra)
-            if isinstance(result, Unsupported):  # a magnitude float32 cannot carry
+        if self.cfg.wire_precision:  # sent and read back as the two processes would
+            command, params = fault_command(fault, self.plant.n_rotors)
+            result = fault_command_faults(command, params, self.plant.n_rotors)
+            if isinstance(result, Unsupported):
                 raise ValueError(result.reason)
             faults = result
         self.pending_faults.extend(faults)

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +46,8 @@ if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
+
+from quadbase.units import REQUIRED, param
 
 __all__ = [
     "Airframe",
@@ -60,8 +62,8 @@ __all__ = [
 ]
 
 
-def _f(unit: str, doc: str, **kw):
-    return field(metadata={"unit": unit, "doc": doc}, **kw)
+def _f(unit: str, doc: str, default: Any = REQUIRED, **kw: Any) -> Any:
+    return param(default, unit, doc, **kw)  # unit first: most airframe fields are required
 
 
 @dataclass(frozen=True)

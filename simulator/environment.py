@@ -46,6 +46,8 @@ from typing import Literal, NamedTuple
 import numpy as np
 from scipy import linalg
 
+from quadbase.units import param as _p
+
 __all__ = [
     "DRYDEN_TOLERANCE",
     "DRYDEN_NOISE_INTENSITY",
@@ -268,8 +270,6 @@ def _unit_filter(axis: Literal["u", "v", "w"], grid_index: int) -> tuple[float, 
 
 
 # --- Wind -----------------------------------------------------------------------------
-def _p(default, unit: str, doc: str):
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)

@@ -37,11 +37,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from quadbase.geo import LocalProjection
+from quadbase.geo import PX4_HOME, PX4_HOME_DECLINATION_DEG, LocalProjection
+from quadbase.units import param as _p
 
 from .environment import GRAVITY_M_S2
 
@@ -67,16 +68,12 @@ ISA_SEA_LEVEL_TEMPERATURE_K = 288.15
 ISA_LAPSE_RATE_K_M = 0.0065
 ISA_EXPONENT = 5.25588  # g0 * M / (R * L) for dry air
 KELVIN_OFFSET = 273.15
-PX4_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL default home: lat deg, lon deg, alt m
 NOISE_BLOCK = 4096  # standard normals fetched per generator call
 _TIME_EPS_S = 1e-9  # slack when comparing float times (steps of k * dt)
 
 Vec3 = tuple[float, float, float]
 
 
-def _p(default, unit: str, doc: str):
-    """A dataclass field carrying its unit and meaning in its metadata."""
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 class _NormalPool:
@@ -336,7 +333,8 @@ class MagParams:
     field_strength_gauss: float = _p(0.48, "gauss", "total intensity F of the earth field")
     inclination_deg: float = _p(
         63.3, "deg", "dip below the horizontal; positive = pointing down (northern hemisphere)")
-    declination_deg: float = _p(2.9, "deg", "angle of the horizontal field east of true north")
+    declination_deg: float = _p(
+        PX4_HOME_DECLINATION_DEG, "deg", "angle of the horizontal field east of true north")
     noise_std_gauss: float = _p(4.0e-3, "gauss", "white-noise std per sample, per axis")
 
     def __post_init__(self) -> None:

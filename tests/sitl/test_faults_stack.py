@@ -2,7 +2,7 @@
 ``quad-gcs failure`` against the real-time stack.
 
 The first tests check the commands the FC process sends its simulator for a scenario's
-faults (`firmware_py.onboard.fault_command`); the slow one runs the plant and the
+faults (`quadbase.fault_wire.fault_command`); the slow one runs the plant and the
 flight controller in real time on free 127.0.0.1 ports (the ``stack`` fixture of
 ``conftest.py``) and flies as a user would with ``python -m gcs``: hover, enable
 SYS_FAILURE_EN, ``failure motor off --instance 1``; the vehicle's failure detector names
@@ -19,8 +19,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from firmware_py.onboard import fault_command
-from quadbase.fault_wire import fault_extension_params, fault_from_extension
+from quadbase.fault_wire import fault_command, fault_extension_params, fault_from_extension
 from quadbase.faults import ClearFaults, GpsLoss, MotorFault, SensorBias, WindGust
 from quadbase.mav_commands import FAULT_EXTENSION_CMD
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from quadbase.geo import LocalProjection
+from quadbase.geo import PX4_HOME, LocalProjection
 from quadbase.hil_messages import BITS_ACCEL, BITS_BARO, BITS_GYRO, BITS_MAG
 from quadbase.mavlink_frame import frame_v2
 from quadsitl.stack import free_udp_port
@@ -34,7 +34,7 @@ from simulator.hil_server import (
     decode_actuator_controls,
     sanitize_controls,
 )
-from simulator.sensors import PX4_HOME, isa_pressure_hpa
+from simulator.sensors import isa_pressure_hpa
 
 ROOT = Path(__file__).resolve().parents[2]
 PERIOD_US = 4000  # 250 Hz

@@ -112,7 +112,7 @@ def test_gusts_and_clearing_everything_go_as_the_fault_extension_mav_cmd_user_1(
 
 
 def test_each_fault_event_is_the_command_the_flight_controllers_driver_sends():
-    from firmware_py.onboard import fault_command
+    from quadbase.fault_wire import fault_command
 
     checked = []
     for name in ("gust", "motor-failure", "gps-loss"):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from quadbase.geo import LocalProjection
+from quadbase.geo import PX4_HOME, LocalProjection
 from quadbase.hil_messages import HilGps
 from quadbase.mavlink_frame import frame_v2
 from simulator.airframe import BatterySpec
@@ -14,7 +14,6 @@ from simulator.battery import BatteryState
 from simulator.hil_config import JITTER_BINS, ServerConfig, ServerStats, _percentile_us
 from simulator.hil_fields import battery_status, hil_state_quaternion_fields
 from simulator.hil_server import pack_battery_status, pack_hil_gps
-from simulator.sensors import PX4_HOME
 
 GPS = HilGps(time_usec=4000, fix_type=3, lat=473_977_420, lon=85_455_940, alt=488_000,
              eph=30, epv=50, vel=123, vn=-45, ve=67, vd=8, cog=9000, satellites_visible=10)

@@ -6,11 +6,10 @@ import math
 
 import pytest
 
-from quadbase.geo import LocalProjection
+from quadbase.geo import PX4_HOME, LocalProjection
 from quadbase.hil_messages import state_from_hil_state_quaternion
 from quadbase.rotations import euler_to_quat
 from simulator.hil_fields import hil_state_quaternion
-from simulator.sensors import PX4_HOME
 
 
 @pytest.mark.parametrize("ned, vel", [((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
