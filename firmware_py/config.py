@@ -198,6 +198,21 @@ class VehicleConfig:
         """Parse TOML text (see :meth:`from_dict` for the keys)."""
         return cls.from_dict(tomllib.loads(text))
 
+    def to_toml(self) -> str:
+        """TOML text that :meth:`from_toml` reads back exactly (floats as ``repr``)."""
+        lines = []
+        for key, value in self.to_dict().items():
+            if key == "rotors":
+                continue
+            if isinstance(value, (list, tuple)):
+                value = "[" + ", ".join(repr(float(v)) for v in value) + "]"
+            lines.append(f"{key} = {value!r}" if not isinstance(value, str) else f"{key} = {value}")
+        for rotor in self.rotors:
+            lines += ["[[rotors]]",
+                      "position_frd_m = [" + ", ".join(repr(v) for v in rotor.position_frd_m) + "]",
+                      f"spin = {rotor.spin}"]
+        return "\n".join(lines) + "\n"
+
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form that :meth:`from_dict` reads back."""
         data = asdict(self)

@@ -48,7 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--api", type=host_port, default=("127.0.0.1", 14540),
                    help="where API telemetry goes first (MAVSDK, default :14540)")
     p.add_argument("--no-api", action="store_true", help="no second (MAVSDK) link")
-    add_airframe(p, "airframe preset or TOML file the controller is configured for")
+    add_airframe(p, "vehicle preset the controller is configured for (its own vehicle file "
+                    "in firmware_py/vehicles: report, report-plus, quad250, iris)")
     p.add_argument("--vehicle", type=Path, default=None,
                    help="flight-controller vehicle config TOML (overrides --airframe)")
     p.add_argument("--gains", choices=["default", "report"], default="default")

@@ -47,7 +47,8 @@ def udp_sender(sock: socket.socket) -> Callable[[bytes, Any], None]:
 
 
 def vehicle_config(args):
-    """The controller's `VehicleConfig`: from ``--vehicle`` TOML, else for ``--airframe``."""
+    """The controller's `VehicleConfig`: from ``--vehicle`` TOML, else the shipped vehicle
+    file of the ``--airframe`` preset (`firmware_py.vehicle_presets`)."""
     from firmware_py.config import VehicleConfig
 
     if args.vehicle is not None:
@@ -55,11 +56,10 @@ def vehicle_config(args):
             return VehicleConfig.from_toml(args.vehicle.read_text())
         except (OSError, ValueError) as exc:
             raise SystemExit(f"quad-fc: error: vehicle config {args.vehicle}: {exc}") from None
-    from quadsitl.vehicles import vehicle_config_for
-    from simulator.airframe import get_airframe
+    from firmware_py.vehicle_presets import load_vehicle
 
     try:
-        return vehicle_config_for(get_airframe(args.airframe))
+        return load_vehicle(args.airframe)
     except ValueError as exc:
         raise SystemExit(f"quad-fc: error: {exc}") from None
 

@@ -16,6 +16,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,6 +69,27 @@ class Stack:
         self.cfg = cfg
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self._out: tuple[Redirect, Redirect] = (None, None)  # the children's stdout, stderr
+        self._vehicle_file: Path | None = None  # the FC's vehicle file for a custom airframe
+
+    def _fc_vehicle_args(self) -> list[str]:
+        """The FC's vehicle: its own file of a preset (``--airframe NAME``), or for an
+        airframe file the configuration a user would enter for it (``--vehicle``,
+        derived here: the FC never reads the plant's airframe)."""
+        from firmware_py.vehicle_presets import vehicle_presets
+
+        if self.cfg.airframe in vehicle_presets():
+            return ["--airframe", self.cfg.airframe]
+        if self._vehicle_file is None:
+            from simulator.airframe import get_airframe
+
+            from .vehicles import derived_vehicle_config
+
+            text = derived_vehicle_config(get_airframe(self.cfg.airframe)).to_toml()
+            fd, name = tempfile.mkstemp(prefix="quadsitl-vehicle-", suffix=".toml")
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            self._vehicle_file = Path(name)
+        return ["--vehicle", str(self._vehicle_file)]
 
     def _commands(self) -> dict[str, list[str]]:
         c = self.cfg
@@ -76,7 +98,7 @@ class Stack:
         if c.realtime:
             sim.append("--realtime")
         fc = [sys.executable, "-m", "firmware_py", "--sim", f"{c.bind_host}:{c.sim_port}",
-              "--airframe", c.airframe, "--gains", c.gains, "--sysid", str(c.sysid),
+              *self._fc_vehicle_args(), "--gains", c.gains, "--sysid", str(c.sysid),
               "--gcs-bind", f"{c.bind_host}:{c.gcs_bind_port}",
               "--gcs", f"{c.gcs_host}:{c.gcs_port}",
               "--api-bind", f"{c.bind_host}:{c.api_bind_port}",
@@ -162,6 +184,9 @@ class Stack:
                     continue
                 except KeyboardInterrupt as exc:
                     pending = pending or exc
+        if self._vehicle_file is not None:
+            self._vehicle_file.unlink(missing_ok=True)
+            self._vehicle_file = None
         if pending is not None:
             raise pending
         return {name: p.returncode for name, p in self.procs.items()}

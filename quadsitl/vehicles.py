@@ -1,17 +1,34 @@
-"""The flight controller's configuration for one of our airframes."""
+"""The flight controller's configuration for an airframe, as a user would enter it.
+
+For a shipped preset that is the flight controller's own vehicle file
+(:mod:`firmware_py.vehicle_presets`, tested against the plant preset); for another
+airframe (a TOML file of the plant's) it is derived here, in the orchestration layer,
+and handed to the flight controller as its vehicle file (``quad-fc --vehicle``).
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from firmware_py.config import RotorConfig, VehicleConfig
-from simulator.airframe import Airframe, Rotor
+from firmware_py.vehicle_presets import load_vehicle, vehicle_presets
+from simulator.airframe import PRESETS, Airframe, Rotor
 
-__all__ = ["vehicle_config_for"]
+__all__ = ["derived_vehicle_config", "vehicle_config_for"]
 
 
 def vehicle_config_for(airframe: Airframe, **overrides: Any) -> VehicleConfig:
-    """The flight controller's configuration for an airframe (what a user would enter)."""
+    """The flight controller's configuration for an airframe: the shipped vehicle file
+    for a preset, else :func:`derived_vehicle_config`; ``overrides`` replace fields."""
+    if airframe.name in vehicle_presets() and PRESETS.get(airframe.name) == airframe:
+        return dataclasses.replace(load_vehicle(airframe.name), **overrides)
+    return derived_vehicle_config(airframe, **overrides)
+
+
+def derived_vehicle_config(airframe: Airframe, **overrides: Any) -> VehicleConfig:
+    """What a user would enter for ``airframe``, derived from its constants (mass,
+    rotor geometry, thrust and torque coefficients, inertia, ESC law)."""
     b = airframe.thrust_coeff_n_s2
     inertia = airframe.inertia_kg_m2
     data: dict[str, Any] = dict(
