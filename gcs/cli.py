@@ -35,6 +35,16 @@ from quadbase.process_args import count, non_negative, positive
 from quadbase.signing import SigningKeyError
 
 from .commands import ParamFileError, ParamValueError, UnknownModeError
+from .exits import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_NO_VEHICLE,
+    EXIT_OK,
+    EXIT_TIMEOUT,
+    EXIT_USAGE,
+    CliError,
+    TerminatedError,
+)
 from .failures import FailureSpecError
 from .link import DEFAULT_URL, CommandError, LinkError, ParamError
 
@@ -42,22 +52,8 @@ __all__ = ["EXIT_FAILED", "EXIT_NO_VEHICLE", "EXIT_OK", "EXIT_TIMEOUT", "EXIT_US
            "build_parser", "finite_number", "main", "non_negative_number", "positive_number"]
 
 PROG = "quad-gcs"
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NO_VEHICLE, EXIT_TIMEOUT = 0, 1, 2, 3, 4
-EXIT_INTERRUPTED = 130
 PLUGINS = ("gcs.sticks_cmd", "gcs.fly", "gcs.plot")
 """Modules that add subcommands with ``register(subparsers)`` (skipped while missing)."""
-
-
-class TerminatedError(Exception):
-    """SIGTERM arrived (raised from the signal handler, like KeyboardInterrupt)."""
-
-
-class CliError(Exception):
-    """A command that did not do what was asked: ``code`` and one-line message."""
-
-    def __init__(self, message: str, code: int = EXIT_FAILED) -> None:
-        super().__init__(message)
-        self.code = code
 
 
 # ------------------------------------------------------------------ argument types

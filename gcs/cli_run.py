@@ -1,7 +1,7 @@
 """What each core ``quad-gcs`` subcommand does (shell: prints, clocks, the link).
 
 Each function takes the parsed arguments (see :func:`gcs.cli.build_parser`) and returns
-the exit code; failures raise :class:`gcs.cli.CliError`, :class:`gcs.link.LinkError`,
+the exit code; failures raise :class:`gcs.exits.CliError`, :class:`gcs.link.LinkError`,
 :class:`gcs.link.CommandError` or :class:`gcs.link.ParamError`, which
 :func:`gcs.cli.main` turns into one line on stderr and the exit code.
 """
@@ -23,6 +23,7 @@ from .commands import (
     parse_param_value,
 )
 from .display import CSV_COLUMNS, csv_row, status_lines
+from .exits import EXIT_FAILED, EXIT_USAGE, CliError, TerminatedError
 from .failures import (
     FaultCommand,
     clear_command,
@@ -49,8 +50,6 @@ _HIDE_CURSOR, _SHOW_CURSOR = "\x1b[?25l", "\x1b[?25h"
 
 
 def _failure(message: str, code: int | None = None) -> Exception:
-    from .cli import EXIT_FAILED, CliError
-
     return CliError(message, EXIT_FAILED if code is None else code)
 
 
@@ -75,8 +74,6 @@ def watch(args: argparse.Namespace) -> int:
     row) is flushed as it is written, in one piece: a live view, so a reader of the
     stream, or of the file it goes to, has every row up to the stop, whole, even when
     the process is killed."""
-    from .cli import TerminatedError
-
     out = sys.stdout
     tty = out.isatty() and not args.csv
     link = None
@@ -189,7 +186,7 @@ def send_fault_command(link: VehicleLink, fault: FaultCommand) -> str:
 
     Raises
     ------
-    gcs.cli.CliError
+    gcs.exits.CliError
         Refused or failed (DENIED, UNSUPPORTED, FAILED, ...: exit 1), by the vehicle
         (with its reason, and the hint to set SYS_FAILURE_EN when that is why) or by its
         simulator.
@@ -225,7 +222,6 @@ def send_fault_command(link: VehicleLink, fault: FaultCommand) -> str:
 def failure(args: argparse.Namespace) -> int:
     """Inject a failure (MAV_CMD_INJECT_FAILURE), as PX4's ``failure`` command; ``failure
     clear [TARGET]`` ends faults (the fault extension, MAV_CMD_USER_1)."""
-    from .cli import EXIT_USAGE
     from .failures import FailureSpecError
 
     try:
@@ -246,7 +242,6 @@ def failure(args: argparse.Namespace) -> int:
 def gust(args: argparse.Namespace) -> int:
     """A wind gust now (the fault extension, MAV_CMD_USER_1): ``--speed``/``--from`` or
     the air velocity's ``--north``/``--east`` components, ``--down``, ``--duration``."""
-    from .cli import EXIT_USAGE
     from .failures import FailureSpecError
 
     polar = (args.speed, args.from_deg)

@@ -58,9 +58,11 @@ from typing import Any
 import numpy as np
 from pymavlink import mavutil
 
+from quadbase.process_args import non_negative as non_negative_number
+from quadbase.process_args import positive as positive_number
 from quadbase.scenario import Scenario, load_scenario
 
-from .cli import non_negative_number, positive_number
+from .exits import CliError, TerminatedError
 from .failures import ENABLE_PARAM, INJECTED, REFUSED
 from .link import PendingCommand, VehicleLink, open_link
 from .plot import TLOG_NAME, series_from_tlog, write_series_folder
@@ -114,8 +116,6 @@ class FlyError(RuntimeError):
 
 
 def _cli_error(message: str, code: int) -> Exception:
-    from .cli import CliError
-
     return CliError(message, code)
 
 
@@ -529,8 +529,6 @@ def run(args: argparse.Namespace) -> int:
     link = open_link(args, tlog_path=tlog)
     progress = Progress(sys.stderr)
     flight = Flight(link, scenario, params, progress)
-    from .cli import TerminatedError
-
     error, wall, interrupted, signal_name = None, None, None, None
     try:
         flight.wait_ready(args.ready_timeout)

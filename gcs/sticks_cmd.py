@@ -34,6 +34,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from .exits import CliError
 from .link import PendingCommand, VehicleLink, open_link
 from .sticks import (
     KEY_HELP,
@@ -59,14 +60,10 @@ _REDRAW_S = 0.2
 
 
 def _usage(message: str) -> Exception:
-    from .cli import CliError
-
     return CliError(message, EXIT_USAGE)
 
 
 def _failed(message: str) -> Exception:
-    from .cli import CliError
-
     return CliError(message, EXIT_FAILED)
 
 
