@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import pytest
+from helpers.waiting import TAIL_LINES, tail
 
 from quadsitl.hover_check import distinct_free_ports
 from quadsitl.stack import Stack, StackConfig, free_udp_port
@@ -35,15 +36,6 @@ from quadsitl.stack import Stack, StackConfig, free_udp_port
 ROOT = Path(__file__).resolve().parents[2]
 CMD_TIMEOUT_S = 90.0  # one quad-gcs command, retries included
 GCS_TIMEOUT_S = "10"  # quad-gcs --timeout: how long it waits for a vehicle or an answer
-TAIL_LINES = 40
-
-
-def tail(path: Path, n: int = TAIL_LINES) -> str:
-    """The last ``n`` lines of a log file ("(no log)" if it cannot be read)."""
-    try:
-        return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
-    except OSError:
-        return "(no log)"
 
 
 class QuadGcs:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 
 import pytest
+from helpers.waiting import wait_until
 from pymavlink import mavutil
 
 from quadsitl.hover_check import HoveringStack
@@ -22,17 +23,6 @@ pytestmark = pytest.mark.slow
 SIM_TIMEOUT_S = 0.5  # quad-fc --sim-timeout default: the plant is reported lost
 SIM_CUT_S = 2.0  # quad-fc --sim-cut default: the motors are cut
 LOSS_BOUND_M = 0.3
-
-
-def _wait(predicate, timeout_s: float, period_s: float = 0.05):
-    """The first truthy ``predicate()`` within ``timeout_s``, else None."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(period_s)
-    return None
 
 
 def _text_after(hs: HoveringStack, t0: float, needle: str):
@@ -61,7 +51,7 @@ def test_a_killed_fc_lets_the_vehicle_fall_and_a_restarted_one_rejoins(tmp_path)
             v = hs.fresh_plant_stats()["vehicle"]
             return v if v["landed"] else None
 
-        down = _wait(on_ground, 5.0)
+        down = wait_until(on_ground, 5.0)
         fall_s = time.monotonic() - t_kill
         assert down is not None, hs.log_text()[-2000:]
         # motors off after the plant's 0.5 s FC timeout, then a free fall from 2 m (0.64 s)
@@ -72,7 +62,7 @@ def test_a_killed_fc_lets_the_vehicle_fall_and_a_restarted_one_rejoins(tmp_path)
         assert "no actuator message for 0.5 s: motors off" in hs.log_text()
         answered = _answered(hs)
         hs.stack.restart("fc")
-        assert _wait(lambda: _answered(hs) > answered + 250, 20.0), hs.log_text()[-2000:]
+        assert wait_until(lambda: _answered(hs) > answered + 250, 20.0), hs.log_text()[-2000:]
         assert hs.stack.alive() == {"sim": True, "fc": True}
         assert "Traceback" not in hs.log_text()
 
@@ -83,26 +73,26 @@ def test_a_killed_plant_is_reported_the_motors_cut_and_a_restarted_one_rejoins(t
         assert _armed(hs)
         hs.stack.kill("sim")
         t_kill = time.monotonic()
-        lost = _wait(lambda: _text_after(hs, t_kill, "Simulator lost"), 3.0)
+        lost = wait_until(lambda: _text_after(hs, t_kill, "Simulator lost"), 3.0)
         assert lost is not None, hs.log_text()[-2000:]
         detect_s = lost - t_kill
-        cut = _wait(lambda: _text_after(hs, t_kill, "Failsafe: no sensor data"), 4.0)
+        cut = wait_until(lambda: _text_after(hs, t_kill, "Failsafe: no sensor data"), 4.0)
         assert cut is not None, hs.log_text()[-2000:]
         cut_s = cut - t_kill
         print(f"plant death: reported after {detect_s:.2f} s, motors cut after {cut_s:.2f} s")
         # timed from the last sample, which left a few ms before the kill
         assert SIM_TIMEOUT_S - 0.05 <= detect_s < SIM_TIMEOUT_S + 0.5
         assert SIM_CUT_S - 0.05 <= cut_s < SIM_CUT_S + 0.5
-        assert _wait(lambda: not _armed(hs), 3.0)
+        assert wait_until(lambda: not _armed(hs), 3.0)
         assert hs.stack.alive()["fc"]
         (tmp_path / "sim_stats.json").unlink()  # the dead plant's last word
         t_restart = time.monotonic()
         hs.stack.restart("sim")
-        assert _wait(lambda: _answered(hs) > 250, 15.0), hs.log_text()[-2000:]
-        assert _wait(lambda: _text_after(hs, t_restart, "Simulator restarted"), 3.0)
+        assert wait_until(lambda: _answered(hs) > 250, 15.0), hs.log_text()[-2000:]
+        assert wait_until(lambda: _text_after(hs, t_restart, "Simulator restarted"), 3.0)
         assert hs.stack.alive() == {"sim": True, "fc": True}
         # a new vehicle on the ground: the restarted estimator says so
-        assert _wait(lambda: abs(hs.altitude_m() or 9.0) < 0.3, 5.0), hs.altitude_m()
+        assert wait_until(lambda: abs(hs.altitude_m() or 9.0) < 0.3, 5.0), hs.altitude_m()
         assert "Traceback" not in hs.log_text()
 
 

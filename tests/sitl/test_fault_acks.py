@@ -98,7 +98,7 @@ def test_mavproxy_sends_a_gust_by_name_long_user_1(stack, tmp_path):
     old number is no command of this vehicle."""
     pytest.importorskip("MAVProxy.mavproxy", reason="MAVProxy is not installed (pip install "
                         "--no-deps 'mavproxy==1.8.*' pyserial defusedxml pynmeagps)")
-    from test_peers import MavProxy  # the same directory
+    from helpers.mavproxy import MavProxy
 
     mp = MavProxy(stack.cfg.gcs_port, tmp_path)
     try:

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import pytest
+from helpers.waiting import wait_until
 from pymavlink import mavutil
 
 from firmware_py.onboard import read_log_csv
@@ -40,8 +41,7 @@ from firmware_py.scenario_driver import ProcedureParams
 from gcs.fly import CLOCK_STALLED_S, VEHICLE_SILENT_S
 from quadbase.plots import read_timeseries_csv
 from quadbase.recording import FLUSH_INTERVAL_S
-from quadsitl.hover_check import distinct_free_ports
-from quadsitl.stack import Stack, StackConfig
+from quadsitl.stack import Stack
 
 pytestmark = pytest.mark.slow
 
@@ -73,24 +73,6 @@ action = "arm"
 
 
 # ------------------------------------------------------------------ helpers
-def _wait(predicate: Callable[[], Any], timeout_s: float, period_s: float = 0.05) -> Any:
-    """The first truthy ``predicate()`` within ``timeout_s``, else None."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(period_s)
-    return None
-
-
-def _tail(path: Path, n: int = 40) -> str:
-    try:
-        return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
-    except OSError:
-        return "(no log)"
-
-
 class Command:
     """One command line run in the background, its output in two files."""
 
@@ -176,23 +158,11 @@ def scenario(tmp_path) -> Path:
     return path
 
 
-def _stack(tmp_path: Path, **kwargs: Any) -> tuple[Stack, Path]:
-    ports = distinct_free_ports(5)
-    cfg = StackConfig(realtime=True, sim_port=ports[0], gcs_bind_port=ports[1],
-                      gcs_port=ports[2], api_bind_port=ports[3], api_port=ports[4], **kwargs)
-    return Stack(cfg), tmp_path / "stack.log"
-
-
 @pytest.fixture
-def stack(tmp_path) -> Iterator[Stack]:
-    """A real-time plant and FC on distinct free ports; stopped (those two only) after."""
-    s, log_path = _stack(tmp_path)
-    with log_path.open("w") as log:
-        try:
-            s.start(stdout=log, stderr=subprocess.STDOUT)
-            yield s
-        finally:
-            print(f"stack exit codes {s.stop()}; log:\n{_tail(log_path)}")
+def stack(make_stack) -> Stack:
+    """A real-time plant and FC on distinct free ports; stopped (those two only) after,
+    whether the test killed one of them or not."""
+    return make_stack().launch()
 
 
 def _tlog_messages(path: Path) -> list[Any]:
@@ -232,7 +202,7 @@ def _quadsitl_fly(commands, scenario: Path, out: Path) -> Command:
         except (OSError, ValueError):
             return False
 
-    assert _wait(flying, START_TIMEOUT_S, period_s=0.1), cmd.stderr
+    assert wait_until(flying, START_TIMEOUT_S, period_s=0.1), cmd.stderr
     assert set(cmd.find_children()) == {"sim", "fc"}
     return cmd
 
@@ -328,7 +298,7 @@ def _gcs_fly(commands, stack: Stack, scenario: Path, out: Path) -> Command:
     cmd = commands([sys.executable, "-m", "gcs", "--url",
                     f"udpin:127.0.0.1:{stack.cfg.gcs_port}", "--timeout", "20", "fly",
                     str(scenario), "--out", str(out), "--settle", "3"], "gcs")
-    assert _wait(lambda: "arm: already armed" in cmd.stderr, START_TIMEOUT_S), cmd.stderr
+    assert wait_until(lambda: "arm: already armed" in cmd.stderr, START_TIMEOUT_S), cmd.stderr
     time.sleep(3.0)
     assert cmd.proc.poll() is None, cmd.stderr
     return cmd
@@ -389,18 +359,14 @@ def test_quad_gcs_fly_notices_a_killed_plant_or_fc(commands, stack, scenario, tm
 
 
 # ------------------------------------------------------------------ quad-fc --tlog
-def test_a_killed_fc_leaves_its_tlog_up_to_one_flush_interval_before_the_kill(tmp_path):
+def test_a_killed_fc_leaves_its_tlog_up_to_one_flush_interval_before_the_kill(tmp_path,
+                                                                               make_stack):
     tlog = tmp_path / "fc.tlog"
-    s, log_path = _stack(tmp_path, tlog=tlog)
-    with log_path.open("w") as log:
-        try:
-            s.start(stdout=log, stderr=subprocess.STDOUT)
-            assert _wait(lambda: tlog.exists() and tlog.stat().st_size > 20_000, 30.0)
-            time.sleep(2.0)
-            t_kill = time.time()
-            assert s.kill("fc") == -signal.SIGKILL
-        finally:
-            print(f"stack exit codes {s.stop()}; log:\n{_tail(log_path)}")
+    s = make_stack(tlog=tlog).launch()
+    assert wait_until(lambda: tlog.exists() and tlog.stat().st_size > 20_000, 30.0)
+    time.sleep(2.0)
+    t_kill = time.time()
+    assert s.kill("fc") == -signal.SIGKILL
     msgs = _tlog_messages(tlog)
     stamps = [m._timestamp for m in msgs]
     assert stamps == sorted(stamps)
@@ -417,7 +383,7 @@ def test_watch_csv_keeps_every_row_up_to_the_stop(commands, stack, signum, code)
     cmd = commands([sys.executable, "-m", "gcs", "--url",
                     f"udpin:127.0.0.1:{stack.cfg.gcs_port}", "--timeout", "20", "watch",
                     "--csv", "--rate", "20"], "watch")
-    assert _wait(lambda: cmd.stdout.count("\n") > 2, 30.0), cmd.stderr
+    assert wait_until(lambda: cmd.stdout.count("\n") > 2, 30.0), cmd.stderr
     time.sleep(2.0)
     cmd.signal(signum)
     assert cmd.wait() == code
@@ -426,25 +392,20 @@ def test_watch_csv_keeps_every_row_up_to_the_stop(commands, stack, signum, code)
     assert len(rows) > 20 * 2 * 0.7
 
 
-def test_the_fcs_tlog_reaches_a_dead_plant_while_the_fc_runs_on(tmp_path):
+def test_the_fcs_tlog_reaches_a_dead_plant_while_the_fc_runs_on(tmp_path, make_stack):
     """Records pause when the plant dies; the FC's "Simulator lost" text (0.5 s later)
     flushes what waited, so the log on disk reaches the death without a close."""
     tlog = tmp_path / "fc.tlog"
-    s, log_path = _stack(tmp_path, tlog=tlog)
-    with log_path.open("w") as log:
-        try:
-            s.start(stdout=log, stderr=subprocess.STDOUT)
-            assert _wait(lambda: tlog.exists() and tlog.stat().st_size > 20_000, 30.0)
-            time.sleep(1.0)
-            t_kill = time.time()
-            s.kill("sim")
-            lost = _wait(lambda: [m for m in _tlog_messages(tlog)
-                                  if m.get_type() == "STATUSTEXT"
-                                  and m.text.startswith("Simulator lost")], 5.0)
-            assert lost, "the text did not reach the file"
-            attitude = [m for m in _tlog_messages(tlog) if m.get_type() == "ATTITUDE"]
-            assert s.alive()["fc"]
-        finally:
-            print(f"stack exit codes {s.stop()}; log:\n{_tail(log_path)}")
+    s = make_stack(tlog=tlog).launch()
+    assert wait_until(lambda: tlog.exists() and tlog.stat().st_size > 20_000, 30.0)
+    time.sleep(1.0)
+    t_kill = time.time()
+    s.kill("sim")
+    lost = wait_until(lambda: [m for m in _tlog_messages(tlog)
+                               if m.get_type() == "STATUSTEXT"
+                               and m.text.startswith("Simulator lost")], 5.0)
+    assert lost, "the text did not reach the file"
+    attitude = [m for m in _tlog_messages(tlog) if m.get_type() == "ATTITUDE"]
+    assert s.alive()["fc"]
     # the last one before the kill (records are stamped on sensor time, which stopped)
     assert t_kill - attitude[-1]._timestamp < 0.25

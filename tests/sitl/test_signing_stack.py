@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_peers import ARM_TIMEOUT_S, MavProxy
+from helpers.mavproxy import ARM_TIMEOUT_S, MavProxy
 
 from quadbase.signing import KEY_ENV
 

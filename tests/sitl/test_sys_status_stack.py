@@ -13,6 +13,7 @@ import sys
 import time
 
 import pytest
+from helpers.waiting import wait_until
 from pymavlink import mavutil
 
 from quadsitl.hover_check import HoveringStack
@@ -22,17 +23,6 @@ pytestmark = pytest.mark.slow
 M = mavutil.mavlink
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
-
-
-def _wait(predicate, timeout_s: float, period_s: float = 0.05):
-    """The first truthy ``predicate()`` within ``timeout_s``, else None."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(period_s)
-    return None
 
 
 def _sys_status_since(hs: HoveringStack, t_wall: float):
@@ -60,17 +50,17 @@ def _quad_gcs_status(hs: HoveringStack) -> str:
 
 def test_a_lost_plant_clears_the_sensor_health_bits_and_its_return_sets_them(tmp_path):
     with HoveringStack(tmp_path) as hs:
-        assert _wait(lambda: _sensor_health(hs, time.time() - 1.0) == SENSORS, 10.0), (
+        assert wait_until(lambda: _sensor_health(hs, time.time() - 1.0) == SENSORS, 10.0), (
             hs.log_text()[-2000:])
         hs.stack.kill("sim")
         t_kill = time.time()
         # the FC declares the plant lost after --sim-timeout 0.5 s; SYS_STATUS is 1 Hz
-        assert _wait(lambda: _sensor_health(hs, t_kill + 0.5) == 0, 4.0), (
+        assert wait_until(lambda: _sensor_health(hs, t_kill + 0.5) == 0, 4.0), (
             hs.log_text()[-2000:])
         assert "health: unhealthy gyro, accel, mag, baro" in _quad_gcs_status(hs)
         hs.stack.restart("sim")
         t_restart = time.time()
-        assert _wait(lambda: _sensor_health(hs, t_restart) == SENSORS, 15.0), (
+        assert wait_until(lambda: _sensor_health(hs, t_restart) == SENSORS, 15.0), (
             hs.log_text()[-2000:])
         assert hs.stack.alive() == {"sim": True, "fc": True}
         assert "Traceback" not in hs.log_text()

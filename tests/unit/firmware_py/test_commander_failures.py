@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from flying_vehicle import hovering
+from helpers.flying_vehicle import hovering
 
 from firmware_py.commander import (
     Commander,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from flying_vehicle import garbled, hovering, without
+from helpers.flying_vehicle import garbled, hovering, without
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.commander import FlightMode, LinkLossAction, Severity, VehicleState

@@ -10,7 +10,7 @@ import copy
 import math
 
 import pytest
-from flying_vehicle import Flight, hovering
+from helpers.flying_vehicle import Flight, hovering
 from pymavlink.dialects.v20 import common as mavlink
 from test_gcs_link import Clock, Gcs, of_type
 

@@ -7,7 +7,7 @@ import copy
 import math
 
 import pytest
-from flying_vehicle import hovering
+from helpers.flying_vehicle import hovering
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

@@ -8,7 +8,7 @@ import copy
 import hashlib
 
 import pytest
-from flying_vehicle import hovering
+from helpers.flying_vehicle import hovering
 from pymavlink.dialects.v20 import common as mavlink
 from test_gcs_link import Clock, Gcs, feed, of_type
 

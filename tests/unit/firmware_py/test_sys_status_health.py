@@ -8,7 +8,7 @@ import dataclasses
 import math
 
 import pytest
-from flying_vehicle import Flight, garbled, hovering, without
+from helpers.flying_vehicle import Flight, garbled, hovering, without
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.commander import FlightMode

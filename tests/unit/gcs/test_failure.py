@@ -5,8 +5,8 @@ from __future__ import annotations
 import threading
 
 import pytest
+from helpers.fake_vehicle import FakeVehicle
 from pymavlink.dialects.v20 import common as mavlink
-from test_link import FakeVehicle  # the same directory (pytest puts it on sys.path)
 
 from gcs.cli import main
 from gcs.failures import FailureSpecError, failure_params
