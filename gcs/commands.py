@@ -12,7 +12,7 @@ objects with what arrived and the time, and does what they say.
 - :class:`ModeTable`: flight-mode number <-> name (ArduCopter's numbers, which the
   flight controller of this project uses), case-insensitive, with an error listing the
   known names. A take-off is no mode: the vehicle reports GUIDED while it climbs and
-  EXTENDED_SYS_STATE's landed state TAKEOFF (:attr:`gcs.state.VehicleState.activity`);
+  EXTENDED_SYS_STATE's landed state TAKEOFF (:attr:`gcs.state.TelemetryState.activity`);
   NAV_TAKEOFF starts one.
 - Parameters: name checks (MAVLink param ids are at most 16 ASCII characters), value
   parsing (a number; infinities allowed, NaN never), the wire encoding of integer
@@ -71,7 +71,7 @@ def result_name(result: int) -> str:
 
 
 # ------------------------------------------------------------------ command retries
-class Phase(Enum):
+class RetryPhase(Enum):
     """Where a :class:`CommandRetry` is."""
 
     IDLE = "idle"
@@ -147,7 +147,7 @@ class CommandRetry:
 
     def reset(self) -> None:
         """Back to before the first send."""
-        self.phase = Phase.IDLE
+        self.phase = RetryPhase.IDLE
         self.attempts = 0
         self._t0 = 0.0
         self._deadline = 0.0
@@ -156,47 +156,48 @@ class CommandRetry:
     @property
     def done(self) -> bool:
         """True once the command has an outcome."""
-        return self.phase is Phase.DONE
+        return self.phase is RetryPhase.DONE
 
     def start(self, now_s: float) -> int:
         """First send at ``now_s`` [s]; returns the ``confirmation`` to send (0)."""
-        if self.phase is not Phase.IDLE:
+        if self.phase is not RetryPhase.IDLE:
             raise ValueError("start: the command was already started (call reset first)")
         self._t0 = now_s
         return self._send(now_s)
 
     def _send(self, now_s: float) -> int:
-        self.phase = Phase.WAITING
+        self.phase = RetryPhase.WAITING
         self.attempts += 1
         self._deadline = now_s + self.interval_s
         return self.attempts - 1
 
     def _finish(self, result: int | None, now_s: float) -> None:
-        self.phase = Phase.DONE
+        self.phase = RetryPhase.DONE
         self.outcome = CommandOutcome(self.command, result, self.attempts, now_s - self._t0)
 
     def on_ack(self, command: int, result: int, now_s: float) -> None:
         """Feed a COMMAND_ACK received at ``now_s`` [s]."""
-        if self.phase not in (Phase.WAITING, Phase.IN_PROGRESS) or int(command) != self.command:
+        if (self.phase not in (RetryPhase.WAITING, RetryPhase.IN_PROGRESS)
+                or int(command) != self.command):
             return
         if int(result) == MAV_RESULT_IN_PROGRESS:
-            self.phase = Phase.IN_PROGRESS
+            self.phase = RetryPhase.IN_PROGRESS
             self._deadline = now_s + self.progress_timeout_s
             return
         self._finish(int(result), now_s)
 
     def tick(self, now_s: float) -> int | None:
         """Advance to ``now_s`` [s]: the ``confirmation`` to resend now, or None."""
-        if self.phase in (Phase.IDLE, Phase.DONE) or now_s < self._deadline:
+        if self.phase in (RetryPhase.IDLE, RetryPhase.DONE) or now_s < self._deadline:
             return None
-        if self.phase is Phase.WAITING and self.attempts <= self.retries:
+        if self.phase is RetryPhase.WAITING and self.attempts <= self.retries:
             return self._send(now_s)
         self._finish(None, now_s)
         return None
 
     def next_event_s(self) -> float | None:
         """When :meth:`tick` next has something to do [s] (None when idle or done)."""
-        return None if self.phase in (Phase.IDLE, Phase.DONE) else self._deadline
+        return None if self.phase in (RetryPhase.IDLE, RetryPhase.DONE) else self._deadline
 
 
 # ------------------------------------------------------------------ flight modes
@@ -417,7 +418,7 @@ class WaitCondition:
                              "--disarmed or --mode")
 
     def unmet(self, state: Any) -> list[str]:
-        """What does not hold yet in ``state`` (a :class:`gcs.state.VehicleState`)."""
+        """What does not hold yet in ``state`` (a :class:`gcs.state.TelemetryState`)."""
         out = []
         if self.alt_m is not None:
             alt = state.altitude_m

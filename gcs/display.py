@@ -1,4 +1,4 @@
-"""How the ground station shows a :class:`gcs.state.VehicleState` (pure core).
+"""How the ground station shows a :class:`gcs.state.TelemetryState` (pure core).
 
 :func:`status_lines` is the human view of ``status`` and ``watch``; :data:`CSV_COLUMNS`
 and :func:`csv_row` the machine-readable one (``watch --csv``): one row per refresh,
@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .state import VehicleState
+from .state import TelemetryState
 
 __all__ = ["CSV_COLUMNS", "csv_row", "status_lines"]
 
@@ -32,13 +32,13 @@ def _num(value: float | None, fmt: str, unit: str = "") -> str:
     return f"{value:{fmt}}{unit}"
 
 
-def status_lines(state: VehicleState, now_s: float, *, system: int | None = None,
+def status_lines(state: TelemetryState, now_s: float, *, system: int | None = None,
                  texts: int = 5) -> list[str]:
     """Lines describing ``state`` at ``now_s`` [s, the clock of its time stamps].
 
     Parameters
     ----------
-    state : VehicleState
+    state : TelemetryState
         The snapshot.
     now_s : float
         Current time, for the heartbeat age [s].
@@ -81,7 +81,7 @@ def status_lines(state: VehicleState, now_s: float, *, system: int | None = None
     return lines
 
 
-def _health_line(s: VehicleState) -> str:
+def _health_line(s: TelemetryState) -> str:
     """``health: all OK``, ``health: unhealthy gyro, accel, AHRS`` (SYS_STATUS), or
     ``health: -`` before the first SYS_STATUS."""
     bad = s.unhealthy_sensors
@@ -103,7 +103,7 @@ def _cell(value: Any) -> str:
     return text
 
 
-def csv_row(state: VehicleState, time_s: float, now_s: float) -> list[str]:
+def csv_row(state: TelemetryState, time_s: float, now_s: float) -> list[str]:
     """One ``watch --csv`` row (cells as text, in :data:`CSV_COLUMNS` order).
 
     ``time_s`` is the row's time stamp [s, e.g. since ``watch`` started]; ``now_s`` the

@@ -7,7 +7,7 @@ Interface (kept stable for the other ``gcs`` modules)::
                                signing_key=None)                  # or open_link(args)
     link.conn                 # the pymavlink mavutil connection
     link.target_system, link.target_component
-    link.state                # gcs.state.VehicleState, refreshed by poll()
+    link.state                # gcs.state.TelemetryState, refreshed by poll()
     link.other_vehicles       # system ids of other vehicles heard on the link
     link.poll(timeout_s=0.0) -> list of messages received
     link.command_start(cmd_id, params7) -> PendingCommand   # non-blocking, see below
@@ -66,9 +66,9 @@ from quadbase.process_args import is_loopback  # noqa: E402
 from quadbase.recording import RecordFile  # noqa: E402
 
 from .commands import ARDUCOPTER, ModeTable  # noqa: E402
-from .link_commands import CommandError, CommandsMixin, PendingCommand  # noqa: E402
+from .link_commands import CommandError, LinkCommandsMixin, PendingCommand  # noqa: E402
 from .link_params import ParamError, ParamsMixin, ParamValue  # noqa: E402
-from .state import VehicleState  # noqa: E402
+from .state import TelemetryState  # noqa: E402
 
 __all__ = ["CommandError", "LinkError", "ParamError", "ParamValue", "PendingCommand",
            "VehicleLink", "describe_heartbeat", "is_vehicle_heartbeat", "open_link"]
@@ -123,7 +123,7 @@ def _check_id(name: str, value: int) -> int:
     return value
 
 
-class VehicleLink(CommandsMixin, ParamsMixin):
+class VehicleLink(LinkCommandsMixin, ParamsMixin):
     """One MAVLink connection to one vehicle (use :meth:`connect`).
 
     Attributes
@@ -139,7 +139,7 @@ class VehicleLink(CommandsMixin, ParamsMixin):
         self.conn = conn
         self.target_system = target_system
         self.target_component = target_component
-        self.state = VehicleState()
+        self.state = TelemetryState()
         self.bytewise_params = True
         self.description = f"vehicle {target_system}"
         self.other_vehicles: set[int] = set()

@@ -17,7 +17,7 @@ refusal's message names the command, the MAV_RESULT and the vehicle's reason: th
 warning-or-worse STATUSTEXT since the command was sent, awaited for
 :data:`REASON_WAIT_S` after the ack when it has not come yet.
 
-:class:`CommandsMixin` is the command half of ``VehicleLink``: ``command_start`` /
+:class:`LinkCommandsMixin` is the command half of ``VehicleLink``: ``command_start`` /
 ``command`` and, each in a non-blocking (``*_start``) and a blocking form, arm, disarm,
 mode change, take-off and landing.
 """
@@ -34,7 +34,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from .commands import MAV_RESULT_IN_PROGRESS, CommandOutcome, CommandRetry, result_name
 
 __all__ = ["COMMAND_INTERVAL_S", "FORCE_MAGIC", "REASON_WAIT_S", "CommandError",
-           "CommandsMixin", "PendingCommand", "command_name"]
+           "LinkCommandsMixin", "PendingCommand", "command_name"]
 
 M = mavlink
 FORCE_MAGIC = 21196
@@ -204,7 +204,7 @@ class PendingCommand:
         return outcome
 
 
-class CommandsMixin:
+class LinkCommandsMixin:
     """The command half of :class:`gcs.link.VehicleLink` (needs ``conn``, ``state``,
     ``target_system``, ``target_component``, ``poll``)."""
 

@@ -28,7 +28,7 @@ does not import it) and asked, at each wall-clock tick, what is due at scenario 
   :class:`AttitudeTarget` (SET_ATTITUDE_TARGET quaternion), at least once a second:
   the vehicle levels a tilt when no attitude target came for ``GUID_TIMEOUT``
   (:data:`GUIDED_TIMEOUT_S`), as ArduCopter does; for ``input = "sticks"``
-  :class:`gcs.sticks.Sticks` for MANUAL_CONTROL, at a rate well above the flight
+  :class:`gcs.sticks.StickPositions` for MANUAL_CONTROL, at a rate well above the flight
   controller's stick-loss timeout.
 
 Before time 0, :meth:`ScenarioSchedule.preflight` lists what a hovering start needs
@@ -46,7 +46,7 @@ from quadbase.mav_commands import MAV_CMD_INJECT_FAILURE
 from quadbase.rotations import euler_to_quat
 
 from .failures import FailureSpecError, fault_event_command
-from .sticks import Sticks
+from .sticks import StickPositions
 
 __all__ = [
     "AltitudeTarget",
@@ -212,7 +212,7 @@ class Tick:
         Events now due, in order.
     altitude : AltitudeTarget or None
     attitude : AttitudeTarget or None
-    sticks : Sticks or None
+    sticks : StickPositions or None
         Set-points due now (None: nothing to send this tick).
     finished : bool
         The scenario's time is over (``t_s >= duration_s``); nothing else is due.
@@ -221,7 +221,7 @@ class Tick:
     events: tuple[EventStep, ...] = ()
     altitude: AltitudeTarget | None = None
     attitude: AttitudeTarget | None = None
-    sticks: Sticks | None = None
+    sticks: StickPositions | None = None
     finished: bool = False
 
 
@@ -311,7 +311,7 @@ class ScenarioSchedule:
     def _value(self, t_s: float) -> Any:
         sp = self.scenario.setpoint(t_s)
         if self._sticks:
-            return Sticks(throttle=sp["throttle"], roll=sp["roll"], pitch=sp["pitch"],
+            return StickPositions(throttle=sp["throttle"], roll=sp["roll"], pitch=sp["pitch"],
                           yaw=sp["yaw"])
         altitude = AltitudeTarget(float(sp["altitude"]), float(sp["yaw"]))
         attitude = (AttitudeTarget(float(sp["roll"]), float(sp["pitch"]), float(sp["yaw"]))

@@ -1,6 +1,6 @@
 """What the ground station knows of the vehicle: a typed snapshot of its telemetry (pure core).
 
-:class:`VehicleState` is immutable; :meth:`VehicleState.updated` returns the snapshot
+:class:`TelemetryState` is immutable; :meth:`TelemetryState.updated` returns the snapshot
 after one decoded message. The shell passes the message type name (``"ATTITUDE"``), an
 object with the message's fields as attributes in MAVLink units (a pymavlink message
 works, so does a ``types.SimpleNamespace``) and the time it arrived [s, any clock];
@@ -26,7 +26,7 @@ from quadbase.rotations import quat_to_euler
 
 from .commands import ARDUCOPTER, ModeTable
 
-__all__ = ["LANDED_STATE_NAMES", "SEVERITY_NAMES", "StatusText", "VehicleState"]
+__all__ = ["LANDED_STATE_NAMES", "SEVERITY_NAMES", "StatusText", "TelemetryState"]
 
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAX_TEXTS = 8
@@ -78,7 +78,7 @@ def _text(raw: Any) -> str:
 
 
 @dataclass(frozen=True)
-class VehicleState:
+class TelemetryState:
     """Snapshot of the vehicle's telemetry; None means "not heard yet" or "unknown".
 
     Attributes
@@ -222,11 +222,11 @@ class VehicleState:
         return tuple(t for t in self.texts if t.time_s >= time_s)
 
     # ------------------------------------------------------------------ update
-    def with_modes(self, modes: ModeTable) -> VehicleState:
+    def with_modes(self, modes: ModeTable) -> TelemetryState:
         """The same snapshot named with another mode table."""
         return replace(self, modes=modes, mode_name=modes.name(self.custom_mode))
 
-    def updated(self, msg_type: str, msg: Any, now_s: float) -> VehicleState:
+    def updated(self, msg_type: str, msg: Any, now_s: float) -> TelemetryState:
         """The snapshot after message ``msg`` of type ``msg_type`` arrived at ``now_s``.
 
         Unknown message types only refresh ``last_message_time_s``.
@@ -237,7 +237,7 @@ class VehicleState:
 
 
 # ---------------------------------------------------------------------- handlers
-def _heartbeat(s: VehicleState, m: Any, now: float) -> dict:
+def _heartbeat(s: TelemetryState, m: Any, now: float) -> dict:
     custom = int(m.custom_mode)
     return {"heartbeat_time_s": now, "heartbeats": s.heartbeats + 1,
             "autopilot": int(m.autopilot), "vehicle_type": int(m.type),
@@ -246,7 +246,7 @@ def _heartbeat(s: VehicleState, m: Any, now: float) -> dict:
             "armed": bool(int(m.base_mode) & MAV_MODE_FLAG_SAFETY_ARMED)}
 
 
-def _sys_status(s: VehicleState, m: Any, now: float) -> dict:
+def _sys_status(s: TelemetryState, m: Any, now: float) -> dict:
     out: dict[str, Any] = {}
     for k in ("present", "enabled", "health"):
         bits = getattr(m, f"onboard_control_sensors_{k}", None)
@@ -261,7 +261,7 @@ def _sys_status(s: VehicleState, m: Any, now: float) -> dict:
     return out
 
 
-def _battery_status(s: VehicleState, m: Any, now: float) -> dict:
+def _battery_status(s: TelemetryState, m: Any, now: float) -> dict:
     out: dict[str, Any] = {}
     if int(m.current_battery) >= 0:
         out["battery_current_a"] = m.current_battery / 100.0
@@ -273,43 +273,43 @@ def _battery_status(s: VehicleState, m: Any, now: float) -> dict:
     return out
 
 
-def _extended_sys_state(s: VehicleState, m: Any, now: float) -> dict:
+def _extended_sys_state(s: TelemetryState, m: Any, now: float) -> dict:
     return {"landed_state": int(m.landed_state)}
 
 
-def _attitude(s: VehicleState, m: Any, now: float) -> dict:
+def _attitude(s: TelemetryState, m: Any, now: float) -> dict:
     return {"roll_deg": math.degrees(m.roll), "pitch_deg": math.degrees(m.pitch),
             "yaw_deg": math.degrees(math.atan2(math.sin(m.yaw), math.cos(m.yaw)))}
 
 
-def _local_position(s: VehicleState, m: Any, now: float) -> dict:
+def _local_position(s: TelemetryState, m: Any, now: float) -> dict:
     out = {"north_m": float(m.x), "east_m": float(m.y), "down_m": float(m.z)}
     if s.lat_deg is None:  # no GLOBAL_POSITION_INT: the local frame's origin is home
         out["altitude_m"] = -float(m.z)
     return out
 
 
-def _global_position(s: VehicleState, m: Any, now: float) -> dict:
+def _global_position(s: TelemetryState, m: Any, now: float) -> dict:
     return {"lat_deg": m.lat * 1e-7, "lon_deg": m.lon * 1e-7,
             "altitude_amsl_m": m.alt / 1000.0, "altitude_m": m.relative_alt / 1000.0}
 
 
-def _gps_raw(s: VehicleState, m: Any, now: float) -> dict:
+def _gps_raw(s: TelemetryState, m: Any, now: float) -> dict:
     sats = int(m.satellites_visible)
     return {"gps_fix_type": int(m.fix_type), "gps_satellites": None if sats == 255 else sats,
             "gps_hdop": None if int(m.eph) == _UINT16_MAX else m.eph / 100.0}
 
 
-def _vfr_hud(s: VehicleState, m: Any, now: float) -> dict:
+def _vfr_hud(s: TelemetryState, m: Any, now: float) -> dict:
     return {"climb_m_s": float(m.climb), "groundspeed_m_s": float(m.groundspeed),
             "throttle_pct": float(m.throttle)}
 
 
-def _servo_output(s: VehicleState, m: Any, now: float) -> dict:
+def _servo_output(s: TelemetryState, m: Any, now: float) -> dict:
     return {"motor_outputs_us": tuple(int(getattr(m, f"servo{i}_raw")) for i in range(1, 5))}
 
 
-def _attitude_target(s: VehicleState, m: Any, now: float) -> dict:
+def _attitude_target(s: TelemetryState, m: Any, now: float) -> dict:
     w, x, y, z = (float(v) for v in m.q)
     if not all(math.isfinite(v) for v in (w, x, y, z)) or (w, x, y, z) == (0, 0, 0, 0):
         return {}
@@ -318,14 +318,14 @@ def _attitude_target(s: VehicleState, m: Any, now: float) -> dict:
             "target_yaw_deg": math.degrees(yaw)}
 
 
-def _position_target(s: VehicleState, m: Any, now: float) -> dict:
+def _position_target(s: TelemetryState, m: Any, now: float) -> dict:
     z_ignored = int(m.type_mask) & 0x4  # POSITION_TARGET_TYPEMASK_Z_IGNORE
     if z_ignored or not math.isfinite(m.z):
         return {}
     return {"target_altitude_m": -float(m.z)}
 
 
-def _statustext(s: VehicleState, m: Any, now: float) -> dict:
+def _statustext(s: TelemetryState, m: Any, now: float) -> dict:
     text, severity = _text(m.text), int(m.severity)
     text_id = int(getattr(m, "id", 0) or 0)
     pending = s._pending_text

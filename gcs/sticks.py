@@ -27,7 +27,7 @@ __all__ = [
     "KEY_HELP",
     "KeyAction",
     "StickError",
-    "Sticks",
+    "StickPositions",
     "apply_expo",
     "apply_key",
     "decode_keys",
@@ -54,7 +54,7 @@ class StickError(ValueError):
 
 
 @dataclass(frozen=True)
-class Sticks:
+class StickPositions:
     """RC-style stick positions.
 
     Attributes
@@ -85,8 +85,8 @@ class Sticks:
 
 
 def validate_sticks(throttle: float = 0.0, roll: float = 0.0, pitch: float = 0.0,
-                    yaw: float = 0.0) -> Sticks:
-    """:class:`Sticks` from user values; :class:`StickError` naming the first bad one.
+                    yaw: float = 0.0) -> StickPositions:
+    """:class:`StickPositions` from user values; :class:`StickError` naming the first bad one.
 
     Strings that parse as numbers are accepted (command-line input); NaN and infinities
     are not.
@@ -101,7 +101,7 @@ def validate_sticks(throttle: float = 0.0, roll: float = 0.0, pitch: float = 0.0
             raise StickError(f"{name}: must be a number in [{lo:g}, {hi:g}], "
                              f"got {raw!r}") from None
         values[name] = value
-    return Sticks(**values)
+    return StickPositions(**values)
 
 
 def apply_expo(value: float, expo: float) -> float:
@@ -121,7 +121,7 @@ def apply_expo(value: float, expo: float) -> float:
     return (1.0 - expo) * value + expo * value ** 3
 
 
-def shaped(sticks: Sticks, expo: float) -> Sticks:
+def shaped(sticks: StickPositions, expo: float) -> StickPositions:
     """Roll, pitch and yaw through :func:`apply_expo` (the throttle stays linear)."""
     if expo == 0.0:
         return sticks
@@ -129,14 +129,14 @@ def shaped(sticks: Sticks, expo: float) -> Sticks:
                    pitch=apply_expo(sticks.pitch, expo), yaw=apply_expo(sticks.yaw, expo))
 
 
-def manual_control_axes(sticks: Sticks) -> tuple[int, int, int, int]:
+def manual_control_axes(sticks: StickPositions) -> tuple[int, int, int, int]:
     """MANUAL_CONTROL ``(x, y, z, r)``: pitch, roll, throttle, yaw times 1000."""
     s = MANUAL_CONTROL_SCALE
     return (round(sticks.pitch * s), round(sticks.roll * s), round(sticks.throttle * s),
             round(sticks.yaw * s))
 
 
-def rc_override_channels(sticks: Sticks) -> tuple[int, ...]:
+def rc_override_channels(sticks: StickPositions) -> tuple[int, ...]:
     """RC_CHANNELS_OVERRIDE ``chan1_raw .. chan18_raw`` [us] (AETR, pitch reversed)."""
     half = (PWM_MAX_US - PWM_MIN_US) / 2.0
     aetr = (
@@ -195,13 +195,13 @@ def _stepped(value: float, step: float, lo: float, hi: float) -> float:
     return min(hi, max(lo, round((value + step) / grid) * grid))
 
 
-def apply_key(sticks: Sticks, key: str, mode: str | None = None
-              ) -> tuple[Sticks, KeyAction | None]:
+def apply_key(sticks: StickPositions, key: str, mode: str | None = None
+              ) -> tuple[StickPositions, KeyAction | None]:
     """The stick state after one key press, and the action it asks for (or None).
 
     Parameters
     ----------
-    sticks : Sticks
+    sticks : StickPositions
         Current stick positions.
     key : str
         A character (``"w"``) or a named key (``"up"``, ``"down"``, ``"left"``,

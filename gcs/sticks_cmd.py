@@ -39,7 +39,7 @@ from .link import PendingCommand, VehicleLink, open_link
 from .sticks import (
     KEY_HELP,
     StickError,
-    Sticks,
+    StickPositions,
     apply_key,
     decode_keys,
     manual_control_axes,
@@ -55,7 +55,7 @@ EXIT_FAILED, EXIT_USAGE = 1, 2
 DEFAULT_RATE_HZ = 25.0
 MAX_RATE_HZ = 100.0
 MODE_DELAY_S = 0.3
-"""Sticks flow this long before ``--mode`` is sent (the FC must have seen them) [s]."""
+"""StickPositions flow this long before ``--mode`` is sent (the FC must have seen them) [s]."""
 _REDRAW_S = 0.2
 
 
@@ -112,7 +112,7 @@ class StickStreamer:
         self._next_s = time.monotonic()
         self.roll, self.pitch, self.altitude = _Extremes(), _Extremes(), _Extremes()
 
-    def send(self, sticks: Sticks) -> None:
+    def send(self, sticks: StickPositions) -> None:
         """Send one stick message now."""
         s = shaped(sticks, self.expo)
         if self.rc_override:
@@ -121,7 +121,7 @@ class StickStreamer:
             self.link.send_manual_control(*manual_control_axes(s))
         self.sent += 1
 
-    def step(self, sticks: Sticks, until_s: float | None = None) -> list[Any]:
+    def step(self, sticks: StickPositions, until_s: float | None = None) -> list[Any]:
         """Send if due, then poll until the next send (or ``until_s``); the messages."""
         now = time.monotonic()
         if now >= self._next_s:
@@ -140,7 +140,7 @@ class StickStreamer:
                           self.altitude.text("altitude", " m")))
 
 
-def stream_for(streamer: StickStreamer, sticks: Sticks, duration_s: float,
+def stream_for(streamer: StickStreamer, sticks: StickPositions, duration_s: float,
                mode: str | None = None) -> None:
     """Stream ``sticks`` for ``duration_s`` [s]; switch to ``mode`` once they flow.
 
@@ -160,7 +160,7 @@ def stream_for(streamer: StickStreamer, sticks: Sticks, duration_s: float,
             raise _failed(pending.message())
 
 
-def _check_args(args: argparse.Namespace) -> Sticks:
+def _check_args(args: argparse.Namespace) -> StickPositions:
     try:
         sticks = validate_sticks(args.throttle, args.roll, args.pitch, args.yaw)
         shaped(sticks, args.expo)
@@ -228,7 +228,7 @@ class RawTerminal:
         return decode_keys(data)
 
 
-def _screen(link: VehicleLink, sticks: Sticks, note: str) -> str:
+def _screen(link: VehicleLink, sticks: StickPositions, note: str) -> str:
     from .display import status_lines
 
     lines = status_lines(link.state, time.monotonic(), system=link.target_system)
@@ -237,7 +237,7 @@ def _screen(link: VehicleLink, sticks: Sticks, note: str) -> str:
     return "\x1b[H\x1b[2J" + "\r\n".join(lines) + "\r\n"
 
 
-def interactive_loop(link: VehicleLink, streamer: StickStreamer, sticks: Sticks,
+def interactive_loop(link: VehicleLink, streamer: StickStreamer, sticks: StickPositions,
                      read_keys: Callable[[], list[str]], write: Callable[[str], Any]) -> str:
     """Fly from keys until quit; returns the last note (what happened last)."""
     pending: PendingCommand | None = None
@@ -273,7 +273,7 @@ def interactive_loop(link: VehicleLink, streamer: StickStreamer, sticks: Sticks,
             next_draw = now + _REDRAW_S
 
 
-def run_interactive(args: argparse.Namespace, sticks: Sticks) -> int:
+def run_interactive(args: argparse.Namespace, sticks: StickPositions) -> int:
     """``stick --interactive``: needs a terminal on stdin."""
     fd = sys.stdin.fileno() if hasattr(sys.stdin, "fileno") else -1
     if fd < 0 or not os.isatty(fd):

@@ -45,7 +45,7 @@ if TYPE_CHECKING:  # annotations only: the codec takes any object with these fie
     from .airframe import BatterySpec
     from .battery import BatteryState
     from .sensor_suite import SensorReadings
-    from .sensors import BaroSample, GpsSample, MagSample
+    from .sensors import BaroReading, GpsReading, MagReading
 
 __all__ = [
     "battery_status",
@@ -60,8 +60,8 @@ _UINT16_MAX = 0xFFFF
 _INT16_MAX = 0x7FFF
 
 
-def hil_sensor(time_usec: int, readings: SensorReadings, last_mag: MagSample | None = None,
-               last_baro: BaroSample | None = None) -> HilSensor:
+def hil_sensor(time_usec: int, readings: SensorReadings, last_mag: MagReading | None = None,
+               last_baro: BaroReading | None = None) -> HilSensor:
     """HIL_SENSOR fields from :class:`simulator.sensor_suite.SensorReadings`.
 
     A sensor that has no new sample repeats ``last_mag`` / ``last_baro`` (the previous
@@ -71,8 +71,8 @@ def hil_sensor(time_usec: int, readings: SensorReadings, last_mag: MagSample | N
 
 
 def hil_sensor_fields(time_usec: int, readings: SensorReadings,
-                      last_mag: MagSample | None = None,
-                      last_baro: BaroSample | None = None) -> tuple[Any, ...]:
+                      last_mag: MagReading | None = None,
+                      last_baro: BaroReading | None = None) -> tuple[Any, ...]:
     """The fields of :func:`hil_sensor` as a plain tuple in MAVLink's field order.
 
     ``(time_usec, xacc, ..., temperature, fields_updated, id)``: what
@@ -99,8 +99,8 @@ def hil_sensor_fields(time_usec: int, readings: SensorReadings,
     return (time_usec, ax, ay, az, gx, gy, gz, mx, my, mz, p, 0.0, alt, temp, bits, 0)
 
 
-def hil_gps(time_usec: int, gps: GpsSample) -> HilGps:
-    """HIL_GPS fields from a :class:`simulator.sensors.GpsSample`."""
+def hil_gps(time_usec: int, gps: GpsReading) -> HilGps:
+    """HIL_GPS fields from a :class:`simulator.sensors.GpsReading`."""
     vn, ve, vd = gps.vel_ned_m_s
     return HilGps(
         time_usec=time_usec,

@@ -54,7 +54,7 @@ if TYPE_CHECKING:
 
     from .battery import Battery
     from .plant import Plant
-    from .sensors import BaroSample, GpsSample, MagSample
+    from .sensors import BaroReading, GpsReading, MagReading
 
 __all__ = ["SamplerMixin"]
 
@@ -86,8 +86,8 @@ class SamplerMixin:
     _battery_every: int
     _gt_interval_us: float | None  # ground-truth period [us of sim time]; None: off
     _gt_next_us: float
-    _last_mag: MagSample | None
-    _last_baro: BaroSample | None
+    _last_mag: MagReading | None
+    _last_baro: BaroReading | None
     _last_sample: bytes
     _sent_at: float
     _sent_times: list[float]
@@ -186,7 +186,7 @@ class SamplerMixin:
         self.mav.seq = (self.mav.seq + 1) & 0xFF
         return buf
 
-    def _gps_frame(self, t_us: int, gps: GpsSample) -> bytes:
+    def _gps_frame(self, t_us: int, gps: GpsReading) -> bytes:
         g = hil_gps(t_us, gps)
         if self.cfg.fast_codec:
             return self._frame(GPS.id, GPS.crc_extra, pack_hil_gps(g))

@@ -66,7 +66,7 @@ if TYPE_CHECKING:
     from quadbase.faults import Fault
 
     from .plant import Plant
-    from .sensors import BaroSample, MagSample
+    from .sensors import BaroReading, MagReading
 
 __all__ = [
     "JITTER_BINS",
@@ -150,8 +150,8 @@ class HilServer(PeerMixin, SchedulerMixin, SamplerMixin, CommandsMixin, StatsMix
         self._peer: Address | None = None  # the flight controller, once it spoke
         self._k = 0  # index of the newest sample sent
         self._t0_us = 0
-        self._last_mag: MagSample | None = None
-        self._last_baro: BaroSample | None = None
+        self._last_mag: MagReading | None = None
+        self._last_baro: BaroReading | None = None
         self._cmd = (0.0,) * plant.n_rotors
         self._armed = False
         self._got_actuators = False

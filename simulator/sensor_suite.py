@@ -26,16 +26,16 @@ from .fault_set import SensorFaults
 from .sensors import (
     Barometer,
     BaroParams,
-    BaroSample,
+    BaroReading,
     Gps,
     GpsParams,
-    GpsSample,
+    GpsReading,
     Imu,
     ImuParams,
-    ImuSample,
+    ImuReading,
     Magnetometer,
     MagParams,
-    MagSample,
+    MagReading,
     _check_params,
     _NormalPool,
     _RateGate,
@@ -84,10 +84,10 @@ class SensorReadings:
     baro when present) and to whether a HIL_GPS is due.
     """
 
-    imu: ImuSample
-    mag: MagSample | None
-    baro: BaroSample | None
-    gps: GpsSample | None
+    imu: ImuReading
+    mag: MagReading | None
+    baro: BaroReading | None
+    gps: GpsReading | None
 
 
 class SensorSuite:
@@ -185,18 +185,18 @@ class SensorSuite:
         return SensorReadings(imu, mag, baro, gps)
 
     # Faults ----------------------------------------------------------------------------
-    def _faulted(self, f: SensorFaults, imu: ImuSample, mag: MagSample | None,
-                 baro: BaroSample | None, gps: GpsSample | None,
+    def _faulted(self, f: SensorFaults, imu: ImuReading, mag: MagReading | None,
+                 baro: BaroReading | None, gps: GpsReading | None,
                  dt_s: float) -> SensorReadings:
         accel = self._vector(f, "accel", imu.accel_frd_m_s2, self._sigma("accel", dt_s))
         gyro = self._vector(f, "gyro", imu.gyro_frd_rad_s, self._sigma("gyro", dt_s))
         accel = self._hold(f, "accel", accel)
         gyro = self._hold(f, "gyro", gyro)
-        imu = ImuSample(imu.time_s, accel, gyro)
+        imu = ImuReading(imu.time_s, accel, gyro)
         if mag is not None:
             field_frd = self._vector(f, "mag", mag.field_frd_gauss, self._sigma("mag", dt_s))
             mag = (None if "mag" in f.off
-                   else MagSample(mag.time_s, self._hold(f, "mag", field_frd)))
+                   else MagReading(mag.time_s, self._hold(f, "mag", field_frd)))
         if baro is not None:
             baro = None if "baro" in f.off else self._faulted_baro(f, baro)
         if gps is not None:
@@ -237,21 +237,21 @@ class SensorSuite:
             return value
         return self._stuck.setdefault(sensor, value)
 
-    def _faulted_baro(self, f: SensorFaults, baro: BaroSample) -> BaroSample:
+    def _faulted_baro(self, f: SensorFaults, baro: BaroReading) -> BaroReading:
         if "baro" in f.stuck and "baro" in self._stuck:
-            held: BaroSample = self._stuck["baro"]
+            held: BaroReading = self._stuck["baro"]
             return replace(held, time_s=baro.time_s)
         p = baro.abs_pressure_hpa + f.bias.get("baro", (0.0,))[0]
         p += self._extra_noise(f, "baro", self._sigma("baro", 1.0), 1)[0]
         if p != baro.abs_pressure_hpa:
-            baro = BaroSample(baro.time_s, p, isa_altitude_m(p), baro.temperature_degc)
+            baro = BaroReading(baro.time_s, p, isa_altitude_m(p), baro.temperature_degc)
         return self._hold(f, "baro", baro)
 
-    def _faulted_gps(self, f: SensorFaults, gps: GpsSample) -> GpsSample | None:
+    def _faulted_gps(self, f: SensorFaults, gps: GpsReading) -> GpsReading | None:
         if f.gps_mode == "no_data":
             return None
         if "gps" in f.stuck:
-            held: GpsSample = self._stuck.setdefault("gps", gps)
+            held: GpsReading = self._stuck.setdefault("gps", gps)
             gps = replace(held, time_s=gps.time_s)
         elif "gps" in f.noise_scale:
             gps = self._noisy_gps(f, gps)
@@ -260,7 +260,7 @@ class SensorSuite:
                           eph_m=GPS_NO_FIX_ACCURACY_M, epv_m=GPS_NO_FIX_ACCURACY_M)
         return gps
 
-    def _noisy_gps(self, f: SensorFaults, gps: GpsSample) -> GpsSample:
+    def _noisy_gps(self, f: SensorFaults, gps: GpsReading) -> GpsReading:
         """Extra position (in NED, as the receiver's own) and velocity noise."""
         p = self.config.gps
         sh = 0.0 if self.noise_free else p.horizontal_noise_std_m

@@ -48,16 +48,16 @@ from .environment import GRAVITY_M_S2
 
 __all__ = [
     "BaroParams",
-    "BaroSample",
+    "BaroReading",
     "Barometer",
     "Gps",
     "GpsParams",
-    "GpsSample",
+    "GpsReading",
     "Imu",
     "ImuParams",
-    "ImuSample",
+    "ImuReading",
     "MagParams",
-    "MagSample",
+    "MagReading",
     "Magnetometer",
     "isa_altitude_m",
     "isa_pressure_hpa",
@@ -205,7 +205,7 @@ class ImuParams:
 
 
 @dataclass(frozen=True, slots=True)
-class ImuSample:
+class ImuReading:
     """One IMU reading.
 
     Attributes
@@ -269,7 +269,7 @@ class Imu:
         specific_force_frd_m_s2: Sequence[float],
         omega_frd_rad_s: Sequence[float],
         dt_s: float,
-    ) -> ImuSample:
+    ) -> ImuReading:
         """Measure the true specific force and body rates.
 
         Parameters
@@ -320,7 +320,7 @@ class Imu:
         r = p.gyro_range_rad_s
         if r is not None and not (-r <= wx <= r and -r <= wy <= r and -r <= wz <= r):
             wx, wy, wz = (min(max(wx, -r), r), min(max(wy, -r), r), min(max(wz, -r), r))
-        return ImuSample(time_s, (fx, fy, fz), (wx, wy, wz))
+        return ImuReading(time_s, (fx, fy, fz), (wx, wy, wz))
 
 
 # Magnetometer ------------------------------------------------------------------------
@@ -353,7 +353,7 @@ class MagParams:
 
 
 @dataclass(frozen=True, slots=True)
-class MagSample:
+class MagReading:
     """One magnetometer reading: ``field_frd_gauss`` (body FRD) at ``time_s`` [s]."""
 
     time_s: float
@@ -375,7 +375,7 @@ class Magnetometer:
     def reset(self) -> None:
         """Nothing to forget (the model is memoryless); present for the block interface."""
 
-    def sample(self, time_s: float, rot_ned_from_frd) -> MagSample:
+    def sample(self, time_s: float, rot_ned_from_frd) -> MagReading:
         """Measure the field for an attitude given as a rotation matrix.
 
         Parameters
@@ -400,7 +400,7 @@ class Magnetometer:
             raise ValueError("rot_ned_from_frd must be finite")
         return self._finish(time_s, b)
 
-    def sample_quaternion(self, time_s: float, q_ned_from_frd_wxyz: Sequence[float]) -> MagSample:
+    def sample_quaternion(self, time_s: float, q_ned_from_frd_wxyz: Sequence[float]) -> MagReading:
         """Measure the field for an attitude given as a unit quaternion (w, x, y, z).
 
         The quaternion (Hamilton) rotates body FRD vectors into NED. A norm off 1 by more
@@ -424,13 +424,13 @@ class Magnetometer:
         )
         return self._finish(time_s, b)
 
-    def _finish(self, time_s: float, b: Sequence[float]) -> MagSample:
+    def _finish(self, time_s: float, b: Sequence[float]) -> MagReading:
         time_s = _finite("time_s", time_s)
         if self.noise_free:
-            return MagSample(time_s, (b[0], b[1], b[2]))
+            return MagReading(time_s, (b[0], b[1], b[2]))
         s = self.params.noise_std_gauss
         z = self._noise.take(3)
-        return MagSample(time_s, (b[0] + s * z[0], b[1] + s * z[1], b[2] + s * z[2]))
+        return MagReading(time_s, (b[0] + s * z[0], b[1] + s * z[1], b[2] + s * z[2]))
 
 
 # Barometer ---------------------------------------------------------------------------
@@ -473,7 +473,7 @@ class BaroParams:
 
 
 @dataclass(frozen=True, slots=True)
-class BaroSample:
+class BaroReading:
     """One barometer reading.
 
     Attributes
@@ -514,7 +514,7 @@ class Barometer:
     def reset(self) -> None:
         """Nothing to forget (the model is memoryless); present for the block interface."""
 
-    def sample(self, time_s: float, altitude_m: float) -> BaroSample:
+    def sample(self, time_s: float, altitude_m: float) -> BaroReading:
         """Measure at ``altitude_m`` [m] above the home point (up positive, = -NED down)."""
         time_s = _finite("time_s", time_s)
         altitude_m = _finite("altitude_m", altitude_m)
@@ -522,7 +522,7 @@ class Barometer:
         if not self.noise_free:
             p_hpa += self.params.noise_std_hpa * self._noise.take(1)[0]
         temp = self._home_temp_degc - ISA_LAPSE_RATE_K_M * altitude_m
-        return BaroSample(time_s, p_hpa, isa_altitude_m(p_hpa), temp)
+        return BaroReading(time_s, p_hpa, isa_altitude_m(p_hpa), temp)
 
 
 # GPS ---------------------------------------------------------------------------------
@@ -566,7 +566,7 @@ class GpsParams:
 
 
 @dataclass(frozen=True, slots=True)
-class GpsSample:
+class GpsReading:
     """One GNSS fix.
 
     Attributes
@@ -615,7 +615,7 @@ class Gps:
     """GNSS receiver: rate-gated, delayed, noisy fixes of the true NED state.
 
     Call `update` every physics step (or at least at the GPS rate); it buffers the truth
-    and returns a `GpsSample` when one is due, else None. The fix carries the latest
+    and returns a `GpsReading` when one is due, else None. The fix carries the latest
     buffered state at or before ``time_s - delay_s`` (zero-order hold on the caller's
     step grid), so the delay resolution is the caller's step. No fix is output until
     ``delay_s`` of history exists. Position noise is added in NED, then projected to
@@ -656,7 +656,7 @@ class Gps:
 
     def update(
         self, time_s: float, pos_ned_m: Sequence[float], vel_ned_m_s: Sequence[float]
-    ) -> GpsSample | None:
+    ) -> GpsReading | None:
         """Buffer the true state at ``time_s`` [s]; return a fix if one is due.
 
         Parameters
@@ -688,5 +688,5 @@ class Gps:
             vn, ve, vd = vn + su * z[3], ve + su * z[4], vd + su * z[5]
         lat, lon, alt = self._proj.to_geodetic(n, e, d)
         p = self.params
-        return GpsSample(time_s, t_valid, lat, lon, alt, (vn, ve, vd), self._eph, self._epv,
+        return GpsReading(time_s, t_valid, lat, lon, alt, (vn, ve, vd), self._eph, self._epv,
                          p.fix_type, p.satellites_visible)

@@ -10,7 +10,7 @@ import pytest
 
 from gcs.fly import CLOCK_STALLED_S, VEHICLE_SILENT_S, Flight, FlyError
 from gcs.scenario_timing import TimingParams
-from gcs.state import VehicleState
+from gcs.state import TelemetryState
 from quadbase.scenario import load_scenario
 
 
@@ -30,7 +30,7 @@ class Rig:
     """A Flight over a link that only has a state: the test says what arrives when."""
 
     def __init__(self) -> None:
-        self.link = SimpleNamespace(target_system=1, state=VehicleState())
+        self.link = SimpleNamespace(target_system=1, state=TelemetryState())
         self.flight = Flight(self.link, load_scenario("hover"), TimingParams(), progress=None)
         self.boot_ms = 10_000
 

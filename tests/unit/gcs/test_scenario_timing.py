@@ -15,7 +15,7 @@ from gcs.scenario_timing import (
     TimingParams,
     vehicle_mode_name,
 )
-from gcs.sticks import Sticks
+from gcs.sticks import StickPositions
 from gcs.tlog import _euler_deg
 from quadbase.scenario import load_scenario, parse_scenario
 
@@ -169,7 +169,7 @@ def test_stick_scenarios_send_sticks_at_the_stick_rate():
     ticks = _run(sched, np.round(np.arange(0.0, 2.0, 0.01), 10))
     sent = [(t, tick.sticks) for t, tick in ticks if tick.sticks is not None]
     assert len(sent) == pytest.approx(40, abs=2)
-    assert all(isinstance(s, Sticks) for _, s in sent)
+    assert all(isinstance(s, StickPositions) for _, s in sent)
     assert [s.roll for t, s in sent if 1.0 <= t < 2.0] == [0.3] * len(
         [t for t, _ in sent if 1.0 <= t < 2.0])
     assert max(np.diff([t for t, _ in sent])) <= 0.05 + 1e-9

@@ -11,7 +11,7 @@ from firmware_py.gcs_link import GcsLink
 from gcs.sticks import (
     KeyAction,
     StickError,
-    Sticks,
+    StickPositions,
     apply_expo,
     apply_key,
     decode_keys,
@@ -38,12 +38,12 @@ def test_stick_limits_are_inclusive_and_strings_parse():
 
 
 def test_manual_control_scales_pitch_roll_throttle_yaw_to_x_y_z_r():
-    assert manual_control_axes(Sticks(throttle=0.5, roll=0.25, pitch=-0.3, yaw=1.0)) == (
+    assert manual_control_axes(StickPositions(throttle=0.5, roll=0.25, pitch=-0.3, yaw=1.0)) == (
         -300, 250, 500, 1000)
 
 
 def test_rc_override_is_aetr_with_pitch_reversed_and_the_rest_ignored():
-    ch = rc_override_channels(Sticks(throttle=0.25, roll=0.5, pitch=0.5, yaw=-1.0))
+    ch = rc_override_channels(StickPositions(throttle=0.25, roll=0.5, pitch=0.5, yaw=-1.0))
     assert ch[:4] == (1750, 1250, 1250, 1000)
     assert len(ch) == 18 and set(ch[4:]) == {65535}
 
@@ -59,9 +59,9 @@ def fc_link():
 
 
 @pytest.mark.parametrize("sticks", [
-    Sticks(throttle=0.7, roll=0.4, pitch=-0.6, yaw=0.2),
-    Sticks(throttle=0.0, roll=-1.0, pitch=1.0, yaw=-1.0),
-    Sticks(throttle=1.0, roll=1.0, pitch=-1.0, yaw=1.0),
+    StickPositions(throttle=0.7, roll=0.4, pitch=-0.6, yaw=0.2),
+    StickPositions(throttle=0.0, roll=-1.0, pitch=1.0, yaw=-1.0),
+    StickPositions(throttle=1.0, roll=1.0, pitch=-1.0, yaw=1.0),
 ])
 @pytest.mark.parametrize("encoding", ["MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"])
 def test_the_flight_controller_decodes_the_encoding_to_the_same_sticks(fc_link, sticks,
@@ -84,14 +84,14 @@ def test_expo_keeps_the_end_points_and_flattens_the_centre():
     assert apply_expo(0.5, 0.0) == 0.5
     assert 0.0 < apply_expo(0.2, 0.5) < 0.2
     assert apply_expo(-0.2, 0.5) == -apply_expo(0.2, 0.5)
-    s = shaped(Sticks(throttle=0.3, roll=0.2), 0.5)
+    s = shaped(StickPositions(throttle=0.3, roll=0.2), 0.5)
     assert s.throttle == 0.3 and s.roll < 0.2
     with pytest.raises(StickError, match="expo"):
         apply_expo(0.5, 1.5)
 
 
 def test_keys_step_the_sticks_within_their_limits():
-    s = Sticks()
+    s = StickPositions()
     for _ in range(30):
         s, action = apply_key(s, "w")
         assert action is None
@@ -111,16 +111,16 @@ def test_keys_step_the_sticks_within_their_limits():
 
 
 def test_repeated_presses_return_exactly_to_centre():
-    s = Sticks()
+    s = StickPositions()
     for key in ("d", "d", "d", "a", "a", "a"):
         s, _ = apply_key(s, key)
     assert s.yaw == 0.0
 
 
 def test_space_centres_roll_pitch_yaw_but_not_throttle_and_h_sets_mid_throttle():
-    s = Sticks(throttle=0.8, roll=0.5, pitch=-0.4, yaw=0.3)
+    s = StickPositions(throttle=0.8, roll=0.5, pitch=-0.4, yaw=0.3)
     s, _ = apply_key(s, " ")
-    assert s == Sticks(throttle=0.8)
+    assert s == StickPositions(throttle=0.8)
     s, _ = apply_key(s, "h")
     assert s.throttle == 0.5
 
@@ -130,7 +130,7 @@ def test_space_centres_roll_pitch_yaw_but_not_throttle_and_h_sets_mid_throttle()
     ("Q", KeyAction("quit")), ("esc", KeyAction("quit")), ("ctrl-c", KeyAction("quit")),
 ])
 def test_action_keys_leave_the_sticks_alone(key, action):
-    s = Sticks(throttle=0.4, roll=0.1)
+    s = StickPositions(throttle=0.4, roll=0.1)
     assert apply_key(s, key) == (s, action)
 
 
@@ -139,11 +139,11 @@ def test_action_keys_leave_the_sticks_alone(key, action):
     (None, "ALT_HOLD"),
 ])
 def test_m_toggles_between_the_manual_modes(mode, target):
-    assert apply_key(Sticks(), "m", mode)[1] == KeyAction("mode", target)
+    assert apply_key(StickPositions(), "m", mode)[1] == KeyAction("mode", target)
 
 
 def test_unknown_keys_change_nothing():
-    s = Sticks(throttle=0.3)
+    s = StickPositions(throttle=0.3)
     assert apply_key(s, "z") == (s, None)
     assert apply_key(s, "f5") == (s, None)
 

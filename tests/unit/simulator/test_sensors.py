@@ -12,7 +12,7 @@ from simulator.sensors import (
     BaroParams,
     Gps,
     GpsParams,
-    GpsSample,
+    GpsReading,
     Imu,
     ImuParams,
     Magnetometer,
@@ -356,7 +356,7 @@ def run_gps(gps, duration_s, dt_s, pos=lambda t: (0.0, 0.0, 0.0), vel=lambda t: 
     return fixes
 
 
-def fix_ned(fix: GpsSample, p: GpsParams):
+def fix_ned(fix: GpsReading, p: GpsParams):
     return geodetic_to_ned(p.home_lat_deg, p.home_lon_deg, p.home_alt_amsl_m,
                            fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)
 
