@@ -1,21 +1,9 @@
-"""The plant's readings as HIL message records (:mod:`quadbase.hil_messages`; PX4 units).
+"""The plant's readings as HIL message records (:mod:`quadbase.hil_messages`, which
+gives every field's unit; PX4 units).
 
-Pure data conversion, no pymavlink: the in-process runner hands these records straight
-to the flight controller (which reads them by attribute, as it reads a pymavlink
-message), and the plant process packs the same fields into MAVLink.
-
-HIL_SENSOR: accelerations m/s^2 (body FRD specific force), gyro rad/s, magnetometer
-gauss, abs_pressure hPa, pressure_alt m, temperature degC, ``fields_updated`` bits
-0-2 accel, 3-5 gyro, 6-8 mag, 9 abs_pressure, 10 diff_pressure, 11 pressure_alt,
-12 temperature (as PX4's simulator bridge reads them).
-HIL_GPS: lat/lon degE7, alt mm AMSL, eph/epv cm, vel cm/s, vn/ve/vd cm/s, cog cdeg.
-HIL_STATE_QUATERNION (ground truth): attitude quaternion (w, x, y, z) NED from FRD, body
-rates rad/s, lat/lon degE7, alt mm AMSL, vx/vy/vz cm/s NED, ind/true airspeed cm/s,
-xacc/yacc/zacc mG (body FRD specific force: what an ideal accelerometer reads, so
--1000 mG on zacc at rest, as HIL_SENSOR's accelerometer in MAVLink's unit).
-BATTERY_STATUS: cell voltages mV (UINT16_MAX: no such cell), current_battery cA,
-current_consumed mAh, energy_consumed hJ, battery_remaining %, temperature cdegC
-(INT16_MAX: unknown).
+Pure data conversion, no pymavlink: from the sensor suite's readings, the true state
+and the battery to HIL_SENSOR, HIL_GPS, HIL_STATE_QUATERNION and BATTERY_STATUS fields,
+rounded and clamped to the wire's integer types where the message has them.
 """
 
 from __future__ import annotations

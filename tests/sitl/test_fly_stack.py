@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.airframes import CUSTOM_AIRFRAME_TOML
 from pymavlink import mavutil
 
 from firmware_py.onboard import read_log_csv
@@ -220,29 +221,12 @@ def test_the_plant_process_applies_every_fault_event_of_a_stack_flight(fault_run
     assert "not applied" not in (folder / "stack" / stack_runner.STACK_LOG).read_text()
 
 
-CUSTOM_AIRFRAME = """
-name = "custom"
-mass_kg = 1.2
-inertia_kg_m2 = [0.012, 0.013, 0.021]
-frame = "x"
-arm_length_m = 0.2
-thrust_coeff_n_s2 = 8e-6
-torque_coeff_n_m_s2 = 1.3e-7
-rotor_inertia_kg_m2 = 3e-5
-rotor_radius_m = 0.11
-motor_time_constant_s = 0.03
-rotor_speed_min_rad_s = 0.0
-rotor_speed_max_rad_s = 1000.0
-drag_linear_n_s_m = [0.2, 0.2, 0.3]
-"""
-
-
 def test_a_custom_airframe_file_flies_through_the_stack_as_in_process(tmp_path):
     """The FC process never reads the plant's airframe file: quadsitl hands it the
     vehicle configuration a user would enter (``--vehicle``), the same one the
     in-process runner uses, so the two runs agree bit for bit."""
     airframe = tmp_path / "custom.toml"
-    airframe.write_text(CUSTOM_AIRFRAME)
+    airframe.write_text(CUSTOM_AIRFRAME_TOML)
     runs = {}
     for mode in ("stack", "in-process"):
         out = tmp_path / mode
