@@ -31,7 +31,7 @@ IN_PROGRESS; when the simulator answers, what it did goes to every ground statio
 STATUSTEXT, "Fault injected: ..." (INFO) or "Fault refused: ..." (WARNING), and its
 result to the ground station that asked as the final COMMAND_ACK (FAILED, "Fault
 injection failed: ...", when it does not answer within 1 s). The scenario's fault
-events (``--scenario``) use the same forwarder (see `firmware_py.onboard`).
+events (``--scenario``) use the same forwarder (see `firmware_py.onboard_scenario`).
 
 MAVLink 2 signing (`quadbase.signing`): with a key (``--signing-key-file FILE``, a
 file whose first line is a passphrase or 64 hex digits, or else the environment variable
@@ -43,7 +43,7 @@ is SHA-256 of it, as MAVProxy's ``signing key PASSPHRASE``. The start line says 
 signing is on.
 
 With ``--scenario`` it flies a scenario on board, on sensor time (warm-up, take-off for
-a hovering start, the scenario's set-points and events; see `firmware_py.onboard`), and
+a hovering start, the scenario's set-points and events; see `firmware_py.onboard_scenario`), and
 exits when it ends; ``--log-csv`` records truth (the simulator's HIL_STATE_QUATERNION),
 estimate, set-points and ESC commands per sample.
 

@@ -85,11 +85,12 @@ def signing_from_args(args):
 
 
 def onboard_from_args(args, fc, forward):
-    """The ``--scenario`` flown on board (`firmware_py.onboard.Onboard`), or None."""
-    from firmware_py.onboard import Onboard
+    """The ``--scenario`` flown on board (`firmware_py.onboard_scenario.OnboardScenario`),
+    or None."""
+    from firmware_py.onboard_scenario import OnboardScenario
 
     try:
-        return Onboard.from_args(args, fc, forward=forward)
+        return OnboardScenario.from_args(args, fc, forward=forward)
     except ValueError as exc:
         raise SystemExit(f"quad-fc: error: {exc}") from None
 

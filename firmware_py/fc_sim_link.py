@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from firmware_py.gcs_link import GcsLink
     from firmware_py.hil_link import HilLink
     from firmware_py.loop import FlightController
-    from firmware_py.onboard import Onboard
+    from firmware_py.onboard_scenario import OnboardScenario
 
 log = logging.getLogger("quad-fc")
 
@@ -100,7 +100,7 @@ class SimLinkSide:
     hil_sock: socket.socket
     fc: FlightController
     links: dict[str, GcsLink]
-    onboard: Onboard | None
+    onboard: OnboardScenario | None
 
     def _init_sim_side(self, sim_addr: tuple[str, int], timeout_s: float,
                        cut_s: float) -> None:

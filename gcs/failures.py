@@ -30,7 +30,7 @@ which this flight controller checks, forwards and answers as it does 420
 (:func:`gust_command`, :func:`clear_command`).
 
 A scenario's ``fault`` events (``quad-gcs fly``) become the command the flight
-controller's own scenario driver sends its simulator (`firmware_py.onboard`):
+controller's own scenario driver sends its simulator (`firmware_py.onboard_scenario`):
 MAV_CMD_INJECT_FAILURE with the magnitudes of the event where MAVLink has a failure
 unit, else the extension (a gust; clearing every fault or the gust) with the same
 parameters (:func:`fault_event_command`).

@@ -12,7 +12,7 @@ operating system in one write of whole records. What that buys:
   (the operating system has the bytes once a write returns, whatever becomes of the
   process). Should a write still be cut (a full disk), the readers skip a torn last
   record: pymavlink's ``mavutil``/``mavlogdump.py`` and :mod:`gcs.plot` stop cleanly
-  before it, :func:`firmware_py.onboard.read_log_csv` drops an unfinished last row.
+  before it, :func:`firmware_py.onboard_scenario.read_log_csv` drops an unfinished last row.
 - The machine loses power: not covered (no ``fsync``; a run's data is worth less than
   the lockstep loop's time).
 

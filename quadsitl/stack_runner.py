@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from firmware_py.onboard import read_log_csv
+from firmware_py.onboard_scenario import read_log_csv
 from firmware_py.scenario_driver import procedure_samples
 from quadbase.recording import FLUSH_INTERVAL_S
 from quadbase.scenario import Scenario, load_scenario, shipped_scenarios

@@ -29,7 +29,7 @@ import pytest
 from helpers.airframes import CUSTOM_AIRFRAME_TOML
 from pymavlink import mavutil
 
-from firmware_py.onboard import read_log_csv
+from firmware_py.onboard_scenario import read_log_csv
 from firmware_py.scenario_driver import procedure_samples
 from quadbase.metrics import run_metrics
 from quadbase.scenario import load_scenario

@@ -36,7 +36,7 @@ import pytest
 from helpers.waiting import wait_until
 from pymavlink import mavutil
 
-from firmware_py.onboard import read_log_csv
+from firmware_py.onboard_scenario import read_log_csv
 from firmware_py.scenario_driver import ProcedureParams
 from gcs.fly import CLOCK_STALLED_S, VEHICLE_SILENT_S
 from quadbase.plots import read_timeseries_csv

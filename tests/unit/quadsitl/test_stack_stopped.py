@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from firmware_py.flight_log import COLUMNS
-from firmware_py.onboard import write_log_csv
+from firmware_py.onboard_scenario import write_log_csv
 from quadbase.scenario import load_scenario
 from quadsitl import stack_runner
 

@@ -1,4 +1,4 @@
-"""firmware_py.onboard's flight log CSV: streamed in batches at most one flush interval
+"""firmware_py.onboard_scenario's flight log CSV: streamed in batches at most one flush interval
 apart, the same bytes as the whole-file writer, read back without a torn last row."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import pytest
 
 from firmware_py.flight_log import COLUMNS
 from firmware_py.loop import FlightController
-from firmware_py.onboard import Onboard, read_log_csv, write_log_csv
+from firmware_py.onboard_scenario import OnboardScenario, read_log_csv, write_log_csv
 from quadbase.hil_messages import HilSensor
 from quadbase.recording import FLUSH_INTERVAL_S
 from quadsitl.runner import vehicle_config_for
@@ -38,7 +38,7 @@ class Rig:
     def __init__(self, path) -> None:
         self.fc = FlightController(vehicle_config_for(PRESETS["report"]))
         self.clock = Clock()
-        self.onboard = Onboard(self.fc, log_csv=path, clock=self.clock)
+        self.onboard = OnboardScenario(self.fc, log_csv=path, clock=self.clock)
         self.t_us = 1_000_000
 
     def step(self) -> None:
@@ -98,4 +98,4 @@ def test_a_torn_last_row_is_left_out_and_a_missing_header_is_an_error(tmp_path):
 def test_an_unwritable_log_path_is_refused_at_start(tmp_path):
     fc = FlightController(vehicle_config_for(PRESETS["report"]))
     with pytest.raises(ValueError, match="--log-csv .*cannot write"):
-        Onboard(fc, log_csv=tmp_path / "missing" / "log.csv")
+        OnboardScenario(fc, log_csv=tmp_path / "missing" / "log.csv")

@@ -59,7 +59,7 @@ from quadbase.recording import FLUSH_INTERVAL_S, RecordFile
 from .flight_log import FlightLog
 from .scenario_driver import Phase, ProcedureParams, ScenarioDriver
 
-__all__ = ["GROUND_TRUTH_ID", "Onboard", "read_log_csv",
+__all__ = ["GROUND_TRUTH_ID", "OnboardScenario", "read_log_csv",
            "write_log_csv"]
 
 log = logging.getLogger("quad-fc")
@@ -80,8 +80,8 @@ def write_log_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
 
 def read_log_csv(path: Path) -> dict[str, np.ndarray]:
     """The columns of a CSV written by :func:`write_log_csv` or streamed by
-    :class:`Onboard` (bit-exact); a last row without its newline (a writer killed in the
-    middle of it) is left out.
+    :class:`OnboardScenario` (bit-exact); a last row without its newline (a writer killed
+    in the middle of it) is left out.
 
     Raises
     ------
@@ -102,7 +102,7 @@ def read_log_csv(path: Path) -> dict[str, np.ndarray]:
     return {n: table[:, k].copy() for k, n in enumerate(names)}
 
 
-class Onboard:
+class OnboardScenario:
     """Scenario and log of one FC process.
 
     Parameters
@@ -167,7 +167,7 @@ class Onboard:
 
     @classmethod
     def from_args(cls, args: Any, fc: Any,
-                  forward: Callable[..., None] | None = None) -> Onboard | None:
+                  forward: Callable[..., None] | None = None) -> OnboardScenario | None:
         """From the process's options (``--scenario``, ``--log-csv``, ...); None if unused."""
         if args.scenario is None and args.log_csv is None:
             return None
