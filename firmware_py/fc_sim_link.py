@@ -14,7 +14,6 @@ from __future__ import annotations
 import logging
 import math
 import socket
-import struct
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -81,12 +80,6 @@ class PlantWatch:
             self.cut = True
             return "cut"
         return None
-
-    def silent_s(self, now_s: float) -> float:
-        """How long since the latest sample [s] (0 before the first)."""
-        return 0.0 if self.last_s is None else now_s - self.last_s
-
-
 
 
 class SimLinkSide:
@@ -263,9 +256,9 @@ class SimLinkSide:
         simulator's COMMAND_ACK result with its STATUSTEXT ("Fault injected: ..." or
         "Fault refused: ..."), or FAILED if it does not answer in time; the link sends
         the final COMMAND_ACK to the ground station that asked."""
-        from quadbase.fault_wire import Unsupported, fault_command_faults
+        from quadbase.fault_wire import Unsupported, fault_command_faults, float32_params
 
-        p = _float32(params)
+        p = float32_params(params)
         faults = fault_command_faults(command, p, len(self.fc.output.commands))
         if isinstance(faults, Unsupported):
             log.warning("fault command %d refused: %s", command, faults.reason)
@@ -308,12 +301,3 @@ def _text(msg) -> str:
     if isinstance(t, (bytes, bytearray)):
         t = t.decode("utf-8", "replace")
     return str(t).rstrip("\0")
-
-
-
-
-def _float32(values) -> tuple[float, ...]:
-    """``values`` as COMMAND_LONG's float32 params carry them."""
-    return struct.unpack(f"<{len(values)}f", struct.pack(f"<{len(values)}f", *values))
-
-

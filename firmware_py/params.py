@@ -746,16 +746,7 @@ class ParamTable:
         self._dirty.add(s.block)
         return True, ""
 
-    def reset_to_defaults(self) -> None:
-        for name, value in self._defaults.items():
-            self.set(name, value)
-
     # Flight controller -------------------------------------------------------------
-    @property
-    def changed_blocks(self) -> frozenset[str]:
-        """Blocks changed by :meth:`set` since the last :meth:`apply_to`."""
-        return frozenset(self._dirty)
-
     def apply_to(self, fc: Any) -> tuple[str, ...]:
         """Push the changed blocks into a flight controller; return their keys.
 

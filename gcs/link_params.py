@@ -33,10 +33,7 @@ PARAM_RETRY_S = 1.0
 """Wait for a PARAM_VALUE before asking again [s]."""
 REFUSAL_WAIT_S = 0.3
 """How long to wait after a wrong echo for the STATUSTEXT that explains it [s]."""
-_TYPE_NAMES = {M.MAV_PARAM_TYPE_UINT8: "UINT8", M.MAV_PARAM_TYPE_INT8: "INT8",
-               M.MAV_PARAM_TYPE_UINT16: "UINT16", M.MAV_PARAM_TYPE_INT16: "INT16",
-               M.MAV_PARAM_TYPE_UINT32: "UINT32", M.MAV_PARAM_TYPE_INT32: "INT32",
-               M.MAV_PARAM_TYPE_REAL32: "REAL32"}
+
 
 
 class ParamError(RuntimeError):
@@ -53,11 +50,6 @@ class ParamValue:
     param_type: int
     index: int
     count: int
-
-    @property
-    def type_name(self) -> str:
-        """``"REAL32"``, ``"INT32"``, ..."""
-        return _TYPE_NAMES.get(self.param_type, str(self.param_type))
 
     def __str__(self) -> str:
         return f"{self.name} = {format_value(self.value)}"

@@ -76,8 +76,6 @@ MIN_SETPOINT_RATE_HZ = 1.0
 """Slowest set-point rate [Hz]: three targets per :data:`GUIDED_TIMEOUT_S`, so one lost
 datagram or a busy moment does not level the vehicle."""
 
-SENT_ACTIONS = ("arm", "disarm", "takeoff", "land", "mode")
-
 
 def vehicle_mode_name(name: str) -> str:
     """The vehicle's name of a scenario mode name (``"althold"`` -> ``"ALT_HOLD"``).

@@ -170,7 +170,6 @@ _AXIS_KEYS = {  # key -> (stick, step)
 }
 _ACTION_KEYS = {"1": "arm", "0": "disarm", "q": "quit", "esc": "quit", "ctrl-c": "quit",
                 "m": "toggle-mode"}
-MANUAL_MODES = ("STABILIZE", "ALT_HOLD")
 
 
 @dataclass(frozen=True)

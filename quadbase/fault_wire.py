@@ -264,8 +264,11 @@ _F32_7 = struct.Struct("<7f")
 
 
 def float32_params(params: Sequence[float]) -> tuple[float, ...]:
-    """param1..7 as COMMAND_LONG carries them (float32)."""
-    return _F32_7.unpack(_F32_7.pack(*params))
+    """Command parameters (param1..7) as COMMAND_LONG carries them (float32)."""
+    if len(params) == 7:
+        return _F32_7.unpack(_F32_7.pack(*params))
+    f32 = struct.Struct(f"<{len(params)}f")
+    return f32.unpack(f32.pack(*params))
 
 
 def fault_extension_params(fault: Fault) -> tuple[float, ...]:

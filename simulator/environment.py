@@ -388,11 +388,6 @@ class Wind:
         """Air velocity NED [m/s] returned by the last `update` (the mean before any)."""
         return self._wind
 
-    @property
-    def turbulence_ned_m_s(self) -> tuple[float, float, float]:
-        """Dryden part of the last `update` NED [m/s]."""
-        return self._turb
-
     def add_gust(
         self, velocity_ned_m_s, duration_s: float = math.inf, shape: GustShape = "step"
     ) -> None:
