@@ -25,14 +25,19 @@ runs each with its own defaults instead):
   of the 26 s trajectory, one run per figure, no per-stage split.
 - ``stack.py --step hover --realtime-s 5 --repeat 1``: one lockstep ``hover`` (the
   step scenario is the same one, so it is flown once) and a 5 s real-time run (whose
-  pacing figures are not compared: a paced run's speed is the wall clock's).
+  pacing figures are not compared: a paced run's speed is the wall clock's; with 2 s the
+  run can end before a loaded machine has started the plant and FC processes).
 
 Figures: ``us`` costs (lower is better) and ``x`` real-time factors (higher is
-better). "Within" means no more than the tolerance worse: a cost ratio head/base at
-most ``1 + tolerance``, a real-time factor ratio at least ``1 - tolerance``; a figure
-better by more than the tolerance is reported as ``yes (faster)``. Exit status: 0 if
-every figure is within, 1 if one is not, 2 on an error (a benchmark failed, a figure
-was not found in its output, a module came from another tree, a git command failed).
+better), as each benchmark prints them, and, per benchmark, the CPU time (user + system)
+of the run's processes [s] (the benchmark and, for the stack, its plant and FC), which
+waiting for a CPU on a loaded machine does not inflate the way it does wall-clock figures
+(other jobs still slow it through the shared caches). "Within" means no more than the
+tolerance worse: a cost ratio head/base at most ``1 + tolerance``, a real-time factor
+ratio at least ``1 - tolerance``; a figure better by more than the tolerance is reported
+as ``yes (faster)``. Exit status: 0 if every figure is within, 1 if one is not, 2 on an
+error (a benchmark failed, a figure was not found in its output, a module came from
+another tree, a git command failed).
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import shutil
 import signal
 import statistics
@@ -94,8 +100,8 @@ class Reading:
     value : float
         The figure, in ``unit``.
     unit : str
-        ``"us"`` (a cost in microseconds: lower is better) or ``"x"`` (a real-time
-        factor: higher is better).
+        ``"us"`` or ``"s"`` (a cost in microseconds or seconds: lower is better) or
+        ``"x"`` (a real-time factor: higher is better).
     """
 
     value: float
@@ -266,6 +272,16 @@ def check_modules(record_dir: Path, tree: Path, script: str) -> tuple[str, int]:
     return first, len(records)
 
 
+CPU_FIGURE = "CPU time of the run (its processes)"
+
+
+def _children_cpu_s() -> float:
+    """User + system CPU time [s] of this process's terminated, waited-for children
+    (and theirs)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def run_bench(bench: Bench, tree: Path, args: tuple[str, ...], timeout_s: float,
               label: str) -> dict[str, Reading]:
     """Run one benchmark in ``tree`` (its own code only, checked); its figures."""
@@ -273,13 +289,13 @@ def run_bench(bench: Bench, tree: Path, args: tuple[str, ...], timeout_s: float,
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join([str(tree), str(tree.parent / "hook")])
         env[RECORD_ENV] = records
-        t0 = time.monotonic()
+        t0, cpu0_s = time.monotonic(), _children_cpu_s()
         try:
             proc = _run([sys.executable, bench.script, *args], tree, env, timeout_s)
         except subprocess.TimeoutExpired:
             raise CompareError(f"{label}: {bench.script} took more than {timeout_s:g} s"
                                ) from None
-        wall_s = time.monotonic() - t0
+        wall_s, cpu_s = time.monotonic() - t0, _children_cpu_s() - cpu0_s
         if proc.returncode != 0:
             tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-15:])
             raise CompareError(f"{label}: {bench.script} exited with {proc.returncode}; "
@@ -289,7 +305,8 @@ def run_bench(bench: Bench, tree: Path, args: tuple[str, ...], timeout_s: float,
         readings = bench.parse(proc.stdout)
     except CompareError as exc:
         raise CompareError(f"{label}: {exc}; its output was:\n{proc.stdout}") from None
-    print(f"  {label:28s} {wall_s:6.1f} s  code from {source} "
+    readings[CPU_FIGURE] = Reading(cpu_s, "s")
+    print(f"  {label:20s} {wall_s:6.1f} s wall, {cpu_s:5.1f} s CPU; code from {source} "
           f"({n_procs} process{'es' if n_procs > 1 else ''} checked)", flush=True)
     return readings
 
@@ -322,11 +339,12 @@ def measure(trees: list[Path], names: list[str], rounds: int, full: bool,
 
 
 def verdict(base: float, head: float, unit: str, tolerance: float) -> tuple[float, str, bool]:
-    """Ratio head/base, its verdict and whether it passes: a cost (``us``) may grow, a
-    real-time factor (``x``) shrink, by at most ``tolerance`` (a fraction)."""
+    """Ratio head/base, its verdict and whether it passes: a cost (``us``, ``s``) may
+    grow, a real-time factor (``x``) shrink, by at most ``tolerance`` (a fraction)."""
     ratio = head / base if base else float("inf")
-    worse = ratio > 1.0 + tolerance if unit == "us" else ratio < 1.0 - tolerance
-    better = ratio < 1.0 - tolerance if unit == "us" else ratio > 1.0 + tolerance
+    cost = unit != "x"
+    worse = ratio > 1.0 + tolerance if cost else ratio < 1.0 - tolerance
+    better = ratio < 1.0 - tolerance if cost else ratio > 1.0 + tolerance
     if worse:
         return ratio, "NO (slower)", False
     return ratio, "yes (faster)" if better else "yes", True
@@ -352,7 +370,7 @@ def report(samples: list[Samples], tolerance: float) -> bool:
             print(f"{name:12s} {figure:40s} {unit:4s} {statistics.median(b):11.2f} "
                   f"{min(b):8.2f}-{max(b):<8.2f} {statistics.median(h):11.2f} "
                   f"{min(h):8.2f}-{max(h):<8.2f} {ratio:9.3f}  {text}")
-    print(f"\nwithin {pct}: a cost (us) at most {1 + tolerance:g} x base, a real-time "
+    print(f"\nwithin {pct}: a cost (us, s) at most {1 + tolerance:g} x base, a real-time "
           f"factor (x) at least {1 - tolerance:g} x base; medians over the rounds")
     return ok
 
