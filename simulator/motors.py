@@ -12,6 +12,8 @@ order lag, solved exactly for a set-point held over a step:
 ``w(t) = w_set + (w0 - w_set) exp(-t / tau)``, so the speed is known in closed form at
 any time inside the step (the integrator uses that at its stage times). Rotors spin one
 way only: set-points are saturated to [w_min, w_max_eff] (0 when stopped).
+
+What the rotor speeds produce (thrust ``b w^2``, torques) is :mod:`simulator.rotors`.
 """
 
 from __future__ import annotations

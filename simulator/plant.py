@@ -6,6 +6,13 @@ step (set-points held), so the rotor speeds, thrusts and torques are evaluated a
 RK4 stage times t, t + h/2 and t + h in closed form and the whole step keeps fourth-order
 accuracy. ``Plant.advance(duration_s, ...)`` sub-steps at the configured physics rate.
 
+Rotor forces and torques (report Tables 4.1-4.3): the plain equations are
+:func:`simulator.rotors.rotor_wrench` (thrust ``b w^2``, reaction torque ``d w^2``, the
+roll and pitch moments from the rotor positions) and
+:func:`simulator.rotors.rotor_angular_momentum_n_m_s`; the step evaluates the same
+terms as polynomials of the motor lag (:meth:`Plant._rotor_polynomials`), and the tests
+check both against each other.
+
 Ground contact (report 5.3): the ground is the plane at altitude 0 (NED z = 0). A vehicle
 that reaches it stops there: no sinking, no sliding, no bounce; its attitude settles
 level on its legs (yaw kept) and it stays landed until its thrust lifts it off.
@@ -147,7 +154,8 @@ class Plant:
         b = airframe.thrust_coeff_n_s2
         d = airframe.torque_coeff_n_m_s2
         jr = airframe.rotor_inertia_kg_m2
-        # Per-rotor coefficients: roll and pitch torque per w^2, yaw per w^2, spin * Jr.
+        # Per-rotor coefficients: roll and pitch torque per w^2, yaw per w^2, spin * Jr
+        # (the terms of simulator.rotors.rotor_wrench, factored for _rotor_polynomials).
         self._rotor_coeffs = tuple(
             (-b * r.position_frd_m[1], b * r.position_frd_m[0], r.spin * d, r.spin * jr)
             for r in airframe.rotors
@@ -335,6 +343,10 @@ class Plant:
         With w_i(e) = ws_i + d_i e (d_i = w0_i - ws_i) every thrust and torque term is a
         quadratic in e and the gyroscopic momentum is linear, so one pass over the rotors
         gives the coefficients and each stage time costs a few multiplications.
+        :meth:`_terms_at` then gives thrust, roll, pitch and yaw torque and the rotors'
+        momentum: :func:`simulator.rotors.rotor_wrench` and
+        :func:`~simulator.rotors.rotor_angular_momentum_n_m_s` at the speeds w_i(e),
+        the yaw torque including the spin-up reaction Jr spin_i dw_i/dt.
         """
         a = [0.0] * 4  # sum of w_s^2 weighted by (1, cx, cy, cz)
         b = [0.0] * 4  # ... of 2 w_s d

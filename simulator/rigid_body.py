@@ -32,6 +32,8 @@ __all__ = ["RigidBody", "State"]
 State = tuple[float, ...]
 # Derivative(state, thrust_n, tau_x, tau_y, tau_z, h_rotor_z, wind_n, wind_e, wind_d)
 Derivative = Callable[..., State]
+# StageDerivative(state, k, c, thrust_n, ...): Derivative(state + c k, thrust_n, ...)
+StageDerivative = Callable[..., State]
 
 
 class RigidBody:
@@ -44,6 +46,21 @@ class RigidBody:
     drag_linear_n_s_m : 3 floats, linear drag per body axis on air-relative velocity.
     drag_quadratic_n_s2_m2 : 3 floats, quadratic drag per body axis.
     gravity_m_s2 : float
+    fast_path : bool
+        With a diagonal inertia and isotropic linear drag (no quadratic drag), use the
+        specialised :attr:`derivative` and :attr:`stage_derivative` (fewer operations,
+        same equations). False: always the general derivative, and no stage derivative
+        (to check the two against each other).
+
+    Attributes
+    ----------
+    derivative : callable
+        ``derivative(s, thrust_n, tau_x, tau_y, tau_z, h_rotor_z, wind_n, wind_e, wind_d)``
+        -> the state's time derivative; thrust [N] along -z body, torques [N m] and the
+        rotors' angular momentum [N m s] in body FRD, wind NED [m/s].
+    stage_derivative : callable or None
+        ``stage_derivative(s, k, c, ...)``: ``derivative(s + c k, ...)`` without building
+        the stage state (fast path only).
     """
 
     def __init__(
@@ -53,6 +70,7 @@ class RigidBody:
         drag_linear_n_s_m=(0.0, 0.0, 0.0),
         drag_quadratic_n_s2_m2=(0.0, 0.0, 0.0),
         gravity_m_s2: float = 9.80665,
+        fast_path: bool = True,
     ) -> None:
         import numpy as np
 
@@ -68,9 +86,9 @@ class RigidBody:
             self.drag_linear[0] == self.drag_linear[1] == self.drag_linear[2]
             and not any(self.drag_quadratic)
         )
-        if diagonal and isotropic_linear:
+        if fast_path and diagonal and isotropic_linear:
             self.derivative: Derivative = self._make_fast_derivative()
-            self.stage_derivative = self._make_fast_stage_derivative()
+            self.stage_derivative: StageDerivative | None = self._make_fast_stage_derivative()
         else:
             self.derivative = self._make_general_derivative()
             self.stage_derivative = None
@@ -114,7 +132,7 @@ class RigidBody:
 
         return derivative
 
-    def _make_fast_stage_derivative(self):
+    def _make_fast_stage_derivative(self) -> StageDerivative:
         """The fast derivative evaluated at ``s + c k`` (an RK4 stage state) without
         building that state: only velocity, attitude and rates enter the derivative."""
         m_inv = 1.0 / self.mass_kg

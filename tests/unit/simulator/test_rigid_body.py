@@ -11,6 +11,7 @@ import pytest
 from quadbase.rotations import quat_to_rotmat
 from simulator.airframe import PRESETS, Rotor
 from simulator.plant import Plant, PlantConfig
+from simulator.rigid_body import RigidBody
 
 G = 9.80665
 NO_BATTERY = PlantConfig(battery=False)
@@ -170,3 +171,93 @@ def test_rk4_error_drops_sixteen_fold_when_dt_halves():
     err_fine = np.abs(_final_state(1.0 / 500) - reference).max()
     ratio = err_coarse / err_fine
     assert 12.0 <= ratio <= 20.0, ratio
+
+
+# The specialised derivatives against the general one ----------------------------------
+
+
+def _random_unit_quaternion(rng: np.random.Generator) -> tuple[float, ...]:
+    q = rng.normal(size=4)
+    return tuple(float(v) for v in q / np.linalg.norm(q))
+
+
+def _random_evaluations(seed: int, n: int = 200):
+    """States and inputs over a wide range: fast tumbling, strong rotor momentum (the
+    gyroscopic terms), wind, any attitude."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        s = (
+            tuple(rng.uniform(-100.0, 100.0, 3))
+            + tuple(rng.uniform(-15.0, 15.0, 3))
+            + _random_unit_quaternion(rng)
+            + tuple(rng.uniform(-6.0, 6.0, 3))
+        )
+        thrust = rng.uniform(0.0, 30.0)
+        torques = tuple(rng.uniform(-0.5, 0.5, 3))
+        h_rotor = rng.uniform(-0.3, 0.3)
+        wind = tuple(rng.uniform(-8.0, 8.0, 3))
+        yield tuple(float(v) for v in s), (float(thrust), *map(float, torques),
+                                          float(h_rotor), *map(float, wind))
+
+
+def _assert_same_derivative(a, b):
+    scale = 1.0 + max(abs(v) for v in b)
+    assert a == pytest.approx(b, rel=1e-12, abs=1e-13 * scale)
+
+
+def _bodies(frame):
+    args = (frame.mass_kg, frame.inertia_kg_m2, frame.drag_linear_n_s_m,
+            frame.drag_quadratic_n_s2_m2, G)
+    return RigidBody(*args), RigidBody(*args, fast_path=False)
+
+
+@pytest.mark.parametrize("name", ["report", "report-plus", "iris"])
+def test_fast_derivative_agrees_with_the_general_one(name):
+    """Diagonal inertia, isotropic linear drag: the specialised derivative (drag without
+    a frame change) gives the general Newton-Euler derivative, gyroscopic terms
+    (omega x (I omega + h_r)) included."""
+    fast, general = _bodies(PRESETS[name])
+    assert fast.stage_derivative is not None and general.stage_derivative is None
+    for s, inputs in _random_evaluations(seed=len(name)):
+        _assert_same_derivative(fast.derivative(s, *inputs), general.derivative(s, *inputs))
+
+
+@pytest.mark.parametrize("name", ["report", "iris"])
+def test_fast_stage_derivative_is_the_derivative_at_the_stage_state(name):
+    """``stage_derivative(s, k, c)`` is ``derivative(s + c k)`` (an RK4 stage), for
+    any slope k (the stage quaternion need not be of unit norm)."""
+    fast, _ = _bodies(PRESETS[name])
+    assert fast.stage_derivative is not None
+    rng = np.random.default_rng(5)
+    for s, inputs in _random_evaluations(seed=11):
+        k = tuple(float(v) for v in rng.uniform(-2.0, 2.0, 13))
+        c = float(rng.uniform(0.0, 0.01))
+        stage = tuple(a + c * b for a, b in zip(s, k))
+        _assert_same_derivative(fast.stage_derivative(s, k, c, *inputs),
+                                fast.derivative(stage, *inputs))
+
+
+def test_general_derivative_is_newton_euler_for_a_full_inertia_tensor():
+    """Products of inertia and per-axis linear + quadratic drag: the general derivative
+    against the equations written with matrices: v_dot = R (f_b) / m + g,
+    I omega_dot = tau - omega x (I omega + h_r), q_dot = q * (0, omega) / 2."""
+    inertia = np.array([[0.012, 0.001, -0.0005], [0.001, 0.015, 0.0008],
+                        [-0.0005, 0.0008, 0.025]])
+    lin, quad, mass = np.array([0.2, 0.3, 0.4]), np.array([0.02, 0.03, 0.05]), 0.9
+    body = RigidBody(mass, inertia.tolist(), tuple(lin), tuple(quad), G)
+    assert body.stage_derivative is None  # the general path
+    for s, inputs in _random_evaluations(seed=3, n=50):
+        thrust, tx, ty, tz, h_r, *wind = inputs
+        q, omega = np.array(s[6:10]), np.array(s[10:13])
+        r = np.array(quat_to_rotmat(q))
+        v_body = r.T @ (np.array(s[3:6]) - np.array(wind))
+        f_body = -lin * v_body - quad * v_body * np.abs(v_body) - np.array([0, 0, thrust])
+        accel = r @ f_body / mass + np.array([0.0, 0.0, G])
+        h = inertia @ omega + np.array([0.0, 0.0, h_r])
+        omega_dot = np.linalg.solve(inertia, np.array([tx, ty, tz]) - np.cross(omega, h))
+        w, x, y, z = q
+        p, qq, rr = omega
+        q_dot = 0.5 * np.array([-x * p - y * qq - z * rr, w * p + y * rr - z * qq,
+                                w * qq + z * p - x * rr, w * rr + x * qq - y * p])
+        expected = (*s[3:6], *accel, *q_dot, *omega_dot)
+        _assert_same_derivative(body.derivative(s, *inputs), tuple(float(v) for v in expected))
