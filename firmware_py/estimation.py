@@ -420,6 +420,22 @@ class AttitudeFilter:
         ------
         ValueError
             If dt_s is not in (0, 1] or a vector is not 3 finite numbers.
+
+        Notes
+        -----
+        The complementary filter the report's chapter 7 asks for, in Mahony's form
+        (the gyro integrated, the other sensors feeding back correction rates), one
+        method per step:
+
+        1. :meth:`_predict`: ``q- = q * (1, (gyro - bias) dt / 2)``.
+        2. :meth:`_integrate_velocity`: the NE velocity from ``R(q-) f`` (GPS aiding).
+        3. Correction rates ``c`` [rad/s, body], summed:
+           :meth:`_accel_tilt_correction` (gravity direction, ``accel_gain_1_s``),
+           :meth:`_gps_tilt_correction` (GPS velocity innovation, ``gps_tilt_gain_1_s2``,
+           while aided), :meth:`_mag_yaw_correction` (heading about NED down,
+           ``mag_gain_1_s``).
+        4. :meth:`_apply_correction`: ``q = normalise(q- * (1, c dt / 2))``.
+        5. :meth:`_learn_bias`: ``bias -= bias_gain_1_s c dt`` (the integral term).
         """
         if not 0.0 < dt_s <= 1.0:
             raise ValueError(f"dt_s must be in (0, 1] s, got {dt_s!r}")
@@ -440,86 +456,163 @@ class AttitudeFilter:
             self._rates = (gx - self._bx, gy - self._by, gz - self._bz)
             self._accel_down = self.down_component((ax, ay, az))
             return
-        # Predict with the bias-corrected gyro, then correct at the sample's time.
-        rx, ry, rz = gx - self._bx, gy - self._by, gz - self._bz
-        self._rates = (rx, ry, rz)
-        h = 0.5 * dt_s
-        ox, oy, oz = rx * h, ry * h, rz * h
-        w, x, y, z = self._w, self._x, self._y, self._z
-        w, x, y, z = (w - x * ox - y * oy - z * oz, x + w * ox + y * oz - z * oy,
-                      y + w * oy + z * ox - x * oz, z + w * oz + x * oy - y * ox)
+        # Predict with the gyro; sum the correction rates c [rad/s, body] of the
+        # accelerometer, GPS velocity and magnetometer at the predicted attitude; rotate
+        # by c dt; learn the gyro bias from c (see Notes).
+        w, x, y, z = self._predict(dt_s, gx, gy, gz)
         # Rows of R(q): north and east axes, and gravity's direction ("down"), in body.
         nx, ny, nz = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)
         ex, ey, ez = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
         dx, dy, dz = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), w * w - x * x - y * y + z * z
         self._accel_down = dx * ax + dy * ay + dz * az
-        # NE velocity integral (gravity has no NE part) into the ring buffer, inlined.
+        since = self._integrate_velocity(
+            dt_s, nx * ax + ny * ay + nz * az, ex * ax + ey * ay + ez * az)
+        aided = self._aided
+        alpha = dt_s * self._inv_tau  # of the innovation low-pass filters
+        alpha = alpha if alpha < 1.0 else 1.0
+        cx, cy, cz = self._accel_tilt_correction(ax, ay, az, dx, dy, dz, aided, alpha)
+        if aided and since <= self._gps_hold:
+            gps_x, gps_y, gps_z = self._gps_tilt_correction(dt_s, nx, ny, nz, ex, ey, ez)
+            cx += gps_x
+            cy += gps_y
+            cz += gps_z
+        self._mag_elapsed_s += dt_s
+        if mag_frd_gauss is not None:
+            k = self._mag_yaw_correction(dt_s, alpha, mx, my, mz, nx, ny, nz, ex, ey, ez)
+            if k is not None:  # a rotation about the NED down axis only
+                cx, cy, cz = cx + k * dx, cy + k * dy, cz + k * dz
+        self._apply_correction(dt_s, w, x, y, z, cx, cy, cz)
+        self._learn_bias(dt_s, cx, cy, cz)
+        if not self._converged:
+            self._check_convergence(dt_s, cx, cy, cz, alpha)
+
+    def _predict(self, dt_s: float, gx: float, gy: float, gz: float) -> Quat:
+        """Gyro prediction: ``q- = q * (1, omega dt / 2)`` with ``omega = gyro - bias``.
+
+        The first-order step of ``q_dot = q * (0, omega) / 2`` (renormalised after the
+        correction, :meth:`_apply_correction`). Stores the bias-corrected rates.
+        """
+        rx, ry, rz = gx - self._bx, gy - self._by, gz - self._bz
+        self._rates = (rx, ry, rz)
+        h = 0.5 * dt_s
+        ox, oy, oz = rx * h, ry * h, rz * h
+        w, x, y, z = self._w, self._x, self._y, self._z
+        return (w - x * ox - y * oy - z * oz, x + w * ox + y * oz - z * oy,
+                y + w * oy + z * ox - x * oz, z + w * oz + x * oy - y * ox)
+
+    def _integrate_velocity(self, dt_s: float, accel_n_m_s2: float,
+                            accel_e_m_s2: float) -> float:
+        """Integrate the NE acceleration (``R(q) f``; gravity has no NE part) into the
+        velocity history, and drop GPS aiding after ``gps_timeout_s`` without a GPS
+        velocity. Returns the time since the last GPS velocity [s]."""
         t = self._time_s + dt_s
         self._time_s = t
         i = self._buf_i
         self._buf_t[i] = t
-        self._buf_n[i] = self._un = self._un + (nx * ax + ny * ay + nz * az) * dt_s
-        self._buf_e[i] = self._ue = self._ue + (ex * ax + ey * ay + ez * az) * dt_s
+        self._buf_n[i] = self._un = self._un + accel_n_m_s2 * dt_s
+        self._buf_e[i] = self._ue = self._ue + accel_e_m_s2 * dt_s
         i += 1
         self._buf_i = 0 if i == self._buf_len else i
         since = self._since_gps_s + dt_s
         self._since_gps_s = since
         if since > self._gps_timeout and self._vel_valid:
             self._vel_valid = self._aided = False  # GPS lost: back to the accelerometer
-        aided = self._aided
-        alpha = dt_s * self._inv_tau
-        alpha = alpha if alpha < 1.0 else 1.0
-        cx = cy = cz = 0.0
+        return since
+
+    def _accel_tilt_correction(self, ax: float, ay: float, az: float, dx: float, dy: float,
+                               dz: float, aided: bool, alpha: float) -> Vec3:
+        """Accelerometer tilt correction rate [rad/s, body]: ``k (u x d)``.
+
+        ``u = -a / |a|`` is the measured gravity direction and ``d`` the estimated one
+        (both body FRD); their cross product is the small rotation taking the estimate
+        towards the measurement, about a horizontal axis. ``k`` is ``accel_gain_1_s``
+        (times ``init_gain_scale`` before convergence), ``gps_accel_gain_1_s`` while
+        GPS-aided; zero when ``|a|`` is outside the gate. Low-passes the innovation
+        ``|u x d|^2`` (not while aided: the GPS sets it then).
+        """
         n2 = ax * ax + ay * ay + az * az
         k = self._k_acc_gps if aided else self._k_acc
-        if k > 0.0 and self._gate_lo_sq <= n2 <= self._gate_hi_sq:
-            kn = -1.0 / math.sqrt(n2)  # measured down = -a / |a|
-            ux, uy, uz = ax * kn, ay * kn, az * kn
-            vx, vy, vz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
-            if not aided:
-                self._acc_innov_sq += (vx * vx + vy * vy + vz * vz - self._acc_innov_sq) * alpha
-            cx, cy, cz = k * vx, k * vy, k * vz
-        if aided and since <= self._gps_hold:
-            # GPS tilt rates about NED north/east, rotated into body: R^T (rn, re, 0).
-            rn, re = self._rtn, self._rte
-            cx += rn * nx + re * ex
-            cy += rn * ny + re * ey
-            cz += rn * nz + re * ez
-            self._von += self._rvn * dt_s
-            self._voe += self._rve * dt_s
-        self._mag_elapsed_s += dt_s
-        if mag_frd_gauss is not None:
-            # Horizontal NED components of the field.
-            hx = nx * mx + ny * my + nz * mz
-            hy = ex * mx + ey * my + ez * mz
-            if hx * hx + hy * hy > 1e-12:
-                err = math.atan2(hy, hx) - self._declination
-                if err > math.pi:
-                    err -= _TWO_PI
-                elif err < -math.pi:
-                    err += _TWO_PI
-                self._mag_innov_sq += (err * err - self._mag_innov_sq) * alpha
-                span = self._mag_elapsed_s
-                span = span if span < self._mag_dt_max else self._mag_dt_max
-                # A rotation about the NED down axis only, covering the mag interval.
-                k = -self._k_mag * err * span / dt_s
-                cx, cy, cz = cx + k * dx, cy + k * dy, cz + k * dz
-            self._mag_elapsed_s = 0.0
+        if not (k > 0.0 and self._gate_lo_sq <= n2 <= self._gate_hi_sq):
+            return 0.0, 0.0, 0.0
+        kn = -1.0 / math.sqrt(n2)  # measured down = -a / |a|
+        ux, uy, uz = ax * kn, ay * kn, az * kn
+        vx, vy, vz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
+        if not aided:
+            self._acc_innov_sq += (vx * vx + vy * vy + vz * vz - self._acc_innov_sq) * alpha
+        return k * vx, k * vy, k * vz
+
+    def _gps_tilt_correction(self, dt_s: float, nx: float, ny: float, nz: float, ex: float,
+                             ey: float, ez: float) -> Vec3:
+        """GPS-velocity tilt correction rate [rad/s, body], held from the last GPS sample.
+
+        The rates ``k2 (e_e, -e_n) / F`` about NED north and east that
+        :meth:`update_velocity` set (``k2 = gps_tilt_gain_1_s2``, ``e`` the velocity
+        innovation, ``F`` the upward specific force), rotated into body:
+        ``R^T (r_n, r_e, 0)`` with the north and east rows ``n``, ``e`` of ``R``. Also
+        applies that sample's velocity correction ``k1 e`` (``k1 = gps_vel_gain_1_s``)
+        to the velocity estimate.
+        """
+        rn, re = self._rtn, self._rte
+        self._von += self._rvn * dt_s
+        self._voe += self._rve * dt_s
+        return rn * nx + re * ex, rn * ny + re * ey, rn * nz + re * ez
+
+    def _mag_yaw_correction(self, dt_s: float, alpha: float, mx: float, my: float,
+                            mz: float, nx: float, ny: float, nz: float, ex: float,
+                            ey: float, ez: float) -> float | None:
+        """Magnetometer heading correction: a rate [rad/s] about the NED down axis.
+
+        The field's horizontal NED components give the heading error ``err`` (measured
+        heading minus ``mag_declination_rad``, wrapped to [-pi, pi]); the rate is
+        ``-k err`` with ``k = mag_gain_1_s`` (times ``init_gain_scale`` before
+        convergence), scaled by the time since the previous mag sample over ``dt_s``
+        (at most ``mag_dt_max_s``) so the heading loop does not depend on the mag rate.
+        Being about the down axis it cannot tilt the estimate. None if the field has no
+        horizontal part. Low-passes the innovation ``err^2``.
+        """
+        hx = nx * mx + ny * my + nz * mz
+        hy = ex * mx + ey * my + ez * mz
+        span = self._mag_elapsed_s
+        self._mag_elapsed_s = 0.0
+        if not hx * hx + hy * hy > 1e-12:
+            return None
+        err = math.atan2(hy, hx) - self._declination
+        if err > math.pi:
+            err -= _TWO_PI
+        elif err < -math.pi:
+            err += _TWO_PI
+        self._mag_innov_sq += (err * err - self._mag_innov_sq) * alpha
+        span = span if span < self._mag_dt_max else self._mag_dt_max
+        return -self._k_mag * err * span / dt_s
+
+    def _apply_correction(self, dt_s: float, w: float, x: float, y: float, z: float,
+                          cx: float, cy: float, cz: float) -> None:
+        """Correction: ``q = q- * (1, c dt / 2)``, renormalised, with ``c`` the summed
+        correction rate [rad/s, body]."""
+        h = 0.5 * dt_s
         ox, oy, oz = cx * h, cy * h, cz * h
         w, x, y, z = (w - x * ox - y * oy - z * oz, x + w * ox + y * oz - z * oy,
                       y + w * oy + z * ox - x * oz, z + w * oz + x * oy - y * ox)
         k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
         self._w, self._x, self._y, self._z = w * k, x * k, y * k, z * k
-        if (self._learning and self._acc_innov_sq < self._learn_sq
+
+    def _learn_bias(self, dt_s: float, cx: float, cy: float, cz: float) -> None:
+        """Gyro-bias learning, the integral term: ``b -= kb c dt``, bounded.
+
+        ``kb = bias_gain_1_s`` (times ``init_gain_scale`` before convergence). Only
+        from ``bias_learn_delay_s`` after initialisation and while both low-passed
+        innovations are below ``bias_learn_innovation_rad`` (no wind-up during a large
+        error or a manoeuvre); each axis within ``gyro_bias_max_rad_s``.
+        """
+        if not (self._learning and self._acc_innov_sq < self._learn_sq
                 and self._mag_innov_sq < self._learn_sq):
-            k = self._k_bias * dt_s
-            lim = self._bias_max
-            bx, by, bz = self._bx - k * cx, self._by - k * cy, self._bz - k * cz
-            self._bx = lim if bx > lim else (-lim if bx < -lim else bx)
-            self._by = lim if by > lim else (-lim if by < -lim else by)
-            self._bz = lim if bz > lim else (-lim if bz < -lim else bz)
-        if not self._converged:
-            self._check_convergence(dt_s, cx, cy, cz, alpha)
+            return
+        k = self._k_bias * dt_s
+        lim = self._bias_max
+        bx, by, bz = self._bx - k * cx, self._by - k * cy, self._bz - k * cz
+        self._bx = lim if bx > lim else (-lim if bx < -lim else bx)
+        self._by = lim if by > lim else (-lim if by < -lim else by)
+        self._bz = lim if bz > lim else (-lim if bz < -lim else bz)
 
     def _integral_at(self, time_s: float) -> tuple[float, float] | None:
         """The NE velocity integral at filter time ``time_s`` (linear interpolation
