@@ -161,7 +161,6 @@ class Plant:
             for r in airframe.rotors
         )
         self._b = b
-        self._d = d
         area = math.pi * airframe.rotor_radius_m**2
         self._power_coeff = b**1.5 / (
             airframe.rotor_figure_of_merit * math.sqrt(2.0 * AIR_DENSITY_KG_M3 * area)
@@ -580,10 +579,6 @@ class Plant:
     def euler_rad(self) -> np.ndarray:
         """Roll, pitch, yaw [rad], each wrapped to [-pi, pi]."""
         return np.array(quat_to_euler(self._s[6:10]))
-
-    @property
-    def rotation_ned_from_frd(self) -> tuple[tuple[float, float, float], ...]:
-        return quat_to_rotmat(self._s[6:10])
 
     @property
     def body_rates_frd_rad_s(self) -> np.ndarray:
