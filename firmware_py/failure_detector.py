@@ -18,9 +18,18 @@ it watches the estimate, the set-points and the motor commands, never the plant:
     ``attitude_error_time_s``; or a yaw rate beyond ``max_yaw_rate_rad_s`` for
     ``yaw_rate_time_s`` (the spin a quad gets when it loses a rotor's reaction torque).
 ``IMPACT``
-    A specific force beyond ``impact_accel_m_s2`` (a crash's deceleration spike), or,
-    within ``near_ground_m`` of the ground (the altitude estimate's zero), a descent
-    faster than ``impact_descent_rate_m_s`` or a tilt beyond ``max_tilt_rad``.
+    A specific force beyond ``impact_accel_m_s2`` (a crash's deceleration spike) that
+    the vehicle's own rotors cannot be producing, or, within ``near_ground_m`` of the
+    ground (the altitude estimate's zero), a descent faster than
+    ``impact_descent_rate_m_s`` or a tilt beyond ``max_tilt_rad``. The rotors push
+    along body -z only, with at most ``max_thrust_accel_m_s2`` (full thrust over the
+    mass): a specific force f (body FRD) is split into the part they can give,
+    ``s = clamp(-f_z, 0, max_thrust_accel_m_s2)`` along -z, and the rest,
+    ``|(f_x, f_y, f_z + s)|``, which only a contact (or drag) can give. A spike counts
+    when that rest exceeds ``impact_thrust_margin_m_s2`` as well: a thrust-to-weight-4
+    airframe climbing at full thrust feels 4 g, which is no impact, while a vehicle
+    whose full thrust is below ``impact_accel_m_s2 - impact_thrust_margin_m_s2`` sees
+    every spike beyond ``impact_accel_m_s2`` counted, as without the split.
 
 Each detection latches (until :meth:`FailureDetector.reset`, e.g. on disarm) and says
 when its condition began and when it was confirmed, and what was seen. The detector
@@ -74,6 +83,8 @@ class FailureDetectorParams:
         doc="altitude estimate counted as ground")
     impact_descent_rate_m_s: float = _param(2.0, "m/s", lo=0.1, hi=50.0,
         doc="descent rate near the ground counted as an impact")
+    impact_thrust_margin_m_s2: float = _param(9.80665, "m/s^2", lo=0.0, hi=100.0,
+        doc="specific force beyond what the rotors can give that is still no contact (drag)")
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -175,6 +186,10 @@ class FailureDetector:
     rotor_positions_frd_m : sequence of (x, y[, z])
         The rotors' positions in ESC output order [m], as the mixer has them.
     params : FailureDetectorParams, optional
+    max_thrust_accel_m_s2 : float, optional
+        The specific force the rotors give at full command: total maximum thrust over
+        the mass [m/s^2], >= 0 (0: unknown, every spike beyond ``impact_accel_m_s2``
+        counts).
 
     Notes
     -----
@@ -185,8 +200,13 @@ class FailureDetector:
     """
 
     def __init__(self, rotor_positions_frd_m: Sequence[Sequence[float]],
-                 params: FailureDetectorParams | None = None) -> None:
+                 params: FailureDetectorParams | None = None,
+                 max_thrust_accel_m_s2: float = 0.0) -> None:
         self.params = params or FailureDetectorParams()
+        if not (math.isfinite(max_thrust_accel_m_s2) and max_thrust_accel_m_s2 >= 0.0):
+            raise ValueError(f"max_thrust_accel_m_s2: must be finite and >= 0, "
+                             f"got {max_thrust_accel_m_s2!r}")
+        self.max_thrust_accel_m_s2 = float(max_thrust_accel_m_s2)
         arms = []
         for i, pos in enumerate(rotor_positions_frd_m):
             x, y = float(pos[0]), float(pos[1])
@@ -236,7 +256,7 @@ class FailureDetector:
         total = roll_rad + pitch_rad + p_rate + q_rate + yaw_rate + altitude_m + (
             climb_rate_m_s + sum(motor_commands))
         if accel_frd_m_s2 is None:
-            force = 0.0
+            force = ax = ay = az = 0.0
         else:
             ax, ay, az = accel_frd_m_s2
             total += ax + ay + az
@@ -265,8 +285,9 @@ class FailureDetector:
         if yaw_rate > p.max_yaw_rate_rad_s or -yaw_rate > p.max_yaw_rate_rad_s or (
                 self._yaw_us is not None):
             self._check_yaw(time_us, yaw_rate if yaw_rate >= 0.0 else -yaw_rate)
-        if force > p.impact_accel_m_s2 or altitude_m < p.near_ground_m:
-            self._check_impact(time_us, tilt, force, altitude_m, climb_rate_m_s)
+        spike = force > p.impact_accel_m_s2 and self._beyond_thrust(ax, ay, az)
+        if spike or altitude_m < p.near_ground_m:
+            self._check_impact(time_us, tilt, force, altitude_m, climb_rate_m_s, spike)
         return self.status
 
     def _latch(self, kind: FailureKind, onset_us: int | None, time_us: int,
@@ -338,10 +359,22 @@ class FailureDetector:
                         f"yaw rate {math.degrees(yaw_rate):.0f} deg/s beyond "
                         f"{math.degrees(p.max_yaw_rate_rad_s):.0f} deg/s")
 
+    def _beyond_thrust(self, ax: float, ay: float, az: float) -> bool:
+        """Whether the specific force (body FRD) [m/s^2] lies farther than
+        ``impact_thrust_margin_m_s2`` from what the rotors can give (module docstring)."""
+        a_max = self.max_thrust_accel_m_s2
+        up = -az
+        thrust = 0.0 if up < 0.0 else (a_max if up > a_max else up)
+        rest_z = az + thrust
+        return math.sqrt(ax * ax + ay * ay + rest_z * rest_z) > (
+            self.params.impact_thrust_margin_m_s2)
+
     def _check_impact(self, time_us: int, tilt: float, force: float, altitude_m: float,
-                      climb_rate_m_s: float) -> None:
+                      climb_rate_m_s: float, spike: bool) -> None:
+        """``spike``: the specific force ``force`` [m/s^2] is beyond the impact limit and
+        beyond what the rotors can give."""
         p = self.params
-        if force > p.impact_accel_m_s2:
+        if spike:
             self._latch(FailureKind.IMPACT, None, time_us,
                         f"specific force {force:.0f} m/s^2 ({force / 9.80665:.1f} g)")
             return

@@ -151,7 +151,10 @@ class FlightController:
         self.commander = Commander(commander or CommanderParams())
         self.controller = Controller(gains, vehicle)
         self.mixer = Mixer(vehicle)
-        self.detector = FailureDetector([r.position_frd_m for r in vehicle.rotors], detector)
+        self.detector = FailureDetector(
+            [r.position_frd_m for r in vehicle.rotors], detector,
+            max_thrust_accel_m_s2=vehicle.max_thrust_per_rotor_n * len(vehicle.rotors)
+            / vehicle.mass_kg)
         self.params = loop or LoopParams()
         self._n = len(vehicle.rotors)
         self.reset()

@@ -211,6 +211,7 @@ ALIASES: dict[str, dict[str, str]] = {
         "impact_accel_m_s2": "FD_IMP_ACC",
         "near_ground_m": "FD_IMP_HGT",
         "impact_descent_rate_m_s": "FD_IMP_DESC",
+        "impact_thrust_margin_m_s2": "FD_IMP_MARGIN",
     },
     "attitude": {
         "mag_declination_rad": "ATT_DECL_RAD",  # not PX4's ATT_MAG_DECL, which is in deg

@@ -120,6 +120,53 @@ def test_an_impact_is_seen_at_once(changes, what):
     assert what in status.first(FailureKind.IMPACT).reason
 
 
+G = 9.80665
+
+
+@pytest.mark.parametrize("altitude_m, climb_m_s", [
+    (0.0, 0.0),  # spinning up on the ground
+    (0.1, 1.0),  # lifting off
+    (5.0, 3.0),  # climbing
+    (5.0, -3.0),  # braking a descent
+])
+def test_full_thrust_of_a_thrust_to_weight_4_vehicle_is_no_impact(altitude_m, climb_m_s):
+    # 4 g along body -z (and a little drag) is what its rotors give at full
+    status = _run(FailureDetector(ROTORS, max_thrust_accel_m_s2=4.0 * G), 250,
+                  accel_frd_m_s2=(0.5, -0.5, -4.0 * G), motor_commands=(1.0, 1.0, 1.0, 1.0),
+                  saturated=True, altitude_m=altitude_m, climb_rate_m_s=climb_m_s)
+    assert not status.failed
+
+
+@pytest.mark.parametrize("accel, what", [
+    ((4.0 * G, 0.0, -1.0 * G), "specific force 40 m/s^2 (4.1 g)"),  # sideways: a wall
+    ((0.0, 0.0, -6.0 * G), "specific force 59 m/s^2 (6.0 g)"),  # beyond full thrust
+    ((0.0, 0.0, 3.5 * G), "specific force 34 m/s^2 (3.5 g)"),  # pushed along +z: upside down
+])
+def test_a_spike_the_rotors_cannot_give_is_an_impact_on_a_powerful_vehicle(accel, what):
+    status = _run(FailureDetector(ROTORS, max_thrust_accel_m_s2=4.0 * G), 1,
+                  accel_frd_m_s2=accel)
+    assert what in status.first(FailureKind.IMPACT).reason
+
+
+@pytest.mark.parametrize("direction", [(0.0, 0.0, -1.0), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0),
+                                       (0.6, 0.0, -0.8), (0.0, -0.8, 0.6)])
+@pytest.mark.parametrize("force_g", [3.01, 4.0, 10.0])
+def test_below_the_limit_less_the_margin_every_spike_beyond_the_limit_counts(direction,
+                                                                            force_g):
+    # full thrust 2 g: no specific force beyond 3 g lies within 1 g of what it can give
+    accel = tuple(force_g * G * d for d in direction)
+    for a_max in (0.0, 2.0 * G):
+        status = _run(FailureDetector(ROTORS, max_thrust_accel_m_s2=a_max), 1,
+                      accel_frd_m_s2=accel)
+        assert status.first(FailureKind.IMPACT) is not None
+
+
+@pytest.mark.parametrize("a_max", [-1.0, math.nan, math.inf])
+def test_a_maximum_thrust_acceleration_that_is_not_a_finite_non_negative_is_refused(a_max):
+    with pytest.raises(ValueError, match="max_thrust_accel_m_s2"):
+        FailureDetector(ROTORS, max_thrust_accel_m_s2=a_max)
+
+
 def test_a_gentle_landing_is_no_impact():
     det = FailureDetector(ROTORS)
     for k in range(500):
