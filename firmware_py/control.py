@@ -10,7 +10,14 @@ Two gain sets ship (:data:`GAIN_SETS`):
     output is a force [N] added to the hover thrust (read as an acceleration instead,
     the 5 m step does not settle within 10 s); the attitude PIDs act on the angle
     errors in degrees (the unit of the report's 12-degree set-points and plots) and
-    their outputs are the torques l*U2, l*U3 and U4 in N m.
+    their outputs are the torques l*U2, l*U3 and U4 in N m. These forces and torques
+    are the report's vehicle's (:attr:`GainSet.reference_mass_kg`,
+    :attr:`GainSet.reference_inertia_kg_m2`: the OS4 constants the report's model
+    takes); on another vehicle they are scaled by its mass and inertia over the
+    reference's, so that they give the accelerations the report's tuning gives (an
+    airframe with a third of the inertia would otherwise see three times the loop gain,
+    beyond what its motors follow, and a heavier one a sluggish, oscillating altitude).
+    On the report's vehicle the scale is exactly 1.
 ``default``
     A tuned cascade like PX4's and ArduPilot's: altitude P -> climb-rate PID ->
     acceleration, and for each axis angle P -> body-rate PID -> angular acceleration.
@@ -98,6 +105,12 @@ class GainSet:
     altitude_output : str
         "accel": the altitude loop's output is an acceleration [m/s^2] (times the mass);
         "force": it is a force [N] added to the hover thrust.
+    reference_mass_kg : float or None
+        Non-cascade only: the mass [kg] the "force" altitude gains were tuned for; the
+        force is scaled by the configured mass over it (None: not scaled).
+    reference_inertia_kg_m2 : tuple of 3 floats or None
+        Non-cascade only: Ixx, Iyy, Izz [kg m^2] the torque gains were tuned for; each
+        axis's torque is scaled by the configured inertia over it (None: not scaled).
     """
 
     name: str
@@ -113,6 +126,9 @@ class GainSet:
     max_rate_rad_s: tuple[float, float, float] = field(default=(3.5, 3.5, 2.0))
     angle_unit: str = "deg"
     altitude_output: str = "accel"
+    reference_mass_kg: float | None = field(default=None, metadata={"unit": "kg"})
+    reference_inertia_kg_m2: tuple[float, float, float] | None = field(
+        default=None, metadata={"unit": "kg m^2"})
 
 
 def _report_gains() -> GainSet:
@@ -127,6 +143,8 @@ def _report_gains() -> GainSet:
         yaw=PidParams(kp=0.01, ki=0.0002, kd=0.03, d_cutoff_hz=d_filter),
         angle_unit="deg",
         altitude_output="force",
+        reference_mass_kg=0.65,  # OS4 (Bouabdallah & Siegwart 2005, Table 1)
+        reference_inertia_kg_m2=(7.5e-3, 7.5e-3, 1.3e-2),
     )
 
 
@@ -169,6 +187,8 @@ class AltitudeController:
         self.g = vehicle.gravity_m_s2
         self.max_thrust_n = vehicle.max_thrust_per_rotor_n * len(vehicle.rotors)
         self.pid = Pid(gains.altitude)
+        ref = gains.reference_mass_kg
+        self._force_scale = 1.0 if ref is None else vehicle.mass_kg / ref
 
     def reset(self) -> None:
         self.pid.reset()
@@ -206,7 +226,8 @@ class AltitudeController:
                 measurement_rate=climb_rate_m_s,
             )
         if g.altitude_output == "force":
-            thrust = (self.mass_kg * self.g + accel) / max(tilt_cos, _MIN_TILT_COS)
+            thrust = (self.mass_kg * self.g + accel * self._force_scale) / max(
+                tilt_cos, _MIN_TILT_COS)
         else:
             thrust = self.mass_kg * (self.g + accel) / max(tilt_cos, _MIN_TILT_COS)
         return _clamp(thrust, 0.0, self.max_thrust_n)
@@ -222,6 +243,9 @@ class AttitudeController:
         self.inertia = inertia
         self.pids = (Pid(gains.roll), Pid(gains.pitch), Pid(gains.yaw))
         self._scale = _DEG if gains.angle_unit == "deg" else 1.0
+        ref = gains.reference_inertia_kg_m2
+        self._torque_scale = (1.0, 1.0, 1.0) if ref is None else (
+            inertia[0] / ref[0], inertia[1] / ref[1], inertia[2] / ref[2])
 
     def reset(self) -> None:
         for pid in self.pids:
@@ -244,8 +268,8 @@ class AttitudeController:
         p, q, r = rates_frd_rad_s
         out = []
         targets = (sp.roll_rad, sp.pitch_rad, sp.yaw_rad)
-        for axis, (pid, target, angle, rate) in enumerate(
-            zip(self.pids, targets, (roll, pitch, yaw), (p, q, r))
+        for axis, (pid, target, angle, rate, scale) in enumerate(
+            zip(self.pids, targets, (roll, pitch, yaw), (p, q, r), self._torque_scale)
         ):
             if axis == 2:  # the yaw error is wrapped in radians, before any unit scaling
                 if sp.yaw_rate_rad_s is not None:
@@ -256,7 +280,7 @@ class AttitudeController:
                 pid.update(
                     target * k, angle * k, dt_s, limits_upper[axis], limits_lower[axis],
                     measurement_rate=rate * k,
-                )
+                ) * scale
             )
         return out[0], out[1], out[2]
 

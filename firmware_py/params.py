@@ -229,7 +229,9 @@ ALIASES: dict[str, dict[str, str]] = {
 """Per block: field name -> parameter name, overriding the rule."""
 
 _STR_CHOICES = {"angle_unit": ("rad", "deg"), "altitude_output": ("accel", "force")}
-_SKIPPED = {"name"}  # GainSet.name: a label, not a tunable
+_SKIPPED = {"name",  # GainSet.name: a label, not a tunable
+            # the vehicle a gain set's forces and torques were tuned for: part of the set
+            "reference_mass_kg", "reference_inertia_kg_m2"}
 _DISARMED_ONLY = {"gains": {"cascade", "angle_unit", "altitude_output"}, "attitude": None}
 """Fields that change structure or filter state: only while disarmed (None: all)."""
 
