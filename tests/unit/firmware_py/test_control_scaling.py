@@ -9,6 +9,7 @@ import pytest
 
 from firmware_py.config import quad_x
 from firmware_py.control import GAIN_SETS, Controller, Setpoint
+from firmware_py.vehicle_presets import load_vehicle
 
 REPORT = GAIN_SETS["report"]
 G = 9.80665
@@ -47,3 +48,9 @@ def test_on_the_report_vehicle_the_report_forces_and_torques_are_unscaled():
     kp_roll, ki_roll = REPORT.roll.kp, REPORT.roll.ki
     assert u1 - mass * G == pytest.approx(kp_alt * 1.0 + ki_alt * 1.0 * DT_S, rel=1e-9)
     assert u2 == pytest.approx(kp_roll * 1.0 + ki_roll * 1.0 * DT_S, rel=1e-9)
+
+
+def test_the_reference_vehicle_is_the_report_vehicle_file():
+    report = load_vehicle("report")
+    assert REPORT.reference_mass_kg == report.mass_kg
+    assert REPORT.reference_inertia_kg_m2 == report.inertia_diag_kg_m2
