@@ -20,11 +20,19 @@ is left out):
     (right-handed).
 
 A set-point column that is missing is drawn from the scenario instead when its input is
-``"setpoint"``.
+``"setpoint"``. The set-points are what the scenario asks for; the plots draw them only
+where the flight controller follows them: not while disarmed (``armed`` 0) and not from
+the scenario's ``land`` event on (LAND flies a descent at a rate, level, holding its
+heading). Those spans are shaded and named instead.
+
+Each figure's title is wrapped to the figure's width; a response's metrics (with their
+units) are written above its axes, never over the data. The four motor lines differ in
+colour, style and width, the first drawn widest, so equal commands hide none of them.
 """
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -36,6 +44,21 @@ from matplotlib.figure import Figure
 ANGLES = ("roll", "pitch", "yaw")
 ESC_COLUMNS = ("esc_0", "esc_1", "esc_2", "esc_3")
 _DPI = 100
+_TITLE_CHARS = 80
+"""Longest title line [characters] on an 8-inch-wide figure at the title's font size."""
+MOTOR_STYLES: tuple[dict[str, Any], ...] = (
+    {"color": "tab:blue", "linestyle": "-", "linewidth": 3.0, "marker": "o"},
+    {"color": "tab:orange", "linestyle": "--", "linewidth": 2.2, "marker": "s"},
+    {"color": "tab:green", "linestyle": "-.", "linewidth": 1.5, "marker": "^"},
+    {"color": "tab:red", "linestyle": ":", "linewidth": 1.2, "marker": "D"},
+)
+"""Line style of motor 1..4: drawn in this order, each thinner than those under it, and
+each with its own marker at its own places along the line (:data:`MOTOR_MARK_EVERY`),
+so four equal commands still show four motors."""
+MOTOR_MARK_EVERY = 0.1
+"""Marker spacing along a motor line [fraction of the axes' diagonal]; motor k's markers
+start k / 4 of a spacing later than motor 1's."""
+_UNITS = {"altitude": "m", "roll": "deg", "pitch": "deg", "yaw": "deg"}
 
 
 def as_columns(data: Any) -> dict[str, np.ndarray]:
@@ -68,12 +91,13 @@ def make_plots(columns: Any, scenario: Any | None, out_dir: str | Path,
     columns : mapping of str to array_like, or structured array
         Time series (see the module docstring for the column names).
     scenario : Scenario or None
-        Gives titles, and set-points where the ``sp_`` columns are missing.
+        Gives titles, the ``land`` event, and set-points where the ``sp_`` columns are
+        missing.
     out_dir : path
         Folder, created if needed.
     metrics : mapping, optional
         The :func:`quadbase.metrics.run_metrics` result; its per-channel numbers are
-        printed on the response plots.
+        printed above the response plots.
     trajectory_label : str
         What the position columns are, for the 3D plot's title: ``"true"`` (a simulated
         run's truth) or e.g. ``"vehicle estimate"`` (a telemetry log's position).
@@ -84,29 +108,45 @@ def make_plots(columns: Any, scenario: Any | None, out_dir: str | Path,
         ``altitude.png``, ``attitude.png``, ``motors.png``, ``trajectory_3d.png``, each
         only if its columns are present; each PNG's ``Title`` text chunk holds its title.
     """
+    figs = make_figures(columns, scenario, metrics, trajectory_label=trajectory_label)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, fig in figs.items():
+        fig.savefig(out / name, dpi=_DPI, metadata={"Title": _figure_title(fig)})
+        written.append(out / name)
+    return written
+
+
+def make_figures(columns: Any, scenario: Any | None,
+                 metrics: Mapping[str, Any] | None = None, *,
+                 trajectory_label: str = "true") -> dict[str, Figure]:
+    """The figures :func:`make_plots` writes, by file name, each on an Agg canvas.
+
+    Parameters are those of :func:`make_plots`.
+    """
     cols = as_columns(columns)
     if "time_s" not in cols:
         raise ValueError("columns: missing column 'time_s'")
     if len(cols["time_s"]) < 2:
         raise ValueError("columns: need at least 2 samples to plot")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    _add_scenario_setpoints(cols, scenario)
-    title = _title(scenario)
-    channel_metrics = (metrics or {}).get("channels", {})
-    written = []
     if not str(trajectory_label).strip():
         raise ValueError("trajectory_label: must not be empty")
-    figures = (("altitude.png", _plot_altitude(cols, title, channel_metrics)),
-               ("attitude.png", _plot_attitude(cols, title, channel_metrics)),
-               ("motors.png", _plot_motors(cols, title, channel_metrics)),
+    _add_scenario_setpoints(cols, scenario)
+    spans = _unfollowed_spans(cols, scenario)
+    _mask_setpoints(cols, spans)
+    title = _title(scenario)
+    channel_metrics = (metrics or {}).get("channels", {})
+    figures = (("altitude.png", _plot_altitude(cols, title, channel_metrics, spans)),
+               ("attitude.png", _plot_attitude(cols, title, channel_metrics, spans)),
+               ("motors.png", _plot_motors(cols, title)),
                ("trajectory_3d.png", _plot_3d(cols, title, trajectory_label)))
+    out = {}
     for name, fig in figures:
         if fig is not None:
             FigureCanvasAgg(fig)
-            fig.savefig(out / name, dpi=_DPI, metadata={"Title": _figure_title(fig)})
-            written.append(out / name)
-    return written
+            out[name] = fig
+    return out
 
 
 def _figure_title(fig: Figure) -> str:
@@ -122,6 +162,11 @@ def _title(scenario: Any | None) -> str:
     return f"{scenario.name}: {description}" if description else scenario.name
 
 
+def _wrapped(what: str, title: str) -> str:
+    """``what - title`` in lines of at most :data:`_TITLE_CHARS` characters."""
+    return "\n".join(textwrap.wrap(f"{what} - {title}", _TITLE_CHARS))
+
+
 def _add_scenario_setpoints(cols: dict[str, np.ndarray], scenario: Any | None) -> None:
     if scenario is None or getattr(scenario, "input", None) != "setpoint":
         return
@@ -129,8 +174,62 @@ def _add_scenario_setpoints(cols: dict[str, np.ndarray], scenario: Any | None) -
         cols.setdefault(key, values)
 
 
-def _response_axes(ax, t, cols, channel: str, unit: str, metrics: Mapping[str, Any]):
-    """Draw set-point, truth and estimate of one channel; False if nothing to draw."""
+def _land_time_s(scenario: Any | None) -> float | None:
+    """Time [s] of the scenario's first ``land`` event (or mode change to LAND)."""
+    for event in getattr(scenario, "events", ()) or ():
+        action = getattr(event, "action", None)
+        name = str(getattr(event, "name", "") or "").lower()
+        if action == "land" or (action == "mode" and name == "land"):
+            return float(event.t_s)
+    return None
+
+
+def _unfollowed_spans(cols: Mapping[str, np.ndarray], scenario: Any | None
+                      ) -> list[tuple[float, float, str]]:
+    """Spans ``(t0_s, t1_s, label)`` in which the flight controller does not follow
+    the scenario's set-points: LAND (from the land event to the disarm) and disarmed."""
+    t = cols["time_s"]
+    disarmed = cols["armed"] < 0.5 if "armed" in cols else np.zeros(len(t), dtype=bool)
+    spans = []
+    t_land = _land_time_s(scenario)
+    if t_land is not None and t_land <= t[-1]:
+        after = np.flatnonzero(disarmed & (t >= t_land))
+        spans.append((t_land, float(t[after[0]]) if len(after) else float(t[-1]),
+                      "LAND: descent, no set-point"))
+    edges = np.flatnonzero(np.diff(disarmed.astype(int))) + 1
+    bounds = np.concatenate(([0], edges, [len(t)]))
+    for k0, k1 in zip(bounds[:-1], bounds[1:]):
+        if disarmed[k0]:
+            spans.append((float(t[k0]), float(t[min(k1, len(t) - 1)]), "disarmed"))
+    return spans
+
+
+def _mask_setpoints(cols: dict[str, np.ndarray], spans) -> None:
+    """Set-point samples inside ``spans`` become NaN (matplotlib leaves a gap)."""
+    if not spans:
+        return
+    t = cols["time_s"]
+    hidden = np.zeros(len(t), dtype=bool)
+    for t0, t1, _ in spans:
+        hidden |= (t >= t0) & (t <= t1)
+    for key in [k for k in cols if k.startswith("sp_")]:
+        cols[key] = np.where(hidden, np.nan, cols[key])
+
+
+def _shade(ax, spans) -> None:
+    colours = {"disarmed": "0.75"}
+    seen = set()
+    for t0, t1, label in spans:
+        ax.axvspan(t0, t1, color=colours.get(label, "0.9"), alpha=0.5, linewidth=0,
+                   label=None if label in seen else label, zorder=0)
+        seen.add(label)
+
+
+def _response_axes(ax, t, cols, channel: str, metrics: Mapping[str, Any], spans,
+                   legend: bool = True) -> bool:
+    """Draw set-point, truth and estimate of one channel, its metrics above the axes
+    (and a legend in the axes if ``legend``); False if nothing to draw."""
+    unit = _UNITS[channel]
     styles = (("sp", "set-point", {"color": "k", "linestyle": "--"}),
               ("true", "true", {"color": "tab:blue"}),
               ("est", "estimated", {"color": "tab:orange", "alpha": 0.8}))
@@ -146,62 +245,88 @@ def _response_axes(ax, t, cols, channel: str, unit: str, metrics: Mapping[str, A
     ax.set_ylabel(f"{channel} [{unit}]")
     ax.grid(True, alpha=0.3)
     if drawn:
-        ax.legend(loc="best", fontsize="small")
+        _shade(ax, spans)
+        if legend:
+            ax.legend(loc="best", fontsize="small")
     if channel in metrics:
-        ax.text(0.01, 0.03, _metrics_text(metrics[channel]), transform=ax.transAxes,
-                fontsize="x-small", family="monospace", va="bottom",
-                bbox={"facecolor": "white", "alpha": 0.7, "edgecolor": "none"})
+        ax.set_title(metrics_text(metrics[channel], unit), loc="left", fontsize="small")
     return drawn
 
 
-def _metrics_text(m: Mapping[str, Any]) -> str:
-    parts = []
-    for key, label in (("rise_time_s", "rise"), ("overshoot_pct", "overshoot"),
-                       ("settling_time_s", "settling"), ("steady_state_error", "sse"),
-                       ("tracking_rms", "rms")):
+def metrics_text(m: Mapping[str, Any], unit: str) -> str:
+    """One line of a channel's metrics with units: the step measured, then rise,
+    overshoot, settling, steady-state error and tracking RMS (``-``: undefined).
+
+    Parameters
+    ----------
+    m : mapping
+        One channel of :func:`quadbase.metrics.channel_metrics`.
+    unit : str
+        The channel's unit (``"m"``, ``"deg"``).
+    """
+    def num(key: str, suffix: str) -> str:
         value = m.get(key)
-        parts.append(f"{label} {'-' if value is None else format(value, '.3g')}")
+        return "-" if value is None else f"{format(value, '.3g')} {suffix}"
+
+    parts = []
+    if m.get("t_step_s") is not None and m.get("step_size") is not None:
+        kind = m.get("transition", "step")
+        parts.append(f"{kind} {m['step_size']:+.3g} {unit} at {m['t_step_s']:.3g} s:")
+    parts += [f"rise {num('rise_time_s', 's')}", f"overshoot {num('overshoot_pct', '%')}",
+              f"settling {num('settling_time_s', 's')}",
+              f"sse {num('steady_state_error', unit)}",
+              f"rms {num('tracking_rms', unit)}"]
     return "  ".join(parts)
 
 
-def _plot_altitude(cols, title, metrics) -> Figure | None:
+def _plot_altitude(cols, title, metrics, spans) -> Figure | None:
     fig = Figure(figsize=(8, 4.5))
     ax = fig.add_subplot()
-    if not _response_axes(ax, cols["time_s"], cols, "altitude", "m", metrics):
+    if not _response_axes(ax, cols["time_s"], cols, "altitude", metrics, spans):
         return None
     ax.set_xlabel("time [s]")
-    ax.set_title(f"altitude response - {title}", fontsize="medium")
+    fig.suptitle(_wrapped("altitude response", title), fontsize="medium")
     fig.tight_layout()
     return fig
 
 
-def _plot_attitude(cols, title, metrics) -> Figure | None:
+def _plot_attitude(cols, title, metrics, spans) -> Figure | None:
     if not any(f"{p}_{a}_deg" in cols for a in ANGLES for p in ("sp", "true", "est")):
         return None
     fig = Figure(figsize=(8, 8))
     axes = fig.subplots(3, 1, sharex=True)
     for ax, angle in zip(axes, ANGLES):
-        _response_axes(ax, cols["time_s"], cols, angle, "deg", metrics)
+        _response_axes(ax, cols["time_s"], cols, angle, metrics, spans, legend=False)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"attitude responses - {title}", fontsize="medium")
-    fig.tight_layout()
+    fig.suptitle(_wrapped("attitude responses", title), fontsize="medium")
+    labels: dict[str, Any] = {}  # one legend for the three, below them: none over data
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            labels.setdefault(label, handle)
+    fig.tight_layout(rect=(0.0, 0.05 if labels else 0.0, 1.0, 1.0))
+    if labels:
+        fig.legend(list(labels.values()), list(labels), loc="lower center",
+                   ncols=len(labels), fontsize="small", frameon=False)
     return fig
 
 
-def _plot_motors(cols, title, metrics) -> Figure | None:
+def _plot_motors(cols, title) -> Figure | None:
     present = [name for name in ESC_COLUMNS if name in cols]
     if not present:
         return None
     fig = Figure(figsize=(8, 4.5))
     ax = fig.add_subplot()
     for name in present:
-        ax.plot(cols["time_s"], cols[name], label=f"motor {int(name[-1]) + 1}", linewidth=1.0)
+        k = int(name[-1])
+        ax.plot(cols["time_s"], cols[name], label=f"motor {k + 1}", markersize=5,
+                markevery=(MOTOR_MARK_EVERY * (k + 0.5) / 4, MOTOR_MARK_EVERY),
+                **MOTOR_STYLES[k])
     ax.set_ylim(-0.05, 1.05)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("motor command [0..1]")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
-    ax.set_title(f"motor commands - {title}", fontsize="medium")
+    fig.suptitle(_wrapped("motor commands", title), fontsize="medium")
     fig.tight_layout()
     return fig
 
@@ -225,7 +350,8 @@ def _plot_3d(cols, title, label: str) -> Figure | None:
     ax.set_ylabel("north [m]")
     ax.set_zlabel("up [m]")
     ax.legend(loc="upper left", fontsize="small")
-    ax.set_title(f"3D trajectory ({label})\n{title}", fontsize="medium")
+    wrapped = "\n".join(textwrap.wrap(title, _TITLE_CHARS))
+    ax.set_title(f"3D trajectory ({label})\n{wrapped}", fontsize="medium")
     return fig
 
 
