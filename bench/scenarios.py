@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
             r = run_scenario(scenario, RunConfig(gains=gains, airframe=args.airframe,
                                                  seed=args.seed))
             m = run_metrics(r.columns, r.scenario.channels, sim_time_s=r.sim_time_s,
-                            wall_time_s=r.wall_time_s)
+                            wall_time_s=r.wall_time_s, measure_at_s=r.scenario.measure_at_s)
             est = m["channels"].get(channel)
             true = m["channels_true"].get(channel)
             if est is None:

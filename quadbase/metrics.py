@@ -5,7 +5,9 @@ Where a metric is undefined it is ``None`` (JSON ``null``), never NaN, so the re
 goes through :func:`json.dumps` unchanged and strict JSON readers accept it.
 
 Which transition is measured
-    The first set-point change in the array (or the first at or after ``t_step``). A
+    The first set-point change in the array (or the first at or after ``t_step``, which
+    a scenario sets per channel with ``measure_at_s``: the demo mission measures its
+    2.5 -> 5 m step at 8 s, not its take-off). A
     *step* is a jump between two consecutive samples; a *ramp* is a set-point that keeps
     changing on consecutive samples (a sampled linear segment). If the set-point never
     changes but the response starts away from it by more than ``min_step`` (an altitude
@@ -222,14 +224,19 @@ def _rms(t: np.ndarray, e: np.ndarray) -> float:
 
 def run_metrics(columns: Mapping[str, Any], channels: Sequence[str] | None = None, *,
                 sim_time_s: float, wall_time_s: float, realtime_factor: float | None = None,
-                band: float = 0.02) -> dict[str, Any]:
+                band: float = 0.02,
+                measure_at_s: Mapping[str, float] | None = None) -> dict[str, Any]:
     """The ``metrics.json`` structure of a run: :func:`channel_metrics` of the
     flight controller's estimate (``channels``, what the controller regulates, as PX4's
     flight review plots set-point against estimate) and of the true state
-    (``channels_true``), the estimator's accuracy and the timing."""
+    (``channels_true``), the estimator's accuracy and the timing.
+
+    ``sim_time_s`` is the scenario's simulated time [s] (from its t = 0, after the
+    warm-up), ``wall_time_s`` the wall time it took [s]; ``measure_at_s`` is passed to
+    :func:`channel_metrics`."""
     result: dict[str, Any] = {
-        "channels": channel_metrics(columns, channels, "est", band),
-        "channels_true": channel_metrics(columns, channels, "true", band),
+        "channels": channel_metrics(columns, channels, "est", band, measure_at_s),
+        "channels_true": channel_metrics(columns, channels, "true", band, measure_at_s),
         "estimator": estimator_metrics(columns),
     }
     if realtime_factor is None and wall_time_s > 0.0:
@@ -240,7 +247,8 @@ def run_metrics(columns: Mapping[str, Any], channels: Sequence[str] | None = Non
 
 
 def channel_metrics(columns: Mapping[str, Any], channels: Sequence[str] | None = None,
-                    response: str = "true", band: float = 0.02) -> dict[str, Any]:
+                    response: str = "true", band: float = 0.02,
+                    measure_at_s: Mapping[str, float] | None = None) -> dict[str, Any]:
     """Step metrics per channel of one response (``true`` or ``est`` columns).
 
     Parameters
@@ -257,6 +265,10 @@ def channel_metrics(columns: Mapping[str, Any], channels: Sequence[str] | None =
         Column prefix of the response measured against the set-point.
     band : float
         Settling band, fraction of the step.
+    measure_at_s : mapping of str to float, optional
+        Per channel, measure the first set-point change at or after this time [s]
+        (:func:`step_metrics`'s ``t_step``; a scenario's ``measure_at_s``); other
+        channels measure their first transition.
 
     Returns
     -------
@@ -275,7 +287,8 @@ def channel_metrics(columns: Mapping[str, Any], channels: Sequence[str] | None =
         u = METRIC_CHANNELS[c]
         out[c] = step_metrics(
             t, _column(columns, f"sp_{c}_{u}"), _column(columns, f"{response}_{c}_{u}"),
-            band=band, angle_deg=(c == "yaw"), min_step=DEFAULT_MIN_STEP[c])
+            t_step=(measure_at_s or {}).get(c), band=band, angle_deg=(c == "yaw"),
+            min_step=DEFAULT_MIN_STEP[c])
     return out
 
 

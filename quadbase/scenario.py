@@ -20,6 +20,7 @@ Layout::
     [channels.roll]
     interp = "step"                         # "step" (default) or "linear"
     points = [[0.0, 0.0], [2.0, 12.0], [5.0, 0.0]]
+    measure_at_s = 2.0                      # optional: the step metrics.json measures
 
     [[events]]                              # optional; non-decreasing t_s in [0, duration_s)
     t_s = 0.0
@@ -41,7 +42,10 @@ Channel semantics: ``points`` are ``[t_s, value]`` breakpoints. ``"step"`` holds
 value from its time until the next breakpoint (times strictly increasing). ``"linear"``
 interpolates between breakpoints (times non-decreasing; a repeated time is a jump, the
 later value applies from that time on). Before the first breakpoint the first value
-holds, after the last one the last value holds. A channel the file does not list is not
+holds, after the last one the last value holds. ``measure_at_s`` (optional, in
+``[0, duration_s)``) picks the transition that ``metrics.json`` measures: the first
+set-point change at or after that time (default: the channel's first change, or the
+initial step from the ground; see `quadbase.metrics`). A channel the file does not list is not
 *commanded* (not in :attr:`Scenario.channels`) but :meth:`Scenario.setpoint` still
 returns its neutral value: 0 for angles and sticks, the initial altitude for altitude.
 
@@ -104,7 +108,7 @@ MAX_TILT_DEG = 60.0
 
 _TOP_KEYS = frozenset({"name", "description", "duration_s", "airframe", "gains", "start",
                        "initial_altitude_m", "input", "mode", "channels", "events"})
-_CHANNEL_KEYS = frozenset({"points", "interp"})
+_CHANNEL_KEYS = frozenset({"points", "interp", "measure_at_s"})
 _EVENT_KEYS = {"arm": set(), "disarm": set(), "takeoff": {"altitude_m"}, "land": set(),
                "mode": {"name"}, "fault": {"fault"}}
 _PACKAGE_DIR = "scenarios"
@@ -124,12 +128,16 @@ class Track:
         Values at the breakpoints, in the channel's unit (m, deg, or stick units).
     interp : str
         ``"step"`` or ``"linear"``.
+    measure_at_s : float or None
+        The metrics measure the first set-point change at or after this time [s]
+        (None: the first change, or the initial step).
     """
 
     name: str
     times_s: tuple[float, ...]
     values: tuple[float, ...]
     interp: str
+    measure_at_s: float | None = None
 
     def value(self, t_s: float) -> float:
         """The channel's value at time ``t_s`` [s] (scalar, no numpy: cheap at 250 Hz)."""
@@ -238,6 +246,11 @@ class Scenario:
     def all_channels(self) -> tuple[str, ...]:
         """Every channel of this input kind (commanded or not)."""
         return SETPOINT_CHANNELS if self.input == "setpoint" else STICK_CHANNELS
+
+    @property
+    def measure_at_s(self) -> dict[str, float]:
+        """Channel -> time [s] from which its metrics measure (channels that set one)."""
+        return {t.name: t.measure_at_s for t in self.tracks if t.measure_at_s is not None}
 
     def track(self, channel: str) -> Track:
         """The :class:`Track` of a commanded channel; ``ValueError`` if not commanded."""
@@ -405,7 +418,18 @@ def _track(name: str, spec: Any, kind: str, duration: float) -> Track:
         _check_range(field_name, name, kind, v)
         times.append(t)
         values.append(v)
-    return Track(name=name, times_s=tuple(times), values=tuple(values), interp=interp)
+    measure_at = None
+    if "measure_at_s" in spec:
+        measure_at = _number(f"{where}.measure_at_s", spec["measure_at_s"])
+        if not 0.0 <= measure_at < duration:
+            raise ValueError(f"{where}.measure_at_s: {measure_at!r} s outside "
+                             f"[0, duration_s = {duration!r})")
+        if not any(times[k] >= measure_at and values[k] != values[k - 1]
+                   for k in range(1, len(times))):
+            raise ValueError(f"{where}.measure_at_s: no set-point change at or after "
+                             f"{measure_at!r} s")
+    return Track(name=name, times_s=tuple(times), values=tuple(values), interp=interp,
+                 measure_at_s=measure_at)
 
 
 def _check_time(where: str, t: float, previous: float | None, interp: str,

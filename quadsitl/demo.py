@@ -83,14 +83,34 @@ def closed_loop_demo(out_dir: Path, airframe: str = "report", stack: bool = True
             raise DemoStoppedError(f"interrupted ({name}) while writing {folder}", name,
                                    folder, done) from exc
         done.append(folder)
-        parts = []
-        for channel, cm in m["channels"].items():
-            settle = cm.get("settling_time_s")
-            parts.append(f"{channel} settles in {settle:.2f} s" if settle is not None
-                         else f"{channel} tracking RMS {cm['tracking_rms']:.2f}")
+        parts = [headline(channel, cm) for channel, cm in m["channels"].items()]
         how = "stack" if stack else "in process"
         yield (f"{scenario} ({gains} gains, {how}): " + ", ".join(parts)
                + f"; {m['realtime_factor']:.1f}x real time -> {folder}")
+
+
+def headline(channel: str, cm: dict) -> str:
+    """A channel's part of the demo's summary line, naming the transition measured.
+
+    Parameters
+    ----------
+    channel : str
+        ``"altitude"``, ``"roll"``, ``"pitch"`` or ``"yaw"``.
+    cm : dict
+        The channel's entry of ``metrics.json`` ``channels``.
+
+    Returns
+    -------
+    str
+        E.g. ``"altitude step +2.5 m at 8 s settles in 1.53 s"``; the tracking RMS when
+        nothing settles (no transition, or still outside the band at the end).
+    """
+    unit = "m" if channel == "altitude" else "deg"
+    settle = cm.get("settling_time_s")
+    if cm.get("t_step_s") is None or settle is None:
+        return f"{channel} tracking RMS {cm['tracking_rms']:.2f} {unit}"
+    what = f"{cm['transition']} {cm['step_size']:+.3g} {unit} at {cm['t_step_s']:g} s"
+    return f"{channel} {what} settles in {settle:.2f} s"
 
 
 def open_loop_demo(out_dir: Path, airframe: str = "report", duration_s: float = 6.0) -> Path:

@@ -18,6 +18,12 @@ death; `quadbase.recording`), the ``flight.tlog`` as its writer left it, and
 signal's name (None for a failure). :func:`fly_to_folder` then raises the
 :class:`~quadsitl.runner.RunStoppedError` with the folder's metrics attached. A
 complete run's ``metrics.json`` says ``complete`` true.
+
+Two simulated times: ``sim_time_s`` is the scenario's (from its t = 0 to its end, the
+time axis of ``timeseries.csv``); ``warmup_sim_s`` is the procedure before it (the
+estimator's warm-up on the ground, and for a hovering start the climb and settle).
+Through the stack, ``stack.sim_time_s`` is the plant's whole run: their sum, e.g. 8 +
+42 = 50 s for ``demo-mission``.
 """
 
 from __future__ import annotations
@@ -45,7 +51,9 @@ def write_run(result: RunResult, out_dir: Path, extra: dict | None = None) -> di
         result.scenario.channels,
         sim_time_s=result.sim_time_s,
         wall_time_s=result.wall_time_s,
+        measure_at_s=result.scenario.measure_at_s,
     )
+    metrics["warmup_sim_s"] = result.warmup_sim_s
     metrics["cycles"] = result.cycles
     metrics["events"] = [{"t_s": t, "event": text} for t, text in result.events]
     if extra:

@@ -238,3 +238,11 @@ def test_a_custom_airframe_file_flies_through_the_stack_as_in_process(tmp_path):
         np.testing.assert_array_equal(runs["stack"][col], runs["in-process"][col], err_msg=col)
     alt = runs["stack"]["true_altitude_m"]
     assert abs(alt[-1] - runs["stack"]["sp_altitude_m"][-1]) < 0.2  # it flies: holds hover
+
+
+def test_plant_time_is_the_warm_up_plus_the_scenario(stack_folders):
+    m = _metrics(stack_folders[0])
+    assert m["warmup_sim_s"] == pytest.approx(CFG.warmup_s)
+    assert m["sim_time_s"] == pytest.approx(load_scenario(SCENARIO).duration_s)
+    assert m["stack"]["sim_time_s"] == pytest.approx(m["warmup_sim_s"] + m["sim_time_s"],
+                                                     abs=1e-6)

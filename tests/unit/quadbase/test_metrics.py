@@ -227,3 +227,25 @@ def test_run_metrics_missing_column_is_named():
     del columns["true_roll_deg"]
     with pytest.raises(ValueError, match="true_roll_deg"):
         run_metrics(columns, ["roll"], sim_time_s=1.0, wall_time_s=1.0)
+
+
+def test_measure_at_s_picks_the_later_step_of_one_channel_only():
+    """A take-off to 2.5 m (tau 0.8 s) then a step to 5 m at 8 s (tau 0.4 s): measured
+    from 8 s, altitude gives the second step's first-order settling time; roll, not
+    named, still measures its first step."""
+    columns = _synthetic_columns()
+    t = columns["time_s"]
+    columns["sp_altitude_m"] = np.where(t < 8.0, 2.5, 5.0)
+    response = first_order(t, 0.0, 0.0, 2.5)
+    response = np.where(t < 8.0, response, first_order(t, 8.0, response[t < 8.0][-1], 5.0,
+                                                       tau=0.4))
+    columns["true_altitude_m"] = columns["est_altitude_m"] = response
+    m = run_metrics(columns, ["altitude", "roll"], sim_time_s=10.0, wall_time_s=1.0,
+                    measure_at_s={"altitude": 8.0})
+    alt = m["channels_true"]["altitude"]
+    assert alt["t_step_s"] == pytest.approx(8.0)
+    assert alt["step_size"] == pytest.approx(2.5)
+    # the take-off left 2.5 * exp(-8 / 0.8) below 2.5: within 2 % of the step
+    assert alt["settling_time_s"] == pytest.approx(0.4 * math.log(50.0), abs=2 * DT)
+    assert m["channels"]["altitude"]["t_step_s"] == pytest.approx(8.0)
+    assert m["channels_true"]["roll"]["t_step_s"] == pytest.approx(2.0)

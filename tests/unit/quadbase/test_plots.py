@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from quadbase.metrics import run_metrics
-from quadbase.plots import as_columns, make_plots, read_timeseries_csv, write_timeseries_csv
-from quadbase.scenario import load_scenario
+from quadbase.plots import (
+    as_columns,
+    make_figures,
+    make_plots,
+    read_timeseries_csv,
+    write_timeseries_csv,
+)
+from quadbase.scenario import load_scenario, parse_scenario
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -94,3 +100,105 @@ def test_csv_with_header_only_reads_as_empty_columns(tmp_path):
 def test_reading_a_missing_csv_is_a_value_error(tmp_path):
     with pytest.raises(ValueError, match="not found"):
         read_timeseries_csv(tmp_path / "absent.csv")
+
+
+# What a reader sees -------------------------------------------------------------------
+
+LANDING_TOML = """
+name = "landing-after-a-step"
+description = "Take off to 1 m, hold, step up to 3 m, hold, come down, land, disarm: a long one"
+duration_s = 6.0
+[channels.altitude]
+points = [[0.0, 1.0], [2.0, 3.0]]
+measure_at_s = 2.0
+[[events]]
+t_s = 0.0
+action = "arm"
+[[events]]
+t_s = 4.0
+action = "land"
+"""
+
+
+def landing_run():  # its titles are wider than the figures
+    """The synthetic run of a scenario that lands at 4 s and disarms at 5 s."""
+    columns = synthetic_run()
+    t = columns["time_s"]
+    climb = 2.0 * (1.0 - np.exp(-np.clip(t - 2.0, 0.0, None) / 0.3))
+    columns["true_altitude_m"] = columns["true_altitude_m"] + climb
+    columns["est_altitude_m"] = columns["true_altitude_m"] + 0.01
+    columns["armed"] = (t < 5.0).astype(float)
+    return columns, parse_scenario(LANDING_TOML, "landing-after-a-step.toml")
+
+
+def _extent(artist):
+    return artist.get_window_extent(artist.figure.canvas.get_renderer())
+
+
+def test_titles_fit_inside_the_figure():
+    columns, scenario = landing_run()
+    for name, fig in make_figures(columns, scenario).items():
+        fig.canvas.draw()
+        titles = [fig._suptitle] if fig._suptitle is not None else []
+        titles += [ax.title for ax in fig.axes if ax.get_title()]
+        assert titles, name
+        width, height = fig.bbox.width, fig.bbox.height
+        for title in titles:
+            box = _extent(title)
+            assert box.x0 >= 0 and box.x1 <= width and box.y1 <= height, (name, title)
+
+
+def test_metrics_are_written_above_the_axes_with_units():
+    columns, scenario = landing_run()
+    columns.update(scenario.setpoint_columns(columns["time_s"]))
+    metrics = run_metrics(columns, scenario.channels, sim_time_s=6.0, wall_time_s=1.0,
+                          measure_at_s=scenario.measure_at_s)
+    fig = make_figures(columns, scenario, metrics)["altitude.png"]
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    text = ax._left_title
+    assert text.get_text().startswith("step +2 m at 2 s:")
+    for unit in ("rise", " s ", " % ", " m "):
+        assert unit in text.get_text()
+    assert _extent(text).y0 >= _extent(ax).y1  # above the data area, not over it
+    assert not ax.texts  # nothing written inside the axes
+
+
+def test_setpoint_is_not_drawn_after_landing_or_while_disarmed():
+    columns, scenario = landing_run()
+    fig = make_figures(columns, scenario)["altitude.png"]
+    (setpoint,) = [line for line in fig.axes[0].lines if line.get_label() == "set-point"]
+    t, sp = setpoint.get_xdata(), setpoint.get_ydata()
+    assert np.all(np.isfinite(sp[t < 4.0]))
+    assert np.all(np.isnan(sp[t >= 4.0]))  # LAND descends at a rate; then disarmed
+    shaded = {p.get_label() for p in fig.axes[0].patches}
+    assert {"LAND: descent, no set-point", "disarmed"} <= shaded
+
+
+def _pixels_of(fig, colour):
+    """Display coordinates (x, y; origin lower left) of the pixels within 40 levels of
+    ``colour`` ("#rrggbb")."""
+    rgba = np.asarray(fig.canvas.buffer_rgba())[:, :, :3].astype(int)
+    target = np.array([int(colour[k:k + 2], 16) for k in (1, 3, 5)])
+    rows, xs = np.nonzero(np.all(np.abs(rgba - target) < 40, axis=2))
+    return xs, rgba.shape[0] - 1 - rows
+
+
+def _inside(xs, ys, box):
+    return (xs >= box.x0) & (xs <= box.x1) & (ys >= box.y0) & (ys <= box.y1)
+
+
+def test_equal_motor_commands_leave_every_motor_visible():
+    from matplotlib.colors import to_hex
+
+    t = np.linspace(0.0, 6.0, 600)
+    columns = {"time_s": t, **{f"esc_{k}": np.full_like(t, 0.6) for k in range(4)}}
+    fig = make_figures(columns, None)["motors.png"]
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    plot, legend = _extent(ax), _extent(ax.get_legend())
+    assert len(ax.lines) == 4
+    for line in ax.lines:
+        xs, ys = _pixels_of(fig, to_hex(line.get_color()))
+        on_data = _inside(xs, ys, plot) & ~_inside(xs, ys, legend)
+        assert np.count_nonzero(on_data) > 200, line.get_label()

@@ -268,3 +268,29 @@ def test_ramp_slope_matches_report_value_exactly_enough():
     alt = load_scenario("report-altitude-ramp").track("altitude")
     slope = (alt.values[1] - alt.values[0]) / (alt.times_s[1] - alt.times_s[0])
     assert math.isclose(slope, 1.5, rel_tol=1e-12)
+
+
+def test_measure_at_s_names_the_step_the_metrics_measure():
+    s = scenario('[channels.altitude]\npoints = [[0.0, 2.5], [4.0, 5.0]]\nmeasure_at_s = 3.0\n'
+                 '[channels.roll]\npoints = [[0.0, 0.0], [2.0, 12.0]]\n')
+    assert s.measure_at_s == {"altitude": 3.0}
+    assert s.track("roll").measure_at_s is None
+
+
+@pytest.mark.parametrize(("value", "message"), [
+    ("-1.0", "outside"), ("10.0", "outside"), ("5.0", "no set-point change at or after 5"),
+    ('"soon"', "measure_at_s"),
+])
+def test_measure_at_s_without_a_later_change_is_rejected(value, message):
+    with pytest.raises(ValueError, match=message):
+        scenario(f'[channels.altitude]\npoints = [[0.0, 2.5], [4.0, 5.0]]\n'
+                 f'measure_at_s = {value}\n')
+
+
+def test_demo_mission_measures_its_altitude_step_not_the_take_off():
+    s = load_scenario("demo-mission")
+    at = s.measure_at_s["altitude"]
+    track = s.track("altitude")
+    takeoff = [ev.altitude_m for ev in s.events if ev.action == "takeoff"]
+    assert track.value(at - 1e-3) == pytest.approx(takeoff[0])  # holding the take-off
+    assert track.value(at) == pytest.approx(5.0)  # the 5 m of its description
