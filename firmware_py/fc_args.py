@@ -99,14 +99,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def lookup_ipv4(host: str, port: int) -> tuple[str, int]:
+    """The numeric IPv4 (host, port) of ``host:port``; ``OSError`` (``socket.gaierror``)
+    when the name does not resolve. Blocks for as long as the name service takes."""
+    infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    sockaddr = infos[0][4]  # AF_INET: (host, port)
+    return str(sockaddr[0]), int(sockaddr[1])
+
+
 def resolve_address(what: str, addr: tuple[str, int]) -> tuple[str, int]:
     """A numeric (host, port), resolved once: replies come from numeric addresses, and a
-    name looked up per datagram would cost a DNS query at 250 Hz."""
+    name looked up per datagram would cost a DNS query at 250 Hz. ``SystemExit`` (one
+    line) when it does not resolve."""
     host, port = addr
     try:
-        infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+        return lookup_ipv4(host, port)
     except OSError as exc:
         raise SystemExit(f"quad-fc: error: cannot resolve {what} address {host}:{port}: "
                          f"{exc.strerror or exc}") from None
-    sockaddr = infos[0][4]  # AF_INET: (host, port)
-    return str(sockaddr[0]), int(sockaddr[1])

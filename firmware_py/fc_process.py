@@ -23,6 +23,7 @@ from pathlib import Path
 
 from firmware_py.fc_args import resolve_address
 from firmware_py.fc_setup import (
+    PeerAddress,
     bind_udp,
     onboard_from_args,
     signing_from_args,
@@ -118,16 +119,21 @@ class FcProcess(SimLinkSide):
 
         autopilot = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if args.autopilot == "ardupilot"
                      else mavlink.MAV_AUTOPILOT_GENERIC)
-        specs = [("gcs", args.gcs_bind, resolve_address("--gcs", args.gcs))]
+        now = time.monotonic()
+        specs = [("gcs", args.gcs_bind, PeerAddress("--gcs", args.gcs, now=now))]
         if not args.no_api:
-            specs.append(("api", args.api_bind, resolve_address("--api", args.api)))
+            specs.append(("api", args.api_bind, PeerAddress("--api", args.api, now=now)))
         self.signing = signing_from_args(args)  # one replay state for every socket and sender
         links = {}
+        self._unresolved: dict[str, PeerAddress] = {}  # looked up again by _housekeeping
         for link_id, (name, bind, dest) in enumerate(specs):
             sock = bind_udp(name.upper(), bind)
             self.sockets[name] = sock
+            if dest.address is None:
+                self._unresolved[name] = dest
             links[name] = GcsLink(self.fc, params=params, sysid=args.sysid,
-                                  autopilot=autopilot, destinations=(dest,),
+                                  autopilot=autopilot,
+                                  destinations=() if dest.address is None else (dest.address,),
                                   send=udp_sender(sock),
                                   signing=OutgoingSigning(self.signing, link_id))
         return links
@@ -196,6 +202,11 @@ class FcProcess(SimLinkSide):
         if event is not None:
             self._plant_event(event, now)
         self._expire_failures(now)
+        for name, peer in list(self._unresolved.items()):
+            address = peer.poll(now)
+            if address is not None:  # the ground station's name resolves now
+                self.links[name].add_destination(address)
+                del self._unresolved[name]
         if now >= self._next_hb:
             self._send_sim(self.hil.heartbeat(self.fc.output.armed))
             if self.onboard is not None and self.onboard.wants_ground_truth:

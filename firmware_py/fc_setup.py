@@ -1,8 +1,11 @@
 """What ``quad-fc``'s options make at start: sockets, the vehicle, signing, the onboard
-scenario and the tlog.
+scenario and the tlog, and the ground stations' addresses.
 
 Each turns a bad option into ``SystemExit("quad-fc: error: ...")`` (one line, which
 `firmware_py.__main__.main` prints before exiting with status 2), never a traceback.
+The exception is a ground-station address whose name does not resolve (`PeerAddress`):
+a ground station that is not there yet is normal, so the flight controller runs on and
+looks the name up again.
 """
 
 from __future__ import annotations
@@ -10,13 +13,106 @@ from __future__ import annotations
 import logging
 import os
 import socket
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from firmware_py.fc_args import lookup_ipv4
 from quadbase.process_args import reach_note
 
 log = logging.getLogger("quad-fc")
+
+RESOLVE_RETRY_S = 5.0
+"""How often a ground-station name that did not resolve is looked up again [s, wall]."""
+
+
+def run_in_thread(work: Callable[[], None]) -> None:
+    """Run ``work()`` in a daemon thread (a name lookup, off the control thread)."""
+    threading.Thread(target=work, name="quad-fc resolver", daemon=True).start()
+
+
+class PeerAddress:
+    """A ground-station destination (``--gcs``, ``--api``) whose name may not resolve yet.
+
+    Looked up once at start, blocking, as before: :attr:`address` is then the numeric
+    address, or None when the name does not resolve (a ground-station container not
+    created yet, a host not on the network). Then :meth:`poll` looks it up again every
+    ``retry_s`` off the control thread (a name service that does not answer must not stall
+    the control loop), until it resolves. Each is logged once: that it does not resolve
+    (and that the flight controller runs on), and to what it resolved.
+
+    Parameters
+    ----------
+    what : str
+        The option, for the log (``"--gcs"``).
+    addr : (str, int)
+        Host name or address, and port.
+    lookup : callable, optional
+        ``lookup(host, port) -> (numeric host, port)``, raising ``OSError`` when the name
+        does not resolve (default: this module's ``lookup_ipv4``, from
+        `firmware_py.fc_args`).
+    retry_s : float, optional
+        Time between lookups [s, wall clock of :meth:`poll`'s ``now``]; default
+        :data:`RESOLVE_RETRY_S`.
+    start : callable, optional
+        ``start(work)`` runs ``work()`` off the caller's thread (default:
+        :func:`run_in_thread`); tests pass one that runs it at once.
+    now : float
+        Wall time of the first lookup [s], on :meth:`poll`'s clock.
+    """
+
+    def __init__(self, what: str, addr: tuple[str, int],
+                 lookup: Callable[[str, int], tuple[str, int]] | None = None,
+                 retry_s: float | None = None,
+                 start: Callable[[Callable[[], None]], None] | None = None,
+                 now: float = 0.0) -> None:
+        self.what, self.host, self.port = what, addr[0], int(addr[1])
+        self._lookup = lookup or lookup_ipv4
+        self._start = start or run_in_thread
+        self.retry_s = RESOLVE_RETRY_S if retry_s is None else retry_s
+        self.address: tuple[str, int] | None = None
+        self._busy = False
+        self._found: tuple[str, int] | None = None
+        self._next_s = now + self.retry_s
+        try:
+            self.address = self._lookup(self.host, self.port)
+        except OSError as exc:
+            log.warning("cannot resolve %s address %s:%d (%s): running on without it, "
+                        "looking it up again every %g s (peers that talk first are "
+                        "answered)", what, self.host, self.port, exc.strerror or exc,
+                        self.retry_s)
+
+    def poll(self, now: float) -> tuple[str, int] | None:
+        """The numeric address, once, the first time it is known after a failed start;
+        else None. Starts a lookup when one is due; never blocks.
+
+        Parameters
+        ----------
+        now : float
+            Wall time [s] (``time.monotonic()``).
+        """
+        if self.address is not None:
+            return None
+        if not self._busy and self._found is None and now >= self._next_s:
+            self._busy = True
+            self._next_s = now + self.retry_s
+            self._start(self._look_up)
+        found = self._found
+        if found is None:
+            return None
+        self.address = found
+        log.info("%s address %s:%d resolved to %s:%d: sending there", self.what,
+                 self.host, self.port, *found)
+        return found
+
+    def _look_up(self) -> None:
+        try:
+            self._found = self._lookup(self.host, self.port)
+        except OSError:
+            pass  # said once at start; the next poll tries again
+        finally:
+            self._busy = False
 
 
 def bind_udp(what: str, addr: tuple[str, int]) -> socket.socket:

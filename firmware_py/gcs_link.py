@@ -285,6 +285,11 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         return {a: (d.sysid, d.compid, d.last_seen) for a, d in self._dests.items()
                 if d.last_seen > -math.inf}
 
+    def add_destination(self, address: Address) -> None:
+        """Always send telemetry to ``address`` from now on, as to ``destinations``
+        (a ``--gcs`` name that resolved only after the start)."""
+        self._destination(address, permanent=True).permanent = True
+
     def message_intervals(self, address: Address) -> dict[int, float | None]:
         """Stream intervals [s] (None: off) towards one destination, by message id."""
         return dict(self._dests[address].intervals_s)
