@@ -10,8 +10,16 @@ ENV PYTHONUNBUFFERED=1 \
     MPLBACKEND=Agg
 
 WORKDIR /app
+# The dependencies (and the build backend) in a layer of their own, from pyproject.toml
+# alone: an edit of the source rebuilds only the layers below, without downloading or
+# installing them again.
+COPY pyproject.toml /app/
+RUN python -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb')); \
+print('\n'.join(p['build-system']['requires'] + p['project']['dependencies']))" \
+        > /tmp/requirements.txt \
+    && pip install -r /tmp/requirements.txt && rm /tmp/requirements.txt
 COPY . /app
-RUN pip install . && useradd --create-home --uid 1000 quad
+RUN pip install --no-deps --no-build-isolation . && useradd --create-home --uid 1000 quad
 USER quad
 WORKDIR /home/quad
 

@@ -44,7 +44,10 @@ services:
               "--api-bind", "0.0.0.0:14580",
               "--api", "host.docker.internal:14540",
               "--autopilot", "ardupilot"]
-    depends_on: [sim, gcs]
+    # Not on gcs: `docker compose up sim fc` starts these two only. Without the gcs
+    # service (or before its name resolves) the FC runs on and looks --gcs up again
+    # every 5 s; peers that talk first are answered meanwhile.
+    depends_on: [sim]
     restart: on-failure
     extra_hosts: ["host.docker.internal:host-gateway"]  # Linux; Docker Desktop has it
     expose: ["18570/udp", "14580/udp"]

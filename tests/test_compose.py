@@ -98,10 +98,56 @@ def test_service_is_built_from_the_repository(compose, service):
     assert (ROOT / context).resolve() == ROOT
 
 
+def _dockerfile_instructions() -> list[tuple[str, str]]:
+    """The Dockerfile's instructions as (KEYWORD, rest), continuation lines joined and
+    comments dropped, as the engine reads them."""
+    text = re.sub(r"\\\n", "", (ROOT / "Dockerfile").read_text())
+    out = []
+    for line in text.splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            keyword, _, rest = line.strip().partition(" ")
+            out.append((keyword.upper(), rest.strip()))
+    return out
+
+
 def test_dockerfile_installs_the_project_on_python_slim():
-    text = (ROOT / "Dockerfile").read_text()
-    assert re.search(r"^FROM python:3\.11-slim\s*$", text, re.M)
-    assert re.search(r"^RUN pip install \.(\s|$)", text, re.M)
+    steps = _dockerfile_instructions()
+    assert steps[0] == ("FROM", "python:3.11-slim")
+    assert any(k == "RUN" and re.match(r"pip install (--\S+ )*\.(\s|$)", rest)
+               for k, rest in steps)
+
+
+def test_dockerfile_installs_the_dependencies_before_it_copies_the_source():
+    """An edit of the source must not re-install every dependency: pyproject.toml is
+    copied alone, the dependencies installed from it, and only then the source copied
+    and the project installed without them."""
+    steps = _dockerfile_instructions()
+    copies = [k for k, (keyword, rest) in enumerate(steps) if keyword == "COPY"]
+    source = next(k for k in copies if steps[k][1].split()[0] == ".")
+    first = steps[copies[0]][1].split()
+    assert copies[0] < source and first[:-1] == ["pyproject.toml"], steps[copies[0]]
+    between = [rest for keyword, rest in steps[copies[0] + 1:source] if keyword == "RUN"]
+    assert any("pip install -r" in rest for rest in between), between
+    after = [rest for keyword, rest in steps[source + 1:] if keyword == "RUN"]
+    assert any(re.match(r"pip install .*--no-deps.* \.(\s|$)", rest) for rest in after)
+
+
+@pytest.mark.skipif(sys.version_info < (3, 11), reason="the image's Python has tomllib")
+def test_dockerfile_dependency_list_is_the_projects(tmp_path):
+    """The dependency layer's requirements are pyproject's build requirements and
+    dependencies, read by the same one-line program the image runs."""
+    import shutil
+    import subprocess
+
+    (run,) = [rest for keyword, rest in _dockerfile_instructions()
+              if keyword == "RUN" and "requirements.txt" in rest]
+    program = re.match(r'python -c "(.*?)"\s*>', run).group(1)  # sh passes its backslash-n on
+    shutil.copy(ROOT / "pyproject.toml", tmp_path)
+    listed = subprocess.run([sys.executable, "-c", program],
+                            cwd=tmp_path, capture_output=True, text=True, check=True)
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    wanted = project["build-system"]["requires"] + project["project"]["dependencies"]
+    assert listed.stdout.splitlines() == wanted
 
 
 def test_dockerignore_keeps_the_venv_and_git_out_of_the_image():
@@ -122,6 +168,13 @@ def test_all_services_share_one_declared_network(compose):
 def test_fc_starts_after_the_plant(compose):
     depends = compose["services"]["fc"].get("depends_on", [])
     assert "sim" in depends
+
+
+def test_fc_does_not_pull_in_the_ground_station(compose):
+    """`docker compose up sim fc` starts those two only (a dependency would start gcs,
+    which gives up after 60 s without telemetry when the telemetry goes elsewhere)."""
+    depends = compose["services"]["fc"].get("depends_on", [])
+    assert "gcs" not in depends  # a list or a mapping of service names
 
 
 # Commands -------------------------------------------------------------------------------
