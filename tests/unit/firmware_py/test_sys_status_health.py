@@ -18,7 +18,7 @@ from firmware_py.gcs_link import GcsLink
 from firmware_py.health import vehicle_health
 from firmware_py.messages import SensorHealth, SensorStatus
 from gcs.display import status_lines
-from gcs.state import VehicleState
+from gcs.state import TelemetryState
 from quadbase.faults import fault_from_dict
 from quadbase.hil_messages import BITS_BARO
 
@@ -69,7 +69,7 @@ def _unhealthy_bits(link: GcsLink) -> set[int]:
 
 def _gcs_view(link: GcsLink) -> list[str]:
     """quad-gcs status of this SYS_STATUS."""
-    state = VehicleState().updated("SYS_STATUS", _sys_status(link), 0.0)
+    state = TelemetryState().updated("SYS_STATUS", _sys_status(link), 0.0)
     return status_lines(state, 0.0)
 
 
