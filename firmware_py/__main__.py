@@ -56,29 +56,34 @@ and runs the loop.
 
 from __future__ import annotations
 
-import gc
-import logging
-import signal
 import sys
 
-from firmware_py.fc_args import build_parser, resolve_address
-from firmware_py.fc_process import GCS_MAX_DATAGRAM, FcProcess, _Stop
-from firmware_py.fc_sim_link import PlantWatch
-from quadbase.mav_commands import MAV_CMD_INJECT_FAILURE
-from quadbase.process_args import reach_note
-
-__all__ = ["GCS_MAX_DATAGRAM", "MAV_CMD_INJECT_FAILURE", "FcProcess", "PlantWatch",
-           "build_parser", "main", "reach_note", "resolve_address"]
+__all__ = ["main"]
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the flight controller until SIGINT/SIGTERM, a lost parent or the end of the
-    scenario: the exit status (0, the scenario's status, or 2 on a bad option)."""
+    scenario: the exit status (0, the scenario's status, 2 on a bad option or a socket
+    that cannot be bound, 130 for a SIGINT while it starts, before it handles it)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # while starting (importing, binding)
+        print("quad-fc: interrupted (SIGINT) while starting", file=sys.stderr, flush=True)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
+    import logging
+    import signal
+
+    from firmware_py.fc_args import build_parser
+    from firmware_py.fc_process import FcProcess, _Stop
+
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="quad-fc: %(message)s", stream=sys.stderr)
     if not 1 <= args.sysid <= 255:
-        print("quad-fc: error: --sysid must be in 1..255", file=sys.stderr)
+        print(f"quad-fc: error: --sysid must be in 1..255, got {args.sysid}", file=sys.stderr)
         return 2
     try:
         proc = FcProcess(args)
@@ -87,13 +92,27 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     def stop(signum, frame):
-        raise _Stop
+        if not proc.stop_requested:  # later signals must not cut short the close
+            proc.stop_requested = True
+            raise _Stop
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    gc.collect()
-    gc.freeze()  # start-up objects leave the collector's scans: no 10 ms pauses in flight
-    return proc.run()
+    return proc.run(on_start=_serving(args.ready_fd))
+
+
+def _serving(ready_fd: int | None):
+    """What the loop does first: start-up objects leave the collector's scans (no 10 ms
+    pauses in flight), then the parent hears that this process serves (``--ready-fd``)."""
+    import gc
+
+    from quadbase.parent_watch import tell_ready
+
+    def start() -> None:
+        gc.collect()
+        gc.freeze()
+        tell_ready(ready_fd)
+    return start
 
 
 if __name__ == "__main__":

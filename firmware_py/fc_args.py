@@ -11,7 +11,7 @@ import socket
 from pathlib import Path
 
 from quadbase.geo import PX4_HOME_DECLINATION_DEG
-from quadbase.parent_watch import add_parent_pid
+from quadbase.parent_watch import add_parent_pid, add_ready_fd
 from quadbase.process_args import (
     OneLineErrorParser,
     add_airframe,
@@ -62,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="magnetic declination at the site [deg, east positive]")
     add_stats(p)
     add_parent_pid(p)
+    add_ready_fd(p)
     p.add_argument("--tlog", type=Path, default=None,
                    help="record telemetry (paced on sensor time) and ground-station "
                         "traffic to this .tlog (see firmware_py/tlog_recorder.py)")

@@ -19,6 +19,7 @@ import os
 import select
 import socket
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from firmware_py.fc_args import resolve_address
@@ -53,8 +54,10 @@ tools send one message per datagram). pymavlink takes 3-11 ms to comb a 64 KiB d
 of garbage (measured), which would stall the one-thread control loop."""
 
 
-class _Stop(Exception):  # noqa: N818 - a signal, not an error
-    pass
+class _Stop(BaseException):  # noqa: N818 - a signal, not an error
+    """Stop the loop (raised by the stop signals' handler, the parent watch, the end of
+    the scenario); a BaseException, as KeyboardInterrupt, so that no ``except Exception``
+    on the way (a control cycle's guard) takes it for a failure."""
 
 
 class FcProcess(SimLinkSide):
@@ -107,6 +110,7 @@ class FcProcess(SimLinkSide):
         self.parent_watch = ParentWatch(args.parent_pid)  # --parent-pid
         self.gcs_truncated = 0  # ground-station datagrams cut to GCS_MAX_DATAGRAM
         self.gcs_share = ShareLimiter(GCS_SHARE)
+        self.stop_requested = False  # set by the stop signals' handler (`__main__`)
         self._next_stats = time.monotonic() + STATS_EVERY_S
 
     def _open_links(self, args: argparse.Namespace, params) -> dict:
@@ -139,11 +143,16 @@ class FcProcess(SimLinkSide):
         return links
 
     # The loop --------------------------------------------------------------------
-    def run(self) -> int:
-        every = list(self.sockets.values())
-        hil_only = [self.hil_sock]
-        names = {s: n for n, s in self.sockets.items()}
+    def run(self, on_start: Callable[[], None] | None = None) -> int:
+        """Serve until stopped (`_Stop`: a signal, the parent's death, the scenario's
+        end); ``on_start`` is called first, inside the stop handling. Closes everything
+        (`close`) and returns the exit status."""
         try:
+            if on_start is not None:
+                on_start()
+            every = list(self.sockets.values())
+            hil_only = [self.hil_sock]
+            names = {s: n for n, s in self.sockets.items()}
             while True:
                 now = time.monotonic()
                 self._housekeeping(now)
@@ -166,6 +175,7 @@ class FcProcess(SimLinkSide):
         except _Stop:
             pass
         finally:
+            self.stop_requested = True  # a stop signal now must not cut the close short
             self.close()
         return self.exit_status
 
@@ -195,6 +205,8 @@ class FcProcess(SimLinkSide):
         return False
 
     def _housekeeping(self, now: float) -> None:
+        if self.stop_requested:  # a signal's _Stop was swallowed on its way: stop now
+            raise _Stop
         if self.parent_watch.gone(now):  # quadsitl died: stop as on SIGTERM
             log.warning("%s", self.parent_watch.message)
             raise _Stop

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from firmware_py.fc_args import lookup_ipv4
-from quadbase.process_args import reach_note
+from quadbase.process_args import bind_error, reach_note
 
 log = logging.getLogger("quad-fc")
 
@@ -123,8 +123,8 @@ def bind_udp(what: str, addr: tuple[str, int]) -> socket.socket:
         sock.bind(addr)
     except OSError as exc:
         sock.close()
-        raise SystemExit(f"quad-fc: error: cannot bind {what} socket to "
-                         f"{addr[0]}:{addr[1]}: {exc.strerror or exc}") from None
+        raise SystemExit(f"quad-fc: error: {what} link: "
+                         f"{bind_error(addr[0], addr[1], exc)}") from None
     sock.setblocking(False)
     host, port = sock.getsockname()
     log.info("%s link bound to %s:%d (%s)", what, host, port, reach_note(host))

@@ -23,6 +23,12 @@ POSIX system and has no start-up race: a parent that died before the child's fir
 check is seen by that first check, made when the child's loop starts. (On Windows a
 process keeps the id of its dead parent, so the watch cannot tell there.)
 
+The other half of the contract is the start: `Stack` passes ``--ready-fd FD`` (a
+pipe's write end) and waits for :data:`READY` there (`tell_ready`), which a child writes
+once its sockets are bound and its stop signals are handled. Only then is the stack
+"up"; a child that exits first closes the pipe unread, and a child still starting is
+stopped with SIGTERM, which ends it silently until its own handler is in place.
+
 Only the standard library is imported, so that both process shells can use this module
 without loading each other's code.
 """
@@ -36,7 +42,7 @@ from collections.abc import Callable
 
 from .process_args import count
 
-__all__ = ["PERIOD_S", "ParentWatch", "add_parent_pid"]
+__all__ = ["PERIOD_S", "READY", "ParentWatch", "add_parent_pid", "add_ready_fd", "tell_ready"]
 
 PERIOD_S = 0.2
 """Longest time [s, wall] between two looks at the parent, while the loop runs."""
@@ -102,3 +108,28 @@ def add_parent_pid(p: argparse.ArgumentParser) -> None:
                    help="stop (as on SIGTERM: files closed, stats written) when process "
                         "PID is no longer this process's parent, i.e. has died; checked "
                         f"every {PERIOD_S:g} s (quadsitl passes its own pid)")
+
+
+READY = b"ready\n"
+"""What a child writes to its ``--ready-fd`` once it serves."""
+
+
+def add_ready_fd(p: argparse.ArgumentParser) -> None:
+    """``--ready-fd FD`` (not in ``--help``: for the process that starts this one): write
+    :data:`READY` to file descriptor FD, then close it, once serving (`tell_ready`)."""
+    p.add_argument("--ready-fd", type=count, default=None, help=argparse.SUPPRESS)
+
+
+def tell_ready(fd: int | None) -> None:
+    """Tell the parent that this process serves: :data:`READY` to ``fd``, which is then
+    closed (nothing when ``fd`` is None; a parent that stopped listening is no error)."""
+    if fd is None:
+        return
+    try:
+        os.write(fd, READY)
+    except OSError:
+        pass  # the parent is gone or closed its end: nobody to tell
+    try:
+        os.close(fd)
+    except OSError:
+        pass

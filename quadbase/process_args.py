@@ -15,12 +15,15 @@ plant's shell without loading the flight controller's.
 from __future__ import annotations
 
 import argparse
+import errno
 import math
+import os
+import socket
 from pathlib import Path
 from typing import NoReturn
 
 __all__ = [
-    "is_loopback", "reach_note",
+    "bind_error", "is_loopback", "reach_note",
     "DEFAULT_AIRFRAME",
     "DEFAULT_BUSY_POLL_US",
     "OneLineErrorParser",
@@ -60,6 +63,21 @@ def reach_note(host: str) -> str:
     """Who can reach a socket bound to ``host``: "loopback only", or a reminder that it
     is "reachable from the network"."""
     return "loopback only" if is_loopback(host) else "reachable from the network"
+
+
+def bind_error(host: str, port: int, exc: OSError) -> str:
+    """What to say when a UDP socket cannot be bound to ``host``:``port``: the port in
+    use (most often by another stack), or the system's reason in lower case ("cannot
+    assign requested address", a name that does not resolve)."""
+    if exc.errno == errno.EADDRINUSE:
+        return f"UDP port {port} on {host} is in use (another stack running?)"
+    if isinstance(exc, socket.gaierror):
+        reason = str(exc.strerror or exc)
+    elif exc.errno is not None:
+        reason = os.strerror(exc.errno)
+    else:
+        reason = str(exc)
+    return f"cannot bind UDP {host}:{port}: {reason[:1].lower() + reason[1:]}"
 
 
 def _number(text: str) -> float:

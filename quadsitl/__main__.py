@@ -1,5 +1,11 @@
+"""``python -m quadsitl``: the command line (`quadsitl.cli`)."""
+
 import sys
 
-from .cli import main
+try:
+    from .cli import main
+except KeyboardInterrupt:  # Ctrl-C while Python loads the command line: no traceback
+    print("quadsitl: interrupted (SIGINT)", file=sys.stderr)
+    sys.exit(130)
 
 sys.exit(main())

@@ -146,10 +146,12 @@ def _fmt(value: float | None, spec: str) -> str:
 
 def _cmd_up(args: argparse.Namespace) -> int:
     """Run the stack until SIGINT or SIGTERM (exit 0: the normal end of ``up``) or until a
-    process exits on its own (exit 1; the other is stopped). Either way both processes
-    are stopped with bounded waits (SIGINT, then SIGTERM, then SIGKILL) and their last
-    log lines are out before this returns; were this process killed instead, they stop
-    themselves (`quadbase.parent_watch`)."""
+    process exits on its own (exit 1; the other is stopped). The banner comes once both
+    processes serve (their sockets bound); a signal before that stops what was started
+    (exit 130), and a process that fails to start (a port in use: it says so in one line)
+    stops the stack (exit 1). Either way both processes are stopped with bounded waits
+    and their last log lines are out before this returns; were this process killed
+    instead, they stop themselves (`quadbase.parent_watch`)."""
     import os
 
     from quadbase.signing import SigningKeyError, load_key
@@ -181,30 +183,35 @@ def _cmd_up(args: argparse.Namespace) -> int:
 
 def _serve_stack(stack: Any, lockstep: bool, signing: Any, stopping: list[int]) -> int:
     """`_cmd_up` once the signals are caught (``stopping`` gets their numbers)."""
-    from .stack import connection_help
+    from .stack import NAMES, StartError, connection_help
 
     cfg = stack.cfg
     try:
-        stack.start()
-    except RuntimeError as exc:
-        print(f"quadsitl: error: {exc}", file=sys.stderr)
+        up = stack.start(cancel=lambda: bool(stopping))
+    except (StartError, OSError) as exc:
         stack.stop()
+        if not getattr(exc, "explained", False):  # else the process has said why
+            print(f"quadsitl: error: {exc}", file=sys.stderr)
         return 1
+    if not up:
+        stack.stop()
+        print(f"quadsitl: interrupted ({signal.Signals(stopping[0]).name}) while the "
+              "stack was starting; stopped it", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
+    mode = "lockstep" if lockstep else "real time"
+    print(f"quadsitl: stack up ({mode}, airframe {cfg.airframe}, {cfg.gains} gains, "
+          f"bound to {cfg.bind_host}, signing {'on' if signing else 'off'}); connect "
+          "with:")
+    print(connection_help(cfg, None if signing is None else signing[1]))
+    print(f"processes: plant pid {stack.procs['sim'].pid}, flight controller pid "
+          f"{stack.procs['fc'].pid}; Ctrl-C (or SIGTERM) stops both.", flush=True)
     dead = None
-    if not stopping:
-        mode = "lockstep" if lockstep else "real time"
-        print(f"quadsitl: stack up ({mode}, airframe {cfg.airframe}, {cfg.gains} gains, "
-              f"bound to {cfg.bind_host}, signing {'on' if signing else 'off'}); connect "
-              "with:")
-        print(connection_help(cfg, None if signing is None else signing[1]))
-        print(f"processes: plant pid {stack.procs['sim'].pid}, flight controller pid "
-              f"{stack.procs['fc'].pid}; Ctrl-C (or SIGTERM) stops both.", flush=True)
     while not stopping and dead is None:
         dead = stack.wait_any(timeout_s=0.2)
     codes = stack.stop()
     if dead is not None:
-        print(f"quadsitl: the {dead} process exited ({codes[dead]}); stopped the stack",
-              file=sys.stderr, flush=True)
+        print(f"quadsitl: the {NAMES[dead]} process exited (status {codes[dead]}); "
+              "stopped the stack", file=sys.stderr, flush=True)
         return 1
     print(f"quadsitl: stopped ({signal.Signals(stopping[0]).name}; exit codes: plant "
           f"{codes.get('sim')}, flight controller {codes.get('fc')})", flush=True)
@@ -287,13 +294,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run one ``quadsitl`` command: its exit status (2 for a bad option or value, 130
+    when SIGINT or SIGTERM stops it where the command does not say otherwise)."""
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except ValueError as exc:
         print(f"quadsitl: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:  # before a command's own handling, or after it
+        print(f"quadsitl: interrupted ({getattr(exc, 'signal_name', 'SIGINT')})",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -3,26 +3,39 @@
 ``Stack`` launches ``python -m simulator`` and ``python -m firmware_py`` as children
 (their own session each, so a Ctrl-C in the terminal reaches them once, from us), waits
 for them with bounded timeouts and stops them with SIGINT, then SIGTERM, then SIGKILL:
-nothing is left behind. Should this process die without stopping them (SIGKILL, a
-crash), they stop themselves: each is started with ``--parent-pid`` (this process's
-pid) and exits cleanly, within about a second, once its parent is gone
-(`quadbase.parent_watch`).
+nothing is left behind.
+
+Each child is started with ``--ready-fd FD``, the write end of a pipe: it writes "ready"
+there once its sockets are bound and its stop signals are handled
+(`quadbase.parent_watch.tell_ready`). `start` starts the plant, waits for its word,
+then does the same for the flight controller, so that when it returns both are serving;
+a child that exits first (a port in use, a bad option: it has said why on its stderr)
+is a `StartError`. A child that has not said "ready" is stopped with SIGTERM, not SIGINT:
+until it handles the signals itself, SIGTERM ends it silently, where SIGINT would print a
+KeyboardInterrupt traceback from whatever it was importing.
+
+Should this process die without stopping them (SIGKILL, a crash), they stop themselves:
+each is started with ``--parent-pid`` (this process's pid) and exits cleanly, within
+about a second, once its parent is gone (`quadbase.parent_watch`).
 """
 
 from __future__ import annotations
 
 import os
+import select
 import signal
 import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-__all__ = ["Stack", "StackConfig", "free_udp_port"]
+__all__ = ["Stack", "StackConfig", "StartError", "free_udp_port"]
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -55,6 +68,37 @@ class StackConfig:
     stats_dir: Path | None = None
     sim_args: list[str] = field(default_factory=list)
     fc_args: list[str] = field(default_factory=list)
+    start_timeout_s: float = 30.0  # [s, wall] for each child to say "ready" (imports, binds)
+
+
+NAMES = {"sim": "plant", "fc": "flight controller"}
+"""The children, in the order they are started, and how messages name them."""
+
+
+class StartError(RuntimeError):
+    """A child exited (or did not say "ready" in time) while the stack was starting.
+
+    Attributes
+    ----------
+    name : str
+        "sim" or "fc".
+    returncode : int or None
+        Its exit status (None: still running, it timed out).
+    explained : bool
+        It exited with status 2, the processes' status for a bad option or an address
+        that cannot be bound, after printing a one-line error: nothing to add to it.
+    """
+
+    def __init__(self, name: str, returncode: int | None, timeout_s: float) -> None:
+        self.name, self.returncode = name, returncode
+        self.explained = returncode == 2
+        if returncode is None:
+            what = f"did not come up within {timeout_s:g} s"
+        elif returncode < 0:
+            what = f"was killed ({signal.Signals(-returncode).name}) while starting"
+        else:
+            what = f"exited at start (status {returncode}; see its error)"
+        super().__init__(f"the {NAMES[name]} process {what}")
 
 
 Redirect = int | IO[Any] | None
@@ -69,6 +113,9 @@ class Stack:
         self.cfg = cfg
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self._out: tuple[Redirect, Redirect] = (None, None)  # the children's stdout, stderr
+        self._ready_fds: dict[str, int] = {}  # read ends of the pipes of unready children
+        self._unready: set[str] = set()  # children that closed the pipe without a word
+        self._launching: threading.Thread | None = None  # the last start (`_launch`)
         self._vehicle_file: Path | None = None  # the FC's vehicle file for a custom airframe
 
     def _fc_vehicle_args(self) -> list[str]:
@@ -115,29 +162,106 @@ class Stack:
         parent = ["--parent-pid", str(os.getpid())]  # they stop if we die
         return {"sim": sim + parent + c.sim_args, "fc": fc + parent + c.fc_args}
 
-    def start(self, stdout: Redirect = None, stderr: Redirect = None) -> None:
-        """Start the plant, then the flight controller (which talks first)."""
+    def start(self, stdout: Redirect = None, stderr: Redirect = None,
+              cancel: Callable[[], bool] | None = None) -> bool:
+        """Start the plant, then the flight controller (which talks first), each once the
+        one before has said "ready"; True when both are serving.
+
+        ``cancel`` is asked every 50 ms while a child starts: when it says True, this
+        returns False at once (`stop` then stops what was started). A child that exits
+        or stays silent for ``start_timeout_s`` raises `StartError`.
+        """
         self._out = (stdout, stderr)
-        for name in self._commands():
-            self.restart(name)
+        for name in NAMES:
+            self._launch(name)
+            if not self.wait_ready(name, cancel):
+                return False
+        return True
 
     def restart(self, name: str) -> None:
         """Start child ``name`` ("sim" or "fc") again with the same command (it must
-        have exited: see `kill`); its output goes where `start` sent it."""
+        have exited: see `kill`) and wait until it is ready; its output goes where
+        `start` sent it. `StartError` if it does not come up."""
+        self._launch(name)
+        self.wait_ready(name)
+
+    def _launch(self, name: str) -> None:
+        """Start child ``name`` with its ready pipe. The start runs in a thread of its
+        own, so that a stop signal's exception, raised in this (the main) thread, cannot
+        come between the fork and the record of the child: `stop` waits for the thread,
+        then stops whatever it started."""
         old = self.procs.get(name)
         if old is not None and old.poll() is None:
             raise RuntimeError(f"{name} is still running")
+        self._close_ready(name)
+        self._unready.discard(name)
+        errors: list[BaseException] = []
+        self._launching = threading.Thread(target=self._popen, args=(name, errors),
+                                           name=f"start {name}", daemon=True)
+        self._launching.start()
+        self._launching.join()
+        if errors:
+            raise errors[0]
+
+    def _popen(self, name: str, errors: list[BaseException]) -> None:
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parent.parent)
         env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
         stdout, stderr = self._out
-        self.procs[name] = subprocess.Popen(
-            self._commands()[name], stdout=stdout, stderr=stderr, env=env,
-            start_new_session=True)
-        if name == "sim":
-            time.sleep(0.3)
-            if self.procs["sim"].poll() is not None:
-                raise RuntimeError("the plant process exited at start (see its error)")
+        read_fd, write_fd = os.pipe()
+        try:
+            self.procs[name] = subprocess.Popen(
+                self._commands()[name] + ["--ready-fd", str(write_fd)], stdout=stdout,
+                stderr=stderr, env=env, start_new_session=True, pass_fds=(write_fd,))
+        except Exception as exc:  # noqa: BLE001 - handed to the main thread
+            os.close(read_fd)
+            errors.append(exc)
+            return
+        finally:
+            os.close(write_fd)
+        self._ready_fds[name] = read_fd
+
+    def wait_ready(self, name: str, cancel: Callable[[], bool] | None = None) -> bool:
+        """Wait until child ``name`` says "ready" (True), ``cancel()`` says True (False),
+        or it exits or ``start_timeout_s`` passes (`StartError`)."""
+        end = time.monotonic() + self.cfg.start_timeout_s
+        while name in self._ready_fds:
+            if cancel is not None and cancel():
+                return False
+            left = end - time.monotonic()
+            if left <= 0.0:
+                raise StartError(name, None, self.cfg.start_timeout_s)
+            self._poll_ready(name, min(0.05, left))
+        if name in self._unready:
+            p = self.procs[name]
+            try:
+                p.wait(timeout=5.0)  # it closed the pipe unready: it is exiting
+            except subprocess.TimeoutExpired:
+                pass
+            raise StartError(name, p.poll(), self.cfg.start_timeout_s)
+        return True
+
+    def _poll_ready(self, name: str, timeout_s: float = 0.0) -> None:
+        """Read child ``name``'s ready pipe for up to ``timeout_s``: its word, or its end
+        (the child exited unready), closes it."""
+        fd = self._ready_fds[name]
+        if not select.select([fd], [], [], timeout_s)[0]:
+            return
+        if not os.read(fd, 64).startswith(b"ready"):
+            self._unready.add(name)
+        self._close_ready(name)
+
+    def _close_ready(self, name: str) -> None:
+        fd = self._ready_fds.pop(name, None)
+        if fd is not None:
+            os.close(fd)
+
+    def ready(self, name: str) -> bool:
+        """Whether child ``name`` has said "ready" (a child this stack did not launch,
+        put in `procs` by hand, counts as ready)."""
+        if name in self._ready_fds:
+            self._poll_ready(name)
+        return name not in self._ready_fds and name not in self._unready
 
     def kill(self, name: str, timeout_s: float = 5.0) -> int:
         """SIGKILL child ``name`` (a crash: nothing is flushed or closed); its status."""
@@ -162,18 +286,27 @@ class Stack:
     def stop(self, timeout_s: float = 5.0) -> dict[str, int]:
         """SIGINT each child (FC first), then SIGTERM, then SIGKILL; their exit codes.
 
-        Each wait is bounded (``timeout_s``, then 2 s, 2 s). A KeyboardInterrupt while it
+        Each wait is bounded (``timeout_s``, then 2 s, 2 s). A child that has not said
+        "ready" gets SIGTERM first (it ends silently before it handles the signals, where
+        SIGINT would print a traceback), then SIGKILL. A KeyboardInterrupt while it
         waits (SIGINT, or SIGTERM through the command line's handler) only moves that
         child on to the next signal: the stop is finished, then the interrupt is raised
         again, so that an impatient user never leaves a child running.
         """
         pending: KeyboardInterrupt | None = None
+        try:
+            if self._launching is not None:
+                self._launching.join(timeout=30.0)  # a child being started: its pid
+        except KeyboardInterrupt as exc:
+            pending = exc
         for name in ("fc", "sim"):
             p = self.procs.get(name)
             if p is None or p.poll() is not None:
                 continue
-            for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0),
-                              (signal.SIGKILL, 2.0)):
+            steps = [(signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)]
+            if not self.ready(name):
+                steps = [(signal.SIGTERM, timeout_s), (signal.SIGKILL, 2.0)]
+            for sig, wait in steps:
                 try:
                     p.send_signal(sig)
                     p.wait(timeout=wait)
@@ -187,6 +320,9 @@ class Stack:
         if self._vehicle_file is not None:
             self._vehicle_file.unlink(missing_ok=True)
             self._vehicle_file = None
+        for name in list(self._ready_fds):  # stopped before they said a word
+            self._close_ready(name)
+            self._unready.add(name)
         if pending is not None:
             raise pending
         return {name: p.returncode for name, p in self.procs.items()}

@@ -2,43 +2,24 @@
 
 Serves the plant to a flight controller as PX4's simulators do (see
 `simulator.hil_server`): UDP 127.0.0.1:4560, lockstep by default. Exit status 0 after
-``--duration`` or SIGINT/SIGTERM, 2 for a bad option or an address that cannot be bound,
-1 for an unexpected error.
+``--duration`` or SIGINT/SIGTERM, 2 for a bad option or an address that cannot be bound
+(one line, e.g. "UDP port 4560 on 127.0.0.1 is in use"), 1 for an unexpected error, 130
+for a SIGINT while it starts (before it handles the signal; it prints one line).
 """
 
 from __future__ import annotations
 
-import argparse
-import errno
-import gc
-import json
-import logging
-import os
-import signal
-import socket
 import sys
-from collections.abc import Callable
-from types import FrameType
 from typing import TYPE_CHECKING, Any
 
-from quadbase.parent_watch import ParentWatch, add_parent_pid
-from quadbase.process_args import (
-    OneLineErrorParser,
-    add_airframe,
-    add_busy_poll,
-    add_home,
-    add_stats,
-    add_verbose,
-    non_negative,
-    port,
-    positive,
-    reach_note,
-    triple,
-)
+if TYPE_CHECKING:  # the rest is imported where used, inside `main`: a Ctrl-C while the
+    # process starts is then one line, not a traceback from whatever was being imported
+    import argparse
+    import logging
+    import socket
+    from collections.abc import Callable
+    from types import FrameType
 
-from .cli_args import drop_rate, fault_spec
-
-if TYPE_CHECKING:  # imported where used, after the options are checked
     from .hil_server import HilServer
     from .plant import Plant
 
@@ -47,6 +28,22 @@ TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from quadbase.parent_watch import add_parent_pid, add_ready_fd
+    from quadbase.process_args import (
+        OneLineErrorParser,
+        add_airframe,
+        add_busy_poll,
+        add_home,
+        add_stats,
+        add_verbose,
+        non_negative,
+        port,
+        positive,
+        triple,
+    )
+
+    from .cli_args import drop_rate, fault_spec
+
     p = OneLineErrorParser(
         prog=PROG, description="Quadrotor plant process: serves HIL_SENSOR/HIL_GPS to a "
         "flight controller and flies its HIL_ACTUATOR_CONTROLS (PX4 simulator conventions, "
@@ -102,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time_usec from the Unix time at start instead of 0")
     add_stats(p)
     add_parent_pid(p)
+    add_ready_fd(p)
     p.add_argument("--stats-every", type=positive, default=None, metavar="S",
                    help="also rewrite --stats every S of wall time while running, with the "
                         "vehicle's position (a live view)")
@@ -154,19 +152,9 @@ def _check_rates(args: argparse.Namespace) -> None:
                          f"{args.rate:g}")
 
 
-def _bind_error(host: str, port: int, exc: OSError) -> str:
-    if isinstance(exc, socket.gaierror):
-        reason = str(exc.strerror or exc)
-    elif exc.errno is not None:
-        reason = os.strerror(exc.errno)
-    else:
-        reason = str(exc)
-    if exc.errno == errno.EADDRINUSE:
-        reason = "address already in use"
-    return f"cannot bind {host}:{port}: {reason[:1].lower() + reason[1:]}"
-
-
 def _setup_logging(verbose: bool) -> None:
+    import logging
+
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter(f"{PROG}: %(levelname)s: %(message)s"))
     logger = logging.getLogger(PROG)
@@ -178,6 +166,10 @@ def _setup_logging(verbose: bool) -> None:
 def _parent_check(parent_pid: int | None) -> Callable[[float], bool] | None:
     """The server's ``stop_check`` for ``--parent-pid`` (None without it): True, logged
     once, when the parent has died (`quadbase.parent_watch`)."""
+    import logging
+
+    from quadbase.parent_watch import ParentWatch
+
     if parent_pid is None:
         return None
     watch = ParentWatch(parent_pid)
@@ -196,6 +188,20 @@ def _fail(message: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the plant until ``--duration``, SIGINT or SIGTERM; the exit status (see the
+    module's docstring; 130 when SIGINT comes before the stop signals are handled)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # while starting (importing, building the plant)
+        print(f"{PROG}: interrupted (SIGINT) while starting", file=sys.stderr, flush=True)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
+    import socket
+
+    from quadbase.process_args import bind_error
+
     args = build_parser().parse_args(argv)
     _setup_logging(args.verbose)
     from .hil_server import HilServer, ServerConfig
@@ -231,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             host, port = server.bind()
         except OSError as exc:
-            return _fail(_bind_error(args.bind, args.port, exc))
+            return _fail(bind_error(args.bind, args.port, exc))
         return _serve(server, args, host, port, wake_w)
     finally:
         wake_r.close()
@@ -240,13 +246,34 @@ def main(argv: list[str] | None = None) -> int:
 
 def _serve(server: HilServer, args: argparse.Namespace, host: str, port: int,
            wake_w: socket.socket) -> int:
-    log = logging.getLogger(PROG)
+    """Serve with SIGINT and SIGTERM asking the server to stop (any number of times: the
+    summary and the stats are written whatever comes) until it stops; the exit status."""
+    import signal
 
     def _on_signal(signum: int, _frame: FrameType | None) -> None:
         server.request_stop()
 
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     old_fd = signal.set_wakeup_fd(wake_w.fileno(), warn_on_full_buffer=False)
+    try:
+        return _run(server, args, host, port)
+    finally:
+        signal.set_wakeup_fd(old_fd)
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _run(server: HilServer, args: argparse.Namespace, host: str, port: int) -> int:
+    """Tell the parent that the plant serves, run the server, log its summary and write
+    ``--stats``; the exit status (1 for an unexpected error or an unwritable file)."""
+    import gc
+    import json
+    import logging
+
+    from quadbase.parent_watch import tell_ready
+    from quadbase.process_args import reach_note
+
+    log = logging.getLogger(PROG)
     mode = "real time" if args.realtime else "lockstep"
     log.info("listening on udp %s:%d, %s (%s, airframe %s, sensors %g Hz, physics %g Hz); "
              "waiting for the flight controller", host, port, reach_note(host), mode,
@@ -254,6 +281,7 @@ def _serve(server: HilServer, args: argparse.Namespace, host: str, port: int,
     if args.drop_rate:
         log.warning("test aid: losing %.0f %% of the HIL datagrams (seed %d)",
                     100 * args.drop_rate, args.drop_seed)
+    tell_ready(args.ready_fd)  # bound, and the stop signals are ours
     status = 0
     gc.collect()
     gc.freeze()  # the modules' objects leave the collector's scans: shorter pauses
@@ -264,9 +292,6 @@ def _serve(server: HilServer, args: argparse.Namespace, host: str, port: int,
         stats, status = server.stats, 1
     finally:
         server.close()
-        signal.set_wakeup_fd(old_fd)
-        for s, h in old.items():
-            signal.signal(s, h)
     summary = stats.to_dict(server.cfg.lockstep)
     summary["config"] = {"airframe": server.plant.airframe.name, "sensor_rate_hz": args.rate,
                          "physics_rate_hz": args.physics_rate, "gps_rate_hz": args.gps_rate,

@@ -502,8 +502,8 @@ def test_port_in_use_is_one_error_line_and_status_2(tmp_path):
                            env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True,
                            text=True, timeout=30)
     assert r.returncode == 2
-    assert r.stderr == (f"quad-sim: error: cannot bind 127.0.0.1:{port}: "
-                        "address already in use\n")
+    assert r.stderr == (f"quad-sim: error: UDP port {port} on 127.0.0.1 is in use "
+                        "(another stack running?)\n")
 
 
 @pytest.mark.slow

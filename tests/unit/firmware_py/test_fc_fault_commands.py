@@ -16,7 +16,8 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_py.__main__ import FcProcess, build_parser
+from firmware_py.fc_args import build_parser
+from firmware_py.fc_process import FcProcess
 
 M = mavlink
 INJECT = 420

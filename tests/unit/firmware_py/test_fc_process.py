@@ -9,7 +9,8 @@ import pytest
 
 import firmware_py.__main__ as fc_main
 from firmware_py import fc_setup
-from firmware_py.__main__ import FcProcess, build_parser, resolve_address
+from firmware_py.fc_args import build_parser, resolve_address
+from firmware_py.fc_process import FcProcess
 
 
 def test_host_names_are_resolved_once_to_numeric_addresses():

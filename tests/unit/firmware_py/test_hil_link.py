@@ -205,7 +205,9 @@ def test_decoded_records_are_plain_named_tuples_with_mavlink_names():
 
 
 # The process's side of the link: plant watch, strangers, forwarded failures ----------
-from firmware_py.__main__ import FcProcess, PlantWatch, build_parser  # noqa: E402
+from firmware_py.fc_args import build_parser  # noqa: E402
+from firmware_py.fc_process import FcProcess  # noqa: E402
+from firmware_py.fc_sim_link import PlantWatch  # noqa: E402
 
 
 def test_plant_watch_reports_loss_then_cut_once_each_and_the_return():

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from firmware_py.__main__ import build_parser as fc_parser
+from firmware_py.fc_args import build_parser as fc_parser
 from quadbase.process_args import count, host_port, non_negative, port, positive, triple
 from simulator.__main__ import build_parser as sim_parser
 
@@ -63,10 +63,10 @@ def test_the_shared_options_have_the_same_defaults_in_both_processes(parser):
     assert args.stats == Path("out.json") and args.home == (47.4, 8.5, 488.0) and args.verbose
 
 
-@pytest.mark.parametrize("module, other", [("firmware_py", "simulator"),
-                                           ("simulator", "firmware_py")])
+@pytest.mark.parametrize("module, other", [("firmware_py.fc_args", "simulator"),
+                                           ("simulator.__main__", "firmware_py")])
 def test_a_process_parses_its_options_without_loading_the_other_process(module, other):
-    code = (f"import sys; from {module}.__main__ import build_parser; "
+    code = (f"import sys; from {module} import build_parser; "
             "build_parser().parse_args(['--home', '47.4,8.5,488']); "
             f"print(sorted(m for m in sys.modules if m.split('.')[0] == {other!r}))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,

@@ -1,0 +1,253 @@
+"""``quadsitl up`` stopped at any moment of its start or shutdown, and started a second
+time on ports that are taken: one line says what happened, never a traceback, and
+no process is left behind.
+
+Each ``quadsitl up`` runs on free ports as a user runs it; a watcher thread records the
+children it starts (from ``/proc``), so that the test can stop exactly those, and check
+that they are gone when ``up`` returns.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from quadsitl.hover_check import distinct_free_ports
+from quadsitl.stack import StackConfig
+
+ROOT = Path(__file__).resolve().parents[2]
+
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(not Path("/proc/self/status").exists(),
+                                 reason="watches the processes through /proc (Linux)")]
+
+START_S = 90.0  # [s, wall] bound on a stack's start on a loaded machine
+EXIT_S = 30.0  # [s, wall] bound on up's exit once signalled (two bounded child stops)
+
+
+def stack_config() -> StackConfig:
+    """The ports of a stack: five distinct free ones."""
+    sim, gcs_bind, gcs, api_bind, api = distinct_free_ports(5)
+    return StackConfig(sim_port=sim, gcs_bind_port=gcs_bind, gcs_port=gcs,
+                       api_bind_port=api_bind, api_port=api)
+
+
+def _ports(cfg: StackConfig) -> list[str]:
+    return ["--sim-port", str(cfg.sim_port), "--gcs-port", str(cfg.gcs_port),
+            "--gcs-bind-port", str(cfg.gcs_bind_port), "--api-port", str(cfg.api_port),
+            "--api-bind-port", str(cfg.api_bind_port)]
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return False
+    return fields[0] != "Z"
+
+
+class Up:
+    """One ``python -m quadsitl up`` with its output and the children it started."""
+
+    def __init__(self, ports: list[str]) -> None:
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        self.proc = subprocess.Popen([sys.executable, "-m", "quadsitl", "up", *ports],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, cwd=ROOT, env=env)
+        self.lines: list[str] = []
+        self.children: set[int] = set()
+        self._threads = [threading.Thread(target=self._read, daemon=True),
+                         threading.Thread(target=self._watch, daemon=True)]
+        for t in self._threads:
+            t.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    def _watch(self) -> None:
+        pid = self.proc.pid
+        while self.proc.poll() is None:
+            try:
+                found = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+            except OSError:
+                break
+            self.children.update(int(c) for c in found)
+            time.sleep(0.005)
+
+    @property
+    def output(self) -> str:
+        return "".join(self.lines)
+
+    def wait_for(self, what: Callable[[], bool], timeout_s: float = START_S) -> None:
+        end = time.monotonic() + timeout_s
+        while not what():
+            assert self.proc.poll() is None, f"up exited early:\n{self.output}"
+            assert time.monotonic() < end, f"timed out; output so far:\n{self.output}"
+            time.sleep(0.005)
+
+    def handles_sigterm(self) -> bool:
+        """Whether ``up`` catches SIGTERM yet (Python does not by default: its own
+        code is running and its handlers are in place)."""
+        try:
+            status = Path(f"/proc/{self.proc.pid}/status").read_text()
+        except OSError:
+            return False
+        caught = next(line for line in status.splitlines() if line.startswith("SigCgt:"))
+        return bool(int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+
+    def banner(self) -> bool:
+        return "quadsitl: stack up" in self.output
+
+    def finish(self, timeout_s: float = EXIT_S) -> int:
+        """Wait for ``up`` to exit and its output to be read; its exit status."""
+        rc = self.proc.wait(timeout=timeout_s)
+        for t in self._threads:
+            t.join(timeout=5.0)
+        return rc
+
+    def kill_all(self) -> None:
+        """SIGKILL ``up`` and the children it started, whichever still run."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(timeout=10)
+        for pid in self.children:
+            cmdline = Path(f"/proc/{pid}/cmdline")
+            try:
+                mine = f"--parent-pid\0{self.proc.pid}\0".encode() in cmdline.read_bytes()
+            except OSError:
+                continue
+            if mine:
+                os.kill(pid, signal.SIGKILL)
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+
+
+def _after(delay_s: float) -> Callable[[Up], None]:
+    def wait(up: Up) -> None:
+        up.wait_for(up.handles_sigterm)
+        time.sleep(delay_s)
+    return wait
+
+
+MOMENTS: dict[str, Callable[[Up], None]] = {
+    "immediately": lambda up: None,
+    "as soon as up handles signals": _after(0.0),
+    "0.2 s later": _after(0.2),
+    "0.5 s later": _after(0.5),
+    "while the plant starts": lambda up: up.wait_for(lambda: len(up.children) >= 1),
+    "while the flight controller starts": lambda up: up.wait_for(lambda: len(up.children) >= 2),
+    "after the banner": lambda up: up.wait_for(up.banner),
+}
+
+
+@pytest.mark.parametrize("moment", list(MOMENTS))
+def test_sigint_at_any_moment_of_the_start_is_one_line_and_a_clean_exit(moment):
+    up = Up(_ports(stack_config()))
+    try:
+        MOMENTS[moment](up)
+        up.proc.send_signal(signal.SIGINT)
+        rc = up.finish()
+        out = up.output
+        assert "Traceback" not in out, out
+        if up.banner():  # the stack was up: the normal end of up
+            assert rc == 0, out
+            said = [line for line in out.splitlines() if line.startswith("quadsitl: ")]
+            assert said[1:] == [next(s for s in said if s.startswith("quadsitl: stopped "))]
+        elif rc == -signal.SIGINT:  # before Python took SIGINT over: the kernel ended it
+            assert moment == "immediately" and out == ""
+        else:
+            assert rc == 130, out
+            assert out.splitlines()[-1].startswith("quadsitl: interrupted (SIGINT)"), out
+            assert [line for line in out.splitlines() if line.startswith("quadsitl: ")] == [
+                out.splitlines()[-1]]
+        assert not [pid for pid in up.children if _alive(pid)], "a child outlived up"
+    finally:
+        up.kill_all()
+
+
+def test_a_second_sigint_during_the_shutdown_changes_nothing():
+    up = Up(_ports(stack_config()))
+    try:
+        up.wait_for(up.banner)
+        up.proc.send_signal(signal.SIGINT)
+        time.sleep(0.1)  # the flight controller is being stopped
+        up.proc.send_signal(signal.SIGINT)
+        up.proc.send_signal(signal.SIGTERM)
+        assert up.finish() == 0, up.output
+        assert "Traceback" not in up.output
+        assert "quadsitl: stopped (SIGINT; exit codes: plant 0, flight controller 0)" in (
+            up.output), up.output
+    finally:
+        up.kill_all()
+
+
+def _second_up(ports: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "quadsitl", "up", *ports], cwd=ROOT,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True,
+                          text=True, timeout=START_S)
+
+
+def test_a_second_up_on_the_same_ports_says_so_in_one_line_and_leaves_the_first_alone():
+    cfg = stack_config()
+    first = Up(_ports(cfg))
+    try:
+        first.wait_for(first.banner)
+        second = _second_up(_ports(cfg))
+        assert second.returncode == 1
+        assert second.stdout == ""  # no banner
+        assert second.stderr.splitlines() == [
+            f"quad-sim: error: UDP port {cfg.sim_port} on 127.0.0.1 is in use "
+            "(another stack running?)"]
+        # the plant's port free, the flight controller's taken: the FC says which
+        other = stack_config()
+        second = _second_up(_ports(cfg) + ["--sim-port", str(other.sim_port)])
+        assert second.returncode == 1
+        assert "Traceback" not in second.stdout + second.stderr
+        assert "stack up" not in second.stdout + second.stderr
+        assert (f"quad-fc: error: GCS link: UDP port {cfg.gcs_bind_port} on 127.0.0.1 is "
+                "in use (another stack running?)") in second.stderr.splitlines()
+        assert first.proc.poll() is None and len(first.children) == 2
+        assert all(_alive(pid) for pid in first.children)
+        first.proc.send_signal(signal.SIGINT)
+        assert first.finish() == 0, first.output
+        assert "Traceback" not in first.output
+    finally:
+        first.kill_all()
+
+
+@pytest.mark.parametrize("delay_s", [0.5, 1.0])
+@pytest.mark.parametrize("prog", ["simulator", "firmware_py"])
+def test_quad_sim_and_quad_fc_alone_take_a_sigint_while_starting_without_a_traceback(
+        prog, delay_s):
+    cfg = stack_config()
+    args = {"simulator": ["--port", str(cfg.sim_port)],
+            "firmware_py": ["--sim", f"127.0.0.1:{cfg.sim_port}", "--gcs-bind",
+                            f"127.0.0.1:{cfg.gcs_bind_port}", "--no-api"]}[prog]
+    proc = subprocess.Popen([sys.executable, "-m", prog, *args], cwd=ROOT,
+                            env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(delay_s)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=EXIT_S)
+        assert "Traceback" not in out + err, err
+        if proc.returncode == 130:  # it was still importing or binding
+            name = {"simulator": "quad-sim", "firmware_py": "quad-fc"}[prog]
+            assert err.splitlines()[-1] == f"{name}: interrupted (SIGINT) while starting"
+        else:  # it was serving: the normal stop
+            assert proc.returncode == 0, (proc.returncode, err)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
