@@ -18,7 +18,6 @@ import argparse
 import errno
 import math
 import os
-import socket
 from pathlib import Path
 from typing import NoReturn
 
@@ -71,12 +70,7 @@ def bind_error(host: str, port: int, exc: OSError) -> str:
     assign requested address", a name that does not resolve)."""
     if exc.errno == errno.EADDRINUSE:
         return f"UDP port {port} on {host} is in use (another stack running?)"
-    if isinstance(exc, socket.gaierror):
-        reason = str(exc.strerror or exc)
-    elif exc.errno is not None:
-        reason = os.strerror(exc.errno)
-    else:
-        reason = str(exc)
+    reason = exc.strerror or (os.strerror(exc.errno) if exc.errno else str(exc))
     return f"cannot bind UDP {host}:{port}: {reason[:1].lower() + reason[1:]}"
 
 

@@ -242,9 +242,12 @@ def test_quad_sim_and_quad_fc_alone_take_a_sigint_while_starting_without_a_trace
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=EXIT_S)
         assert "Traceback" not in out + err, err
-        if proc.returncode == 130:  # it was still importing or binding
-            name = {"simulator": "quad-sim", "firmware_py": "quad-fc"}[prog]
-            assert err.splitlines()[-1] == f"{name}: interrupted (SIGINT) while starting"
+        name = {"simulator": "quad-sim", "firmware_py": "quad-fc"}[prog]
+        if err.endswith(f"{name}: interrupted (SIGINT) while starting\n"):
+            # 130; or the kernel's SIGINT status, which CPython uses instead when the
+            # interrupt went through an extension module's import (numpy's) before it
+            # was caught: either is what a shell shows as 130
+            assert proc.returncode in (130, -signal.SIGINT), (proc.returncode, err)
         else:  # it was serving: the normal stop
             assert proc.returncode == 0, (proc.returncode, err)
     finally:

@@ -81,3 +81,17 @@ def test_both_processes_and_the_gcs_share_one_loopback_rule(host, local):
     from quadbase.process_args import is_loopback, reach_note
     assert is_loopback(host) is local
     assert reach_note(host) == ("loopback only" if local else "reachable from the network")
+
+
+def test_a_port_in_use_is_named_with_what_probably_holds_it():
+    import socket
+
+    from quadbase.process_args import bind_error
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as second, \
+                pytest.raises(OSError) as exc:
+            second.bind(("127.0.0.1", port))
+    assert bind_error("127.0.0.1", port, exc.value) == (
+        f"UDP port {port} on 127.0.0.1 is in use (another stack running?)")
