@@ -36,6 +36,7 @@ __all__ = [
     "non_negative",
     "port",
     "positive",
+    "seed",
     "triple",
 ]
 
@@ -108,6 +109,17 @@ def count(text: str) -> int:
         v = 0
     if v < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return v
+
+
+def seed(text: str) -> int:
+    """A random seed: a whole number >= 0 (numpy's seeds cannot be negative)."""
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
     return v
 
 

@@ -91,6 +91,10 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         physics_rate_hz=args.physics_rate,
         noise_free=args.noise_free,
     )
+    ratio = cfg.physics_rate_hz / cfg.control_rate_hz
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ValueError(f"--physics-rate {args.physics_rate:g} must be a whole multiple of "
+                         f"the control rate, {cfg.control_rate_hz:g} Hz")
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{gains}"
     how = "in process" if args.in_process else "through the stack (lockstep)"
     return _fly_and_report(args, scenario.name, cfg, out, f"{gains} gains, {how}")
@@ -231,6 +235,8 @@ def _fixed_port(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from quadbase.process_args import positive, seed
+
     parser = argparse.ArgumentParser(prog="quadsitl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="fly the report's scenarios and plot them")
@@ -249,8 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="gain set (default: the scenario's suggestion, else default)")
     fly.add_argument("--airframe", default=None, help="preset name or TOML file")
     fly.add_argument("--out", default=None, help="run folder (default: runs/SCENARIO-GAINS)")
-    fly.add_argument("--seed", type=int, default=1, help="sensor-noise seed")
-    fly.add_argument("--physics-rate", type=float, default=250.0,
+    fly.add_argument("--seed", type=seed, default=1, help="sensor-noise seed")
+    fly.add_argument("--physics-rate", type=positive, default=250.0,
                      help="plant integration rate [Hz] (default 250)")
     fly.add_argument("--noise-free", action="store_true", help="ideal sensors")
     fly.add_argument("--in-process", action="store_true",
@@ -263,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     up = sub.add_parser("up", help="start the plant and flight-controller processes")
     up.add_argument("--airframe", default="report", help="preset name or TOML file")
     up.add_argument("--gains", choices=["report", "default"], default="default")
-    up.add_argument("--seed", type=int, default=1)
+    up.add_argument("--seed", type=seed, default=1)
     up.add_argument("--sysid", type=int, default=1)
     up.add_argument("--lockstep", action="store_true",
                     help="lockstep instead of real time (as fast as the CPUs allow)")

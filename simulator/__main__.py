@@ -39,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
         non_negative,
         port,
         positive,
+        seed,
         triple,
     )
 
@@ -56,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="HIL_GPS rate [Hz] (default 10)")
     p.add_argument("--physics-rate", type=positive, default=250.0, metavar="HZ",
                    help="physics rate [Hz], a whole multiple of --rate (default 250)")
-    p.add_argument("--seed", type=int, default=1, help="sensor-noise and turbulence seed "
+    p.add_argument("--seed", type=seed, default=1, help="sensor-noise and turbulence seed "
                    "(default 1)")
     p.add_argument("--noise-free", action="store_true", help="ideal sensors (no noise, no bias)")
     p.add_argument("--wind", type=triple, default=None, metavar="N,E,D",
@@ -78,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--drop-rate", type=drop_rate, default=0.0, metavar="P",
                    help="test aid: lose this fraction of sensor datagrams sent and actuator "
                         "messages received, at random (real time; default 0)")
-    p.add_argument("--drop-seed", type=int, default=0, help="seed of --drop-rate (default 0)")
+    p.add_argument("--drop-seed", type=seed, default=0, help="seed of --drop-rate (default 0)")
     p.add_argument("--fault", type=fault_spec, action="append", default=[], metavar="T=JSON",
                    help="inject a fault (a scenario's fault table as JSON) at simulated time "
                         "T [s]; repeatable")

@@ -95,3 +95,12 @@ def test_a_port_in_use_is_named_with_what_probably_holds_it():
             second.bind(("127.0.0.1", port))
     assert bind_error("127.0.0.1", port, exc.value) == (
         f"UDP port {port} on 127.0.0.1 is in use (another stack running?)")
+
+
+@pytest.mark.parametrize("option", ["--seed", "--drop-seed"])
+def test_a_negative_seed_of_the_plant_names_its_option(option, capsys):
+    with pytest.raises(SystemExit) as exc:
+        sim_parser().parse_args([option, "-1"])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err == (
+        f"quad-sim: error: argument {option}: expected a non-negative integer, got '-1'\n")

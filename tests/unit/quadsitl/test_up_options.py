@@ -32,3 +32,25 @@ def test_a_bad_port_is_a_usage_error(option, value, message, capsys):
         build_parser().parse_args(["up", option, value])
     assert exc.value.code == 2
     assert f"argument {option}: {message}" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["fly", "hover", "--seed", "-1"],
+     "argument --seed: expected a non-negative integer, got '-1'"),
+    (["up", "--seed", "-1"], "argument --seed: expected a non-negative integer, got '-1'"),
+    (["fly", "hover", "--physics-rate", "0"],
+     "argument --physics-rate: must be a positive number, got '0'"),
+])
+def test_a_bad_value_names_its_option(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_a_physics_rate_off_the_control_rate_names_the_option(capsys):
+    from quadsitl.cli import main
+
+    assert main(["fly", "hover", "--in-process", "--physics-rate", "300"]) == 2
+    assert capsys.readouterr().err == ("quadsitl: error: --physics-rate 300 must be a whole "
+                                       "multiple of the control rate, 250 Hz\n")
