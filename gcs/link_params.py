@@ -10,6 +10,7 @@ byte-wise otherwise (``VehicleLink.bytewise_params``, set from the heartbeat).
 
 from __future__ import annotations
 
+import difflib
 import fnmatch
 import time
 from collections.abc import Callable
@@ -31,6 +32,8 @@ __all__ = ["PARAM_RETRY_S", "ParamError", "ParamValue", "ParamsMixin"]
 M = mavlink
 PARAM_RETRY_S = 1.0
 """Wait for a PARAM_VALUE before asking again [s]."""
+SUGGEST_LIST_S = 5.0
+"""Longest read of the parameter list for the names close to an unknown one [s]."""
 REFUSAL_WAIT_S = 0.3
 """How long to wait after a wrong echo for the STATUSTEXT that explains it [s]."""
 
@@ -117,11 +120,26 @@ class ParamsMixin:
             Unknown name (with the vehicle's reason) or no answer.
         """
         pid = check_param_name(name)
-        return self._param_request(
-            pid, retries=retries,
-            action=lambda: self.conn.mav.param_request_read_send(
-                self.target_system, self.target_component, pid.encode(), -1),
-            match=lambda p: p)
+        try:
+            return self._param_request(
+                pid, retries=retries,
+                action=lambda: self.conn.mav.param_request_read_send(
+                    self.target_system, self.target_component, pid.encode(), -1),
+                match=lambda p: p)
+        except ParamError as exc:
+            if "unknown parameter" not in str(exc):
+                raise
+            raise ParamError(f"unknown parameter {pid}{self._close_names(pid)}") from None
+
+    def _close_names(self, name: str) -> str:
+        """"; did you mean ...?" with the vehicle's parameters closest to ``name`` (its
+        list, read within a few seconds), or "" when none is close or the list fails."""
+        try:
+            names = list(self.param_list(timeout_s=SUGGEST_LIST_S))
+        except ParamError:
+            return ""
+        close = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+        return f"; did you mean {' or '.join(close)}?" if close else ""
 
     def param_set(self, name: str, value: float, *, retries: int = 3) -> ParamValue:
         """Set parameter ``name`` to ``value`` and verify the vehicle's echo.

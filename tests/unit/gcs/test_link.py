@@ -172,8 +172,19 @@ def test_param_refusals_carry_the_vehicles_reason(port):
     with FakeVehicle(port, _param_vehicle({"ALT_P": 4.0}, 100.0)), _connect(port) as link:
         with pytest.raises(ParamError, match="ALT_P: out of range"):
             link.param_set("ALT_P", 1e9)
-        with pytest.raises(ParamError, match="unknown parameter 'NOPE'"):
+        with pytest.raises(ParamError) as exc:
             link.param_get("NOPE")
+        assert str(exc.value) == "unknown parameter NOPE"  # nothing close to suggest
+
+
+@pytest.mark.parametrize("verb", ["get", "set"])
+def test_an_unknown_parameter_is_named_with_the_vehicles_closest_names(port, verb):
+    table = {"ALT_P": 4.0, "ALT_I": 1.0, "ATT_P": 0.006, "YAW_D": 0.03}
+    with (FakeVehicle(port, _param_vehicle(table, 100.0)), _connect(port) as link,
+          pytest.raises(ParamError) as exc):
+        link.param_get("ALT_PP") if verb == "get" else link.param_set("ALT_PP", 6)
+    assert str(exc.value).startswith("unknown parameter ALT_PP; did you mean ALT_P")
+    assert "YAW_D" not in str(exc.value)
 
 
 def test_tlog_has_what_was_sent_and_received_with_timestamps(port, tmp_path):
