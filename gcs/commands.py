@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "ARDUCOPTER", "ARDUCOPTER_MODES", "MAV_RESULT_NAMES", "CommandOutcome", "CommandRetry",
+    "ARDUCOPTER", "ARDUCOPTER_MODES", "VEHICLE_MODES", "MAV_RESULT_NAMES", "CommandOutcome",
+    "CommandRetry",
     "ModeTable", "ParamFileError", "ParamValueError", "UnknownModeError", "WaitCondition",
     "check_param_name", "decode_param_value", "echo_matches", "encode_param_value",
     "format_param_file", "format_value", "is_integer_type", "parse_param_file",
@@ -213,18 +214,26 @@ class ModeTable:
     ----------
     modes : tuple of (int, str)
         ``(custom_mode, NAME)`` pairs; names upper case and unique.
+    accepted : tuple of str or None
+        The names the vehicle takes in DO_SET_MODE (`number` refuses the others, with
+        this list); None: every name of ``modes``.
     """
 
     modes: tuple[tuple[int, str], ...]
+    accepted: tuple[str, ...] | None = None
 
     @classmethod
-    def from_mapping(cls, mapping: Mapping[int, str]) -> ModeTable:
-        """Build from ``{number: name}`` (names are upper-cased)."""
+    def from_mapping(cls, mapping: Mapping[int, str],
+                     accepted: tuple[str, ...] | None = None) -> ModeTable:
+        """Build from ``{number: name}`` (names are upper-cased), taking only the names
+        ``accepted`` (all when None) in `number`."""
         pairs = tuple(sorted((int(k), str(v).upper()) for k, v in mapping.items()))
         names = [n for _, n in pairs]
         if len(set(names)) != len(names):
             raise ValueError(f"modes: duplicate names in {names}")
-        return cls(pairs)
+        if accepted is not None and not set(accepted) <= set(names):
+            raise ValueError(f"accepted: {sorted(set(accepted) - set(names))} not in {names}")
+        return cls(pairs, accepted)
 
     def name(self, number: int | None) -> str | None:
         """The name of mode ``number`` (``"MODE_<n>"`` when unknown, None for None)."""
@@ -244,17 +253,24 @@ class ModeTable:
             With the list of known names.
         """
         key = str(name).strip().upper()
+        accepted = self.accepted if self.accepted is not None else [n for _, n in self.modes]
         for k, n in self.modes:
-            if n == key:
+            if n == key and n in accepted:
                 return k
         if key.isdigit():
             return int(key)
-        known = ", ".join(n for _, n in self.modes)
-        raise UnknownModeError(f"unknown mode {name!r} (known: {known})")
+        raise UnknownModeError(f"unknown mode {name!r} (this vehicle flies: "
+                               f"{', '.join(accepted)})")
 
 
-ARDUCOPTER = ModeTable.from_mapping(ARDUCOPTER_MODES)
-"""The default table: what this project's flight controller reports."""
+VEHICLE_MODES = ("STABILIZE", "ALT_HOLD", "GUIDED", "LAND")
+"""The modes this project's flight controller takes in DO_SET_MODE (its commander's
+`firmware_py.commander_types.FlightMode` on the wire; a test holds the two together):
+ArduCopter's names and numbers, of which it flies these four."""
+
+ARDUCOPTER = ModeTable.from_mapping(ARDUCOPTER_MODES, accepted=VEHICLE_MODES)
+"""The default table: what this project's flight controller reports (every ArduCopter
+name shown, its own four modes taken)."""
 
 
 # ------------------------------------------------------------------ parameters

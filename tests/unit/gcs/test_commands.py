@@ -10,6 +10,7 @@ import pytest
 
 from gcs.commands import (
     ARDUCOPTER,
+    VEHICLE_MODES,
     CommandRetry,
     ModeTable,
     ParamFileError,
@@ -123,6 +124,9 @@ def test_result_names_follow_mav_result():
 
 
 # ------------------------------------------------------------------ modes
+ARDUCOPTER_MODES_BY_NAME = {name: number for number, name in ARDUCOPTER.modes}
+
+
 @pytest.mark.parametrize("name, number", [("STABILIZE", 0), ("alt_hold", 2), (" Guided ", 4),
                                           ("LAND", 9), ("4", 4)])
 def test_mode_names_resolve_to_the_flight_controllers_numbers(name, number):
@@ -135,9 +139,22 @@ def test_takeoff_is_no_mode_name_and_12_is_no_mode():
     assert ARDUCOPTER.name(12) == "MODE_12"
 
 
-def test_unknown_mode_name_lists_the_known_ones():
-    with pytest.raises(UnknownModeError, match=r"unknown mode 'HOVER' \(known: STABILIZE.*LAND"):
-        ARDUCOPTER.number("HOVER")
+@pytest.mark.parametrize("name", ["HOVER", "LOITER", "RTL"])
+def test_an_unknown_mode_lists_only_the_modes_the_vehicle_flies(name):
+    with pytest.raises(UnknownModeError) as exc:
+        ARDUCOPTER.number(name)
+    assert str(exc.value) == (f"unknown mode {name!r} (this vehicle flies: STABILIZE, "
+                              "ALT_HOLD, GUIDED, LAND)")
+    assert ARDUCOPTER.name(ARDUCOPTER_MODES_BY_NAME["LOITER"]) == "LOITER"  # still shown
+
+
+def test_the_modes_offered_are_those_the_flight_controller_takes():
+    from firmware_py.commander_types import FlightMode
+    from firmware_py.gcs_commands import _WIRE_MODES
+
+    taken = {number: mode.name for number, mode in _WIRE_MODES.items()}
+    assert {ARDUCOPTER.number(name): name for name in VEHICLE_MODES} == taken
+    assert FlightMode.TAKEOFF not in _WIRE_MODES.values()
 
 
 def test_mode_numbers_name_back_and_unknown_numbers_are_marked():
