@@ -32,10 +32,9 @@ from collections.abc import Callable
 from typing import Any
 
 from quadbase.process_args import count, non_negative, positive
-from quadbase.signing import SigningKeyError
 
-from .commands import ParamFileError, ParamValueError, UnknownModeError
 from .exits import (
+    DEFAULT_URL,
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_NO_VEHICLE,
@@ -45,8 +44,6 @@ from .exits import (
     CliError,
     TerminatedError,
 )
-from .failures import FailureSpecError
-from .link import DEFAULT_URL, CommandError, LinkError, ParamError
 
 __all__ = ["EXIT_FAILED", "EXIT_NO_VEHICLE", "EXIT_OK", "EXIT_TIMEOUT", "EXIT_USAGE",
            "build_parser", "finite_number", "main", "non_negative_number", "positive_number"]
@@ -291,7 +288,7 @@ def _add_fault_commands(sub: Any) -> None:
 def _failure_check(p: argparse.ArgumentParser) -> Callable[[argparse.Namespace], None]:
     """A usage error (exit 2, the subcommand's usage) for a TYPE or instance that does
     not go with UNIT, before anything connects."""
-    from .failures import clear_command, failure_command
+    from .failures import FailureSpecError, clear_command, failure_command
 
     def check(args: argparse.Namespace) -> None:
         try:
@@ -341,12 +338,28 @@ def _on_sigterm(signum: int, frame: Any) -> None:
     raise TerminatedError()
 
 
+NO_VEHICLE_HINT = "start one with 'quadsitl up'"
+"""Said after "no heartbeat ... within N s" on a loopback URL: the vehicle is local."""
+
+
 def _run(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    # the link (pymavlink, numpy) is loaded once the command runs, not to parse it
+    from quadbase.process_args import is_loopback
+    from quadbase.signing import SigningKeyError
+
+    from .commands import ParamFileError, ParamValueError, UnknownModeError
+    from .failures import FailureSpecError
+    from .link import CommandError, LinkError, NoHeartbeatError, ParamError
+
     try:
         return int(func(args))
     except CliError as exc:
         _error(str(exc))
         return exc.code
+    except NoHeartbeatError as exc:
+        host = str(getattr(args, "url", "")).partition(":")[2].rpartition(":")[0]
+        _error(f"no vehicle: {exc}" + (f"; {NO_VEHICLE_HINT}" if is_loopback(host) else ""))
+        return EXIT_NO_VEHICLE
     except LinkError as exc:
         _error(f"no vehicle: {exc}")
         return EXIT_NO_VEHICLE

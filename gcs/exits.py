@@ -6,11 +6,14 @@ so that none of them needs another's import to fail properly.
 
 from __future__ import annotations
 
-__all__ = ["EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_NO_VEHICLE", "EXIT_OK", "EXIT_TIMEOUT",
-           "EXIT_USAGE", "CliError", "TerminatedError"]
+__all__ = ["DEFAULT_URL", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_NO_VEHICLE", "EXIT_OK",
+           "EXIT_TIMEOUT", "EXIT_USAGE", "CliError", "TerminatedError"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NO_VEHICLE, EXIT_TIMEOUT = 0, 1, 2, 3, 4
 EXIT_INTERRUPTED = 130
+DEFAULT_URL = "udpin:127.0.0.1:14550"
+"""Where quad-gcs listens for the vehicle by default (QGroundControl's port), here so that
+the command line can show it without loading the link (pymavlink)."""
 
 
 class TerminatedError(Exception):

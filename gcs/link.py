@@ -59,22 +59,22 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: send MAVLink 2
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil  # noqa: E402 - MAVLink 2, common dialect: see gcs/__init__.py
 
 from quadbase.process_args import is_loopback  # noqa: E402
 from quadbase.recording import RecordFile  # noqa: E402
 
 from .commands import ARDUCOPTER, ModeTable  # noqa: E402
+from .exits import DEFAULT_URL  # noqa: E402
 from .link_commands import CommandError, LinkCommandsMixin, PendingCommand  # noqa: E402
 from .link_params import ParamError, ParamsMixin, ParamValue  # noqa: E402
 from .state import TelemetryState  # noqa: E402
 
-__all__ = ["CommandError", "LinkError", "ParamError", "ParamValue", "PendingCommand",
-           "VehicleLink", "describe_heartbeat", "is_vehicle_heartbeat", "open_link"]
+__all__ = ["DEFAULT_URL", "CommandError", "LinkError", "NoHeartbeatError", "ParamError",
+           "ParamValue", "PendingCommand", "VehicleLink", "describe_heartbeat",
+           "is_vehicle_heartbeat", "open_link"]
 
 M = mavutil.mavlink
-DEFAULT_URL = "udpin:127.0.0.1:14550"
 HEARTBEAT_PERIOD_S = 1.0
 AUTOPILOT_COMPONENT = 1
 """MAV_COMP_ID_AUTOPILOT1: the component whose heartbeat is the vehicle's."""
@@ -82,6 +82,10 @@ AUTOPILOT_COMPONENT = 1
 
 class LinkError(RuntimeError):
     """No vehicle (no heartbeat in time), a bad URL, or the link went silent."""
+
+
+class NoHeartbeatError(LinkError):
+    """No vehicle's heartbeat within the time allowed (the URL itself was fine)."""
 
 
 def is_vehicle_heartbeat(msg: Any, target: int | None = None) -> bool:
@@ -219,8 +223,9 @@ class VehicleLink(LinkCommandsMixin, ParamsMixin):
             if left <= 0:
                 who = "a vehicle" if target is None else f"vehicle {target}"
                 heard = ", ".join(str(n) for n in sorted(self.other_vehicles))
-                raise LinkError(f"no heartbeat from {who} on {url} within {timeout_s:g} s"
-                                + (f" (heard vehicle {heard})" if heard else ""))
+                raise NoHeartbeatError(f"no heartbeat from {who} on {url} within "
+                                       f"{timeout_s:g} s"
+                                       + (f" (heard vehicle {heard})" if heard else ""))
             self._heartbeat_due()
             msg = self._recv(min(left, 0.2))
             if msg is None:

@@ -34,7 +34,6 @@ from typing import Any
 from pymavlink import mavutil
 
 from quadbase.metrics import channel_metrics, estimator_metrics
-from quadbase.plots import make_plots, read_timeseries_csv, write_timeseries_csv
 
 from .commands import ARDUCOPTER_MODES
 from .tlog import TlogError, TlogRecord, VehicleSeries, series_metrics, vehicle_series
@@ -138,6 +137,8 @@ def write_series_folder(series: VehicleSeries, out_dir: str | Path, *,
 
     ``channels`` limits the measured channels (e.g. a scenario's commanded ones).
     """
+    from quadbase.plots import make_plots, write_timeseries_csv  # matplotlib: only here
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cols = series.columns
@@ -164,6 +165,8 @@ def write_tlog_folder(tlog: str | Path, out_dir: str | Path, *, system: int | No
 
 def write_csv_folder(csv: Path, out_dir: Path) -> dict[str, Any]:
     """Re-plot a run's ``timeseries.csv`` (truth included when it has it)."""
+    from quadbase.plots import make_plots, read_timeseries_csv, write_timeseries_csv
+
     cols = read_timeseries_csv(csv)
     if len(cols.get("time_s", ())) < 2:
         raise PlotError(f"{csv}: fewer than 2 rows")

@@ -80,8 +80,30 @@ def test_no_vehicle_exits_3_with_one_line_after_the_timeout():
                           timeout=30)
     assert proc.returncode == EXIT_NO_VEHICLE
     assert proc.stderr.strip() == (f"quad-gcs: no vehicle: no heartbeat from a vehicle on "
-                                   f"udpin:127.0.0.1:{port} within 0.5 s")
+                                   f"udpin:127.0.0.1:{port} within 0.5 s; start one with "
+                                   "'quadsitl up'")
     assert proc.stdout == "" and time.monotonic() - start < 20
+
+
+def test_no_vehicle_on_another_host_gets_no_hint_to_start_one_here(capsys):
+    port = free_udp_port("0.0.0.0")
+    assert main(["--url", f"udpin:0.0.0.0:{port}", "--timeout", "0.3", "status"]) == (
+        EXIT_NO_VEHICLE)
+    last = capsys.readouterr().err.splitlines()[-1]
+    assert last.startswith("quad-gcs: no vehicle: no heartbeat") and "quadsitl" not in last
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["status", "--help"]])
+def test_the_command_line_loads_no_plotting_to_parse(argv):
+    code = ("import sys\nimport gcs.cli\nassert 'matplotlib' not in sys.modules\n"
+            f"try:\n    gcs.cli.build_parser().parse_args({argv!r})\n"
+            "except SystemExit:\n    pass\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib' "
+            "or m == 'pymavlink.dialects.v20.all'), file=sys.stderr)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == "[]"
 
 
 def test_unopenable_url_is_a_one_line_error(capsys):
