@@ -106,13 +106,14 @@ def test_arming_in_stabilize_without_rc_is_denied_with_the_reason(stack):
     assert "disarmed" in stack.gcs.ok("status").splitlines()[0]
 
 
-def test_unknown_mode_name_is_a_usage_error_listing_the_modes(stack):
-    _one_line_error(stack.gcs("mode", "HOVER"), EXIT_USAGE, "unknown mode 'HOVER'",
-                    "ALT_HOLD")
+@pytest.mark.parametrize("name", ["HOVER", "ACRO"])  # no mode at all; ArduCopter's only
+def test_unknown_mode_name_is_a_usage_error_listing_the_modes(stack, name):
+    _one_line_error(stack.gcs("mode", name), EXIT_USAGE, f"unknown mode '{name}' (this "
+                    "vehicle flies: STABILIZE, ALT_HOLD, GUIDED, LAND)")
 
 
 def test_mode_the_vehicle_lacks_is_unsupported(stack):
-    _one_line_error(stack.gcs("mode", "ACRO"), EXIT_FAILED, "DO_SET_MODE: UNSUPPORTED")
+    _one_line_error(stack.gcs("mode", "1"), EXIT_FAILED, "DO_SET_MODE: UNSUPPORTED")  # ACRO
 
 
 def test_takeoff_while_disarmed_is_rejected(stack):
@@ -164,8 +165,13 @@ def test_out_of_range_value_is_refused_with_the_vehicles_reason(stack):
 
 
 def test_unknown_parameter_is_refused_with_the_vehicles_reason(stack):
-    _one_line_error(stack.gcs("param", "set", "NO_SUCH_PARAM", "1"), EXIT_FAILED,
-                    "unknown parameter 'NO_SUCH_PARAM'")
+    err = _one_line_error(stack.gcs("param", "set", "NO_SUCH_PARAM", "1"), EXIT_FAILED)
+    assert err == "quad-gcs: unknown parameter NO_SUCH_PARAM"  # nothing close to it
+
+
+def test_a_misspelt_parameter_is_named_with_the_vehicles_closest(stack):
+    err = _one_line_error(stack.gcs("param", "set", "ALT_PP", "6"), EXIT_FAILED)
+    assert err.startswith("quad-gcs: unknown parameter ALT_PP; did you mean ALT_P"), err
 
 
 def test_non_numeric_value_is_a_usage_error(stack):
