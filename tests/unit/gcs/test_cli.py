@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -100,8 +101,10 @@ def test_the_command_line_loads_no_plotting_to_parse(argv):
             "except SystemExit:\n    pass\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib' "
             "or m == 'pymavlink.dialects.v20.all'), file=sys.stderr)")
+    env = {k: v for k, v in os.environ.items()  # a user's shell: pymavlink unset
+           if k not in ("MAVLINK_DIALECT", "MAVLINK20")}  # (mavutil sets them when loaded)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=60)
+                          timeout=60, env=env)
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.strip().splitlines()[-1] == "[]"
 
