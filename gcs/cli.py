@@ -137,6 +137,15 @@ def _parser(sub: Any, name: str, summary: str, description: str = "") -> Any:
 def _add_core_commands(sub: Any) -> None:
     from . import cli_run as r
 
+    _add_state_commands(sub, r)
+    _add_flight_commands(sub, r)
+    _add_wait_command(sub, r)
+    _add_fault_commands(sub)
+    _add_param_commands(sub, r)
+
+
+def _add_state_commands(sub: Any, r: Any) -> None:
+    """``status`` and ``watch``."""
     p = _parser(sub, "status", "one snapshot of the vehicle's state",
                 "Print the vehicle's mode, armed state, landed state, altitude, attitude, "
                 "position, battery, GPS, motors and its last messages.")
@@ -157,6 +166,9 @@ def _add_core_commands(sub: Any) -> None:
                    help="stop after S seconds")
     p.set_defaults(func=r.watch)
 
+
+def _add_flight_commands(sub: Any, r: Any) -> None:
+    """``arm``, ``disarm``, ``takeoff``, ``land`` and ``mode``."""
     for name, doc in (("arm", "arm the motors"), ("disarm", "disarm the motors")):
         p = _parser(sub, name, doc, f"{doc[0].upper() + doc[1:]} (COMPONENT_ARM_DISARM) and "
                                     "wait for the heartbeat to show it; a refusal prints "
@@ -183,6 +195,9 @@ def _add_core_commands(sub: Any) -> None:
     p.add_argument("name", metavar="NAME", help="mode name, any case (or its number)")
     p.set_defaults(func=r.mode)
 
+
+def _add_wait_command(sub: Any, r: Any) -> None:
+    """``wait`` for a condition, bounded."""
     p = _parser(sub, "wait", "wait until a condition holds (bounded)",
                 "Wait until every given condition holds (for --hold seconds), at most --max "
                 "seconds; exit 1 with what is missing when it runs out.")
@@ -205,8 +220,9 @@ def _add_core_commands(sub: Any) -> None:
                    help="give up after S seconds (default %(default)g)")
     p.set_defaults(func=r.wait)
 
-    _add_fault_commands(sub)
 
+def _add_param_commands(sub: Any, r: Any) -> None:
+    """``param list|get|set|save|load``."""
     p = _parser(sub, "param", "vehicle parameters: list, get, set, save, load",
                 "Read and write the vehicle's parameters (PARAM_* with retries; a set is "
                 "verified by the vehicle's echo).")
