@@ -103,10 +103,10 @@ def split(scenario: str, gains: str, physics_rate_hz: float, detail: bool = Fals
     """Per-cycle cost [us] of physics, sensors and controller (instrumented run); with
     ``detail``, also of each stage of the controller and the rest of its cycle."""
     timers: dict[str, _Timed] = {}
-    original_build_plant, original_build_fc = runner._build_plant, runner._build_fc
+    original_build_plant, original_build_fc = runner.build_plant, runner._build_fc
 
-    def build_plant(airframe, cfg):
-        plant = original_build_plant(airframe, cfg)
+    def build_plant(*args, **options):
+        plant = original_build_plant(*args, **options)
         # Instance attributes that shadow the methods: this run's plant only is timed.
         timers["physics"] = plant.step = _Timed(plant.step)  # type: ignore[method-assign]
         timers["sensors"] = plant.read_sensors = _Timed(  # type: ignore[method-assign]
@@ -119,13 +119,13 @@ def split(scenario: str, gains: str, physics_rate_hz: float, detail: bool = Fals
             fc.handle_sensor)
         return fc
 
-    runner._build_plant, runner._build_fc = build_plant, build_fc
+    runner.build_plant, runner._build_fc = build_plant, build_fc
     try:
         with _stage_timers() if detail else _no_timers() as stage_timers:
             result = run_scenario(scenario, RunConfig(gains=gains,
                                                       physics_rate_hz=physics_rate_hz))
     finally:
-        runner._build_plant, runner._build_fc = original_build_plant, original_build_fc
+        runner.build_plant, runner._build_fc = original_build_plant, original_build_fc
     cycles = timers["controller"].calls
     out = {k: v.total_s / cycles * 1e6 for k, v in timers.items()}  # per control cycle
     staged = 0.0

@@ -20,9 +20,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from simulator.airframe import get_airframe  # noqa: E402
-from simulator.environment import Wind, WindParams, ground_effect_gain  # noqa: E402
-from simulator.plant import Plant, PlantConfig  # noqa: E402
-from simulator.sensor_suite import SensorSuite  # noqa: E402
+from simulator.build import build_plant  # noqa: E402
+from simulator.environment import WindParams  # noqa: E402
+from simulator.plant import Plant  # noqa: E402
 
 
 def _median_step_us(plant: Plant, steps: int, repeats: int, sensors: bool):
@@ -53,15 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     frame = get_airframe(args.airframe)
 
-    base = Plant(frame, PlantConfig())
+    base = build_plant(frame, physics_rate_hz=1000.0)  # its sensors are not read
     us_base, best_base = _median_step_us(base, args.steps, args.repeats, sensors=False)
-    full = Plant(
-        frame,
-        PlantConfig(ground_effect=True),
-        wind=Wind(WindParams(mean_wind_ned_m_s=(3.0, 1.0, 0.0), turbulence="moderate"), rng=1),
-        ground_effect_gain=ground_effect_gain,
-        sensors=SensorSuite(seed=1),
-    )
+    full = build_plant(
+        frame, physics_rate_hz=1000.0, ground_effect=True,
+        wind=WindParams(mean_wind_ned_m_s=(3.0, 1.0, 0.0), turbulence="moderate"))
     us_full, best_full = _median_step_us(full, args.steps, args.repeats, sensors=True)
 
     print(f"airframe: {frame.name} ({frame.frame} frame), physics 1 kHz, RK4")

@@ -42,10 +42,11 @@ from quadbase.geo import LocalProjection
 from quadbase.hil_messages import HilSensor, state_from_hil_state_quaternion
 from quadbase.scenario import Scenario, load_scenario
 from simulator.airframe import Airframe, get_airframe
-from simulator.environment import Wind, WindParams, ground_effect_gain
+from simulator.build import build_plant
+from simulator.environment import WindParams
 from simulator.hil_fields import hil_gps, hil_sensor_fields, hil_state_quaternion
-from simulator.plant import Plant, PlantConfig
-from simulator.sensor_suite import SensorConfig, SensorSuite
+from simulator.plant import Plant
+from simulator.sensor_suite import SensorConfig
 
 from .vehicles import vehicle_config_for
 
@@ -193,17 +194,6 @@ class RunResult:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
-def _build_plant(airframe: Airframe, cfg: RunConfig) -> Plant:
-    wind = Wind(cfg.wind, rng=cfg.seed + 1000) if cfg.wind is not None else None
-    return Plant(
-        airframe,
-        PlantConfig(physics_rate_hz=cfg.physics_rate_hz, ground_effect=cfg.ground_effect),
-        wind=wind,
-        ground_effect_gain=ground_effect_gain if cfg.ground_effect else None,
-        sensors=SensorSuite(seed=cfg.seed, noise_free=cfg.noise_free),
-    )
-
-
 def _build_fc(airframe: Airframe, cfg: RunConfig, sensors: SensorConfig) -> FlightController:
     """The flight controller, configured as a user would for this airframe and site
     (the magnetic declination comes from the site, as PX4 takes it from its WMM table)."""
@@ -333,10 +323,11 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
     true_airframe = airframe
     if cfg.plant_mass_scale != 1.0 or cfg.plant_inertia_scale != 1.0:
         true_airframe = airframe.scaled(cfg.plant_mass_scale, cfg.plant_inertia_scale)
-    plant = _build_plant(true_airframe, cfg)
+    plant = build_plant(true_airframe, physics_rate_hz=cfg.physics_rate_hz, seed=cfg.seed,
+                        noise_free=cfg.noise_free, wind=cfg.wind,
+                        ground_effect=cfg.ground_effect)
     fc = _build_fc(airframe, cfg, plant.sensors.config)
     loop = _Loop(plant, fc, cfg)
-    plant.reset()
     _check_faults(scenario, plant)
     driver = ScenarioDriver(scenario, cfg.procedure, fault_sink=loop.queue_fault)
     log = FlightLog(cfg.log_every, setpoints=scenario.input == "setpoint")

@@ -108,37 +108,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _build_plant(args: argparse.Namespace) -> Plant:
+def _plant_for(args: argparse.Namespace) -> Plant:
     """The plant for the parsed options (ValueError / OSError for bad values)."""
     from .airframe import get_airframe
-    from .environment import Wind, WindParams, ground_effect_gain
-    from .plant import Plant, PlantConfig
-    from .sensor_suite import SensorConfig, SensorSuite
-    from .sensors import BaroParams, GpsParams
+    from .build import build_plant
+    from .environment import WindParams
 
     airframe = get_airframe(args.airframe)
-    home = {}
-    if args.home is not None:
-        lat, lon, alt = args.home
-        home = dict(home_lat_deg=lat, home_lon_deg=lon, home_alt_amsl_m=alt)
-    gps = GpsParams(rate_hz=args.gps_rate, **home)
-    baro = BaroParams(home_alt_amsl_m=gps.home_alt_amsl_m)
-    sensors = SensorSuite(SensorConfig(baro=baro, gps=gps), seed=args.seed,
-                          noise_free=args.noise_free)
     wind = None
     if args.wind is not None or args.turbulence != "none":
-        params = WindParams(mean_wind_ned_m_s=args.wind or (0.0, 0.0, 0.0),
-                            turbulence=args.turbulence)
-        wind = Wind(params, rng=args.seed + 1000)
-    plant = Plant(
-        airframe,
-        PlantConfig(physics_rate_hz=args.physics_rate, ground_effect=args.ground_effect),
-        wind=wind,
-        ground_effect_gain=ground_effect_gain if args.ground_effect else None,
-        sensors=sensors,
-    )
-    plant.reset()
-    return plant
+        wind = WindParams(mean_wind_ned_m_s=args.wind or (0.0, 0.0, 0.0),
+                          turbulence=args.turbulence)
+    return build_plant(airframe, physics_rate_hz=args.physics_rate, seed=args.seed,
+                       noise_free=args.noise_free, wind=wind,
+                       ground_effect=args.ground_effect, home=args.home,
+                       gps_rate_hz=args.gps_rate)
 
 
 def _check_rates(args: argparse.Namespace) -> None:
@@ -205,11 +189,11 @@ def _main(argv: list[str] | None) -> int:
 
     args = build_parser().parse_args(argv)
     _setup_logging(args.verbose)
-    from .hil_server import HilServer, ServerConfig
+    from .hil_server import ServerConfig, build_server
 
     try:
         _check_rates(args)
-        plant = _build_plant(args)
+        plant = _plant_for(args)
         cfg = ServerConfig(host=args.bind, port=args.port, sensor_rate_hz=args.rate,
                            lockstep=not args.realtime, duration_s=args.duration,
                            epoch_time=args.epoch_time, fc_timeout_s=args.fc_timeout,
@@ -226,7 +210,8 @@ def _main(argv: list[str] | None) -> int:
         return _fail(str(exc))
     for s in (wake_r, wake_w):
         s.setblocking(False)
-    server = HilServer(plant, cfg, wake_sock=wake_r, stop_check=_parent_check(args.parent_pid))
+    server = build_server(plant, cfg, wake_sock=wake_r,
+                          stop_check=_parent_check(args.parent_pid))
     try:
         for at_s, fault in args.fault:
             server.schedule_fault(at_s, fault)

@@ -4,21 +4,28 @@ It follows the conventions of PX4's simulators (``simulator_mavlink`` on the fir
 side, the Gazebo-classic ``mavlink_interface`` plugin on the simulator side), so a PX4
 firmware could fly this plant and our flight controller could fly PX4's.
 
-One UDP socket bound to 127.0.0.1:4560 and one thread: :class:`HilServer` owns the
-socket, the state of the link and the loop (wait for the flight controller, then the
-lockstep or real-time scheduler until stopped or ``duration_s`` of simulated time). Its
-parts, each with the rules it keeps:
+One UDP socket bound to 127.0.0.1:4560 and one thread. :class:`HilServer` runs the loop
+(wait for the flight controller, then the lockstep or real-time wait until stopped or
+``duration_s`` of simulated time), hands each datagram and each due event to the part
+that owns it, and answers COMMAND_LONG (a COMMAND_ACK to its sender for every command
+addressed to the plant). The parts own their state and talk only through their methods;
+:func:`build_server` composes them:
 
-* `simulator.hil_peer` - incoming datagrams, the lock onto one flight controller,
-  strangers, silence, the packet-loss test aid;
-* `simulator.hil_schedulers` - lockstep on the FC's replies (stale and late replies,
-  the adaptive busy poll) or real-time pacing, and the actuator commands taken;
-* `simulator.hil_sampler` - one physics period and the datagram of its sample
-  (HIL_SENSOR, HIL_GPS, HIL_STATE_QUATERNION, BATTERY_STATUS), heartbeats, resends;
-* `simulator.hil_commands` - COMMAND_LONG: MAV_CMD_INJECT_FAILURE (420), this
-  project's fault extension (MAV_CMD_USER_1, 31010), the ground-truth stream; faults
-  scheduled on simulated time;
-* `simulator.hil_stats` - the counters' times and the live view (``--stats-every``);
+* `UdpEndpoint` (here) - the socket;
+* `simulator.hil_peer.FcPeer` - the lock onto one flight controller, strangers, silence,
+  the parser of incoming datagrams; `simulator.hil_peer.PacketLoss` - the packet-loss
+  test aid;
+* `simulator.hil_schedulers.PlantScheduler` - lockstep on the FC's replies (stale and
+  late replies, the adaptive busy poll) or real-time pacing, and the actuator commands
+  taken; `simulator.hil_schedulers.SampleClock` - the samples' numbers and times;
+* `simulator.hil_sampler.PlantSampler` - one physics period and the datagram of its
+  sample (HIL_SENSOR, HIL_GPS, HIL_STATE_QUATERNION, BATTERY_STATUS), heartbeats,
+  resends, the ground-truth stream; `simulator.hil_sampler.MavOutbox` - one sequence
+  number over all that is sent, through the injectable ``send``;
+* `simulator.hil_commands.FaultCommands` - MAV_CMD_INJECT_FAILURE (420) and this
+  project's fault extension (MAV_CMD_USER_1, 31010); faults scheduled on simulated time;
+* `simulator.hil_stats.RunStats` - the counters' times and the live view
+  (``--stats-every``);
 * `simulator.hil_codec` - the hand-framed hot messages and the actuator-command rule;
 * `simulator.hil_config` - `ServerConfig` and `ServerStats` (pure data).
 
@@ -35,38 +42,38 @@ from __future__ import annotations
 
 import logging
 import math
-import random
 import select
 import socket
 import time
-from collections.abc import Callable
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from quadbase.geo import LocalProjection
-from quadbase.poll_chooser import PollChooser
+from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 
 from .hil_codec import (
+    ACT_ID,
     COMPONENT_ID,
+    GROUND_TRUTH_ID,
     SYSTEM_ID,
+    Buffer,
     decode_actuator_controls,
     pack_battery_status,
     pack_hil_gps,
     sanitize_controls,
 )
-from .hil_commands import CommandsMixin
+from .hil_commands import FaultCommands
 from .hil_config import JITTER_BIN_S, JITTER_BINS, ServerConfig, ServerStats
-from .hil_peer import Address, PeerMixin
-from .hil_sampler import SamplerMixin
-from .hil_schedulers import RECENT_SAMPLES, SchedulerMixin
-from .hil_stats import StatsMixin
+from .hil_peer import Address, FcPeer, PacketLoss
+from .hil_sampler import MavOutbox, PlantSampler, Send
+from .hil_schedulers import PlantScheduler, SampleClock
+from .hil_stats import RunStats
 
 if TYPE_CHECKING:
     from quadbase.faults import Fault
 
     from .plant import Plant
-    from .sensors import BaroReading, MagReading
 
 __all__ = [
     "JITTER_BINS",
@@ -74,6 +81,8 @@ __all__ = [
     "HilServer",
     "ServerConfig",
     "ServerStats",
+    "UdpEndpoint",
+    "build_server",
     "decode_actuator_controls",
     "pack_battery_status",
     "pack_hil_gps",
@@ -85,18 +94,62 @@ log = logging.getLogger("quad-sim")
 _RECV_BUFFER = 65536
 
 
-class _Outbox:
-    """The MAVLink object's file: each packed message goes out as one datagram."""
+class UdpEndpoint:
+    """The plant's UDP socket: bound on demand, non-blocking.
 
-    def __init__(self, server: HilServer) -> None:
-        self.server = server
+    Parameters
+    ----------
+    host, port : str, int
+        Address to bind (port 0: any free port).
+    counters : ServerStats
+        ``send_errors``.
+    """
 
-    def write(self, buf: bytes) -> None:
-        self.server._sendto(buf)
+    def __init__(self, host: str, port: int, counters: ServerStats) -> None:
+        self._host, self._port = host, port
+        self._stats = counters
+        self._sock: socket.socket | None = None
+
+    @property
+    def sock(self) -> socket.socket | None:
+        """The bound socket (None before `bind` and after `close`)."""
+        return self._sock
+
+    def bind(self) -> tuple[str, int]:
+        """Create and bind the UDP socket; the bound (host, port). OSError on failure."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind((self._host, self._port))
+        except OSError:
+            sock.close()
+            raise
+        sock.setblocking(False)
+        self._sock = sock
+        return sock.getsockname()[:2]
+
+    def close(self) -> None:
+        """Close the socket (idempotent)."""
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    def send_to(self, buf: bytes, addr: Address | None) -> None:
+        """Send one datagram to ``addr`` (a failed send is counted and logged at debug
+        level: e.g. ECONNREFUSED reported for an earlier datagram)."""
+        sock = self._sock
+        if sock is None or addr is None:
+            raise RuntimeError("nothing to send to: not bound, or no flight controller yet")
+        try:
+            sock.sendto(buf, addr)
+        except OSError as exc:
+            self._stats.send_errors += 1
+            log.debug("send failed: %s", exc)
 
 
-class HilServer(PeerMixin, SchedulerMixin, SamplerMixin, CommandsMixin, StatsMixin):
-    """Serve one `simulator.plant.Plant` (with a sensor suite) to a flight controller.
+def build_server(plant: Plant, config: ServerConfig | None = None, *,
+                 send: Send | None = None, wake_sock: socket.socket | None = None,
+                 stop_check: Callable[[float], bool] | None = None) -> HilServer:
+    """A `HilServer` for ``plant``, its parts composed.
 
     Parameters
     ----------
@@ -104,6 +157,53 @@ class HilServer(PeerMixin, SchedulerMixin, SamplerMixin, CommandsMixin, StatsMix
         Reset, with ``sensors`` set; its physics rate must be a whole multiple of
         ``config.sensor_rate_hz``.
     config : ServerConfig
+    send : callable(bytes) -> None, or None
+        Sends one datagram to the flight controller; None: the server's socket, to the
+        locked flight controller's address. A test passes e.g. ``list.append`` and
+        hands the server datagrams with `HilServer.handle_datagram`.
+    wake_sock, stop_check
+        As `HilServer`.
+
+    Raises
+    ------
+    ValueError
+        The plant has no sensor suite, more than 16 rotors, or a physics rate that is
+        not a whole multiple of the sensor rate.
+    """
+    cfg = config or ServerConfig()
+    now = time.perf_counter()
+    counters = ServerStats()
+    endpoint = UdpEndpoint(cfg.host, cfg.port, counters)
+    peer = FcPeer(cfg, counters, now)
+
+    def send_to_fc(buf: bytes) -> None:
+        endpoint.send_to(buf, peer.address)
+
+    loss = PacketLoss(cfg.drop_rate, cfg.drop_seed, counters)
+    outbox = MavOutbox(send_to_fc if send is None else send)
+    clock = SampleClock(cfg.sensor_rate_hz)
+    sampler = PlantSampler(plant, cfg, counters, clock, outbox, loss, now)
+    scheduler = PlantScheduler(cfg, counters, clock, plant.n_rotors, now)
+    return HilServer(plant, cfg, endpoint=endpoint, peer=peer, loss=loss, clock=clock,
+                     scheduler=scheduler, sampler=sampler,
+                     faults=FaultCommands(plant, counters, outbox),
+                     stats=RunStats(plant, cfg, counters, now), outbox=outbox,
+                     wake_sock=wake_sock, stop_check=stop_check)
+
+
+class HilServer:
+    """Serve one `simulator.plant.Plant` (with a sensor suite) to a flight controller.
+
+    Built by :func:`build_server`; the parts are its keyword arguments.
+
+    Parameters
+    ----------
+    plant : Plant
+    config : ServerConfig
+    endpoint, peer, loss, clock, scheduler, sampler, faults, stats, outbox
+        The parts (`UdpEndpoint`, `FcPeer`, `PacketLoss`, `SampleClock`,
+        `PlantScheduler`, `PlantSampler`, `FaultCommands`, `RunStats`, `MavOutbox`),
+        sharing the config and one `ServerStats`.
     wake_sock : socket.socket or None
         A non-blocking socket that becomes readable to interrupt a wait (the read end of
         a socket pair given to ``signal.set_wakeup_fd``); the signal handler calls
@@ -114,150 +214,96 @@ class HilServer(PeerMixin, SchedulerMixin, SamplerMixin, CommandsMixin, StatsMix
         (the process's ``--parent-pid`` watch, `quadbase.parent_watch`).
     """
 
-    def __init__(self, plant: Plant, config: ServerConfig | None = None,
+    def __init__(self, plant: Plant, config: ServerConfig, *, endpoint: UdpEndpoint,
+                 peer: FcPeer, loss: PacketLoss, clock: SampleClock,
+                 scheduler: PlantScheduler, sampler: PlantSampler, faults: FaultCommands,
+                 stats: RunStats, outbox: MavOutbox,
                  wake_sock: socket.socket | None = None,
                  stop_check: Callable[[float], bool] | None = None) -> None:
         self.plant = plant
-        self.cfg = cfg = config or ServerConfig()
-        if plant.sensors is None:
-            raise ValueError("plant needs a sensor suite")
-        if plant.n_rotors > 16:
-            raise ValueError(f"HIL_ACTUATOR_CONTROLS has 16 channels, the airframe "
-                             f"{plant.n_rotors} rotors")
-        self.period_s = 1.0 / cfg.sensor_rate_hz
-        n_sub = round(self.period_s / plant.dt_s)
-        if n_sub < 1 or abs(n_sub * plant.dt_s - self.period_s) > 1e-9 * self.period_s:
-            raise ValueError(
-                f"physics rate {plant.config.physics_rate_hz:g} Hz must be a whole multiple "
-                f"of the sensor rate {cfg.sensor_rate_hz:g} Hz")
-        self.n_sub = n_sub
-        self.h_s = self.period_s / n_sub
-        self.period_us = 1e6 * self.period_s
-        gps = plant.sensors.config.gps
-        self.projection = LocalProjection(gps.home_lat_deg, gps.home_lon_deg,
-                                          gps.home_alt_amsl_m)
-        self.stats = ServerStats()
+        self.cfg = config
+        self.endpoint = endpoint
+        self.peer = peer
+        self.loss = loss
+        self.clock = clock
+        self.scheduler = scheduler
+        self.sampler = sampler
+        self.faults = faults
+        self.run_stats = stats
+        self.outbox = outbox
         self.wake_sock = wake_sock
         self.stop_check = stop_check
-        self.sock: socket.socket | None = None
-        self.mav = mavlink.MAVLink(_Outbox(self), srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
-        self.rx = mavlink.MAVLink(None)
-        self.rx.robust_parsing = True
-        self._buf = bytearray(_RECV_BUFFER)
-        self._view = memoryview(self._buf)
+        self._view = memoryview(bytearray(_RECV_BUFFER))
         self._stop = False
         self._done = False
-        self._peer: Address | None = None  # the flight controller, once it spoke
-        self._k = 0  # index of the newest sample sent
-        self._t0_us = 0
-        self._last_mag: MagReading | None = None
-        self._last_baro: BaroReading | None = None
-        self._cmd = (0.0,) * plant.n_rotors
-        self._armed = False
-        self._got_actuators = False
-        self._fc_lockstep = True
-        self._gt_interval_us: float | None = None
-        self._gt_next_us = 0.0
-        self._init_timing(time.perf_counter())
-        self._battery = plant.battery if cfg.battery_rate_hz > 0.0 else None
-        self._battery_every = max(1, round(cfg.sensor_rate_hz / cfg.battery_rate_hz)) \
-            if cfg.battery_rate_hz > 0.0 else 0
-        self._progress_every = round(cfg.progress_period_s * cfg.sensor_rate_hz)
-        self._serve0: float | None = None  # when the first sample went out
-        self._poll = PollChooser()
-        self._drop = random.Random(cfg.drop_seed) if cfg.drop_rate > 0.0 else None
-        self._stranger_log_at = -math.inf
-        self._strangers_logged = 0  # stranger_datagrams at the last log line
-        self._scheduled: list[tuple[float, Fault]] = []  # (sim time [s], fault)
-        self._text_id = 0  # STATUSTEXT id of the latest chunked text
 
-    def _init_timing(self, now: float) -> None:
-        """The wall-clock state of the link and the pacing, as before the first sample."""
-        self._sent_at = now
-        self._answered = True
-        self._late_counted = False
-        self._last_sample = b""
-        self._last_rx = now
-        self._last_act = -math.inf
-        self._fc_silent = False
-        self._resend_at = math.inf
-        self._next_hb = now
-        self._deadline = now
-        self._motors_timed_out = False
-        self._reply_s = 0.0  # running mean of the time from a sample to its reply [s]
-        self._sent_times = [-1.0] * RECENT_SAMPLES  # first send of sample k, at k % N
-        self._next_stats = now
+    # What the process and the tests use ------------------------------------------------
+    @property
+    def stats(self) -> ServerStats:
+        """The run's counters."""
+        return self.run_stats.counters
 
-    # Socket ----------------------------------------------------------------------------
+    @property
+    def lockstep_active(self) -> bool:
+        """True while samples wait for actuator replies (else paced by the wall clock)."""
+        return self.scheduler.lockstep_active
+
     def bind(self) -> tuple[str, int]:
         """Create and bind the UDP socket; the bound (host, port). OSError on failure."""
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            sock.bind((self.cfg.host, self.cfg.port))
-        except OSError:
-            sock.close()
-            raise
-        sock.setblocking(False)
-        self.sock = sock
-        return sock.getsockname()[:2]
+        return self.endpoint.bind()
 
     def close(self) -> None:
         """Close the socket (idempotent)."""
-        if self.sock is not None:
-            self.sock.close()
-            self.sock = None
+        self.endpoint.close()
 
     def request_stop(self) -> None:
         """Ask `run` to return at its next wake-up (safe from a signal handler)."""
         self._stop = True
 
-    def _send_sensor(self, buf: bytes) -> None:
-        """Send a sensor datagram (or lose it, with the ``drop_rate`` test aid)."""
-        if self._drop is not None and self._drop.random() < self.cfg.drop_rate:
-            self.stats.dropped_out += 1
-            return
-        self._sendto(buf)
+    def schedule_fault(self, at_s: float, fault: Fault) -> None:
+        """Inject ``fault`` when simulated time reaches ``at_s`` [s] (checked now)."""
+        self.faults.schedule_fault(at_s, fault)
 
-    def _sendto(self, buf: bytes) -> None:
-        sock, peer = self.sock, self._peer
-        if sock is None or peer is None:
-            raise RuntimeError("nothing to send to: not bound, or no flight controller yet")
-        try:
-            sock.sendto(buf, peer)
-        except OSError as exc:  # e.g. ECONNREFUSED reported for an earlier datagram
-            self.stats.send_errors += 1
-            log.debug("send failed: %s", exc)
+    def live_stats(self) -> dict[str, Any]:
+        """`ServerStats.to_dict` now, with the vehicle's state (``vehicle``)."""
+        return self.run_stats.live_stats(self.scheduler.motors_on, self.peer.address)
 
     # Main loop -------------------------------------------------------------------------
     def run(self) -> ServerStats:
         """Serve until stopped or ``duration_s`` of simulated time; the run's counters."""
-        if self.sock is None:
+        if self.endpoint.sock is None:
             self.bind()
         wall0 = time.perf_counter()
+        live = self.cfg.stats_path is not None
         try:
             self._wait_for_fc()
             if not self._stop:
-                now = time.perf_counter()
-                self._t0_us = int(time.time() * 1e6) if self.cfg.epoch_time else 0
-                self._deadline = now + self.period_s
-                self._next_hb = now
-                self._serve0 = now
-                self._send_sample(now)
+                self.start(time.perf_counter())
             while not (self._stop or self._done):
-                if self.lockstep_active:
+                if self.scheduler.lockstep_active:
                     self._lockstep_wait()
                 else:
                     self._paced_wait()
-                if self.cfg.stats_path is not None and time.perf_counter() >= self._next_stats:
-                    self._write_live_stats()
+                if live and self.run_stats.live_due(time.perf_counter()):
+                    self.run_stats.write_live(self.scheduler.motors_on, self.peer.address)
                 self._check_stop()
         finally:
-            self._finish_stats(wall0)
+            self.run_stats.finish(wall0, self.scheduler.poll_epochs)
         return self.stats
+
+    def start(self, now: float) -> None:
+        """Start serving at wall time ``now`` [s, perf_counter]: sample 0's time stamp,
+        the pacing and heartbeat schedules, and sample 0 sent (`run` calls it once the
+        flight controller has talked)."""
+        self.clock.start(int(time.time() * 1e6) if self.cfg.epoch_time else 0)
+        self.scheduler.start(now)
+        self.sampler.start(now)
+        self.run_stats.first_sample(now)
+        self._send_sample(now)
 
     def _wait_for_fc(self) -> None:
         self._check_stop()
-        while self._peer is None and not self._stop:
+        while self.peer.address is None and not self._stop:
             self._pump(1.0)
             self._check_stop()
 
@@ -265,9 +311,58 @@ class HilServer(PeerMixin, SchedulerMixin, SamplerMixin, CommandsMixin, StatsMix
         if self.stop_check is not None and self.stop_check(time.perf_counter()):
             self._stop = True
 
+    # Waits -----------------------------------------------------------------------------
+    def _lockstep_wait(self) -> None:
+        cfg, sched, sampler, peer = self.cfg, self.scheduler, self.sampler, self.peer
+        now = time.perf_counter()
+        if now >= sampler.next_heartbeat_s:
+            sampler.heartbeat(now)
+        silent = peer.check_silence(now, self.plant.time_s)
+        if sched.overdue(now, self.plant.time_s):
+            self._resend(now, cfg.heartbeat_period_s if silent else cfg.reply_timeout_s)
+        if silent:
+            self._pump(min(sched.resend_at_s, sampler.next_heartbeat_s) - now)
+            return
+        until = sched.spin_until()
+        if until is not None and self._busy_poll(until):
+            return
+        wake = min(sched.resend_at_s, sampler.next_heartbeat_s, peer.last_rx_s + cfg.dead_fc_s)
+        self._pump(wake - time.perf_counter())
+
+    def _paced_wait(self) -> None:
+        sched, sampler = self.scheduler, self.sampler
+        now = time.perf_counter()
+        if now >= sampler.next_heartbeat_s:
+            sampler.heartbeat(now)
+        if sched.got_actuators or self.peer.address is not None:
+            self.peer.check_silence(now, self.plant.time_s)
+        if sched.pace(now):
+            self._advance(now)
+        else:
+            self._pump(min(sched.deadline_s, sampler.next_heartbeat_s) - now)
+
+    def _busy_poll(self, until: float) -> bool:
+        """Receive without blocking until ``until``; True if a datagram was handled."""
+        sock, view, perf = self.endpoint.sock, self._view, time.perf_counter
+        if sock is None:
+            raise RuntimeError("not bound: call bind() first")
+        while True:
+            try:
+                n, addr = sock.recvfrom_into(view)
+            except BlockingIOError:
+                if perf() >= until:
+                    return False
+                continue
+            except OSError as exc:
+                log.debug("receive failed: %s", exc)
+                return False
+            self.handle_datagram(view[:n], addr)
+            self._drain()
+            return True
+
     def _pump(self, timeout_s: float) -> None:
         """Block up to ``timeout_s`` for datagrams (or the wake fd); handle all queued."""
-        sock, wake = self.sock, self.wake_sock
+        sock, wake = self.endpoint.sock, self.wake_sock
         if sock is None:
             raise RuntimeError("not bound: call bind() first")
         fds = [sock] if wake is None else [sock, wake]
@@ -282,7 +377,7 @@ class HilServer(PeerMixin, SchedulerMixin, SamplerMixin, CommandsMixin, StatsMix
             self._drain()
 
     def _drain(self) -> None:
-        sock, view = self.sock, self._view
+        sock, view = self.endpoint.sock, self._view
         if sock is None:
             raise RuntimeError("not bound: call bind() first")
         while not self._done:
@@ -293,4 +388,108 @@ class HilServer(PeerMixin, SchedulerMixin, SamplerMixin, CommandsMixin, StatsMix
             except OSError as exc:
                 log.debug("receive failed: %s", exc)
                 return
-            self._datagram(view[:n], addr)
+            self.handle_datagram(view[:n], addr)
+
+    # Datagrams in ----------------------------------------------------------------------
+    def handle_datagram(self, data: Buffer, addr: Address) -> None:
+        """One datagram from ``addr``, received now: dropped if from a stranger; its
+        actuator commands, commands and heartbeats handled (the plant advances and the
+        next sample goes out when it is a fresh lockstep reply)."""
+        t_rx = time.perf_counter()
+        st = self.stats
+        st.datagrams_received += 1
+        peer = self.peer
+        if peer.is_stranger(addr, t_rx):
+            return
+        if self.cfg.fast_codec:
+            act = decode_actuator_controls(data)
+            if act is not None:
+                st.decode_s += time.perf_counter() - t_rx
+                if self.loss.lose_received():
+                    return
+                peer.heard(addr, t_rx)
+                self._actuators(*act, t_rx)
+                return
+        msgs = peer.parse(data, addr)
+        st.decode_s += time.perf_counter() - t_rx
+        if not msgs:
+            return
+        has_act = any(m.get_msgId() == ACT_ID for m in msgs)
+        if has_act and self.loss.lose_received():
+            msgs = [m for m in msgs if m.get_msgId() != ACT_ID]
+            has_act = False
+            if not msgs:
+                return
+        events = peer.heard(addr, t_rx)
+        if not has_act:  # a new or returning FC: the waiting sample again, at once
+            for _ in range(events):
+                if self.scheduler.awaiting_reply:
+                    self._resend(t_rx, self.cfg.reply_timeout_s)
+        for m in msgs:
+            if self._done:
+                return
+            mid = m.get_msgId()
+            if mid == ACT_ID:
+                self._actuators(m.time_usec, m.flags, m.controls, m.mode, t_rx)
+            elif mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
+                self._command(m)
+            elif mid != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                st.ignored_messages += 1
+
+    def _actuators(self, time_usec: int, flags: int, controls: Sequence[float], mode: int,
+                   t_rx: float) -> None:
+        if self.scheduler.actuators(time_usec, flags, controls, mode, t_rx,
+                                    self.plant.time_s):
+            self._advance(t_rx)
+
+    def _command(self, m: Any) -> None:
+        """COMMAND_LONG: answered with a COMMAND_ACK if addressed to the plant."""
+        st = self.stats
+        if m.target_system not in (0, SYSTEM_ID) or m.target_component not in (0, COMPONENT_ID):
+            st.ignored_messages += 1
+            return
+        result = mavlink.MAV_RESULT_UNSUPPORTED
+        if m.command == MAV_CMD_INJECT_FAILURE:
+            result = self.faults.inject_failure(m)
+        elif m.command == FAULT_EXTENSION_CMD:
+            result = self.faults.fault_extension(m)
+        elif m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            # only HIL_STATE_QUATERNION's (the ground truth) can be set
+            result = mavlink.MAV_RESULT_DENIED
+            if m.param1 == GROUND_TRUTH_ID and math.isfinite(m.param2):
+                self.sampler.set_ground_truth_interval(m.param2)
+                result = mavlink.MAV_RESULT_ACCEPTED
+        elif m.command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            result = mavlink.MAV_RESULT_DENIED
+            if m.param1 == GROUND_TRUTH_ID:
+                self.sampler.send_ground_truth()
+                result = mavlink.MAV_RESULT_ACCEPTED
+        self.outbox.send_message(mavlink.MAVLink_command_ack_message(
+            m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
+        st.acks_sent += 1
+
+    # Samples out -----------------------------------------------------------------------
+    def _advance(self, now: float) -> None:
+        """Physics for one sensor period with the held commands, then the next sample."""
+        sched, clock = self.scheduler, self.clock
+        t0 = time.perf_counter()
+        self.sampler.step(sched.commands, sched.motors_on)
+        if self.faults.pending:
+            self.faults.apply_due()
+        t1 = time.perf_counter()
+        self.stats.physics_s += t1 - t0
+        self.run_stats.progress(clock.k, t1)
+        duration_s = self.cfg.duration_s
+        if duration_s is not None and clock.elapsed_s() >= duration_s - 1e-9:
+            self._done = True
+            return
+        if t1 >= self.sampler.next_heartbeat_s:
+            self.sampler.heartbeat(t1)
+        self._send_sample(t1)
+
+    def _send_sample(self, t_start: float) -> None:
+        self.scheduler.sample_sent(self.sampler.send_sample(t_start))
+
+    def _resend(self, now: float, next_in_s: float) -> None:
+        self.sampler.resend()
+        self.scheduler.resent(now, next_in_s)

@@ -9,8 +9,9 @@ import math
 
 from firmware_py.commander import FlightMode, VehicleState
 from quadbase.hil_messages import BITS_BARO
-from quadsitl.runner import RunConfig, _build_fc, _build_plant, _Loop
+from quadsitl.runner import RunConfig, _build_fc, _Loop
 from simulator.airframe import get_airframe
+from simulator.build import build_plant
 
 RATE_HZ = 250
 
@@ -18,10 +19,9 @@ RATE_HZ = 250
 def test_the_barometer_dies_mid_hover_and_the_vehicle_lands_and_disarms():
     cfg = RunConfig()
     airframe = get_airframe("report")
-    plant = _build_plant(airframe, cfg)
+    plant = build_plant(airframe)
     fc = _build_fc(airframe, cfg, plant.sensors.config)
     loop = _Loop(plant, fc, cfg)
-    plant.reset()
     baro_dead = False
     real = fc.handle_sensor
 

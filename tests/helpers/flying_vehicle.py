@@ -13,8 +13,9 @@ from collections.abc import Callable
 
 from firmware_py.loop import FlightController
 from quadbase.hil_messages import HilSensor
-from quadsitl.runner import RunConfig, _build_fc, _build_plant, _Loop
+from quadsitl.runner import RunConfig, _build_fc, _Loop
 from simulator.airframe import get_airframe
+from simulator.build import build_plant
 
 RATE_HZ = 250
 Filter = Callable[[HilSensor], HilSensor | None]
@@ -31,10 +32,9 @@ class Flight:
     def __init__(self) -> None:
         cfg = RunConfig()
         airframe = get_airframe("report")
-        self.plant = _build_plant(airframe, cfg)
+        self.plant = build_plant(airframe)
         self.fc: FlightController = _build_fc(airframe, cfg, self.plant.sensors.config)
         self.loop = _Loop(self.plant, self.fc, cfg)
-        self.plant.reset()
         self.fault: Filter | None = None
         self.events: list[tuple[int, str]] = []
         self.outputs: list[tuple[float, ...]] = []

@@ -25,12 +25,12 @@ from quadbase.geo import PX4_HOME, LocalProjection
 from quadbase.hil_messages import BITS_ACCEL, BITS_BARO, BITS_GYRO, BITS_MAG
 from quadbase.mavlink_frame import frame_v2
 from quadsitl.stack import free_udp_port
-from simulator.__main__ import _build_plant, build_parser
 from simulator.__main__ import main as sim_main
+from simulator.build import build_plant
 from simulator.hil_fields import hil_state_quaternion
 from simulator.hil_server import (
-    HilServer,
     ServerConfig,
+    build_server,
     decode_actuator_controls,
     sanitize_controls,
 )
@@ -290,8 +290,8 @@ def test_bad_option_values_give_one_error_line_and_status_2(argv, needle, capsys
 
 @pytest.mark.parametrize("fast_codec", [True, False])
 def test_in_process_server_serves_both_codecs_alike(fast_codec):
-    plant = _build_plant(build_parser().parse_args(["--noise-free"]))
-    server = HilServer(plant, ServerConfig(port=0, duration_s=0.04, fast_codec=fast_codec))
+    plant = build_plant(noise_free=True)
+    server = build_server(plant, ServerConfig(port=0, duration_s=0.04, fast_codec=fast_codec))
     _, port = server.bind()
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
@@ -588,7 +588,7 @@ def test_battery_status_reports_the_plant_model_through_the_process(start_sim, f
         fc.step((command,) * 4, armed=True)
     seen = [(k, m) for k, m in _battery_at_samples(fc) if k > k0]
     assert len(seen) == 6 and all(k % 50 == 0 for k, _ in seen)
-    plant = _build_plant(build_parser().parse_args([]))
+    plant = build_plant()
     plant.motors_enabled = True
     steps = 0
     for k, m in seen:

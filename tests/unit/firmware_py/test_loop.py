@@ -13,8 +13,9 @@ import pytest
 from firmware_py.commander import FlightMode
 from firmware_py.control import Setpoint
 from quadbase.scenario import parse_scenario
-from quadsitl.runner import RunConfig, _build_fc, _build_plant, _Loop, run_scenario
+from quadsitl.runner import RunConfig, _build_fc, _Loop, run_scenario
 from simulator.airframe import get_airframe
+from simulator.build import build_plant
 
 TAKEOFF_YAW_LAND = """
 name = "takeoff-yaw-land"
@@ -58,10 +59,9 @@ class _Flight:
     def __init__(self) -> None:
         cfg = RunConfig()
         airframe = get_airframe("report")
-        self.plant = _build_plant(airframe, cfg)
+        self.plant = build_plant(airframe)
         self.fc = _build_fc(airframe, cfg, self.plant.sensors.config)
         self.loop = _Loop(self.plant, self.fc, cfg)
-        self.plant.reset()
 
     def run(self, seconds: float) -> list[float]:
         """Fly ``seconds``; the true altitudes [m] of every cycle."""

@@ -126,29 +126,41 @@ def test_negative_rates_are_refused(name):
 
 
 def _datagrams(fast_codec: bool, samples: int = 100) -> list[bytes]:
-    """What the server sends for ``samples`` lockstep samples with ground truth on."""
-    from simulator.__main__ import _build_plant, build_parser
-    from simulator.hil_server import HilServer
+    """What the server sends for ``samples`` lockstep samples with ground truth on, the
+    test playing a flight controller that asks for it and answers every sample."""
+    import time
 
-    plant = _build_plant(build_parser().parse_args([]))
-    server = HilServer(plant, ServerConfig(port=0, fast_codec=fast_codec))
-    sent: list[bytes] = []
-    server._sendto = sent.append  # no socket: capture the datagrams
-    server._set_interval(115, 0)  # ground truth every sample, as the FC's logger asks
-    server._armed = True
-    server._cmd = (0.625,) * 4
-    server._next_hb = float("inf")  # no HEARTBEAT in between
-    server._send_sample(0.0)
-    for _ in range(samples - 1):
-        server._advance(0.0)
+    from simulator.build import build_plant
+    from simulator.hil_server import build_server
+
+    sent: list[bytes] = []  # no socket: the datagrams sent are captured
+    cfg = ServerConfig(port=0, fast_codec=fast_codec, heartbeat_period_s=3600.0)
+    server = build_server(build_plant(), cfg, send=sent.append)
+    fc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def fc_sends(msg) -> None:
+        server.handle_datagram(bytes(msg.pack(fc)), ("127.0.0.1", 14997))
+
+    fc_sends(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    # ground truth every sample, as the FC's logger asks
+    fc_sends(mavlink.MAVLink_command_long_message(
+        1, 200, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 115, 0, 0, 0, 0, 0, 0))
+    server.start(time.perf_counter())
+    for k in range(samples - 1):  # armed, 0.625 (exact in float32) on every motor
+        fc_sends(mavlink.MAVLink_hil_actuator_controls_message(
+            4000 * k, [0.625] * 4 + [0.0] * 12, 128, 1))
     return sent
 
 
 def test_each_sample_is_one_datagram_byte_identical_to_pymavlinks_frames():
     fast, slow = _datagrams(True), _datagrams(False)
-    assert fast == slow and len(fast) == 100
+    assert fast == slow
     parser = mavlink.MAVLink(None)
     kinds = [[m.get_type() for m in parser.parse_buffer(d)] for d in fast]
+    # the command's ack, then the first heartbeat (with the first step), not samples
+    assert [k for k in kinds if "HIL_SENSOR" not in k] == [["COMMAND_ACK"], ["HEARTBEAT"]]
+    kinds = [k for k in kinds if "HIL_SENSOR" in k]
+    assert len(kinds) == 100
     assert all(k[-1] == "HIL_SENSOR" and "HIL_STATE_QUATERNION" in k for k in kinds)
     assert sum("BATTERY_STATUS" in k for k in kinds) == 2  # samples 0 and 50: 5 Hz
     assert sum("HIL_GPS" in k for k in kinds) >= 2  # 10 Hz

@@ -4,7 +4,7 @@ would send them (no socket; what the server sends back is captured)."""
 
 from __future__ import annotations
 
-import math
+import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -12,8 +12,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from quadbase.fault_wire import fault_extension_params
 from quadbase.faults import WindGust
 from quadbase.mav_commands import FAULT_EXTENSION_CMD
-from simulator.__main__ import _build_plant, build_parser
-from simulator.hil_server import HilServer, ServerConfig
+from simulator.build import build_plant
+from simulator.hil_server import ServerConfig, build_server
 
 FC = ("127.0.0.1", 14998)
 GUST = WindGust(amplitude_m_s=8.0, from_direction_deg=270.0, duration_s=4.0)
@@ -23,18 +23,16 @@ class Plant:
     """A server locked onto `FC` that has sent its first sample."""
 
     def __init__(self) -> None:
-        plant = _build_plant(build_parser().parse_args(["--noise-free"]))
-        self.server = server = HilServer(plant, ServerConfig(port=0))
-        self.sent: list[bytes] = []
-        server._sendto = self.sent.append  # no socket: capture the datagrams
-        server._next_hb = math.inf  # no HEARTBEAT in between
+        self.sent: list[bytes] = []  # no socket: the datagrams sent are captured
+        self.server = server = build_server(build_plant(noise_free=True),
+                                            ServerConfig(port=0), send=self.sent.append)
         self._send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
-        server._send_sample(0.0)
+        server.start(time.perf_counter())
         self.sent.clear()
 
     def _send(self, msg) -> None:
         data = bytes(msg.pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1)))
-        self.server._datagram(data, FC)
+        self.server.handle_datagram(data, FC)
 
     def command(self, command: int, params) -> tuple[list[int], str]:
         """Send COMMAND_LONG ``command``: the results of its acks and the texts sent."""

@@ -3,13 +3,13 @@ flight controller would send (no socket; what it sends is captured)."""
 
 from __future__ import annotations
 
-import math
+import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from simulator.__main__ import _build_plant, build_parser
-from simulator.hil_server import HilServer, ServerConfig
+from simulator.build import build_plant
+from simulator.hil_server import ServerConfig, build_server
 
 PERIOD_US = 4000  # 250 Hz
 FC = ("127.0.0.1", 14999)
@@ -19,13 +19,12 @@ class Bench:
     """A lockstep server that has sent its first sample to `FC`."""
 
     def __init__(self) -> None:
-        plant = _build_plant(build_parser().parse_args(["--noise-free"]))
-        self.server = server = HilServer(plant, ServerConfig(port=0))
-        self.sent: list[bytes] = []
-        server._sendto = self.sent.append  # no socket: capture the datagrams
-        server._next_hb = math.inf  # no HEARTBEAT in between
-        server._datagram(self._pack(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)), FC)
-        server._send_sample(0.0)
+        self.sent: list[bytes] = []  # no socket: the datagrams sent are captured
+        self.server = server = build_server(build_plant(noise_free=True),
+                                            ServerConfig(port=0), send=self.sent.append)
+        server.handle_datagram(
+            self._pack(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)), FC)
+        server.start(time.perf_counter())
         self.sent.clear()
 
     def _pack(self, msg) -> bytes:
@@ -34,7 +33,7 @@ class Bench:
     def reply(self, time_usec: int, command: float = 0.6, lockstep: bool = True) -> None:
         msg = mavlink.MAVLink_hil_actuator_controls_message(
             time_usec, [command] * 4 + [0.0] * 12, 128, int(lockstep))
-        self.server._datagram(self._pack(msg), FC)
+        self.server.handle_datagram(self._pack(msg), FC)
 
     def samples(self) -> list[int]:
         """time_usec of the HIL_SENSORs sent since the last call."""
@@ -61,7 +60,7 @@ def test_a_reply_to_an_older_sample_keeps_its_commands_but_does_not_advance():
     assert b.samples() == [PERIOD_US, 2 * PERIOD_US]
     b.reply(PERIOD_US, command=0.75)  # the second sample again (a resend's late twin)
     assert b.samples() == []
-    assert b.server.stats.stale_replies == 1 and b.server._cmd == (0.75,) * 4
+    assert b.server.stats.stale_replies == 1 and b.server.scheduler.commands == (0.75,) * 4
     b.reply(2 * PERIOD_US)
     assert b.samples() == [3 * PERIOD_US]
 
