@@ -1,9 +1,9 @@
 """Command handling of the ground-station link: COMMAND_LONG/INT, SET_MODE, stream rates.
 
-:class:`CommandsMixin` is part of :class:`firmware_py.gcs_link.GcsLink` (that module
+:class:`CommandHandler` is a part of :class:`firmware_py.gcs_link.GcsLink` (that module
 lists the commands and their semantics). A handler in :data:`COMMANDS` takes the seven
 parameters, the frame (COMMAND_INT only) and the peer and returns ``(result, reason,
-extra messages)``; :meth:`CommandsMixin._command` acks, answers retransmissions from the
+extra messages)``; :meth:`CommandHandler._command` acks, answers retransmissions from the
 cache and turns refusals of state-changing commands into STATUSTEXT.
 
 Mode numbers on the wire are ArduCopter's (:attr:`FlightMode.custom_mode`). Take-off
@@ -41,14 +41,15 @@ from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 
 from .commander import FlightMode, MavResult, Severity
 from .gcs_telemetry import BUILDERS, DATA_STREAMS
-from .gcs_wire import DEFAULT_RATES_HZ, FORCE_MAGIC, MAX_RATE_HZ, Destination, Output
+from .gcs_wire import DEFAULT_RATES_HZ, FORCE_MAGIC, MAX_RATE_HZ, Destination, Handler, Output
 
 if TYPE_CHECKING:
-    from .gcs_wire import Home, LinkStats
+    from .gcs_telemetry import HomeReference, TelemetryStreamer
+    from .gcs_wire import LinkSession, LinkStats
     from .loop import FlightController
     from .params import LinkParams
 
-__all__ = ["COMMANDS", "FAULT_EXTENSION_CMD", "MAV_CMD_INJECT_FAILURE", "CommandsMixin",
+__all__ = ["COMMANDS", "FAULT_EXTENSION_CMD", "MAV_CMD_INJECT_FAILURE", "CommandHandler",
            "FailureDone", "FailureInjector"]
 
 M = mavlink
@@ -102,42 +103,76 @@ def _signature(p: tuple, frame: int | None) -> bytes:
     return struct.pack("<7f", *(float(v) for v in p)) + bytes([frame or 0])
 
 
-class CommandsMixin:
-    """COMMAND_LONG/COMMAND_INT, SET_MODE and REQUEST_DATA_STREAM of ``GcsLink``."""
+class CommandHandler:
+    """COMMAND_LONG/COMMAND_INT, SET_MODE and REQUEST_DATA_STREAM of ``GcsLink``.
 
-    # Set by GcsLink.__init__ (``home`` by TelemetryMixin once GPS is healthy).
-    fc: FlightController
-    stats: LinkStats
-    autopilot: int  # MAV_AUTOPILOT_ARDUPILOTMEGA or MAV_AUTOPILOT_GENERIC
-    command_repeat_window_s: float  # an accepted command repeated within this is a dup [s]
-    home: Home | None
-    _cmd_cache: dict[tuple[int, int, int], _Cached]  # (sysid, compid, command) -> entry
-    _clock: Callable[[], float]  # wall time [s]
-    failure_injector: FailureInjector | None  # None: no plant link
+    Owns the cache of recent commands (retransmissions) and the shell's
+    ``failure_injector``.
 
-    if TYPE_CHECKING:  # provided by GcsLink and TelemetryMixin
-        @property
-        def link_params(self) -> LinkParams: ...
-        def build(self, msg_id: int) -> Any: ...
-        def _autopilot_version(self) -> Any: ...
-        def _targets_me(self, system: int, component: int | None = None) -> bool: ...
-        def _reply(self, peer: Destination, msg: Any) -> Output: ...
-        def _texts_now(self, severity: int, text: str) -> list[Output]: ...
-        def _emit(self, out: list[Output]) -> list[Output]: ...
-        def statustext(self, severity: int, text: str, tap: bool = True) -> None: ...
+    Parameters
+    ----------
+    fc : FlightController
+        Carries out the commands.
+    session : LinkSession
+        Acks, replies, addressing checks, status texts, and ``emit`` for the late final
+        ack of a fault command.
+    stats : LinkStats
+        ``duplicate_commands`` is counted here.
+    telemetry : TelemetryStreamer
+        Builds the messages REQUEST_MESSAGE and the capabilities request ask for.
+    home : HomeReference
+        Home's altitude for a take-off in an AMSL frame.
+    link_params : callable
+        ``link_params()``: the link's parameters now (SYS_FAILURE_EN).
+    autopilot : int
+        ``MAV_AUTOPILOT_ARDUPILOTMEGA`` or ``MAV_AUTOPILOT_GENERIC`` (how mode numbers
+        are read).
+    clock : callable
+        Wall time [s].
+    command_repeat_window_s : float
+        An accepted command repeated within this is a retransmission [s, wall].
+
+    Attributes
+    ----------
+    failure_injector : FailureInjector or None
+        Set by the shell; None refuses fault commands (no plant link).
+    """
+
+    def __init__(self, fc: FlightController, session: LinkSession, stats: LinkStats,
+                 telemetry: TelemetryStreamer, home: HomeReference,
+                 link_params: Callable[[], LinkParams], autopilot: int,
+                 clock: Callable[[], float], command_repeat_window_s: float) -> None:
+        self.fc = fc
+        self._session = session
+        self.stats = stats
+        self._telemetry = telemetry
+        self._home = home
+        self._link_params = link_params
+        self.autopilot = autopilot
+        self._clock = clock
+        self.command_repeat_window_s = command_repeat_window_s
+        # (sysid, compid, command) -> the last accepted or in-progress one
+        self._cmd_cache: dict[tuple[int, int, int], _Cached] = {}
+        self.failure_injector: FailureInjector | None = None
+
+    def handlers(self) -> dict[str, Handler]:
+        """Message type -> handler ``(msg, peer, now)`` of the messages handled here."""
+        return {"COMMAND_LONG": self.on_command_long, "COMMAND_INT": self.on_command_int,
+                "SET_MODE": self.on_set_mode,
+                "REQUEST_DATA_STREAM": self.on_request_data_stream}
 
     # ------------------------------------------------------------------ commands
-    def _on_command_long(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+    def on_command_long(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
         return self._command(msg, peer, int(msg.command), p, None, now)
 
-    def _on_command_int(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+    def on_command_int(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
         return self._command(msg, peer, int(msg.command), p, int(msg.frame), now)
 
     def _command(self, msg: Any, peer: Destination, command: int, p: tuple,
                  frame: int | None, now: float) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
         handler = COMMANDS.get(command)
         if handler is None:
@@ -156,13 +191,13 @@ class CommandsMixin:
         if command in _STATEFUL_COMMANDS:
             self._remember(key, signature, result, now)
         out = [self._ack(peer, command, result)]
-        out.extend(self._reply(peer, m) for m in extra)
+        out.extend(self._session.reply(peer, m) for m in extra)
         if result not in (MavResult.ACCEPTED, IN_PROGRESS) and reason and (
                 command in _STATEFUL_COMMANDS):
             # (refused requests for messages or rates are not worth a line in the GCS log)
             severity = Severity.CRITICAL if command == M.MAV_CMD_COMPONENT_ARM_DISARM else (
                 Severity.WARNING)
-            out.extend(self._texts_now(severity, reason))
+            out.extend(self._session.texts_now(severity, reason))
         return out
 
     def _vehicle_snapshot(self) -> tuple:
@@ -209,7 +244,7 @@ class CommandsMixin:
              ids: tuple[int, int] | None = None) -> Output:
         """COMMAND_ACK to ``peer``, addressed to ``ids`` (default: its ids as last heard)."""
         system, component = ids if ids is not None else (peer.sysid, peer.compid)
-        return self._reply(peer, mavlink.MAVLink_command_ack_message(
+        return self._session.reply(peer, mavlink.MAVLink_command_ack_message(
             command, int(result), 0, 0, system, component))
 
     def _cmd_arm_disarm(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
@@ -227,9 +262,10 @@ class CommandsMixin:
         if math.isnan(altitude):
             altitude = self.fc.commander.params.takeoff_altitude_default_m
         elif frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT):
-            if self.home is None:
+            home = self._home.home
+            if home is None:
                 return MavResult.DENIED, "Takeoff denied: AMSL altitude but no home yet", ()
-            altitude -= self.home.alt_amsl_m
+            altitude -= home.alt_amsl_m
         elif frame not in (None, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                            M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
             return MavResult.DENIED, f"Takeoff denied: frame {frame} not supported", ()
@@ -272,7 +308,7 @@ class CommandsMixin:
             return MavResult.DENIED, f"Request message: param1 {p[0]!r} not a message id", ()
         if msg_id not in BUILDERS:
             return MavResult.DENIED, f"Request message: message {msg_id} not available", ()
-        msg = self.build(msg_id)
+        msg = self._telemetry.build(msg_id)
         if msg is None:
             return MavResult.FAILED, "", ()
         return MavResult.ACCEPTED, "", (msg,)
@@ -284,7 +320,7 @@ class CommandsMixin:
         SYS_FAILURE_EN; then the shell's ``failure_injector`` decides, IN_PROGRESS while
         it forwards the command to the plant (the final ack follows, :meth:`_fault_done`).
         """
-        if not self.link_params.failure_injection_enabled:
+        if not self._link_params().failure_injection_enabled:
             return MavResult.DENIED, "failure injection disabled (SYS_FAILURE_EN)", ()
         names = (("unit", "type", "instance") if command == MAV_CMD_INJECT_FAILURE
                  else ("kind",))
@@ -296,7 +332,7 @@ class CommandsMixin:
         injector = self.failure_injector
         if injector is None:
             return MavResult.UNSUPPORTED, "no plant link for failure injection", ()
-        request = _FaultRequest(self, peer, command, _signature(p, frame))
+        request = _FaultRequest(self._fault_done, peer, command, _signature(p, frame))
         result, reason = injector(command, tuple(float(v) for v in p), request.done)
         if request.early is not None:  # answered while the hook ran: that is final
             result, reason = request.early
@@ -307,7 +343,7 @@ class CommandsMixin:
         result = int(result)
         if result == MavResult.ACCEPTED:
             if reason:
-                self.statustext(Severity.INFO, reason)
+                self._session.statustext(Severity.INFO, reason)
             return result, "", ()
         return result, reason or _result_text(command, result), ()
 
@@ -322,26 +358,26 @@ class CommandsMixin:
             self._remember(key, signature, result, now)
         accepted = result == MavResult.ACCEPTED
         text = text or ("" if accepted else _result_text(key[2], result))
-        out = self._texts_now(Severity.INFO if accepted else Severity.WARNING,
+        out = self._session.texts_now(Severity.INFO if accepted else Severity.WARNING,
                               text) if text else []
         out.append(self._ack(peer, key[2], result, ids=key[:2]))
-        self._emit(out)
+        self._session.emit(out)
 
-    def _on_set_mode(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+    def on_set_mode(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         """SET_MODE (deprecated, still sent by some tools): as DO_SET_MODE, acked as such."""
-        if not self._targets_me(msg.target_system):
+        if not self._session.targets_me(msg.target_system):
             return []
         p = (float(msg.base_mode), float(msg.custom_mode), 0.0, 0.0, 0.0, 0.0, 0.0)
         result, reason, _ = self._cmd_set_mode(p, None, peer)
         out = [self._ack(peer, M.MAV_CMD_DO_SET_MODE, result)]
         if result != MavResult.ACCEPTED and reason:
-            out.extend(self._texts_now(Severity.WARNING, reason))
+            out.extend(self._session.texts_now(Severity.WARNING, reason))
         return out
 
     def _cmd_autopilot_capabilities(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
         if p[0] != 1.0:  # param1 1: "request autopilot version"; nothing else is defined
             return MavResult.DENIED, f"Capabilities: param1 must be 1, got {p[0]!r}", ()
-        return MavResult.ACCEPTED, "", (self._autopilot_version(),)
+        return MavResult.ACCEPTED, "", (self._telemetry.autopilot_version(),)
 
     def _cmd_set_message_interval(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
         dest = peer
@@ -372,8 +408,8 @@ class CommandsMixin:
             msg_id, interval_us),)
 
     # ------------------------------------------------------------------ streams
-    def _on_request_data_stream(self, msg: Any, peer: Destination, now: float) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+    def on_request_data_stream(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
         stream = int(msg.req_stream_id)
         if stream == M.MAV_DATA_STREAM_ALL:
@@ -398,9 +434,10 @@ class _FaultRequest:
     the final ack) and "over" after that (later answers are ignored).
     """
 
-    def __init__(self, link: CommandsMixin, peer: Destination, command: int,
-                 signature: bytes) -> None:
-        self.link, self.peer, self.signature = link, peer, signature
+    def __init__(self, finish: Callable[[Destination, tuple[int, int, int], bytes, int, str],
+                                        None],
+                 peer: Destination, command: int, signature: bytes) -> None:
+        self.finish, self.peer, self.signature = finish, peer, signature
         self.key = (peer.sysid, peer.compid, command)
         self.phase = "calling"
         self.early: tuple[int, str] | None = None
@@ -411,12 +448,12 @@ class _FaultRequest:
             self.early = (int(result), str(text))
         elif self.phase == "waiting":
             self.phase = "over"
-            self.link._fault_done(self.peer, self.key, self.signature, int(result), str(text))
+            self.finish(self.peer, self.key, self.signature, int(result), str(text))
 
 
 def _fault_handler(command: int) -> Callable[..., tuple]:
     """The handler of a fault command, bound to its number (one handler for both)."""
-    def handle(link: CommandsMixin, p: tuple, frame: int | None, peer: Destination) -> tuple:
+    def handle(link: CommandHandler, p: tuple, frame: int | None, peer: Destination) -> tuple:
         return link._cmd_inject_failure(p, frame, peer, command)
     return handle
 
@@ -430,14 +467,14 @@ def _result_text(command: int, result: int) -> str:
 
 
 COMMANDS: dict[int, Callable[..., tuple]] = {
-    M.MAV_CMD_COMPONENT_ARM_DISARM: CommandsMixin._cmd_arm_disarm,
-    M.MAV_CMD_NAV_TAKEOFF: CommandsMixin._cmd_takeoff,
-    M.MAV_CMD_NAV_LAND: CommandsMixin._cmd_land,
-    M.MAV_CMD_DO_SET_MODE: CommandsMixin._cmd_set_mode,
-    M.MAV_CMD_REQUEST_MESSAGE: CommandsMixin._cmd_request_message,
-    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandsMixin._cmd_autopilot_capabilities,
-    M.MAV_CMD_SET_MESSAGE_INTERVAL: CommandsMixin._cmd_set_message_interval,
-    M.MAV_CMD_GET_MESSAGE_INTERVAL: CommandsMixin._cmd_get_message_interval,
+    M.MAV_CMD_COMPONENT_ARM_DISARM: CommandHandler._cmd_arm_disarm,
+    M.MAV_CMD_NAV_TAKEOFF: CommandHandler._cmd_takeoff,
+    M.MAV_CMD_NAV_LAND: CommandHandler._cmd_land,
+    M.MAV_CMD_DO_SET_MODE: CommandHandler._cmd_set_mode,
+    M.MAV_CMD_REQUEST_MESSAGE: CommandHandler._cmd_request_message,
+    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandHandler._cmd_autopilot_capabilities,
+    M.MAV_CMD_SET_MESSAGE_INTERVAL: CommandHandler._cmd_set_message_interval,
+    M.MAV_CMD_GET_MESSAGE_INTERVAL: CommandHandler._cmd_get_message_interval,
     MAV_CMD_INJECT_FAILURE: _fault_handler(MAV_CMD_INJECT_FAILURE),
     FAULT_EXTENSION_CMD: _fault_handler(FAULT_EXTENSION_CMD),
 }

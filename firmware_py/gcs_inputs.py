@@ -1,6 +1,6 @@
 """Pilot and companion inputs of the ground-station link: sticks and guided targets.
 
-:class:`InputsMixin` is part of :class:`firmware_py.gcs_link.GcsLink`.
+:class:`InputHandler` is a part of :class:`firmware_py.gcs_link.GcsLink`.
 
 Sticks: MANUAL_CONTROL (x pitch forward = nose down, y roll right, z throttle 0..1000,
 r yaw; INT16_MAX = axis unused: x, y, r centred, z the previous throttle) and
@@ -38,6 +38,7 @@ a STATUSTEXT (the same text at most once a second) and changes nothing.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -45,48 +46,89 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from .commander import FlightMode, Severity, VehicleState
 from .control import Setpoint
-from .gcs_wire import INT16_MAX, UINT16_MAX, Destination, Output
+from .gcs_wire import INT16_MAX, UINT16_MAX, Destination, Handler, Output
 from .guided import GuidedTargetError, VehicleNow, attitude_target, position_target
 from .loop import Sticks
 
 if TYPE_CHECKING:
-    from .gcs_wire import LinkStats
+    from .gcs_wire import LinkSession, LinkStats
     from .loop import FlightController
     from .params import LinkParams
 
-__all__ = ["InputsMixin"]
+__all__ = ["InputHandler"]
 
 M = mavlink
 _XY_IGNORED = M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
-_REPEAT_TEXT_S = 1.0  # the same refusal at most once per this much wall time [s]
 
 
-class InputsMixin:
-    """MANUAL_CONTROL, RC_CHANNELS_OVERRIDE and the guided targets of ``GcsLink``."""
+class InputHandler:
+    """MANUAL_CONTROL, RC_CHANNELS_OVERRIDE and the guided targets of ``GcsLink``.
 
-    # Set by GcsLink.__init__.
-    fc: FlightController
-    stats: LinkStats
-    _rc_last: float | None
-    _rc_reported_lost: bool
-    _mode_seen: int | None  # the custom mode last seen (None before any)
-    _mode_entries: int
-    _guided_noted: dict[str, int]  # text -> the mode entry it was sent in
-    _refusal_texted: dict[str, float]  # text -> when it was last sent [s, wall]
-    _attitude_hold: tuple[float, float, float] | None  # roll, pitch [rad], when [s, wall]
+    Owns the RC-loss timer and the once-per-mode-entry bookkeeping of the guided texts,
+    and the tilt it set (levelled after ``GUID_TIMEOUT``).
 
-    if TYPE_CHECKING:  # provided by GcsLink and TelemetryMixin
-        @property
-        def link_params(self) -> LinkParams: ...
-        def rc_lost(self, now_wall_s: float | None = None) -> bool: ...
-        def statustext(self, severity: int, text: str, tap: bool = True) -> None: ...
-        def _targets_me(self, system: int, component: int | None = None) -> bool: ...
-        def _texts_now(self, severity: int, text: str) -> list[Output]: ...
-        def _home_altitude_m(self) -> float: ...
+    Parameters
+    ----------
+    fc : FlightController
+        Gets the sticks and guided set-points.
+    session : LinkSession
+        Addressing checks and status texts.
+    stats : LinkStats
+        ``sticks_clamped`` and ``sticks_refused`` are counted here.
+    home_altitude_m : callable
+        ``home_altitude_m()`` [m]: the estimator altitude local targets are measured
+        from.
+    link_params : callable
+        ``link_params()``: the link's parameters now (RC and guided time-outs).
+    clock : callable
+        Wall time [s] when :meth:`rc_lost` is not given one.
+    """
+
+    def __init__(self, fc: FlightController, session: LinkSession, stats: LinkStats,
+                 home_altitude_m: Callable[[], float], link_params: Callable[[], LinkParams],
+                 clock: Callable[[], float]) -> None:
+        self.fc = fc
+        self._session = session
+        self.stats = stats
+        self._home_altitude_m = home_altitude_m
+        self._link_params = link_params
+        self._clock = clock
+        self._rc_last: float | None = None  # when the last sticks came [s, wall]
+        self._rc_reported_lost = False
+        self._mode_seen: int | None = None  # the custom mode last seen (None before any)
+        self._mode_entries = 0
+        self._guided_noted: dict[str, int] = {}  # text -> the mode entry it was sent in
+        # roll, pitch [rad] of the last attitude target, when it came [s, wall]
+        self._attitude_hold: tuple[float, float, float] | None = None
+
+    def handlers(self) -> dict[str, Handler]:
+        """Message type -> handler ``(msg, peer, now)`` of the messages handled here."""
+        return {"MANUAL_CONTROL": self.on_manual_control,
+                "RC_CHANNELS_OVERRIDE": self.on_rc_override,
+                "SET_POSITION_TARGET_LOCAL_NED": self.on_set_position_target_local_ned,
+                "SET_ATTITUDE_TARGET": self.on_set_attitude_target}
+
+    def rc_lost(self, now_wall_s: float | None = None) -> bool:
+        """Sticks were seen and none came for ``COM_RC_LOSS_T`` of wall time."""
+        if self._rc_last is None:
+            return False
+        now = self._clock() if now_wall_s is None else now_wall_s
+        return now - self._rc_last > self._link_params().rc_timeout_s
+
+    def rc_status(self) -> tuple[bool, bool]:
+        """(sticks were ever received, they are not lost now)."""
+        seen = self._rc_last is not None
+        return seen, seen and not self.rc_lost()
+
+    def periodic(self, now: float) -> None:
+        """The wall-clock checks: RC lost or regained (a status text), the guided tilt's
+        time-out."""
+        self._check_rc(now)
+        self._check_guided_timeout(now)
 
     # ------------------------------------------------------------------ sticks
-    def _on_manual_control(self, msg: Any, peer: Destination, now: float) -> list[Output]:
-        if not self._targets_me(msg.target):
+    def on_manual_control(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._session.targets_me(msg.target):
             return []
         prev = self.fc.sticks
         values: list[float | None] = []
@@ -111,8 +153,8 @@ class InputsMixin:
                         yaw=0.0 if yaw is None else yaw)
         return self._new_sticks(sticks, False, now)
 
-    def _on_rc_override(self, msg: Any, peer: Destination, now: float) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+    def on_rc_override(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
         raw = (msg.chan1_raw, msg.chan2_raw, msg.chan3_raw, msg.chan4_raw)
         if all(v in (0, UINT16_MAX) for v in raw):
@@ -142,7 +184,7 @@ class InputsMixin:
 
     def _refuse_sticks(self, text: str, now: float) -> list[Output]:
         self.stats.sticks_refused += 1
-        return self._refusal_text(text, now)
+        return self._session.refusal_text(text, now)
 
     def _new_sticks(self, sticks: Sticks, clamped: bool, now: float) -> list[Output]:
         if clamped:
@@ -154,16 +196,16 @@ class InputsMixin:
     def _check_rc(self, now: float) -> None:
         lost = self.rc_lost(now)
         if lost and not self._rc_reported_lost:
-            timeout = self.link_params.rc_timeout_s
-            self.statustext(Severity.WARNING, f"RC lost: no stick input for {timeout:g} s")
+            timeout = self._link_params().rc_timeout_s
+            self._session.statustext(Severity.WARNING, f"RC lost: no stick input for {timeout:g} s")
         elif not lost and self._rc_reported_lost:
-            self.statustext(Severity.INFO, "RC input regained")
+            self._session.statustext(Severity.INFO, "RC input regained")
         self._rc_reported_lost = lost
 
     # ------------------------------------------------------------------ guided targets
-    def _on_set_position_target_local_ned(self, msg: Any, peer: Destination,
-                                          now: float) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+    def on_set_position_target_local_ned(self, msg: Any, peer: Destination,
+                                         now: float) -> list[Output]:
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
         refused = self._guided_refused("Position target")
         if refused is not None:
@@ -179,11 +221,11 @@ class InputsMixin:
             sp = position_target(self.fc.guided_base(), self._vehicle_now(),
                                  int(msg.coordinate_frame), z, yaw)
         except GuidedTargetError as exc:
-            return out + self._refusal_text(f"Position target refused: {exc}", now)
+            return out + self._session.refusal_text(f"Position target refused: {exc}", now)
         return out + self._fly_guided(sp)
 
-    def _on_set_attitude_target(self, msg: Any, peer: Destination, now: float) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+    def on_set_attitude_target(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
         refused = self._guided_refused("Attitude target")
         if refused is not None:
@@ -194,7 +236,7 @@ class InputsMixin:
         try:
             sp = attitude_target(self.fc.guided_base(), self._vehicle_now(), tuple(msg.q))
         except GuidedTargetError as exc:
-            return self._refusal_text(f"Attitude target refused: {exc}", now)
+            return self._session.refusal_text(f"Attitude target refused: {exc}", now)
         self._attitude_hold = (sp.roll_rad, sp.pitch_rad, now)
         return self._fly_guided(sp)
 
@@ -210,13 +252,13 @@ class InputsMixin:
         if (sp.roll_rad, sp.pitch_rad) != (roll, pitch):
             self._attitude_hold = None
             return
-        timeout = self.link_params.guided_timeout_s
+        timeout = self._link_params().guided_timeout_s
         if now - at <= timeout:
             return
         self._attitude_hold = None
         if roll or pitch:
             self.fc.set_guided(replace(sp, roll_rad=0.0, pitch_rad=0.0))
-            self.statustext(Severity.WARNING,
+            self._session.statustext(Severity.WARNING,
                             f"Attitude target timed out after {timeout:g} s: levelling")
 
     def _vehicle_now(self) -> VehicleNow:
@@ -236,14 +278,14 @@ class InputsMixin:
     def _guided_refused(self, what: str) -> list[Output] | None:
         """None when targets are flown now; else the refusal (a text once per mode entry)."""
         c = self.fc.commander
-        self._note_mode()
+        self.note_mode()
         if c.mode not in (FlightMode.GUIDED, FlightMode.TAKEOFF):
             return self._guided_note(f"{what} ignored: mode {c.mode.name}, not GUIDED")
         if c.state is not VehicleState.FLYING:
             return self._guided_note(f"{what} ignored: not flying (take off first)")
         return None
 
-    def _note_mode(self) -> None:
+    def note_mode(self) -> None:
         """Count mode entries as the heartbeat shows them (a take-off is GUIDED), for the
         once-per-entry texts."""
         mode = self.fc.commander.mode.custom_mode
@@ -253,18 +295,8 @@ class InputsMixin:
 
     def _guided_note(self, text: str) -> list[Output]:
         """``text`` as a STATUSTEXT once per mode entry."""
-        self._note_mode()
+        self.note_mode()
         if self._guided_noted.get(text) == self._mode_entries:
             return []
         self._guided_noted[text] = self._mode_entries
-        return self._texts_now(Severity.WARNING, text)
-
-    def _refusal_text(self, text: str, now: float) -> list[Output]:
-        """``text`` as a STATUSTEXT, the same one at most once per ``_REPEAT_TEXT_S``."""
-        last = self._refusal_texted.get(text)
-        if last is not None and now - last < _REPEAT_TEXT_S:
-            return []
-        if len(self._refusal_texted) > 64:
-            self._refusal_texted.clear()
-        self._refusal_texted[text] = now
-        return self._texts_now(Severity.WARNING, text)
+        return self._session.texts_now(Severity.WARNING, text)

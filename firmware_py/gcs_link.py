@@ -14,18 +14,28 @@ passed in, never on sensor time (a lockstep run at 25x real time keeps 1 Hz hear
 the process's ``.tlog`` is paced on sensor time instead (`firmware_py.tlog_recorder`, fed by
 ``tap``).
 
-The link is split by concern; :class:`GcsLink` (this module: the session, peers,
-dispatch, status texts) combines:
+The link is built from parts that each own their state and get what they use from
+their constructor's arguments (no part reads another's attributes); :class:`GcsLink`
+(this module) builds them, owns the signing gate, the dispatch of messages to the
+parts' handlers and the ground-station heartbeat, and keeps the public interface:
 
-=============================== ========================================================
-`firmware_py.gcs_telemetry`     streamed and requested messages, home, units on the wire
-`firmware_py.gcs_commands`      COMMAND_LONG/INT, DO_SET_MODE/SET_MODE, stream rates
-`firmware_py.gcs_services`      parameters, the (empty) mission, MAVFTP refusals, the
-                                answers of signing (refusals, SETUP_SIGNING)
-`firmware_py.gcs_inputs`        sticks and GUIDED targets (SET_POSITION_TARGET_LOCAL_NED,
-                                SET_ATTITUDE_TARGET; checks in `firmware_py.guided`)
-`firmware_py.gcs_wire`          per-destination packers, counters, constants
-=============================== ========================================================
+================================================ =======================================
+`firmware_py.gcs_wire.LinkSession`               our ids, the peers (one ``Destination``
+                                                 each), ``send``, ``tap``, status texts
+`firmware_py.gcs_telemetry.HomeReference`        home and the last healthy GPS fix
+`firmware_py.gcs_telemetry.TelemetryStreamer`    streamed and requested messages, units on
+                                                 the wire, battery, boot time
+`firmware_py.gcs_commands.CommandHandler`        COMMAND_LONG/INT, DO_SET_MODE/SET_MODE,
+                                                 stream rates, the retransmission cache,
+                                                 the shell's ``failure_injector``
+`firmware_py.gcs_services.ServiceHandler`        parameters, the (empty) mission, MAVFTP
+                                                 refusals, the answers of signing
+                                                 (refusals, SETUP_SIGNING)
+`firmware_py.gcs_inputs.InputHandler`            sticks and GUIDED targets
+                                                 (SET_POSITION_TARGET_LOCAL_NED,
+                                                 SET_ATTITUDE_TARGET; checks in
+                                                 `firmware_py.guided`), the RC-loss timer
+================================================ =======================================
 
 Autopilot type (``HEARTBEAT.autopilot``): default ``MAV_AUTOPILOT_ARDUPILOTMEGA``,
 ``MAV_AUTOPILOT_GENERIC`` selectable. Why:
@@ -137,7 +147,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -145,19 +154,22 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from quadbase.signing import Signing, Verdict
 
-from .gcs_commands import CommandsMixin
-from .gcs_inputs import InputsMixin
-from .gcs_services import ServicesMixin
-from .gcs_telemetry import TelemetryMixin
+from .gcs_commands import CommandHandler, FailureInjector
+from .gcs_inputs import InputHandler
+from .gcs_services import ServiceHandler
+from .gcs_telemetry import HomeReference, TelemetryStreamer
 from .gcs_wire import (
     DEFAULT_DESTINATIONS,
     DEFAULT_RATES_HZ,
     Address,
     Destination,
+    Handler,
     Home,
+    LinkSession,
     LinkStats,
     OutgoingSigning,
     Output,
+    Send,
 )
 from .messages import GpsSample
 from .params import LinkParams, ParamTable
@@ -167,7 +179,7 @@ __all__ = ["DEFAULT_DESTINATIONS", "DEFAULT_RATES_HZ", "GcsLink", "Home", "LinkS
 M = mavlink
 
 
-class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
+class GcsLink:
     """MAVLink ground-station protocol of one flight controller (see module docstring).
 
     Parameters
@@ -189,14 +201,11 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         Always sent telemetry, besides the peers heard from.
     send : callable, optional
         ``send(data, address)``, called for every packet produced (they are also
-        returned).
+        returned): a socket's sender in the process, a list's ``append`` in a test.
     peer_timeout_s : float
         A peer silent for this long [s, wall] stops getting telemetry.
     command_repeat_window_s : float
         Window [s, wall] in which a repeated command is answered from the cache.
-    failure_injector : callable or None
-        Attribute, set by the shell (see the module docstring): carries out an enabled
-        fault command, at once or IN_PROGRESS with a later final answer; None refuses it.
     tap : callable, optional
         ``tap(data)`` gets one copy of the traffic with peers that is not streamed: every
         datagram received, every reply, one packing of every broadcast except the
@@ -205,6 +214,12 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         Message signing: the state shared by all the links of this flight controller,
         this link's link id and the Unix clock of the time stamps (default: signing off,
         a state of its own).
+
+    Attributes
+    ----------
+    failure_injector : callable or None
+        Set by the shell (see the module docstring): carries out an enabled fault
+        command, at once or IN_PROGRESS with a later final answer; None refuses it.
 
     Notes
     -----
@@ -219,7 +234,7 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
                  autopilot: int = M.MAV_AUTOPILOT_ARDUPILOTMEGA,
                  param_encoding: str | None = None,
                  destinations: Iterable[Address] = DEFAULT_DESTINATIONS,
-                 send: Callable[[bytes, Address], Any] | None = None,
+                 send: Send | None = None,
                  peer_timeout_s: float = 10.0, command_repeat_window_s: float = 3.0,
                  tap: Callable[[bytes], Any] | None = None,
                  signing: OutgoingSigning | None = None) -> None:
@@ -234,56 +249,100 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         if param_encoding not in ("cast", "bytewise"):
             raise ValueError(f"param_encoding: 'cast' or 'bytewise', got {param_encoding!r}")
         self.fc = fc
-        self.params = params if params is not None else ParamTable.from_flight_controller(fc)
-        if "SYSID_THISMAV" in self.params:
-            self.params.set("SYSID_THISMAV", sysid)
-        self.sysid, self.compid = sysid, compid
-        self.autopilot = autopilot
-        self.param_encoding = param_encoding
+        table = params if params is not None else ParamTable.from_flight_controller(fc)
+        if "SYSID_THISMAV" in table:
+            table.set("SYSID_THISMAV", sysid)
         self._clock = clock or time.monotonic
-        self._send = send
-        self.tap = tap
         self.peer_timeout_s = peer_timeout_s
-        self.command_repeat_window_s = command_repeat_window_s
         self.stats = LinkStats()
         self.signing = signing if signing is not None else OutgoingSigning(Signing())
-        self._dests: dict[Address, Destination] = {}
-        for address in destinations:
-            self._dests[address] = Destination(address, sysid, compid, permanent=True,
-                                               signing=self.signing)
-        self._texts: deque[tuple[int, str, bool]] = deque(maxlen=64)
-        self._text_id = 0
-        self._cmd_cache = {}  # typed by CommandsMixin
+        self.session = LinkSession(sysid, compid, self.stats, destinations, send, tap,
+                                   self.signing)
+        self._build_parts(table, autopilot, param_encoding, command_repeat_window_s)
         self._last_status: Any = None
-        self._was_armed = False
-        self._t0_us: int | None = None
-        self._gps: GpsSample | None = None
-        self.home: Home | None = None
-        self._rc_last: float | None = None
-        self._rc_reported_lost = False
-        self._gcs_last: float | None = None
-        self._battery: tuple[float | None, float | None, float | None] = (None, None, None)
-        self._mode_seen: Any = None
-        self._mode_entries = 0
-        self._guided_noted: dict[str, int] = {}
-        self._refusal_texted: dict[str, float] = {}
-        self._attitude_hold: tuple[float, float, float] | None = None
-        self._handlers = _message_handlers()
-        self.failure_injector = None  # typed by CommandsMixin
+        self._gcs_last: float | None = None  # when a ground station's heartbeat came [s]
+
+    def _build_parts(self, table: ParamTable, autopilot: int, param_encoding: str,
+                     command_repeat_window_s: float) -> None:
+        """The parts, each given what it uses, and the table of message handlers."""
+        fc, session, stats = self.fc, self.session, self.stats
+        self.home_ref = HomeReference(
+            fc, on_home=lambda: session.send_soon(M.MAVLINK_MSG_ID_HOME_POSITION))
+        self.services = ServiceHandler(fc, session, stats, table, param_encoding,
+                                       self.signing.state)
+        self.inputs = InputHandler(fc, session, stats, self.home_ref.home_altitude_m,
+                                   self._link_params, self._clock)
+        self.telemetry = TelemetryStreamer(fc, stats, self.home_ref, self.inputs.rc_status,
+                                           session.sysid, autopilot, param_encoding)
+        self.commands = CommandHandler(fc, session, stats, self.telemetry, self.home_ref,
+                                       self._link_params, autopilot, self._clock,
+                                       command_repeat_window_s)
+        self._handlers: dict[str, Handler] = {
+            "HEARTBEAT": self._on_heartbeat, "PING": self._on_ping,
+            "TIMESYNC": self._on_timesync,
+            **self.services.handlers(), **self.commands.handlers(), **self.inputs.handlers(),
+        }
 
     # ------------------------------------------------------------------ public API
     @property
+    def params(self) -> ParamTable:
+        """The parameter table (shared with the flight controller's other links)."""
+        return self.services.params
+
+    @property
+    def sysid(self) -> int:
+        return self.session.sysid
+
+    @property
+    def compid(self) -> int:
+        return self.session.compid
+
+    @property
+    def autopilot(self) -> int:
+        return self.telemetry.autopilot
+
+    @property
+    def param_encoding(self) -> str:
+        return self.services.param_encoding
+
+    @property
+    def home(self) -> Home | None:
+        """Home (None before the first healthy GPS fix)."""
+        return self.home_ref.home
+
+    @property
+    def tap(self) -> Callable[[bytes], Any] | None:
+        """``tap(data)`` (see the class docstring); settable."""
+        return self.session.tap
+
+    @tap.setter
+    def tap(self, tap: Callable[[bytes], Any] | None) -> None:
+        self.session.tap = tap
+
+    @property
+    def failure_injector(self) -> FailureInjector | None:
+        """The shell's hook for fault commands (see the module docstring); settable."""
+        return self.commands.failure_injector
+
+    @failure_injector.setter
+    def failure_injector(self, injector: FailureInjector | None) -> None:
+        self.commands.failure_injector = injector
+
+    @property
     def link_params(self) -> LinkParams:
+        return self._link_params()
+
+    def _link_params(self) -> LinkParams:
         try:
-            return self.params.block("link")
+            return self.services.params.block("link")
         except ValueError:
             return LinkParams()
 
     @property
     def peers(self) -> dict[Address, tuple[int, int, float]]:
         """Peers heard from: address -> (sysid, compid, last seen [s, wall])."""
-        return {a: (d.sysid, d.compid, d.last_seen) for a, d in self._dests.items()
-                if d.last_seen > -math.inf}
+        return {d.address: (d.sysid, d.compid, d.last_seen)
+                for d in self.session.destinations() if d.last_seen > -math.inf}
 
     def add_destination(self, address: Address) -> None:
         """Always send telemetry to ``address`` from now on, as to ``destinations``
@@ -292,7 +351,15 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
 
     def message_intervals(self, address: Address) -> dict[int, float | None]:
         """Stream intervals [s] (None: off) towards one destination, by message id."""
-        return dict(self._dests[address].intervals_s)
+        return self.session.interval_table(address)
+
+    def build(self, msg_id: int) -> Any:
+        """The message with id ``msg_id`` from the current state, or None (no data yet)."""
+        return self.telemetry.build(msg_id)
+
+    def text_chunks(self, severity: int, text: str) -> list[Any]:
+        """STATUSTEXT messages for ``text``: one, or 50-character chunks with one id."""
+        return self.session.text_chunks(severity, text)
 
     def handle(self, msg: Any, sender: Address) -> list[Output]:
         """React to one parsed MAVLink message from ``sender``.
@@ -304,14 +371,15 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         except Exception:  # noqa: BLE001 - malformed input must never reach the caller
             self.stats.malformed += 1
             out = []
-        return self._emit(out)
+        return self.session.emit(out)
 
     def handle_datagram(self, data: bytes, sender: Address) -> list[Output]:
         """Parse raw bytes from ``sender`` (one parser per sender) and handle them."""
-        if self.tap is not None:
-            self.tap(bytes(data))
+        tap = self.session.tap
+        if tap is not None:
+            tap(bytes(data))
         try:
-            parser = self._destination(sender, permanent=False).parser
+            parser = self.session.destination(sender, permanent=False).parser
             msgs = parser.parse_buffer(bytes(data)) or []
         except Exception:  # noqa: BLE001
             self.stats.malformed += 1
@@ -325,20 +393,13 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         """Telemetry due at ``now_wall_s`` [s] (default: the clock), status texts, timeouts."""
         now = self._clock() if now_wall_s is None else now_wall_s
         self.after_cycle()
-        self._check_rc(now)
+        self.inputs.periodic(now)
         if self._gcs_last is not None:
             self.fc.set_gcs_lost(self.gcs_lost(now), source=id(self))
-        self._check_guided_timeout(now)
-        self._expire_peers(now)
-        out = self._flush_texts()
-        built: dict[int, Any] = {}
-        for dest in list(self._dests.values()):
-            for msg_id in dest.due(now):
-                if msg_id not in built:
-                    built[msg_id] = self.build(msg_id)
-                if built[msg_id] is not None:
-                    out.append((dest.pack(built[msg_id]), dest.address))
-        return self._emit(out)
+        self.session.expire(now, self.peer_timeout_s)
+        out = self.session.flush_texts()
+        out.extend(self.session.streams_due(now, self.telemetry.build))
+        return self.session.emit(out)
 
     def after_cycle(self) -> None:
         """Collect the commander's status texts of the last control cycle.
@@ -350,14 +411,11 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         if status is None or status is self._last_status:
             return
         self._last_status = status
-        if self._t0_us is None:
-            self._t0_us = status.time_us
-        self._note_mode()
+        self.telemetry.on_status(status)
+        self.inputs.note_mode()
         for severity, text in status.events:
-            self.statustext(int(severity), text, tap=False)
-        if status.armed and not self._was_armed and self._gps is not None:
-            self._set_home()
-        self._was_armed = status.armed
+            self.session.statustext(int(severity), text, tap=False)
+        self.home_ref.on_status(status)
 
     def handle_gps(self, sample: GpsSample, forward: bool = True) -> None:
         """A GPS sample: forwarded to ``fc.handle_gps`` and kept for position telemetry.
@@ -370,89 +428,29 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         status = self.fc.intake.health.gps
         if not status.healthy or status.reject_count > rejected:
             return
-        self._gps = sample
-        if self.home is None:
-            self._set_home()
+        self.home_ref.gps_fix(sample)
 
     def set_battery(self, voltage_v: float | None = None, current_a: float | None = None,
                     remaining: float | None = None) -> None:
         """Battery readings for SYS_STATUS/BATTERY_STATUS (None: unknown; remaining 0..1)."""
-        self._battery = (voltage_v, current_a, remaining)
+        self.telemetry.set_battery(voltage_v, current_a, remaining)
 
     def statustext(self, severity: int, text: str, tap: bool = True) -> None:
         """Queue a STATUSTEXT for everyone (sent by the next :meth:`periodic`); ``tap``
         False keeps it from the ``tap`` (the commander's own events, which a recorder
         takes from the flight controller once, not once per link)."""
-        self._texts.append((int(severity), str(text), tap))
+        self.session.statustext(severity, text, tap)
 
     def rc_lost(self, now_wall_s: float | None = None) -> bool:
         """Sticks were seen and none came for ``COM_RC_LOSS_T`` of wall time."""
-        if self._rc_last is None:
-            return False
-        now = self._clock() if now_wall_s is None else now_wall_s
-        return now - self._rc_last > self.link_params.rc_timeout_s
+        return self.inputs.rc_lost(now_wall_s)
 
     def gcs_lost(self, now_wall_s: float | None = None) -> bool:
         """A ground station's heartbeat was seen and none came for ``COM_DL_LOSS_T``."""
         if self._gcs_last is None:
             return False
         now = self._clock() if now_wall_s is None else now_wall_s
-        return now - self._gcs_last > self.link_params.gcs_timeout_s
-
-    # ------------------------------------------------------------------ plumbing
-    def _emit(self, out: list[Output]) -> list[Output]:
-        if self._send is not None:
-            for data, address in out:
-                self._send(data, address)
-        return out
-
-    def _destination(self, address: Address, permanent: bool) -> Destination:
-        dest = self._dests.get(address)
-        if dest is None:
-            dest = Destination(address, self.sysid, self.compid, permanent, self.signing)
-            self._dests[address] = dest
-        return dest
-
-    def _expire_peers(self, now: float) -> None:
-        for address, dest in list(self._dests.items()):
-            if not dest.permanent and now - dest.last_seen > self.peer_timeout_s:
-                del self._dests[address]
-
-    def _broadcast(self, msg: Any, tap: bool = True) -> list[Output]:
-        out = [(d.pack(msg), d.address) for d in list(self._dests.values())]
-        if tap and out and self.tap is not None:
-            self.tap(out[0][0])
-        return out
-
-    def _flush_texts(self) -> list[Output]:
-        out: list[Output] = []
-        while self._texts:
-            severity, text, tap = self._texts.popleft()
-            for chunk in self.text_chunks(severity, text):
-                out.extend(self._broadcast(chunk, tap))
-        return out
-
-    def text_chunks(self, severity: int, text: str) -> list[Any]:
-        """STATUSTEXT messages for ``text``: one, or 50-character chunks with one id."""
-        data = text.encode("ascii", errors="replace")
-        if len(data) <= 50:
-            return [mavlink.MAVLink_statustext_message(severity, data, 0, 0)]
-        self._text_id = self._text_id % 65535 + 1
-        pieces = [data[i:i + 50] for i in range(0, len(data), 50)]
-        if len(pieces[-1]) == 50:
-            pieces.append(b"")
-        return [mavlink.MAVLink_statustext_message(severity, p, self._text_id, k)
-                for k, p in enumerate(pieces)]
-
-    def _texts_now(self, severity: int, text: str) -> list[Output]:
-        self.statustext(severity, text)
-        return self._flush_texts()
-
-    def _targets_me(self, system: int, component: int | None = None) -> bool:
-        ok = system in (0, self.sysid) and (component is None or component in (0, self.compid))
-        if not ok:
-            self.stats.not_for_us += 1
-        return ok
+        return now - self._gcs_last > self._link_params().gcs_timeout_s
 
     # ------------------------------------------------------------------ dispatch
     def _dispatch(self, msg: Any, sender: Address) -> list[Output]:
@@ -461,17 +459,18 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
             self.stats.malformed += 1
             return []
         src_system, src_component = int(msg.get_srcSystem()), int(msg.get_srcComponent())
-        if (src_system, src_component) == (self.sysid, self.compid):
+        session = self.session
+        if (src_system, src_component) == (session.sysid, session.compid):
             return []  # our own packets echoed back
         self.stats.received += 1
         now = self._clock()
         state = self.signing.state
         verdict = state.check(msg.get_msgbuf(), self.signing.unix_clock())
         if verdict in (Verdict.BAD_SIGNATURE, Verdict.REPLAYED, Verdict.TOO_OLD):
-            return self._signature_dropped(verdict, now)  # before it counts as a peer
+            return self.services.signature_dropped(verdict, now)  # before it is a peer
         command = msg.command if msg_type in ("COMMAND_LONG", "COMMAND_INT") else None
         admitted = state.admits(verdict, msg_type, command)
-        peer = self._destination(sender, permanent=False)
+        peer = session.destination(sender, permanent=False)
         peer.sysid, peer.compid = src_system, src_component
         if admitted or state.unsigned_read_only:
             peer.last_seen = now  # a telemetry destination
@@ -481,16 +480,10 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
         if handler is None:
             return []
         if not admitted:
-            return self._refuse_unsigned(msg, peer, now)
+            return self.services.refuse_unsigned(msg, peer, now)
         if msg_type == "HEARTBEAT" and state.enabled and verdict is not Verdict.SIGNED:
             return []  # served telemetry, but no ground station for the link-loss failsafe
-        return handler(self, msg, peer, now)
-
-    def _reply(self, peer: Destination, msg: Any) -> Output:
-        data = peer.pack(msg)
-        if self.tap is not None:
-            self.tap(data)
-        return data, peer.address
+        return handler(msg, peer, now)
 
     # ------------------------------------------------------------------ heartbeat etc.
     def _on_heartbeat(self, msg: Any, peer: Destination, now: float) -> list[Output]:
@@ -501,35 +494,11 @@ class GcsLink(TelemetryMixin, CommandsMixin, ServicesMixin, InputsMixin):
     def _on_ping(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         if msg.target_system != 0 or msg.target_component != 0:
             return []  # a reply to someone's ping, not a request
-        return [self._reply(peer, mavlink.MAVLink_ping_message(
+        return [self.session.reply(peer, mavlink.MAVLink_ping_message(
             msg.time_usec, msg.seq, peer.sysid, peer.compid))]
 
     def _on_timesync(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         if msg.tc1 != 0:
             return []
-        return [self._reply(peer, mavlink.MAVLink_timesync_message(int(now * 1e9), msg.ts1))]
-
-
-
-def _message_handlers() -> dict[str, Callable[..., list[Output]]]:
-    g = GcsLink
-    mission_other = ("MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST", "MISSION_REQUEST_INT",
-                     "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST",
-                     "MISSION_REQUEST_PARTIAL_LIST")
-    handlers: dict[str, Callable[..., list[Output]]] = {
-        "HEARTBEAT": g._on_heartbeat, "PING": g._on_ping, "TIMESYNC": g._on_timesync,
-        "FILE_TRANSFER_PROTOCOL": g._on_ftp,
-        "PARAM_REQUEST_LIST": g._on_param_request_list,
-        "PARAM_REQUEST_READ": g._on_param_request_read, "PARAM_SET": g._on_param_set,
-        "COMMAND_LONG": g._on_command_long, "COMMAND_INT": g._on_command_int,
-        "SET_MODE": g._on_set_mode, "REQUEST_DATA_STREAM": g._on_request_data_stream,
-        "MISSION_REQUEST_LIST": g._on_mission_request_list,
-        "MISSION_COUNT": g._on_mission_count, "MISSION_CLEAR_ALL": g._on_mission_clear_all,
-        "MANUAL_CONTROL": g._on_manual_control, "RC_CHANNELS_OVERRIDE": g._on_rc_override,
-        "SET_POSITION_TARGET_LOCAL_NED": g._on_set_position_target_local_ned,
-        "SET_ATTITUDE_TARGET": g._on_set_attitude_target,
-        "SETUP_SIGNING": g._on_setup_signing,
-    }
-    handlers.update({name: g._on_mission_other for name in mission_other})
-    return handlers
-
+        return [self.session.reply(peer, mavlink.MAVLink_timesync_message(
+            int(now * 1e9), msg.ts1))]

@@ -1,7 +1,7 @@
 """Data services of the ground-station link: parameters, the (empty) mission, MAVFTP,
 and the answers of message signing (refusals of unsigned messages, SETUP_SIGNING).
 
-:class:`ServicesMixin` is part of :class:`firmware_py.gcs_link.GcsLink`.
+:class:`ServiceHandler` is a part of :class:`firmware_py.gcs_link.GcsLink`.
 
 - Parameter protocol: PARAM_REQUEST_LIST (the whole table to the requester),
   PARAM_REQUEST_READ (by name or index), PARAM_SET (range-checked by the table; a
@@ -11,7 +11,7 @@ and the answers of message signing (refusals of unsigned messages, SETUP_SIGNING
   types). ``param_type`` says how the float field is to be read (a REAL32 value
   or, bytewise, an integer); the number is then checked against the parameter (an
   INT32 parameter needs a whole number, whatever type it came with). INT32 values travel
-  C-cast or byte-packed in the float field (``GcsLink.param_encoding``). An infinite
+  C-cast or byte-packed in the float field (``param_encoding``). An infinite
   value (``ROLL_OUT_MAX`` inf = no output limit, ``COM_LND_MAX_HGT`` inf = no gate)
   travels as +-FLT_MAX, the largest float32, which parameter editors show and send back
   as a number; +-FLT_MAX (or an IEEE infinity) set on a parameter whose range is open on
@@ -36,15 +36,17 @@ from pymavlink.dialects.v20 import common as mavlink
 from quadbase.signing import Verdict
 
 from .commander import Severity
-from .gcs_wire import Destination, Output
+from .gcs_wire import Destination, Handler, Output
 from .params import ParamType, UnknownParameterError
 
 if TYPE_CHECKING:
-    from .gcs_wire import LinkStats, OutgoingSigning
+    from quadbase.signing import Signing
+
+    from .gcs_wire import LinkSession, LinkStats
     from .loop import FlightController
     from .params import ParamTable
 
-__all__ = ["ServicesMixin"]
+__all__ = ["ServiceHandler"]
 
 M = mavlink
 
@@ -67,26 +69,56 @@ _DROPPED_TEXTS = {
 }
 
 
-class ServicesMixin:
-    """Parameters, mission and MAVFTP requests of ``GcsLink``."""
+class ServiceHandler:
+    """Parameters, mission and MAVFTP requests, and the answers of signing, of ``GcsLink``.
 
-    # Set by GcsLink.__init__.
-    fc: FlightController
-    params: ParamTable
-    param_encoding: str  # "cast" or "bytewise"
-    stats: LinkStats
-    signing: OutgoingSigning
+    Owns the parameter table's wire form (``param_encoding``).
 
-    if TYPE_CHECKING:  # provided by GcsLink and InputsMixin
-        def _targets_me(self, system: int, component: int | None = None) -> bool: ...
-        def _reply(self, peer: Destination, msg: Any) -> Output: ...
-        def _broadcast(self, msg: Any, tap: bool = True) -> list[Output]: ...
-        def _texts_now(self, severity: int, text: str) -> list[Output]: ...
-        def _refusal_text(self, text: str, now: float) -> list[Output]: ...
+    Parameters
+    ----------
+    fc : FlightController
+        Whose parameters the table holds (a change is applied to it).
+    session : LinkSession
+        Replies, broadcasts, addressing checks and status texts.
+    stats : LinkStats
+        ``params_refused``, ``unsigned_refused``, ``bad_signature`` and ``replayed``
+        are counted here.
+    params : ParamTable
+    param_encoding : {"cast", "bytewise"}
+        How INT32 parameters travel in the float field.
+    signing : Signing
+        The signing state SETUP_SIGNING changes and the refusals consult.
+    """
 
-    def _on_ftp(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+    def __init__(self, fc: FlightController, session: LinkSession, stats: LinkStats,
+                 params: ParamTable, param_encoding: str, signing: Signing) -> None:
+        self.fc = fc
+        self._session = session
+        self.stats = stats
+        self.params = params
+        self.param_encoding = param_encoding
+        self._signing = signing
+
+    def handlers(self) -> dict[str, Handler]:
+        """Message type -> handler ``(msg, peer, now)`` of the messages handled here."""
+        mission_other = ("MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST",
+                         "MISSION_REQUEST_INT", "MISSION_SET_CURRENT",
+                         "MISSION_WRITE_PARTIAL_LIST", "MISSION_REQUEST_PARTIAL_LIST")
+        handlers: dict[str, Handler] = {
+            "FILE_TRANSFER_PROTOCOL": self.on_ftp,
+            "PARAM_REQUEST_LIST": self.on_param_request_list,
+            "PARAM_REQUEST_READ": self.on_param_request_read, "PARAM_SET": self.on_param_set,
+            "MISSION_REQUEST_LIST": self.on_mission_request_list,
+            "MISSION_COUNT": self.on_mission_count,
+            "MISSION_CLEAR_ALL": self.on_mission_clear_all,
+            "SETUP_SIGNING": self.on_setup_signing,
+        }
+        handlers.update({name: self.on_mission_other for name in mission_other})
+        return handlers
+
+    def on_ftp(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         """Refuse every MAVFTP request at once (no file system), so tools fall back."""
-        if not self._targets_me(msg.target_system, msg.target_component):
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
         p = list(msg.payload)
         opcode = p[3]
@@ -99,11 +131,11 @@ class ServicesMixin:
             reply[3:5] = [_FTP_ACK, 0]
             reply[12] = 0
         reply += [0] * (251 - len(reply))
-        return [self._reply(peer, mavlink.MAVLink_file_transfer_protocol_message(
+        return [self._session.reply(peer, mavlink.MAVLink_file_transfer_protocol_message(
             0, peer.sysid, peer.compid, reply))]
 
     # ------------------------------------------------------------------ parameters
-    def _param_value(self, name: str) -> Any:
+    def param_value(self, name: str) -> Any:
         spec = self.params.spec(name)
         value = self.params.get(name)
         if spec.ptype is ParamType.REAL32 or self.param_encoding == "cast":
@@ -129,13 +161,13 @@ class ServicesMixin:
             raw = bytes(raw).split(b"\x00", 1)[0].decode("ascii", errors="replace")
         return str(raw).strip().upper()
 
-    def _on_param_request_list(self, msg: Any, peer: Destination, now: float) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+    def on_param_request_list(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
-        return [self._reply(peer, self._param_value(n)) for n in self.params.names()]
+        return [self._session.reply(peer, self.param_value(n)) for n in self.params.names()]
 
-    def _on_param_request_read(self, msg: Any, peer: Destination, now: float) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+    def on_param_request_read(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
         try:
             if msg.param_index >= 0:
@@ -144,20 +176,20 @@ class ServicesMixin:
                 name = self._param_name(msg.param_id)
                 self.params.index(name)
         except UnknownParameterError as exc:
-            return self._texts_now(Severity.WARNING, f"Param read: {exc}")
-        return [self._reply(peer, self._param_value(name))]
+            return self._session.texts_now(Severity.WARNING, f"Param read: {exc}")
+        return [self._session.reply(peer, self.param_value(name))]
 
-    def _on_param_set(self, msg: Any, peer: Destination, now: float) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+    def on_param_set(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
         name = self._param_name(msg.param_id)
         if msg.param_type not in _SETTABLE_TYPES:
             self.stats.params_refused += 1
-            out = self._texts_now(Severity.WARNING, f"Param set: {name}: param_type "
+            out = self._session.texts_now(Severity.WARNING, f"Param set: {name}: param_type "
                                   f"{msg.param_type} not supported (REAL32 or an integer "
                                   "type of up to 32 bits)")
             if name in self.params:
-                out.append(self._reply(peer, self._param_value(name)))
+                out.append(self._session.reply(peer, self.param_value(name)))
             return out
         value = self._decode_param_value(msg.param_value, msg.param_type)
         if abs(value) >= FLT_MAX and name in self.params:
@@ -167,89 +199,89 @@ class ServicesMixin:
         ok, reason = self.params.set(name, value, armed=bool(self.fc.commander.armed))
         if not ok:
             self.stats.params_refused += 1
-            out = self._texts_now(Severity.WARNING, f"Param set: {reason}")
+            out = self._session.texts_now(Severity.WARNING, f"Param set: {reason}")
             if name in self.params:
-                out.append(self._reply(peer, self._param_value(name)))
+                out.append(self._session.reply(peer, self.param_value(name)))
             return out
         self.params.apply_to(self.fc)
-        return self._broadcast(self._param_value(name))
+        return self._session.broadcast(self.param_value(name))
 
     # ------------------------------------------------------------------ mission
-    def _on_mission_request_list(self, msg: Any, peer: Destination, now: float) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+    def on_mission_request_list(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
-        return [self._reply(peer, mavlink.MAVLink_mission_count_message(
+        return [self._session.reply(peer, mavlink.MAVLink_mission_count_message(
             peer.sysid, peer.compid, 0, getattr(msg, "mission_type", 0)))]
 
     def _mission_ack(self, msg: Any, peer: Destination, result: int) -> list[Output]:
-        if not self._targets_me(msg.target_system, msg.target_component):
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
-        return [self._reply(peer, mavlink.MAVLink_mission_ack_message(
+        return [self._session.reply(peer, mavlink.MAVLink_mission_ack_message(
             peer.sysid, peer.compid, result, getattr(msg, "mission_type", 0)))]
 
-    def _on_mission_count(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+    def on_mission_count(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         result = M.MAV_MISSION_ACCEPTED if msg.count == 0 else M.MAV_MISSION_NO_SPACE
         return self._mission_ack(msg, peer, result)
 
-    def _on_mission_clear_all(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+    def on_mission_clear_all(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         return self._mission_ack(msg, peer, M.MAV_MISSION_ACCEPTED)
 
-    def _on_mission_other(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+    def on_mission_other(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         return self._mission_ack(msg, peer, M.MAV_MISSION_UNSUPPORTED)
 
 
     # ------------------------------------------------------------------ signing
-    def _signature_dropped(self, verdict: Verdict, now: float) -> list[Output]:
+    def signature_dropped(self, verdict: Verdict, now: float) -> list[Output]:
         """A frame with a bad signature or an old time stamp: counted, and a STATUSTEXT
         (the same at most once a second)."""
         if verdict is Verdict.BAD_SIGNATURE:
             self.stats.bad_signature += 1
         else:
             self.stats.replayed += 1
-        return self._refusal_text(_DROPPED_TEXTS[verdict], now)
+        return self._session.refusal_text(_DROPPED_TEXTS[verdict], now)
 
-    def _refuse_unsigned(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+    def refuse_unsigned(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         """An unsigned message that is not a read-only request, with signing on: nothing
         changes; the MAVLink refusal of its protocol and a STATUSTEXT saying why."""
         msg_type = msg.get_type()
         if msg_type == "HEARTBEAT":
             return []  # no read-only service: unsigned heartbeats are ignored, silently
         system = getattr(msg, "target_system", getattr(msg, "target", 0))
-        if not self._targets_me(system, getattr(msg, "target_component", None)):
+        if not self._session.targets_me(system, getattr(msg, "target_component", None)):
             return []
         self.stats.unsigned_refused += 1
         name, out = msg_type, []
         if msg_type in ("COMMAND_LONG", "COMMAND_INT"):
             entry = M.enums["MAV_CMD"].get(int(msg.command))
             name = entry.name.removeprefix("MAV_CMD_") if entry else f"command {msg.command}"
-            out.append(self._reply(peer, mavlink.MAVLink_command_ack_message(
+            out.append(self._session.reply(peer, mavlink.MAVLink_command_ack_message(
                 int(msg.command), M.MAV_RESULT_DENIED, 0, 0, peer.sysid, peer.compid)))
         elif msg_type == "PARAM_SET":
             param = self._param_name(msg.param_id)
             name = f"{param}: unsigned PARAM_SET"  # "Param set: NAME" explains a set
-            if param in self.params and self.signing.state.unsigned_read_only:
-                out.append(self._reply(peer, self._param_value(param)))
+            if param in self.params and self._signing.unsigned_read_only:
+                out.append(self._session.reply(peer, self.param_value(param)))
         elif msg_type in _MISSION_WRITES:
             out.extend(self._mission_ack(msg, peer, M.MAV_MISSION_DENIED))
         text = f"{name} refused: signing required"
         text = f"Param set: {text}" if msg_type == "PARAM_SET" else f"Unsigned {text}"
-        return self._refusal_text(text, now) + out
+        return self._session.refusal_text(text, now) + out
 
-    def _on_setup_signing(self, msg: Any, peer: Destination, now: float) -> list[Output]:
+    def on_setup_signing(self, msg: Any, peer: Destination, now: float) -> list[Output]:
         """SETUP_SIGNING from a validly signed peer (the gate refuses unsigned ones):
         the new key (all zeros and time stamp 0: signing off) for the rest of this run.
         With signing off there is no signed peer: refused."""
-        if not self._targets_me(msg.target_system, msg.target_component):
+        if not self._session.targets_me(msg.target_system, msg.target_component):
             return []
-        state = self.signing.state
+        state = self._signing
         if not state.enabled:
-            return self._refusal_text("SETUP_SIGNING refused: signing is off here", now)
+            return self._session.refusal_text("SETUP_SIGNING refused: signing is off here", now)
         key = bytes(msg.secret_key)
         stamp = int(msg.initial_timestamp)
         if stamp == 0 and not any(key):
             state.set_key(None)
-            return self._texts_now(Severity.NOTICE, "Signing turned off by SETUP_SIGNING "
+            return self._session.texts_now(Severity.NOTICE, "Signing turned off by SETUP_SIGNING "
                                    "(until restart)")
         state.set_key(key, stamp)
-        return self._texts_now(Severity.NOTICE, "Signing key changed by SETUP_SIGNING "
+        return self._session.texts_now(Severity.NOTICE, "Signing key changed by SETUP_SIGNING "
                                "(until restart)")

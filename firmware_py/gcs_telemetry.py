@@ -1,11 +1,13 @@
 """Telemetry of the ground-station link: what the flight controller streams and sends.
 
-:class:`TelemetryMixin` is part of :class:`firmware_py.gcs_link.GcsLink`. Each builder
-in :data:`BUILDERS` makes one message from the flight controller's current state (None
-when there is nothing to say yet, e.g. no position before the first GPS fix); the link
-streams them at :data:`~firmware_py.gcs_wire.DEFAULT_RATES_HZ` or at the rates a peer
-asked for (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM in ArduPilot's groups,
-:data:`DATA_STREAMS`) and answers REQUEST_MESSAGE with them.
+Two parts of :class:`firmware_py.gcs_link.GcsLink`: :class:`HomeReference` (home and
+the last healthy GPS fix, what positions are measured from) and
+:class:`TelemetryStreamer`. Each builder in :data:`BUILDERS` makes one message from the
+flight controller's current state (None when there is nothing to say yet, e.g. no
+position before the first GPS fix); the link streams them at
+:data:`~firmware_py.gcs_wire.DEFAULT_RATES_HZ` or at the rates a peer asked for
+(SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM in ArduPilot's groups, :data:`DATA_STREAMS`)
+and answers REQUEST_MESSAGE with them.
 
 Units on the wire are MAVLink's (degE7, mm, cm/s, cdeg, mV, cA); the conversions live
 here. Positions: LOCAL_POSITION_NED is north/east from home (GPS, flat earth) and down
@@ -36,10 +38,11 @@ from .gcs_wire import (
 from .messages import GpsSample
 
 if TYPE_CHECKING:
-    from .gcs_wire import Address, Destination, LinkStats
+    from .commander import CommanderOutput
+    from .gcs_wire import LinkStats
     from .loop import FlightController
 
-__all__ = ["BUILDERS", "DATA_STREAMS", "TelemetryMixin"]
+__all__ = ["BUILDERS", "DATA_STREAMS", "HomeReference", "RcStatus", "TelemetryStreamer"]
 
 M = mavlink
 
@@ -66,40 +69,143 @@ _POSITION_TARGET_HORIZONTAL_IGNORED = (
     | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
 
 
-class TelemetryMixin:
-    """Builders of the streamed and requested messages, and home, for ``GcsLink``."""
+RcStatus = Callable[[], tuple[bool, bool]]
+"""``rc_status() -> (seen, ok)``: sticks were ever received; they are not lost now."""
 
-    # Set by GcsLink.__init__.
-    fc: FlightController
-    stats: LinkStats
-    sysid: int
-    autopilot: int  # MAV_AUTOPILOT_ARDUPILOTMEGA or MAV_AUTOPILOT_GENERIC
-    param_encoding: str  # "cast" or "bytewise"
-    home: Home | None
-    _dests: dict[Address, Destination]
-    _gps: GpsSample | None  # the last healthy GPS sample
-    _t0_us: int | None  # sensor time of the first control cycle [us]
-    _last_status: Any  # the commander output last collected (None before any)
-    _rc_last: float | None
-    _battery: tuple[float | None, float | None, float | None]  # V, A, remaining 0..1
 
-    if TYPE_CHECKING:  # provided by GcsLink
-        def rc_lost(self, now_wall_s: float | None = None) -> bool: ...
+class HomeReference:
+    """Home and the last healthy GPS fix: what local positions are measured from.
 
-    # ------------------------------------------------------------------ telemetry
+    Home is set by the first healthy GPS fix and again at every arming (with a fix); its
+    ``ref_altitude_m`` is the commander's ground reference at the time.
+
+    Parameters
+    ----------
+    fc : FlightController
+        Read for its status (ground reference, armed) and altitude estimate.
+    on_home : callable
+        Called with no argument whenever home is set (the link then sends
+        HOME_POSITION at once).
+    """
+
+    def __init__(self, fc: FlightController, on_home: Callable[[], None]) -> None:
+        self._fc = fc
+        self._on_home = on_home
+        self._home: Home | None = None
+        self._gps: GpsSample | None = None  # the last healthy GPS sample
+        self._was_armed = False
+
+    @property
+    def home(self) -> Home | None:
+        """Home (None before the first healthy GPS fix)."""
+        return self._home
+
+    @property
+    def gps(self) -> GpsSample | None:
+        """The last GPS sample the intake found healthy (None before any)."""
+        return self._gps
+
+    def gps_fix(self, sample: GpsSample) -> None:
+        """A GPS sample the intake accepted while healthy: kept; the first sets home."""
+        self._gps = sample
+        if self._home is None:
+            self._set_home()
+
+    def on_status(self, status: CommanderOutput) -> None:
+        """A new commander output: home is set again when the vehicle arms (with a fix)."""
+        if status.armed and not self._was_armed and self._gps is not None:
+            self._set_home()
+        self._was_armed = status.armed
+
     def _set_home(self) -> None:
         gps = self._gps
         if gps is None:  # the callers have a fix; home needs one
             return
-        status = getattr(self.fc, "status", None)
+        status = getattr(self._fc, "status", None)
         if status is not None:
             ref = status.ground_altitude_m
         else:
-            alt = self.fc.altitude
+            alt = self._fc.altitude
             ref = alt.altitude_m if alt is not None else 0.0
-        self.home = Home(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m, ref)
-        for dest in self._dests.values():
-            dest.next_due.pop(M.MAVLINK_MSG_ID_HOME_POSITION, None)  # send it now
+        self._home = Home(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m, ref)
+        self._on_home()
+
+    def fresh_gps(self) -> GpsSample | None:
+        """The last GPS sample while the intake reports the GPS healthy, else None."""
+        return self._gps if self._fc.intake.health.gps.healthy else None
+
+    def home_altitude_m(self) -> float:
+        """The estimator altitude that local positions are measured from [m]: home's,
+        or before home the commander's ground reference."""
+        if self._home is not None:
+            return self._home.ref_altitude_m
+        status = getattr(self._fc, "status", None)
+        return status.ground_altitude_m if status is not None else 0.0
+
+    def relative_alt_m(self) -> float | None:
+        """Altitude above home [m] (None: no altitude estimate yet)."""
+        alt = self._fc.altitude
+        return None if alt is None else alt.altitude_m - self.home_altitude_m()
+
+    def horizontal(self) -> tuple[float, float, float, float]:
+        """North, east [m] from home and NED velocity north, east [m/s]; 0 without GPS."""
+        gps, home = self.fresh_gps(), self._home
+        if gps is None or home is None:
+            return 0.0, 0.0, 0.0, 0.0
+        north = math.radians(gps.lat_deg - home.lat_deg) * EARTH_RADIUS_M
+        east = (math.radians(gps.lon_deg - home.lon_deg) * EARTH_RADIUS_M
+                * math.cos(math.radians(home.lat_deg)))
+        return north, east, gps.vel_ned_m_s[0], gps.vel_ned_m_s[1]
+
+
+class TelemetryStreamer:
+    """Builders of the streamed and requested messages.
+
+    Owns what only telemetry needs: the battery readings, the sensor time of the first
+    control cycle (``time_boot_ms``) and whether a commander output was seen.
+
+    Parameters
+    ----------
+    fc : FlightController
+        Whose state the messages describe.
+    stats : LinkStats
+        ``telemetry_skipped`` is counted here; ``malformed`` goes into SYS_STATUS.
+    home : HomeReference
+        Home and the GPS fix (positions, HOME_POSITION, GPS_RAW_INT).
+    rc_status : RcStatus
+        Whether sticks were seen and are not lost (SYS_STATUS's RC bits).
+    sysid : int
+        Our system id (AUTOPILOT_VERSION's uid).
+    autopilot : int
+        ``HEARTBEAT.autopilot``.
+    param_encoding : {"cast", "bytewise"}
+        Announced in AUTOPILOT_VERSION's capabilities.
+    """
+
+    def __init__(self, fc: FlightController, stats: LinkStats, home: HomeReference,
+                 rc_status: RcStatus, sysid: int, autopilot: int,
+                 param_encoding: str) -> None:
+        self.fc = fc
+        self.stats = stats
+        self._ref = home
+        self._rc_status = rc_status
+        self.sysid = sysid
+        self.autopilot = autopilot
+        self.param_encoding = param_encoding
+        self._t0_us: int | None = None  # sensor time of the first control cycle [us]
+        self._status_seen = False
+        self._battery: tuple[float | None, float | None, float | None] = (None, None, None)
+
+    def on_status(self, status: CommanderOutput) -> None:
+        """A new commander output (the first one sets the boot time)."""
+        self._status_seen = True
+        if self._t0_us is None:
+            self._t0_us = status.time_us
+
+    def set_battery(self, voltage_v: float | None, current_a: float | None,
+                    remaining: float | None) -> None:
+        """Battery readings [V, A, 0..1] (None: unknown)."""
+        self._battery = (voltage_v, current_a, remaining)
 
     def build(self, msg_id: int) -> Any:
         """The message with id ``msg_id`` from the current state, or None (no data yet)."""
@@ -115,18 +221,6 @@ class TelemetryMixin:
         if status is None or self._t0_us is None:
             return 0
         return (status.time_us - self._t0_us) // 1000 & 0xFFFFFFFF
-
-    def _home_altitude_m(self) -> float:
-        """The estimator altitude that local positions are measured from [m]: home's,
-        or before home the commander's ground reference."""
-        if self.home is not None:
-            return self.home.ref_altitude_m
-        status = getattr(self.fc, "status", None)
-        return status.ground_altitude_m if status is not None else 0.0
-
-    def _relative_alt_m(self) -> float | None:
-        alt = self.fc.altitude
-        return None if alt is None else alt.altitude_m - self._home_altitude_m()
 
     def _heartbeat(self) -> Any:
         c = self.fc.commander
@@ -168,9 +262,8 @@ class TelemetryMixin:
         fc = self.fc
         h = fc.health()
         armed = fc.commander.armed
-        gps_seen = self._gps is not None
-        rc_seen = self._rc_last is not None
-        rc_ok = rc_seen and not self.rc_lost()
+        gps_seen = self._ref.gps is not None
+        rc_seen, rc_ok = self._rc_status()
         prearm_ok = armed or fc.arming_refusal() is None
         battery_seen = self._battery[0] is not None
         items = (  # (bit, present, enabled, healthy)
@@ -248,7 +341,7 @@ class TelemetryMixin:
             if sp.altitude_m is None:
                 mask |= M.POSITION_TARGET_TYPEMASK_Z_IGNORE
             else:
-                z = -(sp.altitude_m - self._home_altitude_m())
+                z = -(sp.altitude_m - self._ref.home_altitude_m())
         if sp.yaw_rate_rad_s is None:
             yaw = sp.yaw_rad
             mask |= M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
@@ -259,33 +352,20 @@ class TelemetryMixin:
             self._boot_ms(), M.MAV_FRAME_LOCAL_NED, mask, 0.0, 0.0, z, 0.0, 0.0, vz,
             0.0, 0.0, 0.0, yaw, yaw_rate)
 
-    def _fresh_gps(self) -> GpsSample | None:
-        """The last GPS sample while the intake reports the GPS healthy, else None."""
-        return self._gps if self.fc.intake.health.gps.healthy else None
-
-    def _horizontal(self) -> tuple[float, float, float, float]:
-        """North, east [m] from home and NED velocity north, east [m/s]; 0 without GPS."""
-        gps, home = self._fresh_gps(), self.home
-        if gps is None or home is None:
-            return 0.0, 0.0, 0.0, 0.0
-        north = math.radians(gps.lat_deg - home.lat_deg) * EARTH_RADIUS_M
-        east = (math.radians(gps.lon_deg - home.lon_deg) * EARTH_RADIUS_M
-                * math.cos(math.radians(home.lat_deg)))
-        return north, east, gps.vel_ned_m_s[0], gps.vel_ned_m_s[1]
-
     def _local_position(self) -> Any:
-        rel, alt = self._relative_alt_m(), self.fc.altitude
+        rel, alt = self._ref.relative_alt_m(), self.fc.altitude
         if rel is None or alt is None:
             return None
-        north, east, vn, ve = self._horizontal()
+        north, east, vn, ve = self._ref.horizontal()
         return mavlink.MAVLink_local_position_ned_message(
             self._boot_ms(), north, east, -rel, vn, ve, -alt.climb_rate_m_s)
 
     def _global_position(self) -> Any:
-        gps, rel, alt = self._fresh_gps(), self._relative_alt_m(), self.fc.altitude
+        gps, rel, alt = self._ref.fresh_gps(), self._ref.relative_alt_m(), self.fc.altitude
         if gps is None or rel is None or alt is None:
             return None
-        amsl = self.home.alt_amsl_m + rel if self.home is not None else gps.alt_amsl_m
+        home = self._ref.home
+        amsl = home.alt_amsl_m + rel if home is not None else gps.alt_amsl_m
         vn, ve, _ = gps.vel_ned_m_s
         return mavlink.MAVLink_global_position_int_message(
             self._boot_ms(), round(gps.lat_deg * 1e7), round(gps.lon_deg * 1e7),
@@ -294,14 +374,14 @@ class TelemetryMixin:
             clip(round(-alt.climb_rate_m_s * 100), -32768, 32767), self._heading_cdeg())
 
     def _gps_raw(self) -> Any:
-        g = self._gps
+        g = self._ref.gps
         if g is None:
             return None
         vn, ve, _ = g.vel_ned_m_s
         speed = math.hypot(vn, ve)
         cog = round(math.degrees(math.atan2(ve, vn)) * 100) % 36000 if speed > 0.1 else (
             UINT16_MAX)
-        fix = g.fix_type if self._fresh_gps() is not None else M.GPS_FIX_TYPE_NO_FIX
+        fix = g.fix_type if self._ref.fresh_gps() is not None else M.GPS_FIX_TYPE_NO_FIX
         return mavlink.MAVLink_gps_raw_int_message(
             g.time_us, fix, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7),
             round(g.alt_amsl_m * 1000), cm_or_unknown(g.eph_m), cm_or_unknown(g.epv_m),
@@ -313,15 +393,16 @@ class TelemetryMixin:
 
     def _vfr_hud(self) -> Any:
         alt = self.fc.altitude
-        rel = self._relative_alt_m()
+        rel = self._ref.relative_alt_m()
         if alt is None or rel is None:
             return None
-        _, _, vn, ve = self._horizontal()
+        _, _, vn, ve = self._ref.horizontal()
         speed = math.hypot(vn, ve)
         out = self.fc.output
         throttle = round(100 * sum(out.commands) / len(out.commands)) if out.armed else 0
         heading = self._heading_cdeg()
-        amsl = self.home.alt_amsl_m + rel if self.home is not None else rel
+        home = self._ref.home
+        amsl = home.alt_amsl_m + rel if home is not None else rel
         return mavlink.MAVLink_vfr_hud_message(
             speed, speed, 0 if heading == UINT16_MAX else heading // 100,
             clip(throttle, 0, 100), amsl, alt.climb_rate_m_s)
@@ -339,7 +420,7 @@ class TelemetryMixin:
 
     def _extended_sys_state(self) -> Any:
         c = self.fc.commander
-        if self._last_status is None:
+        if not self._status_seen:
             landed = M.MAV_LANDED_STATE_UNDEFINED
         elif c.state is VehicleState.LANDING:
             landed = M.MAV_LANDED_STATE_LANDING
@@ -351,7 +432,7 @@ class TelemetryMixin:
         return mavlink.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
 
     def _home_position(self) -> Any:
-        h = self.home
+        h = self._ref.home
         if h is None:
             return None
         return mavlink.MAVLink_home_position_message(
@@ -366,7 +447,7 @@ class TelemetryMixin:
         return mavlink.MAVLink_servo_output_raw_message(
             (self._boot_ms() * 1000) & 0xFFFFFFFF, 0, *pwm)
 
-    def _autopilot_version(self) -> Any:
+    def autopilot_version(self) -> Any:
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
         if self.param_encoding == "cast":
@@ -387,20 +468,20 @@ def _mav_type(n_rotors: int) -> int:
         n_rotors, M.MAV_TYPE_QUADROTOR)
 
 
-BUILDERS: dict[int, Callable[[TelemetryMixin], Any]] = {
-    M.MAVLINK_MSG_ID_HEARTBEAT: TelemetryMixin._heartbeat,
-    M.MAVLINK_MSG_ID_SYS_STATUS: TelemetryMixin._sys_status,
-    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: TelemetryMixin._extended_sys_state,
-    M.MAVLINK_MSG_ID_ATTITUDE: TelemetryMixin._attitude,
-    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: TelemetryMixin._attitude_quaternion,
-    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: TelemetryMixin._local_position,
-    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: TelemetryMixin._global_position,
-    M.MAVLINK_MSG_ID_GPS_RAW_INT: TelemetryMixin._gps_raw,
-    M.MAVLINK_MSG_ID_VFR_HUD: TelemetryMixin._vfr_hud,
-    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: TelemetryMixin._servo_output_raw,
-    M.MAVLINK_MSG_ID_BATTERY_STATUS: TelemetryMixin._battery_status,
-    M.MAVLINK_MSG_ID_HOME_POSITION: TelemetryMixin._home_position,
-    M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: TelemetryMixin._autopilot_version,
-    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: TelemetryMixin._attitude_target,
-    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: TelemetryMixin._position_target_local,
+BUILDERS: dict[int, Callable[[TelemetryStreamer], Any]] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: TelemetryStreamer._heartbeat,
+    M.MAVLINK_MSG_ID_SYS_STATUS: TelemetryStreamer._sys_status,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: TelemetryStreamer._extended_sys_state,
+    M.MAVLINK_MSG_ID_ATTITUDE: TelemetryStreamer._attitude,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: TelemetryStreamer._attitude_quaternion,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: TelemetryStreamer._local_position,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: TelemetryStreamer._global_position,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: TelemetryStreamer._gps_raw,
+    M.MAVLINK_MSG_ID_VFR_HUD: TelemetryStreamer._vfr_hud,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: TelemetryStreamer._servo_output_raw,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: TelemetryStreamer._battery_status,
+    M.MAVLINK_MSG_ID_HOME_POSITION: TelemetryStreamer._home_position,
+    M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: TelemetryStreamer.autopilot_version,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: TelemetryStreamer._attitude_target,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: TelemetryStreamer._position_target_local,
 }
