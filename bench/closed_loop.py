@@ -40,7 +40,6 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from firmware_py import commander, control, estimation, intake, loop, mixer  # noqa: E402
-from quadsitl import runner  # noqa: E402
 from quadsitl.runner import RunConfig, run_scenario  # noqa: E402
 
 
@@ -103,29 +102,16 @@ def split(scenario: str, gains: str, physics_rate_hz: float, detail: bool = Fals
     """Per-cycle cost [us] of physics, sensors and controller (instrumented run); with
     ``detail``, also of each stage of the controller and the rest of its cycle."""
     timers: dict[str, _Timed] = {}
-    original_build_plant, original_build_fc = runner.build_plant, runner._build_fc
 
-    def build_plant(*args, **options):
-        plant = original_build_plant(*args, **options)
-        # Instance attributes that shadow the methods: this run's plant only is timed.
-        timers["physics"] = plant.step = _Timed(plant.step)  # type: ignore[method-assign]
-        timers["sensors"] = plant.read_sensors = _Timed(  # type: ignore[method-assign]
-            plant.read_sensors)
-        return plant
+    def built(plant: Any, fc: Any) -> None:
+        # Instance attributes that shadow the methods: this run's plant and FC only are timed.
+        timers["physics"] = plant.step = _Timed(plant.step)
+        timers["sensors"] = plant.read_sensors = _Timed(plant.read_sensors)
+        timers["controller"] = fc.handle_sensor = _Timed(fc.handle_sensor)
 
-    def build_fc(airframe, cfg, sensors):
-        fc = original_build_fc(airframe, cfg, sensors)
-        timers["controller"] = fc.handle_sensor = _Timed(  # type: ignore[method-assign]
-            fc.handle_sensor)
-        return fc
-
-    runner.build_plant, runner._build_fc = build_plant, build_fc
-    try:
-        with _stage_timers() if detail else _no_timers() as stage_timers:
-            result = run_scenario(scenario, RunConfig(gains=gains,
-                                                      physics_rate_hz=physics_rate_hz))
-    finally:
-        runner.build_plant, runner._build_fc = original_build_plant, original_build_fc
+    with _stage_timers() if detail else _no_timers() as stage_timers:
+        result = run_scenario(scenario, RunConfig(gains=gains, physics_rate_hz=physics_rate_hz),
+                              built=built)
     cycles = timers["controller"].calls
     out = {k: v.total_s / cycles * 1e6 for k, v in timers.items()}  # per control cycle
     staged = 0.0
@@ -165,23 +151,16 @@ def record(scenario: str, gains: str, physics_rate_hz: float) -> tuple[Any, list
     """Fly the scenario; the flight controller as built (a copy), every call to its
     :data:`INPUTS` in order, and its last output."""
     calls: list[Call] = []
-    built: dict[str, Any] = {}
-    original_build_fc = runner._build_fc
+    kept: dict[str, Any] = {}
 
-    def build_fc(airframe, cfg, sensors):
-        fc = original_build_fc(airframe, cfg, sensors)
-        built["start"], built["fc"] = copy.deepcopy(fc), fc
+    def built(plant: Any, fc: Any) -> None:
+        kept["start"], kept["fc"] = copy.deepcopy(fc), fc
         for name in INPUTS:
             if hasattr(fc, name):  # (an older flight controller may lack one)
                 setattr(fc, name, _recording(calls, name, getattr(fc, name)))
-        return fc
 
-    runner._build_fc = build_fc
-    try:
-        run_scenario(scenario, RunConfig(gains=gains, physics_rate_hz=physics_rate_hz))
-    finally:
-        runner._build_fc = original_build_fc
-    return built["start"], calls, built["fc"].output
+    run_scenario(scenario, RunConfig(gains=gains, physics_rate_hz=physics_rate_hz), built=built)
+    return kept["start"], calls, kept["fc"].output
 
 
 def _recording(calls: list[Call], name: str, method: Callable[..., Any]) -> Callable[..., Any]:

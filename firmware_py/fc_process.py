@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import os
 import select
 import socket
@@ -72,17 +71,14 @@ class FcProcess(SimLinkSide):
     """
 
     def __init__(self, args: argparse.Namespace) -> None:
-        from firmware_py.estimation import AttitudeFilterParams, EstimatorParams
+        from firmware_py.build import build_flight_controller
         from firmware_py.hil_link import HilLink
-        from firmware_py.loop import FlightController
         from firmware_py.params import ParamTable
         from quadbase.poll_chooser import PollChooser
 
         self.args = args
-        vehicle = vehicle_config(args)
-        estimator = EstimatorParams(
-            attitude=AttitudeFilterParams(mag_declination_rad=math.radians(args.declination)))
-        self.fc = FlightController(vehicle, args.gains, estimator=estimator)
+        self.fc = build_flight_controller(vehicle_config(args), args.gains,
+                                          mag_declination_deg=args.declination)
         self.hil = HilLink(sysid=args.sysid)
         self.sockets: dict[str, socket.socket] = {}
         self.hil_sock = bind_udp("HIL", args.hil_bind)

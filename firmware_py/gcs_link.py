@@ -347,7 +347,7 @@ class GcsLink:
     def add_destination(self, address: Address) -> None:
         """Always send telemetry to ``address`` from now on, as to ``destinations``
         (a ``--gcs`` name that resolved only after the start)."""
-        self._destination(address, permanent=True).permanent = True
+        self.session.destination(address, permanent=True).permanent = True
 
     def message_intervals(self, address: Address) -> dict[int, float | None]:
         """Stream intervals [s] (None: off) towards one destination, by message id."""

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from firmware_py.estimation import AttitudeFilterParams, EstimatorParams
+from firmware_py.build import build_flight_controller
 from firmware_py.flight_log import FlightLog
 from firmware_py.intake import gps_sample_from_hil_gps
 from firmware_py.loop import FlightController
@@ -41,12 +41,11 @@ from quadbase.faults import BatterySag, describe
 from quadbase.geo import LocalProjection
 from quadbase.hil_messages import HilSensor, state_from_hil_state_quaternion
 from quadbase.scenario import Scenario, load_scenario
-from simulator.airframe import Airframe, get_airframe
+from simulator.airframe import get_airframe
 from simulator.build import build_plant
 from simulator.environment import WindParams
 from simulator.hil_fields import hil_gps, hil_sensor_fields, hil_state_quaternion
 from simulator.plant import Plant
-from simulator.sensor_suite import SensorConfig
 
 from .vehicles import vehicle_config_for
 
@@ -194,13 +193,6 @@ class RunResult:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
-def _build_fc(airframe: Airframe, cfg: RunConfig, sensors: SensorConfig) -> FlightController:
-    """The flight controller, configured as a user would for this airframe and site
-    (the magnetic declination comes from the site, as PX4 takes it from its WMM table)."""
-    declination = math.radians(sensors.mag.declination_deg)
-    estimator = EstimatorParams(attitude=AttitudeFilterParams(mag_declination_rad=declination))
-    vehicle = vehicle_config_for(airframe, **cfg.vehicle_overrides)
-    return FlightController(vehicle, cfg.gains, estimator=estimator)
 
 
 class _Loop:
@@ -299,12 +291,19 @@ def _check_faults(scenario: Scenario, plant: Plant) -> None:
 
 def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
                  observe: Callable[[Plant, FlightController, HilSensor], None] | None = None,
+                 built: Callable[[Plant, FlightController], None] | None = None,
                  ) -> RunResult:
     """Fly a scenario in process and return the logged columns.
 
     ``observe(plant, fc, sample)``, if given, is called after every scenario cycle with
     the HIL_SENSOR sample the flight controller handled (studies and tests that watch
     more than the log holds, e.g. a failure detector on the FC's view).
+    ``built(plant, fc)``, if given, is called once with the two as built, before anything
+    runs (benchmarks that time or record them).
+
+    The flight controller is :func:`firmware_py.build.build_flight_controller`'s for the
+    airframe (told as :func:`vehicle_config_for` tells it, with ``vehicle_overrides``)
+    and the site's magnetic declination (as PX4 takes it from its magnetic model).
 
     Raises
     ------
@@ -326,8 +325,12 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
     plant = build_plant(true_airframe, physics_rate_hz=cfg.physics_rate_hz, seed=cfg.seed,
                         noise_free=cfg.noise_free, wind=cfg.wind,
                         ground_effect=cfg.ground_effect)
-    fc = _build_fc(airframe, cfg, plant.sensors.config)
+    fc = build_flight_controller(vehicle_config_for(airframe, **cfg.vehicle_overrides),
+                                 cfg.gains,
+                                 mag_declination_deg=plant.sensors.config.mag.declination_deg)
     loop = _Loop(plant, fc, cfg)
+    if built is not None:
+        built(plant, fc)
     _check_faults(scenario, plant)
     driver = ScenarioDriver(scenario, cfg.procedure, fault_sink=loop.queue_fault)
     log = FlightLog(cfg.log_every, setpoints=scenario.input == "setpoint")

@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import math
 
+from firmware_py.build import build_flight_controller
 from firmware_py.commander import FlightMode, VehicleState
 from quadbase.hil_messages import BITS_BARO
-from quadsitl.runner import RunConfig, _build_fc, _Loop
+from quadsitl.runner import RunConfig, _Loop
+from quadsitl.vehicles import vehicle_config_for
 from simulator.airframe import get_airframe
 from simulator.build import build_plant
 
@@ -20,7 +22,8 @@ def test_the_barometer_dies_mid_hover_and_the_vehicle_lands_and_disarms():
     cfg = RunConfig()
     airframe = get_airframe("report")
     plant = build_plant(airframe)
-    fc = _build_fc(airframe, cfg, plant.sensors.config)
+    fc = build_flight_controller(vehicle_config_for(airframe), cfg.gains,
+                                 mag_declination_deg=plant.sensors.config.mag.declination_deg)
     loop = _Loop(plant, fc, cfg)
     baro_dead = False
     real = fc.handle_sensor

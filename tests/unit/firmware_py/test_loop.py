@@ -10,10 +10,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from firmware_py.build import build_flight_controller
 from firmware_py.commander import FlightMode
 from firmware_py.control import Setpoint
 from quadbase.scenario import parse_scenario
-from quadsitl.runner import RunConfig, _build_fc, _Loop, run_scenario
+from quadsitl.runner import RunConfig, _Loop, run_scenario
+from quadsitl.vehicles import vehicle_config_for
 from simulator.airframe import get_airframe
 from simulator.build import build_plant
 
@@ -60,7 +62,9 @@ class _Flight:
         cfg = RunConfig()
         airframe = get_airframe("report")
         self.plant = build_plant(airframe)
-        self.fc = _build_fc(airframe, cfg, self.plant.sensors.config)
+        self.fc = build_flight_controller(
+            vehicle_config_for(airframe), cfg.gains,
+            mag_declination_deg=self.plant.sensors.config.mag.declination_deg)
         self.loop = _Loop(self.plant, self.fc, cfg)
 
     def run(self, seconds: float) -> list[float]:
