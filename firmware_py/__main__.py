@@ -20,7 +20,7 @@ restarts and the intake adopts the new time base. Ground-station datagrams are h
 after the HIL socket's and in bounded batches, so a flood of a GCS port cannot starve
 the control loop.
 
-Fault injection: :meth:`FcProcess.inject_failure` forwards a MAV_CMD_INJECT_FAILURE
+Fault injection: :meth:`SimulatorLink.inject_failure` forwards a MAV_CMD_INJECT_FAILURE
 (COMMAND_LONG 420, PX4's ``failure`` command) to the simulator over the HIL link and
 hands the simulator's COMMAND_ACK (and its STATUSTEXT) back to the caller. A ground
 station's MAV_CMD_INJECT_FAILURE or fault extension (31010; allowed by SYS_FAILURE_EN)

@@ -5,8 +5,8 @@
 wall clock (parent and plant watch, heartbeats, the links' periodic work), then the HIL
 socket's datagrams (one control cycle per HIL_SENSOR, answered by HIL_ACTUATOR_CONTROLS),
 then the ground stations' in bounded batches. The simulator side (plant health, fault
-forwarding) is `firmware_py.fc_sim_link.SimLinkSide`; the objects made from the options
-come from `firmware_py.fc_setup`.
+forwarding) is a part of its own, `firmware_py.fc_sim_link.SimulatorLink` (``sim``); the
+objects made from the options come from `firmware_py.fc_setup`.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import socket
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from firmware_py.fc_args import resolve_address
 from firmware_py.fc_setup import (
@@ -31,7 +32,7 @@ from firmware_py.fc_setup import (
     udp_sender,
     vehicle_config,
 )
-from firmware_py.fc_sim_link import SimLinkSide
+from firmware_py.fc_sim_link import SimulatorLink
 from firmware_py.load_shed import ShareLimiter
 from quadbase.parent_watch import ParentWatch
 
@@ -59,7 +60,7 @@ class _Stop(BaseException):  # noqa: N818 - a signal, not an error
     on the way (a control cycle's guard) takes it for a failure."""
 
 
-class FcProcess(SimLinkSide):
+class FcProcess:
     """Sockets, the select loop and the wiring of the core to its links.
 
     Parameters
@@ -68,9 +69,20 @@ class FcProcess(SimLinkSide):
         The options of `firmware_py.fc_args.build_parser`. A bad one (an address that
         does not resolve or bind, an unreadable file) raises ``SystemExit`` with a
         one-line message.
+    send_sim : callable, optional
+        ``send_sim(data)``: one datagram to the simulator (default: on the HIL socket
+        to ``--sim``, send errors ignored; a test passes a list's ``append``).
+
+    Attributes
+    ----------
+    sim : SimulatorLink
+        The simulator side: HIL datagrams, plant health, fault forwarding.
+    links : dict of str to GcsLink
+        The ground-station links, ``"gcs"`` and (unless ``--no-api``) ``"api"``.
     """
 
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self, args: argparse.Namespace,
+                 send_sim: Callable[[bytes], Any] | None = None) -> None:
         from firmware_py.build import build_flight_controller
         from firmware_py.hil_link import HilLink
         from firmware_py.params import ParamTable
@@ -91,11 +103,16 @@ class FcProcess(SimLinkSide):
             params.apply_to(self.fc)
             log.info("parameters loaded from %s", args.params)
         self.params = params
-        self.onboard = onboard_from_args(args, self.fc, self.forward_command)
+        sim_addr = resolve_address("--sim", args.sim)
+        self.sim = SimulatorLink(self.hil, self.fc, self.links,
+                                 send_sim or _sender(self.hil_sock, sim_addr), sim_addr,
+                                 args.sim_timeout, args.sim_cut, self._on_sensor)
+        self.onboard = onboard_from_args(args, self.fc, self.sim.forward_command)
+        if self.onboard is not None:
+            self.sim.on_ground_truth = self.onboard.on_ground_truth
         for link in self.links.values():
-            link.failure_injector = self._gcs_failure
+            link.failure_injector = self.sim.fault_command
         self.exit_status = 0
-        self._init_sim_side(resolve_address("--sim", args.sim), args.sim_timeout, args.sim_cut)
         self._next_hb = 0.0
         self._next_periodic = 0.0
         self._busy_poll_s = max(0.0, args.busy_poll_us * 1e-6)
@@ -125,7 +142,7 @@ class FcProcess(SimLinkSide):
             specs.append(("api", args.api_bind, PeerAddress("--api", args.api, now=now)))
         self.signing = signing_from_args(args)  # one replay state for every socket and sender
         links = {}
-        self._unresolved: dict[str, PeerAddress] = {}  # looked up again by _housekeeping
+        self._unresolved: dict[str, PeerAddress] = {}  # looked up again by housekeeping
         for link_id, (name, bind, dest) in enumerate(specs):
             sock = bind_udp(name.upper(), bind)
             self.sockets[name] = sock
@@ -151,7 +168,7 @@ class FcProcess(SimLinkSide):
             names = {s: n for n, s in self.sockets.items()}
             while True:
                 now = time.monotonic()
-                self._housekeeping(now)
+                self.housekeeping(now)
                 if self._spin_for_sample():
                     continue
                 now = time.monotonic()
@@ -164,10 +181,10 @@ class FcProcess(SimLinkSide):
                 timeout = max(0.0, wake - now)
                 ready, _, _ = select.select(socks, [], [], timeout)
                 if self.hil_sock in ready:  # the control loop first
-                    self._drain(self.hil_sock, "hil")
+                    self.drain(self.hil_sock, "hil")
                 for sock in ready:
                     if sock is not self.hil_sock:
-                        self._drain(sock, names[sock])
+                        self.drain(sock, names[sock])
         except _Stop:
             pass
         finally:
@@ -195,30 +212,30 @@ class FcProcess(SimLinkSide):
                 continue
             except OSError:
                 return False
-            self._on_hil(buf, n, addr)
+            self.sim.receive(buf, n, addr)
             return True
         self._replied_at = None  # the plant is slow now: block until it sends
         return False
 
-    def _housekeeping(self, now: float) -> None:
+    def housekeeping(self, now: float) -> None:
+        """The loop's wall-clock work at ``now`` [s, monotonic]: the parent and plant
+        watch, heartbeats to the simulator, ground-station names that resolve late, the
+        links' periodic work, the stats file."""
         if self.stop_requested:  # a signal's _Stop was swallowed on its way: stop now
             raise _Stop
         if self.parent_watch.gone(now):  # quadsitl died: stop as on SIGTERM
             log.warning("%s", self.parent_watch.message)
             raise _Stop
-        event = self.plant_watch.check(now)
-        if event is not None:
-            self._plant_event(event, now)
-        self._expire_failures(now)
+        self.sim.housekeeping(now)
         for name, peer in list(self._unresolved.items()):
             address = peer.poll(now)
             if address is not None:  # the ground station's name resolves now
                 self.links[name].add_destination(address)
                 del self._unresolved[name]
         if now >= self._next_hb:
-            self._send_sim(self.hil.heartbeat(self.fc.output.armed))
+            self.sim.send(self.hil.heartbeat(self.fc.output.armed))
             if self.onboard is not None and self.onboard.wants_ground_truth:
-                self._send_sim(self.hil.set_message_interval(115, 0))
+                self.sim.send(self.hil.set_message_interval(115, 0))
             self._next_hb = now + 1.0
         if now >= self._next_periodic:
             lost = any(link.rc_lost(now) for link in self.links.values())
@@ -230,7 +247,7 @@ class FcProcess(SimLinkSide):
             self._write_stats(final=False)
             self._next_stats = now + STATS_EVERY_S
 
-    def _drain(self, sock: socket.socket, name: str) -> None:
+    def drain(self, sock: socket.socket, name: str) -> None:
         """Handle queued datagrams: up to 256 on the HIL socket, and on a ground-station
         socket up to `_GCS_BATCH` or `_GCS_BUDGET_S` (then the loop looks at the HIL
         socket again: a flooded GCS port cannot delay a sensor sample by more; the time
@@ -258,7 +275,7 @@ class FcProcess(SimLinkSide):
             except OSError:
                 return  # e.g. ICMP port unreachable from a peer not yet up
             if hil:
-                self._on_hil(buf, n, addr)
+                self.sim.receive(buf, n, addr)
             else:
                 if len(data) > GCS_MAX_DATAGRAM:
                     self.gcs_truncated += 1
@@ -269,9 +286,7 @@ class FcProcess(SimLinkSide):
     def _on_sensor(self, msg, t_rx: float) -> None:
         c = self.hil.counters
         c.sensor_received += 1
-        event = self.plant_watch.sample(time.monotonic(), msg.time_usec)
-        if event is not None:
-            self._plant_event(event, time.monotonic())
+        self.sim.sensor_arrived(time.monotonic(), msg.time_usec)
         if self._replied_at is not None:  # how long the plant took to send this one
             self._gap_s += 0.1 * (t_rx - self._replied_at - self._gap_s)
         self._poll.cycle(t_rx)
@@ -288,7 +303,7 @@ class FcProcess(SimLinkSide):
             c.sensor_handled += 1
         reply = self.hil.actuator_controls(msg.time_usec, out.commands, out.armed)
         self._replied_at = ready = time.perf_counter()  # before the send, which may yield
-        self._send_sim(reply)
+        self.sim.send(reply)
         c.reply_s += ready - t_rx
         for link in self.links.values():
             link.after_cycle()
@@ -307,8 +322,8 @@ class FcProcess(SimLinkSide):
         stats = dict(vars(self.hil.counters))
         stats["final"] = final
         stats["poll_epochs"] = dict(zip(("blocking", "spinning"), self._poll.epochs))
-        w = self.plant_watch
-        stats["link"] = {"strangers": self.strangers, "gcs_truncated": self.gcs_truncated,
+        w = self.sim.plant_watch
+        stats["link"] = {"strangers": self.sim.strangers, "gcs_truncated": self.gcs_truncated,
                          "gcs_paused_s": round(self.gcs_share.paused_s, 3),
                          "gcs_pauses": self.gcs_share.pauses,
                          "sim_losses": w.losses,
@@ -341,3 +356,13 @@ class FcProcess(SimLinkSide):
             self._tlog.close()
         logging.shutdown()
 
+
+def _sender(sock: socket.socket, address: tuple[str, int]) -> Callable[[bytes], None]:
+    """``send(data)`` to ``address`` on ``sock``, ignoring a send error (UDP: a simulator
+    not up yet, or gone)."""
+    def send(data: bytes) -> None:
+        try:
+            sock.sendto(data, address)
+        except OSError:
+            pass
+    return send

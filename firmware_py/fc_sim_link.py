@@ -2,7 +2,7 @@
 the control cycle, and the commands forwarded to it.
 
 `PlantWatch` times the simulator's HIL_SENSOR stream on the wall clock (lost, motors cut,
-back, restarted); `SimLinkSide` is the part of `firmware_py.fc_process.FcProcess` that
+back, restarted); `SimulatorLink` is the part of `firmware_py.fc_process.FcProcess` that
 takes the HIL socket's datagrams (only from the simulator's address: others are counted
 and dropped unread), reports the plant's health on every ground-station link, and
 forwards fault commands (MAV_CMD_INJECT_FAILURE, the extension MAV_CMD_USER_1 31010) to
@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import logging
 import math
-import socket
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from quadbase.mav_commands import FAULT_EXTENSION_CMD, MAV_CMD_INJECT_FAILURE
 
@@ -24,7 +23,6 @@ if TYPE_CHECKING:
     from firmware_py.gcs_link import GcsLink
     from firmware_py.hil_link import HilLink
     from firmware_py.loop import FlightController
-    from firmware_py.onboard_scenario import OnboardScenario
 
 log = logging.getLogger("quad-fc")
 
@@ -82,47 +80,99 @@ class PlantWatch:
         return None
 
 
-class SimLinkSide:
-    """The simulator side of `FcProcess`: HIL datagrams, plant health, fault forwarding.
+class SimulatorLink:
+    """The flight controller's conversation with its simulator over the HIL socket,
+    besides the control cycle: datagrams in, plant health, fault forwarding.
 
-    A mixin: the process builds the links and the core; `_init_sim_side` sets up the
-    state kept here. The control cycle itself (`_on_sensor`) is the process's.
+    Owns the simulator's address, whether it was heard, the `PlantWatch`, the count of
+    strangers and the commands forwarded to the simulator that wait for its answer.
+
+    Parameters
+    ----------
+    hil : HilLink
+        The HIL codec (its counters are the process's too).
+    fc : FlightController
+        Told when the plant is lost, disarmed at the motor cut, its estimator restarted
+        for a new plant on the ground.
+    links : dict of str to GcsLink
+        The ground-station links: GPS (forwarded to the flight controller through
+        ``"gcs"`` only), battery readings and the plant's health texts go to them.
+    send : callable
+        ``send(data)``: one datagram to the simulator (errors are the callable's to
+        swallow).
+    sim_addr : (host, port)
+        The simulator's address; datagrams from any other are dropped unread.
+    timeout_s, cut_s : float
+        The plant is lost after ``timeout_s``, the motors are cut after ``cut_s``
+        without HIL_SENSOR [s, wall].
+    on_sensor : callable
+        ``on_sensor(msg, t_rx)``: the control cycle for one HIL_SENSOR received at
+        ``t_rx`` [s, perf_counter] (the process's).
+
+    Attributes
+    ----------
+    on_ground_truth : callable or None
+        ``on_ground_truth(msg)`` gets every HIL_STATE_QUATERNION (None: ignored);
+        set by the shell.
+    strangers : int
+        HIL datagrams from another address than the simulator's.
     """
 
-    hil: HilLink
-    hil_sock: socket.socket
-    fc: FlightController
-    links: dict[str, GcsLink]
-    onboard: OnboardScenario | None
-
-    def _init_sim_side(self, sim_addr: tuple[str, int], timeout_s: float,
-                       cut_s: float) -> None:
-        """The simulator at ``sim_addr``; plant lost after ``timeout_s``, motors cut after
-        ``cut_s`` without HIL_SENSOR [s wall]."""
+    def __init__(self, hil: HilLink, fc: FlightController, links: dict[str, GcsLink],
+                 send: Callable[[bytes], Any], sim_addr: tuple[str, int], timeout_s: float,
+                 cut_s: float, on_sensor: Callable[[Any, float], None]) -> None:
+        self.hil = hil
+        self.fc = fc
+        self.links = links
+        self.send = send
         self.sim_addr = sim_addr
-        self._sim_heard = False
+        self._on_sensor = on_sensor
+        self.on_ground_truth: Callable[[Any], None] | None = None
+        self._heard = False
         self.plant_watch = PlantWatch(timeout_s, cut_s)
-        self.strangers = 0  # HIL datagrams from another address than --sim
+        self.strangers = 0
         self._strangers_logged = 0
         self._stranger_log_at = -math.inf
         # commands forwarded to the simulator: (deadline [s, monotonic], command, callback)
         self._failure_waiters: list[tuple[float, int, Callable[[int, str], None]]] = []
         self._sim_text = ""
 
-    def _on_sensor(self, msg, t_rx: float) -> None:
-        """One control cycle for HIL_SENSOR ``msg`` received at ``t_rx`` [s perf_counter]."""
-        raise NotImplementedError  # the process's
+    @property
+    def heard(self) -> bool:
+        """A datagram came from the simulator's address."""
+        return self._heard
+
+    @property
+    def ack_deadline_s(self) -> float | None:
+        """When the oldest forwarded command fails without an answer [s, monotonic]
+        (None: nothing waits)."""
+        return self._failure_waiters[0][0] if self._failure_waiters else None
+
+    def housekeeping(self, now: float) -> None:
+        """The wall-clock checks at ``now`` [s, monotonic]: the plant's silence (lost,
+        motors cut) and the forwarded commands' time-outs."""
+        event = self.plant_watch.check(now)
+        if event is not None:
+            self._plant_event(event)
+        self._expire_failures(now)
+
+    def sensor_arrived(self, now: float, time_us: int) -> None:
+        """A HIL_SENSOR stamped ``time_us`` arrived at ``now`` [s, monotonic]: the plant is
+        there (back, or restarted if its time went back)."""
+        event = self.plant_watch.sample(now, time_us)
+        if event is not None:
+            self._plant_event(event)
 
     # The HIL socket's datagrams -----------------------------------------------------
-    def _on_hil(self, buf, n: int, addr) -> None:
+    def receive(self, buf, n: int, addr) -> None:
         """The ``n`` bytes in ``buf`` from ``addr`` on the HIL socket."""
         t_rx = time.perf_counter()
         if addr != self.sim_addr:  # checked before anything is copied or parsed
             self._stranger(addr, t_rx)
             return
         data = bytes(buf[:n])
-        if not self._sim_heard:
-            self._sim_heard = True
+        if not self._heard:
+            self._heard = True
             log.info("simulator heard from %s:%d", *addr)
         for msg in self.hil.parse(data):
             kind = msg.get_msgId()
@@ -134,8 +184,8 @@ class SimLinkSide:
                     self.links["gcs"].handle_gps(sample, forward=True)
                     if "api" in self.links:
                         self.links["api"].handle_gps(sample, forward=False)
-            elif kind == 115 and self.onboard is not None:  # HIL_STATE_QUATERNION
-                self.onboard.on_ground_truth(msg)
+            elif kind == 115 and self.on_ground_truth is not None:  # HIL_STATE_QUATERNION
+                self.on_ground_truth(msg)
             elif kind == 147:  # BATTERY_STATUS (a plant that models its battery)
                 self._on_battery(msg)
             elif kind == 253:  # STATUSTEXT: what the simulator did with a command
@@ -174,7 +224,7 @@ class SimLinkSide:
 
 
     # The simulator's health, strangers, faults ---------------------------------------
-    def _plant_event(self, event: str, now: float) -> None:
+    def _plant_event(self, event: str) -> None:
         """Act on a `PlantWatch` event: report, cut the motors, restart the estimator."""
         watch = self.plant_watch
         self.fc.set_sim_lost(watch.lost)  # SYS_STATUS: the sensors unhealthy while lost
@@ -238,15 +288,15 @@ class SimLinkSide:
         p = [float(v) for v in params]
         if len(p) != 7:
             raise ValueError(f"params: 7 values (param1..7), got {len(p)}")
-        if self.plant_watch.lost or not self._sim_heard:
+        if self.plant_watch.lost or not self._heard:
             on_result(1, "simulator not connected")
             return
-        self._send_sim(self.hil.command_long(command, p))
+        self.send(self.hil.command_long(command, p))
         self._failure_waiters.append((time.monotonic() + _FAILURE_ACK_TIMEOUT_S, int(command),
                                       on_result))
 
-    def _gcs_failure(self, command: int, params, done: Callable[[int, str], None]
-                     ) -> tuple[int, str]:
+    def fault_command(self, command: int, params, done: Callable[[int, str], None]
+                      ) -> tuple[int, str]:
         """``GcsLink.failure_injector``: a ground station's enabled fault command
         (MAV_CMD_INJECT_FAILURE or the project's extension, MAV_CMD_USER_1 31010).
 
@@ -263,7 +313,7 @@ class SimLinkSide:
         if isinstance(faults, Unsupported):
             log.warning("fault command %d refused: %s", command, faults.reason)
             return 3, f"Fault refused: {faults.reason}"  # MAV_RESULT_UNSUPPORTED
-        if self.plant_watch.lost or not self._sim_heard:
+        if self.plant_watch.lost or not self._heard:
             return 1, "Fault refused: simulator not connected"  # TEMPORARILY_REJECTED
 
         def answer(result: int, text: str) -> None:
@@ -281,13 +331,6 @@ class SimLinkSide:
 
         self.forward_command(command, p, answer)
         return 5, ""  # MAV_RESULT_IN_PROGRESS: forwarded
-
-    def _send_sim(self, data: bytes) -> None:
-        try:
-            self.hil_sock.sendto(data, self.sim_addr)
-        except OSError:
-            pass
-
 
     def _expire_failures(self, now: float) -> None:
         """Fail the oldest forwarded command whose simulator ACK is overdue at ``now``."""

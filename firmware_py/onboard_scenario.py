@@ -121,7 +121,7 @@ class OnboardScenario:
     forward : callable or None
         ``forward(command, params7, on_result)`` sends a COMMAND_LONG to the simulator
         and later calls ``on_result(mav_result, text)`` once (the process's
-        ``FcProcess.forward_command``); the scenario's faults go through it. None: fault
+        ``SimulatorLink.forward_command``); the scenario's faults go through it. None: fault
         events are logged as not applied.
     clock : callable, optional
         Wall time [s] for the run's timing and the CSV's batches (default

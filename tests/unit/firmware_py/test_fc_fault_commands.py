@@ -61,10 +61,10 @@ def pump(proc: FcProcess, seconds: float, until=None) -> None:
     names = {s: n for n, s in proc.sockets.items()}
     end = time.monotonic() + seconds
     while time.monotonic() < end and not (until is not None and until()):
-        proc._housekeeping(time.monotonic())
+        proc.housekeeping(time.monotonic())
         ready, _, _ = select.select(socks, [], [], 0.005)
         for sock in ready:
-            proc._drain(sock, names[sock])
+            proc.drain(sock, names[sock])
 
 
 @pytest.fixture
@@ -77,8 +77,8 @@ def rig():
     try:
         proc.params.set("SYS_FAILURE_EN", 1)
         plant.send(M.MAVLink_heartbeat_message(0, 8, 0, 0, 0, 3), proc.hil_sock.getsockname())
-        pump(proc, 2.0, until=lambda: proc._sim_heard)
-        assert proc._sim_heard
+        pump(proc, 2.0, until=lambda: proc.sim.heard)
+        assert proc.sim.heard
         yield proc, plant, station
     finally:
         for sock in (*proc.sockets.values(), plant.sock, station.sock):

@@ -64,7 +64,7 @@ def test_telemetry_goes_to_a_gcs_name_once_it_resolves(monkeypatch):
         def run(seconds: float) -> None:
             end = time.monotonic() + seconds
             while time.monotonic() < end:
-                proc._housekeeping(time.monotonic())
+                proc.housekeeping(time.monotonic())
                 time.sleep(0.01)
 
         run(1.5)

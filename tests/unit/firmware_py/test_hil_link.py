@@ -237,9 +237,8 @@ def fc_process():
     args = build_parser().parse_args([
         "--sim", "127.0.0.1:9", "--gcs-bind", "127.0.0.1:0", "--api-bind", "127.0.0.1:0",
         "--gcs", "127.0.0.1:9", "--api", "127.0.0.1:9"])
-    proc = FcProcess(args)
     sent: list[bytes] = []
-    proc._send_sim = sent.append  # what would go to the simulator
+    proc = FcProcess(args, send_sim=sent.append)  # what would go to the simulator
     yield proc, sent
     for sock in proc.sockets.values():
         sock.close()
@@ -254,9 +253,9 @@ def _sensor_datagram(time_usec: int) -> bytes:
 def test_hil_data_from_anyone_but_the_simulator_is_dropped_unread(fc_process):
     proc, sent = fc_process
     data = _sensor_datagram(4000)
-    proc._on_hil(data, len(data), ("127.0.0.1", 5555))
-    assert proc.strangers == 1 and proc.hil.counters.sensor_received == 0 and not sent
-    proc._on_hil(data, len(data), proc.sim_addr)
+    proc.sim.receive(data, len(data), ("127.0.0.1", 5555))
+    assert proc.sim.strangers == 1 and proc.hil.counters.sensor_received == 0 and not sent
+    proc.sim.receive(data, len(data), proc.sim.sim_addr)
     assert proc.hil.counters.sensor_received == 1
     assert len(sent) == 1  # answered with HIL_ACTUATOR_CONTROLS
     msgs = mavlink.MAVLink(None).parse_buffer(sent[0])
@@ -266,10 +265,10 @@ def test_hil_data_from_anyone_but_the_simulator_is_dropped_unread(fc_process):
 def test_a_forwarded_failure_relays_the_simulators_ack_and_text(fc_process):
     proc, sent = fc_process
     data = _sensor_datagram(4000)
-    proc._on_hil(data, len(data), proc.sim_addr)
+    proc.sim.receive(data, len(data), proc.sim.sim_addr)
     sent.clear()
     results = []
-    proc.inject_failure((101, 1, 2, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
+    proc.sim.inject_failure((101, 1, 2, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
     cmd = mavlink.MAVLink(None).parse_buffer(sent[0])[0]
     assert (cmd.get_type(), cmd.command, cmd.param1, cmd.param2, cmd.param3) == (
         "COMMAND_LONG", 420, 101, 1, 2)
@@ -279,33 +278,33 @@ def test_a_forwarded_failure_relays_the_simulators_ack_and_text(fc_process):
                                                              k), sim)
                      for k, i in enumerate(range(0, len(text), 50)))
     reply += pack(mavlink.MAVLink_command_ack_message(420, 0, 0, 0, 1, 1), sim)
-    proc._on_hil(reply, len(reply), proc.sim_addr)
+    proc.sim.receive(reply, len(reply), proc.sim.sim_addr)
     assert results == [(0, text)]
 
 
 def test_a_forwarded_failure_without_an_answer_fails_and_none_while_lost(fc_process):
     proc, _ = fc_process
     results = []
-    proc.inject_failure((101, 1, 1, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
+    proc.sim.inject_failure((101, 1, 1, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
     assert results == [(1, "simulator not connected")]  # nothing heard from it yet
     data = _sensor_datagram(4000)
-    proc._on_hil(data, len(data), proc.sim_addr)
-    proc.inject_failure((101, 1, 1, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
-    proc._housekeeping(proc._failure_waiters[0][0] + 0.01)
+    proc.sim.receive(data, len(data), proc.sim.sim_addr)
+    proc.sim.inject_failure((101, 1, 1, 0, 0, 0, 0), lambda r, t: results.append((r, t)))
+    proc.housekeeping(proc.sim.ack_deadline_s + 0.01)
     assert results[-1] == (4, "simulator silent for 1 s")
     with pytest.raises(ValueError, match="7 values"):
-        proc.inject_failure((101, 1), lambda r, t: None)
+        proc.sim.inject_failure((101, 1), lambda r, t: None)
 
 
 def test_a_lost_plant_is_announced_on_every_gcs_link(fc_process):
     proc, _ = fc_process
     data = _sensor_datagram(4000)
-    proc._on_hil(data, len(data), proc.sim_addr)
+    proc.sim.receive(data, len(data), proc.sim.sim_addr)
     queued = []
     for link in proc.links.values():
         link.statustext = lambda sev, text, tap=True, q=queued: q.append((sev, text))
-    t0 = proc.plant_watch.last_s
-    proc._housekeeping(t0 + 0.6)
-    proc._housekeeping(t0 + 2.1)
+    t0 = proc.sim.plant_watch.last_s
+    proc.housekeeping(t0 + 0.6)
+    proc.housekeeping(t0 + 2.1)
     assert queued.count((2, "Simulator lost: no sensor data for 0.5 s")) == 2
     assert queued.count((2, "Failsafe: no sensor data for 2 s")) == 2  # was not armed
