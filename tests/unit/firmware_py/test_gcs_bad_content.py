@@ -11,8 +11,8 @@ import math
 
 import pytest
 from helpers.flying_vehicle import Flight, hovering
+from helpers.gcs_station import Clock, Gcs, of_type
 from pymavlink.dialects.v20 import common as mavlink
-from test_gcs_link import Clock, Gcs, of_type
 
 from firmware_py.commander import FlightMode, VehicleState
 from firmware_py.gcs_link import GcsLink

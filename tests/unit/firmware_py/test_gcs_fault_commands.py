@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from helpers.gcs_station import QGC, Clock, Gcs, of_type
 from pymavlink.dialects.v20 import common as mavlink
-from test_gcs_link import QGC, Clock, Gcs, of_type  # the same directory
 
 from firmware_py.gcs_link import GcsLink
 from firmware_py.loop import FlightController

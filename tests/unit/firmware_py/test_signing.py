@@ -9,8 +9,8 @@ import hashlib
 
 import pytest
 from helpers.flying_vehicle import hovering
+from helpers.gcs_station import Clock, Gcs, feed, of_type
 from pymavlink.dialects.v20 import common as mavlink
-from test_gcs_link import Clock, Gcs, feed, of_type
 
 from firmware_py.commander import FlightMode
 from firmware_py.gcs_link import GcsLink
