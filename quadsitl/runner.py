@@ -49,8 +49,8 @@ from simulator.plant import Plant
 
 from .vehicles import vehicle_config_for
 
-__all__ = ["Interrupted", "RunConfig", "RunStoppedError", "RunResult", "interrupt_name",
-           "mode_from_name", "run_scenario", "vehicle_config_for"]
+__all__ = ["Interrupted", "LockstepLoop", "RunConfig", "RunStoppedError", "RunResult",
+           "interrupt_name", "mode_from_name", "run_scenario", "vehicle_config_for"]
 
 TRUTH_SOURCES = ("exact", "hil")
 _F32_13 = struct.Struct("<13f")  # HIL_SENSOR's float fields, xacc .. temperature
@@ -195,8 +195,9 @@ class RunResult:
 
 
 
-class _Loop:
-    """The lockstep pairing of one plant and one flight controller."""
+class LockstepLoop:
+    """The lockstep pairing of one plant and one flight controller in this process: one
+    control cycle is a sensor sample, the controller's answer and the plant's steps."""
 
     def __init__(self, plant: Plant, fc: FlightController, cfg: RunConfig) -> None:
         self.plant, self.fc, self.cfg = plant, fc, cfg
@@ -328,7 +329,7 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
     fc = build_flight_controller(vehicle_config_for(airframe, **cfg.vehicle_overrides),
                                  cfg.gains,
                                  mag_declination_deg=plant.sensors.config.mag.declination_deg)
-    loop = _Loop(plant, fc, cfg)
+    loop = LockstepLoop(plant, fc, cfg)
     if built is not None:
         built(plant, fc)
     _check_faults(scenario, plant)
@@ -350,7 +351,7 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
     return _result(scenario, driver, log, fc, marks, end)
 
 
-def _fly(loop: _Loop, driver: ScenarioDriver, log: FlightLog,
+def _fly(loop: LockstepLoop, driver: ScenarioDriver, log: FlightLog,
          observe: Callable[[Plant, FlightController, HilSensor], None] | None,
          marks: dict[str, float]) -> None:
     """The lockstep loop until the driver is done; ``marks["scenario"]`` gets the wall

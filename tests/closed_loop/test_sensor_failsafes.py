@@ -10,7 +10,7 @@ import math
 from firmware_py.build import build_flight_controller
 from firmware_py.commander import FlightMode, VehicleState
 from quadbase.hil_messages import BITS_BARO
-from quadsitl.runner import RunConfig, _Loop
+from quadsitl.runner import LockstepLoop, RunConfig
 from quadsitl.vehicles import vehicle_config_for
 from simulator.airframe import get_airframe
 from simulator.build import build_plant
@@ -24,7 +24,7 @@ def test_the_barometer_dies_mid_hover_and_the_vehicle_lands_and_disarms():
     plant = build_plant(airframe)
     fc = build_flight_controller(vehicle_config_for(airframe), cfg.gains,
                                  mag_declination_deg=plant.sensors.config.mag.declination_deg)
-    loop = _Loop(plant, fc, cfg)
+    loop = LockstepLoop(plant, fc, cfg)
     baro_dead = False
     real = fc.handle_sensor
 

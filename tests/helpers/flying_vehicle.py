@@ -14,7 +14,7 @@ from collections.abc import Callable
 from firmware_py.build import build_flight_controller
 from firmware_py.loop import FlightController
 from quadbase.hil_messages import HilSensor
-from quadsitl.runner import RunConfig, _Loop
+from quadsitl.runner import LockstepLoop, RunConfig
 from quadsitl.vehicles import vehicle_config_for
 from simulator.airframe import get_airframe
 from simulator.build import build_plant
@@ -38,7 +38,7 @@ class Flight:
         self.fc: FlightController = build_flight_controller(
             vehicle_config_for(airframe), cfg.gains,
             mag_declination_deg=self.plant.sensors.config.mag.declination_deg)
-        self.loop = _Loop(self.plant, self.fc, cfg)
+        self.loop = LockstepLoop(self.plant, self.fc, cfg)
         self.fault: Filter | None = None
         self.events: list[tuple[int, str]] = []
         self.outputs: list[tuple[float, ...]] = []

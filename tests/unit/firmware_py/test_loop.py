@@ -14,7 +14,7 @@ from firmware_py.build import build_flight_controller
 from firmware_py.commander import FlightMode
 from firmware_py.control import Setpoint
 from quadbase.scenario import parse_scenario
-from quadsitl.runner import RunConfig, _Loop, run_scenario
+from quadsitl.runner import LockstepLoop, RunConfig, run_scenario
 from quadsitl.vehicles import vehicle_config_for
 from simulator.airframe import get_airframe
 from simulator.build import build_plant
@@ -65,7 +65,7 @@ class _Flight:
         self.fc = build_flight_controller(
             vehicle_config_for(airframe), cfg.gains,
             mag_declination_deg=self.plant.sensors.config.mag.declination_deg)
-        self.loop = _Loop(self.plant, self.fc, cfg)
+        self.loop = LockstepLoop(self.plant, self.fc, cfg)
 
     def run(self, seconds: float) -> list[float]:
         """Fly ``seconds``; the true altitudes [m] of every cycle."""
