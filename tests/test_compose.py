@@ -49,13 +49,17 @@ def _argv(compose: dict, service: str) -> list[str]:
     return [_interpolate(str(part)) for part in command]
 
 
+PARSERS = {"simulator": "simulator.__main__", "firmware_py": "firmware_py.fc_args",
+           "gcs": "gcs.cli"}
+"""Where ``python -m PACKAGE`` gets its argument parser (``build_parser()``)."""
+
+
 def _parse(module: str, args: list[str]):
-    """``args`` parsed by ``module.__main__.build_parser()`` (fails on a rejected flag)."""
-    main = importlib.import_module(f"{module}.__main__")
-    if not hasattr(main, "build_parser"):
-        pytest.skip(f"{module}.__main__ has no build_parser() yet (its CLI is not written)")
+    """``args`` parsed by the ``build_parser()`` of ``python -m module`` (fails on a
+    rejected flag)."""
+    parser = importlib.import_module(PARSERS[module]).build_parser()
     try:
-        return main.build_parser().parse_args(args)
+        return parser.parse_args(args)
     except SystemExit as exc:
         pytest.fail(f"python -m {module} rejects the compose arguments {args} (exit {exc.code})")
 
