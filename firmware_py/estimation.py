@@ -397,7 +397,8 @@ class AttitudeFilter:
     def estimate(self, time_us: int) -> AttitudeEstimate:
         """The current state as an :class:`AttitudeEstimate` stamped ``time_us``."""
         q = (self._w, self._x, self._y, self._z)
-        return AttitudeEstimate(time_us, q, *quat_to_euler(q), self._rates,
+        roll, pitch, yaw = quat_to_euler(q)  # positional, not a *-call: once per cycle
+        return AttitudeEstimate(time_us, q, roll, pitch, yaw, self._rates,
                                 (self._bx, self._by, self._bz))
 
     def update(self, dt_s: float, gyro_frd_rad_s: Vec3, accel_frd_m_s2: Vec3,
