@@ -100,6 +100,9 @@ class VehicleConfig:
     gravity_m_s2 : float
         Gravity magnitude used for the hover thrust [m/s^2], > 0. Default standard
         gravity.
+    motor_time_constant_s : float
+        First-order lag of a rotor's thrust behind its command [s], >= 0 (model-based
+        laws design with it; the PID sets do not use it). Default 0.05.
     """
 
     mass_kg: float = param(MISSING, "kg", "take-off mass")
@@ -109,6 +112,7 @@ class VehicleConfig:
     thrust_model_factor: float = param(1.0, "-", "THR_MDL_FAC: rel. thrust = f c^2 + (1-f) c")
     idle_command: float = param(0.05, "-", "minimum motor command while armed")
     gravity_m_s2: float = param(STANDARD_GRAVITY_M_S2, "m/s^2", "gravity magnitude")
+    motor_time_constant_s: float = param(0.05, "s", "rotor thrust lag behind its command")
     inertia_diag_kg_m2: tuple[float, float, float] | None = param(
         None,
         "kg m^2",
@@ -129,6 +133,7 @@ class VehicleConfig:
         if self.idle_command >= 1.0:
             raise ValueError(f"idle_command: must be in [0, 1), got {self.idle_command!r}")
         _require_finite("gravity_m_s2", self.gravity_m_s2, positive=True)
+        _require_finite("motor_time_constant_s", self.motor_time_constant_s)
         rotors = tuple(self.rotors)
         if not rotors:
             raise ValueError("rotors: at least one rotor is required")

@@ -38,6 +38,7 @@ def derived_vehicle_config(airframe: Airframe, **overrides: Any) -> VehicleConfi
         yaw_moment_per_thrust_m=airframe.torque_coeff_n_m_s2 / b,
         thrust_model_factor=0.0 if airframe.thrust_linear_esc else 1.0,
         inertia_diag_kg_m2=(inertia[0][0], inertia[1][1], inertia[2][2]),
+        motor_time_constant_s=airframe.motor_time_constant_s,
     )
     data.update(overrides)
     return VehicleConfig(**data)
