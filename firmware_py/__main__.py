@@ -85,10 +85,15 @@ def _main(argv: list[str] | None) -> int:
     if not 1 <= args.sysid <= 255:
         print(f"quad-fc: error: --sysid must be in 1..255, got {args.sysid}", file=sys.stderr)
         return 2
+    from firmware_py.laws import LawDesignError
+
     try:
         proc = FcProcess(args)
     except SystemExit as exc:
         print(exc, file=sys.stderr)
+        return 2
+    except LawDesignError as exc:  # --controller that cannot fly this vehicle
+        print(f"quad-fc: error: --controller {args.controller}: {exc}", file=sys.stderr)
         return 2
 
     def stop(signum, frame):

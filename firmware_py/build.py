@@ -19,6 +19,7 @@ from .control import GainSet
 from .estimation import AttitudeFilterParams, EstimatorParams
 from .failure_detector import FailureDetectorParams
 from .intake import IntakeParams
+from .laws import LawKind
 from .loop import FlightController, LoopParams
 
 __all__ = ["build_flight_controller"]
@@ -33,6 +34,7 @@ def build_flight_controller(
     commander: CommanderParams | None = None,
     loop: LoopParams | None = None,
     detector: FailureDetectorParams | None = None,
+    law: str | LawKind = LawKind.PID,
 ) -> FlightController:
     """A flight controller for ``vehicle``, configured as a user configures a real one.
 
@@ -49,6 +51,8 @@ def build_flight_controller(
         PX4 takes it from its magnetic model for the position).
     intake, commander, loop, detector : optional
         The other blocks' parameters (default: their defaults).
+    law : str or LawKind
+        The control law that flies ("pid" with ``gains``, "lqr", "lqg", "mpc", "smc").
 
     Returns
     -------
@@ -58,10 +62,12 @@ def build_flight_controller(
     Raises
     ------
     ValueError
-        A non-finite declination (or a bad parameter of a block).
+        A non-finite declination (or a bad parameter of a block), an unknown law, or a
+        law that cannot be designed for ``vehicle`` (:class:`~firmware_py.laws.
+        LawDesignError`).
     """
     declination_rad = math.radians(mag_declination_deg)
     estimator = EstimatorParams(attitude=AttitudeFilterParams(
         mag_declination_rad=declination_rad))
     return FlightController(vehicle, gains, intake=intake, estimator=estimator,
-                            commander=commander, loop=loop, detector=detector)
+                            commander=commander, loop=loop, detector=detector, law=law)

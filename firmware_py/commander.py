@@ -584,6 +584,11 @@ class Commander(FailsafesMixin):
     def _emit(self, severity: Severity, text: str) -> None:
         self._events.append((severity, text))
 
+    def announce(self, severity: Severity, text: str) -> None:
+        """A status text from another part of the flight controller (the control-law
+        selector): sent with the next :meth:`update`'s events."""
+        self._events.append((severity, text))
+
     def _now_us(self) -> int | None:
         return None if self._last is None else self._last.time_us
 

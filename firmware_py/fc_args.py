@@ -10,6 +10,7 @@ import argparse
 import socket
 from pathlib import Path
 
+from firmware_py.laws import LAW_NAMES
 from quadbase.geo import PX4_HOME_DECLINATION_DEG
 from quadbase.parent_watch import add_parent_pid, add_ready_fd
 from quadbase.process_args import (
@@ -53,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle", type=Path, default=None,
                    help="flight-controller vehicle config TOML (overrides --airframe)")
     p.add_argument("--gains", choices=["default", "report"], default="default")
+    p.add_argument("--controller", choices=sorted(LAW_NAMES, key=LAW_NAMES.__getitem__),
+                   default="pid", help="control law that flies (CTRL_LAW; pid uses --gains)")
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (1-255)")
     p.add_argument("--autopilot", choices=["ardupilot", "px4", "generic"], default="ardupilot",
                    help="personality on the ground-station links: HEARTBEAT autopilot type, "

@@ -90,7 +90,8 @@ class FcProcess:
 
         self.args = args
         self.fc = build_flight_controller(vehicle_config(args), args.gains,
-                                          mag_declination_deg=args.declination)
+                                          mag_declination_deg=args.declination,
+                                          law=getattr(args, "controller", "pid"))
         self.hil = HilLink(sysid=args.sysid)
         self.sockets: dict[str, socket.socket] = {}
         self.hil_sock = bind_udp("HIL", args.hil_bind)

@@ -284,6 +284,9 @@ class ServiceHandler:
                 error = M.MAV_PARAM_ERROR_PERMISSION_DENIED  # fine once disarmed
             return self._refuse_set(peer, name, reason, error)
         self.params.apply_to(self.fc)
+        if self.params.refused:  # the part refused it (a law that cannot fly now)
+            reason = "; ".join(self.params.refused)
+            return self._refuse_set(peer, name, reason, M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
         out: list[Output] = []
         for linked in self.params.linked(name):  # every name of the value, so caches agree
             out.extend(self._session.broadcast(self.param_value(linked)))

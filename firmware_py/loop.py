@@ -50,6 +50,9 @@ from .guided import NavTarget
 from .health import VehicleHealth, vehicle_health
 from .home import Home, HomeKeeper
 from .intake import IntakeParams, SensorIntake
+from .laws import LAW_NAMES, LawKind
+from .laws.registry import law_factories
+from .laws.selector import LawParams, LawSelector
 from .messages import AltitudeEstimate, AttitudeEstimate, GpsSample
 from .mission_store import MissionStore
 from .mixer import NO_SATURATION, Mixer, MixerOutput
@@ -124,6 +127,14 @@ class ActuatorOutput:
     mixer: MixerOutput | None
 
 
+def _law_kind(law: str | LawKind) -> LawKind:
+    if isinstance(law, LawKind):
+        return law
+    if isinstance(law, str) and law in LAW_NAMES:
+        return LAW_NAMES[law]
+    raise ValueError(f"law: {law!r} is no control law (use one of {sorted(LAW_NAMES)})")
+
+
 class FlightController:
     """The flight controller's core: everything but the transport.
 
@@ -132,6 +143,11 @@ class FlightController:
     vehicle : VehicleConfig
     gains : str or GainSet
         "default" or "report", or a custom :class:`~firmware_py.control.GainSet`.
+    law : str or LawKind
+        The control law that flies ("pid", "lqr", "lqg", "mpc", "smc"; ``CTRL_LAW``):
+        the PID uses ``gains``; see :mod:`firmware_py.laws.selector`.
+    law_params : LawParams, optional
+        ``CTRL_*`` (``law`` given overrides its ``law``).
 
     Attributes
     ----------
@@ -160,6 +176,8 @@ class FlightController:
         commander: CommanderParams | None = None,
         loop: LoopParams | None = None,
         detector: FailureDetectorParams | None = None,
+        law: str | LawKind = LawKind.PID,
+        law_params: LawParams | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.intake = SensorIntake(intake)
@@ -167,6 +185,11 @@ class FlightController:
         self.home_keeper = HomeKeeper(self.estimator.position_filter)
         self.commander = Commander(commander or CommanderParams())
         self.controller = Controller(gains, vehicle)
+        kind = _law_kind(law)
+        self.laws = LawSelector(vehicle, self.controller, law_factories(),
+                                self.commander.announce,
+                                LawParams(kind, (law_params or LawParams()).blend_s))
+        """The law that flies (``laws.law``; the PID controller is ``controller``)."""
         self.mixer = Mixer(vehicle)
         self.detector = FailureDetector(
             [r.position_frd_m for r in vehicle.rotors], detector,
@@ -187,7 +210,7 @@ class FlightController:
         self.estimator.reset()
         self.home_keeper.reset()
         self.nav.reset()
-        self.controller.reset()
+        self.laws.reset()
         self.mixer.reset()
         self.detector.reset()
         self._reported = 0
@@ -560,7 +583,12 @@ class FlightController:
             else:
                 sp = self._setpoint(status, att, alt, dt)
         self.setpoint = sp
-        u = self.controller.update(
+        laws = self.laws
+        law: LawSelector | Controller = self.controller
+        if laws.guarded:  # another law than the PID flies, or a switch blends
+            laws.observe(result)
+            law = laws
+        u = law.update(
             sp, (att.roll_rad, att.pitch_rad, att.yaw_rad), att.rates_frd_rad_s,
             alt.altitude_m, alt.climb_rate_m_s, dt, self._last_mix.limits if self._last_mix
             else None,
@@ -617,7 +645,7 @@ class FlightController:
         """Motors at idle (armed) or stopped; controllers held at rest on the ground."""
         self.setpoint = None
         self.nav.idle()
-        self.controller.reset()
+        self.laws.reset()
         self._last_mix = None
         self._hold_alt_m = None
         self._hold_yaw_rad = None

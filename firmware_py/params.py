@@ -21,6 +21,10 @@ position    ``PositionControlParams``                PX4's ``MPC_*`` (metadata "
 loiter      ``LoiterParams``                         ``MPC_VEL_MANUAL``, ``MPC_HOLD_*``...
             (``fc.position_flight.loiter_params``)
 geofence    ``GeofenceParams`` (``fc.geofence``)     ArduCopter's ``FENCE_*``
+law         ``LawParams`` (``fc.laws.params``)       ``CTRL_LAW``, ``CTRL_BLEND``
+lqr, ...    each law's params (``fc.laws.law_params``) ``LQR_*``, ``LQG_*``, ``LMPC_*``,
+                                                     ``SMC_*`` (:data:`~firmware_py.laws.
+                                                     registry.LAW_PARAMS`)
 =========== ======================================== ===========================
 
 Where a block's running value lives is :data:`PART_PATHS`; a part the flight controller
@@ -95,6 +99,9 @@ from .control import Controller, GainSet
 from .estimation import AttitudeFilter, AttitudeFilterParams
 from .failure_detector import FailureDetectorParams
 from .geofence import GeofenceParams
+from .laws import LawKind
+from .laws.registry import LAW_PARAMS
+from .laws.selector import LawParams
 from .loop import LoopParams
 from .navigator import NavigatorParams
 from .pid import PidParams
@@ -566,6 +573,8 @@ _BLOCKS = (
     _Block("position", PositionControlParams, "MPC"),
     _Block("loiter", LoiterParams, "MPC"),
     _Block("geofence", GeofenceParams, "FENCE", ardupilot_primary=True),
+    _Block("law", LawParams, "CTRL"),
+    *(_Block(key, cls, prefix) for key, cls, prefix in LAW_PARAMS.values()),
 )
 _BLOCK_BY_KEY = {b.key: b for b in _BLOCKS}
 
@@ -856,6 +865,10 @@ class ParamTable:
         self._by_name = {s.name: i for i, s in enumerate(self._specs)}
         self._defaults = {s.name: self.get(s.name) for s in self._specs}
         self._dirty: set[str] = set()
+        self.refused: list[str] = []
+        """Why the flight controller refused changes in the last :meth:`apply_to`
+        (a control law that cannot be designed or switched to now): those blocks
+        were put back to the values in force."""
 
     @classmethod
     def from_flight_controller(cls, fc: Any, link: LinkParams | None = None) -> ParamTable:
@@ -1022,10 +1035,16 @@ class ParamTable:
         (it re-converges). The "link" block has no counterpart in the controller.
         """
         applied = []
+        self.refused = []
         for key in sorted(self._dirty):
             pusher = _PUSHERS.get(key)
             if pusher is not None:
-                pusher(fc, self._blocks[key])
+                try:
+                    pusher(fc, self._blocks[key])
+                except ValueError as exc:  # the part refused it: it keeps its value
+                    self.refused.append(str(exc))
+                    self._blocks[key] = _live_blocks(fc)[key]
+                    continue
             applied.append(key)
         self._dirty.clear()
         return tuple(applied)
@@ -1164,6 +1183,9 @@ def _live_blocks(fc: Any) -> dict[str, Any]:
         "loop": fc.params,
         "attitude": fc.estimator.params.attitude,
         "detector": fc.detector.params,
+        "law": fc.laws.params,
+        **{key: fc.laws.law_params.get(kind) or cls()
+           for kind, (key, cls, _) in LAW_PARAMS.items()},
         **{key: _attr_params(fc, path, _BLOCK_BY_KEY[key].cls)
            for key, path in PART_PATHS.items() if key in _BLOCK_BY_KEY},
     }
@@ -1247,10 +1269,34 @@ def _push_detector(fc: Any, new: FailureDetectorParams) -> None:
     fc.detector.params = new  # read every cycle; its timers and detections are kept
 
 
+def _flying(fc: Any) -> bool:
+    """The controllers ran in the last cycle (in the air, or taking off)."""
+    return getattr(fc, "setpoint", None) is not None
+
+
+def _push_law(fc: Any, new: LawParams) -> None:
+    """Select the law (refused: ValueError with the reason; the law in force stays)."""
+    laws = fc.laws
+    laws.params = LawParams(laws.kind, new.blend_s)
+    reason = laws.select(new.law, flying=_flying(fc))
+    if reason:
+        raise ValueError(reason)
+
+
+def _law_pusher(kind: LawKind) -> Callable[[Any, Any], None]:
+    """New parameters of one law: redesigned (refused: ValueError, old ones stay)."""
+    def push(fc: Any, new: Any) -> None:
+        reason = fc.laws.redesign(kind, new, flying=_flying(fc))
+        if reason:
+            raise ValueError(reason)
+    return push
+
+
 # block key -> how its new value goes into a flight controller (fc, the block's dataclass)
 _PUSHERS: dict[str, Callable[[Any, Any], None]] = {
     "gains": _push_gains, "commander": _push_commander, "loop": _push_loop,
-    "attitude": _push_attitude, "detector": _push_detector,
+    "attitude": _push_attitude, "detector": _push_detector, "law": _push_law,
+    **{key: _law_pusher(kind) for kind, (key, _, _) in LAW_PARAMS.items()},
     **{key: _push_to(path) for key, path in PART_PATHS.items()},
 }
 
