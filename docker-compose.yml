@@ -7,6 +7,7 @@
 #                       usual on udpin://0.0.0.0:14540
 #
 #   docker compose up --build
+#   QUAD_CONTROLLER=lqr docker compose up    (the control law: pid, lqr, lqg, mpc, smc)
 #
 # Tools on the host:
 #   MAVSDK:          add_any_connection("udpin://0.0.0.0:14540")  (telemetry comes to it)
@@ -43,7 +44,8 @@ services:
               "--gcs", "${QUAD_GCS_HOST:-gcs}:14550",
               "--api-bind", "0.0.0.0:14580",
               "--api", "host.docker.internal:14540",
-              "--autopilot", "ardupilot"]
+              "--autopilot", "ardupilot",
+              "--controller", "${QUAD_CONTROLLER:-pid}"]
     # Not on gcs: `docker compose up sim fc` starts these two only. Without the gcs
     # service (or before its name resolves) the FC runs on and looks --gcs up again
     # every 5 s; peers that talk first are answered meanwhile.

@@ -213,6 +213,7 @@ def test_fc_command_is_accepted_and_names_its_peers_by_service(compose):
         assert bind[0] == "0.0.0.0"
     assert fc.hil_bind[1] == 0
     assert fc.no_api is False
+    assert fc.controller == "pid"  # QUAD_CONTROLLER picks another law
 
 
 def test_fc_publishes_the_ports_it_binds(compose):

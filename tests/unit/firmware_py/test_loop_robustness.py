@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 
 from firmware_py.commander import FlightMode, VehicleState
 from firmware_py.intake import RESET_BIT
+from firmware_py.laws import LawKind
+from firmware_py.laws.registry import LAW_FACTORIES
 from quadbase.hil_messages import HilSensor
 
 _FLOATS = st.one_of(
@@ -37,20 +39,28 @@ def _samples(draw):
     return absolute, step, fields, keep, draw(_BITS)
 
 
-_FLIGHT = None
+_FLIGHTS: dict[LawKind, object] = {}
+LAWS = [LawKind.PID, *sorted(LAW_FACTORIES)]
 
 
-def _flight():
-    global _FLIGHT  # noqa: PLW0603 - one hover per test session, copied per example
-    if _FLIGHT is None:
-        _FLIGHT = hovering(3.0)
-    return _FLIGHT
+def _flight(law: LawKind):
+    """One hover per law and test session (copied per example): the law switched to
+    in flight and flown for 2 s."""
+    if law not in _FLIGHTS:
+        f = hovering(3.0)
+        if law is not LawKind.PID:
+            assert f.fc.laws.select(law, flying=True) == ""
+            f.run(2.0)
+            assert f.fc.laws.kind is law and abs(f.altitude_m - 3.0) < 0.5
+        _FLIGHTS[law] = f
+    return _FLIGHTS[law]
 
 
+@pytest.mark.parametrize("law", LAWS, ids=[k.name.lower() for k in LAWS])
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(_samples(), min_size=1, max_size=60))
-def test_any_sensor_sequence_keeps_the_motors_finite_and_in_range(sequence):
-    f = copy.deepcopy(_flight())
+@given(sequence=st.lists(_samples(), min_size=1, max_size=60))
+def test_any_sensor_sequence_keeps_the_motors_finite_and_in_range(law, sequence):
+    f = copy.deepcopy(_flight(law))
     fc = f.fc
     assert fc.status.armed and fc.output.armed
     t = f.loop.sample_time_us()
