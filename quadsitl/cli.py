@@ -86,6 +86,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     gains = args.gains or scenario.gains or "default"
     cfg = RunConfig(
         gains=gains,
+        controller=args.controller,
         airframe=args.airframe,
         seed=args.seed,
         physics_rate_hz=args.physics_rate,
@@ -96,9 +97,20 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise ValueError(f"--physics-rate {args.physics_rate:g} must be a whole multiple of "
                          f"the control rate, {cfg.control_rate_hz:g} Hz")
-    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{gains}"
+    out = Path(args.out) if args.out else Path("runs") / run_folder_name(scenario.name, cfg)
     how = "in process" if args.in_process else "through the stack (lockstep)"
-    return _fly_and_report(args, scenario.name, cfg, out, f"{gains} gains, {how}")
+    return _fly_and_report(args, scenario.name, cfg, out, f"{flown_by(cfg)}, {how}")
+
+
+def run_folder_name(scenario: str, cfg: Any) -> str:
+    """``quadsitl fly``'s default run folder: SCENARIO-GAINS for the PID law (the gain
+    set is what differs), SCENARIO-LAW for another law."""
+    return f"{scenario}-{cfg.gains if cfg.controller == 'pid' else cfg.controller}"
+
+
+def flown_by(cfg: Any) -> str:
+    """What flew, in the summary line: ``"default gains"`` (the PID law) or ``"lqr law"``."""
+    return f"{cfg.gains} gains" if cfg.controller == "pid" else f"{cfg.controller} law"
 
 
 def _fly_and_report(args: argparse.Namespace, name: str, cfg: Any, out: Path,
@@ -168,7 +180,8 @@ def up_config(args: argparse.Namespace) -> Any:
     """The `quadsitl.stack.StackConfig` of ``quadsitl up``'s options."""
     from .stack import StackConfig
 
-    return StackConfig(airframe=args.airframe, gains=args.gains, realtime=not args.lockstep,
+    return StackConfig(airframe=args.airframe, gains=args.gains, controller=args.controller,
+                       realtime=not args.lockstep,
                        seed=args.seed, sysid=args.sysid, sim_port=args.sim_port,
                        gcs_bind_port=args.gcs_bind_port, gcs_port=args.gcs_port,
                        api_bind_port=args.api_bind_port, api_port=args.api_port,
@@ -226,7 +239,7 @@ def _serve_stack(stack: Any, lockstep: bool, signing: Any, stopping: list[int]) 
               "stack was starting; stopped it", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED
     mode = "lockstep" if lockstep else "real time"
-    print(f"quadsitl: stack up ({mode}, airframe {cfg.airframe}, {cfg.gains} gains, "
+    print(f"quadsitl: stack up ({mode}, airframe {cfg.airframe}, {flown_by(cfg)}, "
           f"bound to {cfg.bind_host}, signing {'on' if signing else 'off'}); connect "
           "with:")
     print(connection_help(cfg, None if signing is None else signing[1]))
@@ -257,6 +270,15 @@ def _fixed_port(text: str) -> int:
     return value
 
 
+def _add_controller(parser: argparse.ArgumentParser) -> None:
+    """The ``--controller`` option (the flight controller's control law)."""
+    from firmware_py.laws import LAW_NAMES
+
+    parser.add_argument("--controller", choices=list(LAW_NAMES), default="pid",
+                        help="control law (default pid: the gain set's cascaded PID; lqr, "
+                             "lqg, mpc, smc: see firmware_py/laws)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from quadbase.process_args import positive, seed
 
@@ -276,8 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("scenario", help="scenario name (e.g. report-altitude-step) or file")
     fly.add_argument("--gains", choices=["report", "default"], default=None,
                      help="gain set (default: the scenario's suggestion, else default)")
+    _add_controller(fly)
     fly.add_argument("--airframe", default=None, help="preset name or TOML file")
-    fly.add_argument("--out", default=None, help="run folder (default: runs/SCENARIO-GAINS)")
+    fly.add_argument("--out", default=None, help="run folder (default: runs/SCENARIO-GAINS, "
+                     "runs/SCENARIO-LAW for a law other than pid)")
     fly.add_argument("--seed", type=seed, default=1, help="sensor-noise seed")
     fly.add_argument("--physics-rate", type=positive, default=250.0,
                      help="plant integration rate [Hz] (default 250)")
@@ -295,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     up = sub.add_parser("up", help="start the plant and flight-controller processes")
     up.add_argument("--airframe", default="report", help="preset name or TOML file")
     up.add_argument("--gains", choices=["report", "default"], default="default")
+    _add_controller(up)
     up.add_argument("--seed", type=seed, default=1)
     up.add_argument("--sysid", type=int, default=1)
     up.add_argument("--gps-realistic", action="store_true",

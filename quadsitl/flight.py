@@ -136,6 +136,7 @@ def fly_to_folder(scenario: Scenario | str, cfg: RunConfig, out_dir: Path, *,
     extra = {
         "scenario": scenario.name,
         "gains": cfg.gains,
+        "controller": cfg.controller,
         "airframe": cfg.airframe or scenario.airframe or "report",
         "seed": cfg.seed,
         "control_rate_hz": cfg.control_rate_hz,

@@ -34,6 +34,7 @@ import numpy as np
 from firmware_py.build import build_flight_controller
 from firmware_py.flight_log import FlightLog
 from firmware_py.intake import gps_sample_from_hil_gps
+from firmware_py.laws import LAW_NAMES
 from firmware_py.loop import FlightController
 from firmware_py.scenario_driver import Phase, ProcedureParams, ScenarioDriver, mode_from_name
 from quadbase.fault_wire import Unsupported, fault_command, fault_command_faults
@@ -66,7 +67,10 @@ class RunConfig:
     Attributes
     ----------
     gains : str
-        Flight-controller gain set.
+        Flight-controller gain set (of the PID law, and of the PID a law falls back to).
+    controller : str
+        Control law: ``"pid"`` (the gain set's cascaded PID), ``"lqr"``, ``"lqg"``,
+        ``"mpc"`` or ``"smc"`` (`firmware_py.laws`).
     airframe : str
         Plant airframe: preset name or TOML path (None: the scenario's suggestion or
         "report").
@@ -107,6 +111,7 @@ class RunConfig:
     """
 
     gains: str = "default"
+    controller: str = "pid"
     airframe: str | None = None
     control_rate_hz: float = 250.0
     physics_rate_hz: float = 250.0
@@ -128,6 +133,9 @@ class RunConfig:
     def __post_init__(self) -> None:
         if self.truth not in TRUTH_SOURCES:
             raise ValueError(f"truth: use one of {list(TRUTH_SOURCES)}, got {self.truth!r}")
+        if self.controller not in LAW_NAMES:
+            raise ValueError(f"controller: use one of {list(LAW_NAMES)}, "
+                             f"got {self.controller!r}")
 
     @property
     def procedure(self) -> ProcedureParams:
@@ -354,7 +362,8 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
                         gps_realistic=cfg.gps_realistic or scenario.gps_realistic)
     fc = build_flight_controller(vehicle_config_for(airframe, **cfg.vehicle_overrides),
                                  cfg.gains,
-                                 mag_declination_deg=plant.sensors.config.mag.declination_deg)
+                                 mag_declination_deg=plant.sensors.config.mag.declination_deg,
+                                 law=cfg.controller)
     loop = LockstepLoop(plant, fc, cfg)
     if built is not None:
         built(plant, fc)

@@ -51,6 +51,7 @@ class StackConfig:
 
     airframe: str = "report"
     gains: str = "default"
+    controller: str = "pid"  # the FC's --controller (control law, firmware_py.laws)
     realtime: bool = True
     seed: int = 1
     sysid: int = 1
@@ -148,7 +149,8 @@ class Stack:
         if c.gps_realistic:
             sim.append("--gps-realistic")
         fc = [sys.executable, "-m", "firmware_py", "--sim", f"{c.bind_host}:{c.sim_port}",
-              *self._fc_vehicle_args(), "--gains", c.gains, "--sysid", str(c.sysid),
+              *self._fc_vehicle_args(), "--gains", c.gains, "--controller", c.controller,
+              "--sysid", str(c.sysid),
               "--gcs-bind", f"{c.bind_host}:{c.gcs_bind_port}",
               "--gcs", f"{c.gcs_host}:{c.gcs_port}",
               "--api-bind", f"{c.bind_host}:{c.api_bind_port}",

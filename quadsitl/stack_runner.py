@@ -144,7 +144,7 @@ def stack_config_for(scenario: Scenario, cfg: RunConfig, work_dir: Path,
                str(work_dir / FC_LOG), "--log-every", str(cfg.log_every)]
     stack_cfg = StackConfig(
         airframe=cfg.airframe or scenario.airframe or "report", gains=cfg.gains,
-        realtime=False, seed=cfg.seed, sim_port=free_udp_port(),
+        controller=cfg.controller, realtime=False, seed=cfg.seed, sim_port=free_udp_port(),
         gcs_bind_port=free_udp_port(), gcs_port=free_udp_port(),
         api_bind_port=free_udp_port(), api_port=free_udp_port(),
         tlog=tlog, stats_dir=work_dir, sim_args=sim_args, fc_args=fc_args)
