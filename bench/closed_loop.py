@@ -21,8 +21,13 @@ exactly the same cycles (checked: the same last output); the figure is the threa
 time per ``handle_sensor`` call (best of ``--repeats``, at least 5). Time spent waiting
 for the CPU does not count there, but other jobs still slow it through the shared
 caches, and the cycles run back to back with warm caches (no plant step in between), so
-it is lower than the controller figure of the flight. Run it on a quiet machine
-(``uptime`` shows the load).
+it is lower than the controller figure of the flight. The control-law lines (after
+the others, in flights of their own, so the figures above are measured as before) time
+every ``handle_sensor`` call of one flight per law (``pid``, with ``--gains``, and each
+law of `firmware_py.laws` the flight controller can fly; the others say why not) and
+give the median, the 99th percentile and the worst call [us, wall time] of the
+scenario's cycles (the worst is where a loaded machine shows first), each the
+best of ``--repeats`` flights. Run it on a quiet machine (``uptime`` shows the load).
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from __future__ import annotations
 import argparse
 import copy
 import math
+import statistics
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -40,6 +46,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from firmware_py import commander, control, estimation, intake, loop, mixer  # noqa: E402
+from firmware_py.laws import LAW_NAMES  # noqa: E402
 from quadsitl.runner import RunConfig, run_scenario  # noqa: E402
 
 
@@ -203,6 +210,41 @@ def realtime_factor(scenario: str, gains: str, physics_rate_hz: float, repeats: 
     return best
 
 
+def law_cycle_cost(scenario: str, gains: str, controller: str, repeats: int
+                   ) -> tuple[float, float, float, int]:
+    """Median, 99th percentile and worst wall time [us] of one control cycle
+    (``handle_sensor``) over the scenario's cycles of a flight with ``controller``, each
+    the smallest of ``repeats`` flights, and the cycles per flight."""
+    from controllers import CycleTimer
+
+    best_median = best_p99 = best_worst = math.inf
+    cycles = 0
+    for _ in range(repeats):
+        timer = CycleTimer()
+        run_scenario(scenario, RunConfig(gains=gains, controller=controller),
+                     built=timer.built, observe=timer.observe)
+        cycles = len(timer.cycle_us)
+        best_median = min(best_median, statistics.median(timer.cycle_us))
+        best_p99 = min(best_p99, statistics.quantiles(timer.cycle_us, n=100)[98])
+        best_worst = min(best_worst, max(timer.cycle_us))
+    return best_median, best_p99, best_worst, cycles
+
+
+def print_law_costs(scenario: str, gains: str, repeats: int) -> None:
+    """One line per control law: its cycle's median and worst cost, or why it was not
+    flown."""
+    from controllers import law_note  # the study's own check of a law
+
+    for controller in LAW_NAMES:
+        why = None if controller == "pid" else law_note(controller)
+        if why is not None:
+            print(f"control law {controller}: not flown ({why})")
+            continue
+        median, p99, worst, cycles = law_cycle_cost(scenario, gains, controller, repeats)
+        print(f"control law {controller}: cycle median {median:.1f} us, 99th percentile "
+              f"{p99:.1f} us, worst {worst:.1f} us ({cycles} cycles, best of {repeats})")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--scenario", default="report-trajectory")
@@ -235,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
         parts = ", ".join(f"{k} {d[k]:.1f}" for k in (*STAGES, "rest") if k in d)
         print(f"controller stages per cycle [us], timed: {parts} "
               f"(sum {d['controller']:.1f})")
+    print_law_costs(args.scenario, args.gains, args.repeats)
     return 0
 
 
