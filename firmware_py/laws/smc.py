@@ -92,7 +92,7 @@ class SmcParams:
                                    lo=0.5, hi=500.0)
     rp_layer_rad_s: float = _param(2.0, "rad/s", "roll/pitch boundary layer Phi (0: sign)",
                                    lo=0.0, hi=20.0)
-    rp_int_1_s: float = _param(1.0, "1/s", "roll/pitch integral rate kappa", lo=0.0, hi=20.0)
+    rp_int_1_s: float = _param(0.3, "1/s", "roll/pitch integral rate kappa", lo=0.0, hi=20.0)
     rp_ilim_rad_s2: float = _param(20.0, "rad/s^2", "roll/pitch integral bound",
                                    lo=0.0, hi=200.0)
     rp_accel_rad_s2: float = _param(80.0, "rad/s^2", "roll/pitch surface deceleration",
@@ -210,7 +210,9 @@ def _torque_bounds(vehicle: VehicleConfig) -> tuple[float, float, float]:
 
 
 def _finite(*values: float) -> bool:
-    return all(map(_isfinite, values))
+    """All finite (a sum is NaN or inf if any term is, or if finite terms overflow)."""
+    total = sum(values)
+    return total - total == 0.0
 
 
 class SmcLaw:
@@ -269,6 +271,18 @@ class SmcLaw:
         self._seed: tuple[float, float, float, float] | None = None
         self._alt_f: list[float] | None = None  # filtered altitude, climb rate
         self._rates_f: list[float] | None = None  # filtered body rates
+        self._factors = (0.0, 0.0, 0.0, 0.0)  # dt and its filter and lag factors
+
+    def _factors_for(self, dt_s: float) -> tuple[float, float, float, float]:
+        """(dt, altitude low-pass, rate low-pass, rotor-lag) step factors, cached."""
+        f = self._factors
+        if f[0] != dt_s:
+            p, lag = self.params, self._lag_s
+            f = self._factors = (
+                dt_s, 1.0 - math.exp(-2.0 * math.pi * p.alt_lpf_hz * dt_s),
+                1.0 - math.exp(-2.0 * math.pi * p.rate_lpf_hz * dt_s),
+                1.0 if lag <= 0.0 else 1.0 - math.exp(-dt_s / lag))
+        return f
 
     def seed(self, u) -> None:
         """Continue from another law's last output ``u`` = (U1 [N], U2..U4 [N m]): the
@@ -306,9 +320,10 @@ class SmcLaw:
         else:
             u2, u3, u4 = self._held(1, u2_old, dt_s), self._held(2, u3_old, dt_s), (
                 self._held(3, u4_old, dt_s))
-        if sp.throttle is not None and _isfinite(sp.throttle):  # direct throttle
+        if sp.throttle is not None:  # direct throttle (a NaN one holds the collective)
             self.altitude.reset()
-            u1 = self._held(0, min(max(sp.throttle, 0.0), 1.0) * self._max_thrust_n, dt_s)
+            u1 = self._held(0, min(max(sp.throttle, 0.0), 1.0) * self._max_thrust_n
+                            if _isfinite(sp.throttle) else u1_old, dt_s)
         else:
             demand = self._collective(sp, roll, pitch, altitude_m, climb_rate_m_s, dt_s,
                                       limits) if attitude_ok else None
@@ -329,7 +344,7 @@ class SmcLaw:
         if f is None:
             self._rates_f = [p, q, r]
             return p, q, r
-        a = 1.0 - math.exp(-2.0 * math.pi * hz * dt_s)
+        a = self._factors_for(dt_s)[2]
         f[0] += a * (p - f[0])
         f[1] += a * (q - f[1])
         f[2] += a * (r - f[2])
@@ -346,7 +361,7 @@ class SmcLaw:
         if f is None:
             self._alt_f = [altitude_m, climb_rate_m_s]
             return altitude_m, climb_rate_m_s
-        a = 1.0 - math.exp(-2.0 * math.pi * hz * dt_s)
+        a = self._factors_for(dt_s)[1]
         f[0] += a * (altitude_m - f[0])
         f[1] += a * (climb_rate_m_s - f[1])
         return f[0], f[1]
@@ -366,10 +381,8 @@ class SmcLaw:
 
     def _held(self, i: int, u: float, dt_s: float) -> float:
         """``u``, commanded on output ``i``: the rotor model follows it."""
-        lag = self._lag_s
         model = self._model[i]
-        self._model[i] = u if lag <= 0.0 else model + (1.0 - math.exp(-dt_s / lag)) * (
-            u - model)
+        self._model[i] = model + self._factors_for(dt_s)[3] * (u - model)
         return u
 
     def _collective(self, sp, roll: float, pitch: float, altitude_m: float,

@@ -12,7 +12,7 @@ from firmware_py.mixer import SaturationFlags
 from firmware_py.vehicle_presets import load_vehicle
 
 DT_S = 0.001
-UNIT_SUFFIXES = ("_rad_s2", "_rad_s", "_m_s2", "_m_s", "_1_s", "_s")
+UNIT_SUFFIXES = ("_rad_s2", "_rad_s", "_m_s2", "_m_s", "_1_s", "_hz", "_s")
 
 
 def lag_free(name: str = "report"):
@@ -171,7 +171,7 @@ def test_the_boundary_layer_makes_the_switching_term_continuous():
 
 
 @pytest.mark.parametrize("where", ["roll", "rate", "altitude", "climb", "sp_roll", "sp_alt",
-                                   "yaw_rate", "dt"])
+                                   "yaw_rate", "throttle", "dt"])
 def test_a_nan_input_never_reaches_the_output(where):
     nan = math.nan
     law = SmcLaw(load_vehicle("report"))
@@ -179,7 +179,8 @@ def test_a_nan_input_never_reaches_the_output(where):
                       0.004)
     sp = {"sp_roll": Setpoint(altitude_m=2.0, roll_rad=nan),
           "sp_alt": Setpoint(altitude_m=nan),
-          "yaw_rate": Setpoint(altitude_m=2.0, yaw_rate_rad_s=nan)}.get(where,
+          "yaw_rate": Setpoint(altitude_m=2.0, yaw_rate_rad_s=nan),
+          "throttle": Setpoint(throttle=nan)}.get(where,
                                                                      Setpoint(altitude_m=2.0))
     u = law.update(sp, (nan if where == "roll" else 0.01, 0.0, 0.0),
                    (nan if where == "rate" else 0.1, 0.0, 0.0),
