@@ -88,23 +88,23 @@ class SmcParams:
     climb_max_m_s: float = _param(6.0, "m/s", "fastest climb the surface asks", lo=0.1, hi=20.0)
     desc_max_m_s: float = _param(3.0, "m/s", "fastest descent the surface asks", lo=0.1, hi=20.0)
     rp_slope_1_s: float = _param(16.0, "1/s", "roll/pitch surface slope lambda", lo=0.5, hi=50.0)
-    rp_gain_rad_s2: float = _param(40.0, "rad/s^2", "roll/pitch switching gain k",
+    rp_gain_1_s2: float = _param(40.0, "rad/s^2", "roll/pitch switching gain k",
                                    lo=0.5, hi=500.0)
     rp_layer_rad_s: float = _param(2.0, "rad/s", "roll/pitch boundary layer Phi (0: sign)",
                                    lo=0.0, hi=20.0)
     rp_int_1_s: float = _param(0.3, "1/s", "roll/pitch integral rate kappa", lo=0.0, hi=20.0)
-    rp_ilim_rad_s2: float = _param(20.0, "rad/s^2", "roll/pitch integral bound",
+    rp_ilim_1_s2: float = _param(20.0, "rad/s^2", "roll/pitch integral bound",
                                    lo=0.0, hi=200.0)
-    rp_accel_rad_s2: float = _param(80.0, "rad/s^2", "roll/pitch surface deceleration",
+    rp_accel_1_s2: float = _param(80.0, "rad/s^2", "roll/pitch surface deceleration",
                                     lo=1.0, hi=1000.0)
     rp_rate_rad_s: float = _param(4.0, "rad/s", "roll/pitch surface rate limit", lo=0.1, hi=20.0)
     yaw_slope_1_s: float = _param(6.0, "1/s", "yaw surface slope lambda", lo=0.2, hi=50.0)
-    yaw_gain_rad_s2: float = _param(10.0, "rad/s^2", "yaw switching gain k", lo=0.1, hi=200.0)
+    yaw_gain_1_s2: float = _param(10.0, "rad/s^2", "yaw switching gain k", lo=0.1, hi=200.0)
     yaw_layer_rad_s: float = _param(0.5, "rad/s", "yaw boundary layer Phi (0: sign)",
                                     lo=0.0, hi=20.0)
     yaw_int_1_s: float = _param(0.5, "1/s", "yaw integral rate kappa", lo=0.0, hi=20.0)
-    yaw_ilim_rad_s2: float = _param(5.0, "rad/s^2", "yaw integral bound", lo=0.0, hi=100.0)
-    yaw_accel_rad_s2: float = _param(15.0, "rad/s^2", "yaw surface deceleration",
+    yaw_ilim_1_s2: float = _param(5.0, "rad/s^2", "yaw integral bound", lo=0.0, hi=100.0)
+    yaw_accel_1_s2: float = _param(15.0, "rad/s^2", "yaw surface deceleration",
                                      lo=0.5, hi=500.0)
     yaw_rate_rad_s: float = _param(2.0, "rad/s", "yaw surface rate limit", lo=0.1, hi=20.0)
     lag_tc_s: float = _param(0.035, "s", "rotor response time asked for (>= the rotors' "
@@ -253,11 +253,11 @@ class SmcLaw:
         self.altitude = _Channel(p.alt_slope_1_s, p.alt_gain_m_s2, p.alt_layer_m_s,
                                  p.alt_int_1_s, p.alt_ilim_m_s2, p.alt_accel_m_s2,
                                  p.climb_max_m_s, p.desc_max_m_s)
-        rp = (p.rp_slope_1_s, p.rp_gain_rad_s2, p.rp_layer_rad_s, p.rp_int_1_s,
-              p.rp_ilim_rad_s2, p.rp_accel_rad_s2, p.rp_rate_rad_s, p.rp_rate_rad_s)
+        rp = (p.rp_slope_1_s, p.rp_gain_1_s2, p.rp_layer_rad_s, p.rp_int_1_s,
+              p.rp_ilim_1_s2, p.rp_accel_1_s2, p.rp_rate_rad_s, p.rp_rate_rad_s)
         self.roll, self.pitch = _Channel(*rp), _Channel(*rp)
-        self.yaw = _Channel(p.yaw_slope_1_s, p.yaw_gain_rad_s2, p.yaw_layer_rad_s,
-                            p.yaw_int_1_s, p.yaw_ilim_rad_s2, p.yaw_accel_rad_s2,
+        self.yaw = _Channel(p.yaw_slope_1_s, p.yaw_gain_1_s2, p.yaw_layer_rad_s,
+                            p.yaw_int_1_s, p.yaw_ilim_1_s2, p.yaw_accel_1_s2,
                             p.yaw_rate_rad_s, p.yaw_rate_rad_s)
         self.reset()
 

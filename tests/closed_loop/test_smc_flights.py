@@ -127,3 +127,45 @@ def test_the_boundary_layer_keeps_the_motors_from_chattering(scenario):
     assert smooth.rms_high <= CHATTER_RMS_MAX
     assert ideal.rms_high >= 5.0 * smooth.rms_high  # sign() chatters at the control rate
 
+
+
+class _Recorder:
+    """The PID in force, remembering its last output (what a selector hands over)."""
+
+    def __init__(self, law) -> None:
+        self.law, self.last_u = law, None
+
+    def update(self, *args):
+        self.last_u = self.law.update(*args)
+        return self.last_u
+
+    def reset(self) -> None:
+        self.law.reset()
+
+
+def test_a_seeded_smc_takes_over_from_the_pid_in_hover_without_a_bump():
+    swap_s = 4.0
+    state: dict = {}
+
+    def built(plant, fc) -> None:
+        fc.controller = _Recorder(fc.controller)
+
+    def observe(plant, fc, sample) -> None:
+        if "law" not in state and sample.time_usec * 1e-6 >= state.setdefault(
+                "t0", sample.time_usec * 1e-6) + swap_s:
+            law = SmcLaw(fc.vehicle)
+            law.seed(fc.controller.last_u)
+            state["law"], fc.controller = law, law
+
+    c = run_scenario("hover", RunConfig(airframe="report"), observe=observe,
+                     built=built).columns
+    assert "law" in state
+    t = c["time_s"]
+    k = int(np.searchsorted(t, swap_s))
+    motors = np.array([c[f"esc_{i}"] for i in range(4)])
+    step = np.max(np.abs(np.diff(motors[:, k - 5:k + 5], axis=1)))
+    usual = np.max(np.abs(np.diff(motors[:, k - 200:k - 5], axis=1)))
+    assert step <= 1.5 * usual  # the take-over is no larger than the noise's steps
+    after = (t > swap_s) & (t < swap_s + 2.0)
+    assert np.max(np.abs(c["true_altitude_m"][after] - 2.0)) < 0.1
+    assert np.max(np.abs(c["true_roll_deg"][after])) < 1.0

@@ -12,7 +12,7 @@ from firmware_py.mixer import SaturationFlags
 from firmware_py.vehicle_presets import load_vehicle
 
 DT_S = 0.001
-UNIT_SUFFIXES = ("_rad_s2", "_rad_s", "_m_s2", "_m_s", "_1_s", "_hz", "_s")
+UNIT_SUFFIXES = ("_1_s2", "_rad_s", "_m_s2", "_m_s", "_1_s", "_hz", "_s")
 
 
 def lag_free(name: str = "report"):
@@ -58,7 +58,7 @@ def fly(law, body, sp, t_s):
     return body
 
 
-SURFACE = SmcParams(rp_slope_1_s=4.0, rp_gain_rad_s2=40.0, rp_layer_rad_s=0.5, rp_int_1_s=0.0,
+SURFACE = SmcParams(rp_slope_1_s=4.0, rp_gain_1_s2=40.0, rp_layer_rad_s=0.5, rp_int_1_s=0.0,
                     alt_slope_1_s=2.0, alt_gain_m_s2=8.0, alt_layer_m_s=0.2, alt_int_1_s=0.0,
                     alt_lpf_hz=0.0, rate_lpf_hz=0.0)
 """Surfaces on the unfiltered state, without integral: the textbook law."""
@@ -67,7 +67,7 @@ SURFACE = SmcParams(rp_slope_1_s=4.0, rp_gain_rad_s2=40.0, rp_layer_rad_s=0.5, r
 def test_roll_reaches_the_surface_at_the_switching_rate_then_decays_with_its_slope():
     vehicle = lag_free()
     law = SmcLaw(vehicle, SURFACE)
-    lam, k, layer = SURFACE.rp_slope_1_s, SURFACE.rp_gain_rad_s2, SURFACE.rp_layer_rad_s
+    lam, k, layer = SURFACE.rp_slope_1_s, SURFACE.rp_gain_1_s2, SURFACE.rp_layer_rad_s
     body = RigidBody(vehicle, roll=0.05, rates=(1.5, 0.0, 0.0))
     s0 = 1.5 + lam * 0.05  # outside the layer
     s_hist, e_hist = [], []
@@ -97,7 +97,7 @@ def test_inside_the_layer_the_sliding_variable_decays_with_gain_over_width():
                        body.climb, DT_S)
         s.append(law.roll.s)
         body.step(u, DT_S)
-    big_k = SURFACE.rp_gain_rad_s2 / SURFACE.rp_layer_rad_s
+    big_k = SURFACE.rp_gain_1_s2 / SURFACE.rp_layer_rad_s
     # sampled: s(k+1) = (1 - K dt) s(k), the discrete form of s' = -K s
     assert s[40] / s[10] == pytest.approx((1.0 - big_k * DT_S) ** 30, rel=1e-6)
 
@@ -158,7 +158,7 @@ def _torque_for_roll_error(params, e):
 
 def test_the_boundary_layer_makes_the_switching_term_continuous():
     p = SmcParams(rp_int_1_s=0.0, rate_lpf_hz=0.0)
-    lam, k, layer = p.rp_slope_1_s, p.rp_gain_rad_s2, p.rp_layer_rad_s
+    lam, k, layer = p.rp_slope_1_s, p.rp_gain_1_s2, p.rp_layer_rad_s
     de = 1e-4
     es = [i * de for i in range(-400, 401)]  # s = lambda e across the whole layer
     u = [_torque_for_roll_error(p, e) for e in es]
