@@ -9,13 +9,18 @@ from __future__ import annotations
 
 from . import LawKind
 from .selector import LawFactory
+from .smc import SmcLaw, SmcParams
 
 __all__ = ["LAW_FACTORIES", "LAW_PARAMS", "law_factories"]
 
-LAW_FACTORIES: dict[LawKind, LawFactory] = {}
+LAW_FACTORIES: dict[LawKind, LawFactory] = {
+    LawKind.SMC: SmcLaw,
+}
 """LawKind -> ``factory(vehicle, params or None)``."""
 
-LAW_PARAMS: dict[LawKind, tuple[str, type, str]] = {}
+LAW_PARAMS: dict[LawKind, tuple[str, type, str]] = {
+    LawKind.SMC: ("smc", SmcParams, "SMC"),
+}
 """LawKind -> (parameter block key, params dataclass, parameter-name prefix)."""
 
 
