@@ -62,7 +62,7 @@ class LqrParams:
     """LQR weights (Bryson's rule: each is the acceptable size of a state or input) and
     limits, per channel."""
 
-    alt_int_m_s: float = param(0.5, "m s", "altitude: acceptable integral of the error",
+    alt_int_m_s: float = param(0.2, "m s", "altitude: acceptable integral of the error",
                                lo=1e-3, hi=1e3)
     alt_m: float = param(0.03, "m", "altitude: acceptable error", lo=1e-3, hi=1e2)
     alt_rate_m_s: float = param(0.3, "m/s", "altitude: acceptable climb-rate error",

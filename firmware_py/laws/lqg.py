@@ -1,0 +1,503 @@
+"""LQG: the LQR of :mod:`firmware_py.laws.lqr` on the estimate of a steady-state Kalman
+filter of the hover model, fed by the raw sensors.
+
+The filter (one per channel, decoupled at hover like the regulator) runs on the
+discrete-time hover model (zero-order hold at the sensor period), driven by the law's
+own commanded force and torques, and corrected by:
+
+=========  =========================================  =================================
+channel    states                                     measurements
+=========  =========================================  =================================
+altitude   altitude h, climb rate v, thrust dF,       baro altitude h; vertical
+           thrust error d (h'' = (dF + d)/m)          acceleration (dF + d)/m
+roll       roll, p, torque, gyro bias, air speed s    gyro p + bias; the specific
+           along body y                               force along body y, -f_y = k s
+pitch      pitch, q, torque, gyro bias, air speed s   gyro q + bias; the specific
+           along body -x                              force along body x, f_x = k s
+yaw        yaw, r, torque, gyro bias                  gyro r + bias; magnetometer
+                                                      heading (tilt-compensated with
+                                                      the filter's roll and pitch, plus
+                                                      the declination)
+=========  =========================================  =================================
+
+A multirotor's accelerometer does not measure its tilt in flight: its rotors' thrust is
+along body -z whatever the attitude, so the specific force's direction (the tilt of a
+vehicle at rest) is tilted only by the drag. The roll and pitch models therefore carry
+the air speed ``s`` the tilt builds up (``s' = g angle - k s``, ``k = drag_1_s`` the
+drag over the mass) and measure the horizontal specific force as what the drag makes
+of it (``k s``); at rest or in steady flight (``s' = 0``) that is ``g`` times the tilt,
+the accelerometer's direction, and in between the filter knows it is not. (Measuring
+the force rather than its direction also keeps the measurement when the thrust is near
+zero, where the direction is noise.)
+
+Gains: the steady-state Kalman gain from the discrete algebraic Riccati equation of the
+dual problem (:func:`scipy.linalg.solve_discrete_are` on ``(A^T, C^T)``), process and
+measurement noise from the intensities of :class:`LqgParams` (variance = intensity /
+period). A cycle with a sensor missing (a baro or magnetometer sample not sent) uses
+the gain of the measurements that came, from the same steady-state covariance.
+
+Start: while the law is not flying (after :meth:`LqgLaw.reset`, on the ground), the
+filter aligns from the sensors as a vehicle at rest (tilt from the accelerometer,
+heading from the magnetometer, gyro bias the gyro's mean, altitude the baro's); a law
+switched to in flight starts from the complementary filter's estimate it is given
+(``update``'s arguments) instead. Until then those arguments are what it flies on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+import scipy.linalg
+
+from quadbase.units import param
+
+from ..commander_types import Severity
+from ..config import VehicleConfig
+from ..control import Setpoint
+from . import LawDesignError
+from .hover_model import Channel, channel_gain
+from .lqr import LqrLaw, LqrParams
+
+__all__ = ["LqgLaw", "LqgParams", "kalman_gain"]
+
+_isfinite = math.isfinite
+_TWO_PI = 2.0 * math.pi
+_ALIGN_S = 10.0
+"""Averaging time of the at-rest alignment [s]: a running mean over the samples at rest
+until then, a low-pass of that time constant after (the gyro bias it finds is what the
+tilt integrates in flight: 0.1 deg/s of error is 1 degree in 10 s)."""
+
+
+@dataclass(frozen=True)
+class LqgParams:
+    """Noise intensities (continuous time, per square root of a hertz) of the filter."""
+
+    gyro_noise: float = param(3.4e-4, "rad/s/sqrt(Hz)", "gyro noise density", lo=1e-6, hi=1.0)
+    acc_noise: float = param(0.02, "m/s^2/sqrt(Hz)", "horizontal specific-force noise "
+                             "density (sensor noise and model error)", lo=1e-6, hi=100.0)
+    head_noise: float = param(3e-3, "rad/sqrt(Hz)", "magnetometer-heading noise density",
+                              lo=1e-6, hi=10.0)
+    baro_noise: float = param(0.02, "m/sqrt(Hz)", "baro altitude noise density",
+                              lo=1e-5, hi=10.0)
+    accz_noise: float = param(0.02, "m/s^2/sqrt(Hz)", "vertical acceleration noise density",
+                              lo=1e-5, hi=10.0)
+    ang_dist: float = param(1.0, "rad/s^2/sqrt(Hz)", "angular acceleration disturbance "
+                            "(torque errors, turbulence)", lo=1e-4, hi=100.0)
+    vert_dist: float = param(1.0, "m/s^2/sqrt(Hz)", "vertical acceleration disturbance",
+                             lo=1e-4, hi=100.0)
+    lat_dist: float = param(0.2, "m/s^2/sqrt(Hz)", "horizontal acceleration disturbance "
+                            "(gusts)", lo=1e-4, hi=100.0)
+    thr_walk: float = param(0.05, "m/s^3/sqrt(Hz)", "random walk of the thrust's error "
+                            "(thrust model, mass, battery), over the mass", lo=1e-6, hi=10.0)
+    bias_walk: float = param(1e-4, "rad/s^2/sqrt(Hz)", "gyro bias random walk", lo=1e-7,
+                             hi=1.0)
+    act_noise: float = param(0.5, "1/sqrt(Hz)", "delivered force/torque uncertainty, "
+                             "relative to what was commanded per unit time", lo=1e-4, hi=100.0)
+    drag_1_s: float = param(0.3, "1/s", "horizontal drag over the mass (air-speed decay "
+                            "rate)", lo=0.01, hi=10.0)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not _isfinite(v):
+                raise ValueError(f"{f.name}: must be a finite number, got {v!r}")
+            lo, hi = f.metadata["min"], f.metadata["max"]
+            if not lo <= v <= hi:
+                raise ValueError(f"{f.name}: {v!r} {f.metadata['unit']} outside [{lo:g}, {hi:g}]")
+
+
+def kalman_gain(ad: np.ndarray, c: np.ndarray, qd: np.ndarray,
+                rd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Steady-state Kalman filter of ``x+ = Ad x + w``, ``z = C x + v``.
+
+    Returns
+    -------
+    p : ndarray (n, n)
+        The a-priori (predicted) error covariance.
+    l : ndarray (n, m)
+        The measurement-update gain ``P C^T (C P C^T + R)^-1``.
+
+    Raises
+    ------
+    LawDesignError
+        No stabilising solution (an undetectable pair, a singular noise), or the
+        filter's error dynamics are not stable.
+    """
+    try:
+        p = scipy.linalg.solve_discrete_are(ad.T, c.T, qd, rd)
+        gain = p @ c.T @ np.linalg.inv(c @ p @ c.T + rd)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise LawDesignError(f"LQG: no steady-state Kalman filter ({exc})") from exc
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(gain))):
+        raise LawDesignError("LQG: the Kalman gain is not finite")
+    n = ad.shape[0]
+    if not np.all(np.abs(np.linalg.eigvals((np.eye(n) - gain @ c) @ ad)) < 1.0):
+        raise LawDesignError("LQG: the filter's error dynamics are not stable")
+    return p, gain
+
+
+def _discretise(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold (Ad, Bd) of ``x' = A x + B u`` over ``dt_s``."""
+    n, m = b.shape
+    big = np.zeros((n + m, n + m))
+    big[:n, :n], big[:n, n:] = a, b
+    e = scipy.linalg.expm(big * dt_s)
+    return e[:n, :n], e[:n, n:]
+
+
+@dataclass(frozen=True)
+class _Model:
+    """One channel's filter model: x' = A x + B u + G w, z = C x + v (continuous)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    g: np.ndarray
+    q: np.ndarray  # process-noise intensities (diagonal)
+    c: np.ndarray
+    r: np.ndarray  # measurement-noise intensities (diagonal)
+
+
+def _models(vehicle: VehicleConfig, p: LqgParams) -> dict[Channel, _Model]:
+    """The filter models of the four channels (see the module docstring)."""
+    tau = max(vehicle.motor_time_constant_s, 1e-3)  # an ideal motor: a very fast lag
+    g0, k = vehicle.gravity_m_s2, p.drag_1_s
+    out = {}
+    gain = channel_gain(vehicle, Channel.ALTITUDE)
+    # altitude: (h, v, dF, thrust error d), u = commanded dF
+    a = np.zeros((4, 4))
+    a[0, 1], a[1, 2], a[1, 3], a[2, 2] = 1.0, gain, gain, -1.0 / tau
+    g = np.zeros((4, 3))
+    g[1, 0] = g[2, 1] = g[3, 2] = 1.0
+    act = p.act_noise / gain  # dF uncertainty [N/sqrt(Hz) per s]
+    out[Channel.ALTITUDE] = _Model(
+        a, np.array([[0.0], [0.0], [1.0 / tau], [0.0]]), g,
+        np.diag([p.vert_dist ** 2, act ** 2, (p.thr_walk / gain) ** 2]),
+        np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, gain, gain]]),
+        np.diag([p.baro_noise ** 2, p.accz_noise ** 2]))
+    for ch in (Channel.ROLL, Channel.PITCH):
+        gain = channel_gain(vehicle, ch)
+        # (angle, rate, torque, gyro bias, air speed), u = commanded torque
+        a = np.zeros((5, 5))
+        a[0, 1], a[1, 2], a[2, 2] = 1.0, gain, -1.0 / tau
+        a[4, 0], a[4, 4] = g0, -k
+        g = np.zeros((5, 4))
+        g[1, 0] = g[2, 1] = g[3, 2] = g[4, 3] = 1.0
+        out[ch] = _Model(
+            a, np.array([[0.0], [0.0], [1.0 / tau], [0.0], [0.0]]), g,
+            np.diag([p.ang_dist ** 2, (p.act_noise / gain) ** 2, p.bias_walk ** 2,
+                     p.lat_dist ** 2]),
+            np.array([[0.0, 1.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, k]]),
+            np.diag([p.gyro_noise ** 2, p.acc_noise ** 2]))
+    gain = channel_gain(vehicle, Channel.YAW)
+    a = np.zeros((4, 4))
+    a[0, 1], a[1, 2], a[2, 2] = 1.0, gain, -1.0 / tau
+    g = np.zeros((4, 3))
+    g[1, 0] = g[2, 1] = g[3, 2] = 1.0
+    out[Channel.YAW] = _Model(
+        a, np.array([[0.0], [0.0], [1.0 / tau], [0.0]]), g,
+        np.diag([p.ang_dist ** 2, (p.act_noise / gain) ** 2, p.bias_walk ** 2]),
+        np.array([[0.0, 1.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0]]),
+        np.diag([p.gyro_noise ** 2, p.head_noise ** 2]))
+    return out
+
+
+def _tuple2(m: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(float(v) for v in row) for row in m)
+
+
+class _Filter:
+    """One channel's steady-state Kalman filter on Python floats."""
+
+    __slots__ = ("model", "x", "dt_s", "_ad", "_bd", "_c", "_gains")
+
+    def __init__(self, model: _Model) -> None:
+        self.model = model
+        self.x = [0.0] * model.a.shape[0]
+        self.dt_s = 0.0
+
+    def design(self, dt_s: float) -> None:
+        """Gains for the sensor period ``dt_s`` [s] (raises LawDesignError)."""
+        m = self.model
+        ad, bd = _discretise(m.a, m.b, dt_s)
+        qd = m.g @ m.q @ m.g.T * dt_s
+        rd = m.r / dt_s
+        p, full = kalman_gain(ad, m.c, qd, rd)
+        c0, c1 = m.c[:1], m.c[1:]
+        first = p @ c0.T @ np.linalg.inv(c0 @ p @ c0.T + rd[:1, :1])
+        second = p @ c1.T @ np.linalg.inv(c1 @ p @ c1.T + rd[1:, 1:])
+        # gains by which measurements came: (both, first only, second only)
+        self._gains = (_tuple2(full), _tuple2(first), _tuple2(second))
+        self._ad, self._bd = _tuple2(ad), tuple(float(v) for v in bd[:, 0])
+        self._c = _tuple2(m.c)
+        self.dt_s = dt_s
+
+    def predict(self, u: float) -> None:
+        x = self.x
+        self.x = [sum(a_ij * x_j for a_ij, x_j in zip(row, x)) + b_i * u
+                  for row, b_i in zip(self._ad, self._bd)]
+
+    def correct(self, z0: float | None, z1: float | None, wrap1: bool = False) -> None:
+        """Measurement update with the measurements that came (None: not this cycle);
+        ``wrap1``: the second is an angle, its innovation wrapped to [-pi, pi]."""
+        c = self._c
+        x = self.x
+        if z0 is not None:
+            i0 = z0 - sum(c_j * x_j for c_j, x_j in zip(c[0], x))
+        if z1 is not None:
+            i1 = z1 - sum(c_j * x_j for c_j, x_j in zip(c[1], x))
+            if wrap1:
+                i1 = math.remainder(i1, _TWO_PI)
+        if z0 is not None and z1 is not None:
+            gain = self._gains[0]
+            self.x = [x_i + g[0] * i0 + g[1] * i1 for x_i, g in zip(x, gain)]
+        elif z0 is not None:
+            self.x = [x_i + g[0] * i0 for x_i, g in zip(x, self._gains[1])]
+        elif z1 is not None:
+            self.x = [x_i + g[0] * i1 for x_i, g in zip(x, self._gains[2])]
+
+
+class LqgLaw:
+    """LQR on a steady-state Kalman filter's estimate (see the module docstring).
+
+    Parameters
+    ----------
+    vehicle : VehicleConfig
+    params : LqgParams, optional
+        Noise intensities (defaults if None).
+    lqr : LqrParams, optional
+        The regulator's weights (defaults if None).
+    declination_rad : float
+        Magnetic declination, east positive [rad] (the attitude filter's
+        ``mag_declination_rad``): true heading = magnetic heading + declination.
+    rate_hz : float
+        The sensor (control) rate the filter is designed for first [Hz]; another period
+        seen in flight is designed for when it comes.
+
+    Raises
+    ------
+    LawDesignError
+        The regulator or a filter cannot be designed.
+    """
+
+    name = "lqg"
+    wants_sensors = True
+
+    def __init__(self, vehicle: VehicleConfig, params: LqgParams | None = None,
+                 lqr: LqrParams | None = None, declination_rad: float = 0.0,
+                 rate_hz: float = 250.0) -> None:
+        if not (_isfinite(declination_rad) and _isfinite(rate_hz) and rate_hz > 0.0):
+            raise ValueError("declination_rad and rate_hz: must be finite (rate_hz > 0)")
+        self.params = params or LqgParams()
+        self.lqr = LqrLaw(vehicle, lqr)
+        self.vehicle = vehicle
+        self.declination_rad = float(declination_rad)
+        self.events = self.lqr.events
+        self._restart()
+        self._filters = {c: _Filter(m) for c, m in _models(vehicle, self.params).items()}
+        self._design(1.0 / rate_hz)
+        self.reset()
+
+    # Design ---------------------------------------------------------------------------
+    def _design(self, dt_s: float) -> None:
+        for f in self._filters.values():
+            f.design(dt_s)
+        self._dt_design_s = dt_s
+
+    def redesign(self, vehicle: VehicleConfig | None = None, params: LqgParams | None = None,
+                 lqr: LqrParams | None = None) -> None:
+        """Design regulator and filters again (raises LawDesignError; then the law keeps
+        its previous design)."""
+        vehicle = vehicle or self.vehicle
+        params = params or self.params
+        filters = {c: _Filter(m) for c, m in _models(vehicle, params).items()}
+        for c, f in filters.items():
+            f.design(self._dt_design_s)
+            f.x = list(self._filters[c].x)
+        self.lqr.redesign(vehicle, lqr)
+        self._filters, self.vehicle, self.params = filters, vehicle, params
+
+    # Block interface ------------------------------------------------------------------
+    @property
+    def ready(self) -> bool:
+        """True once the filter is initialised (aligned on the ground or started from
+        the complementary filter's estimate in flight)."""
+        return self._initialised
+
+    def reset(self) -> None:
+        """Back on the ground (the flight controller calls this every cycle there): the
+        regulator is reset and the filter aligns from the sensors at rest, continuing
+        the alignment it has."""
+        self.lqr.reset()
+        self._flying = False
+        self._u = (0.0, 0.0, 0.0, 0.0)
+
+    def _restart(self) -> None:
+        """Forget the filter's state and alignment (a new time base, a power cycle)."""
+        self._initialised = False
+        self._align: list[float] | None = None  # roll, pitch, gyro x/y/z
+        self._align_baro_m: float | None = None
+        self._align_n = 0
+        self._last_gyro: tuple[float, float, float] | None = None
+
+    def seed(self, u) -> None:
+        """Take over in flight from the output ``u`` (see :meth:`LqrLaw.seed`)."""
+        self.lqr.seed(u)
+        self._u = (float(u[0]) - self.vehicle.hover_thrust_n, float(u[1]), float(u[2]),
+                   float(u[3]))
+        # in the air: no alignment at rest; the next update starts the filter from the
+        # estimate it is given
+        self._flying = True
+        self._initialised = False
+
+    def estimate(self) -> tuple[tuple[float, float, float], tuple[float, float, float],
+                                float, float]:
+        """The filter's (euler [rad], body rates [rad/s], altitude [m, up], climb rate
+        [m/s])."""
+        f = self._filters
+        r, p, y, a = f[Channel.ROLL].x, f[Channel.PITCH].x, f[Channel.YAW].x, f[
+            Channel.ALTITUDE].x
+        return (r[0], p[0], y[0]), (r[1], p[1], y[1]), a[0], a[1]
+
+    def observe(self, result) -> None:
+        """One :class:`~firmware_py.messages.IntakeResult`: predict with the law's last
+        command over its period, correct with the samples it holds."""
+        if result.reset:
+            self._restart()
+        dt = result.dt_s
+        if not (dt > 0.0 and _isfinite(dt)):
+            return
+        imu = result.imu
+        if imu is not None:
+            self._last_gyro = imu.gyro_frd_rad_s
+        if not self._flying:
+            self._align_at_rest(result, dt)
+            return
+        if not self._initialised:
+            return
+        if abs(dt - self._dt_design_s) > 0.1 * self._dt_design_s:
+            try:
+                self._design(dt)
+            except LawDesignError as exc:  # keep the previous gains
+                self.events.append((Severity.WARNING, f"LQG: {exc}"))
+                self._dt_design_s = dt
+        self._predict()
+        self._correct(result)
+
+    def update(self, sp: Setpoint, euler_rad, rates_frd_rad_s, altitude_m: float,
+               climb_rate_m_s: float, dt_s: float,
+               limits=None) -> tuple[float, float, float, float]:
+        """U1..U4 (arguments as :meth:`Controller.update`; the estimate arguments are
+        used only until the filter is initialised)."""
+        self._flying = True
+        if not self._initialised:
+            self._start_from(euler_rad, rates_frd_rad_s, altitude_m, climb_rate_m_s)
+        if self._initialised:
+            (roll, pitch, yaw), (p, q, r), altitude_m, climb_rate_m_s = self.estimate()
+        else:
+            roll, pitch, yaw = euler_rad
+            p, q, r = rates_frd_rad_s
+        u = self.lqr.control(sp, roll, pitch, yaw, p, q, r, altitude_m, climb_rate_m_s,
+                             dt_s, limits)
+        tilt = math.cos(roll) * math.cos(pitch)
+        self._u = (u[0] * (tilt if tilt > 0.5 else 0.5) - self.vehicle.hover_thrust_n,
+                   u[1], u[2], u[3])
+        return u
+
+    # Filter steps ---------------------------------------------------------------------
+    def _predict(self) -> None:
+        u = self._u
+        f = self._filters
+        f[Channel.ALTITUDE].predict(u[0])
+        f[Channel.ROLL].predict(u[1])
+        f[Channel.PITCH].predict(u[2])
+        f[Channel.YAW].predict(u[3])
+
+    def _correct(self, result) -> None:
+        f = self._filters
+        roll, pitch = f[Channel.ROLL].x[0], f[Channel.PITCH].x[0]
+        imu = result.imu
+        if imu is not None and _finite3(imu.gyro_frd_rad_s) and _finite3(imu.accel_frd_m_s2):
+            gx, gy, gz = imu.gyro_frd_rad_s
+            ax, ay, az = imu.accel_frd_m_s2
+            f[Channel.ROLL].correct(gx, -ay)
+            f[Channel.PITCH].correct(gy, ax)
+            a_up = -az * math.cos(roll) * math.cos(pitch) - self.vehicle.gravity_m_s2
+            gyro_z: float | None = gz
+        else:
+            a_up = gyro_z = None
+        heading = self._heading(result.mag, roll, pitch)
+        f[Channel.YAW].correct(gyro_z, heading, wrap1=True)
+        f[Channel.YAW].x[0] = math.remainder(f[Channel.YAW].x[0], _TWO_PI)
+        baro = result.baro_alt_m
+        f[Channel.ALTITUDE].correct(baro if baro is not None and _isfinite(baro) else None,
+                                    a_up)
+
+    def _heading(self, mag, roll: float, pitch: float) -> float | None:
+        """Tilt-compensated magnetometer heading plus the declination [rad] (None if no
+        usable sample)."""
+        if mag is None or not _finite3(mag.field_frd_gauss):
+            return None
+        mx, my, mz = mag.field_frd_gauss
+        cr, sr, cp, s_p = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        hy = cr * my - sr * mz
+        hx = cp * mx + s_p * (sr * my + cr * mz)
+        if hx * hx + hy * hy < 1e-12:
+            return None
+        return math.atan2(-hy, hx) + self.declination_rad
+
+    def _align_at_rest(self, result, dt_s: float) -> None:
+        """On the ground: low-passed tilt, heading, gyro bias and baro altitude."""
+        imu = result.imu
+        if imu is None or not (_finite3(imu.accel_frd_m_s2) and _finite3(imu.gyro_frd_rad_s)):
+            return
+        ax, ay, az = imu.accel_frd_m_s2
+        if ax * ax + ay * ay + az * az < 1.0:
+            return
+        sample = [math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)),
+                  *imu.gyro_frd_rad_s]
+        self._align_n += 1
+        k = max(dt_s / _ALIGN_S, 1.0 / self._align_n)
+        if self._align is None:
+            self._align = sample
+        else:
+            al = self._align
+            for i, v in enumerate(sample):
+                al[i] += (v - al[i]) * k
+        baro = result.baro_alt_m
+        if baro is not None and _isfinite(baro):
+            b = self._align_baro_m
+            self._align_baro_m = baro if b is None else b + (baro - b) * k
+        al = self._align
+        f = self._filters
+        f[Channel.ROLL].x = [al[0], 0.0, 0.0, al[2], 0.0]
+        f[Channel.PITCH].x = [al[1], 0.0, 0.0, al[3], 0.0]
+        heading = self._heading(result.mag, al[0], al[1])
+        yaw = f[Channel.YAW].x
+        if heading is not None:
+            yaw[0] = heading if not self._initialised else yaw[0] + math.remainder(
+                heading - yaw[0], _TWO_PI) * k
+            self._initialised = True
+        f[Channel.YAW].x = [math.remainder(yaw[0], _TWO_PI), 0.0, 0.0, al[4]]
+        f[Channel.ALTITUDE].x = [self._align_baro_m or 0.0, 0.0, 0.0, 0.0]
+
+    def _start_from(self, euler_rad, rates_frd_rad_s, altitude_m: float,
+                    climb_rate_m_s: float) -> None:
+        """In flight without an alignment: start from the complementary filter's
+        estimate (its rates are bias-corrected: the bias is the gyro minus them)."""
+        values = (*euler_rad, *rates_frd_rad_s, altitude_m, climb_rate_m_s)
+        if self._last_gyro is None or not all(_isfinite(v) for v in values):
+            return
+        bias = [g - r for g, r in zip(self._last_gyro, rates_frd_rad_s)]
+        f = self._filters
+        u = self._u
+        f[Channel.ROLL].x = [euler_rad[0], rates_frd_rad_s[0], u[1], bias[0], 0.0]
+        f[Channel.PITCH].x = [euler_rad[1], rates_frd_rad_s[1], u[2], bias[1], 0.0]
+        f[Channel.YAW].x = [euler_rad[2], rates_frd_rad_s[2], u[3], bias[2]]
+        f[Channel.ALTITUDE].x = [altitude_m, climb_rate_m_s, u[0], 0.0]
+        self._initialised = True
+
+
+def _finite3(v) -> bool:
+    return _isfinite(v[0]) and _isfinite(v[1]) and _isfinite(v[2])
