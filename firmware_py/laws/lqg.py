@@ -89,14 +89,15 @@ class LqgParams:
                              lo=1e-4, hi=100.0)
     lat_dist: float = param(0.2, "m/s^2/sqrt(Hz)", "horizontal acceleration disturbance "
                             "(gusts)", lo=1e-4, hi=100.0)
-    thr_walk: float = param(0.05, "m/s^3/sqrt(Hz)", "random walk of the thrust's error "
+    thr_walk: float = param(0.3, "m/s^3/sqrt(Hz)", "random walk of the thrust's error "
                             "(thrust model, mass, battery), over the mass", lo=1e-6, hi=10.0)
     bias_walk: float = param(1e-4, "rad/s^2/sqrt(Hz)", "gyro bias random walk", lo=1e-7,
                              hi=1.0)
     act_noise: float = param(0.5, "1/sqrt(Hz)", "delivered force/torque uncertainty, "
                              "relative to what was commanded per unit time", lo=1e-4, hi=100.0)
-    drag_1_s: float = param(0.3, "1/s", "horizontal drag over the mass (air-speed decay "
-                            "rate)", lo=0.01, hi=10.0)
+    drag_1_s: float = param(0.385, "1/s", "horizontal drag over the mass, the air-speed "
+                            "decay rate (report airframe 0.385, quad250 0.18, iris 0.2)",
+                            lo=0.01, hi=10.0)
 
     def __post_init__(self) -> None:
         for f in fields(self):
