@@ -68,6 +68,10 @@ _ALIGN_S = 10.0
 """Averaging time of the at-rest alignment [s]: a running mean over the samples at rest
 until then, a low-pass of that time constant after (the gyro bias it finds is what the
 tilt integrates in flight: 0.1 deg/s of error is 1 degree in 10 s)."""
+_ALIGN_MIN_S = 2.0
+"""Samples at rest it takes for the alignment to start the filter [s]; with fewer (the
+flight controller fed the law only from the take-off on) the filter starts from the
+complementary filter's estimate instead."""
 
 
 @dataclass(frozen=True)
@@ -77,7 +81,7 @@ class LqgParams:
     gyro_noise: float = param(3.4e-4, "rad/s/sqrt(Hz)", "gyro noise density", lo=1e-6, hi=1.0)
     acc_noise: float = param(0.02, "m/s^2/sqrt(Hz)", "horizontal specific-force noise "
                              "density (sensor noise and model error)", lo=1e-6, hi=100.0)
-    head_noise: float = param(3e-3, "rad/sqrt(Hz)", "magnetometer-heading noise density",
+    head_noise: float = param(1.5e-3, "rad/sqrt(Hz)", "magnetometer-heading noise density",
                               lo=1e-6, hi=10.0)
     baro_noise: float = param(0.02, "m/sqrt(Hz)", "baro altitude noise density",
                               lo=1e-5, hi=10.0)
@@ -87,7 +91,7 @@ class LqgParams:
                             "(torque errors, turbulence)", lo=1e-4, hi=100.0)
     vert_dist: float = param(1.0, "m/s^2/sqrt(Hz)", "vertical acceleration disturbance",
                              lo=1e-4, hi=100.0)
-    lat_dist: float = param(0.2, "m/s^2/sqrt(Hz)", "horizontal acceleration disturbance "
+    lat_dist: float = param(0.5, "m/s^2/sqrt(Hz)", "horizontal acceleration disturbance "
                             "(gusts)", lo=1e-4, hi=100.0)
     thr_walk: float = param(0.3, "m/s^3/sqrt(Hz)", "random walk of the thrust's error "
                             "(thrust model, mass, battery), over the mass", lo=1e-6, hi=10.0)
@@ -340,6 +344,8 @@ class LqgLaw:
         self._align: list[float] | None = None  # roll, pitch, gyro x/y/z
         self._align_baro_m: float | None = None
         self._align_n = 0
+        self._align_s = 0.0
+        self._heading_seen = False
         self._last_gyro: tuple[float, float, float] | None = None
 
     def seed(self, u) -> None:
@@ -459,6 +465,7 @@ class LqgLaw:
         sample = [math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)),
                   *imu.gyro_frd_rad_s]
         self._align_n += 1
+        self._align_s += dt_s
         k = max(dt_s / _ALIGN_S, 1.0 / self._align_n)
         if self._align is None:
             self._align = sample
@@ -477,9 +484,10 @@ class LqgLaw:
         heading = self._heading(result.mag, al[0], al[1])
         yaw = f[Channel.YAW].x
         if heading is not None:
-            yaw[0] = heading if not self._initialised else yaw[0] + math.remainder(
+            yaw[0] = heading if not self._heading_seen else yaw[0] + math.remainder(
                 heading - yaw[0], _TWO_PI) * k
-            self._initialised = True
+            self._heading_seen = True
+        self._initialised = self._heading_seen and self._align_s >= _ALIGN_MIN_S
         f[Channel.YAW].x = [math.remainder(yaw[0], _TWO_PI), 0.0, 0.0, al[4]]
         f[Channel.ALTITUDE].x = [self._align_baro_m or 0.0, 0.0, 0.0, 0.0]
 
