@@ -325,10 +325,16 @@ class LqgLaw:
 
     # Block interface ------------------------------------------------------------------
     @property
-    def ready(self) -> bool:
+    def initialised(self) -> bool:
         """True once the filter is initialised (aligned on the ground or started from
         the complementary filter's estimate in flight)."""
         return self._initialised
+
+    @property
+    def ready(self) -> bool:
+        """True: the law can take over at once (its filter is initialised, or starts
+        from the estimate its first :meth:`update` is given)."""
+        return True
 
     def reset(self) -> None:
         """Back on the ground (the flight controller calls this every cycle there): the

@@ -44,7 +44,7 @@ def test_an_unstable_mode_no_sensor_sees_raises_a_design_error():
 @pytest.mark.parametrize("rate_hz", [250.0, 1000.0])
 def test_the_law_designs_for_every_preset_and_control_rate(preset, rate_hz):
     law = LqgLaw(load_vehicle(preset), rate_hz=rate_hz)
-    assert not law.ready
+    assert law.ready and not law.initialised
 
 
 @pytest.mark.parametrize("name", ["gyro_noise", "drag_1_s", "head_noise"])
@@ -75,7 +75,7 @@ def test_at_rest_the_filter_aligns_to_the_tilt_heading_and_gyro_bias():
     for k in range(int(3.0 / DT_S)):
         law.reset()  # the flight controller resets its law on the ground every cycle
         law.observe(_at_rest(1000 + 4000 * k, roll, pitch, magnetic_yaw, bias, 1.5))
-    assert law.ready
+    assert law.initialised
     (r, p, y), rates, alt, climb = law.estimate()
     assert (r, p, y) == pytest.approx((roll, pitch, yaw), abs=1e-6)
     assert alt == pytest.approx(1.5) and rates == pytest.approx(LEVEL, abs=1e-12)
@@ -87,11 +87,11 @@ def test_in_flight_without_an_alignment_it_starts_from_the_estimate_it_is_given(
     law = LqgLaw(VEHICLE)
     law.seed((VEHICLE.hover_thrust_n, 0.0, 0.0, 0.0))
     law.observe(_at_rest(1000, 0.0, 0.0, 0.0, (0.02, 0.0, 0.0)))
-    assert not law.ready
+    assert law.ready and not law.initialised
     euler, rates = (0.1, -0.05, 0.7), (0.01, 0.0, 0.0)
     law.update(Setpoint(altitude_m=3.0, roll_rad=0.1, pitch_rad=-0.05, yaw_rad=0.7), euler,
                rates, 3.0, 0.0, DT_S)
-    assert law.ready
+    assert law.initialised
     (r, p, y), (p_rate, _, _), alt, _ = law.estimate()
     assert (r, p, y, alt) == pytest.approx((*euler, 3.0)) and p_rate == pytest.approx(0.01)
     # its gyro bias is what the complementary filter's rates imply: gyro - rate
