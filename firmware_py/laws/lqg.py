@@ -208,59 +208,77 @@ def _models(vehicle: VehicleConfig, p: LqgParams) -> dict[Channel, _Model]:
     return out
 
 
-def _tuple2(m: np.ndarray) -> tuple[tuple[float, ...], ...]:
-    return tuple(tuple(float(v) for v in row) for row in m)
+_ORDER = (Channel.ALTITUDE, Channel.ROLL, Channel.PITCH, Channel.YAW)
+_HEADING = 7
+"""Index of the heading in the measurement vector (baro altitude, vertical acceleration,
+gyro x, -f_y, gyro y, f_x, gyro z, heading): its innovation is wrapped."""
+_IMU, _MAG, _BARO = 1, 2, 4
+"""Bits of the sensor pattern of a cycle (which samples came)."""
 
 
-class _Filter:
-    """One channel's steady-state Kalman filter on Python floats."""
+class _Bank:
+    """The four channels' filters as one block-diagonal system (18 states, 8
+    measurements), run with numpy: a product of that size is where numpy beats floats.
 
-    __slots__ = ("model", "x", "dt_s", "_ad", "_bd", "_c", "_gains")
+    ``x`` is the state (altitude h, v, dF, d; roll, p, torque, bias, s; pitch likewise;
+    yaw, r, torque, bias). The gain of a cycle is that of the measurements that came
+    (:data:`_IMU`, :data:`_MAG`, :data:`_BARO` bits), from each channel's steady-state
+    covariance.
+    """
 
-    def __init__(self, model: _Model) -> None:
-        self.model = model
-        self.x = [0.0] * model.a.shape[0]
-        self.dt_s = 0.0
+    def __init__(self, models: dict[Channel, _Model]) -> None:
+        self.models = models
+        self.offsets: dict[Channel, slice] = {}
+        n = 0
+        for ch in _ORDER:
+            k = models[ch].a.shape[0]
+            self.offsets[ch] = slice(n, n + k)
+            n += k
+        self.n = n
+        self.x = np.zeros(n)
+        self._gains: tuple[np.ndarray, ...] = ()
 
     def design(self, dt_s: float) -> None:
         """Gains for the sensor period ``dt_s`` [s] (raises LawDesignError)."""
-        m = self.model
-        ad, bd = _discretise(m.a, m.b, dt_s)
-        qd = m.g @ m.q @ m.g.T * dt_s
-        rd = m.r / dt_s
-        p, full = kalman_gain(ad, m.c, qd, rd)
-        c0, c1 = m.c[:1], m.c[1:]
-        first = p @ c0.T @ np.linalg.inv(c0 @ p @ c0.T + rd[:1, :1])
-        second = p @ c1.T @ np.linalg.inv(c1 @ p @ c1.T + rd[1:, 1:])
-        # gains by which measurements came: (both, first only, second only)
-        self._gains = (_tuple2(full), _tuple2(first), _tuple2(second))
-        self._ad, self._bd = _tuple2(ad), tuple(float(v) for v in bd[:, 0])
-        self._c = _tuple2(m.c)
-        self.dt_s = dt_s
+        n = self.n
+        ad, bd, c = np.zeros((n, n)), np.zeros((n, 4)), np.zeros((8, n))
+        designs = []
+        for i, ch in enumerate(_ORDER):
+            m, rows = self.models[ch], self.offsets[ch]
+            ad_c, bd_c = _discretise(m.a, m.b, dt_s)
+            rd = m.r / dt_s
+            p, _ = kalman_gain(ad_c, m.c, m.g @ m.q @ m.g.T * dt_s, rd)
+            ad[rows, rows], bd[rows, i], c[2 * i:2 * i + 2, rows] = ad_c, bd_c[:, 0], m.c
+            designs.append((rows, p, rd, m.c))
+        gains = []
+        for pattern in range(8):
+            imu, mag, baro = bool(pattern & _IMU), bool(pattern & _MAG), bool(pattern & _BARO)
+            present = ((baro, imu), (imu, imu), (imu, imu), (imu, mag))
+            gain = np.zeros((n, 8))
+            for i, ((rows, p, rd, c_ch), came) in enumerate(zip(designs, present)):
+                sel = [j for j in (0, 1) if came[j]]
+                if sel:
+                    cs, rs = c_ch[sel], rd[np.ix_(sel, sel)]
+                    gain[rows, [2 * i + j for j in sel]] = p @ cs.T @ np.linalg.inv(
+                        cs @ p @ cs.T + rs)
+            gains.append(gain)
+        self._ad, self._bd, self._c, self._gains = ad, bd, c, tuple(gains)
 
-    def predict(self, u: float) -> None:
-        x = self.x
-        self.x = [sum(a_ij * x_j for a_ij, x_j in zip(row, x)) + b_i * u
-                  for row, b_i in zip(self._ad, self._bd)]
+    def predict(self, u: tuple[float, float, float, float]) -> None:
+        self.x = self._ad @ self.x + self._bd @ np.array(u)
 
-    def correct(self, z0: float | None, z1: float | None, wrap1: bool = False) -> None:
-        """Measurement update with the measurements that came (None: not this cycle);
-        ``wrap1``: the second is an angle, its innovation wrapped to [-pi, pi]."""
-        c = self._c
-        x = self.x
-        if z0 is not None:
-            i0 = z0 - sum(c_j * x_j for c_j, x_j in zip(c[0], x))
-        if z1 is not None:
-            i1 = z1 - sum(c_j * x_j for c_j, x_j in zip(c[1], x))
-            if wrap1:
-                i1 = math.remainder(i1, _TWO_PI)
-        if z0 is not None and z1 is not None:
-            gain = self._gains[0]
-            self.x = [x_i + g[0] * i0 + g[1] * i1 for x_i, g in zip(x, gain)]
-        elif z0 is not None:
-            self.x = [x_i + g[0] * i0 for x_i, g in zip(x, self._gains[1])]
-        elif z1 is not None:
-            self.x = [x_i + g[0] * i1 for x_i, g in zip(x, self._gains[2])]
+    def correct(self, z: list[float], pattern: int) -> None:
+        """Measurement update with ``z`` (8 values, those not in ``pattern`` ignored)."""
+        if pattern:
+            innovation = np.array(z) - self._c @ self.x
+            innovation[_HEADING] = math.remainder(innovation[_HEADING], _TWO_PI)
+            self.x = self.x + self._gains[pattern] @ innovation
+
+    def get(self, ch: Channel) -> list[float]:
+        return self.x[self.offsets[ch]].tolist()
+
+    def set(self, ch: Channel, values: list[float]) -> None:
+        self.x[self.offsets[ch]] = values
 
 
 class LqgLaw:
@@ -300,14 +318,13 @@ class LqgLaw:
         self.declination_rad = float(declination_rad)
         self.events = self.lqr.events
         self._restart()
-        self._filters = {c: _Filter(m) for c, m in _models(vehicle, self.params).items()}
+        self._bank = _Bank(_models(vehicle, self.params))
         self._design(1.0 / rate_hz)
         self.reset()
 
     # Design ---------------------------------------------------------------------------
     def _design(self, dt_s: float) -> None:
-        for f in self._filters.values():
-            f.design(dt_s)
+        self._bank.design(dt_s)
         self._dt_design_s = dt_s
 
     def redesign(self, vehicle: VehicleConfig | None = None, params: LqgParams | None = None,
@@ -316,12 +333,11 @@ class LqgLaw:
         its previous design)."""
         vehicle = vehicle or self.vehicle
         params = params or self.params
-        filters = {c: _Filter(m) for c, m in _models(vehicle, params).items()}
-        for c, f in filters.items():
-            f.design(self._dt_design_s)
-            f.x = list(self._filters[c].x)
+        bank = _Bank(_models(vehicle, params))
+        bank.design(self._dt_design_s)
+        bank.x = self._bank.x.copy()
         self.lqr.redesign(vehicle, lqr)
-        self._filters, self.vehicle, self.params = filters, vehicle, params
+        self._bank, self.vehicle, self.params = bank, vehicle, params
 
     # Block interface ------------------------------------------------------------------
     @property
@@ -368,10 +384,14 @@ class LqgLaw:
                                 float, float]:
         """The filter's (euler [rad], body rates [rad/s], altitude [m, up], climb rate
         [m/s])."""
-        f = self._filters
-        r, p, y, a = f[Channel.ROLL].x, f[Channel.PITCH].x, f[Channel.YAW].x, f[
-            Channel.ALTITUDE].x
-        return (r[0], p[0], y[0]), (r[1], p[1], y[1]), a[0], a[1]
+        x = self._bank.x.tolist()
+        return (x[4], x[9], x[14]), (x[5], x[10], x[15]), x[0], x[1]
+
+    @property
+    def gyro_bias_rad_s(self) -> tuple[float, float, float]:
+        """The filter's gyro bias estimate, body FRD [rad/s]."""
+        x = self._bank.x
+        return float(x[7]), float(x[12]), float(x[17])
 
     def observe(self, result) -> None:
         """One :class:`~firmware_py.messages.IntakeResult`: predict with the law's last
@@ -420,32 +440,30 @@ class LqgLaw:
 
     # Filter steps ---------------------------------------------------------------------
     def _predict(self) -> None:
-        u = self._u
-        f = self._filters
-        f[Channel.ALTITUDE].predict(u[0])
-        f[Channel.ROLL].predict(u[1])
-        f[Channel.PITCH].predict(u[2])
-        f[Channel.YAW].predict(u[3])
+        self._bank.predict(self._u)
 
     def _correct(self, result) -> None:
-        f = self._filters
-        roll, pitch = f[Channel.ROLL].x[0], f[Channel.PITCH].x[0]
+        bank = self._bank
+        roll, pitch = float(bank.x[4]), float(bank.x[9])
+        z = [0.0] * 8
+        pattern = 0
         imu = result.imu
         if imu is not None and _finite3(imu.gyro_frd_rad_s) and _finite3(imu.accel_frd_m_s2):
             gx, gy, gz = imu.gyro_frd_rad_s
             ax, ay, az = imu.accel_frd_m_s2
-            f[Channel.ROLL].correct(gx, -ay)
-            f[Channel.PITCH].correct(gy, ax)
             a_up = -az * math.cos(roll) * math.cos(pitch) - self.vehicle.gravity_m_s2
-            gyro_z: float | None = gz
-        else:
-            a_up = gyro_z = None
+            z[1:7] = a_up, gx, -ay, gy, ax, gz
+            pattern |= _IMU
         heading = self._heading(result.mag, roll, pitch)
-        f[Channel.YAW].correct(gyro_z, heading, wrap1=True)
-        f[Channel.YAW].x[0] = math.remainder(f[Channel.YAW].x[0], _TWO_PI)
+        if heading is not None:
+            z[_HEADING] = heading
+            pattern |= _MAG
         baro = result.baro_alt_m
-        f[Channel.ALTITUDE].correct(baro if baro is not None and _isfinite(baro) else None,
-                                    a_up)
+        if baro is not None and _isfinite(baro):
+            z[0] = baro
+            pattern |= _BARO
+        bank.correct(z, pattern)
+        bank.x[14] = math.remainder(bank.x[14], _TWO_PI)
 
     def _heading(self, mag, roll: float, pitch: float) -> float | None:
         """Tilt-compensated magnetometer heading plus the declination [rad] (None if no
@@ -484,18 +502,18 @@ class LqgLaw:
             b = self._align_baro_m
             self._align_baro_m = baro if b is None else b + (baro - b) * k
         al = self._align
-        f = self._filters
-        f[Channel.ROLL].x = [al[0], 0.0, 0.0, al[2], 0.0]
-        f[Channel.PITCH].x = [al[1], 0.0, 0.0, al[3], 0.0]
+        bank = self._bank
+        bank.set(Channel.ROLL, [al[0], 0.0, 0.0, al[2], 0.0])
+        bank.set(Channel.PITCH, [al[1], 0.0, 0.0, al[3], 0.0])
         heading = self._heading(result.mag, al[0], al[1])
-        yaw = f[Channel.YAW].x
+        yaw = bank.get(Channel.YAW)
         if heading is not None:
             yaw[0] = heading if not self._heading_seen else yaw[0] + math.remainder(
                 heading - yaw[0], _TWO_PI) * k
             self._heading_seen = True
         self._initialised = self._heading_seen and self._align_s >= _ALIGN_MIN_S
-        f[Channel.YAW].x = [math.remainder(yaw[0], _TWO_PI), 0.0, 0.0, al[4]]
-        f[Channel.ALTITUDE].x = [self._align_baro_m or 0.0, 0.0, 0.0, 0.0]
+        bank.set(Channel.YAW, [math.remainder(yaw[0], _TWO_PI), 0.0, 0.0, al[4]])
+        bank.set(Channel.ALTITUDE, [self._align_baro_m or 0.0, 0.0, 0.0, 0.0])
 
     def _start_from(self, euler_rad, rates_frd_rad_s, altitude_m: float,
                     climb_rate_m_s: float) -> None:
@@ -505,12 +523,12 @@ class LqgLaw:
         if self._last_gyro is None or not all(_isfinite(v) for v in values):
             return
         bias = [g - r for g, r in zip(self._last_gyro, rates_frd_rad_s)]
-        f = self._filters
+        bank = self._bank
         u = self._u
-        f[Channel.ROLL].x = [euler_rad[0], rates_frd_rad_s[0], u[1], bias[0], 0.0]
-        f[Channel.PITCH].x = [euler_rad[1], rates_frd_rad_s[1], u[2], bias[1], 0.0]
-        f[Channel.YAW].x = [euler_rad[2], rates_frd_rad_s[2], u[3], bias[2]]
-        f[Channel.ALTITUDE].x = [altitude_m, climb_rate_m_s, u[0], 0.0]
+        bank.set(Channel.ROLL, [euler_rad[0], rates_frd_rad_s[0], u[1], bias[0], 0.0])
+        bank.set(Channel.PITCH, [euler_rad[1], rates_frd_rad_s[1], u[2], bias[1], 0.0])
+        bank.set(Channel.YAW, [euler_rad[2], rates_frd_rad_s[2], u[3], bias[2]])
+        bank.set(Channel.ALTITUDE, [altitude_m, climb_rate_m_s, u[0], 0.0])
         self._initialised = True
 
 

@@ -79,8 +79,7 @@ def test_at_rest_the_filter_aligns_to_the_tilt_heading_and_gyro_bias():
     (r, p, y), rates, alt, climb = law.estimate()
     assert (r, p, y) == pytest.approx((roll, pitch, yaw), abs=1e-6)
     assert alt == pytest.approx(1.5) and rates == pytest.approx(LEVEL, abs=1e-12)
-    f = law._filters
-    assert [f[c].x[3] for c in list(f)[1:]] == pytest.approx(list(bias), abs=1e-9)
+    assert law.gyro_bias_rad_s == pytest.approx(bias, abs=1e-9)
 
 
 def test_in_flight_without_an_alignment_it_starts_from_the_estimate_it_is_given():
@@ -95,7 +94,7 @@ def test_in_flight_without_an_alignment_it_starts_from_the_estimate_it_is_given(
     (r, p, y), (p_rate, _, _), alt, _ = law.estimate()
     assert (r, p, y, alt) == pytest.approx((*euler, 3.0)) and p_rate == pytest.approx(0.01)
     # its gyro bias is what the complementary filter's rates imply: gyro - rate
-    assert law._filters[list(law._filters)[1]].x[3] == pytest.approx(0.02 - 0.01)
+    assert law.gyro_bias_rad_s[0] == pytest.approx(0.02 - 0.01)
 
 
 def test_hovering_level_at_rest_its_estimate_stays_there():
