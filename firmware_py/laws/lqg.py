@@ -357,18 +357,24 @@ class LqgLaw:
         regulator is reset and the filter aligns from the sensors at rest, continuing
         the alignment it has."""
         self.lqr.reset()
+        if self._flying:  # landed: a new alignment at rest begins
+            self._clear_alignment()
         self._flying = False
         self._u = (0.0, 0.0, 0.0, 0.0)
 
     def _restart(self) -> None:
         """Forget the filter's state and alignment (a new time base, a power cycle)."""
         self._initialised = False
+        self._flying = False
+        self._clear_alignment()
+        self._last_gyro: tuple[float, float, float] | None = None
+
+    def _clear_alignment(self) -> None:
         self._align: list[float] | None = None  # roll, pitch, gyro x/y/z
         self._align_baro_m: float | None = None
         self._align_n = 0
         self._align_s = 0.0
         self._heading_seen = False
-        self._last_gyro: tuple[float, float, float] | None = None
 
     def seed(self, u) -> None:
         """Take over in flight from the output ``u`` (see :meth:`LqrLaw.seed`)."""

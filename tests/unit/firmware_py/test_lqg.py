@@ -129,3 +129,20 @@ def test_non_finite_sensors_and_estimates_never_give_a_non_finite_output(bad):
         assert all(math.isfinite(v) for v in u)
     (r, p, y), rates, alt, climb = law.estimate()
     assert all(math.isfinite(v) for v in (r, p, y, *rates, alt, climb))
+
+
+def test_after_a_landing_it_aligns_again_to_where_it_stands():
+    law = LqgLaw(VEHICLE)
+    for k in range(int(3.0 / DT_S)):
+        law.reset()
+        law.observe(_at_rest(1000 + 4000 * k, 0.0, 0.0, 0.0, LEVEL))
+    t = 1000 + 4000 * int(3.0 / DT_S)
+    for k in range(50):
+        law.observe(_at_rest(t + 4000 * k, 0.0, 0.0, 0.0, LEVEL))
+        law.update(Setpoint(altitude_m=0.0), LEVEL, LEVEL, 0.0, 0.0, DT_S)
+    t += 4000 * 50
+    for k in range(int(3.0 / DT_S)):  # landed on a slope, facing elsewhere
+        law.reset()
+        law.observe(_at_rest(t + 4000 * k, 0.08, 0.0, 2.0, LEVEL))
+    (roll, _, yaw), _, _, _ = law.estimate()
+    assert law.initialised and (roll, yaw) == pytest.approx((0.08, 2.0), abs=1e-3)
