@@ -46,7 +46,7 @@ switched to in flight starts from the complementary filter's estimate it is give
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -58,7 +58,7 @@ from ..config import VehicleConfig
 from ..control import Setpoint
 from . import LawDesignError
 from .hover_model import Channel, channel_gain
-from .lqr import LqrLaw, LqrParams
+from .lqr import LqrLaw, LqrParams, check_fields
 
 __all__ = ["LqgLaw", "LqgParams", "kalman_gain"]
 
@@ -104,13 +104,7 @@ class LqgParams:
                             lo=0.01, hi=10.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not _isfinite(v):
-                raise ValueError(f"{f.name}: must be a finite number, got {v!r}")
-            lo, hi = f.metadata["min"], f.metadata["max"]
-            if not lo <= v <= hi:
-                raise ValueError(f"{f.name}: {v!r} {f.metadata['unit']} outside [{lo:g}, {hi:g}]")
+        check_fields(self)
 
 
 def kalman_gain(ad: np.ndarray, c: np.ndarray, qd: np.ndarray,
@@ -317,6 +311,8 @@ class LqgLaw:
         self.vehicle = vehicle
         self.declination_rad = float(declination_rad)
         self.events = self.lqr.events
+        self._flying: bool = False
+        self._initialised: bool = False
         self._restart()
         self._bank = _Bank(_models(vehicle, self.params))
         self._design(1.0 / rate_hz)
