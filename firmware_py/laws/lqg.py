@@ -11,10 +11,10 @@ channel    states                                     measurements
 altitude   altitude h, climb rate v, thrust dF,       baro altitude h; vertical
            thrust error d (h'' = (dF + d)/m)          acceleration (dF + d)/m
 roll       roll, p, torque, gyro bias, air speed s    gyro p + bias; the specific
-           along body y                               force along body y, -f_y = k s
+           along body y, torque error                 force along body y, -f_y = k s
 pitch      pitch, q, torque, gyro bias, air speed s   gyro q + bias; the specific
-           along body -x                              force along body x, f_x = k s
-yaw        yaw, r, torque, gyro bias                  gyro r + bias; magnetometer
+           along body -x, torque error                force along body x, f_x = k s
+yaw        yaw, r, torque, gyro bias, torque error    gyro r + bias; magnetometer
                                                       heading (tilt-compensated with
                                                       the filter's roll and pitch, plus
                                                       the declination)
@@ -81,7 +81,7 @@ class LqgParams:
     gyro_noise: float = param(3.4e-4, "rad/s/sqrt(Hz)", "gyro noise density", lo=1e-6, hi=1.0)
     acc_noise: float = param(0.02, "m/s^2/sqrt(Hz)", "horizontal specific-force noise "
                              "density (sensor noise and model error)", lo=1e-6, hi=100.0)
-    head_noise: float = param(1.5e-3, "rad/sqrt(Hz)", "magnetometer-heading noise density",
+    head_noise: float = param(1e-3, "rad/sqrt(Hz)", "magnetometer-heading noise density",
                               lo=1e-6, hi=10.0)
     baro_noise: float = param(0.02, "m/sqrt(Hz)", "baro altitude noise density",
                               lo=1e-5, hi=10.0)
@@ -95,7 +95,9 @@ class LqgParams:
                             "(gusts)", lo=1e-4, hi=100.0)
     thr_walk: float = param(0.3, "m/s^3/sqrt(Hz)", "random walk of the thrust's error "
                             "(thrust model, mass, battery), over the mass", lo=1e-6, hi=10.0)
-    bias_walk: float = param(1e-4, "rad/s^2/sqrt(Hz)", "gyro bias random walk", lo=1e-7,
+    trq_walk: float = param(1.0, "rad/s^3/sqrt(Hz)", "random walk of the torques' error "
+                            "(trim, rotor mismatch), over the inertia", lo=1e-6, hi=100.0)
+    bias_walk: float = param(1e-3, "rad/s^2/sqrt(Hz)", "gyro bias random walk", lo=1e-7,
                              hi=1.0)
     act_noise: float = param(0.5, "1/sqrt(Hz)", "delivered force/torque uncertainty, "
                              "relative to what was commanded per unit time", lo=1e-4, hi=100.0)
@@ -177,27 +179,29 @@ def _models(vehicle: VehicleConfig, p: LqgParams) -> dict[Channel, _Model]:
         np.diag([p.baro_noise ** 2, p.accz_noise ** 2]))
     for ch in (Channel.ROLL, Channel.PITCH):
         gain = channel_gain(vehicle, ch)
-        # (angle, rate, torque, gyro bias, air speed), u = commanded torque
-        a = np.zeros((5, 5))
-        a[0, 1], a[1, 2], a[2, 2] = 1.0, gain, -1.0 / tau
+        # (angle, rate, torque, gyro bias, air speed, torque error), u = commanded torque
+        a = np.zeros((6, 6))
+        a[0, 1], a[1, 2], a[1, 5], a[2, 2] = 1.0, gain, gain, -1.0 / tau
         a[4, 0], a[4, 4] = g0, -k
-        g = np.zeros((5, 4))
-        g[1, 0] = g[2, 1] = g[3, 2] = g[4, 3] = 1.0
+        g = np.zeros((6, 5))
+        g[1, 0] = g[2, 1] = g[3, 2] = g[4, 3] = g[5, 4] = 1.0
         out[ch] = _Model(
-            a, np.array([[0.0], [0.0], [1.0 / tau], [0.0], [0.0]]), g,
+            a, np.array([[0.0], [0.0], [1.0 / tau], [0.0], [0.0], [0.0]]), g,
             np.diag([p.ang_dist ** 2, (p.act_noise / gain) ** 2, p.bias_walk ** 2,
-                     p.lat_dist ** 2]),
-            np.array([[0.0, 1.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, k]]),
+                     p.lat_dist ** 2, (p.trq_walk / gain) ** 2]),
+            np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, k, 0.0]]),
             np.diag([p.gyro_noise ** 2, p.acc_noise ** 2]))
     gain = channel_gain(vehicle, Channel.YAW)
-    a = np.zeros((4, 4))
-    a[0, 1], a[1, 2], a[2, 2] = 1.0, gain, -1.0 / tau
-    g = np.zeros((4, 3))
-    g[1, 0] = g[2, 1] = g[3, 2] = 1.0
+    # (yaw, rate, torque, gyro bias, torque error)
+    a = np.zeros((5, 5))
+    a[0, 1], a[1, 2], a[1, 4], a[2, 2] = 1.0, gain, gain, -1.0 / tau
+    g = np.zeros((5, 4))
+    g[1, 0] = g[2, 1] = g[3, 2] = g[4, 3] = 1.0
     out[Channel.YAW] = _Model(
-        a, np.array([[0.0], [0.0], [1.0 / tau], [0.0]]), g,
-        np.diag([p.ang_dist ** 2, (p.act_noise / gain) ** 2, p.bias_walk ** 2]),
-        np.array([[0.0, 1.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0]]),
+        a, np.array([[0.0], [0.0], [1.0 / tau], [0.0], [0.0]]), g,
+        np.diag([p.ang_dist ** 2, (p.act_noise / gain) ** 2, p.bias_walk ** 2,
+                 (p.trq_walk / gain) ** 2]),
+        np.array([[0.0, 1.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0, 0.0]]),
         np.diag([p.gyro_noise ** 2, p.head_noise ** 2]))
     return out
 
@@ -211,13 +215,13 @@ _IMU, _MAG, _BARO = 1, 2, 4
 
 
 class _Bank:
-    """The four channels' filters as one block-diagonal system (18 states, 8
+    """The four channels' filters as one block-diagonal system (21 states, 8
     measurements), run with numpy: a product of that size is where numpy beats floats.
 
-    ``x`` is the state (altitude h, v, dF, d; roll, p, torque, bias, s; pitch likewise;
-    yaw, r, torque, bias). The gain of a cycle is that of the measurements that came
-    (:data:`_IMU`, :data:`_MAG`, :data:`_BARO` bits), from each channel's steady-state
-    covariance.
+    ``x`` is the state (altitude h, v, dF, d; roll, p, torque, bias, s, torque error;
+    pitch likewise; yaw, r, torque, bias, torque error). The gain of a cycle is that of
+    the measurements that came (:data:`_IMU`, :data:`_MAG`, :data:`_BARO` bits), from
+    each channel's steady-state covariance.
     """
 
     def __init__(self, models: dict[Channel, _Model]) -> None:
@@ -387,13 +391,13 @@ class LqgLaw:
         """The filter's (euler [rad], body rates [rad/s], altitude [m, up], climb rate
         [m/s])."""
         x = self._bank.x.tolist()
-        return (x[4], x[9], x[14]), (x[5], x[10], x[15]), x[0], x[1]
+        return (x[4], x[10], x[16]), (x[5], x[11], x[17]), x[0], x[1]
 
     @property
     def gyro_bias_rad_s(self) -> tuple[float, float, float]:
         """The filter's gyro bias estimate, body FRD [rad/s]."""
         x = self._bank.x
-        return float(x[7]), float(x[12]), float(x[17])
+        return float(x[7]), float(x[13]), float(x[19])
 
     def observe(self, result) -> None:
         """One :class:`~firmware_py.messages.IntakeResult`: predict with the law's last
@@ -446,7 +450,7 @@ class LqgLaw:
 
     def _correct(self, result) -> None:
         bank = self._bank
-        roll, pitch = float(bank.x[4]), float(bank.x[9])
+        roll, pitch = float(bank.x[4]), float(bank.x[10])
         z = [0.0] * 8
         pattern = 0
         imu = result.imu
@@ -465,7 +469,7 @@ class LqgLaw:
             z[0] = baro
             pattern |= _BARO
         bank.correct(z, pattern)
-        bank.x[14] = math.remainder(bank.x[14], _TWO_PI)
+        bank.x[16] = math.remainder(bank.x[16], _TWO_PI)
 
     def _heading(self, mag, roll: float, pitch: float) -> float | None:
         """Tilt-compensated magnetometer heading plus the declination [rad] (None if no
@@ -505,8 +509,8 @@ class LqgLaw:
             self._align_baro_m = baro if b is None else b + (baro - b) * k
         al = self._align
         bank = self._bank
-        bank.set(Channel.ROLL, [al[0], 0.0, 0.0, al[2], 0.0])
-        bank.set(Channel.PITCH, [al[1], 0.0, 0.0, al[3], 0.0])
+        bank.set(Channel.ROLL, [al[0], 0.0, 0.0, al[2], 0.0, 0.0])
+        bank.set(Channel.PITCH, [al[1], 0.0, 0.0, al[3], 0.0, 0.0])
         heading = self._heading(result.mag, al[0], al[1])
         yaw = bank.get(Channel.YAW)
         if heading is not None:
@@ -514,7 +518,7 @@ class LqgLaw:
                 heading - yaw[0], _TWO_PI) * k
             self._heading_seen = True
         self._initialised = self._heading_seen and self._align_s >= _ALIGN_MIN_S
-        bank.set(Channel.YAW, [math.remainder(yaw[0], _TWO_PI), 0.0, 0.0, al[4]])
+        bank.set(Channel.YAW, [math.remainder(yaw[0], _TWO_PI), 0.0, 0.0, al[4], 0.0])
         bank.set(Channel.ALTITUDE, [self._align_baro_m or 0.0, 0.0, 0.0, 0.0])
 
     def _start_from(self, euler_rad, rates_frd_rad_s, altitude_m: float,
@@ -527,9 +531,9 @@ class LqgLaw:
         bias = [g - r for g, r in zip(self._last_gyro, rates_frd_rad_s)]
         bank = self._bank
         u = self._u
-        bank.set(Channel.ROLL, [euler_rad[0], rates_frd_rad_s[0], u[1], bias[0], 0.0])
-        bank.set(Channel.PITCH, [euler_rad[1], rates_frd_rad_s[1], u[2], bias[1], 0.0])
-        bank.set(Channel.YAW, [euler_rad[2], rates_frd_rad_s[2], u[3], bias[2]])
+        bank.set(Channel.ROLL, [euler_rad[0], rates_frd_rad_s[0], u[1], bias[0], 0.0, 0.0])
+        bank.set(Channel.PITCH, [euler_rad[1], rates_frd_rad_s[1], u[2], bias[1], 0.0, 0.0])
+        bank.set(Channel.YAW, [euler_rad[2], rates_frd_rad_s[2], u[3], bias[2], 0.0])
         bank.set(Channel.ALTITUDE, [altitude_m, climb_rate_m_s, u[0], 0.0])
         self._initialised = True
 
