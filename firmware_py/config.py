@@ -103,6 +103,10 @@ class VehicleConfig:
     motor_time_constant_s : float
         First-order lag of a rotor's thrust behind its command [s], >= 0 (model-based
         laws design with it; the PID sets do not use it). Default 0.05.
+    drag_1_s : float
+        Horizontal drag force per unit air speed over the mass [1/s], > 0: the rate at
+        which a level vehicle's air speed decays (model-based estimators use it; a
+        multirotor's accelerometer sees its tilt only through the drag). Default 0.3.
     """
 
     mass_kg: float = param(MISSING, "kg", "take-off mass")
@@ -113,6 +117,7 @@ class VehicleConfig:
     idle_command: float = param(0.05, "-", "minimum motor command while armed")
     gravity_m_s2: float = param(STANDARD_GRAVITY_M_S2, "m/s^2", "gravity magnitude")
     motor_time_constant_s: float = param(0.05, "s", "rotor thrust lag behind its command")
+    drag_1_s: float = param(0.3, "1/s", "horizontal drag per air speed over the mass")
     inertia_diag_kg_m2: tuple[float, float, float] | None = param(
         None,
         "kg m^2",
@@ -134,6 +139,7 @@ class VehicleConfig:
             raise ValueError(f"idle_command: must be in [0, 1), got {self.idle_command!r}")
         _require_finite("gravity_m_s2", self.gravity_m_s2, positive=True)
         _require_finite("motor_time_constant_s", self.motor_time_constant_s)
+        _require_finite("drag_1_s", self.drag_1_s, positive=True)
         rotors = tuple(self.rotors)
         if not rotors:
             raise ValueError("rotors: at least one rotor is required")

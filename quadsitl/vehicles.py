@@ -39,6 +39,8 @@ def derived_vehicle_config(airframe: Airframe, **overrides: Any) -> VehicleConfi
         thrust_model_factor=0.0 if airframe.thrust_linear_esc else 1.0,
         inertia_diag_kg_m2=(inertia[0][0], inertia[1][1], inertia[2][2]),
         motor_time_constant_s=airframe.motor_time_constant_s,
+        drag_1_s=0.5 * (airframe.drag_linear_n_s_m[0] + airframe.drag_linear_n_s_m[1])
+        / airframe.mass_kg,
     )
     data.update(overrides)
     return VehicleConfig(**data)

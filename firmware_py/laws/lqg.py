@@ -23,12 +23,12 @@ yaw        yaw, r, torque, gyro bias, torque error    gyro r + bias; magnetomete
 A multirotor's accelerometer does not measure its tilt in flight: its rotors' thrust is
 along body -z whatever the attitude, so the specific force's direction (the tilt of a
 vehicle at rest) is tilted only by the drag. The roll and pitch models therefore carry
-the air speed ``s`` the tilt builds up (``s' = g angle - k s``, ``k = drag_1_s`` the
-drag over the mass) and measure the horizontal specific force as what the drag makes
-of it (``k s``); at rest or in steady flight (``s' = 0``) that is ``g`` times the tilt,
-the accelerometer's direction, and in between the filter knows it is not. (Measuring
-the force rather than its direction also keeps the measurement when the thrust is near
-zero, where the direction is noise.)
+the air speed ``s`` the tilt builds up (``s' = g angle - k s``, ``k`` the vehicle
+configuration's ``drag_1_s``, its drag over its mass) and measure the horizontal
+specific force as what the drag makes of it (``k s``); at rest or in steady flight
+(``s' = 0``) that is ``g`` times the tilt, the accelerometer's direction, and in between
+the filter knows it is not. (Measuring the force rather than its direction also keeps
+the measurement when the thrust is near zero, where the direction is noise.)
 
 Gains: the steady-state Kalman gain from the discrete algebraic Riccati equation of the
 dual problem (:func:`scipy.linalg.solve_discrete_are` on ``(A^T, C^T)``), process and
@@ -101,9 +101,6 @@ class LqgParams:
                              hi=1.0)
     act_noise: float = param(0.5, "1/sqrt(Hz)", "delivered force/torque uncertainty, "
                              "relative to what was commanded per unit time", lo=1e-4, hi=100.0)
-    drag_1_s: float = param(0.385, "1/s", "horizontal drag over the mass, the air-speed "
-                            "decay rate (report airframe 0.385, quad250 0.18, iris 0.2)",
-                            lo=0.01, hi=10.0)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -163,7 +160,7 @@ class _Model:
 def _models(vehicle: VehicleConfig, p: LqgParams) -> dict[Channel, _Model]:
     """The filter models of the four channels (see the module docstring)."""
     tau = max(vehicle.motor_time_constant_s, 1e-3)  # an ideal motor: a very fast lag
-    g0, k = vehicle.gravity_m_s2, p.drag_1_s
+    g0, k = vehicle.gravity_m_s2, vehicle.drag_1_s
     out = {}
     gain = channel_gain(vehicle, Channel.ALTITUDE)
     # altitude: (h, v, dF, thrust error d), u = commanded dF

@@ -47,7 +47,7 @@ def test_the_law_designs_for_every_preset_and_control_rate(preset, rate_hz):
     assert law.ready and not law.initialised
 
 
-@pytest.mark.parametrize("name", ["gyro_noise", "drag_1_s", "head_noise"])
+@pytest.mark.parametrize("name", ["gyro_noise", "acc_noise", "head_noise"])
 @pytest.mark.parametrize("value", [math.nan, -1.0, 0.0, math.inf])
 def test_a_bad_noise_intensity_is_refused_naming_the_field(name, value):
     with pytest.raises(ValueError, match=name):
