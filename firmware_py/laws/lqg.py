@@ -91,7 +91,7 @@ class LqgParams:
                             "(torque errors, turbulence)", lo=1e-4, hi=100.0)
     vert_dist: float = param(1.0, "m/s^2/sqrt(Hz)", "vertical acceleration disturbance",
                              lo=1e-4, hi=100.0)
-    lat_dist: float = param(0.5, "m/s^2/sqrt(Hz)", "horizontal acceleration disturbance "
+    lat_dist: float = param(4.0, "m/s^2/sqrt(Hz)", "horizontal acceleration disturbance "
                             "(gusts)", lo=1e-4, hi=100.0)
     thr_walk: float = param(0.3, "m/s^3/sqrt(Hz)", "random walk of the thrust's error "
                             "(thrust model, mass, battery), over the mass", lo=1e-6, hi=10.0)
