@@ -86,21 +86,21 @@ class LqrParams:
     roll_rad: float = param(0.003, "rad", "roll: acceptable error", lo=1e-4, hi=10.0)
     roll_rate_rad_s: float = param(0.06, "rad/s", "roll: acceptable rate error",
                                    lo=1e-4, hi=1e2)
-    roll_acc_rad_s2: float = param(2.0, "rad/s^2", "roll: acceptable torque over Ixx",
+    roll_acc_1_s2: float = param(2.0, "rad/s^2", "roll: acceptable torque over Ixx",
                                    lo=1e-3, hi=1e4)
     pitch_int_rad_s: float = param(0.03, "rad s", "pitch: acceptable integral of the "
                                    "error", lo=1e-4, hi=1e2)
     pitch_rad: float = param(0.003, "rad", "pitch: acceptable error", lo=1e-4, hi=10.0)
     pitch_rate_rad_s: float = param(0.06, "rad/s", "pitch: acceptable rate error",
                                     lo=1e-4, hi=1e2)
-    pitch_acc_rad_s2: float = param(2.0, "rad/s^2", "pitch: acceptable torque over Iyy",
+    pitch_acc_1_s2: float = param(2.0, "rad/s^2", "pitch: acceptable torque over Iyy",
                                     lo=1e-3, hi=1e4)
     yaw_int_rad_s: float = param(0.2, "rad s", "yaw: acceptable integral of the error",
                                  lo=1e-4, hi=1e2)
     yaw_rad: float = param(0.005, "rad", "yaw: acceptable error", lo=1e-4, hi=10.0)
     yaw_rate_rad_s: float = param(0.07, "rad/s", "yaw: acceptable rate error",
                                   lo=1e-4, hi=1e2)
-    yaw_acc_rad_s2: float = param(2.0, "rad/s^2", "yaw: acceptable torque over Izz",
+    yaw_acc_1_s2: float = param(2.0, "rad/s^2", "yaw: acceptable torque over Izz",
                                   lo=1e-3, hi=1e4)
     climb_m_s: float = param(5.0, "m/s", "climb-rate limit of a large altitude step",
                              lo=0.1, hi=20.0)
@@ -116,7 +116,7 @@ class LqrParams:
                                   lo=0.1, hi=20.0)
     alt_ilim_m_s2: float = param(4.0, "m/s^2", "bound on the altitude integral term, over "
                                  "the mass", lo=0.0, hi=50.0)
-    att_ilim_rad_s2: float = param(20.0, "rad/s^2", "bound on the roll, pitch and yaw "
+    att_ilim_1_s2: float = param(20.0, "rad/s^2", "bound on the roll, pitch and yaw "
                                    "integral terms, over the inertia", lo=0.0, hi=500.0)
     alt_band_m: float = param(0.3, "m", "the altitude integrator runs only while the "
                               "error is within this", lo=0.0, hi=100.0)
@@ -132,9 +132,9 @@ class LqrParams:
         """(integral, error, rate, input-over-J) acceptable sizes of one channel."""
         prefix = {Channel.ALTITUDE: "alt", Channel.ROLL: "roll", Channel.PITCH: "pitch",
                   Channel.YAW: "yaw"}[channel]
-        lin = "m" if channel is Channel.ALTITUDE else "rad"
+        lin, acc = ("m", "m_s2") if channel is Channel.ALTITUDE else ("rad", "1_s2")
         return (getattr(self, f"{prefix}_int_{lin}_s"), getattr(self, f"{prefix}_{lin}"),
-                getattr(self, f"{prefix}_rate_{lin}_s"), getattr(self, f"{prefix}_acc_{lin}_s2"))
+                getattr(self, f"{prefix}_rate_{lin}_s"), getattr(self, f"{prefix}_acc_{acc}"))
 
 
 def design_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -308,8 +308,8 @@ class LqrLaw:
         tau = vehicle.motor_time_constant_s
         rate_up = (p.climb_m_s, p.rate_rp_rad_s, p.rate_rp_rad_s, p.rate_yaw_rad_s)
         rate_down = (p.descent_m_s, p.rate_rp_rad_s, p.rate_rp_rad_s, p.rate_yaw_rad_s)
-        i_max = (p.alt_ilim_m_s2 * vehicle.mass_kg, p.att_ilim_rad_s2 * inertia[0],
-                 p.att_ilim_rad_s2 * inertia[1], p.att_ilim_rad_s2 * inertia[2])
+        i_max = (p.alt_ilim_m_s2 * vehicle.mass_kg, p.att_ilim_1_s2 * inertia[0],
+                 p.att_ilim_1_s2 * inertia[1], p.att_ilim_1_s2 * inertia[2])
         for axis, c in zip(self._axes, CHANNELS):
             band = p.alt_band_m if c is Channel.ALTITUDE else p.att_band_rad
             axis.set_gains(gains[c], rate_up[c.value], rate_down[c.value], band,
