@@ -22,16 +22,25 @@ step is flown at about the rate limit instead of a saturated sprint), the rate e
 against the set-point's rate (a climb rate given with the altitude, a yaw rate), and
 the delivered force or torque reconstructed from what the law itself commanded (a
 first-order filter of its own output with the motor time constant: it is not measured).
-The integral term is kept in output units: it does not grow while the error is clamped
-or while the mixer reports the axis saturated in the direction it would push
-(``SaturationFlags``), and it is bounded.
+The integral term is kept in output units (a redesign does not make the output jump):
+it runs only while the error is within ``alt_band_m``/``att_band_rad`` (it removes
+steady errors, a mass or trim error, and does not wind up during a step's transient,
+which is what kept a 12-degree step from settling), not towards a side the mixer
+reports saturated (``SaturationFlags``), and it is bounded.
+
+Between altitude set-points the altitude channel tracks a reference (:class:`_Reference`)
+that moves to the set-point at most at the climb or descent limit and ``alt_amax_m_s2``,
+braking on a square-root curve, with its acceleration fed forward as ``m a``: the LQR
+alone, handed a 5 m step, saturates the thrust and overshoots; the reference is a path
+the thrust can fly (the two-degree-of-freedom structure of a tracking LQR).
 
 Set-points are handled as the PID does: ``altitude_m`` None is climb-rate control (an
 altitude target moved at the climb rate from where the vehicle was, kept within
 :data:`firmware_py.control.RATE_TARGET_LEAD_M` of it, as the single-loop PID does);
 ``throttle`` set is direct throttle (the altitude integrator reset);
 ``yaw_rate_rad_s`` set moves the yaw target at that rate the same way (within
-``yaw_lead_rad`` of the heading).
+``yaw_lead_rad`` of the heading). A non-finite estimate, set-point or period returns the
+last output, the state untouched.
 """
 
 from __future__ import annotations
