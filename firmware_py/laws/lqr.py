@@ -441,6 +441,10 @@ class LqrLaw:
         reference generator's towards an altitude set-point, or under climb-rate
         control a target moved at the climb rate (see the module docstring)."""
         ref = self._reference
+        if sp.throttle is not None:  # direct throttle: the reference waits at the vehicle
+            self._alt_target_m = None
+            ref.hold(altitude_m, climb_rate_m_s)
+            return altitude_m, climb_rate_m_s, 0.0
         if sp.altitude_m is not None:
             self._alt_target_m = None
             if ref.pos_m is None:

@@ -172,3 +172,12 @@ def test_a_failed_redesign_keeps_the_design_in_force(monkeypatch):
     with pytest.raises(LawDesignError):
         law.redesign(params=LqrParams(roll_rad=0.5))
     assert law.gains == gains and law.params == LqrParams()
+
+
+def test_leaving_direct_throttle_for_an_altitude_hold_does_not_jump():
+    # STABILIZE (throttle) at 4 m, then ALT_HOLD at the altitude it is at: hover thrust
+    law = LqrLaw(VEHICLE)
+    for _ in range(100):
+        law.update(Setpoint(throttle=0.5), LEVEL, LEVEL, 4.0, 0.0, DT_S)
+    u = law.update(Setpoint(altitude_m=4.0), LEVEL, LEVEL, 4.0, 0.0, DT_S)
+    assert u[0] == pytest.approx(VEHICLE.hover_thrust_n, rel=0.02)
