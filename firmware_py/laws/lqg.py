@@ -413,8 +413,11 @@ class LqgLaw:
         if not self._initialised:
             return
         if abs(dt - self._dt_design_s) > 0.1 * self._dt_design_s:
+            # a design takes about 0.1 s: build the law with the control rate (rate_hz)
             try:
                 self._design(dt)
+                self.events.append((Severity.WARNING, f"LQG: filter designed again for "
+                                    f"{1.0 / dt:.0f} Hz (built for another rate)"))
             except LawDesignError as exc:  # keep the previous gains
                 self.events.append((Severity.WARNING, f"LQG: {exc}"))
                 self._dt_design_s = dt
