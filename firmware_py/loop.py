@@ -186,7 +186,9 @@ class FlightController:
         self.commander = Commander(commander or CommanderParams())
         self.controller = Controller(gains, vehicle)
         kind = _law_kind(law)
-        self.laws = LawSelector(vehicle, self.controller, law_factories(),
+        self.laws = LawSelector(vehicle, self.controller, law_factories(
+            self.estimator.params.attitude.mag_declination_rad,
+            1.0 / self.intake.params.dt_nominal_s),
                                 self.commander.announce,
                                 LawParams(kind, (law_params or LawParams()).blend_s))
         """The law that flies (``laws.law``; the PID controller is ``controller``)."""

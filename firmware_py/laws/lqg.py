@@ -49,7 +49,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from quadbase.units import param
 
@@ -124,6 +123,7 @@ def kalman_gain(ad: np.ndarray, c: np.ndarray, qd: np.ndarray,
         filter's error dynamics are not stable.
     """
     try:
+        import scipy.linalg  # on first design: the parameter table needs no scipy
         p = scipy.linalg.solve_discrete_are(ad.T, c.T, qd, rd)
         gain = p @ c.T @ np.linalg.inv(c @ p @ c.T + rd)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -141,6 +141,7 @@ def _discretise(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, 
     n, m = b.shape
     big = np.zeros((n + m, n + m))
     big[:n, :n], big[:n, n:] = a, b
+    import scipy.linalg  # on first design: the parameter table needs no scipy
     e = scipy.linalg.expm(big * dt_s)
     return e[:n, :n], e[:n, n:]
 

@@ -49,7 +49,6 @@ import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
-import scipy.linalg
 
 from quadbase.units import param
 
@@ -157,6 +156,7 @@ def design_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> n
         Hurwitz.
     """
     try:
+        import scipy.linalg  # on first design: the parameter table needs no scipy
         p = scipy.linalg.solve_continuous_are(a, b, q, r)
         k = np.linalg.solve(r, b.T @ p)
     except (np.linalg.LinAlgError, ValueError) as exc:

@@ -7,24 +7,38 @@ built as ``Law(vehicle, params)``; listing it here makes it selectable (``CTRL_L
 
 from __future__ import annotations
 
+import functools
+
 from . import LawKind
+from .lqg import LqgLaw, LqgParams
+from .lqr import LqrLaw, LqrParams
 from .selector import LawFactory
 from .smc import SmcLaw, SmcParams
 
 __all__ = ["LAW_FACTORIES", "LAW_PARAMS", "law_factories"]
 
 LAW_FACTORIES: dict[LawKind, LawFactory] = {
+    LawKind.LQR: LqrLaw,
+    LawKind.LQG: LqgLaw,
     LawKind.SMC: SmcLaw,
 }
 """LawKind -> ``factory(vehicle, params or None)``."""
 
 LAW_PARAMS: dict[LawKind, tuple[str, type, str]] = {
+    LawKind.LQR: ("lqr", LqrParams, "LQR"),
+    LawKind.LQG: ("lqg", LqgParams, "LQG"),
     LawKind.SMC: ("smc", SmcParams, "SMC"),
 }
 """LawKind -> (parameter block key, params dataclass, parameter-name prefix)."""
 
 
-def law_factories() -> dict[LawKind, LawFactory]:
-    """A copy of :data:`LAW_FACTORIES` (a flight controller's own)."""
-    return dict(LAW_FACTORIES)
+def law_factories(declination_rad: float = 0.0,
+                  rate_hz: float = 250.0) -> dict[LawKind, LawFactory]:
+    """A flight controller's own copy of :data:`LAW_FACTORIES`, with what the laws that
+    read raw sensors need to know: the site's magnetic declination [rad] (LQG's heading)
+    and the nominal sensor rate [Hz] its Kalman filter is designed for."""
+    factories = dict(LAW_FACTORIES)
+    factories[LawKind.LQG] = functools.partial(
+        LqgLaw, declination_rad=declination_rad, rate_hz=rate_hz)
+    return factories
 
