@@ -40,7 +40,7 @@ full climb-rate stop (5 m/s at the 1 g a thrust-to-weight-2 airframe can brake w
 horizon would need 125 steps (a QP five times the size, more than five times the time),
 and a 4 ms step over 25 steps would see only 0.1 s. Between solves an inner loop at the
 control rate tracks the plan: the plan's input for the current step plus an LQR gain
-(designed for the control period on the same model and weights) on the difference
+(the MPC step's, on the same model and weights) on the difference
 between the nominal state (the plan's start propagated with the plan's input, exactly,
 at the control period) and the estimate. It reacts to noise and disturbances within a
 control period rather than within an MPC step, costs a few microseconds, and is zero on
@@ -64,7 +64,8 @@ Deadline and fallback
 The solve is bounded deterministically by ``max_iter`` ADMM iterations, with OSQP's own
 ``time_limit`` at ``deadline_s`` as a second guard (the solver reads its clock; this
 module does not). A solve that returns no usable solution (infeasible, iteration or time
-limit without a small primal residual, NaN, a first input outside the rotor limits)
+limit without a small primal residual, NaN, inputs beyond the rotor limits by more than
+the solver's tolerance; within it, they are projected onto the limits)
 falls back to the inner loop's LQR gain about the steady-state target (the unconstrained
 optimum of the same cost, the mixer desaturates it), counts it in
 :attr:`MpcLaw.fallbacks` and appends one ``(Severity.WARNING, "MPC: ... falling back
@@ -114,8 +115,9 @@ _SLACK_QUAD = 1e5
 """Penalties per unit (rad or m/s) of a soft limit's violation, linear and quadratic."""
 _ACCEPT_PRIM_RES = 1e-2
 """Primal residual below which an iterate stopped by max_iter or the deadline is used."""
-_ACCEPT_ROTOR_TOL = 1e-2
-"""Relative-thrust excess over the limits a used first input may have [-]."""
+_ACCEPT_ROTOR_TOL = 0.05
+"""Relative-thrust excess over the limits a used solution may have [-]; a smaller one
+(the solver's tolerance) is projected onto the limits."""
 _OSQP_SETTINGS = dict(warm_starting=True, polishing=False, adaptive_rho=True,
                       adaptive_rho_interval=25, check_termination=5, eps_abs=1e-3,
                       eps_rel=1e-3)
@@ -129,8 +131,9 @@ class MpcParams:
     """Horizon, rates, weights, limits and solver bounds of the MPC.
 
     The weights are cost per second of prediction (the QP's stage weights are these times
-    the step), on errors in SI units and on inputs normalised by the channel's full
-    range (:func:`input_scales`).
+    the step), on errors in SI units and on the acceleration an input commands (so that
+    the same weights give the same unconstrained response on any airframe, as the
+    ``default`` PID set's acceleration outputs do).
     """
 
     horizon: int = _param(25, "1", "prediction steps", lo=5, hi=100)
@@ -142,12 +145,11 @@ class MpcParams:
     q_rate: float = _param(20.0, "s/rad^2", "roll and pitch rate error weight", lo=0.0, hi=1e6)
     q_yaw: float = _param(2500.0, "1/(rad^2 s)", "yaw error weight", lo=0.0, hi=1e8)
     q_yaw_rate: float = _param(60.0, "s/rad^2", "yaw-rate error weight", lo=0.0, hi=1e6)
-    r_thrust: float = _param(10.0, "1/s", "collective weight (per full thrust squared)",
-                             lo=1e-6, hi=1e6)
-    r_torque: float = _param(2.0, "1/s", "roll and pitch torque weight (per full range sq.)",
-                             lo=1e-6, hi=1e6)
-    r_yaw: float = _param(2.0, "1/s", "yaw torque weight (per full range squared)",
-                          lo=1e-6, hi=1e6)
+    r_thrust: float = _param(0.026, "s^3/m^2", "vertical acceleration weight", lo=1e-8, hi=1e3)
+    r_torque: float = _param(1.05e-4, "s^3/rad^2", "roll and pitch angular acceleration weight",
+                             lo=1e-10, hi=1e3)
+    r_yaw: float = _param(0.0145, "s^3/rad^2", "yaw angular acceleration weight",
+                          lo=1e-10, hi=1e3)
     tilt_max_rad: float = _param(math.radians(45.0), "rad", "roll and pitch limit (soft)",
                                  lo=0.05, hi=1.4)
     climb_max_m_s: float = _param(5.0, "m/s", "climb-rate limit (soft)", lo=0.1, hi=50.0)
@@ -279,6 +281,7 @@ class _MpcQp:
         self._if_small = {osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
                           osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED}
         self._rotor_rows = d.rotor_rows
+        self._rotor_pinv = np.linalg.pinv(d.rotor_rows)
         self._rotor_lo, self._rotor_hi = d.rotor_lo, d.rotor_hi
         self._last: np.ndarray | None = None
         self.iterations = 0
@@ -404,12 +407,14 @@ class _MpcQp:
                 self.status = "non-finite solution"
             return None
         u = z[self.ux:self.us].reshape(self.n, _NU)
-        rel = self._rotor_rows @ u[0]
-        if np.any(rel < self._rotor_lo - _ACCEPT_ROTOR_TOL) or np.any(
-                rel > self._rotor_hi + _ACCEPT_ROTOR_TOL):
+        rel = u @ self._rotor_rows.T  # (N, rotors) relative thrusts
+        lo, hi = self._rotor_lo, self._rotor_hi
+        if rel.min() < lo - _ACCEPT_ROTOR_TOL or rel.max() > hi + _ACCEPT_ROTOR_TOL:
             self._last = None
-            self.status = "first input outside the rotor limits"
+            self.status = "solution outside the rotor limits"
             return None
+        if rel.min() < lo or rel.max() > hi:  # within the solver's tolerance: project
+            u = np.clip(rel, lo, hi) @ self._rotor_pinv.T
         self._last = z
         return z[:self.ux].reshape(self.n + 1, _NX), u
 
@@ -423,8 +428,8 @@ def _wrap_pi(a: float) -> float:
 
 
 _NOMINAL_DT_S = 1.0 / 250.0
-"""Control period the inner loop's gain is designed for at construction [s]; another
-period (seen in :meth:`MpcLaw.update`) redesigns it once it differs by over a quarter."""
+"""Control period the one-period model is built for at construction [s]; another period
+seen in :meth:`MpcLaw.update` rebuilds it (a few closed-form terms)."""
 
 
 class MpcLaw:
@@ -472,8 +477,11 @@ class MpcLaw:
                    sc[3] / inertia[2])
         self._tau = vehicle.motor_time_constant_s
         self._g = vehicle.gravity_m_s2
-        self._weights = ((p.q_alt, p.q_climb, p.r_thrust), (p.q_angle, p.q_rate, p.r_torque),
-                         (p.q_angle, p.q_rate, p.r_torque), (p.q_yaw, p.q_yaw_rate, p.r_yaw))
+        b2 = [b * b for b in self._b]  # weights on accelerations -> on normalised inputs
+        self._weights = ((p.q_alt, p.q_climb, p.r_thrust * b2[0]),
+                         (p.q_angle, p.q_rate, p.r_torque * b2[1]),
+                         (p.q_angle, p.q_rate, p.r_torque * b2[2]),
+                         (p.q_yaw, p.q_yaw_rate, p.r_yaw * b2[3]))
         self._step_s = 1.0 / p.rate_hz
         f = vehicle.thrust_model_factor
         self._rotor_lo = relative_thrust(vehicle.idle_command, f)
@@ -488,7 +496,11 @@ class MpcLaw:
         self._qp = _MpcQp(_Design(
             p.horizon, self._step_s, models, self._weights, terminal, rows, lo, hi,
             p.tilt_max_rad, p.climb_max_m_s, p.descent_max_m_s), p.max_iter, p.deadline_s)
-        self._design_inner(_NOMINAL_DT_S)
+        # The inner loop's gain: the LQR of the MPC's own step (the gain of the control
+        # period is two to three times higher on the attitude, and rings on the rotors'
+        # unmodelled reaction torque of the faster airframes).
+        self._k_inner = tuple(self._lqr_channel(i, self._step_s)[0] for i in range(4))
+        self._set_period(_NOMINAL_DT_S)
         self.events: list[tuple[Severity, str]] = []
         self.fallbacks = 0
         self.solves = 0
@@ -505,13 +517,8 @@ class MpcLaw:
         q_pos, q_rate, r = self._weights[i]
         return _lqr(h_s, self._tau, self._b[i], q_pos, q_rate, r)
 
-    def _design_inner(self, dt_s: float) -> None:
-        """Inner-loop gains and the exact one-period model at the control period."""
-        self._inner_dt_s = dt_s
-        self._k_inner = tuple(self._lqr_channel(i, dt_s)[0] for i in range(4))
-        self._set_period(dt_s)
-
     def _set_period(self, dt_s: float) -> None:
+        """The exact one-control-period model (nominal state, delivered input, observer)."""
         self._period_dt_s = dt_s
         self._period_model = tuple(_channel_model(dt_s, self._tau, b) for b in self._b)
 
@@ -540,7 +547,7 @@ class MpcLaw:
         self._lag = un
         known = (-self._g, 0.0, 0.0, 0.0)
         self._dist = [self._bound(i, -self._b[i] * un[i] - known[i]) for i in range(4)]
-        self._last_out = tuple(float(v) for v in u[:4])
+        self._last_out = (float(u[0]), float(u[1]), float(u[2]), float(u[3]))
 
     def _bound(self, i: int, d: float) -> float:
         """A disturbance estimate within the channel's full range of acceleration."""
@@ -565,9 +572,7 @@ class MpcLaw:
         if refs is None:
             return self._hold()
         self._holding = False
-        if abs(dt_s / self._inner_dt_s - 1.0) > 0.25:
-            self._design_inner(dt_s)
-        elif dt_s != self._period_dt_s:
+        if dt_s != self._period_dt_s:
             self._set_period(dt_s)
         self._observe(altitude_m, rate, dt_s, limits)
         c = self._accels(roll, pitch)
