@@ -70,7 +70,11 @@ falls back to the inner loop's LQR gain about the steady-state target (the uncon
 optimum of the same cost, the mixer desaturates it), counts it in
 :attr:`MpcLaw.fallbacks` and appends one ``(Severity.WARNING, "MPC: ... falling back
 ...")`` to :attr:`MpcLaw.events` per episode (until a solve succeeds again). A
-non-finite estimate or set-point holds the last output (never a NaN to the mixer).
+non-finite estimate or set-point holds the last output (never a NaN to the mixer). With
+the default cap (50 iterations, about 1 ms) a solve converges in 10 to 25 iterations
+in flight; the one that usually falls back is the first after a take-off from the
+ground, planned from rotors at idle (the LQR flies that step, and the next solve,
+warm-started, converges).
 
 Solver
 ------
@@ -154,8 +158,8 @@ class MpcParams:
                                  lo=0.05, hi=1.4)
     climb_max_m_s: float = _param(5.0, "m/s", "climb-rate limit (soft)", lo=0.1, hi=50.0)
     descent_max_m_s: float = _param(3.0, "m/s", "descent-rate limit (soft)", lo=0.1, hi=50.0)
-    max_iter: int = _param(100, "1", "ADMM iterations per solve at most", lo=10, hi=4000)
-    deadline_s: float = _param(0.002, "s", "solver time limit (OSQP time_limit)",
+    max_iter: int = _param(50, "1", "ADMM iterations per solve at most", lo=10, hi=4000)
+    deadline_s: float = _param(0.0025, "s", "solver time limit (OSQP time_limit)",
                                lo=1e-4, hi=0.1)
     dist_tc_s: float = _param(1.0, "s", "disturbance estimate time constant", lo=0.02, hi=10.0)
 
