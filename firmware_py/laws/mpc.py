@@ -266,7 +266,10 @@ class _MpcQp:
     """
 
     def __init__(self, d: _Design, max_iter: int, deadline_s: float) -> None:
-        import osqp  # only the MPC needs it: importing this module must not
+        try:
+            import osqp  # only the MPC needs it: importing this module must not
+        except ImportError as exc:
+            raise LawDesignError("MPC: the osqp package is not installed") from exc
 
         self.n = n = d.horizon
         self.ux = (n + 1) * _NX
@@ -277,10 +280,13 @@ class _MpcQp:
         self.n_eq = (n + 1) * _NX
         self._status = osqp.SolverStatus
         self._solver = osqp.OSQP()
-        self._solver.setup(
-            sparse.triu(p_mat, format="csc"), self._q0.copy(), sparse.csc_matrix(a_mat),
-            self._l0.copy(), self._u0.copy(), verbose=False, max_iter=max_iter,
-            time_limit=deadline_s, **_OSQP_SETTINGS)
+        try:
+            self._solver.setup(
+                sparse.triu(p_mat, format="csc"), self._q0.copy(), sparse.csc_matrix(a_mat),
+                self._l0.copy(), self._u0.copy(), verbose=False, max_iter=max_iter,
+                time_limit=deadline_s, **_OSQP_SETTINGS)
+        except (ValueError, osqp.OSQPException) as exc:
+            raise LawDesignError(f"MPC: the solver refused the problem ({exc})") from exc
         self._accept = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
         self._if_small = {osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
                           osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED}

@@ -48,6 +48,15 @@ def test_importing_the_module_does_not_import_osqp():
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
+def test_missing_solver_is_a_design_error(vehicle, monkeypatch):
+    """Without osqp the law cannot be built, and says why (the selector stays on the PID)."""
+    from firmware_py.laws import LawDesignError
+
+    monkeypatch.setitem(sys.modules, "osqp", None)
+    with pytest.raises(LawDesignError, match="osqp"):
+        MpcLaw(vehicle)
+
+
 def test_plan_keeps_every_rotor_within_idle_and_full_thrust_for_a_demand_beyond_them(vehicle):
     """A 30 m climb with a 40 degree roll asks far more than the rotors give: every step
     of the plan still allocates to thrusts in [idle, full], and the plan uses full
