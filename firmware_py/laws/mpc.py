@@ -43,8 +43,10 @@ control rate tracks the plan: the plan's input for the current step plus an LQR 
 (the MPC step's, on the same model and weights) on the difference
 between the nominal state (the plan's start propagated with the plan's input, exactly,
 at the control period) and the estimate. It reacts to noise and disturbances within a
-control period rather than within an MPC step, costs a few microseconds, and is zero on
-a cycle that solves (the nominal state is then the estimate).
+control period rather than within an MPC step, and is zero on a cycle that solves (the
+nominal state is then the estimate). A cycle without a solve costs about 30 us (the
+inner loop, the disturbance estimates and the mixer copy, in Python floats), one with a
+solve about 0.5-0.8 ms (median; 1-3 ms at the 50-iteration cap, measured in CPU time).
 
 Offset-free tracking and anti-windup
 ------------------------------------
