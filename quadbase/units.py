@@ -8,10 +8,11 @@ metadata (``unit``, ``doc`` and, where given, ``min`` and ``max``).
 
 from __future__ import annotations
 
-from dataclasses import MISSING, field
+import math
+from dataclasses import MISSING, field, fields
 from typing import Any
 
-__all__ = ["REQUIRED", "param"]
+__all__ = ["REQUIRED", "check_ranges", "param"]
 
 REQUIRED: Any = MISSING
 """``default`` of a field that has none (the caller must give it)."""
@@ -42,3 +43,21 @@ def param(default: Any, unit: str, doc: str, *, lo: float | None = None,
     if default is not MISSING:
         kw["default"] = default
     return field(metadata=metadata, **kw)
+
+
+def check_ranges(params: Any, whole: tuple[str, ...] = ()) -> None:
+    """Raise ValueError naming the first field of the dataclass ``params`` that is not a
+    finite number within its metadata's [min, max]; the fields named in ``whole`` must
+    also be whole numbers and are stored as ``int`` (a frozen dataclass included).
+    Call it from ``__post_init__``."""
+    for f in fields(params):
+        v = getattr(params, f.name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{f.name}: must be a finite number, got {v!r}")
+        lo, hi = f.metadata["min"], f.metadata["max"]
+        if not lo <= v <= hi:
+            raise ValueError(f"{f.name}: {v!r} {f.metadata['unit']} outside [{lo:g}, {hi:g}]")
+        if f.name in whole:
+            if v != int(v):
+                raise ValueError(f"{f.name}: must be a whole number, got {v!r}")
+            object.__setattr__(params, f.name, int(v))

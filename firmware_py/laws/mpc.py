@@ -91,12 +91,13 @@ parameters) does not need it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sparse
 
+from quadbase.units import check_ranges
 from quadbase.units import param as _param
 
 from ..commander_types import Severity
@@ -107,7 +108,6 @@ from . import LawDesignError
 
 __all__ = ["MpcLaw", "MpcParams", "input_scales"]
 
-_INT_FIELDS = ("horizon", "max_iter")
 _YAW_LEAD_RAD = 0.6
 """Largest yaw error the MPC is given [rad]: a larger heading change is flown as a
 sequence of these (the linear model, and the rotors' yaw authority, are for small ones)."""
@@ -166,18 +166,7 @@ class MpcParams:
     dist_tc_s: float = _param(1.0, "s", "disturbance estimate time constant", lo=0.02, hi=10.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"{f.name}: must be a finite number, got {v!r}")
-            lo, hi = f.metadata["min"], f.metadata["max"]
-            if not lo <= v <= hi:
-                raise ValueError(
-                    f"{f.name}: {v!r} {f.metadata['unit']} outside [{lo:g}, {hi:g}]")
-            if f.name in _INT_FIELDS:
-                if v != int(v):
-                    raise ValueError(f"{f.name}: must be a whole number, got {v!r}")
-                object.__setattr__(self, f.name, int(v))
+        check_ranges(self, whole=("horizon", "max_iter"))
 
 
 def input_scales(vehicle: VehicleConfig) -> tuple[float, float, float, float]:
