@@ -151,10 +151,10 @@ class MpcParams:
     q_rate: float = _param(20.0, "s/rad^2", "roll and pitch rate error weight", lo=0.0, hi=1e6)
     q_yaw: float = _param(2500.0, "1/(rad^2 s)", "yaw error weight", lo=0.0, hi=1e8)
     q_yaw_rate: float = _param(60.0, "s/rad^2", "yaw-rate error weight", lo=0.0, hi=1e6)
-    r_thrust: float = _param(0.026, "s^3/m^2", "vertical acceleration weight", lo=1e-8, hi=1e3)
+    r_thrust: float = _param(0.1, "s^3/m^2", "vertical acceleration weight", lo=1e-8, hi=1e3)
     r_torque: float = _param(1.05e-4, "s^3/rad^2", "roll and pitch angular acceleration weight",
                              lo=1e-10, hi=1e3)
-    r_yaw: float = _param(0.0145, "s^3/rad^2", "yaw angular acceleration weight",
+    r_yaw: float = _param(0.058, "s^3/rad^2", "yaw angular acceleration weight",
                           lo=1e-10, hi=1e3)
     tilt_max_rad: float = _param(math.radians(45.0), "rad", "roll and pitch limit (soft)",
                                  lo=0.05, hi=1.4)

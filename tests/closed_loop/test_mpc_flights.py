@@ -101,3 +101,28 @@ def test_stable_across_the_robustness_set(case):
     assert roll["overshoot_pct"] <= 15.0 and roll["settling_time_s"] is not None
     assert np.abs(c["true_altitude_m"] - 1.0).max() <= 0.5
     assert np.mean(np.abs(np.diff(esc, axis=1))) <= 0.05  # mean command step per cycle
+
+
+def test_a_seeded_mpc_takes_over_from_the_pid_in_hover_without_a_bump():
+    swap_s = 4.0
+    state: dict = {}
+
+    def observe(plant, fc, sample) -> None:
+        t_s = sample.time_usec * 1e-6
+        if "law" not in state and t_s >= state.setdefault("t0", t_s) + swap_s:
+            law = MpcLaw(fc.vehicle, PARAMS)
+            law.seed(fc._last_mix.allocated)  # hover: the PID's demand, delivered as is
+            state["law"], fc.controller = law, law
+
+    c = run_scenario("hover", RunConfig(airframe="report"), observe=observe).columns
+    assert "law" in state
+    t = c["time_s"]
+    k = int(np.searchsorted(t, swap_s))
+    motors = np.array([c[f"esc_{i}"] for i in range(4)])
+    step = np.max(np.abs(np.diff(motors[:, k - 5:k + 5], axis=1)))
+    usual_mpc = np.max(np.abs(np.diff(motors[:, k + 100:k + 300], axis=1)))
+    assert step <= 1.5 * usual_mpc  # the take-over is no larger than the MPC's own steps
+    after = (t > swap_s) & (t < swap_s + 2.0)
+    assert np.max(np.abs(c["true_altitude_m"][after] - 2.0)) < 0.1
+    assert np.max(np.abs(c["true_roll_deg"][after])) < 1.0
+    assert state["law"].fallbacks == 0
