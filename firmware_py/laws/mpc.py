@@ -94,8 +94,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse as sparse
 
 from quadbase.units import check_ranges
 from quadbase.units import param as _param
@@ -161,7 +159,7 @@ class MpcParams:
     climb_max_m_s: float = _param(5.0, "m/s", "climb-rate limit (soft)", lo=0.1, hi=50.0)
     descent_max_m_s: float = _param(3.0, "m/s", "descent-rate limit (soft)", lo=0.1, hi=50.0)
     max_iter: int = _param(50, "1", "ADMM iterations per solve at most", lo=10, hi=4000)
-    deadline_s: float = _param(0.0025, "s", "solver time limit (OSQP time_limit)",
+    deadline_s: float = _param(0.003, "s", "solver time limit (OSQP time_limit)",
                                lo=1e-4, hi=0.1)
     dist_tc_s: float = _param(1.0, "s", "disturbance estimate time constant", lo=0.02, hi=10.0)
 
@@ -211,6 +209,7 @@ def _lqr(h_s: float, tau_s: float, b: float, q_pos: float, q_rate: float, r: flo
     q_m = np.diag([q_pos * h_s, q_rate * h_s, 0.0])
     r_m = np.array([[r * h_s]])
     try:
+        import scipy.linalg  # at design time: the parameter table needs no scipy
         p = scipy.linalg.solve_discrete_are(a_m, b_m, q_m, r_m)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise LawDesignError(f"MPC: no stabilising LQR for a channel ({exc})") from exc
@@ -244,6 +243,7 @@ class _Design:
 
 
 def _block_diag(blocks) -> np.ndarray:
+    import scipy.linalg  # at design time: the parameter table needs no scipy
     return scipy.linalg.block_diag(*blocks)
 
 
@@ -262,6 +262,7 @@ class _MpcQp:
         except ImportError as exc:
             raise LawDesignError("MPC: the osqp package is not installed") from exc
 
+        self._args = (d, max_iter, deadline_s)
         self.n = n = d.horizon
         self.ux = (n + 1) * _NX
         self.us = self.ux + n * _NU
@@ -270,6 +271,8 @@ class _MpcQp:
         a_mat, self._l0, self._u0, self._ge, self.thr_rows = self._constraints(d)
         self.n_eq = (n + 1) * _NX
         self._status = osqp.SolverStatus
+        import scipy.sparse as sparse  # at design time: the parameter table needs no scipy
+
         self._solver = osqp.OSQP()
         try:
             self._solver.setup(
@@ -288,6 +291,15 @@ class _MpcQp:
         self.iterations = 0
         self.status = "not solved"
 
+    def __deepcopy__(self, memo: dict) -> _MpcQp:
+        """A copy with a solver of its own (OSQP's workspace cannot be copied): set up
+        again from the same design, warm-started from the last plan."""
+        new = _MpcQp(*self._args)
+        new._last = None if self._last is None else self._last.copy()
+        new.iterations, new.status = self.iterations, self.status
+        memo[id(self)] = new
+        return new
+
     def _cost(self, d: _Design):
         """P (sparse), the q map (n_var x theta) and q's constant part (the slacks)."""
         n, h = d.horizon, d.step_s
@@ -296,6 +308,8 @@ class _MpcQp:
         r_diag = np.array([r * h for _, _, r in d.weights])
         blocks = [np.zeros((_NX, _NX))] + [stage] * (n - 1) + [terminal]
         blocks += [np.diag(r_diag)] * n + [np.eye(3 * n) * (_SLACK_QUAD * h)]
+        import scipy.sparse as sparse
+
         p_mat = sparse.csc_matrix(_block_diag(blocks))
         gq = np.zeros((self.n_var, _NTHETA))
         for k in range(1, n + 1):

@@ -12,6 +12,7 @@ import functools
 from . import LawKind
 from .lqg import LqgLaw, LqgParams
 from .lqr import LqrLaw, LqrParams
+from .mpc import MpcLaw, MpcParams
 from .selector import LawFactory
 from .smc import SmcLaw, SmcParams
 
@@ -20,6 +21,7 @@ __all__ = ["LAW_FACTORIES", "LAW_PARAMS", "law_factories"]
 LAW_FACTORIES: dict[LawKind, LawFactory] = {
     LawKind.LQR: LqrLaw,
     LawKind.LQG: LqgLaw,
+    LawKind.MPC: MpcLaw,
     LawKind.SMC: SmcLaw,
 }
 """LawKind -> ``factory(vehicle, params or None)``."""
@@ -27,6 +29,7 @@ LAW_FACTORIES: dict[LawKind, LawFactory] = {
 LAW_PARAMS: dict[LawKind, tuple[str, type, str]] = {
     LawKind.LQR: ("lqr", LqrParams, "LQR"),
     LawKind.LQG: ("lqg", LqgParams, "LQG"),
+    LawKind.MPC: ("mpc", MpcParams, "LMPC"),
     LawKind.SMC: ("smc", SmcParams, "SMC"),
 }
 """LawKind -> (parameter block key, params dataclass, parameter-name prefix)."""
