@@ -43,6 +43,18 @@ PID's, bounded at 60 degrees); the torques are ``tau = I W(eta) eta'' + w x I w`
 ``W`` the Euler-rate matrix (``w = W eta'``). Climb-rate set-points (``altitude_m``
 None) and yaw-rate set-points put ``e = 0`` and track the rate; a direct throttle
 bypasses the altitude channel, as the PID does.
+
+The mixer gives roll and pitch priority over the collective, and the collective over
+yaw. A rotor at its limit (one at half thrust on an airframe of thrust-to-weight 2 sits
+at full command with no margin) then turns every demand of the altitude channel beyond
+that limit, its noise included, into a cut of the yaw torque: the vehicle spins up.
+After the mixer cut yaw the law therefore caps the collective, for ``yaw_hold_s``, at
+the largest value at which every rotor can give the commanded torques (yaw bounded to
+``yaw_keep`` of its hover authority), with the altitude integral held: the vehicle
+keeps its heading and yields altitude, unless it would then descend faster than
+``cap_sink_m_s``. With the yaw rate bounded the four rotors of an X quadrotor must give
+equal thrust, so no law holds both heading and altitude on a rotor weaker than its
+hover share.
 """
 
 from __future__ import annotations
@@ -88,9 +100,9 @@ class SmcParams:
     climb_max_m_s: float = _param(6.0, "m/s", "fastest climb the surface asks", lo=0.1, hi=20.0)
     desc_max_m_s: float = _param(3.0, "m/s", "fastest descent the surface asks", lo=0.1, hi=20.0)
     rp_slope_1_s: float = _param(16.0, "1/s", "roll/pitch surface slope lambda", lo=0.5, hi=50.0)
-    rp_gain_1_s2: float = _param(40.0, "rad/s^2", "roll/pitch switching gain k",
+    rp_gain_1_s2: float = _param(60.0, "rad/s^2", "roll/pitch switching gain k",
                                    lo=0.5, hi=500.0)
-    rp_layer_rad_s: float = _param(2.0, "rad/s", "roll/pitch boundary layer Phi (0: sign)",
+    rp_layer_rad_s: float = _param(3.0, "rad/s", "roll/pitch boundary layer Phi (0: sign)",
                                    lo=0.0, hi=20.0)
     rp_int_1_s: float = _param(0.3, "1/s", "roll/pitch integral rate kappa", lo=0.0, hi=20.0)
     rp_ilim_1_s2: float = _param(20.0, "rad/s^2", "roll/pitch integral bound",
@@ -107,6 +119,14 @@ class SmcParams:
     yaw_accel_1_s2: float = _param(15.0, "rad/s^2", "yaw surface deceleration",
                                      lo=0.5, hi=500.0)
     yaw_rate_rad_s: float = _param(2.0, "rad/s", "yaw surface rate limit", lo=0.1, hi=20.0)
+    yaw_hold_s: float = _param(1.0, "s", "the collective stays capped this long after "
+                               "the mixer last cut yaw (0: no cap)", lo=0.0, hi=10.0)
+    yaw_keep: float = _param(0.3, "1", "share of the hover yaw authority the capped "
+                             "collective leaves free", lo=0.0, hi=1.0)
+    cap_sink_m_s: float = _param(1.5, "m/s", "descent rate beyond which the collective "
+                                 "is not capped (yaw yields again)", lo=0.0, hi=20.0)
+    cap_floor: float = _param(0.9, "1", "lowest cap on the collective, in hover thrusts "
+                              "(tilt-compensated)", lo=0.0, hi=1.0)
     lag_tc_s: float = _param(0.035, "s", "rotor response time asked for (>= the rotors' "
                              "lag: no compensation)", lo=0.002, hi=1.0)
     alt_lpf_hz: float = _param(10.0, "Hz", "low-pass on the altitude and climb-rate "
@@ -245,6 +265,9 @@ class SmcLaw:
         self._inertia = (float(inertia[0]), float(inertia[1]), float(inertia[2]))
         self._max_thrust_n = vehicle.max_thrust_per_rotor_n * len(vehicle.rotors)
         self._tau_max = _torque_bounds(vehicle)
+        rows = np.linalg.pinv(effectiveness_matrix(vehicle)) / vehicle.max_thrust_per_rotor_n
+        self._rows = tuple((float(r[0]), float(r[1]), float(r[2]), float(r[3])) for r in rows)
+        self._yaw_keep_nm = p.yaw_keep * self._tau_max[2]
         if min(self._tau_max) <= 0.0:
             raise LawDesignError("vehicle: the rotors give no torque about an axis at hover")
         lag = float(vehicle.motor_time_constant_s)
@@ -272,6 +295,8 @@ class SmcLaw:
         self._alt_f: list[float] | None = None  # filtered altitude, climb rate
         self._rates_f: list[float] | None = None  # filtered body rates
         self._factors = (0.0, 0.0, 0.0, 0.0)  # dt and its filter and lag factors
+        self._cap_s = 0.0  # time left with the collective capped for yaw [s]
+        self._capped = False  # the cap cut the collective demand last cycle
 
     def _factors_for(self, dt_s: float) -> tuple[float, float, float, float]:
         """(dt, altitude low-pass, rate low-pass, rotor-lag) step factors, cached."""
@@ -327,8 +352,11 @@ class SmcLaw:
         else:
             demand = self._collective(sp, roll, pitch, altitude_m, climb_rate_m_s, dt_s,
                                       limits) if attitude_ok else None
-            u1 = self._held(0, u1_old, dt_s) if demand is None else self._command(
-                0, demand, dt_s)
+            if demand is None:
+                u1 = self._held(0, u1_old, dt_s)
+            else:
+                u1 = self._command(0, demand, dt_s, self._yaw_cap(u2, u3, u4, roll, pitch,
+                                                                  dt_s, limits))
         self._seed = None
         self._out = (u1, u2, u3, u4)
         return self._out
@@ -366,14 +394,17 @@ class SmcLaw:
         f[1] += a * (climb_rate_m_s - f[1])
         return f[0], f[1]
 
-    def _command(self, i: int, demand: float, dt_s: float) -> float:
+    def _command(self, i: int, demand: float, dt_s: float,
+                 ceiling: float = math.inf) -> float:
         """The command for ``demand`` on output ``i`` (U1..U4) that makes the rotors'
         lagged response reach it with ``lag_tc_s``: ``m + (T / Tc) (demand - m)``, ``m``
-        the modelled delivered value; bounded to what the rotors can give."""
+        the modelled delivered value; bounded to what the rotors can give (and, for the
+        collective, to ``ceiling`` [N]: :meth:`_yaw_cap`)."""
         model = self._model[i]
         u = model + self._boost * (demand - model)
         if i == 0:
-            u = min(max(u, 0.0), self._max_thrust_n)
+            self._capped = u > ceiling
+            u = min(max(u, 0.0), self._max_thrust_n, ceiling)
         else:
             lim = self._tau_max[i - 1]
             u = min(max(u, -lim), lim)
@@ -384,6 +415,38 @@ class SmcLaw:
         model = self._model[i]
         self._model[i] = model + self._factors_for(dt_s)[3] * (u - model)
         return u
+
+    def _yaw_cap(self, u2: float, u3: float, u4: float, roll: float, pitch: float,
+                 dt_s: float, limits) -> float:
+        """The largest collective [N] at which the rotors give the torques ``u2``, ``u3``
+        [N m] and a yaw torque ``u4`` [N m] bounded to ``yaw_keep`` of the hover yaw
+        authority, for ``yaw_hold_s`` after the mixer last cut yaw (the filtered climb
+        rate not below ``-cap_sink_m_s``); never below
+        ``cap_floor`` hover thrusts; ``inf``: no cap.
+
+        The mixer gives the collective priority over yaw. With a rotor at its limit (a
+        weak one) the altitude loop's demand beyond that limit, its noise included, is
+        paid for in yaw torque: the vehicle spins up until the failure detector calls
+        it a loss of control. Capped, it keeps its heading and yields altitude instead
+        (the altitude integral stops meanwhile), unless it then descends faster than
+        ``cap_sink_m_s`` (a rotor too weak to carry its share: altitude comes first)."""
+        p = self.params
+        if limits.yaw_upper or limits.yaw_lower:
+            self._cap_s = p.yaw_hold_s
+        elif self._cap_s > 0.0:
+            self._cap_s -= dt_s
+        if self._cap_s <= 0.0 or (self._alt_f is not None
+                                  and self._alt_f[1] < -p.cap_sink_m_s):
+            return math.inf
+        keep = self._yaw_keep_nm
+        u4 = min(max(u4, -keep), keep)
+        cap = math.inf
+        for per_u1, per_u2, per_u3, per_u4 in self._rows:
+            fit = (1.0 - per_u2 * u2 - per_u3 * u3 - per_u4 * u4) / per_u1
+            if fit < cap:
+                cap = fit
+        tilt = max(math.cos(roll) * math.cos(pitch), _MIN_TILT_COS)
+        return max(cap, self.params.cap_floor * self._mass_kg * self._g / tilt)
 
     def _collective(self, sp, roll: float, pitch: float, altitude_m: float,
                     climb_rate_m_s: float, dt_s: float, limits) -> float | None:
@@ -399,11 +462,11 @@ class SmcLaw:
         if self._seed is not None:
             ch.pending = self._seed[0] * tilt / self._mass_kg - self._g
         rate_err = climb_rate_m_s - sp.climb_rate_m_s
+        upper = limits.thrust_upper or self._capped
         if target is None:
-            accel = ch.update(0.0, rate_err, dt_s, limits.thrust_upper, limits.thrust_lower,
-                              track=False)
+            accel = ch.update(0.0, rate_err, dt_s, upper, limits.thrust_lower, track=False)
         else:
-            accel = ch.update(altitude_m - target, rate_err, dt_s, limits.thrust_upper,
+            accel = ch.update(altitude_m - target, rate_err, dt_s, upper,
                               limits.thrust_lower)
         thrust = self._mass_kg * (self._g + accel) / tilt
         return min(max(thrust, 0.0), self._max_thrust_n)

@@ -8,7 +8,7 @@ import pytest
 from firmware_py.control import Setpoint
 from firmware_py.laws import LawDesignError
 from firmware_py.laws.smc import SmcLaw, SmcParams
-from firmware_py.mixer import SaturationFlags
+from firmware_py.mixer import NO_SATURATION, Mixer, SaturationFlags
 from firmware_py.vehicle_presets import load_vehicle
 
 DT_S = 0.001
@@ -231,3 +231,24 @@ def test_a_vehicle_that_cannot_roll_is_a_design_error():
         SmcLaw(vehicle)
     with pytest.raises(LawDesignError):
         SmcLaw(load_vehicle("report"), params={"rp_slope_1_s": 3.0})
+
+
+def test_while_the_mixer_cuts_yaw_the_collective_leaves_room_for_it():
+    """The mixer gives the collective priority over yaw; once it has cut yaw the law
+    asks no more collective than lets every rotor give the torques, for yaw_hold_s."""
+    vehicle = lag_free()
+    mixer, law = Mixer(vehicle), SmcLaw(vehicle)
+    sp = Setpoint(altitude_m=10.0, yaw_rad=0.02)  # 5 m low, heading 0.02 rad off
+    state = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 5.0, 0.0)
+    u = law.update(sp, *state, DT_S)
+    cut = mixer.update(*u)
+    assert cut.limits.yaw_upper and cut.allocated[3] < 0.5 * u[3]  # full climb, no yaw
+    u = law.update(sp, *state, DT_S, cut.limits)
+    fit = mixer.update(*u)
+    assert not (fit.limits.yaw_upper or fit.limits.yaw_lower)
+    assert u[3] > 0.0 and fit.allocated[3] == pytest.approx(u[3])
+    assert u[0] < cut.allocated[0]
+    assert max(fit.commands) == pytest.approx(1.0)  # the collective yields no more
+    for _ in range(round(law.params.yaw_hold_s / DT_S) + 1):
+        u = law.update(sp, *state, DT_S, NO_SATURATION)
+    assert mixer.update(*u).limits.yaw_upper  # the cap lapses: climb first again
