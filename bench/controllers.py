@@ -122,6 +122,12 @@ class Case:
         What is changed, for the figure's title ("" for a report scenario).
     description : str or None
         The scenario's description in its place (None: the scenario's).
+    degraded : bool
+        The vehicle may be unable to hold its altitude (a rotor that cannot give its
+        share of the hover thrust): the end of the flight counts as stable if it holds
+        the altitude or descends under control (at most
+        :data:`CONTROLLED_DESCENT_M_S`, true), level and not spinning (no
+        loss-of-control detection).
     """
 
     name: str
@@ -132,7 +138,12 @@ class Case:
     extra_events: tuple[Event, ...] = ()
     what: str = ""
     description: str | None = None
+    degraded: bool = False
 
+
+CONTROLLED_DESCENT_M_S = 2.0
+"""The fastest true descent counted as controlled in a degraded case [m/s] (the failure
+detector's impact descent rate near the ground)."""
 
 WIND = WindParams(mean_wind_ned_m_s=(5.0, 0.0, 0.0), turbulence="moderate")
 NOISE_X3 = tuple(Event(0.0, "fault", fault={"kind": "noise_burst", "sensor": sensor,
@@ -155,7 +166,7 @@ ROBUSTNESS_CASES = tuple(Case(name, "report-trajectory", "altitude", config, wha
 )) + (
     Case("noise-x3", "report-trajectory", "altitude", extra_events=NOISE_X3,
          what="sensor white noise x3"),
-    Case("motor-50pct", "motor-failure", "altitude", first_events=2,
+    Case("motor-50pct", "motor-failure", "altitude", first_events=2, degraded=True,
          description="Hover at 10 m; motor 1 to 50 % efficiency at 3 s"),
 )
 CASES: dict[str, Case] = {c.name: c for c in REPORT_CASES + ROBUSTNESS_CASES}
@@ -224,6 +235,9 @@ class _CycleWatch(CycleTimer):
         self._detections: tuple = ()
         self.disarmed_in: list[str] = []  # the mode of each disarm in the scenario
         self._mode = ""
+        self.own_estimate: list[tuple[float, ...] | None] = []
+        """Per cycle, the estimate of a law that flies on its own (LQG's Kalman
+        filter): euler [rad], altitude [m], climb rate [m/s]; None otherwise."""
 
     def observe(self, plant: Any, fc: Any, sample: Any) -> None:
         super().observe(plant, fc, sample)
@@ -236,6 +250,12 @@ class _CycleWatch(CycleTimer):
         elif self._mode:
             self.disarmed_in.append(self._mode)
         self._mode = fc.status.mode.name if fc.output.armed else ""
+        estimate = getattr(fc.laws.law, "estimate", None)
+        if estimate is not None and getattr(fc.laws.law, "initialised", True):
+            euler, _, alt, climb = estimate()
+            self.own_estimate.append((*euler, alt, climb))
+        else:
+            self.own_estimate.append(None)
         sp = fc.setpoint
         holding = sp is not None and sp.altitude_m is not None
         self.fc_setpoint.append((sp.altitude_m if holding else math.nan,
@@ -263,15 +283,33 @@ def fly(job: tuple[Case, str, int]) -> dict[str, Any]:
     except (RuntimeError, ValueError) as exc:  # a run that could not be flown
         return {"row": {"case": case.name, "law": law, "channel": case.channel,
                         "stable": "no", "why": f"not flown: {exc}"}, "series": None}
-    cols = result.columns
+    cols = _regulated_estimate(result.columns, watch)
     metrics = run_metrics(cols, scenario.channels, sim_time_s=result.sim_time_s,
                           wall_time_s=result.wall_time_s, measure_at_s=scenario.measure_at_s)
     row = {"case": case.name, "law": law, "channel": case.channel,
            **_step_cells(metrics["channels"].get(case.channel) or {}),
            "att_rms_deg": _attitude_rms(metrics["channels"]),
            **_effort(watch, 1.0 / cfg.control_rate_hz),
-           **_stability(cols, watch)}
+           **_stability(cols, watch, case.degraded)}
     return {"row": row, "series": _series(cols, scenario, case)}
+
+
+def _regulated_estimate(cols: dict[str, Any], watch: _CycleWatch) -> dict[str, Any]:
+    """The log with its ``est_*`` columns replaced, where the law flew on an estimate of
+    its own (LQG), by that estimate: the step metrics are on what each law regulates."""
+    own = watch.own_estimate
+    if len(own) != len(cols["est_roll_deg"]) or all(e is None for e in own):
+        return cols
+    cols = dict(cols)
+    names = ("est_roll_deg", "est_pitch_deg", "est_yaw_deg", "est_altitude_m",
+             "est_climb_m_s")
+    for i, name in enumerate(names):
+        column = np.array(cols[name], dtype=float)
+        for k, e in enumerate(own):
+            if e is not None:
+                column[k] = math.degrees(math.remainder(e[i], math.tau)) if i < 3 else e[i]
+        cols[name] = column
+    return cols
 
 
 def _step_cells(m: dict[str, Any]) -> dict[str, Any]:
@@ -303,7 +341,8 @@ def _effort(watch: _CycleWatch, dt_s: float) -> dict[str, Any]:
             "cycle_max_us": float(np.max(cycle_us))}
 
 
-def _stability(cols: dict[str, np.ndarray], watch: _CycleWatch) -> dict[str, str]:
+def _stability(cols: dict[str, np.ndarray], watch: _CycleWatch,
+               degraded: bool = False) -> dict[str, str]:
     """``stable`` yes/no, ``why`` not, and the failure detector's ``detections``."""
     why = []
     tilt = max(float(np.max(np.abs(cols[f"true_{a}_deg"]))) for a in ("roll", "pitch"))
@@ -321,10 +360,23 @@ def _stability(cols: dict[str, np.ndarray], watch: _CycleWatch) -> dict[str, str
     if fallbacks:
         why.append(f"the law failed: the PID took over ({fallbacks} time(s))")
     error = _end_error(cols, watch)
+    if error is not None and degraded:
+        error = _uncontrolled_descent(cols)
     if error is not None:
         why.append(error)
     return {"stable": "no" if why else "yes", "why": "; ".join(why),
             "detections": ", ".join(k.value for k in kinds)}
+
+
+def _uncontrolled_descent(cols: dict[str, np.ndarray]) -> str | None:
+    """A degraded case's end: None while the true descent in the last second (while
+    airborne) is at most :data:`CONTROLLED_DESCENT_M_S`, else what was seen."""
+    t, alt = cols["time_s"], cols["true_altitude_m"]
+    sink = -np.gradient(alt, t)
+    window = (t >= t[-1] - 1.0) & (alt > 0.3)
+    if np.any(window) and not float(np.max(sink[window])) <= CONTROLLED_DESCENT_M_S:
+        return f"descending at {float(np.max(sink[window])):.1f} m/s at the end"
+    return None
 
 
 def _end_error(cols: dict[str, np.ndarray], watch: _CycleWatch) -> str | None:
