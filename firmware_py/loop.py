@@ -39,18 +39,26 @@ from .commander import (
     FailureAction,
     FlightMode,
     MavResult,
+    Severity,
     VehicleState,
 )
 from .config import VehicleConfig
 from .control import Controller, GainSet, Setpoint
 from .estimation import Estimator, EstimatorParams
-from .failure_detector import DetectorStatus, FailureDetector, FailureDetectorParams
+from .failure_detector import (
+    Detection,
+    DetectorStatus,
+    FailureDetector,
+    FailureDetectorParams,
+    FailureKind,
+)
 from .geofence import Geofence, arming_check
 from .guided import NavTarget
 from .health import VehicleHealth, vehicle_health
 from .home import Home, HomeKeeper
 from .intake import IntakeParams, SensorIntake
-from .laws import LAW_NAMES, LawKind
+from .laws import LAW_NAMES, LawDesignError, LawKind
+from .laws.motor_out import MotorOutLaw, MotorOutParams, RotorLossWatch
 from .laws.registry import law_factories
 from .laws.selector import LawParams, LawSelector
 from .messages import AltitudeEstimate, AttitudeEstimate, GpsSample
@@ -198,6 +206,9 @@ class FlightController:
             max_thrust_accel_m_s2=vehicle.max_thrust_per_rotor_n * len(vehicle.rotors)
             / vehicle.mass_kg)
         self.params = loop or LoopParams()
+        self.motor_out_params = MotorOutParams()
+        """MOUT_* parameters: flight on after a rotor is named dead (`laws.motor_out`)."""
+        self.rotor_watch = RotorLossWatch(vehicle, self.motor_out_params)
         self.missions = MissionStore()  # kept across reset(), as autopilots keep missions
         self._n = len(vehicle.rotors)
         self.nav = NavModes(self)
@@ -217,6 +228,8 @@ class FlightController:
         self.detector.reset()
         self._reported = 0
         self._detector_armed = False
+        self.motor_out: MotorOutLaw | None = None
+        """The motor-out law while it flies (a rotor named dead), else None."""
         self.sticks: Sticks | None = None
         self.rc_lost = False
         self.sim_lost = False
@@ -559,6 +572,7 @@ class FlightController:
         if not status.armed and self._detector_armed:
             self.detector.reset()  # a new flight starts with no detections
             self._reported = 0
+            self.motor_out = None
         self._detector_armed = status.armed
         entered_guided = status.mode is _GUIDED and self._prev_mode is not _GUIDED
         if entered_guided:
@@ -585,6 +599,8 @@ class FlightController:
             else:
                 sp = self._setpoint(status, att, alt, dt)
         self.setpoint = sp
+        if self.motor_out is not None:  # a dead rotor: the motor-out law drives the motors
+            return self._fly_motor_out(result.time_us, att, alt, sp, dt)
         laws = self.laws
         law: LawSelector | Controller = self.controller
         if laws.guarded:  # another law than the PID flies, or a switch blends
@@ -606,6 +622,10 @@ class FlightController:
         p = self.commander.params
         if p.failure_action is _FAILURE_DISABLED and not p.impact_disarms:
             return
+        if self.motor_out_params.enabled:
+            self._watch_rotors(att, alt, mix, result.dt_s, result.time_us)
+            if self.motor_out is not None:
+                return
         imu = result.imu
         limits = mix.limits  # interned: NO_SATURATION is the unsaturated case
         status = self.detector.observe(
@@ -617,8 +637,66 @@ class FlightController:
         if len(detections) > self._reported:
             for detection in detections[self._reported:]:
                 self.commander.report_failure(detection)
+                self._engage_motor_out(detection)
             self._reported = len(detections)
             self._commander_due = True
+
+    # Motor-out flight (firmware_py.laws.motor_out) ---------------------------------------
+    def _engage_motor_out(self, detection) -> None:
+        """A motor failure that names its rotor: the motor-out law takes over (if
+        MOUT_ENABLED, armed and in the air); a vehicle it cannot design for says so."""
+        p = self.motor_out_params
+        status = self.status
+        if (self.motor_out is not None or not p.enabled or detection.motor_index is None
+                or detection.kind is not FailureKind.MOTOR_FAILURE or status is None
+                or status.state not in (_FLYING, VehicleState.LANDING)
+                or not self.commander.armed):
+            return
+        try:
+            self.motor_out = MotorOutLaw(self.vehicle, detection.motor_index, p)
+            self.motor_out.ground_altitude_m = status.ground_altitude_m
+        except LawDesignError as exc:
+            self.commander.note(Severity.CRITICAL, f"Motor-out flight refused: {exc}")
+
+    def _watch_rotors(self, att, alt, mix: MixerOutput, dt: float, time_us: int) -> None:
+        """The fast rotor-loss watch (`laws.motor_out.RotorLossWatch`), in the air only
+        (the ground holds a vehicle against its torques)."""
+        if self.rotor_watch.params is not self.motor_out_params:  # MOUT_LOSS_* changed
+            self.rotor_watch = RotorLossWatch(self.vehicle, self.motor_out_params)
+        lost = self.rotor_watch.observe(att.rates_frd_rad_s, mix.thrust_n, dt)
+        status = self.status
+        if (lost is None or status is None
+                or alt.altitude_m - status.ground_altitude_m < self._ROTOR_WATCH_MIN_M):
+            return
+        detection = Detection(FailureKind.MOTOR_FAILURE, time_us, time_us, lost,
+                              "torque lost")
+        self.commander.report_failure(detection)
+        self._engage_motor_out(detection)
+        self._commander_due = True
+
+    _ROTOR_WATCH_MIN_M = 1.0
+    """Height above the ground reference [m] below which the rotor-loss watch is not
+    acted on."""
+
+    def _fly_motor_out(self, time_us: int, att, alt, sp: Setpoint, dt: float) -> ActuatorOutput:
+        """A cycle of the motor-out law: its motor commands go out (no mixer, no
+        failure detector: its checks assume a vehicle that holds its heading)."""
+        law = self.motor_out
+        assert law is not None
+        law.update(sp, (att.roll_rad, att.pitch_rad, att.yaw_rad), att.rates_frd_rad_s,
+                   alt.altitude_m, alt.climb_rate_m_s, dt)
+        if law.events:
+            for severity, text in law.events:
+                self.commander.note(severity, text)
+            law.events.clear()
+            if law.touched_down:
+                self.commander.disarm_on_ground("Disarmed: motor-out landing")
+            self._commander_due = True
+        mix = law.output
+        assert mix is not None
+        self._last_mix = mix
+        self._last_output = ActuatorOutput(time_us, mix.commands, True, mix)
+        return self._last_output
 
     def guided_base(self) -> Setpoint:
         """The set-point a partial GUIDED target (only an altitude, only an attitude)
@@ -652,6 +730,7 @@ class FlightController:
         self._hold_alt_m = None
         self._hold_yaw_rad = None
         self._failsafe_alt_m = None
+        self.rotor_watch.reset()
         commands = self.mixer.update(0.0, 0.0, 0.0, 0.0, armed=True).commands if armed else (
             (0.0,) * self._n
         )

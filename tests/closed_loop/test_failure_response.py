@@ -1,6 +1,8 @@
 """The flight controller's response to a failure, in closed loop: the real plant and the
 real flight controller in process, a motor fault injected by a scenario event, the
-detector and the commander's response (FD_FAIL_ACT, FD_IMP_DISARM) at their defaults.
+detector and the commander's response (FD_FAIL_ACT, FD_IMP_DISARM) at their defaults,
+with the motor-out law off (MOUT_ENABLED 0: the failure descent of a stack without it;
+`test_motor_out.py` flies the motor-out law).
 
 Each flight is also flown with the response off (the unchanged FC of
 `test_fault_flights.py`) where the comparison is the point.
@@ -17,6 +19,7 @@ import pytest
 
 from firmware_py.commander import FailureAction, Severity
 from firmware_py.failure_detector import FailureKind
+from firmware_py.laws.motor_out import MotorOutParams
 from quadbase.scenario import parse_scenario
 from quadsitl.runner import RunConfig, run_scenario
 
@@ -74,6 +77,7 @@ def _fly(efficiency: float, respond: bool, duration_s: float = 6.0) -> Flown:
     def observe(plant, fc, sample):
         if "t0" not in state:
             state["t0"] = plant.time_s - PERIOD_S  # the scenario's time 0, in plant time
+            fc.motor_out_params = MotorOutParams(enabled=False)
             if not respond:
                 fc.commander.params = dataclasses.replace(
                     fc.commander.params, failure_action=FailureAction.DISABLED,

@@ -193,8 +193,11 @@ def test_quadsitl_fly_motor_failure_in_process_writes_its_run_folder(tmp_path, c
     events = [e["event"] for e in json.loads((out / "metrics.json").read_text())["events"]]
     assert events[1:] == ["fault: injected motor index=0 efficiency=0.5",
                           "fault: injected motor index=0 efficiency=0.0"]
-    alt = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)["true_altitude_m"]
-    assert alt[-1] < 0.05  # it came down after the motor failed
+    series = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    # the half rotor saturates and is named: the motor-out law flies on three rotors and
+    # lands (a stack without it comes down at ~6.4 m/s by 7.6 s)
+    assert series["true_altitude_m"][-1] < 0.05
+    assert series["true_climb_m_s"].min() > -3.0
 
 
 def test_the_driver_hands_fault_events_to_its_sink_and_logs_refusals_and_no_sink():
