@@ -22,6 +22,7 @@ loiter      ``LoiterParams``                         ``MPC_VEL_MANUAL``, ``MPC_H
             (``fc.position_flight.loiter_params``)
 geofence    ``GeofenceParams`` (``fc.geofence``)     ArduCopter's ``FENCE_*``
 law         ``LawParams`` (``fc.laws.params``)       ``CTRL_LAW``, ``CTRL_BLEND``
+motor_out   ``MotorOutParams`` (``fc.motor_out_params``) ``MOUT_*``
 lqr, ...    each law's params (``fc.laws.law_params``) ``LQR_*``, ``LQG_*``, ``LMPC_*``,
                                                      ``SMC_*`` (:data:`~firmware_py.laws.
                                                      registry.LAW_PARAMS`)
@@ -100,6 +101,7 @@ from .estimation import AttitudeFilter, AttitudeFilterParams
 from .failure_detector import FailureDetectorParams
 from .geofence import GeofenceParams
 from .laws import LawKind
+from .laws.motor_out import MotorOutParams
 from .laws.registry import LAW_PARAMS
 from .laws.selector import LawParams
 from .loop import LoopParams
@@ -574,6 +576,7 @@ _BLOCKS = (
     _Block("loiter", LoiterParams, "MPC"),
     _Block("geofence", GeofenceParams, "FENCE", ardupilot_primary=True),
     _Block("law", LawParams, "CTRL"),
+    _Block("motor_out", MotorOutParams, "MOUT"),
     *(_Block(key, cls, prefix) for key, cls, prefix in LAW_PARAMS.values()),
 )
 _BLOCK_BY_KEY = {b.key: b for b in _BLOCKS}
@@ -1224,6 +1227,7 @@ PART_PATHS: dict[str, str] = {
     "position": "position_flight.params",  # to the position controller and go-to generator
     "loiter": "position_flight.loiter_params",  # to the stick shaper of LOITER/POSHOLD
     "geofence": "geofence.params",  # Geofence.params: read at every check
+    "motor_out": "motor_out_params",  # read when a rotor is named dead
 }
 """Block -> where in the flight controller its running value lives (dotted attribute
 path): read by :meth:`ParamTable.from_flight_controller`, set by

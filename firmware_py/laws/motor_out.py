@@ -50,7 +50,6 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy.optimize import minimize
 
 from firmware_py.commander_types import Severity
 from firmware_py.config import VehicleConfig
@@ -181,6 +180,8 @@ def capability(vehicle: VehicleConfig, failed_motor: int, spin_rate_rad_s: float
     LawDesignError
         Not a four-rotor vehicle, a motor index out of range, or no equilibrium.
     """
+    from scipy.optimize import minimize  # here: only when a rotor is named dead
+
     n = len(vehicle.rotors)
     if n != 4 or not 0 <= failed_motor < n:
         raise LawDesignError(f"motor-out flight needs a quad and a motor 1-4, got motor "
