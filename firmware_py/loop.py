@@ -664,12 +664,15 @@ class FlightController:
         if self.rotor_watch.params is not self.motor_out_params:  # MOUT_LOSS_* changed
             self.rotor_watch = RotorLossWatch(self.vehicle, self.motor_out_params)
         lost = self.rotor_watch.observe(att.rates_frd_rad_s, mix.thrust_n, dt)
-        status = self.status
+        status, det = self.status, self.detector
         if (lost is None or status is None
-                or alt.altitude_m - status.ground_altitude_m < self._ROTOR_WATCH_MIN_M):
+                or alt.altitude_m - status.ground_altitude_m < self._ROTOR_WATCH_MIN_M
+                or det.status.first(FailureKind.MOTOR_FAILURE) is not None):
             return
         detection = Detection(FailureKind.MOTOR_FAILURE, time_us, time_us, lost,
                               "torque lost")
+        det.status = DetectorStatus((*det.status.detections, detection))  # fc.failures
+        self._reported = len(det.status.detections)
         self.commander.report_failure(detection)
         self._engage_motor_out(detection)
         self._commander_due = True
