@@ -44,7 +44,13 @@ def test_one_case_gives_a_row_with_every_column_and_its_figure(tmp_path, capsys)
     assert "table and figures in" in capsys.readouterr().out
 
 
-def test_a_vehicle_that_falls_out_of_the_sky_is_not_stable():
+def test_a_vehicle_that_falls_out_of_the_sky_is_not_stable(monkeypatch):
+    import firmware_py.loop
+    from firmware_py.laws.motor_out import MotorOutParams
+
+    # without the motor-out law (MOUT_ENABLED 0) the vehicle falls once motor 1 is dead
+    monkeypatch.setattr(firmware_py.loop, "MotorOutParams",
+                        lambda: MotorOutParams(enabled=False))
     case = study.Case("motor-out", "motor-failure", "altitude")  # motor 1 dead at 6 s
     row = study.fly((case, "pid", 1))["row"]
     assert row["stable"] == "no"
