@@ -155,8 +155,12 @@ def test_ctrl_law_through_the_parameter_table_switches_a_hovering_vehicle():
 def test_ctrl_law_refused_by_the_flight_controller_reads_back_the_law_in_force():
     flight = hovering(3.0)
     fc = flight.fc
+
+    def fails(vehicle, params):
+        raise LawDesignError("no stabilising Riccati solution for this vehicle")
+    fc.laws.factories[LawKind.MPC] = fails
     table = ParamTable.from_flight_controller(fc)
     assert table.set("CTRL_LAW", int(LawKind.MPC), armed=True)[0]  # in range
     table.apply_to(fc)
-    assert table.refused and "not available" in table.refused[0]
+    assert table.refused and "Riccati" in table.refused[0]
     assert table.get("CTRL_LAW") == 0 and fc.laws.kind is LawKind.PID
