@@ -125,6 +125,8 @@ _ACCEPT_ROTOR_TOL = 0.05
 _OSQP_SETTINGS = dict(warm_starting=True, polishing=False, adaptive_rho=True,
                       adaptive_rho_interval=25, check_termination=5, eps_abs=1e-3,
                       eps_rel=1e-3)
+_MIN_TRIM = 0.1
+"""Smallest trim relative thrust a rotor's efficiency is estimated at [-]."""
 _GROUND_M = 0.05
 """Altitude estimate [m] at or below which a predicted descent is the ground's business
 (its reaction is no disturbance to learn)."""
@@ -162,6 +164,16 @@ class MpcParams:
     deadline_s: float = _param(0.003, "s", "solver time limit (OSQP time_limit)",
                                lo=1e-4, hi=0.1)
     dist_tc_s: float = _param(1.0, "s", "disturbance estimate time constant", lo=0.02, hi=10.0)
+    weak_ratio: float = _param(0.8, "1", "a rotor whose estimated efficiency is below this "
+                               "share of the best rotor's is weak (its limit learned)",
+                               lo=0.0, hi=1.0)
+    yaw_keep: float = _param(0.05, "1", "yaw input (share of the full range) the capped "
+                             "collective leaves free around the yaw trim", lo=0.0, hi=1.0)
+    cap_floor: float = _param(0.9, "1", "lowest cap on the collective, in trim collectives",
+                              lo=0.0, hi=1.0)
+    cap_sink_m_s: float = _param(1.5, "m/s", "descent rate beyond which the collective is "
+                                 "not capped for a weak rotor (yaw yields again)",
+                                 lo=0.0, hi=20.0)
 
     def __post_init__(self) -> None:
         check_ranges(self, whole=("horizon", "max_iter"))
@@ -287,6 +299,8 @@ class _MpcQp:
         self._rotor_rows = d.rotor_rows
         self._rotor_pinv = np.linalg.pinv(d.rotor_rows)
         self._rotor_lo, self._rotor_hi = d.rotor_lo, d.rotor_hi
+        self._hi: float | np.ndarray = d.rotor_hi  # the last solve's upper bounds
+        self._rotor_slice = slice(self.n_eq, self.n_eq + self.n * d.rotor_rows.shape[0])
         self._last: np.ndarray | None = None
         self.iterations = 0
         self.status = "not solved"
@@ -371,8 +385,11 @@ class _MpcQp:
         """Forget the last solution (the next solve is not warm-started from it)."""
         self._last = None
 
-    def solve(self, theta: np.ndarray, u1_fixed: float | None):
-        """Solve for ``theta`` (see the module's layout); U1 fixed if given.
+    def solve(self, theta: np.ndarray, u1_fixed: float | None,
+              rotor_hi: np.ndarray | None = None, u1_max: float | None = None):
+        """Solve for ``theta`` (see the module's layout); U1 fixed if given, else at
+        most ``u1_max``; every rotor's relative thrust at most ``rotor_hi`` (per rotor;
+        None: the design's full thrust).
 
         Returns
         -------
@@ -389,6 +406,11 @@ class _MpcQp:
         if u1_fixed is not None:
             lo[self.thr_rows] = u1_fixed
             hi[self.thr_rows] = u1_fixed
+        elif u1_max is not None:
+            hi[self.thr_rows] = u1_max
+        self._hi = self._rotor_hi if rotor_hi is None else rotor_hi
+        if rotor_hi is not None:
+            hi[self._rotor_slice] = np.tile(rotor_hi, self.n)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(eq))):
             self.status = "non-finite problem data"
             self.iterations = 0
@@ -423,12 +445,12 @@ class _MpcQp:
             return None
         u = z[self.ux:self.us].reshape(self.n, _NU)
         rel = u @ self._rotor_rows.T  # (N, rotors) relative thrusts
-        lo, hi = self._rotor_lo, self._rotor_hi
-        if rel.min() < lo - _ACCEPT_ROTOR_TOL or rel.max() > hi + _ACCEPT_ROTOR_TOL:
+        lo, hi = self._rotor_lo, self._hi
+        if rel.min() < lo - _ACCEPT_ROTOR_TOL or np.any(rel > hi + _ACCEPT_ROTOR_TOL):
             self._last = None
             self.status = "solution outside the rotor limits"
             return None
-        if rel.min() < lo or rel.max() > hi:  # within the solver's tolerance: project
+        if rel.min() < lo or np.any(rel > hi):  # within the solver's tolerance: project
             u = np.clip(rel, lo, hi) @ self._rotor_pinv.T
         self._last = z
         return z[:self.ux].reshape(self.n + 1, _NX), u
@@ -506,6 +528,7 @@ class MpcLaw:
         b_eff = effectiveness_matrix(vehicle)
         rows = np.linalg.pinv(b_eff) / vehicle.max_thrust_per_rotor_n * np.array(sc)
         self._u1_range = (lo, hi)  # the mean relative thrust is the normalised U1
+        self._rows = tuple(tuple(float(v) for v in row) for row in rows)
         terminal = tuple(self._lqr_channel(i, self._step_s)[1] for i in range(4))
         models = tuple(_channel_model(self._step_s, self._tau, b) for b in self._b)
         self._qp = _MpcQp(_Design(
@@ -549,6 +572,7 @@ class MpcLaw:
         self._alt_target: float | None = None
         self._yaw_target: float | None = None
         self._last_out = (self.vehicle.hover_thrust_n, 0.0, 0.0, 0.0)
+        self._u1_cap: float | None = None
         self._qp.reset()
 
     def seed(self, u) -> None:
@@ -600,10 +624,13 @@ class MpcLaw:
         self._since_solve_s += dt_s
         if self._since_solve_s >= self._step_s - 0.5 * dt_s:
             u1_fixed = None if thr is None else _clamp(thr, *self._u1_range)
-            self._solve(state, c, refs, u_ss, u1_fixed)
+            rotor_hi = self._weak_rotor_limits(u_ss, rate[0]) if thr is None else None
+            self._solve(state, c, refs, u_ss, u1_fixed, rotor_hi)
         elif self._plan_u is not None:
             self._advance_nominal(self._plan_u[k_prev])
         un = self._inner(state, refs, u_ss)
+        if self._u1_cap is not None and thr is None and un[0] > self._u1_cap:
+            un[0] = self._u1_cap
         sc = self._scale
         out = (sc[0] * (un[0] if thr is None else thr), sc[1] * un[1], sc[2] * un[2],
                sc[3] * un[3])
@@ -674,7 +701,7 @@ class MpcLaw:
                 res = 0.0  # resting on the ground: its reaction is no disturbance
             d_old = self._dist[i]
             d = self._bound(i, d_old + gain * res)
-            if flags is not None:
+            if flags is not None and i == 0:
                 upper, lower = flags[i]
                 if (upper and d < d_old) or (lower and d > d_old):
                     d = d_old  # that would demand more of what the mixer cut
@@ -692,13 +719,50 @@ class MpcLaw:
             return 0
         return min(int(self._since_solve_s / self._step_s + 1e-9), self.params.horizon - 1)
 
-    def _solve(self, state, c, refs, u_ss, u1_fixed) -> None:
+    def _weak_rotor_limits(self, u_ss, climb_rate_m_s: float) -> np.ndarray | None:
+        """Every rotor's upper bound in the QP [relative thrust] when one is weak (None:
+        none is), and :attr:`_u1_cap`, the collective the weak rotor leaves yaw at.
+
+        The disturbance estimates, mapped onto the rotors, are each rotor's thrust
+        deficit ``delta`` at the input it was given, ``r``: its efficiency is
+        ``e = 1 + delta / r``. The model adds ``delta`` to whatever it commands, so a
+        rotor that can give ``e`` at full command is, in the model, at its limit at
+        ``e - delta``. The mixer keeps the collective over yaw: a collective beyond what
+        the weak rotor carries is paid for in yaw and spins the vehicle up, so U1 is
+        capped where every rotor still gives the torques the trim needs with
+        ``yaw_keep`` of yaw around it (heading kept, altitude yielded), unless the
+        vehicle descends faster than ``cap_sink_m_s`` (then altitude comes first).
+        """
+        self._u1_cap = None
+        if self._prev is None:
+            return None
+        lo, full = self._rotor_lo, 1.0 - _ROTOR_MARGIN
+        dn = [self._dist[i] / self._b[i] for i in range(4)]
+        his, effs = [], []
+        for row in self._rows:
+            r_op = max(sum(row[j] * u_ss[j] for j in range(4)), _MIN_TRIM)
+            delta = min(sum(row[j] * dn[j] for j in range(4)), 0.0)
+            effs.append(1.0 + delta / r_op)
+            his.append(_clamp(full + delta * (1.0 - r_op) / r_op, lo + 0.1, full))
+        p = self.params
+        if min(effs) >= p.weak_ratio * max(effs):
+            return None
+        if climb_rate_m_s > -p.cap_sink_m_s:
+            cap = math.inf
+            for row, hi in zip(self._rows, his):
+                fit = (hi - row[1] * u_ss[1] - row[2] * u_ss[2] - row[3] * u_ss[3]
+                       - abs(row[3]) * p.yaw_keep) / row[0]
+                cap = min(cap, fit)
+            self._u1_cap = max(cap, p.cap_floor * u_ss[0])
+        return np.array(his)
+
+    def _solve(self, state, c, refs, u_ss, u1_fixed, rotor_hi=None) -> None:
         """One QP; on success the plan starts at ``state``, else the LQR fallback flies."""
         s_ref, slope, v_ref = refs
         theta = np.array(state + list(c) + s_ref + slope + v_ref + u_ss)
         self.solves += 1
         self._since_solve_s = 0.0
-        out = self._qp.solve(theta, u1_fixed)
+        out = self._qp.solve(theta, u1_fixed, rotor_hi, self._u1_cap)
         self.iterations = self._qp.iterations
         if out is None:
             self.fallbacks += 1

@@ -13,7 +13,14 @@ import math
 
 import numpy as np
 import pytest
+from helpers.motor_out import (
+    CONTROLLED_DESCENT_M_S,
+    max_airborne_descent_m_s,
+    max_tilt_deg,
+    motor_at_half,
+)
 
+from firmware_py.failure_detector import FailureKind
 from firmware_py.laws.mpc import MpcLaw, MpcParams
 from firmware_py.mixer import NO_SATURATION
 from quadbase.metrics import run_metrics
@@ -126,3 +133,32 @@ def test_a_seeded_mpc_takes_over_from_the_pid_in_hover_without_a_bump():
     assert np.max(np.abs(c["true_altitude_m"][after] - 2.0)) < 0.1
     assert np.max(np.abs(c["true_roll_deg"][after])) < 1.0
     assert state["law"].fallbacks == 0
+
+
+def _mpc(vehicle) -> MpcLaw:
+    return MpcLaw(vehicle, PARAMS)
+
+
+@pytest.mark.parametrize("airframe", [
+    "report", "quad250",
+    pytest.param("iris", marks=pytest.mark.xfail(
+        strict=True, reason="the iris's weak rotor gives 0.96 of its hover share: capped "
+        "for heading it sinks past the cap's limit, and uncapped the mixer spends yaw "
+        "until the vehicle spins up and hits (the SMC also loses yaw control there)")),
+])
+def test_mpc_flies_on_with_a_motor_at_half_thrust(airframe):
+    """A rotor at 50 % gives at most its hover share (report) or less (iris): an X quad
+    with a bounded yaw rate cannot hold heading and altitude. The MPC learns the weak
+    rotor from its disturbance estimates and caps the collective where yaw stays
+    controllable: heading kept, altitude yielded at a controlled descent, never the
+    spin-up the mixer's collective-over-yaw priority gives a law that keeps climbing."""
+    r, kinds = motor_at_half(airframe, "mpc", _mpc)
+    c = r.columns
+    assert np.all(np.isfinite(np.array([c[f"esc_{i}"] for i in range(4)])))
+    assert FailureKind.LOSS_OF_CONTROL not in kinds
+    assert FailureKind.IMPACT not in kinds
+    assert max_tilt_deg(r) < 60.0
+    assert max_airborne_descent_m_s(r) < CONTROLLED_DESCENT_M_S
+    assert np.max(np.abs(c["true_yaw_deg"])) < 90.0  # the heading is held, not given up
+    if airframe == "quad250":  # thrust to spare: the altitude is held
+        assert np.max(np.abs(c["true_altitude_m"] - 10.0)) < 0.5

@@ -11,12 +11,18 @@ from functools import cache
 
 import numpy as np
 import pytest
+from helpers.motor_out import (
+    CONTROLLED_DESCENT_M_S,
+    MOTOR_50_AIRFRAMES,
+    max_airborne_descent_m_s,
+    max_tilt_deg,
+    motor_at_half,
+)
 
 from firmware_py.failure_detector import FailureKind
 from firmware_py.laws.smc import SmcLaw, SmcParams
 from quadbase.control_metrics import HighFrequency, motor_high_frequency
 from quadbase.metrics import channel_metrics
-from quadbase.scenario import load_scenario
 from quadsitl.runner import RunConfig, RunResult, run_scenario
 from simulator.environment import WindParams
 from simulator.sensor_suite import SensorSuite
@@ -172,28 +178,7 @@ def test_a_seeded_smc_takes_over_from_the_pid_in_hover_without_a_bump():
     assert np.max(np.abs(c["true_roll_deg"][after])) < 1.0
 
 
-MOTOR_50 = ("report", "quad250", "iris")
-
-
-@cache
-def _motor_at_half(airframe: str) -> tuple[RunResult, frozenset]:
-    """The motor-failure scenario's hover at 10 m with motor 1 at 50 % from 3 s (its
-    complete failure at 6 s left out), flown by the registered law; the failure
-    detector's detections."""
-    scenario = load_scenario("motor-failure")
-    scenario = replace(scenario, events=scenario.events[:2])
-    assert [e.action for e in scenario.events] == ["arm", "fault"]
-    kinds: set = set()
-
-    def observe(plant, fc, sample) -> None:
-        kinds.update(d.kind for d in fc.failures.detections)
-
-    r = run_scenario(scenario, RunConfig(airframe=airframe, controller="smc"),
-                     observe=observe)
-    return r, frozenset(kinds)
-
-
-@pytest.mark.parametrize("airframe", MOTOR_50)
+@pytest.mark.parametrize("airframe", MOTOR_50_AIRFRAMES)
 def test_smc_flies_on_with_a_motor_at_half_thrust(airframe):
     """At 50 % the weak rotor's maximum is 1.0 (report), 2.0 (quad250) and 0.96 (iris)
     times its hover share. With the yaw rate bounded, the four rotors of an X quad must
@@ -202,14 +187,12 @@ def test_smc_flies_on_with_a_motor_at_half_thrust(airframe):
     of letting the mixer trade yaw for collective until the vehicle spins up. The iris
     still has to trade some yaw for thrust to keep the descent slower than the impact
     rate, so it spins up past the detector's yaw-rate limit; it must not flip or hit."""
-    r, kinds = _motor_at_half(airframe)
+    r, kinds = motor_at_half(airframe, "smc")
     c = r.columns
     assert np.all(np.isfinite(np.array([c[f"esc_{i}"] for i in range(4)])))
-    tilt = max(np.max(np.abs(c["true_roll_deg"])), np.max(np.abs(c["true_pitch_deg"])))
-    assert tilt < 60.0
+    assert max_tilt_deg(r) < 60.0
     assert FailureKind.IMPACT not in kinds
-    flying = c["true_altitude_m"] > 0.05
-    assert np.max(-c["true_climb_m_s"][flying]) < 2.0  # never faster than an impact
+    assert max_airborne_descent_m_s(r) < CONTROLLED_DESCENT_M_S  # never an impact's
     if airframe != "iris":
         assert FailureKind.LOSS_OF_CONTROL not in kinds
         yaw = np.abs(c["true_yaw_deg"])  # the heading is kept (and back after the fault)
