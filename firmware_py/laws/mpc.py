@@ -57,9 +57,26 @@ was delivered after desaturation), is compared with the rate measured now, and t
 difference moves the estimate with the time constant ``dist_tc_s``. The QP's target
 input cancels it, so a mass or thrust error leaves no steady-state offset. Because the
 prediction uses the delivered input, saturation does not wind the estimate up; on top of
-that, a channel the flight controller's mixer flags (``limits``) does not move its
-estimate in the direction that would demand more of what was cut, and the estimate is
-bounded by the channel's full range.
+that, the collective's estimate does not move in the direction that would demand more
+of a collective the flight controller's mixer flags (``limits``) as cut, and every
+estimate is bounded by the channel's full range. The torque estimates are not held
+while the mixer cuts: a weak rotor shows as torque disturbances the mixer's cuts would
+otherwise keep the law from learning.
+
+A weak rotor
+------------
+The four disturbance estimates, mapped onto the rotors through the allocation, are each
+rotor's thrust deficit at its trim: a rotor whose efficiency (delivered over commanded
+thrust) falls below ``weak_ratio`` of the best one's is weak. The QP's upper bound on
+each rotor then becomes the command at which the model (which adds the deficit to
+whatever it commands) gives what the rotor really can, and the collective is capped
+where every rotor still gives the trim torques with ``yaw_keep`` of yaw to spare. The
+mixer keeps the collective over yaw, so without the cap a rotor at its limit turns every
+demand for more collective into lost yaw torque and the vehicle spins up; with a
+bounded yaw rate the four rotors of an X quadrotor give equal thrust, so a rotor that
+cannot give its hover share makes the vehicle yield altitude instead (heading kept),
+unless it descends faster than ``cap_sink_m_s`` (altitude first again) or the cap falls
+below ``cap_floor`` of the trim collective.
 
 Deadline and fallback
 ---------------------
