@@ -12,6 +12,8 @@ generated from the result (:meth:`firmware_py.params.ParamTable.from_flight_cont
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 from .commander import CommanderParams
 from .config import VehicleConfig
@@ -35,6 +37,7 @@ def build_flight_controller(
     loop: LoopParams | None = None,
     detector: FailureDetectorParams | None = None,
     law: str | LawKind = LawKind.PID,
+    law_settings: Mapping[LawKind, Any] | None = None,
 ) -> FlightController:
     """A flight controller for ``vehicle``, configured as a user configures a real one.
 
@@ -53,6 +56,8 @@ def build_flight_controller(
         The other blocks' parameters (default: their defaults).
     law : str or LawKind
         The control law that flies ("pid" with ``gains``, "lqr", "lqg", "mpc", "smc").
+    law_settings : mapping LawKind -> that law's params dataclass, optional
+        Parameters of the laws other than their defaults (e.g. ``LMPC_DEADLINE``).
 
     Returns
     -------
@@ -70,4 +75,5 @@ def build_flight_controller(
     estimator = EstimatorParams(attitude=AttitudeFilterParams(
         mag_declination_rad=declination_rad))
     return FlightController(vehicle, gains, intake=intake, estimator=estimator,
-                            commander=commander, loop=loop, detector=detector, law=law)
+                            commander=commander, loop=loop, detector=detector, law=law,
+                            law_settings=law_settings)

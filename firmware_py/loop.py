@@ -26,7 +26,9 @@ and the mixer gives up yaw first when the motors saturate).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from quadbase.mission_items import MISSION_TYPE_FENCE
 
@@ -156,6 +158,8 @@ class FlightController:
         the PID uses ``gains``; see :mod:`firmware_py.laws.selector`.
     law_params : LawParams, optional
         ``CTRL_*`` (``law`` given overrides its ``law``).
+    law_settings : mapping LawKind -> params dataclass, optional
+        Each law's parameters where not its defaults (``LQR_*``, ``LMPC_*``, ...).
 
     Attributes
     ----------
@@ -186,6 +190,7 @@ class FlightController:
         detector: FailureDetectorParams | None = None,
         law: str | LawKind = LawKind.PID,
         law_params: LawParams | None = None,
+        law_settings: Mapping[LawKind, Any] | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.intake = SensorIntake(intake)
@@ -198,7 +203,8 @@ class FlightController:
             self.estimator.params.attitude.mag_declination_rad,
             1.0 / self.intake.params.dt_nominal_s),
                                 self.commander.announce,
-                                LawParams(kind, (law_params or LawParams()).blend_s))
+                                LawParams(kind, (law_params or LawParams()).blend_s),
+                                law_settings)
         """The law that flies (``laws.law``; the PID controller is ``controller``)."""
         self.mixer = Mixer(vehicle)
         self.detector = FailureDetector(

@@ -34,7 +34,8 @@ import numpy as np
 from firmware_py.build import build_flight_controller
 from firmware_py.flight_log import FlightLog
 from firmware_py.intake import gps_sample_from_hil_gps
-from firmware_py.laws import LAW_NAMES
+from firmware_py.laws import LAW_NAMES, LawKind
+from firmware_py.laws.mpc import MpcParams
 from firmware_py.loop import FlightController
 from firmware_py.scenario_driver import Phase, ProcedureParams, ScenarioDriver, mode_from_name
 from quadbase.fault_wire import Unsupported, fault_command, fault_command_faults
@@ -58,6 +59,13 @@ TRUTH_SOURCES = ("exact", "hil")
 _F32_13 = struct.Struct("<13f")  # HIL_SENSOR's float fields, xacc .. temperature
 _F32_4 = struct.Struct("<4f")
 _F32_3 = struct.Struct("<3f")
+
+
+IN_PROCESS_LAW_SETTINGS = {LawKind.MPC: MpcParams(deadline_s=0.1)}
+"""Law parameters of an in-process flight: the loop waits for the controller (it is not
+real time), so the MPC's solves are bounded by their iteration cap alone (LMPC_MAX_ITER,
+about 1 ms) and not also by the wall clock (LMPC_DEADLINE, 3 ms in the flight-controller
+process): a run is the same on a loaded machine as on a quiet one."""
 
 
 @dataclass(frozen=True)
@@ -363,7 +371,7 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
     fc = build_flight_controller(vehicle_config_for(airframe, **cfg.vehicle_overrides),
                                  cfg.gains,
                                  mag_declination_deg=plant.sensors.config.mag.declination_deg,
-                                 law=cfg.controller)
+                                 law=cfg.controller, law_settings=IN_PROCESS_LAW_SETTINGS)
     loop = LockstepLoop(plant, fc, cfg)
     if built is not None:
         built(plant, fc)
