@@ -536,6 +536,8 @@ class RotorLossWatch:
         self._min_n = p.loss_min_n
         self._enabled = n == 4
         self._min_lever_m = min(math.hypot(*lv) for lv in self._lever)
+        self._lever_flat = tuple(c for lv in self._lever for c in lv) if n == 4 else ()
+        self._floor2 = (self._ratio * self._min_lever_m * self._min_n) ** 2
         self._lag_dt_s = -1.0
         self._lag_k = 1.0
         self.reset()
@@ -550,29 +552,37 @@ class RotorLossWatch:
     def observe(self, rates_frd_rad_s, thrusts_n, dt_s: float) -> int | None:
         """One cycle: the body rates now [rad/s] and the thrusts [N] the motors were just
         commanded to. Returns the lost rotor's index once confirmed (every cycle after),
-        else None."""
+        else None. (Unrolled for the four rotors it watches: it runs every cycle.)"""
         wx, wy, wz = rates_frd_rad_s
-        prev, self._prev_rates = self._prev_rates, (wx, wy, wz)
-        f = self._thrust
+        prev, self._prev_rates = self._prev_rates, rates_frd_rad_s
         if prev is None or dt_s <= 0.0 or not self._enabled:
             self._lag(thrusts_n, dt_s)
             return None
         ixx, iyy, izz = self._inertia
         # residual torque: I dw/dt + w x I w - tau(thrust) (roll, pitch)
-        (l0x, l0y), (l1x, l1y), (l2x, l2y), (l3x, l3y) = self._lever
+        l0x, l0y, l1x, l1y, l2x, l2y, l3x, l3y = self._lever_flat
+        f = self._thrust
         f0, f1, f2, f3 = f
         rx = (ixx * (wx - prev[0]) / dt_s + (izz - iyy) * wy * wz
               - l0x * f0 - l1x * f1 - l2x * f2 - l3x * f3)
         ry = (iyy * (wy - prev[1]) / dt_s + (ixx - izz) * wx * wz
               - l0y * f0 - l1y * f1 - l2y * f2 - l3y * f3)
         # quick reject: below the smallest watched rotor's loss torque times the ratio
-        floor = self._ratio * self._min_lever_m * self._min_n
-        found = None if rx * rx + ry * ry < floor * floor else self._match(rx, ry)
-        self._lag(thrusts_n, dt_s)
+        found = None if rx * rx + ry * ry < self._floor2 else self._match(rx, ry)
+        if dt_s != self._lag_dt_s:
+            self._lag(thrusts_n, dt_s)
+        else:  # the thrust lag, inlined
+            k = self._lag_k
+            t0, t1, t2, t3 = thrusts_n
+            f[0] = f0 + (t0 - f0) * k
+            f[1] = f1 + (t1 - f1) * k
+            f[2] = f2 + (t2 - f2) * k
+            f[3] = f3 + (t3 - f3) * k
+        if found is None and self._suspect < 0:
+            return None
         if found is None or found != self._suspect:
-            if self._suspect >= 0 or found is not None:
-                self._suspect = -1 if found is None else found
-                self._since_s = 0.0
+            self._suspect = -1 if found is None else found
+            self._since_s = 0.0
             return None
         self._since_s += dt_s
         return found if self._since_s >= self._confirm_s else None
