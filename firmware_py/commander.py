@@ -581,11 +581,6 @@ class Commander(FailsafesMixin):
     def _clear_takeoff(self) -> None:
         self._takeoff_rel_m = self._takeoff_target_m = None
 
-    def note(self, severity: Severity, text: str) -> None:
-        """A STATUSTEXT from another part of the flight controller (the motor-out law),
-        sent with the next :meth:`update`'s events."""
-        self._emit(severity, text)
-
     def disarm_on_ground(self, text: str) -> None:
         """Disarm now, for a landing another part of the flight controller saw (the
         motor-out law's touchdown: the spin stopped), saying ``text``."""
@@ -597,7 +592,7 @@ class Commander(FailsafesMixin):
 
     def announce(self, severity: Severity, text: str) -> None:
         """A status text from another part of the flight controller (the control-law
-        selector): sent with the next :meth:`update`'s events."""
+        selector, the motor-out law): sent with the next :meth:`update`'s events."""
         self._events.append((severity, text))
 
     def _now_us(self) -> int | None:

@@ -662,7 +662,7 @@ class FlightController:
             self.motor_out = MotorOutLaw(self.vehicle, detection.motor_index, p)
             self.motor_out.ground_altitude_m = status.ground_altitude_m
         except LawDesignError as exc:
-            self.commander.note(Severity.CRITICAL, f"Motor-out flight refused: {exc}")
+            self.commander.announce(Severity.CRITICAL, f"Motor-out flight refused: {exc}")
 
     def _watch_rotors(self, att, alt, mix: MixerOutput, dt: float, time_us: int) -> None:
         """The fast rotor-loss watch (`laws.motor_out.RotorLossWatch`), in the air only
@@ -696,7 +696,7 @@ class FlightController:
                    alt.altitude_m, alt.climb_rate_m_s, dt)
         if law.events:
             for severity, text in law.events:
-                self.commander.note(severity, text)
+                self.commander.announce(severity, text)
             law.events.clear()
             if law.touched_down:
                 self.commander.disarm_on_ground("Disarmed: motor-out landing")

@@ -543,11 +543,15 @@ class RotorLossWatch:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the history (on the ground, after a disarm)."""
+        """Forget the history (on the ground, after a disarm; called every idle cycle,
+        so a watch at rest returns at once)."""
+        if getattr(self, "_clean", False):
+            return
         self._thrust = [0.0] * self._n
         self._prev_rates: tuple[float, float, float] | None = None
         self._suspect = -1
         self._since_s = 0.0
+        self._clean = True
 
     def observe(self, rates_frd_rad_s, thrusts_n, dt_s: float) -> int | None:
         """One cycle: the body rates now [rad/s] and the thrusts [N] the motors were just
@@ -555,6 +559,7 @@ class RotorLossWatch:
         else None. (Unrolled for the four rotors it watches: it runs every cycle.)"""
         wx, wy, wz = rates_frd_rad_s
         prev, self._prev_rates = self._prev_rates, rates_frd_rad_s
+        self._clean = False
         if prev is None or dt_s <= 0.0 or not self._enabled:
             self._lag(thrusts_n, dt_s)
             return None
