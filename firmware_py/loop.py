@@ -60,7 +60,7 @@ from .health import VehicleHealth, vehicle_health
 from .home import Home, HomeKeeper
 from .intake import IntakeParams, SensorIntake
 from .laws import LAW_NAMES, LawDesignError, LawKind
-from .laws.motor_out import MotorOutLaw, MotorOutParams, RotorLossWatch
+from .laws.motor_out import MotorOutLaw, MotorOutParams, RotorLossWatch, design_for
 from .laws.registry import law_factories
 from .laws.selector import LawParams, LawSelector
 from .messages import AltitudeEstimate, AttitudeEstimate, GpsSample
@@ -663,6 +663,18 @@ class FlightController:
             self.motor_out.ground_altitude_m = status.ground_altitude_m
         except LawDesignError as exc:
             self.commander.announce(Severity.CRITICAL, f"Motor-out flight refused: {exc}")
+
+    def prepare_motor_out(self) -> None:
+        """Design the motor-out law for every rotor now (the flight-controller process
+        calls it before it flies: a real-time loop must not wait for the solver when a
+        rotor dies). A rotor it cannot design for is refused when it is named."""
+        if not self.motor_out_params.enabled or len(self.vehicle.rotors) != 4:
+            return
+        for i in range(len(self.vehicle.rotors)):
+            try:
+                design_for(self.vehicle, i, self.motor_out_params)
+            except LawDesignError:
+                pass
 
     def _watch_rotors(self, att, alt, mix: MixerOutput, dt: float, time_us: int) -> None:
         """The fast rotor-loss watch (`laws.motor_out.RotorLossWatch`), in the air only

@@ -46,6 +46,7 @@ commander's landing detection disarms. The law says what it does in :attr:`event
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields
 
@@ -206,19 +207,26 @@ def capability(vehicle: VehicleConfig, failed_motor: int, spin_rate_rad_s: float
     cons = [{"type": "eq", "fun": torque_balance}]
     bounds = [(-40.0, 40.0), (-40.0, 40.0)] + [(0.0, fmax)] * 3
     z0 = np.array([0.0, 0.0] + [weight / 3.0] * 3)
-    hover = minimize(lambda z: float(np.sum((z[2:] / fmax) ** 2)), z0, method="SLSQP",
-                     bounds=bounds, constraints=cons + [
-                         {"type": "eq", "fun": lambda z: np.sum(z[2:]) * tilt_cos(z) - weight}],
-                     options={"maxiter": 300, "ftol": 1e-12})
-    hovers = bool(hover.success) and float(np.max(np.abs(torque_balance(hover.x)))) < 1e-6
-    sol = hover
-    if not hovers:
-        sol = minimize(lambda z: -float(np.sum(z[2:]) * tilt_cos(z)) / weight, z0,
-                       method="SLSQP", bounds=bounds, constraints=cons,
-                       options={"maxiter": 300, "ftol": 1e-12})
-        if not sol.success or float(np.max(np.abs(torque_balance(sol.x)))) > 1e-6:
-            raise LawDesignError(f"motor-out flight: no spinning equilibrium with motor "
-                                 f"{failed_motor + 1} out ({sol.message})")
+    # The largest vertical thrust first (a few iterations): where it is below the
+    # weight the vehicle cannot hover, and the hover problem (infeasible) is not tried,
+    # which would run SLSQP to its iteration cap (about a second).
+    sol = minimize(lambda z: -float(np.sum(z[2:]) * tilt_cos(z)) / weight, z0,
+                   method="SLSQP", bounds=bounds, constraints=cons,
+                   options={"maxiter": 300, "ftol": 1e-12})
+    if not sol.success or float(np.max(np.abs(torque_balance(sol.x)))) > 1e-6:
+        raise LawDesignError(f"motor-out flight: no spinning equilibrium with motor "
+                             f"{failed_motor + 1} out ({sol.message})")
+    hovers = float(np.sum(sol.x[2:])) * tilt_cos(sol.x) >= weight
+    if hovers:
+        hover = minimize(lambda z: float(np.sum((z[2:] / fmax) ** 2)), z0, method="SLSQP",
+                         bounds=bounds, constraints=cons + [
+                             {"type": "eq",
+                              "fun": lambda z: np.sum(z[2:]) * tilt_cos(z) - weight}],
+                         options={"maxiter": 300, "ftol": 1e-12})
+        hovers = bool(hover.success) and float(
+            np.max(np.abs(torque_balance(hover.x)))) < 1e-6
+        if hovers:
+            sol = hover
     z = sol.x
     thrusts = [0.0] * n
     for j, i in enumerate(active):
@@ -226,6 +234,27 @@ def capability(vehicle: VehicleConfig, failed_motor: int, spin_rate_rad_s: float
     c = tilt_cos(z)
     return Capability(failed_motor, r, (float(z[0]), float(z[1]), r), tuple(thrusts),
                       math.acos(min(1.0, c)), float(np.sum(z[2:])) * c, weight, hovers)
+
+
+@functools.lru_cache(maxsize=32)
+def design_for(vehicle: VehicleConfig, failed_motor: int,
+               params: MotorOutParams) -> Capability:
+    """The equilibrium the law flies about with ``failed_motor`` dead: at
+    ``spin_rate_rad_s``, or at ``weak_spin_rad_s`` where three rotors cannot carry the
+    vehicle. Kept per (vehicle, rotor, parameters): a real-time flight controller
+    computes every rotor's before it flies (:meth:`FlightController.prepare_motor_out`),
+    so naming a dead rotor costs no solver time (about 20 ms per rotor, and half a
+    second for scipy's optimiser the first time).
+
+    Raises
+    ------
+    LawDesignError
+        As :func:`capability`.
+    """
+    cap = capability(vehicle, failed_motor, params.spin_rate_rad_s, params.headroom)
+    if not cap.hovers:
+        cap = capability(vehicle, failed_motor, params.weak_spin_rad_s, params.headroom)
+    return cap
 
 
 class MotorOutLaw:
@@ -263,10 +292,7 @@ class MotorOutLaw:
         p = self.params = params if params is not None else MotorOutParams()
         self.vehicle = vehicle
         self.failed_motor = failed_motor
-        cap = capability(vehicle, failed_motor, p.spin_rate_rad_s, p.headroom)
-        if not cap.hovers:
-            cap = capability(vehicle, failed_motor, p.weak_spin_rad_s, p.headroom)
-        self.design = cap
+        cap = self.design = design_for(vehicle, failed_motor, p)
         self._spin_design = abs(cap.spin_rate_rad_s)
         self._active = [i for i in range(4) if i != failed_motor]
         b = effectiveness_matrix(vehicle)

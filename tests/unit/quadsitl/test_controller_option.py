@@ -74,7 +74,8 @@ class _BuiltError(Exception):
 def test_the_runner_builds_the_flight_controller_with_the_law(law, monkeypatch):
     seen = {}
 
-    def build(vehicle, gains="default", *, mag_declination_deg=0.0, law="pid"):
+    def build(vehicle, gains="default", *, mag_declination_deg=0.0, law="pid",
+              law_settings=None):
         seen.update(gains=gains, law=law)
         raise _BuiltError
 
