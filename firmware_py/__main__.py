@@ -103,17 +103,20 @@ def _main(argv: list[str] | None) -> int:
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    return proc.run(on_start=_serving(args.ready_fd))
+    return proc.run(on_start=_serving(args.ready_fd, proc.fc.prepare_motor_out))
 
 
-def _serving(ready_fd: int | None):
-    """What the loop does first: start-up objects leave the collector's scans (no 10 ms
-    pauses in flight), then the parent hears that this process serves (``--ready-fd``)."""
+def _serving(ready_fd: int | None, prepare):
+    """What the loop does first, inside its stop handling (a signal meanwhile stops it
+    cleanly): ``prepare()`` (the motor-out designs, so that no solver runs in the loop
+    when a rotor dies), start-up objects leave the collector's scans (no 10 ms pauses in
+    flight), then the parent hears that this process serves (``--ready-fd``)."""
     import gc
 
     from quadbase.parent_watch import tell_ready
 
     def start() -> None:
+        prepare()
         gc.collect()
         gc.freeze()
         tell_ready(ready_fd)

@@ -92,7 +92,6 @@ class FcProcess:
         self.fc = build_flight_controller(vehicle_config(args), args.gains,
                                           mag_declination_deg=args.declination,
                                           law=getattr(args, "controller", "pid"))
-        self.fc.prepare_motor_out()  # no solver in the loop when a rotor dies
         self.hil = HilLink(sysid=args.sysid)
         self.sockets: dict[str, socket.socket] = {}
         self.hil_sock = bind_udp("HIL", args.hil_bind)
