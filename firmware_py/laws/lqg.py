@@ -50,14 +50,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadbase.units import param
+from quadbase.units import check_ranges, param
 
 from ..commander_types import Severity
 from ..config import VehicleConfig
 from ..control import Setpoint
 from . import LawDesignError
 from .hover_model import Channel, channel_gain
-from .lqr import LqrLaw, LqrParams, check_fields
+from .lqr import LqrLaw, LqrParams
 
 __all__ = ["LqgLaw", "LqgParams", "kalman_gain"]
 
@@ -102,7 +102,7 @@ class LqgParams:
                              "relative to what was commanded per unit time", lo=1e-4, hi=100.0)
 
     def __post_init__(self) -> None:
-        check_fields(self)
+        check_ranges(self)
 
 
 def kalman_gain(ad: np.ndarray, c: np.ndarray, qd: np.ndarray,

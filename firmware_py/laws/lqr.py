@@ -46,11 +46,11 @@ last output, the state untouched.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from quadbase.units import param
+from quadbase.units import check_ranges, param
 
 from ..config import VehicleConfig
 from ..control import RATE_TARGET_LEAD_M, Setpoint
@@ -58,23 +58,11 @@ from ..mixer import NO_SATURATION
 from . import LawDesignError
 from .hover_model import CHANNELS, Channel, channel_gain, channel_model
 
-__all__ = ["LqrLaw", "LqrParams", "check_fields", "design_gain"]
+__all__ = ["LqrLaw", "LqrParams", "design_gain"]
 
 _isfinite = math.isfinite
 _MIN_TILT_COS = 0.5  # as the PID: tilt compensation stops growing beyond 60 degrees
 _TWO_PI = 2.0 * math.pi
-
-
-def check_fields(params) -> None:
-    """Every field of a law's parameter dataclass a finite number within its metadata's
-    [min, max]; else ValueError naming the field."""
-    for f in fields(params):
-        v = getattr(params, f.name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _isfinite(v):
-            raise ValueError(f"{f.name}: must be a finite number, got {v!r}")
-        lo, hi = f.metadata["min"], f.metadata["max"]
-        if not lo <= v <= hi:
-            raise ValueError(f"{f.name}: {v!r} {f.metadata['unit']} outside [{lo:g}, {hi:g}]")
 
 
 @dataclass(frozen=True)
@@ -134,7 +122,7 @@ class LqrParams:
                                 "the heading", lo=0.01, hi=math.pi)
 
     def __post_init__(self) -> None:
-        check_fields(self)
+        check_ranges(self)
 
     def weights(self, channel: Channel) -> tuple[float, float, float, float]:
         """(integral, error, rate, input-over-J) acceptable sizes of one channel."""

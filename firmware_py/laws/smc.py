@@ -60,12 +60,13 @@ hover share.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from firmware_py.config import VehicleConfig
 from firmware_py.mixer import NO_SATURATION, effectiveness_matrix, relative_thrust
+from quadbase.units import check_ranges
 from quadbase.units import param as _param
 
 from . import LawDesignError
@@ -135,13 +136,7 @@ class SmcParams:
                                 lo=0.0, hi=1000.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not _isfinite(v):
-                raise ValueError(f"{f.name}: must be a finite number, got {v!r}")
-            lo, hi = f.metadata["min"], f.metadata["max"]
-            if not lo <= v <= hi:
-                raise ValueError(f"{f.name}: {v!r} {f.metadata['unit']} outside [{lo:g}, {hi:g}]")
+        check_ranges(self)
 
 
 class _Channel:
