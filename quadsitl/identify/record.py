@@ -27,7 +27,12 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FlightRecord", "Reference"]
+__all__ = ["FlightRecord", "IdentificationError", "Reference"]
+
+
+class IdentificationError(ValueError):
+    """A log that cannot be read or fitted: the message says what is missing and how to
+    record it (shown to the user as is, without a traceback)."""
 
 
 @dataclass
