@@ -83,6 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write truth, estimate, set-points and ESC commands per sample")
     p.add_argument("--log-every", type=count, default=1, metavar="N",
                    help="log one sample in N (default 1)")
+    p.add_argument("--log-sensors", action="store_true",
+                   help="the log adds the raw IMU samples, battery voltage and true body "
+                        "rates (for parameter estimation; on for a scenario with "
+                        "log_sensors = true)")
     add_home(p, "the simulator's home point, origin of the logged NED position (default "
                 "PX4's: 47.397742,8.545594,488)")
     p.add_argument("--sim-timeout", type=positive, default=0.5, metavar="S",

@@ -309,7 +309,7 @@ class FcProcess:
             link.after_cycle()
         if self._tlog is not None:
             self._tlog.after_cycle(msg.time_usec)
-        done = onboard is not None and onboard.after_sensor(msg.time_usec)
+        done = onboard is not None and onboard.after_sensor(msg.time_usec, msg)
         c.cycle_s += time.perf_counter() - t_rx
         if done and onboard is not None:
             self.exit_status = onboard.exit_status

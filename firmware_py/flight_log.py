@@ -25,6 +25,13 @@ set-point are logged shifted into it, by the offset of the controller's origin t
 ``home`` gives (home's latitude/longitude in the truth frame minus home's local
 north/east): then every position column shares one frame and their differences are
 the estimate's errors. Without ``truth_frame`` they are logged as the controller has them.
+
+A run that records its sensors (``sensors=True``: a scenario with ``log_sensors = true``,
+``quad-fc --log-sensors``; the input of parameter estimation, `quadsitl.identify`) adds
+:data:`SENSOR_COLUMNS` after all others: the raw HIL_SENSOR gyro [rad/s] and specific
+force [m/s^2] (body FRD) of the sample the cycle handled, the battery voltage [V] the
+flight controller reads (its ``battery_voltage_v``; NaN where it has none) and the true
+body rates [rad/s] of the plant (NaN without truth). Other runs' columns are unchanged.
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["COLUMNS", "NAVIGATION_COLUMNS", "SETPOINT_COLUMNS", "FlightLog"]
+__all__ = ["COLUMNS", "NAVIGATION_COLUMNS", "SENSOR_COLUMNS", "SETPOINT_COLUMNS", "FlightLog"]
 
 COLUMNS = (
     "time_s", "north_m", "east_m", "down_m", "true_altitude_m", "est_altitude_m",
@@ -57,9 +64,19 @@ NAVIGATION_COLUMNS = (
 horizontal position [m] and velocity [m/s] NED, the position set-point [m] (local frame,
 origin at home)."""
 
+SENSOR_COLUMNS = (
+    "gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s", "accel_x_m_s2", "accel_y_m_s2",
+    "accel_z_m_s2", "battery_v", "true_p_rad_s", "true_q_rad_s", "true_r_rad_s",
+)
+"""Extra columns of a run that records its sensors: the raw HIL_SENSOR gyro [rad/s] and
+specific force [m/s^2] (body FRD) of the sample the cycle handled, the flight
+controller's battery voltage [V] (NaN: it has no reading) and the plant's true body
+rates p, q, r [rad/s] (body FRD)."""
+
 _NAN3 = (math.nan, math.nan, math.nan)
 _NAN_STATE = (math.nan,) * 13
 _NAN4 = (math.nan,) * 4
+_NAN6 = (math.nan,) * 6
 
 
 class _FrameShift:
@@ -99,6 +116,17 @@ def _position_row(fc: Any, shift: tuple[float, float] | None) -> tuple[float, ..
     return (*est, sp.north_m + dn, sp.east_m + de)
 
 
+def _sensor_row(sample: Any, fc: Any, state: Sequence[float] | None) -> tuple[float, ...]:
+    """Gyro [rad/s], accel [m/s^2] of ``sample`` (a HIL_SENSOR or None), the flight
+    controller's battery voltage [V] and the true body rates [rad/s] (NaN: not known)."""
+    imu = _NAN6 if sample is None else (
+        float(sample.xgyro), float(sample.ygyro), float(sample.zgyro),
+        float(sample.xacc), float(sample.yacc), float(sample.zacc))
+    volts = getattr(fc, "battery_voltage_v", None)
+    rates = _NAN3 if state is None else (state[10], state[11], state[12])
+    return (*imu, math.nan if volts is None else float(volts), *rates)
+
+
 class FlightLog:
     """Rows of one run.
 
@@ -113,18 +141,24 @@ class FlightLog:
     truth_frame : quadbase.geo.LocalProjection, optional
         The frame of the true north/east: the estimate and the position set-point are
         logged in it (module docstring, "Frames").
+    sensors : bool
+        Record :data:`SENSOR_COLUMNS` (the raw IMU samples, battery voltage and true
+        body rates; :meth:`add` then takes the cycle's ``sample``).
     """
 
     def __init__(self, every: int = 1, setpoints: bool = True,
-                 navigation: bool = False, truth_frame: Any = None) -> None:
+                 navigation: bool = False, truth_frame: Any = None,
+                 sensors: bool = False) -> None:
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ValueError(f"every: must be an integer >= 1, got {every!r}")
         self.every = every
         self.setpoints = setpoints
         self.navigation = navigation
+        self.sensors = sensors
         self.rows: list[tuple] = []
         self.sp_rows: list[tuple] = []
         self.nav_rows: list[tuple] = []
+        self.sensor_rows: list[tuple] = []
         self._shift = _FrameShift(truth_frame)
         self._k = 0
 
@@ -132,9 +166,10 @@ class FlightLog:
         return len(self.rows)
 
     def add(self, t_s: float, state: Sequence[float] | None, fc: Any,
-            sp: Mapping[str, float] | None = None) -> None:
+            sp: Mapping[str, float] | None = None, sample: Any = None) -> None:
         """One cycle: time [s], true 13-float state (None: unknown), the flight controller
-        after its cycle, and the set-point dict (altitude [m], roll/pitch/yaw [deg])."""
+        after its cycle, the set-point dict (altitude [m], roll/pitch/yaw [deg]) and the
+        HIL_SENSOR sample the cycle handled (read only with ``sensors``; None: NaN)."""
         self._k += 1
         if (self._k - 1) % self.every:
             return
@@ -154,11 +189,14 @@ class FlightLog:
         if self.navigation:
             vel = _NAN3[:2] if state is None else (state[3], state[4])
             self.nav_rows.append((*vel, *_position_row(fc, self._shift(fc))))
+        if self.sensors:
+            self.sensor_rows.append(_sensor_row(sample, fc, state))
 
     def columns(self, start: int = 0) -> dict[str, np.ndarray]:
         """The rows from row ``start`` on as named float columns (:data:`COLUMNS`, then
-        :data:`SETPOINT_COLUMNS`, then :data:`NAVIGATION_COLUMNS`, as recorded): all of
-        them by default, the new ones for a writer that streams the log."""
+        :data:`SETPOINT_COLUMNS`, :data:`NAVIGATION_COLUMNS` and :data:`SENSOR_COLUMNS`,
+        as recorded): all of them by default, the new ones for a writer that streams
+        the log."""
         if isinstance(start, bool) or not isinstance(start, int) or start < 0:
             raise ValueError(f"start: must be an integer >= 0, got {start!r}")
         rows = self.rows[start:]
@@ -191,4 +229,8 @@ class FlightLog:
             nav = np.array(self.nav_rows[start:], dtype=float).reshape(n, 8)
             for k, name in enumerate(NAVIGATION_COLUMNS):
                 cols[name] = nav[:, k]
+        if self.sensors:
+            sensed = np.array(self.sensor_rows[start:], dtype=float).reshape(n, 10)
+            for k, name in enumerate(SENSOR_COLUMNS):
+                cols[name] = sensed[:, k]
         return cols

@@ -126,13 +126,16 @@ class OnboardScenario:
     clock : callable, optional
         Wall time [s] for the run's timing and the CSV's batches (default
         ``time.perf_counter``).
+    sensors : bool
+        Log the sensor columns too (`firmware_py.flight_log.SENSOR_COLUMNS`; also on
+        for a scenario with ``log_sensors``).
     """
 
     def __init__(self, fc: Any, scenario: Any = None, procedure: ProcedureParams | None = None,
                  log_csv: Path | None = None, log_every: int = 1,
                  home: tuple[float, float, float] | None = None,
                  forward: Callable[..., None] | None = None,
-                 clock: Callable[[], float] | None = None) -> None:
+                 clock: Callable[[], float] | None = None, sensors: bool = False) -> None:
         from quadbase.geo import PX4_HOME, LocalProjection
         from quadbase.hil_messages import state_from_hil_state_quaternion
 
@@ -147,8 +150,9 @@ class OnboardScenario:
         setpoints = scenario is not None and scenario.input == "setpoint"
         navigation = bool(getattr(scenario, "navigation", False))
         self._projection = LocalProjection(*(home or PX4_HOME))
+        sensors = sensors or bool(getattr(scenario, "log_sensors", False))
         self.log = (FlightLog(log_every, setpoints=setpoints, navigation=navigation,
-                              truth_frame=self._projection)
+                              truth_frame=self._projection, sensors=sensors)
                     if log_csv is not None else None)
         self._decode = state_from_hil_state_quaternion
         self._truth = None  # latest HIL_STATE_QUATERNION
@@ -181,7 +185,7 @@ class OnboardScenario:
             scenario = load_scenario(args.scenario)
         procedure = ProcedureParams(warmup_s=args.warmup, hover_settle_s=args.hover_settle)
         return cls(fc, scenario, procedure, args.log_csv, args.log_every, args.home,
-                   forward=forward)
+                   forward=forward, sensors=getattr(args, "log_sensors", False))
 
     # The streamed CSV -------------------------------------------------------------------
     def _open_csv(self, flight_log: FlightLog, path: Path) -> None:
@@ -276,18 +280,20 @@ class OnboardScenario:
                 log.info("scenario %s starts at sensor time %.3f s", self.scenario.name,
                          time_us / 1e6)
 
-    def after_sensor(self, time_us: int) -> bool:
-        """After the cycle (and its reply) for the sample at ``time_us``; True: stop now."""
+    def after_sensor(self, time_us: int, sample: Any = None) -> bool:
+        """After the cycle (and its reply) for the sample at ``time_us`` (``sample``:
+        that HIL_SENSOR, for the sensor columns); True: stop now."""
         if not self._fresh:
             return False
         d, flight_log = self.driver, self.log
         if flight_log is not None:
             if d is None:
                 assert self._first_us is not None, "set by before_sensor"
-                self._add_row(flight_log, (time_us - self._first_us) / 1e6, time_us, None)
+                self._add_row(flight_log, (time_us - self._first_us) / 1e6, time_us, None,
+                              sample)
             elif self._phase is Phase.SCENARIO:
                 assert d.scenario_time_s is not None, "set by the driver in SCENARIO"
-                self._add_row(flight_log, d.scenario_time_s, time_us, d.setpoint)
+                self._add_row(flight_log, d.scenario_time_s, time_us, d.setpoint, sample)
         if d is None or not d.finished:
             return False
         self._wall["end"] = self._clock()
@@ -300,7 +306,7 @@ class OnboardScenario:
         return True
 
     def _add_row(self, flight_log: FlightLog, t_s: float, time_us: int,
-                 sp: dict[str, float] | None) -> None:
+                 sp: dict[str, float] | None, sample: Any = None) -> None:
         truth = self._truth
         if truth is None:
             state = None
@@ -309,7 +315,7 @@ class OnboardScenario:
             if truth.time_usec != time_us:
                 self.truth_mismatched += 1
             state = self._decode(truth, self._projection)
-        flight_log.add(t_s, state, self.fc, sp)
+        flight_log.add(t_s, state, self.fc, sp, sample)
 
     # Exit ------------------------------------------------------------------------------
     def summary(self) -> dict:

@@ -11,6 +11,7 @@ Layout::
     airframe = "report"                     # optional suggestion: preset name or file
     gains = "report"                        # optional suggestion: gain-set name
     gps_realistic = false                   # optional: the plant's GPS wanders
+    log_sensors = false                     # optional: log raw IMU, battery, true rates
     start = "hover"                         # "ground" (default) or "hover" ...
     initial_altitude_m = 1.0                # ... at this altitude (required with "hover")
     input = "setpoint"                      # or "sticks"
@@ -175,7 +176,7 @@ TURBULENCE_LEVELS: tuple[Turbulence, ...] = ("none", "light", "moderate", "sever
 
 _TOP_KEYS = frozenset({"name", "description", "duration_s", "airframe", "gains", "start",
                        "initial_altitude_m", "input", "mode", "channels", "events",
-                       "gps_realistic", "environment", "fence"})
+                       "gps_realistic", "environment", "fence", "log_sensors"})
 _CHANNEL_KEYS = frozenset({"points", "interp", "measure_at_s"})
 _GOTO_KEYS = {"north_m", "east_m", "lat_deg", "lon_deg", "altitude_m", "yaw_deg",
               "speed_m_s", "acceptance_radius_m"}
@@ -357,6 +358,10 @@ class Scenario:
         Suggested airframe preset/file and gain set; the runner may override them.
     gps_realistic : bool
         Fly with a GPS whose position wanders (the plant's ``gps-realistic`` option).
+    log_sensors : bool
+        Its runs' time series add the sensor columns (the raw IMU samples, the battery
+        voltage and the true body rates: `firmware_py.flight_log.SENSOR_COLUMNS`), the
+        input of parameter estimation.
     environment : Environment
         The plant's wind and turbulence (default: still air).
     fence : quadbase.nav_plan.Fence or None
@@ -384,6 +389,7 @@ class Scenario:
     source: str = "<dict>"
     folder: str | None = None
     gps_realistic: bool = False
+    log_sensors: bool = False
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -561,7 +567,8 @@ def scenario_from_dict(data: Mapping[str, Any], default_name: str = "custom",
         airframe=_optional_str(data, "airframe"), gains=_optional_str(data, "gains"),
         environment=_environment(data.get("environment", {})),
         fence=_fence(data["fence"]) if "fence" in data else None,
-        source=source, folder=folder, gps_realistic=_flag(data, "gps_realistic"))
+        source=source, folder=folder, gps_realistic=_flag(data, "gps_realistic"),
+        log_sensors=_flag(data, "log_sensors"))
 
 
 def _tracks(data: Mapping[str, Any], kind: str, duration: float) -> tuple[Track, ...]:

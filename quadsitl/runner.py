@@ -378,7 +378,8 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
     _check_faults(scenario, plant)
     driver = ScenarioDriver(scenario, cfg.procedure, fault_sink=loop.queue_fault)
     log = FlightLog(cfg.log_every, setpoints=scenario.input == "setpoint",
-                    navigation=scenario.navigation, truth_frame=loop.projection)
+                    navigation=scenario.navigation, truth_frame=loop.projection,
+                    sensors=scenario.log_sensors)
     marks = {"start": time.perf_counter()}
     try:
         _fly(loop, driver, log, observe, marks)
@@ -413,7 +414,7 @@ def _fly(loop: LockstepLoop, driver: ScenarioDriver, log: FlightLog,
             loop.cycle(t_us)
             t_s = driver.scenario_time_s
             assert t_s is not None, "set by the driver for every scenario sample"
-            log.add(t_s, truth, fc, driver.setpoint)
+            log.add(t_s, truth, fc, driver.setpoint, loop.last_sample)
             if observe is not None:
                 observe(plant, fc, loop.last_sample)
         else:

@@ -142,6 +142,8 @@ def stack_config_for(scenario: Scenario, cfg: RunConfig, work_dir: Path,
     fc_args = ["--scenario", scenario_arg, "--warmup", repr(cfg.warmup_s),
                "--hover-settle", repr(cfg.hover_settle_s), "--log-csv",
                str(work_dir / FC_LOG), "--log-every", str(cfg.log_every)]
+    if scenario.log_sensors:
+        fc_args.append("--log-sensors")
     stack_cfg = StackConfig(
         airframe=cfg.airframe or scenario.airframe or "report", gains=cfg.gains,
         controller=cfg.controller, realtime=False, seed=cfg.seed, sim_port=free_udp_port(),

@@ -8,7 +8,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from firmware_py.flight_log import COLUMNS, NAVIGATION_COLUMNS, SETPOINT_COLUMNS, FlightLog
+from firmware_py.flight_log import (
+    COLUMNS,
+    NAVIGATION_COLUMNS,
+    SENSOR_COLUMNS,
+    SETPOINT_COLUMNS,
+    FlightLog,
+)
 from quadbase.rotations import euler_to_quat
 
 
@@ -163,3 +169,41 @@ def test_estimate_and_setpoint_are_logged_in_the_truth_frame():
     assert (c["sp_north_m"][0], c["sp_east_m"][0]) == pytest.approx((10.7, 19.7), abs=1e-6)
     assert (c["est_vel_north_m_s"][0], c["est_vel_east_m_s"][0]) == (0.5, -0.5)
     assert np.isnan(c["est_north_m"][1]) and c["est_vel_north_m_s"][1] == 0.5
+
+
+@dataclass
+class _Sample:
+    xgyro: float = 0.1
+    ygyro: float = -0.2
+    zgyro: float = 0.3
+    xacc: float = 0.5
+    yacc: float = -0.4
+    zacc: float = -9.7
+
+
+def test_sensor_columns_come_last_with_the_raw_sample_and_the_true_body_rates():
+    log = FlightLog(setpoints=True, sensors=True)
+    state = (*_state()[:10], 0.7, -0.8, 0.9)
+    log.add(0.0, state, FakeFC(), {"altitude": 1.0, "roll": 0.0, "pitch": 0.0, "yaw": 0.0},
+            _Sample())
+    c = log.columns()
+    assert list(c) == [*COLUMNS, *SETPOINT_COLUMNS, *SENSOR_COLUMNS]
+    assert [c[n][0] for n in SENSOR_COLUMNS[:6]] == [0.1, -0.2, 0.3, 0.5, -0.4, -9.7]
+    assert [c[n][0] for n in SENSOR_COLUMNS[7:]] == [0.7, -0.8, 0.9]
+
+
+def test_battery_voltage_is_the_flight_controllers_reading_else_nan():
+    log = FlightLog(setpoints=False, sensors=True)
+    log.add(0.0, _state(), FakeFC(), None, _Sample())
+    fc = FakeFC()
+    fc.battery_voltage_v = 11.1  # type: ignore[attr-defined]
+    log.add(0.004, None, fc, None, None)
+    c = log.columns()
+    assert np.isnan(c["battery_v"][0]) and c["battery_v"][1] == 11.1
+    assert np.isnan(c["gyro_x_rad_s"][1]) and np.isnan(c["true_p_rad_s"][1])
+
+
+def test_without_sensors_the_columns_are_those_of_before():
+    log = FlightLog(setpoints=False)
+    log.add(0.0, _state(), FakeFC(), None, _Sample())
+    assert list(log.columns()) == list(COLUMNS)

@@ -299,3 +299,11 @@ def test_demo_mission_measures_its_altitude_step_not_the_take_off():
     takeoff = [ev.altitude_m for ev in s.events if ev.action == "takeoff"]
     assert track.value(at - 1e-3) == pytest.approx(takeoff[0])  # holding the take-off
     assert track.value(at) == pytest.approx(5.0)  # the 5 m of its description
+
+
+def test_log_sensors_is_off_unless_the_file_asks_for_it():
+    base = 'duration_s = 1.0\n[channels.altitude]\npoints = [[0.0, 1.0]]\n'
+    assert not parse_scenario(base).log_sensors
+    assert parse_scenario("log_sensors = true\n" + base).log_sensors
+    with pytest.raises(ValueError, match="log_sensors: must be true or false"):
+        parse_scenario('log_sensors = "yes"\n' + base)
