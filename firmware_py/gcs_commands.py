@@ -44,7 +44,15 @@ from .autopilot_identity import AutopilotIdentity
 from .commander import FlightMode, MavResult, Severity
 from .gcs_nav import NAV_COMMANDS
 from .gcs_telemetry import BUILDERS, DATA_STREAMS
-from .gcs_wire import DEFAULT_RATES_HZ, FORCE_MAGIC, MAX_RATE_HZ, Destination, Handler, Output
+from .gcs_wire import (
+    DEFAULT_RATES_HZ,
+    FORCE_MAGIC,
+    MAX_RATE_HZ,
+    OFF_BY_DEFAULT,
+    Destination,
+    Handler,
+    Output,
+)
 
 if TYPE_CHECKING:
     from .gcs_telemetry import HomeReference, TelemetryStreamer
@@ -387,11 +395,11 @@ class CommandHandler:
     def _cmd_set_message_interval(self, p: tuple, frame: int | None, peer: Destination) -> tuple:
         dest = peer
         msg_id, interval_us = _message_id(p[0]), p[1]
-        if msg_id not in DEFAULT_RATES_HZ:
+        if msg_id not in DEFAULT_RATES_HZ and msg_id not in OFF_BY_DEFAULT:
             return MavResult.DENIED, f"Message interval: message {p[0]:g} not streamed", ()
         if interval_us == -1 and msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             return MavResult.DENIED, "Message interval: HEARTBEAT cannot be disabled", ()
-        if interval_us == -1:
+        if interval_us == -1 or (interval_us == 0 and msg_id in OFF_BY_DEFAULT):
             dest.intervals_s[msg_id] = None
         elif interval_us == 0:
             dest.intervals_s[msg_id] = 1.0 / DEFAULT_RATES_HZ[msg_id]

@@ -14,7 +14,11 @@ here. Positions: LOCAL_POSITION_NED is north/east of the horizontal estimate fro
 and down from home's altitude (the estimator's altitude minus the ground reference at
 arming); GLOBAL_POSITION_INT carries the estimate's latitude/longitude and the same
 relative altitude; EKF_STATUS_REPORT (ArduPilot's dialect, in the EXTRA3 group as
-ArduCopter streams it) says what the estimate is good for. ``time_boot_ms`` is sensor time
+ArduCopter streams it) says what the estimate is good for. RAW_IMU (scaled as ArduPilot
+scales it: mG, mrad/s, mgauss) and HIGHRES_IMU (SI units) carry the last accepted IMU
+sample, off until a peer asks for them; SERVO_OUTPUT_RAW carries the motor commands as
+PWM ``1000 + 1000 * command`` [us]: what identification from a ground station's log
+reads. ``time_boot_ms`` is sensor time
 since the first control cycle.
 """
 
@@ -57,6 +61,7 @@ DATA_STREAMS = {
                                         M.MAVLINK_MSG_ID_MISSION_CURRENT,
                                         M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
                                         M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT),
+    M.MAV_DATA_STREAM_RAW_SENSORS: (M.MAVLINK_MSG_ID_RAW_IMU,),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                  M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
@@ -68,7 +73,13 @@ DATA_STREAMS = {
                                ardupilotmega.MAVLINK_MSG_ID_EKF_STATUS_REPORT),
 }
 """REQUEST_DATA_STREAM groups (ArduPilot's grouping, for what we produce; the targets go
-with the estimates they are compared with)."""
+with the estimates they are compared with). RAW_IMU, off by default
+(:data:`~firmware_py.gcs_wire.OFF_BY_DEFAULT`), streams once a peer asks for
+RAW_SENSORS or ALL (MAVProxy's ``set streamrate N``)."""
+
+_G_M_S2 = 9.80665  # standard gravity: RAW_IMU's milli-g, as ArduPilot scales it
+_HIGHRES_IMU_ACCEL_GYRO = 0x3F  # HIGHRES_IMU fields_updated: x/y/z acc and gyro
+_HIGHRES_IMU_MAG = 0x1C0  # x/y/z mag
 
 _POSITION_TARGET_HORIZONTAL_IGNORED = (
     M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
@@ -568,13 +579,52 @@ class TelemetryStreamer:
         return ardupilotmega.MAVLink_ekf_status_report_message(
             flags, vel_ratio, pos_ratio, 0.0, 0.0, 0.0, 0.0)
 
+    def _since_boot_us(self, time_us: int) -> int:
+        """Sensor time ``time_us`` [us] as time since boot [us] (0 before boot)."""
+        t0 = self._t0_us
+        return 0 if t0 is None or time_us < t0 else time_us - t0
+
     def _servo_output_raw(self) -> Any:
+        """SERVO_OUTPUT_RAW: the motor commands as PWM ``1000 + 1000 * command`` [us]
+        (1000 disarmed), stamped with the sensor time of the cycle that computed them."""
         out = self.fc.output
         pwm = [round(1000 + 1000 * clip(c, 0.0, 1.0)) if out.armed else 1000
                for c in out.commands][:16]
         pwm += [0] * (16 - len(pwm))
         return mavlink.MAVLink_servo_output_raw_message(
-            (self._boot_ms() * 1000) & 0xFFFFFFFF, 0, *pwm)
+            self._since_boot_us(out.time_us) & 0xFFFFFFFF, 0, *pwm)
+
+    def _raw_imu(self) -> Any:
+        """RAW_IMU as ArduPilot fills it (scaled, not sensor counts): the last accepted
+        IMU sample's specific force [mG], rates [mrad/s] and field [mgauss], body FRD,
+        stamped with its sensor time since boot [us]; None before a sample."""
+        intake = self.fc.intake
+        imu, mag = intake.last_imu, intake.last_mag
+        if imu is None:
+            return None
+        ax, ay, az = imu.accel_frd_m_s2
+        gx, gy, gz = imu.gyro_frd_rad_s
+        mx, my, mz = (0.0, 0.0, 0.0) if mag is None else mag.field_frd_gauss
+        k = 1000.0 / _G_M_S2
+        return mavlink.MAVLink_raw_imu_message(
+            self._since_boot_us(imu.time_us), _int16(ax * k), _int16(ay * k), _int16(az * k),
+            _int16(gx * 1000.0), _int16(gy * 1000.0), _int16(gz * 1000.0),
+            _int16(mx * 1000.0), _int16(my * 1000.0), _int16(mz * 1000.0))
+
+    def _highres_imu(self) -> Any:
+        """HIGHRES_IMU as PX4 sends it: the last accepted IMU sample in SI units
+        [m/s^2, rad/s, gauss], body FRD, time since boot [us]; None before a sample."""
+        intake = self.fc.intake
+        imu, mag = intake.last_imu, intake.last_mag
+        if imu is None:
+            return None
+        ax, ay, az = imu.accel_frd_m_s2
+        gx, gy, gz = imu.gyro_frd_rad_s
+        mx, my, mz = (0.0, 0.0, 0.0) if mag is None else mag.field_frd_gauss
+        updated = _HIGHRES_IMU_ACCEL_GYRO | (0 if mag is None else _HIGHRES_IMU_MAG)
+        return mavlink.MAVLink_highres_imu_message(
+            self._since_boot_us(imu.time_us), ax, ay, az, gx, gy, gz, mx, my, mz,
+            0.0, 0.0, 0.0, 0.0, updated)
 
     def autopilot_version(self) -> Any:
         """AUTOPILOT_VERSION: :attr:`capabilities` (set by the link from what it
@@ -602,6 +652,11 @@ class TelemetryStreamer:
             store.current_seq, store.wire_total, store.state, store.in_mission_mode)
 
 
+def _int16(value: float) -> int:
+    """``value`` rounded into int16 (saturated at its ends)."""
+    return clip(round(value), -32768, 32767)
+
+
 def _mav_type(n_rotors: int) -> int:
     return {6: M.MAV_TYPE_HEXAROTOR, 8: M.MAV_TYPE_OCTOROTOR, 3: M.MAV_TYPE_TRICOPTER}.get(
         n_rotors, M.MAV_TYPE_QUADROTOR)
@@ -618,6 +673,8 @@ BUILDERS: dict[int, Callable[[TelemetryStreamer], Any]] = {
     M.MAVLINK_MSG_ID_GPS_RAW_INT: TelemetryStreamer._gps_raw,
     M.MAVLINK_MSG_ID_VFR_HUD: TelemetryStreamer._vfr_hud,
     M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: TelemetryStreamer._servo_output_raw,
+    M.MAVLINK_MSG_ID_RAW_IMU: TelemetryStreamer._raw_imu,
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: TelemetryStreamer._highres_imu,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: TelemetryStreamer._battery_status,
     M.MAVLINK_MSG_ID_HOME_POSITION: TelemetryStreamer._home_position,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: TelemetryStreamer.autopilot_version,

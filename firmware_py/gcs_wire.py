@@ -25,8 +25,8 @@ from .commander import Severity
 from .home import Home
 
 __all__ = [
-    "DEFAULT_DESTINATIONS", "DEFAULT_RATES_HZ", "Address", "Destination", "Handler", "Home",
-    "LinkSession",
+    "DEFAULT_DESTINATIONS", "DEFAULT_RATES_HZ", "OFF_BY_DEFAULT", "Address", "Destination",
+    "Handler", "Home", "LinkSession",
     "LinkStats", "OutgoingSigning", "Output", "Send", "clip", "cm_or_unknown",
 ]
 
@@ -72,6 +72,14 @@ DEFAULT_RATES_HZ: dict[int, float] = {
 }
 """Default stream rates [Hz] per message id (SET_MESSAGE_INTERVAL 0 returns to these)."""
 
+OFF_BY_DEFAULT: frozenset[int] = frozenset({
+    M.MAVLINK_MSG_ID_RAW_IMU,  # ArduCopter's RAW_SENSORS group (REQUEST_DATA_STREAM)
+    M.MAVLINK_MSG_ID_HIGHRES_IMU,  # PX4's IMU message, by SET_MESSAGE_INTERVAL only
+})
+"""Streams that are off until a peer asks for them (REQUEST_DATA_STREAM of their group,
+SET_MESSAGE_INTERVAL; interval 0, "the default", turns them off again): the IMU, which a
+ground station records for identification at tens of hertz."""
+
 
 class _Capture:
     """File-like sink for a pymavlink ``MAVLink`` object: keeps the last packet."""
@@ -112,7 +120,8 @@ class OutgoingSigning:
 class Destination:
     """One address we send to: its packer, its stream schedule and what we know of it.
 
-    ``intervals_s`` [s] (None: off) start at :data:`DEFAULT_RATES_HZ`; ``next_due`` is
+    ``intervals_s`` [s] (None: off) start at :data:`DEFAULT_RATES_HZ` (and off for
+    :data:`OFF_BY_DEFAULT`); ``next_due`` is
     on the clock of whoever schedules the streams; ``sysid``/``compid`` are the peer's
     ids as last heard (0 before). With ``signing``, every packet is signed (the parser
     does not check signatures: the link does, see `quadbase.signing`).
@@ -129,6 +138,7 @@ class Destination:
         self.parser.robust_parsing = True
         self.intervals_s: dict[int, float | None] = {
             k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
+        self.intervals_s.update(dict.fromkeys(OFF_BY_DEFAULT))
         self.next_due: dict[int, float] = {}
         self.last_seen = -math.inf
         self.sysid = 0

@@ -250,6 +250,10 @@ class SensorIntake:
         self._dt_clamped = 0
         self._health = SensorHealth()
         self._reset_bit_seen = False
+        self.last_imu: ImuSample | None = None
+        """The last IMU sample passed on (telemetry's RAW_IMU; None before one)."""
+        self.last_mag: MagSample | None = None
+        """The last magnetometer sample passed on (None before one)."""
         self._restart_time()
 
     def _restart_time(self) -> None:
@@ -313,6 +317,8 @@ class SensorIntake:
         mag = baro = alt = None
         if bits & MAG_BITS:
             mag = self._take_mag(msg, t)
+            if mag is not None:
+                self.last_mag = mag
         elif self._mag.healthy:
             self._dirty |= self._mag.check_timeout(t, self._mag_timeout_us)
         if bits & BARO_BITS:
@@ -438,7 +444,8 @@ class SensorIntake:
             return None
         if not (self._pass or (acc.healthy and gyro.healthy)):
             return None
-        return ImuSample(t, (ax, ay, az), (gx, gy, gz))
+        self.last_imu = imu = ImuSample(t, (ax, ay, az), (gx, gy, gz))
+        return imu
 
     def _take_mag(self, msg: Any, t: int) -> MagSample | None:
         mx, my, mz = float(msg.xmag), float(msg.ymag), float(msg.zmag)

@@ -13,6 +13,9 @@ What goes in, and on which clock:
   lockstep run at 20x real time logs as many messages per simulated second as a real-time
   one (the links' own streams to live peers stay on the wall clock, which would give a
   lockstep log 1/20 of them), and the log does not hold the same telemetry once per link.
+- The IMU (RAW_IMU) and the motor outputs (SERVO_OUTPUT_RAW) at ``imu_rate_hz`` (50 Hz
+  by default, on sensor time): what identification from the log needs
+  (`quadsitl.identify.tlog_reader`); the links stream RAW_IMU only when a peer asks.
 - The commander's status texts, once, at the cycle they happened in.
 - The traffic with peers that is not streamed (every datagram received from a ground
   station, every reply, every other broadcast: the links' ``tap``), from both links.
@@ -42,13 +45,19 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from quadbase.recording import FLUSH_INTERVAL_S, RecordFile
 
-from .gcs_wire import Destination
+from .gcs_wire import DEFAULT_RATES_HZ, MAX_RATE_HZ, Destination
 
-__all__ = ["TlogRecorder"]
+__all__ = ["IDENTIFICATION_RATE_HZ", "TlogRecorder"]
 
 _ADDRESS = ("tlog", 0)
+IDENTIFICATION_RATE_HZ = 50.0
+"""Default rate [Hz, sensor time] of RAW_IMU and SERVO_OUTPUT_RAW in the log."""
+_IDENTIFICATION_STREAMS = (mavlink.MAVLINK_MSG_ID_RAW_IMU,
+                           mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)
 
 
 class TlogRecorder:
@@ -68,16 +77,28 @@ class TlogRecorder:
     flush_clock : callable, optional
         Monotonic time [s] the flush interval is measured on (default
         ``time.monotonic``).
+    imu_rate_hz : float
+        Rate [Hz, sensor time] of RAW_IMU and SERVO_OUTPUT_RAW, in (0, 100] (default
+        :data:`IDENTIFICATION_RATE_HZ`); 0: as the links stream them (RAW_IMU off,
+        SERVO_OUTPUT_RAW at its default rate).
     """
 
     def __init__(self, path: Path | str, link: Any,
                  wall_clock: Callable[[], float] | None = None,
                  flush_interval_s: float = FLUSH_INTERVAL_S,
-                 flush_clock: Callable[[], float] | None = None) -> None:
+                 flush_clock: Callable[[], float] | None = None,
+                 imu_rate_hz: float = IDENTIFICATION_RATE_HZ) -> None:
+        if not (isinstance(imu_rate_hz, (int, float)) and 0.0 <= imu_rate_hz <= MAX_RATE_HZ):
+            raise ValueError(f"imu_rate_hz: 0 (off) or a rate up to {MAX_RATE_HZ:g} Hz, "
+                             f"got {imu_rate_hz!r}")
         self.link = link
         self._wall = wall_clock or time.time
-        self._fh = RecordFile(path, interval_s=flush_interval_s, clock=flush_clock)
         self._dest = Destination(_ADDRESS, link.sysid, link.compid, permanent=True)
+        if imu_rate_hz > 0.0:
+            for msg_id in _IDENTIFICATION_STREAMS:
+                self._dest.intervals_s[msg_id] = 1.0 / max(
+                    imu_rate_hz, DEFAULT_RATES_HZ.get(msg_id, 0.0))
+        self._fh = RecordFile(path, interval_s=flush_interval_s, clock=flush_clock)
         self._epoch_us: int | None = None
         self._t0_us = 0
         self._now_us: int | None = None
