@@ -17,11 +17,14 @@ MAVPROXY_MODULES = "param,mode,arm,cmdlong"  # console mode, no GUI, no logs
 
 
 class MavProxy:
-    """``mavproxy.py`` in console mode on a pipe, in its own process group."""
+    """``mavproxy.py`` in console mode on a pipe, in its own process group; with
+    ``tlog``, recording its telemetry log there (else it saves no state at all)."""
 
-    def __init__(self, gcs_port: int, workdir: Path, modules: str = MAVPROXY_MODULES) -> None:
+    def __init__(self, gcs_port: int, workdir: Path, modules: str = MAVPROXY_MODULES,
+                 tlog: Path | None = None) -> None:
+        state = ["--no-state"] if tlog is None else [f"--logfile={tlog}"]
         cmd = [sys.executable, "-m", "MAVProxy.mavproxy",
-               f"--master=udpin:127.0.0.1:{gcs_port}", "--no-state",
+               f"--master=udpin:127.0.0.1:{gcs_port}", *state,
                f"--default-modules={modules}", "--cmd=set param_ftp 0"]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.log_path = workdir / "mavproxy.log"
