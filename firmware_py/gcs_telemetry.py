@@ -598,33 +598,38 @@ class TelemetryStreamer:
         """RAW_IMU as ArduPilot fills it (scaled, not sensor counts): the last accepted
         IMU sample's specific force [mG], rates [mrad/s] and field [mgauss], body FRD,
         stamped with its sensor time since boot [us]; None before a sample."""
-        intake = self.fc.intake
-        imu, mag = intake.last_imu, intake.last_mag
-        if imu is None:
+        last = self._last_imu()
+        if last is None:
             return None
-        ax, ay, az = imu.accel_frd_m_s2
-        gx, gy, gz = imu.gyro_frd_rad_s
-        mx, my, mz = (0.0, 0.0, 0.0) if mag is None else mag.field_frd_gauss
+        time_us, (ax, ay, az), (gx, gy, gz), (mx, my, mz), _ = last
         k = 1000.0 / _G_M_S2
         return mavlink.MAVLink_raw_imu_message(
-            self._since_boot_us(imu.time_us), _int16(ax * k), _int16(ay * k), _int16(az * k),
+            time_us, _int16(ax * k), _int16(ay * k), _int16(az * k),
             _int16(gx * 1000.0), _int16(gy * 1000.0), _int16(gz * 1000.0),
             _int16(mx * 1000.0), _int16(my * 1000.0), _int16(mz * 1000.0))
 
     def _highres_imu(self) -> Any:
         """HIGHRES_IMU as PX4 sends it: the last accepted IMU sample in SI units
         [m/s^2, rad/s, gauss], body FRD, time since boot [us]; None before a sample."""
+        last = self._last_imu()
+        if last is None:
+            return None
+        time_us, (ax, ay, az), (gx, gy, gz), (mx, my, mz), has_mag = last
+        updated = _HIGHRES_IMU_ACCEL_GYRO | (_HIGHRES_IMU_MAG if has_mag else 0)
+        return mavlink.MAVLink_highres_imu_message(
+            time_us, ax, ay, az, gx, gy, gz, mx, my, mz, 0.0, 0.0, 0.0, 0.0, updated)
+
+    def _last_imu(self) -> tuple[int, Any, Any, Any, bool] | None:
+        """The intake's last IMU sample: (time since boot [us], specific force [m/s^2],
+        rates [rad/s], the last magnetometer field [gauss] (zeros before one), whether
+        there was one); None before a sample."""
         intake = self.fc.intake
         imu, mag = intake.last_imu, intake.last_mag
         if imu is None:
             return None
-        ax, ay, az = imu.accel_frd_m_s2
-        gx, gy, gz = imu.gyro_frd_rad_s
-        mx, my, mz = (0.0, 0.0, 0.0) if mag is None else mag.field_frd_gauss
-        updated = _HIGHRES_IMU_ACCEL_GYRO | (0 if mag is None else _HIGHRES_IMU_MAG)
-        return mavlink.MAVLink_highres_imu_message(
-            self._since_boot_us(imu.time_us), ax, ay, az, gx, gy, gz, mx, my, mz,
-            0.0, 0.0, 0.0, 0.0, updated)
+        field = (0.0, 0.0, 0.0) if mag is None else mag.field_frd_gauss
+        return (self._since_boot_us(imu.time_us), imu.accel_frd_m_s2, imu.gyro_frd_rad_s,
+                field, mag is not None)
 
     def autopilot_version(self) -> Any:
         """AUTOPILOT_VERSION: :attr:`capabilities` (set by the link from what it

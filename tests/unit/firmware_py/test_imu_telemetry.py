@@ -5,16 +5,13 @@ and what the flight controller's own tlog carries."""
 from __future__ import annotations
 
 import pytest
-from helpers.gcs_station import QGC, Clock, Gcs, of_type
+from helpers.gcs_station import QGC, Clock, Gcs, of_type, report_fc
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.gcs_link import GcsLink
-from firmware_py.loop import FlightController
 from firmware_py.tlog_recorder import TlogRecorder
 from quadbase.hil_messages import HilSensor
-from quadsitl.runner import vehicle_config_for
-from simulator.airframe import PRESETS
 
 M = mavlink
 G = 9.80665
@@ -29,23 +26,12 @@ def sample(t_us: int) -> HilSensor:
 
 
 @pytest.fixture
-def fc():
-    return FlightController(vehicle_config_for(PRESETS["report"]))
-
-
-@pytest.fixture
-def clock():
-    return Clock()
-
-
-@pytest.fixture
-def link(fc, clock):
-    return GcsLink(fc, clock=clock)
-
-
-@pytest.fixture
-def gcs(link):
-    return Gcs(link)
+def rig():
+    """(flight controller, its ground-station link, a station on it, the wall clock)."""
+    clock = Clock()
+    fc = report_fc()
+    link = GcsLink(fc, clock=clock)
+    return fc, link, Gcs(link), clock
 
 
 def fly(fc, link, n: int, t0_us: int = T0_US) -> None:
@@ -62,7 +48,8 @@ def count(gcs, link, name: str, seconds: float, start: float, step: float = 0.00
                if m.get_type() == name and a == gcs.address)
 
 
-def test_raw_imu_is_off_until_a_ground_station_asks(fc, link, gcs, clock):
+def test_raw_imu_is_off_until_a_ground_station_asks(rig):
+    fc, link, gcs, clock = rig
     fly(fc, link, 10)
     assert count(gcs, link, "RAW_IMU", 1.0, clock.t) == 0
     msgs = [m for m, a in gcs.decode(link.periodic(clock.t + 2.0)) if a == QGC]
@@ -70,7 +57,8 @@ def test_raw_imu_is_off_until_a_ground_station_asks(fc, link, gcs, clock):
 
 
 @pytest.mark.parametrize("stream", [M.MAV_DATA_STREAM_RAW_SENSORS, M.MAV_DATA_STREAM_ALL])
-def test_the_raw_sensors_stream_request_sets_the_raw_imu_rate(fc, link, gcs, clock, stream):
+def test_the_raw_sensors_stream_request_sets_the_raw_imu_rate(rig, stream):
+    fc, link, gcs, clock = rig
     """What MAVProxy's ``set streamrate 50`` sends (ALL) or QGroundControl's raw-sensor
     rate (RAW_SENSORS)."""
     fly(fc, link, 10)
@@ -85,7 +73,8 @@ def test_the_raw_sensors_stream_request_sets_the_raw_imu_rate(fc, link, gcs, clo
         0 if stream == M.MAV_DATA_STREAM_ALL else 20)  # the peer is still served
 
 
-def test_raw_imu_carries_the_last_sample_in_milli_g_mrad_s_and_milligauss(fc, link, gcs):
+def test_raw_imu_carries_the_last_sample_in_milli_g_mrad_s_and_milligauss(rig):
+    fc, link, gcs, _ = rig
     fly(fc, link, 10)
     (ack,) = of_type(gcs.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_RAW_IMU),
                      "COMMAND_ACK")
@@ -98,7 +87,8 @@ def test_raw_imu_carries_the_last_sample_in_milli_g_mrad_s_and_milligauss(fc, li
     assert imu.time_usec == 9 * 4000  # the last sample's time since boot [us]
 
 
-def test_highres_imu_follows_set_message_interval_in_si_units(fc, link, gcs, clock):
+def test_highres_imu_follows_set_message_interval_in_si_units(rig):
+    fc, link, gcs, clock = rig
     fly(fc, link, 10)
     highres = M.MAVLINK_MSG_ID_HIGHRES_IMU
     (answer,) = of_type(gcs.command(M.MAV_CMD_GET_MESSAGE_INTERVAL, highres),
@@ -118,7 +108,8 @@ def test_highres_imu_follows_set_message_interval_in_si_units(fc, link, gcs, clo
     assert count(gcs, link, "ATTITUDE", 1.0, clock.t + 1.0) == 20  # the peer is served
 
 
-def test_servo_outputs_are_stamped_with_the_cycle_that_computed_them(fc, link, gcs):
+def test_servo_outputs_are_stamped_with_the_cycle_that_computed_them(rig):
+    fc, link, gcs, _ = rig
     fly(fc, link, 10)
     gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)
     fly(fc, link, 3, t0_us=2_000_000)
@@ -144,7 +135,8 @@ def record(fc, link, path, seconds: float, **kwargs) -> list[str]:
     return types
 
 
-def test_the_flight_controllers_tlog_carries_imu_and_outputs_at_50_hz(fc, link, tmp_path):
+def test_the_flight_controllers_tlog_carries_imu_and_outputs_at_50_hz(rig, tmp_path):
+    fc, link, _, _ = rig
     from quadsitl.identify.tlog_reader import read_tlog
 
     types = record(fc, link, tmp_path / "fc.tlog", 4.0)
@@ -156,7 +148,8 @@ def test_the_flight_controllers_tlog_carries_imu_and_outputs_at_50_hz(fc, link, 
     assert not rec.armed.any() and rec.motor_commands.max() == 0.0
 
 
-def test_a_recorder_at_rate_zero_keeps_the_links_rates(fc, link, tmp_path):
+def test_a_recorder_at_rate_zero_keeps_the_links_rates(rig, tmp_path):
+    fc, link, _, _ = rig
     types = record(fc, link, tmp_path / "fc.tlog", 4.0, imu_rate_hz=0.0)
     assert "RAW_IMU" not in types
     assert types.count("SERVO_OUTPUT_RAW") == pytest.approx(8, abs=1)  # its 2 Hz
