@@ -11,8 +11,9 @@ Which vehicle
     messages. Only its own messages are read (a log also holds what ground stations
     and other components sent).
 Which messages, in which units
-    IMU: HIGHRES_IMU (SI units, PX4's) if the log has it, else RAW_IMU, else
-    SCALED_IMU (the first IMU). RAW_IMU is read in SCALED_IMU's units, milli-g and
+    IMU: the first IMU (``id`` 0) of HIGHRES_IMU (SI units, PX4's), RAW_IMU or
+    SCALED_IMU, whichever the log has most of (in that order among equals); rows with a
+    non-finite value are left out. RAW_IMU is read in SCALED_IMU's units, milli-g and
     mrad/s, as ArduPilot fills it; an autopilot that sends raw sensor counts in it is
     refused (its median specific force is then not about 1 g). Motor commands:
     SERVO_OUTPUT_RAW (port 0, channels 1..n in ESC order) or ACTUATOR_OUTPUT_STATUS, as
@@ -170,6 +171,7 @@ def record_from_messages(records: Iterable[TlogRecord], *, source: str = "tlog",
     out_name, t_out, cmd = _outputs(streams, _rotor_count(streams, n_rotors, source),
                                     pwm_min_us, pwm_max_us, source)
     keep = _covered(t_imu, t_out, commands, max_gap_s)
+    keep[keep] = np.isfinite(_align(t_imu[keep], t_out, cmd, commands)).all(axis=1)
     t = t_imu[keep]
     if len(t) < MIN_SAMPLES or t[-1] - t[0] < min_duration_s:
         span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
@@ -280,25 +282,31 @@ def _increasing(name: str, t: np.ndarray, msgs: list, source: str
 
 # The IMU and the motor commands -----------------------------------------------------------
 def _imu(streams: TlogStreams, source: str) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
-    """(message name, times [s], gyro [rad/s] (N, 3), specific force [m/s^2] (N, 3))."""
-    for name in IMU_MESSAGES:
+    """(message name, times [s], gyro [rad/s] (N, 3), specific force [m/s^2] (N, 3)) of
+    the first IMU (``id`` 0), from the IMU message the log has most of (the first of
+    :data:`IMU_MESSAGES` among equals); rows with a non-finite value dropped."""
+    found: list[tuple[int, int, str, np.ndarray, list]] = []
+    for rank, name in enumerate(IMU_MESSAGES):
         s = streams.get(name)
-        if s is None:
-            continue
-        t, msgs = s
-        first = np.array([getattr(m, "id", 0) == 0 for m in msgs], dtype=bool)  # IMU 0
-        t, msgs = t[first], [m for m, k in zip(msgs, first) if k]
-        if not msgs:
-            continue
-        gyro = np.array([(m.xgyro, m.ygyro, m.zgyro) for m in msgs], dtype=float)
-        accel = np.array([(m.xacc, m.yacc, m.zacc) for m in msgs], dtype=float)
-        if name != "HIGHRES_IMU":
-            gyro, accel = gyro * 1e-3, accel * (G_M_S2 * 1e-3)
-        _check_units(name, accel, source)
-        return name, t, gyro, accel
-    raise IdentificationError(
-        f"{source}: no IMU messages ({', '.join(IMU_MESSAGES)}) from vehicle "
-        f"{streams.system}:{streams.component}: {HOW_TO_RECORD}")
+        if s is not None:
+            first = np.array([getattr(m, "id", 0) == 0 for m in s[1]], dtype=bool)
+            msgs = [m for m, k in zip(s[1], first) if k]
+            found.append((-len(msgs), rank, name, s[0][first], msgs))
+    found = [f for f in found if f[0] < 0]
+    if not found:
+        raise IdentificationError(
+            f"{source}: no IMU messages ({', '.join(IMU_MESSAGES)}) from vehicle "
+            f"{streams.system}:{streams.component}: {HOW_TO_RECORD}")
+    _, _, name, t, msgs = min(found, key=lambda f: (f[0], f[1]))
+    gyro = np.array([(m.xgyro, m.ygyro, m.zgyro) for m in msgs], dtype=float)
+    accel = np.array([(m.xacc, m.yacc, m.zacc) for m in msgs], dtype=float)
+    if name != "HIGHRES_IMU":
+        gyro, accel = gyro * 1e-3, accel * (G_M_S2 * 1e-3)
+    finite = np.isfinite(gyro).all(axis=1) & np.isfinite(accel).all(axis=1)
+    if not finite.any():
+        raise IdentificationError(f"{source}: every {name} message holds a non-finite value")
+    _check_units(name, accel[finite], source)
+    return name, t[finite], gyro[finite], accel[finite]
 
 
 def _check_units(name: str, accel: np.ndarray, source: str) -> None:
@@ -326,18 +334,20 @@ def _rotor_count(streams: TlogStreams, n_rotors: int | None, source: str) -> int
 
 def _outputs(streams: TlogStreams, n: int, pwm_min_us: float, pwm_max_us: float,
              source: str) -> tuple[str, np.ndarray, np.ndarray]:
-    """(message name, times [s], commands in [0, 1] (N, n))."""
-    s = streams.get("SERVO_OUTPUT_RAW")
-    if s is not None:
+    """(message name, times [s], commands in [0, 1] (N, n)), from the output message the
+    log has most of (SERVO_OUTPUT_RAW among equals)."""
+    servo, status = streams.get("SERVO_OUTPUT_RAW"), streams.get("ACTUATOR_OUTPUT_STATUS")
+    if servo is not None and (status is None or len(servo[0]) >= len(status[0])):
         if n > 16:
             raise IdentificationError(f"{source}: {n} rotors, SERVO_OUTPUT_RAW has 16 outputs")
-        t, msgs = s
+        t, msgs = servo
         pwm = np.array([[getattr(m, f"servo{k + 1}_raw") for k in range(n)] for m in msgs],
                        dtype=float)
         return "SERVO_OUTPUT_RAW", t, _pwm_to_command(pwm, pwm_min_us, pwm_max_us)
-    s = streams.get("ACTUATOR_OUTPUT_STATUS")
-    if s is not None:
-        t, msgs = s
+    if status is not None:
+        if n > 32:
+            raise IdentificationError(f"{source}: {n} rotors, ACTUATOR_OUTPUT_STATUS has 32")
+        t, msgs = status
         values = np.array([list(m.actuator)[:n] for m in msgs], dtype=float)
         if np.nanmax(values) <= 1.0:  # commands already
             return "ACTUATOR_OUTPUT_STATUS", t, np.clip(values, 0.0, 1.0)

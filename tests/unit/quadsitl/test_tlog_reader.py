@@ -110,6 +110,40 @@ def test_highres_imu_is_read_in_si_units_and_preferred(tmp_path):
     assert rec.gyro_frd_rad_s[5] == pytest.approx([0.01, 0.02, -0.03], abs=1e-7)
 
 
+def test_the_imu_message_the_log_has_most_of_is_read(tmp_path):
+    log = hover_log(imu=lambda t: raw_imu(t, (0, 0, -1000), (7, 0, 0)))  # 50 Hz
+    for k in range(8):  # a few HIGHRES_IMU, asked for once
+        log.put(k * 0.5, M.MAVLink_highres_imu_message(
+            round((BOOT0_S + k * 0.5) * 1e6) + 1, 0, 0, -G, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x3F))
+    rec = read(log, tmp_path)
+    assert rec.meta["imu_message"] == "RAW_IMU" and len(rec) == 200
+
+
+def test_imu_rows_with_non_finite_values_are_left_out(tmp_path):
+    def highres(t):
+        gz = math.nan if round((t - BOOT0_S) * 50) % 10 == 3 else 0.0
+        return M.MAVLink_highres_imu_message(round(t * 1e6), 0, 0, -G, 0, 0, gz, 0, 0, 0,
+                                             0, 0, 0, 0, 0x3F)
+    rec = read(hover_log(imu=highres), tmp_path)
+    assert len(rec) == 180
+    assert np.isfinite(rec.gyro_frd_rad_s).all()
+
+
+@pytest.mark.parametrize("values, expected", [
+    ((1500.0, 1600.0, 1400.0, 1250.0), [0.5, 0.6, 0.4, 0.25]),  # PWM [us]
+    ((0.5, 0.6, 0.4, 0.25), [0.5, 0.6, 0.4, 0.25]),  # commands already
+])
+def test_actuator_output_status_is_read_as_pwm_or_as_commands(tmp_path, values, expected):
+    log = hover_log(outputs=False)
+    for k in range(200):
+        t = BOOT0_S + k / 50.0
+        log.put(k / 50.0, M.MAVLink_actuator_output_status_message(
+            round(t * 1e6), 0x0F, list(values) + [math.nan] * 28))
+    rec = read(log, tmp_path)
+    assert rec.meta["output_message"] == "ACTUATOR_OUTPUT_STATUS"
+    assert rec.motor_commands[10] == pytest.approx(expected, abs=1e-6)
+
+
 def test_servo_pwm_maps_linearly_onto_commands_in_esc_order(tmp_path):
     rec = read(hover_log(pwm=(1500, 1600, 1400, 1250)), tmp_path)
     assert rec.n_rotors == 4
