@@ -189,6 +189,7 @@ def record_from_messages(records: Iterable[TlogRecord], *, source: str = "tlog",
         imu_message=imu_name, output_message=out_name, system_id=streams.system,
         component_id=streams.component, pwm_range_us=(pwm_min_us, pwm_max_us),
         command_alignment=commands, imu_rate_hz=_rate_hz(t_imu),
+        gaps_over_max_s=int(np.sum(np.diff(t) > max_gap_s)),
         output_rate_hz=_rate_hz(t_out),
         counts={k: len(v[0]) for k, v in sorted(streams.streams.items())})
     return record

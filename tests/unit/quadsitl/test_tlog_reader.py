@@ -205,6 +205,20 @@ def test_messages_without_a_time_are_placed_on_the_vehicle_clock_of_a_fast_run(t
     assert rec.armed[rec.time_s > BOOT0_S + 5.0].all()  # the next heartbeat arms again
 
 
+def test_imu_rows_inside_a_gap_of_the_command_stream_are_left_out_and_gaps_counted(tmp_path):
+    log = TlogWriter()
+    log.put(0.0, heartbeat())
+    for k in range(300):  # 6 s at 50 Hz; the outputs pause from 2 s to 3 s
+        t = BOOT0_S + k / 50.0
+        log.put(k / 50.0, raw_imu(t))
+        if not 2.0 < t - BOOT0_S < 3.0:
+            log.put(k / 50.0, servo(t))
+    rec = read(log, tmp_path)
+    assert len(rec) == 300 - 49
+    assert not ((rec.time_s > BOOT0_S + 2.0) & (rec.time_s < BOOT0_S + 3.0)).any()
+    assert rec.meta["gaps_over_max_s"] == 1
+
+
 def test_servo_time_wrapping_at_32_bits_is_unwrapped(tmp_path):
     boot = (1 << 32) * 1e-6 - 2.0  # SERVO_OUTPUT_RAW's uint32 wraps 2 s into the log
     log = TlogWriter()
