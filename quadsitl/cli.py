@@ -92,7 +92,9 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         physics_rate_hz=args.physics_rate,
         noise_free=args.noise_free,
         gps_realistic=args.gps_realistic or scenario.gps_realistic,
+        params_file=args.params,
     )
+    cfg.parameter_values()  # a bad file is refused before anything flies
     ratio = cfg.physics_rate_hz / cfg.control_rate_hz
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise ValueError(f"--physics-rate {args.physics_rate:g} must be a whole multiple of "
@@ -302,6 +304,10 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--airframe", default=None, help="preset name or TOML file")
     fly.add_argument("--out", default=None, help="run folder (default: runs/SCENARIO-GAINS, "
                      "runs/SCENARIO-LAW for a law other than pid)")
+    fly.add_argument("--params", default=None, metavar="FILE",
+                     help="parameter file set in the flight controller before the flight "
+                          "(NAME VALUE lines, as quad-gcs param load reads, e.g. what "
+                          "quadsitl autotune writes; or QGroundControl's layout)")
     fly.add_argument("--seed", type=seed, default=1, help="sensor-noise seed")
     fly.add_argument("--physics-rate", type=positive, default=250.0,
                      help="plant integration rate [Hz] (default 250)")

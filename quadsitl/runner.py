@@ -49,6 +49,7 @@ from simulator.environment import WindParams
 from simulator.hil_fields import hil_gps, hil_sensor_fields, hil_state_quaternion
 from simulator.plant import Plant
 
+from .param_files import apply_params, read_param_file
 from .vehicles import vehicle_config_for
 
 __all__ = ["Interrupted", "LockstepLoop", "RunConfig", "RunStoppedError", "RunResult",
@@ -116,6 +117,12 @@ class RunConfig:
         Source of the logged true state: ``"exact"`` (the plant's float64 state) or
         ``"hil"`` (through HIL_STATE_QUATERNION's resolution, as the FC process logs it:
         about 1 cm position, 1 mm altitude, 1 cm/s velocity).
+    params_file : str or None
+        A parameter file (``NAME VALUE`` lines, or QGroundControl's layout) set in the
+        flight controller before the flight, as a ground station's ``param load``
+        would (`quadsitl.param_files`); e.g. what ``quadsitl autotune`` writes.
+    params : tuple of (str, float)
+        Parameters set after the file's (MAVLink names and wire values).
     """
 
     gains: str = "default"
@@ -137,6 +144,14 @@ class RunConfig:
     plant_inertia_scale: float = 1.0
     wire_precision: bool = True
     truth: str = "exact"
+    params_file: str | None = None
+    params: tuple[tuple[str, float], ...] = ()
+
+    def parameter_values(self) -> list[tuple[str, float]]:
+        """The parameters the flight controller flies with beyond its defaults: the
+        file's, then :attr:`params` (empty: none)."""
+        values = [] if self.params_file is None else read_param_file(self.params_file)
+        return values + [(str(n), float(v)) for n, v in self.params]
 
     def __post_init__(self) -> None:
         if self.truth not in TRUTH_SOURCES:
@@ -372,6 +387,9 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
                                  cfg.gains,
                                  mag_declination_deg=plant.sensors.config.mag.declination_deg,
                                  law=cfg.controller, law_settings=IN_PROCESS_LAW_SETTINGS)
+    values = cfg.parameter_values()
+    if values:
+        apply_params(fc, values, cfg.params_file or "params")
     loop = LockstepLoop(plant, fc, cfg)
     if built is not None:
         built(plant, fc)

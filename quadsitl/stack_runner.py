@@ -43,12 +43,16 @@ from quadbase.recording import FLUSH_INTERVAL_S
 from quadbase.scenario import Scenario, load_scenario, shipped_scenarios
 from simulator.environment import WindParams
 
+from .param_files import write_fc_param_file
 from .runner import RunConfig, RunResult, RunStoppedError, config_for_scenario, interrupt_name
 from .stack import Stack, StackConfig, free_udp_port
 
 __all__ = ["StackRun", "run_scenario_stack", "stack_config_for"]
 
 FC_LOG = "fc_log.csv"
+FC_PARAMS = "fc_params.params"
+"""The flight controller's ``--params`` file in the stack's work folder (a run with
+``RunConfig.params_file`` or ``params``)."""
 SIM_STATS = "sim_stats.json"
 FC_STATS = "fc_stats.json"
 STACK_LOG = "stack.log"
@@ -144,6 +148,10 @@ def stack_config_for(scenario: Scenario, cfg: RunConfig, work_dir: Path,
                str(work_dir / FC_LOG), "--log-every", str(cfg.log_every)]
     if scenario.log_sensors:
         fc_args.append("--log-sensors")
+    values = cfg.parameter_values()
+    if values:  # loaded by the flight controller at start, as quad-fc --params does
+        write_fc_param_file(work_dir / FC_PARAMS, values)
+        fc_args += ["--params", str(work_dir / FC_PARAMS)]
     stack_cfg = StackConfig(
         airframe=cfg.airframe or scenario.airframe or "report", gains=cfg.gains,
         controller=cfg.controller, realtime=False, seed=cfg.seed, sim_port=free_udp_port(),
@@ -227,7 +235,7 @@ def run_scenario_stack(scenario: Scenario | str, cfg: RunConfig | None = None,
     scenario_obj = load_scenario(scenario) if isinstance(scenario, str) else scenario
     work_dir = Path(work_dir)
     work_dir.mkdir(parents=True, exist_ok=True)
-    for name in (FC_LOG, SIM_STATS, FC_STATS):
+    for name in (FC_LOG, SIM_STATS, FC_STATS, FC_PARAMS):
         (work_dir / name).unlink(missing_ok=True)
     if tlog is not None:
         Path(tlog).unlink(missing_ok=True)  # the FC appends
