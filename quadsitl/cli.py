@@ -104,6 +104,57 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     return _fly_and_report(args, scenario.name, cfg, out, f"{flown_by(cfg)}, {how}")
 
 
+def _cmd_autotune(args: argparse.Namespace) -> int:
+    """Tune the PID cascade for an airframe, write the parameter file, print the table;
+    1 when a figure misses its bound (the file is written all the same)."""
+    from simulator.airframe import get_airframe
+
+    from .autotune import autotune, format_table, min_settling_time_s
+    from .param_files import write_param_file
+
+    if args.controller != "pid":
+        raise ValueError(f"--controller {args.controller}: autotune tunes the PID law's "
+                         "gain set only")
+    axes = [a.strip() for a in args.axes.split(",") if a.strip()]
+    with _stop_signals():
+        result = autotune(args.airframe, gains=args.gains, axes=axes,
+                          evaluations_per_axis=args.evaluations,
+                          plant_mass_scale=args.plant_mass_scale,
+                          plant_inertia_scale=args.plant_inertia_scale, seed=args.seed,
+                          progress=lambda line: print(line, flush=True))
+    out = Path(args.out) if args.out else Path(f"autotune-{Path(args.airframe).stem}.params")
+    flights = sum(a.evaluations for a in result.axes.values())
+    write_param_file(out, result.values(), comments=(
+        f"quadsitl autotune {args.airframe} --gains {args.gains}: the {args.gains} gain "
+        "set tuned for this airframe (every gain-set parameter)",
+        f"load: quad-gcs param load FILE; fly: quadsitl fly SCENARIO --airframe "
+        f"{args.airframe} --params FILE"))
+    print(format_table(result))
+    missed = [(a, k) for a, r in result.axes.items() for k, v in r.after.items()
+              if v is None or v > _bound(a, k)]
+    if ("altitude", "settling_time_s") in missed:
+        bound = min_settling_time_s(get_airframe(args.airframe),
+                                    plant_mass_scale=args.plant_mass_scale)
+        print(f"altitude settling: no controller can settle this airframe's 5 m step "
+              f"before {bound:.2f} s (full thrust, then none; thrust-to-weight "
+              f"{_thrust_to_weight(args):.2f})")
+    print(f"{flights} tuning flights, {result.band_violations} left their safety band; "
+          f"parameters written to {out}")
+    return 1 if missed else 0
+
+
+def _bound(axis: str, figure: str) -> float:
+    from .autotune import TARGETS
+
+    return TARGETS[axis].bounds()[figure]
+
+
+def _thrust_to_weight(args: argparse.Namespace) -> float:
+    from simulator.airframe import get_airframe
+
+    return get_airframe(args.airframe).thrust_to_weight / args.plant_mass_scale
+
+
 def run_folder_name(scenario: str, cfg: Any) -> str:
     """``quadsitl fly``'s default run folder: SCENARIO-GAINS for the PID law (the gain
     set is what differs), SCENARIO-LAW for another law."""
@@ -322,6 +373,26 @@ def build_parser() -> argparse.ArgumentParser:
                      help="stack: wall-clock bound of the run [s] (default 30 + simulated "
                           "time)")
     fly.set_defaults(func=_cmd_fly)
+    tune = sub.add_parser("autotune", help="tune the PID cascade for an airframe model in "
+                          "the in-process loop and write a parameter file")
+    tune.add_argument("airframe", help="preset name or airframe TOML (e.g. what quadsitl "
+                      "identify writes)")
+    tune.add_argument("--gains", choices=["default", "report"], default="default",
+                      help="gain set to start from (default: default)")
+    _add_controller(tune)
+    tune.add_argument("--out", default=None, metavar="FILE",
+                      help="parameter file written (default: autotune-AIRFRAME.params)")
+    tune.add_argument("--axes", default="roll,pitch,yaw,altitude",
+                      help="axes to tune, comma separated (default: all four)")
+    tune.add_argument("--evaluations", type=int, default=30, metavar="N",
+                      help="closed-loop flights of the search per axis (about 1 s each; "
+                           "default 30)")
+    tune.add_argument("--plant-mass-scale", type=positive, default=1.0, metavar="X",
+                      help="the vehicle's true mass over the airframe's (default 1)")
+    tune.add_argument("--plant-inertia-scale", type=positive, default=1.0, metavar="X",
+                      help="the vehicle's true inertia over the airframe's (default 1)")
+    tune.add_argument("--seed", type=seed, default=1, help="sensor-noise seed")
+    tune.set_defaults(func=_cmd_autotune)
     up = sub.add_parser("up", help="start the plant and flight-controller processes")
     up.add_argument("--airframe", default="report", help="preset name or TOML file")
     up.add_argument("--gains", choices=["report", "default"], default="default")
