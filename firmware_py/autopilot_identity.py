@@ -74,6 +74,7 @@ PX4_MODE_OF: dict[FlightMode, tuple[int, int]] = {
     FlightMode.GUIDED: (_AUTO, _LOITER), FlightMode.AUTO: (_AUTO, _MISSION),
     FlightMode.RTL: (_AUTO, _RTL), FlightMode.LAND: (_AUTO, _LAND),
     FlightMode.TAKEOFF: (_AUTO, _TAKEOFF),
+    FlightMode.AUTOTUNE: (_ALTCTL, 0),  # PX4 tunes inside altitude control
 }
 """Our mode -> PX4's (main mode, sub-mode) as the heartbeat reports it (GUIDED: Hold,
 unless OFFBOARD was asked for)."""

@@ -84,9 +84,9 @@ class AutotuneParams:
         Safety band: largest distance from the start altitude [m].
     """
 
-    axes: int = _param(23, "-", "axes to tune: 1 roll, 2 pitch, 4 yaw, 16 collective",
+    axes: int = _param(7, "-", "axes to tune: 1 roll, 2 pitch, 4 yaw, 16 collective",
                        lo=1, hi=31)
-    aggr: float = _param(0.05, "-", "largest overshoot of the check twitch (fraction)",
+    aggr: float = _param(0.015, "-", "largest overshoot of the check twitch (fraction)",
                          lo=0.01, hi=0.3)
     twitch_rad: float = _param(math.radians(10.0), "rad", "roll/pitch twitch size",
                                lo=math.radians(2.0), hi=math.radians(20.0))
@@ -146,6 +146,7 @@ class _Probe:
     sign: float
     start_s: float
     check: bool = False
+    base: float | None = None
     command: list[float] = field(default_factory=list)
     rate: list[float] = field(default_factory=list)
     response: list[float] = field(default_factory=list)
@@ -255,9 +256,10 @@ class AutotuneCore:
             probe.rate.append(climb if i == 3 else rates[i])
             value = altitude_m - self._alt0 if i == 3 else (
                 euler[i] - self._yaw0 if i == 2 else euler[i])
+            if probe.base is None:
+                probe.base = value  # the response is measured from where it started
             if stepped:
-                probe.response.append(math.remainder(value, math.tau) / size if i == 2
-                                      else value / size)
+                probe.response.append(math.remainder(value - probe.base, math.tau) / size)
             return AutotuneStep(self._twitch_setpoint(probe.axis, size if stepped else 0.0))
         self._probe = None
         return self._analyse(hold, probe)
@@ -278,6 +280,13 @@ class AutotuneCore:
         if probe.check:
             return self._after_check(hold, probe)
         self._queue.pop(0)
+        step = self._fit_and_place(hold, probe)
+        if axis in self.fits and not any(a == axis for a, _ in self._queue):
+            self._queue.insert(0, (axis, -1))  # the check twitch
+        return step
+
+    def _fit_and_place(self, hold: Setpoint, probe: _Probe) -> AutotuneStep:
+        axis = probe.axis
         try:
             fit = fit_axis(probe.command, probe.rate, self._period)
         except ValueError as exc:
@@ -290,15 +299,12 @@ class AutotuneCore:
         self.fits[axis] = fit
         assert self.gains is not None
         try:
-            placed = place_cascade(AxisPlant(fit.gain, fit.tau_s), reference_poles(
-                GAIN_SETS["default"], axis, self._period), use_d=axis != "altitude")
+            placed = _place(axis, fit, self._period)
         except PlacementError as exc:
             return AutotuneStep(hold, events=((Severity.WARNING,
                                                f"AutoTune: {axis}: {exc}; gains kept"),))
         self.gains = _with_axis(self.gains, axis, _limited(axis_gains(self.gains, axis),
                                                            placed), fit)
-        if not any(a == axis for a, _ in self._queue):
-            self._queue.insert(0, (axis, -1))  # the check twitch
         g = axis_gains(self.gains, axis)
         text = (f"AutoTune: {axis} gain {fit.gain:.2f} lag {fit.tau_s * 1e3:.0f} ms -> "
                 f"P {g.kp:.3g} I {g.ki:.3g} D {g.kd:.3g} outer {g.ka:.3g}")
@@ -321,6 +327,20 @@ class AutotuneCore:
         return AutotuneStep(hold, gains=self.gains, events=(
             (Severity.INFO, f"AutoTune: {axis} overshoot {100 * overshoot:.1f} %, outer P "
                             f"-> {0.85 * g.ka:.3g}"),))
+
+
+def _place(axis: str, fit: AxisFit, period_s: float) -> AxisGains:
+    """The reference poles placed for the fitted axis: with the rate D where the lag
+    leaves room for it (a lag shorter than the reference's, e.g. yaw's reaction
+    torque, would need a negative D: the fastest pole is then left to the lag)."""
+    plant = AxisPlant(fit.gain, fit.tau_s)
+    poles = reference_poles(GAIN_SETS["default"], axis, period_s)
+    if axis != "altitude":
+        try:
+            return place_cascade(plant, poles)
+        except PlacementError:
+            pass
+    return place_cascade(plant, poles, use_d=False)
 
 
 def _limited(old: AxisGains, new: AxisGains) -> AxisGains:

@@ -205,7 +205,8 @@ def fit_axis(command: Sequence[float], rate: Sequence[float], dt_s: float) -> Ax
     AxisFit
         The best ``tau`` of a log grid (5 ms to 0.19 s); for it ``gain`` and ``bias``
         by least squares on the integrated equation
-        ``rate[k] - rate[0] = gain * sum(lag(command)) dt + bias * t``.
+        ``rate[k] - rate[0] = gain * sum(lag(command)) dt + bias * t + offset`` (the
+        offset takes up a lag state that did not start at the command).
 
     Raises
     ------
@@ -227,7 +228,7 @@ def fit_axis(command: Sequence[float], rate: Sequence[float], dt_s: float) -> Ax
     for tau in _TAU_GRID_S:
         x = _lag(u, tau, dt_s)
         integral = np.concatenate(([0.0], np.cumsum(x[:-1]) * dt_s))
-        basis = np.column_stack((integral, t))
+        basis = np.column_stack((integral, t, np.ones_like(t)))
         coef, *_ = np.linalg.lstsq(basis, dw, rcond=None)
         resid = dw - basis @ coef
         rms = float(np.sqrt(np.mean(resid ** 2)))

@@ -66,6 +66,10 @@ class FlightMode(IntEnum):
     """Automatic climb to the takeoff target, then GUIDED if the take-off was asked
     for in GUIDED, else ``hold_mode`` (LOITER falls back to ALT_HOLD without a position
     estimate)."""
+    AUTOTUNE = 15
+    """Entered hovering: twitches each axis of AUTOTUNE_AXES, fits its model and
+    retunes its gains, within a safety band (`firmware_py.autotune`); holds with the
+    new gains at the end, which a disarm in AUTOTUNE keeps."""
     POSHOLD = 16
     """As LOITER here (ArduCopter's POSHOLD mixes the sticks into the attitude directly;
     this one shapes them into a velocity, so the two fly alike)."""

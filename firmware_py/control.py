@@ -346,6 +346,14 @@ class Controller:
         self.altitude.reset()
         self.attitude.reset()
 
+    def retune(self, gains: GainSet) -> None:
+        """New gains of the same structure (``cascade``, ``angle_unit``,
+        ``altitude_output``) into the running loops, keeping their state."""
+        self.gains = self.altitude.gains = self.attitude.gains = gains
+        self.altitude.pid.params = gains.altitude
+        for pid, p in zip(self.attitude.pids, (gains.roll, gains.pitch, gains.yaw)):
+            pid.params = p
+
     def update(self, sp: Setpoint, euler_rad, rates_frd_rad_s, altitude_m, climb_rate_m_s,
                dt_s: float, limits=None) -> tuple[float, float, float, float]:
         """U1 [N], U2, U3, U4 [N m] from set-points and estimates.

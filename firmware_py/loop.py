@@ -32,6 +32,7 @@ from typing import Any
 
 from quadbase.mission_items import MISSION_TYPE_FENCE
 
+from .autotune_flight import AutotuneFlight
 from .commander import (
     Commander,
     CommanderInputs,
@@ -75,6 +76,7 @@ __all__ = ["ActuatorOutput", "FlightController", "LoopParams", "Sticks"]
 # a member up on its Enum class costs ~0.16 us, a module global ~0.03 us, and a cycle
 # makes up to ten such comparisons.
 _GUIDED, _TAKEOFF, _LAND = FlightMode.GUIDED, FlightMode.TAKEOFF, FlightMode.LAND
+_AUTOTUNE = FlightMode.AUTOTUNE
 _STABILIZE, _ALT_HOLD = FlightMode.STABILIZE, FlightMode.ALT_HOLD
 _ARMED, _FLYING = VehicleState.ARMED, VehicleState.FLYING
 _AUTO, _LOITER, _POSHOLD = FlightMode.AUTO, FlightMode.LOITER, FlightMode.POSHOLD
@@ -218,6 +220,8 @@ class FlightController:
         self.missions = MissionStore()  # kept across reset(), as autopilots keep missions
         self._n = len(vehicle.rotors)
         self.nav = NavModes(self)
+        self.autotune = AutotuneFlight(self)
+        """The AUTOTUNE mode (AUTOTUNE_* parameters: ``autotune.params``)."""
         self.geofence = Geofence()
         """FENCE_* parameters (``geofence.params``) and the uploaded zones, rebuilt from
         ``missions`` when the fence list or home changes."""
@@ -229,6 +233,7 @@ class FlightController:
         self.estimator.reset()
         self.home_keeper.reset()
         self.nav.reset()
+        self.autotune.reset()
         self.laws.reset()
         self.mixer.reset()
         self.detector.reset()
@@ -584,6 +589,8 @@ class FlightController:
         if entered_guided:
             self._guided_entry_pending = not self._guided_flown
         self._prev_mode = status.mode
+        if self.autotune.session:
+            self.autotune.watch(status)
         if not status.armed or att is None or alt is None:
             return self._idle(result.time_us, armed=status.armed)
         if status.state is _ARMED and not self._wants_to_fly(status):
@@ -617,6 +624,8 @@ class FlightController:
             alt.altitude_m, alt.climb_rate_m_s, dt, self._last_mix.limits if self._last_mix
             else None,
         )
+        if self.autotune.session:
+            self.autotune.observe(u, att)
         mix = self.mixer.update(*u, armed=True)
         self._last_mix = mix
         self._last_output = ActuatorOutput(result.time_us, mix.commands, True, mix)
@@ -837,6 +846,8 @@ class FlightController:
         if mode is _LAND and status.failure_descent:  # level, no heading to hold
             rate = self.commander.params.failure_descent_rate_m_s
             return Setpoint(altitude_m=None, climb_rate_m_s=-rate, yaw_rad=att.yaw_rad)
+        if mode is _AUTOTUNE:
+            return self.autotune.setpoint(status, att, alt, dt)
         if mode is _LAND:
             yaw = self._hold_yaw(att.yaw_rad)
             rate = self.commander.params.land_descent_rate_m_s

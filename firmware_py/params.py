@@ -23,6 +23,8 @@ loiter      ``LoiterParams``                         ``MPC_VEL_MANUAL``, ``MPC_H
 geofence    ``GeofenceParams`` (``fc.geofence``)     ArduCopter's ``FENCE_*``
 law         ``LawParams`` (``fc.laws.params``)       ``CTRL_LAW``, ``CTRL_BLEND``
 motor_out   ``MotorOutParams`` (``fc.motor_out_params``) ``MOUT_*``
+autotune    ``AutotuneParams`` (``fc.autotune.params``) ArduCopter's ``AUTOTUNE_AXES``,
+                                                     ``AUTOTUNE_AGGR``, ``AUTOTUNE_*``
 lqr, ...    each law's params (``fc.laws.law_params``) ``LQR_*``, ``LQG_*``, ``LMPC_*``,
                                                      ``SMC_*`` (:data:`~firmware_py.laws.
                                                      registry.LAW_PARAMS`)
@@ -95,6 +97,7 @@ from typing import Any
 
 from quadbase.units import param as _param
 
+from .autotune import AutotuneParams
 from .commander import CommanderParams, FlightMode
 from .control import Controller, GainSet
 from .estimation import AttitudeFilter, AttitudeFilterParams
@@ -577,6 +580,7 @@ _BLOCKS = (
     _Block("geofence", GeofenceParams, "FENCE", ardupilot_primary=True),
     _Block("law", LawParams, "CTRL"),
     _Block("motor_out", MotorOutParams, "MOUT"),
+    _Block("autotune", AutotuneParams, "AUTOTUNE"),
     *(_Block(key, cls, prefix) for key, cls, prefix in LAW_PARAMS.values()),
 )
 _BLOCK_BY_KEY = {b.key: b for b in _BLOCKS}
@@ -1228,6 +1232,7 @@ PART_PATHS: dict[str, str] = {
     "loiter": "position_flight.loiter_params",  # to the stick shaper of LOITER/POSHOLD
     "geofence": "geofence.params",  # Geofence.params: read at every check
     "motor_out": "motor_out_params",  # read when a rotor is named dead
+    "autotune": "autotune.params",  # the AUTOTUNE mode's (read every cycle)
 }
 """Block -> where in the flight controller its running value lives (dotted attribute
 path): read by :meth:`ParamTable.from_flight_controller`, set by
@@ -1243,10 +1248,7 @@ def _push_gains(fc: Any, new: GainSet) -> None:
     if structural:
         fc.controller = Controller(new, fc.vehicle)
         return
-    ctl.gains = ctl.altitude.gains = ctl.attitude.gains = new
-    ctl.altitude.pid.params = new.altitude
-    for pid, p in zip(ctl.attitude.pids, (new.roll, new.pitch, new.yaw)):
-        pid.params = p
+    ctl.retune(new)
 
 
 def _push_commander(fc: Any, new: CommanderParams) -> None:

@@ -90,6 +90,7 @@ _MODE_ALIASES = {
     "pos_hold": FlightMode.POSHOLD,
     "auto": FlightMode.AUTO,
     "rtl": FlightMode.RTL,
+    "autotune": FlightMode.AUTOTUNE,
 }
 
 
