@@ -109,8 +109,8 @@ def cascade_poles(plant: AxisPlant, g: AxisGains) -> np.ndarray:
                      k * g.ki * g.ka])
 
 
-def place_cascade(plant: AxisPlant, poles: Sequence[complex], *, use_d: bool = True
-                  ) -> AxisGains:
+def place_cascade(plant: AxisPlant, poles: Sequence[complex] | np.ndarray, *,
+                  use_d: bool = True) -> AxisGains:
     """The gains that give the cascade on ``plant`` the closed-loop ``poles``.
 
     Parameters

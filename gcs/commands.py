@@ -314,7 +314,7 @@ class ModeTable:
 
 
 VEHICLE_MODES = ("STABILIZE", "ALT_HOLD", "GUIDED", "LAND", "AUTO", "LOITER", "RTL",
-                 "POSHOLD")
+                 "POSHOLD", "AUTOTUNE")
 """The modes this project's flight controller takes in DO_SET_MODE (its commander's
 `firmware_py.commander_types.FlightMode` on the wire; a test holds the two together):
 ArduCopter's names and numbers (AUTO 3, LOITER 5, RTL 6, POSHOLD 16 the navigation ones)."""

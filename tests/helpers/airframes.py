@@ -19,3 +19,45 @@ drag_linear_n_s_m = [0.2, 0.2, 0.3]
 cells = 4
 capacity_mah = 3000.0
 """
+
+HEAVY_SLOW_TOML = """
+# The report airframe (OS4) with 40 % more mass, 1.5 times the inertia and motors of
+# 80 ms instead of 50 ms: the gains tuned for the presets overshoot on it.
+name = "heavy-slow"
+mass_kg = 0.91
+inertia_kg_m2 = [0.01125, 0.01125, 0.0195]
+frame = "x"
+arm_length_m = 0.23
+thrust_coeff_n_s2 = 3.13e-5
+torque_coeff_n_m_s2 = 7.5e-7
+rotor_inertia_kg_m2 = 6e-5
+rotor_radius_m = 0.15
+motor_time_constant_s = 0.08
+rotor_speed_min_rad_s = 0.0
+rotor_speed_max_rad_s = 319.0
+drag_linear_n_s_m = [0.25, 0.25, 0.25]
+"""
+"""Mass +40 %, inertia x1.5, a slower motor; the same rotors as ``report`` (full thrust
+12.7 N: thrust-to-weight 1.43)."""
+
+AUTOTUNE_SCENARIO_TOML = """
+name = "autotune-hover"
+description = "AUTOTUNE from a hover at 5 m"
+duration_s = 45.0
+gains = "default"
+start = "hover"
+initial_altitude_m = 5.0
+input = "setpoint"
+
+[channels.altitude]
+points = [[0.0, 5.0]]
+
+[[events]]
+t_s = 0.0
+action = "arm"
+[[events]]
+t_s = 1.0
+action = "mode"
+name = "autotune"
+"""
+"""Hover at 5 m, AUTOTUNE from t = 1 s (its default axes take about 35 s)."""
