@@ -162,8 +162,11 @@ def run_folder_name(scenario: str, cfg: Any) -> str:
 
 
 def flown_by(cfg: Any) -> str:
-    """What flew, in the summary line: ``"default gains"`` (the PID law) or ``"lqr law"``."""
-    return f"{cfg.gains} gains" if cfg.controller == "pid" else f"{cfg.controller} law"
+    """What flew, in the summary line: ``"default gains"`` (the PID law) or ``"lqr law"``,
+    with the parameter file it was given (``"report gains, params tuned.params"``)."""
+    what = f"{cfg.gains} gains" if cfg.controller == "pid" else f"{cfg.controller} law"
+    params_file = getattr(cfg, "params_file", None)
+    return what if params_file is None else f"{what}, params {Path(params_file).name}"
 
 
 def _fly_and_report(args: argparse.Namespace, name: str, cfg: Any, out: Path,
