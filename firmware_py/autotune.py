@@ -14,12 +14,17 @@ bit 3, yaw D, is refused) in ``AUTOTUNE_ROUNDS`` rounds of:
    fit_axis`);
 3. the cascade's gains placed for the fitted model at the default gains' reference
    poles (`firmware_py.autotune_design.place_cascade`), each gain moved at most a
-   factor 2 per round, and pushed into the running controller.
+   factor 2 per round, and pushed into the running controller. The collective has no
+   rate D to place its fourth pole with, and placing the other three for a slower lag
+   slows its outer loop, which a large, thrust-limited climb pays for: there the rate
+   P and I are the reference's over the fitted gain (the reference's loop gain back,
+   e.g. for a mass the controller was not told) and the integrator limit is raised to
+   hold the fitted weight error.
 
-A last twitch with the new gains checks the overshoot: beyond ``AUTOTUNE_AGGR`` (a
-fraction of the step, ArduCopter's aggressiveness) the outer P is lowered by 15 % (at
-most three times). A poor fit (less than half of the rate change explained) leaves the
-gains as they are.
+A last twitch of each attitude axis with the new gains checks the overshoot: beyond
+``AUTOTUNE_AGGR`` (a fraction of the step, ArduCopter's aggressiveness) the outer P is
+lowered by 15 % (at most three times). A poor fit (less than half of the rate change
+explained) leaves the gains as they are.
 
 Safety band: tilt beyond ``AUTOTUNE_TILT`` or the altitude more than ``AUTOTUNE_HGT``
 from the start aborts: the gains of the start come back and the loop switches to
@@ -84,7 +89,7 @@ class AutotuneParams:
         Safety band: largest distance from the start altitude [m].
     """
 
-    axes: int = _param(7, "-", "axes to tune: 1 roll, 2 pitch, 4 yaw, 16 collective",
+    axes: int = _param(23, "-", "axes to tune: 1 roll, 2 pitch, 4 yaw, 16 collective",
                        lo=1, hi=31)
     aggr: float = _param(0.015, "-", "largest overshoot of the check twitch (fraction)",
                          lo=0.01, hi=0.3)
@@ -281,7 +286,8 @@ class AutotuneCore:
             return self._after_check(hold, probe)
         self._queue.pop(0)
         step = self._fit_and_place(hold, probe)
-        if axis in self.fits and not any(a == axis for a, _ in self._queue):
+        if (axis in self.fits and axis != "altitude"
+                and not any(a == axis for a, _ in self._queue)):
             self._queue.insert(0, (axis, -1))  # the check twitch
         return step
 
@@ -333,6 +339,9 @@ def _place(axis: str, fit: AxisFit, period_s: float) -> AxisGains:
     """The reference poles placed for the fitted axis: with the rate D where the lag
     leaves room for it (a lag shorter than the reference's, e.g. yaw's reaction
     torque, would need a negative D: the fastest pole is then left to the lag)."""
+    if axis == "altitude":  # the reference's loop gain back (see the module docstring)
+        ref = axis_gains(GAIN_SETS["default"], axis)
+        return AxisGains(ref.kp / fit.gain, ref.ki / fit.gain, 0.0, ref.ka)
     plant = AxisPlant(fit.gain, fit.tau_s)
     poles = reference_poles(GAIN_SETS["default"], axis, period_s)
     if axis != "altitude":

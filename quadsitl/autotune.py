@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
@@ -49,8 +50,8 @@ from .runner import RunConfig, run_scenario
 from .vehicles import vehicle_config_for
 
 __all__ = ["AXES", "BAND", "TARGETS", "AutotuneResult", "AxisResult", "StepTarget",
-           "autotune", "axis_names", "axis_plant", "format_table", "gain_values",
-           "placed_values", "score", "tuned_gains"]
+           "autotune", "axis_names", "axis_plant", "format_table", "gain_values", "meets",
+           "min_settling_time_s", "placed_values", "score", "step_figures", "tuned_gains"]
 
 AXES = ("roll", "pitch", "yaw", "altitude")
 TOLERANCE = 1.2
@@ -218,12 +219,10 @@ class _Flights:
             self.violations += 1
             return {}, False
         cols = result.columns
-        m = channel_metrics(cols, [target.channel], "est",
-                            measure_at_s=result.scenario.measure_at_s)[target.channel]
-        figures = {k: m.get(k) for k in FIGURES}
+        figures = _figures_of(result, axis)
         tilt = max(float(np.max(np.abs(cols["true_roll_deg"]))),
                    float(np.max(np.abs(cols["true_pitch_deg"]))))
-        os_pct = m.get("overshoot_pct") or 0.0
+        os_pct = figures.get("overshoot_pct") or 0.0
         inside = tilt <= BAND["max_tilt_deg"] and os_pct <= BAND["max_overshoot_pct"]
         if not inside:
             self.violations += 1
@@ -339,8 +338,27 @@ def _tune_axis(flights: _Flights, axis: str, frame: Airframe, base: RunConfig,
 
 def _misses(flights: _Flights, axis: str, values: dict[str, float]) -> bool:
     figures, inside = flights.figures(axis, values)
+    return not inside or not meets(figures, axis)
+
+
+def meets(figures: dict[str, float | None], axis: str) -> bool:
+    """Every figure of ``axis`` at most its bound (:meth:`StepTarget.bounds`)."""
     bounds = TARGETS[axis].bounds()
-    return not inside or any(figures.get(k) is None or figures[k] > bounds[k] for k in FIGURES)
+    return all(figures.get(k) is not None and figures[k] <= bounds[k]  # type: ignore[operator]
+               for k in FIGURES)
+
+
+def step_figures(cfg: RunConfig, axis: str) -> dict[str, float | None]:
+    """Rise time, overshoot and settling time of ``axis``'s report scenario flown with
+    ``cfg`` (from the estimate, as ``metrics.json``'s ``channels``)."""
+    return _figures_of(run_scenario(TARGETS[axis].scenario, cfg), axis)
+
+
+def _figures_of(result: Any, axis: str) -> dict[str, float | None]:
+    target = TARGETS[axis]
+    m = channel_metrics(result.columns, [target.channel], "est",
+                        measure_at_s=result.scenario.measure_at_s)[target.channel]
+    return {k: m.get(k) for k in FIGURES}
 
 
 def min_settling_time_s(airframe: Airframe, step_m: float = 5.0, band: float = 0.02,

@@ -43,7 +43,7 @@ drag_linear_n_s_m = [0.25, 0.25, 0.25]
 AUTOTUNE_SCENARIO_TOML = """
 name = "autotune-hover"
 description = "AUTOTUNE from a hover at 5 m"
-duration_s = 45.0
+duration_s = 55.0
 gains = "default"
 start = "hover"
 initial_altitude_m = 5.0
@@ -60,4 +60,4 @@ t_s = 1.0
 action = "mode"
 name = "autotune"
 """
-"""Hover at 5 m, AUTOTUNE from t = 1 s (its default axes take about 35 s)."""
+"""Hover at 5 m, AUTOTUNE from t = 1 s (its default axes take about 45 s)."""
