@@ -19,7 +19,8 @@ bit 3, yaw D, is refused) in ``AUTOTUNE_ROUNDS`` rounds of:
    slows its outer loop, which a large, thrust-limited climb pays for: there the rate
    P and I are the reference's over the fitted gain (the reference's loop gain back,
    e.g. for a mass the controller was not told) and the integrator limit is raised to
-   hold the fitted weight error.
+   hold the fitted weight error. The same loop-gain rule serves an axis whose fit
+   resolves no lag (yaw, where the rotors' reaction torque acts at once).
 
 A last twitch of each attitude axis with the new gains checks the overshoot: beyond
 ``AUTOTUNE_AGGR`` (a fraction of the step, ArduCopter's aggressiveness) the outer P is
@@ -63,6 +64,7 @@ AXIS_BITS = {"roll": 1, "pitch": 2, "yaw": 4, "altitude": 16}
 _YAW_D_BIT = 8
 _MAX_STEP = 2.0  # a gain changes by at most this factor per round
 _SETTLE_S = 0.6  # level hold before each twitch [s]
+_TAU_FLOOR_S = 0.0055  # a fitted lag at the fit's shortest (5 ms): no lag resolved
 
 
 @dataclass(frozen=True)
@@ -339,9 +341,12 @@ def _place(axis: str, fit: AxisFit, period_s: float) -> AxisGains:
     """The reference poles placed for the fitted axis: with the rate D where the lag
     leaves room for it (a lag shorter than the reference's, e.g. yaw's reaction
     torque, would need a negative D: the fastest pole is then left to the lag)."""
-    if axis == "altitude":  # the reference's loop gain back (see the module docstring)
+    if axis == "altitude" or fit.tau_s <= _TAU_FLOOR_S:
+        # the reference's loop gain back (see the module docstring); also where no lag
+        # was resolved (yaw: the rotors' reaction torque acts at once, so the lag model
+        # does not hold and a placement on it would be a guess)
         ref = axis_gains(GAIN_SETS["default"], axis)
-        return AxisGains(ref.kp / fit.gain, ref.ki / fit.gain, 0.0, ref.ka)
+        return AxisGains(ref.kp / fit.gain, ref.ki / fit.gain, ref.kd / fit.gain, ref.ka)
     plant = AxisPlant(fit.gain, fit.tau_s)
     poles = reference_poles(GAIN_SETS["default"], axis, period_s)
     if axis != "altitude":
