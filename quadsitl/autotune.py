@@ -7,7 +7,10 @@ identify`` writes) tunes the gain set's cascade axis by axis, in two stages:
    airframe (motor time constant plus the control cycle's delay; the acceleration per
    commanded acceleration from the inertia and mass the flight controller is told over
    the true ones) and given the closed-loop poles the gain set has on the airframe it
-   was tuned for, so that it answers a step as the reference does.
+   was tuned for, so that it answers a step as the reference does. Yaw (whose
+   reaction torque acts without the lag) and the collective (no rate D) get the
+   reference's loop gain back instead, the collective an integrator limit that holds a
+   weight the controller is not told of, as the AUTOTUNE mode does.
 2. Nelder-Mead on the step metrics measured in the closed loop: each evaluation flies
    the axis's report scenario in process (`quadsitl.runner.run_scenario`, the flight
    controller told ``AIRFRAME``, default sensor noise) and scores rise time, overshoot
@@ -92,7 +95,8 @@ flight, and the tuned channel's overshoot within 50 % of its step."""
 def axis_names(axis: str, cascade: bool = True) -> tuple[str, ...]:
     """The parameters tuned for ``axis`` (rate PID, then the outer P)."""
     if axis == "altitude":
-        return ("ALT_P", "ALT_I", "CTL_ALT_P") if cascade else ("ALT_P", "ALT_I", "ALT_D")
+        return ("ALT_P", "ALT_I", "CTL_ALT_P", "ALT_IMAX") if cascade else (
+            "ALT_P", "ALT_I", "ALT_D")
     up = axis.upper()
     names = (f"{up}_P", f"{up}_I", f"{up}_D")
     return (*names, f"{up}_ANG_P") if cascade else names
@@ -115,14 +119,30 @@ def placed_values(gains: GainSet, axis: str, plant: AxisPlant,
     own = dict(zip(axis_names(axis, gains.cascade), _current(gains, axis)))
     if not gains.cascade:
         return own
+    if axis in ("yaw", "altitude"):
+        return _loop_gain_values(axis, own, plant)
     try:
         g = place_cascade(plant, reference_poles(GAIN_SETS["default"], axis,
                                                  1.0 / control_rate_hz),
                           use_d=axis != "altitude")
     except PlacementError:
         return own
-    values = (g.kp, g.ki, g.ka) if axis == "altitude" else (g.kp, g.ki, g.kd, g.ka)
-    return dict(zip(axis_names(axis), values))
+    return dict(zip(axis_names(axis), (g.kp, g.ki, g.kd, g.ka)))
+
+
+def _loop_gain_values(axis: str, own: dict[str, float], plant: AxisPlant
+                      ) -> dict[str, float]:
+    """Yaw and the collective as the AUTOTUNE mode sets them (`firmware_py.autotune`):
+    the rate P, I (and D) over the model's gain, the reference's loop gain back, with
+    the outer P kept (the collective has no rate D to place the lag with; yaw's
+    reaction torque acts without it); the collective's integrator limit holds the
+    weight the controller is not told of, with room."""
+    values = {n: (v if n.endswith(("ANG_P", "CTL_ALT_P", "IMAX")) else v / plant.gain)
+              for n, v in own.items()}
+    if axis == "altitude":
+        weight_error = 9.80665 * (1.0 / plant.gain - 1.0)  # the accel that holds it
+        values["ALT_IMAX"] = max(own["ALT_IMAX"], 1.5 * abs(weight_error) + 1.0)
+    return values
 
 
 def _current(gains: GainSet, axis: str) -> tuple[float, ...]:
