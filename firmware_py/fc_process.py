@@ -342,6 +342,7 @@ class FcProcess:
     def close(self) -> None:
         if self.args.params is not None and self.params is not None:
             try:
+                self.params.refresh(self.fc)  # what the vehicle flies (e.g. AUTOTUNE's)
                 self.params.save(self.args.params)
             except OSError as exc:
                 log.error("could not save parameters to %s: %s", self.args.params, exc)
