@@ -20,16 +20,14 @@ from quadsitl.autotune import (
     step_figures,
 )
 from quadsitl.runner import RunConfig, run_scenario
-from tests.helpers.airframes import AUTOTUNE_SCENARIO_TOML, HEAVY_SLOW_TOML
+from tests.helpers.airframes import AUTOTUNE_SCENARIO_TOML, heavy_slow_airframe
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
 def heavy(tmp_path_factory):
-    path = tmp_path_factory.mktemp("airframe") / "heavy-slow.toml"
-    path.write_text(HEAVY_SLOW_TOML)
-    return str(path)
+    return heavy_slow_airframe(tmp_path_factory.mktemp("airframe"))
 
 
 def _fly_autotune(tmp_path, cfg: RunConfig):

@@ -18,16 +18,14 @@ from quadsitl.autotune import (
 )
 from quadsitl.runner import RunConfig
 from simulator.airframe import get_airframe
-from tests.helpers.airframes import HEAVY_SLOW_TOML
+from tests.helpers.airframes import heavy_slow_airframe
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
 def heavy(tmp_path_factory):
-    path = tmp_path_factory.mktemp("airframe") / "heavy-slow.toml"
-    path.write_text(HEAVY_SLOW_TOML)
-    return str(path)
+    return heavy_slow_airframe(tmp_path_factory.mktemp("airframe"))
 
 
 def test_offline_autotune_meets_the_default_figures_where_the_default_gains_miss(heavy):

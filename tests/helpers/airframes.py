@@ -40,6 +40,13 @@ drag_linear_n_s_m = [0.25, 0.25, 0.25]
 """Mass +40 %, inertia x1.5, a slower motor; the same rotors as ``report`` (full thrust
 12.7 N: thrust-to-weight 1.43)."""
 
+
+def heavy_slow_airframe(folder) -> str:
+    """:data:`HEAVY_SLOW_TOML` written to ``folder``; its path."""
+    path = folder / "heavy-slow.toml"
+    path.write_text(HEAVY_SLOW_TOML)
+    return str(path)
+
 AUTOTUNE_SCENARIO_TOML = """
 name = "autotune-hover"
 description = "AUTOTUNE from a hover at 5 m"
