@@ -255,14 +255,17 @@ class _Flights:
 
 def _search(flights: _Flights, axis: str, start: dict[str, float], max_evaluations: int
             ) -> tuple[dict[str, float], float]:
-    """Nelder-Mead in log space around ``start``; the best values and their cost."""
-    names = list(start)
+    """Nelder-Mead in log space around ``start``; the best values and their cost. An
+    integrator limit stays as it starts (it holds the weight error; lowered, the step
+    metrics would not see the standing error it leaves)."""
+    names = [n for n in start if not n.endswith("IMAX")]
+    fixed = {n: v for n, v in start.items() if n not in names}
     x0 = np.log(np.maximum([start[n] for n in names], 1e-6))
     span = math.log(SEARCH_FACTOR)
     best: dict = {"cost": math.inf, "values": dict(start)}
 
     def values_of(x: np.ndarray) -> dict[str, float]:
-        return {n: float(math.exp(v)) for n, v in zip(names, x)}
+        return {**{n: float(math.exp(v)) for n, v in zip(names, x)}, **fixed}
 
     def f(x: np.ndarray) -> float:
         v = values_of(x)
