@@ -74,9 +74,10 @@ PX4_MODE_OF: dict[FlightMode, tuple[int, int]] = {
     FlightMode.GUIDED: (_AUTO, _LOITER), FlightMode.AUTO: (_AUTO, _MISSION),
     FlightMode.RTL: (_AUTO, _RTL), FlightMode.LAND: (_AUTO, _LAND),
     FlightMode.TAKEOFF: (_AUTO, _TAKEOFF),
+    FlightMode.SYSTEMID: (_ALTCTL, 0),
 }
 """Our mode -> PX4's (main mode, sub-mode) as the heartbeat reports it (GUIDED: Hold,
-unless OFFBOARD was asked for)."""
+unless OFFBOARD was asked for; SYSTEMID, which PX4 lacks, as the ALTCTL it holds)."""
 
 _FROM_PX4: dict[tuple[int, int], FlightMode] = {
     (_MANUAL, 0): FlightMode.STABILIZE, (_STABILIZED, 0): FlightMode.STABILIZE,

@@ -69,6 +69,10 @@ class FlightMode(IntEnum):
     POSHOLD = 16
     """As LOITER here (ArduCopter's POSHOLD mixes the sticks into the attitude directly;
     this one shapes them into a velocity, so the two fly alike)."""
+    SYSTEMID = 25
+    """The excitation flight for parameter estimation (`firmware_py.sysid`): chirps and
+    doublets (``SID_*``) around the hover of its entry, then ALT_HOLD; entered only
+    armed and flying, aborted to ALT_HOLD when the vehicle leaves its band."""
 
     @property
     def custom_mode(self) -> int:
@@ -92,15 +96,16 @@ class FlightMode(IntEnum):
 
 _MANUAL_MODES = frozenset({FlightMode.STABILIZE, FlightMode.ALT_HOLD})
 _TASK_MODES = frozenset({FlightMode.TAKEOFF, FlightMode.LAND, FlightMode.RTL,
-                         FlightMode.AUTO})
+                         FlightMode.AUTO, FlightMode.SYSTEMID})
 """Modes that are no start-up mode (``default_mode``)."""
 _POSITION_MODES = frozenset({FlightMode.AUTO, FlightMode.LOITER, FlightMode.RTL,
                              FlightMode.POSHOLD})
 """Modes that need a horizontal position estimate."""
 _AUTO_LAND_MODES = frozenset({FlightMode.LAND, FlightMode.RTL, FlightMode.AUTO})
 """Modes that disarm ``land_disarm_delay_s`` after a touchdown."""
-_NOT_ARMABLE = frozenset({FlightMode.LAND, FlightMode.RTL})
-"""Modes in which arming is refused (ArduCopter's LAND and RTL do not allow arming)."""
+_NOT_ARMABLE = frozenset({FlightMode.LAND, FlightMode.RTL, FlightMode.SYSTEMID})
+"""Modes in which arming is refused (ArduCopter's LAND and RTL do not allow arming;
+SYSTEMID is entered only in flight)."""
 
 
 class LinkLossAction(IntEnum):

@@ -68,6 +68,7 @@ from .mission_store import MissionStore
 from .mixer import NO_SATURATION, Mixer, MixerOutput
 from .nav_modes import NavModes
 from .position_estimator import PositionEstimate
+from .sysid import SysIdFlight
 
 __all__ = ["ActuatorOutput", "FlightController", "LoopParams", "Sticks"]
 
@@ -78,6 +79,7 @@ _GUIDED, _TAKEOFF, _LAND = FlightMode.GUIDED, FlightMode.TAKEOFF, FlightMode.LAN
 _STABILIZE, _ALT_HOLD = FlightMode.STABILIZE, FlightMode.ALT_HOLD
 _ARMED, _FLYING = VehicleState.ARMED, VehicleState.FLYING
 _AUTO, _LOITER, _POSHOLD = FlightMode.AUTO, FlightMode.LOITER, FlightMode.POSHOLD
+_SYSTEMID = FlightMode.SYSTEMID
 _NAV_MODES = frozenset({FlightMode.LOITER, FlightMode.POSHOLD, FlightMode.AUTO,
                         FlightMode.RTL, FlightMode.LAND, FlightMode.TAKEOFF})
 """Modes that fly on position control when there is a position estimate (GUIDED too,
@@ -218,6 +220,8 @@ class FlightController:
         self.missions = MissionStore()  # kept across reset(), as autopilots keep missions
         self._n = len(vehicle.rotors)
         self.nav = NavModes(self)
+        self.sysid = SysIdFlight()
+        """SYSTEMID (``sysid.params``: SID_*), the excitation flight (`firmware_py.sysid`)."""
         self.geofence = Geofence()
         """FENCE_* parameters (``geofence.params``) and the uploaded zones, rebuilt from
         ``missions`` when the fence list or home changes."""
@@ -229,6 +233,7 @@ class FlightController:
         self.estimator.reset()
         self.home_keeper.reset()
         self.nav.reset()
+        self.sysid.stop()
         self.laws.reset()
         self.mixer.reset()
         self.detector.reset()
@@ -453,9 +458,16 @@ class FlightController:
 
     def set_mode(self, mode: FlightMode) -> CommandResult:
         self._commander_due = True
+        new = FlightMode.parse(mode)
+        if new is _SYSTEMID:
+            refusal = self.sysid.refusal(self.commander.state)
+            if refusal is not None:
+                return refusal
         result = self.commander.request_mode(mode)
-        if result.accepted and FlightMode.parse(mode) is _AUTO:
+        if result.accepted and new is _AUTO:
             self.nav.restart_mission()
+        if result.accepted and new is _SYSTEMID:
+            self.sysid.request()
         return result
 
     def takeoff(self, altitude_m: float, then: FlightMode | None = None) -> CommandResult:
@@ -604,6 +616,9 @@ class FlightController:
                     self._setpoint(status, att, alt, dt))
             else:
                 sp = self._setpoint(status, att, alt, dt)
+        sysid = self.sysid
+        if sysid.active or status.mode is _SYSTEMID:
+            sp = sysid.setpoint(self, status, att, alt, sp, result.time_us)
         self.setpoint = sp
         if self.motor_out is not None:  # a dead rotor: the motor-out law drives the motors
             return self._fly_motor_out(result.time_us, att, alt, sp, dt)
@@ -617,6 +632,8 @@ class FlightController:
             alt.altitude_m, alt.climb_rate_m_s, dt, self._last_mix.limits if self._last_mix
             else None,
         )
+        if sysid.active:  # SYSTEMID's mixer-axis excitation
+            u = sysid.mix(u)
         mix = self.mixer.update(*u, armed=True)
         self._last_mix = mix
         self._last_output = ActuatorOutput(result.time_us, mix.commands, True, mix)
@@ -746,6 +763,7 @@ class FlightController:
         """Motors at idle (armed) or stopped; controllers held at rest on the ground."""
         self.setpoint = None
         self.nav.idle()
+        self.sysid.stop()
         self.laws.reset()
         self._last_mix = None
         self._hold_alt_m = None

@@ -23,6 +23,7 @@ loiter      ``LoiterParams``                         ``MPC_VEL_MANUAL``, ``MPC_H
 geofence    ``GeofenceParams`` (``fc.geofence``)     ArduCopter's ``FENCE_*``
 law         ``LawParams`` (``fc.laws.params``)       ``CTRL_LAW``, ``CTRL_BLEND``
 motor_out   ``MotorOutParams`` (``fc.motor_out_params``) ``MOUT_*``
+sysid       ``SysIdParams`` (``fc.sysid.params``)    ``SID_*`` (ArduCopter's SYSTEMID)
 lqr, ...    each law's params (``fc.laws.law_params``) ``LQR_*``, ``LQG_*``, ``LMPC_*``,
                                                      ``SMC_*`` (:data:`~firmware_py.laws.
                                                      registry.LAW_PARAMS`)
@@ -108,6 +109,7 @@ from .loop import LoopParams
 from .navigator import NavigatorParams
 from .pid import PidParams
 from .position_control import PositionControlParams, position_params_for
+from .sysid import SysIdParams
 from .trajectory import LoiterParams
 
 __all__ = [
@@ -277,6 +279,15 @@ ALIASES: dict[str, dict[str, str]] = {
         "deadzone": "MPC_HOLD_DZ",  # PX4, 0..1: stick deflection read as centred
         "hold_speed_m_s": "MPC_HOLD_MAX_XY",  # PX4, m/s: below it the position is held
     },
+    "sysid": {  # ArduCopter's SID_* names, with the unit kept (SID_T_REC is an alias)
+        "f_start_hz": "SID_F_START_HZ",
+        "f_stop_hz": "SID_F_STOP_HZ",
+        "t_rec_s": "SID_T_REC_S",
+        "doublet_angle_rad": "SID_DBL_ANG",
+        "t_doublet_s": "SID_T_DBL",
+        "max_angle_rad": "SID_MAX_ANG",
+        "alt_band_m": "SID_ALT_BAND",
+    },
     "link": {
         "sysid_thismav": "SYSID_THISMAV",  # ArduPilot
         "rc_timeout_s": "COM_RC_LOSS_T",  # PX4, s
@@ -380,6 +391,7 @@ ARDUPILOT_UNITS: dict[str, str] = {
     "GUID_TIMEOUT": "s", "DISARM_DELAY": "s", "FS_GCS_TIMEOUT": "s", "RC_FS_TIMEOUT": "s",
     "PSC_POSXY_P": "", "PSC_POSZ_P": "", "PSC_VELXY_P": "", "PSC_VELXY_I": "",
     "PSC_VELXY_D": "", "PSC_VELZ_P": "", "PSC_VELZ_I": "",
+    "SID_T_REC": "s",
 }
 """ArduCopter's unit of the parameters that dataclass metadata may name (from its
 parameter documentation); "" = dimensionless or a code, taken as it is."""
@@ -577,6 +589,7 @@ _BLOCKS = (
     _Block("geofence", GeofenceParams, "FENCE", ardupilot_primary=True),
     _Block("law", LawParams, "CTRL"),
     _Block("motor_out", MotorOutParams, "MOUT"),
+    _Block("sysid", SysIdParams, "SID"),
     *(_Block(key, cls, prefix) for key, cls, prefix in LAW_PARAMS.values()),
 )
 _BLOCK_BY_KEY = {b.key: b for b in _BLOCKS}
@@ -1228,6 +1241,7 @@ PART_PATHS: dict[str, str] = {
     "loiter": "position_flight.loiter_params",  # to the stick shaper of LOITER/POSHOLD
     "geofence": "geofence.params",  # Geofence.params: read at every check
     "motor_out": "motor_out_params",  # read when a rotor is named dead
+    "sysid": "sysid.params",  # read when SYSTEMID is entered
 }
 """Block -> where in the flight controller its running value lives (dotted attribute
 path): read by :meth:`ParamTable.from_flight_controller`, set by

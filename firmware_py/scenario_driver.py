@@ -90,6 +90,8 @@ _MODE_ALIASES = {
     "pos_hold": FlightMode.POSHOLD,
     "auto": FlightMode.AUTO,
     "rtl": FlightMode.RTL,
+    "systemid": FlightMode.SYSTEMID,
+    "sysid": FlightMode.SYSTEMID,
 }
 
 

@@ -59,6 +59,7 @@ ARDUCOPTER_MODES: dict[int, str] = {
     7: "CIRCLE", 9: "LAND", 11: "DRIFT", 13: "SPORT", 14: "FLIP",
     15: "AUTOTUNE", 16: "POSHOLD", 17: "BRAKE", 18: "THROW", 19: "AVOID_ADSB",
     20: "GUIDED_NOGPS", 21: "SMART_RTL",
+    25: "SYSTEMID",
 }
 """ArduCopter's custom-mode numbers (ArduPilot Copter ``mode.h``; 8, 10 and 12 are unused
 there). ArduCopter has no TAKEOFF mode: it takes off in GUIDED on NAV_TAKEOFF, and so
@@ -314,7 +315,8 @@ class ModeTable:
 
 
 VEHICLE_MODES = ("STABILIZE", "ALT_HOLD", "GUIDED", "LAND", "AUTO", "LOITER", "RTL",
-                 "POSHOLD")
+                 "POSHOLD",
+                 "SYSTEMID")
 """The modes this project's flight controller takes in DO_SET_MODE (its commander's
 `firmware_py.commander_types.FlightMode` on the wire; a test holds the two together):
 ArduCopter's names and numbers (AUTO 3, LOITER 5, RTL 6, POSHOLD 16 the navigation ones)."""

@@ -621,7 +621,7 @@ def test_unknown_mode_is_unsupported(requested):
 def test_mode_ids_and_names_are_stable():
     assert {m.name: m.value for m in FlightMode} == {
         "STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
-        "LAND": 9, "TAKEOFF": 12, "POSHOLD": 16}
+        "LAND": 9, "TAKEOFF": 12, "POSHOLD": 16, "SYSTEMID": 25}
 
 
 def test_reported_mode_numbers_are_arducopters_with_takeoff_inside_guided():
@@ -630,7 +630,8 @@ def test_reported_mode_numbers_are_arducopters_with_takeoff_inside_guided():
     reported = {m.name: mavutil.mode_mapping_acm[m.custom_mode] for m in FlightMode}
     assert reported == {"STABILIZE": "STABILIZE", "ALT_HOLD": "ALT_HOLD", "GUIDED": "GUIDED",
                         "LAND": "LAND", "TAKEOFF": "GUIDED", "AUTO": "AUTO",
-                        "LOITER": "LOITER", "RTL": "RTL", "POSHOLD": "POSHOLD"}
+                        "LOITER": "LOITER", "RTL": "RTL", "POSHOLD": "POSHOLD",
+                        "SYSTEMID": "SYSTEMID"}
 
 
 def test_heartbeat_state_is_standby_disarmed_active_armed():

@@ -23,7 +23,7 @@ EXPECTED_NAME = {  # what a PX4 ground station shows for each of our modes
     FlightMode.STABILIZE: "STABILIZED", FlightMode.ALT_HOLD: "ALTCTL",
     FlightMode.LOITER: "POSCTL", FlightMode.POSHOLD: "POSCTL", FlightMode.GUIDED: "LOITER",
     FlightMode.AUTO: "MISSION", FlightMode.RTL: "RTL", FlightMode.LAND: "LAND",
-    FlightMode.TAKEOFF: "TAKEOFF",
+    FlightMode.TAKEOFF: "TAKEOFF", FlightMode.SYSTEMID: "ALTCTL",
 }
 FROM_PX4_NAME = {  # pymavlink's PX4 mode names (MAVProxy's "mode X") -> ours
     "MANUAL": FlightMode.STABILIZE, "STABILIZED": FlightMode.STABILIZE,

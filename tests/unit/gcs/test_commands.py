@@ -146,7 +146,8 @@ def test_an_unknown_mode_lists_only_the_modes_the_vehicle_flies(name):
     with pytest.raises(UnknownModeError) as exc:
         ARDUCOPTER.number(name)
     assert str(exc.value) == (f"unknown mode {name!r} (this vehicle flies: STABILIZE, "
-                              "ALT_HOLD, GUIDED, LAND, AUTO, LOITER, RTL, POSHOLD)")
+                              "ALT_HOLD, GUIDED, LAND, AUTO, LOITER, RTL, POSHOLD, "
+                              "SYSTEMID)")
     assert ARDUCOPTER.name(ARDUCOPTER_MODES_BY_NAME["ACRO"]) == "ACRO"  # still shown
 
 

@@ -129,7 +129,7 @@ def test_mode_list_shows_what_the_vehicle_offers_by_its_autopilot(port, capsys):
         assert _gcs(port, "mode", "--list") == 0
     ardu = capsys.readouterr().out.splitlines()
     assert ardu == ["STABILIZE", "ALT_HOLD  (current)", "GUIDED", "LAND", "AUTO", "LOITER",
-                    "RTL", "POSHOLD"]
+                    "RTL", "POSHOLD", "SYSTEMID"]
 
 
 def test_status_names_the_px4_mode_the_heartbeat_carries(port, capsys):
