@@ -124,7 +124,7 @@ class SysIdParams:
     max_angle_rad: float = param(0.52, "rad", "abort to ALT_HOLD when roll or pitch "
                                  "exceeds this", lo=0.05, hi=1.2)
     alt_band_m: float = param(2.5, "m", "abort to ALT_HOLD when the altitude leaves the "
-                              "entry altitude by more than this", lo=0.2, hi=50.0)
+                              "entry altitude by more than this", lo=0.1, hi=50.0)
 
     def __post_init__(self) -> None:
         if not isinstance(self.axis, SysIdAxis):
@@ -222,8 +222,8 @@ def band_violation(p: SysIdParams, roll_rad: float, pitch_rad: float, altitude_m
     """Why the vehicle is outside the safety band (None: inside it)."""
     for name, angle in (("roll", roll_rad), ("pitch", pitch_rad)):
         if not abs(angle) <= p.max_angle_rad:  # a NaN is outside too
-            return (f"{name} {math.degrees(angle):.1f} deg beyond SID_MAX_ANG "
-                    f"{math.degrees(p.max_angle_rad):.1f} deg")
+            return (f"{name} {math.degrees(angle):.2f} deg beyond SID_MAX_ANG "
+                    f"{math.degrees(p.max_angle_rad):.2f} deg")
     off = altitude_m - entry_altitude_m
     if not abs(off) <= p.alt_band_m:
         return f"altitude {off:+.2f} m from the entry, beyond SID_ALT_BAND {p.alt_band_m:g} m"
