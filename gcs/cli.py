@@ -101,8 +101,8 @@ EXIT_CODES_HELP = """exit codes:
   3    no vehicle (no heartbeat within --timeout, or the URL cannot be opened)
   4    the vehicle stopped answering (a command or parameter time-out)
   130  interrupted (Ctrl-C, SIGTERM)"""
-MODES_HELP = ("STABILIZE, ALT_HOLD, GUIDED, LAND, AUTO, LOITER, RTL, POSHOLD; a PX4 vehicle: "
-              "PX4's names, 'mode --list' shows them")
+MODES_HELP = ("STABILIZE, ALT_HOLD, GUIDED, LAND, AUTO, LOITER, RTL, POSHOLD, SYSTEMID; a PX4 "
+              "vehicle: PX4's names, 'mode --list' shows them")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:

@@ -1,0 +1,64 @@
+"""SYSTEMID set from the ground station over the real stack: ``quad-gcs mode SYSTEMID``
+(MAV_CMD_DO_SET_MODE, ArduCopter's mode 25) is refused on the ground, flies its record
+in the air (the heartbeat says SYSTEMID), and returns to ALT_HOLD with a status text.
+
+One real-time stack for the module (``module_stack`` of ``conftest.py``); the record is
+shortened to 16 s (``SID_T_REC_S``) so that the test takes its wall time only once.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+READY_S = 30.0
+EXIT_FAILED = 1
+
+
+@pytest.fixture(scope="module")
+def stack(module_stack):
+    end = time.monotonic() + READY_S
+    while time.monotonic() < end:
+        if "GPS 3D fix" in module_stack.gcs("status", "--wait", "0.5").stdout:
+            return module_stack
+        time.sleep(0.5)
+    raise AssertionError("no 3D GPS fix")
+
+
+def _texts(tlog: Path) -> str:
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
+                           "STATUSTEXT,HEARTBEAT", str(tlog)], capture_output=True, text=True,
+                          timeout=60)
+    assert dump.returncode == 0, dump.stderr
+    return dump.stdout
+
+
+def test_systemid_is_refused_on_the_ground(stack):
+    proc = stack.gcs("mode", "SYSTEMID")
+    assert proc.returncode == EXIT_FAILED, (proc.stdout, proc.stderr)
+    assert "TEMPORARILY_REJECTED" in proc.stderr and "armed and flying" in proc.stderr
+
+
+def test_systemid_from_the_gcs_records_and_returns_to_alt_hold(stack, tmp_path):
+    tlog = tmp_path / "sysid.tlog"
+    stack.gcs.ok("param", "set", "SID_T_REC_S", "16")
+    assert "Armed" in stack.gcs.arm_when_ready(READY_S, refusals=(
+        "estimator not converged", "no sensor data"))
+    stack.gcs.ok("takeoff", "6")
+    stack.gcs.ok("wait", "--alt", "6", "--within", "0.3", "--hold", "2", "--max", "40")
+    assert "Mode SYSTEMID" in stack.gcs.ok("mode", "SYSTEMID", tlog=tlog)
+    stack.gcs.ok("wait", "--mode", "ALT_HOLD", "--max", "40", tlog=tlog)
+    texts = _texts(tlog)
+    assert "custom_mode : 25" in texts  # the heartbeat said SYSTEMID during the record
+    assert "SYSTEMID: all_axes for 16 s" in texts
+    assert "SYSTEMID done (16 s recorded), ALT_HOLD" in texts
+    status = stack.gcs.ok("status").splitlines()
+    assert abs(float(status[1].split()[1]) - 6.0) < 1.0  # held its altitude band
+    stack.gcs.ok("land")
+    stack.gcs.ok("wait", "--landed", "--disarmed", "--max", "60")
