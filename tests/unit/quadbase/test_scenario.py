@@ -25,7 +25,8 @@ def test_every_report_scenario_is_shipped():
     assert set(REPORT_SCENARIOS) <= set(shipped_scenarios())
 
 
-NAVIGATION_SCENARIOS = ["position-hold", "wind-hold", "goto", "mission-square", "rtl"]
+NAVIGATION_SCENARIOS = ["position-hold", "wind-hold", "goto", "mission-square", "rtl",
+                        "sysid"]
 
 
 @pytest.mark.parametrize("name", [n for n in shipped_scenarios()
@@ -307,3 +308,13 @@ def test_log_sensors_is_off_unless_the_file_asks_for_it():
     assert parse_scenario("log_sensors = true\n" + base).log_sensors
     with pytest.raises(ValueError, match="log_sensors: must be true or false"):
         parse_scenario('log_sensors = "yes"\n' + base)
+
+
+def test_the_sysid_scenario_records_sensors_and_velocity_and_enters_systemid_in_the_air():
+    s = load_scenario("sysid")
+    assert s.log_sensors and s.navigation  # sensor columns, and the velocity estimate
+    assert s.start == "hover" and s.initial_altitude_m >= 5.0
+    modes = [ev.name for ev in s.events if ev.action == "mode"]
+    assert modes == ["alt_hold", "systemid"]
+    entry = [ev.t_s for ev in s.events if ev.name == "systemid"][0]
+    assert s.duration_s - entry > 60.0  # the whole 60 s record, then ALT_HOLD
