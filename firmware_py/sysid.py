@@ -46,11 +46,11 @@ Pure core: no I/O, no clock; time comes from the samples' ``time_us``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Any
 
-from quadbase.units import param
+from quadbase.units import check_ranges, param
 
 from .commander_types import (
     CommandResult,
@@ -105,7 +105,8 @@ class SysIdParams:
 
     axis: SysIdAxis = param(SysIdAxis.ALL_AXES, "", "what is excited: 0 none, 1-3 roll/"
                             "pitch/yaw angle, 10-12 mixer roll/pitch/yaw, 13 mixer "
-                            "thrust, 100 all axes in turn (mixer roll, pitch, yaw, thrust)")
+                            "thrust, 100 all axes in turn (mixer roll, pitch, yaw, thrust)",
+                            lo=0, hi=100)
     magnitude: float = param(0.08, "rad or 1", "chirp amplitude: rad (angle axes) or a "
                              "fraction of a rotor's full thrust per rotor (mixer axes); "
                              "also the mixer yaw and collective doublets'", lo=0.0, hi=0.5)
@@ -133,16 +134,7 @@ class SysIdParams:
             except ValueError:
                 raise ValueError(f"axis: {self.axis!r} is no supported SID_AXIS "
                                  f"(use one of {[int(a) for a in SysIdAxis]})") from None
-        for f in fields(self):
-            if f.name == "axis":
-                continue
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"{f.name}: must be a finite number, got {v!r}")
-            lo, hi = f.metadata["min"], f.metadata["max"]
-            if not lo <= v <= hi:
-                raise ValueError(f"{f.name}: {v!r} {f.metadata['unit']} outside "
-                                 f"[{lo:g}, {hi:g}]")
+        check_ranges(self)
         self._check_cross_fields()
 
     def _check_cross_fields(self) -> None:
@@ -222,11 +214,11 @@ def band_violation(p: SysIdParams, roll_rad: float, pitch_rad: float, altitude_m
     """Why the vehicle is outside the safety band (None: inside it)."""
     for name, angle in (("roll", roll_rad), ("pitch", pitch_rad)):
         if not abs(angle) <= p.max_angle_rad:  # a NaN is outside too
-            return (f"{name} {math.degrees(angle):.2f} deg beyond SID_MAX_ANG "
-                    f"{math.degrees(p.max_angle_rad):.2f} deg")
+            return (f"{name} {math.degrees(angle):.2f} deg > SID_MAX_ANG "
+                    f"{math.degrees(p.max_angle_rad):.2f}")
     off = altitude_m - entry_altitude_m
     if not abs(off) <= p.alt_band_m:
-        return f"altitude {off:+.2f} m from the entry, beyond SID_ALT_BAND {p.alt_band_m:g} m"
+        return f"altitude {off:+.2f} m > SID_ALT_BAND {p.alt_band_m:g}"
     return None
 
 
@@ -360,8 +352,7 @@ class SystemIdMode:
         self.entry_us, self.entry_altitude_m, self.entry_yaw_rad = time_us, altitude_m, yaw_rad
         p = self.params
         return (f"SYSTEMID: {p.axis.name.lower()} for {p.t_rec_s:g} s, "
-                f"{p.f_start_hz:g}-{p.f_stop_hz:g} Hz, band {math.degrees(p.max_angle_rad):.0f}"
-                f" deg / {p.alt_band_m:g} m")
+                f"{p.f_start_hz:g}-{p.f_stop_hz:g} Hz")
 
     def step(self, time_us: int, roll_rad: float, pitch_rad: float, altitude_m: float
              ) -> bool:

@@ -8,12 +8,9 @@ shortened to 16 s (``SID_T_REC_S``) so that the test takes its wall time only on
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import time
-from pathlib import Path
-
 import pytest
+from helpers.tlogs import tlog_messages
+from helpers.waiting import wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -23,20 +20,10 @@ EXIT_FAILED = 1
 
 @pytest.fixture(scope="module")
 def stack(module_stack):
-    end = time.monotonic() + READY_S
-    while time.monotonic() < end:
-        if "GPS 3D fix" in module_stack.gcs("status", "--wait", "0.5").stdout:
-            return module_stack
-        time.sleep(0.5)
-    raise AssertionError("no 3D GPS fix")
-
-
-def _texts(tlog: Path) -> str:
-    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
-                           "STATUSTEXT,HEARTBEAT", str(tlog)], capture_output=True, text=True,
-                          timeout=60)
-    assert dump.returncode == 0, dump.stderr
-    return dump.stdout
+    """The module's stack once it has a 3D GPS fix (the take-off's home)."""
+    assert wait_until(lambda: "GPS 3D fix" in module_stack.gcs("status", "--wait", "0.5")
+                      .stdout, READY_S, 0.5), f"no 3D GPS fix within {READY_S:g} s"
+    return module_stack
 
 
 def test_systemid_is_refused_on_the_ground(stack):
@@ -54,9 +41,12 @@ def test_systemid_from_the_gcs_records_and_returns_to_alt_hold(stack, tmp_path):
     stack.gcs.ok("wait", "--alt", "6", "--within", "0.3", "--hold", "2", "--max", "40")
     assert "Mode SYSTEMID" in stack.gcs.ok("mode", "SYSTEMID", tlog=tlog)
     stack.gcs.ok("wait", "--mode", "ALT_HOLD", "--max", "40", tlog=tlog)
-    texts = _texts(tlog)
-    assert "custom_mode : 25" in texts  # the heartbeat said SYSTEMID during the record
-    assert "SYSTEMID: all_axes for 16 s" in texts
+    messages = tlog_messages(tlog)
+    modes = {m.custom_mode for m in messages
+             if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1}
+    texts = [m.text for m in messages if m.get_type() == "STATUSTEXT"]
+    assert 25 in modes  # the heartbeat said SYSTEMID during the record
+    assert any(t.startswith("SYSTEMID: all_axes for 16 s") for t in texts)
     assert "SYSTEMID done (16 s recorded), ALT_HOLD" in texts
     status = stack.gcs.ok("status").splitlines()
     assert abs(float(status[1].split()[1]) - 6.0) < 1.0  # held its altitude band
