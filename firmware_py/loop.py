@@ -69,6 +69,7 @@ from .mission_store import MissionStore
 from .mixer import NO_SATURATION, Mixer, MixerOutput
 from .nav_modes import NavModes
 from .position_estimator import PositionEstimate
+from .sysid import SysIdFlight
 
 __all__ = ["ActuatorOutput", "FlightController", "LoopParams", "Sticks"]
 
@@ -80,6 +81,7 @@ _AUTOTUNE = FlightMode.AUTOTUNE
 _STABILIZE, _ALT_HOLD = FlightMode.STABILIZE, FlightMode.ALT_HOLD
 _ARMED, _FLYING = VehicleState.ARMED, VehicleState.FLYING
 _AUTO, _LOITER, _POSHOLD = FlightMode.AUTO, FlightMode.LOITER, FlightMode.POSHOLD
+_SYSTEMID = FlightMode.SYSTEMID
 _NAV_MODES = frozenset({FlightMode.LOITER, FlightMode.POSHOLD, FlightMode.AUTO,
                         FlightMode.RTL, FlightMode.LAND, FlightMode.TAKEOFF})
 """Modes that fly on position control when there is a position estimate (GUIDED too,
@@ -222,6 +224,8 @@ class FlightController:
         self.nav = NavModes(self)
         self.autotune = AutotuneFlight(self)
         """The AUTOTUNE mode (AUTOTUNE_* parameters: ``autotune.params``)."""
+        self.sysid = SysIdFlight()
+        """SYSTEMID (``sysid.params``: SID_*), the excitation flight (`firmware_py.sysid`)."""
         self.geofence = Geofence()
         """FENCE_* parameters (``geofence.params``) and the uploaded zones, rebuilt from
         ``missions`` when the fence list or home changes."""
@@ -234,6 +238,7 @@ class FlightController:
         self.home_keeper.reset()
         self.nav.reset()
         self.autotune.reset()
+        self.sysid.stop()
         self.laws.reset()
         self.mixer.reset()
         self.detector.reset()
@@ -458,9 +463,16 @@ class FlightController:
 
     def set_mode(self, mode: FlightMode) -> CommandResult:
         self._commander_due = True
+        new = FlightMode.parse(mode)
+        if new is _SYSTEMID:
+            refusal = self.sysid.refusal(self.commander.state)
+            if refusal is not None:
+                return refusal
         result = self.commander.request_mode(mode)
-        if result.accepted and FlightMode.parse(mode) is _AUTO:
+        if result.accepted and new is _AUTO:
             self.nav.restart_mission()
+        if result.accepted and new is _SYSTEMID:
+            self.sysid.request()
         return result
 
     def takeoff(self, altitude_m: float, then: FlightMode | None = None) -> CommandResult:
@@ -611,6 +623,9 @@ class FlightController:
                     self._setpoint(status, att, alt, dt))
             else:
                 sp = self._setpoint(status, att, alt, dt)
+        sysid = self.sysid
+        if sysid.active or status.mode is _SYSTEMID:
+            sp = sysid.setpoint(self, status, att, alt, sp, result.time_us)
         self.setpoint = sp
         if self.motor_out is not None:  # a dead rotor: the motor-out law drives the motors
             return self._fly_motor_out(result.time_us, att, alt, sp, dt)
@@ -626,6 +641,8 @@ class FlightController:
         )
         if self.autotune.session:
             self.autotune.observe(u, att)
+        if sysid.active:  # SYSTEMID's mixer-axis excitation
+            u = sysid.mix(u)
         mix = self.mixer.update(*u, armed=True)
         self._last_mix = mix
         self._last_output = ActuatorOutput(result.time_us, mix.commands, True, mix)
@@ -755,6 +772,7 @@ class FlightController:
         """Motors at idle (armed) or stopped; controllers held at rest on the ground."""
         self.setpoint = None
         self.nav.idle()
+        self.sysid.stop()
         self.laws.reset()
         self._last_mix = None
         self._hold_alt_m = None

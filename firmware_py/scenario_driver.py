@@ -91,6 +91,8 @@ _MODE_ALIASES = {
     "auto": FlightMode.AUTO,
     "rtl": FlightMode.RTL,
     "autotune": FlightMode.AUTOTUNE,
+    "systemid": FlightMode.SYSTEMID,
+    "sysid": FlightMode.SYSTEMID,
 }
 
 

@@ -621,7 +621,8 @@ def test_unknown_mode_is_unsupported(requested):
 def test_mode_ids_and_names_are_stable():
     assert {m.name: m.value for m in FlightMode} == {
         "STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
-        "LAND": 9, "TAKEOFF": 12, "AUTOTUNE": 15, "POSHOLD": 16}
+        "LAND": 9, "TAKEOFF": 12, "AUTOTUNE": 15, "POSHOLD": 16,
+        "SYSTEMID": 25}
 
 
 def test_reported_mode_numbers_are_arducopters_with_takeoff_inside_guided():
@@ -631,7 +632,8 @@ def test_reported_mode_numbers_are_arducopters_with_takeoff_inside_guided():
     assert reported == {"STABILIZE": "STABILIZE", "ALT_HOLD": "ALT_HOLD", "GUIDED": "GUIDED",
                         "LAND": "LAND", "TAKEOFF": "GUIDED", "AUTO": "AUTO",
                         "LOITER": "LOITER", "RTL": "RTL", "POSHOLD": "POSHOLD",
-                        "AUTOTUNE": "AUTOTUNE"}
+                        "AUTOTUNE": "AUTOTUNE",
+                        "SYSTEMID": "SYSTEMID"}
 
 
 def test_heartbeat_state_is_standby_disarmed_active_armed():
