@@ -93,6 +93,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         noise_free=args.noise_free,
         gps_realistic=args.gps_realistic or scenario.gps_realistic,
         params_file=args.params,
+        aerodynamics=args.aero,
     )
     cfg.parameter_values()  # a bad file is refused before anything flies
     ratio = cfg.physics_rate_hz / cfg.control_rate_hz
@@ -244,7 +245,8 @@ def up_config(args: argparse.Namespace) -> Any:
                        bind_host=args.bind, gcs_host=args.gcs_host, autopilot=args.autopilot,
                        tlog=Path(args.tlog) if args.tlog else None,
                        signing_key_file=args.signing_key_file,
-                       unsigned_peers=args.unsigned_peers, gps_realistic=args.gps_realistic)
+                       unsigned_peers=args.unsigned_peers, gps_realistic=args.gps_realistic,
+                       aerodynamics=args.aero)
 
 
 def _cmd_up(args: argparse.Namespace) -> int:
@@ -335,6 +337,13 @@ def _add_controller(parser: argparse.ArgumentParser) -> None:
                              "lqg, mpc, smc: see firmware_py/laws)")
 
 
+def _add_aero(parser: argparse.ArgumentParser) -> None:
+    """The ``--aero`` option (the plant's rotor aerodynamics beyond hover)."""
+    parser.add_argument("--aero", action="store_true",
+                        help="the plant's rotor aerodynamics beyond hover: hub forces, blade "
+                             "flapping, translational lift, with the airframe's coefficients")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from quadbase.process_args import positive, seed
 
@@ -369,6 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--gps-realistic", action="store_true",
                      help="a GPS whose position wanders (time-correlated error; also on "
                           "when the scenario sets gps_realistic)")
+    _add_aero(fly)
     fly.add_argument("--in-process", action="store_true",
                      help="plant and flight controller in this process (fast; no .tlog) "
                           "instead of the plant and FC processes in lockstep")
@@ -404,6 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--sysid", type=int, default=1)
     up.add_argument("--gps-realistic", action="store_true",
                     help="the plant's GPS wanders (time-correlated position error)")
+    _add_aero(up)
     up.add_argument("--lockstep", action="store_true",
                     help="lockstep instead of real time (as fast as the CPUs allow)")
     up.add_argument("--sim-port", type=_fixed_port, default=4560, metavar="PORT",

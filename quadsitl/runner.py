@@ -98,6 +98,9 @@ class RunConfig:
         initial altitude before the scenario's time 0.
     wind : WindParams or None
     ground_effect : bool
+    aerodynamics : bool
+        The plant's rotor aerodynamics beyond hover (hub forces, blade flapping,
+        translational lift: `simulator.aerodynamics`); False: the hover rotor model.
     gps_realistic : bool
         A GPS whose position wanders (`simulator.sensors.GPS_REALISTIC`); a scenario
         that sets ``gps_realistic`` turns it on too.
@@ -136,6 +139,7 @@ class RunConfig:
     hover_settle_s: float = ProcedureParams.hover_settle_s
     wind: WindParams | None = None
     ground_effect: bool = False
+    aerodynamics: bool = False
     gps_realistic: bool = False
     log_every: int = 1
     time_offset_us: int = 0
@@ -381,7 +385,7 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
         true_airframe = airframe.scaled(cfg.plant_mass_scale, cfg.plant_inertia_scale)
     plant = build_plant(true_airframe, physics_rate_hz=cfg.physics_rate_hz, seed=cfg.seed,
                         noise_free=cfg.noise_free, wind=cfg.wind,
-                        ground_effect=cfg.ground_effect,
+                        ground_effect=cfg.ground_effect, aerodynamics=cfg.aerodynamics,
                         gps_realistic=cfg.gps_realistic or scenario.gps_realistic)
     fc = build_flight_controller(vehicle_config_for(airframe, **cfg.vehicle_overrides),
                                  cfg.gains,

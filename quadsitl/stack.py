@@ -71,6 +71,7 @@ class StackConfig:
     fc_args: list[str] = field(default_factory=list)
     start_timeout_s: float = 30.0  # [s, wall] for each child to say "ready" (imports, binds)
     gps_realistic: bool = False  # the plant's --gps-realistic (a wandering GPS)
+    aerodynamics: bool = False  # the plant's --aero (hub forces, flapping, translational lift)
 
 
 NAMES = {"sim": "plant", "fc": "flight controller"}
@@ -148,6 +149,8 @@ class Stack:
             sim.append("--realtime")
         if c.gps_realistic:
             sim.append("--gps-realistic")
+        if c.aerodynamics:
+            sim.append("--aero")
         fc = [sys.executable, "-m", "firmware_py", "--sim", f"{c.bind_host}:{c.sim_port}",
               *self._fc_vehicle_args(), "--gains", c.gains, "--controller", c.controller,
               "--sysid", str(c.sysid),

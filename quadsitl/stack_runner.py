@@ -138,6 +138,8 @@ def stack_config_for(scenario: Scenario, cfg: RunConfig, work_dir: Path,
         sim_args.append("--noise-free")
     if cfg.ground_effect:
         sim_args.append("--ground-effect")
+    if cfg.aerodynamics:
+        sim_args.append("--aero")
     if cfg.gps_realistic or scenario.gps_realistic:
         sim_args.append("--gps-realistic")
     if cfg.wind is not None and cfg.wind.enabled:

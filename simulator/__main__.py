@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--turbulence", choices=TURBULENCE_LEVELS, default="none",
                    help="Dryden turbulence level (default none)")
     p.add_argument("--ground-effect", action="store_true", help="thrust gain near the ground")
+    p.add_argument("--aero", action="store_true",
+                   help="rotor aerodynamics beyond hover: hub forces, blade flapping, "
+                        "translational lift, with the airframe's coefficients")
     p.add_argument("--gps-realistic", action="store_true",
                    help="a GPS whose position wanders (time-correlated error, 0.5 m "
                         "horizontal std, 60 s correlation; default: white noise only)")
@@ -125,7 +128,8 @@ def _plant_for(args: argparse.Namespace) -> Plant:
     return build_plant(airframe, physics_rate_hz=args.physics_rate, seed=args.seed,
                        noise_free=args.noise_free, wind=wind,
                        ground_effect=args.ground_effect, home=args.home,
-                       gps_rate_hz=args.gps_rate, gps_realistic=args.gps_realistic)
+                       gps_rate_hz=args.gps_rate, gps_realistic=args.gps_realistic,
+                       aerodynamics=args.aero)
 
 
 def _check_rates(args: argparse.Namespace) -> None:

@@ -32,6 +32,36 @@ Presets (see :data:`PRESETS`):
     constants and maximum rotor speed from PX4's ``iris.sdf`` (motorConstant 5.84e-6,
     momentConstant 0.06, maxRotVelocity 1100 rad/s, timeConstantUp/Down 0.0125/0.025 s,
     averaged here to one time constant), 3S 5100 mAh battery.
+
+Aerodynamic coefficients (used only when the plant's ``aerodynamics`` option is on,
+:mod:`simulator.aerodynamics`; an airframe file may set them, all default 0):
+
+=============  ================  ===========  ==============  ============
+preset         hub force c_h     flapping     sigma a         hub height
+               [N s^2/m]         k_f [rad]    [1]             [m]
+=============  ================  ===========  ==============  ============
+report(-plus)  1.3e-4            0.68         0.57            0.03
+quad250        1.5e-5            1.1          1.03            0.015
+iris           8.06428e-5        0.63         0.57            0.023
+=============  ================  ===========  ==============  ============
+
+* ``iris``: c_h is the ``rotorDragCoefficient`` of PX4's ``iris.sdf`` (its Gazebo
+  motor model applies ``-|w| c v_perp`` per rotor, the same law), and the hub height
+  the rotor links' z offset there (0.023 m).
+* ``report`` and ``quad250``: c_h scaled from the iris figure by blade-element
+  similarity, ``c_h = sigma C_d0 rho A R / 4`` (Leishman, "Principles of Helicopter
+  Aerodynamics", 2nd ed., the H-force of a rotor in edgewise flow), i.e. by ``R^3``
+  times the solidity ratio (three blades on the quad250); hub heights are estimates
+  of the builds (motor tops over the centre of mass).
+* ``k_f``: first-harmonic flapping of a centre-hinged rotor,
+  ``a1s / mu = 8 theta_0.75 / 3 + 2 lambda_h`` (Leishman; Mahony et al. 2012, the
+  blade-flapping section), with ``theta_0.75 = atan(P / (2 pi 0.75 R))`` from the
+  propeller pitch P (iris 10x4.7, quad250 5x4.5, report: pitch/diameter 0.45 assumed)
+  and ``lambda_h = sqrt(b / (2 rho A)) / R``. Stiff fixed-pitch propellers flap less,
+  so these are upper bounds.
+* ``sigma a``: solidity ``N c / (pi R)`` (N blades of chord c at 0.75 R: 2 x 20 mm on
+  the iris and the report's 0.3 m rotors, 3 x 12 mm on the quad250) times the lift
+  slope a = 5.7 /rad (2 pi with a 0.9 finite-blade factor).
 """
 
 from __future__ import annotations
@@ -122,6 +152,18 @@ class Airframe:
         "", "False: command linear in rotor speed; True: linear in thrust", default=False
     )
     battery: BatterySpec | None = _f("", "battery pack, None for an ideal supply", default=None)
+    hub_force_coeff_n_s2_m: float = _f(
+        "N s^2/m", "c_h: hub (H-) force of a rotor = -c_h w v_inplane (aerodynamics option)",
+        default=0.0)
+    flapping_coeff_rad: float = _f(
+        "rad", "k_f: blade-flapping tilt = k_f * advance ratio (aerodynamics option)",
+        default=0.0)
+    blade_lift_slope_solidity: float = _f(
+        "1", "sigma a: blade lift slope x rotor solidity, the thrust's inflow dependence "
+        "(translational lift; aerodynamics option, 0: off)", default=0.0)
+    hub_height_m: float = _f(
+        "m", "height of the rotor hubs above the centre of mass (aerodynamics option)",
+        default=0.0)
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -175,7 +217,13 @@ _POSITIVE = (
     "rotor_speed_max_rad_s",
     "rotor_figure_of_merit",
 )
-_NON_NEGATIVE = ("rotor_inertia_kg_m2", "rotor_speed_min_rad_s")
+_NON_NEGATIVE = (
+    "rotor_inertia_kg_m2",
+    "rotor_speed_min_rad_s",
+    "hub_force_coeff_n_s2_m",
+    "flapping_coeff_rad",
+    "blade_lift_slope_solidity",
+)
 
 
 def _finite_number(name: str, value) -> float:
@@ -195,6 +243,7 @@ def _validate(a: Airframe) -> None:
             raise ValueError(
                 f"airframe field '{name}' must not be negative, got {getattr(a, name)}"
             )
+    _finite_number("hub_height_m", a.hub_height_m)
     if a.rotor_figure_of_merit > 1.0:
         raise ValueError("airframe field 'rotor_figure_of_merit' must not exceed 1")
     if a.rotor_speed_min_rad_s >= a.rotor_speed_max_rad_s:
@@ -305,6 +354,10 @@ _OS4: dict[str, Any] = dict(
     rotor_speed_max_rad_s=_speed_for_tw(0.65, 3.13e-5, 4, 2.0),
     drag_linear_n_s_m=(0.25, 0.25, 0.25),
     battery=BatterySpec(cells=3, capacity_mah=2200.0, internal_resistance_ohm=0.05),
+    hub_force_coeff_n_s2_m=1.3e-4,
+    flapping_coeff_rad=0.68,
+    blade_lift_slope_solidity=0.57,
+    hub_height_m=0.03,
 )
 
 PRESETS: dict[str, Airframe] = {
@@ -324,6 +377,10 @@ PRESETS: dict[str, Airframe] = {
         rotor_speed_max_rad_s=_speed_for_tw(0.55, 6.4e-7, 4, 4.0),
         drag_linear_n_s_m=(0.10, 0.10, 0.15),
         battery=BatterySpec(cells=4, capacity_mah=1300.0, internal_resistance_ohm=0.06),
+        hub_force_coeff_n_s2_m=1.5e-5,
+        flapping_coeff_rad=1.1,
+        blade_lift_slope_solidity=1.03,
+        hub_height_m=0.015,
     ),
     "iris": Airframe(
         name="iris",
@@ -344,6 +401,10 @@ PRESETS: dict[str, Airframe] = {
         rotor_speed_max_rad_s=1100.0,
         drag_linear_n_s_m=(0.3, 0.3, 0.3),
         battery=BatterySpec(cells=3, capacity_mah=5100.0, internal_resistance_ohm=0.025),
+        hub_force_coeff_n_s2_m=8.06428e-5,
+        flapping_coeff_rad=0.63,
+        blade_lift_slope_solidity=0.57,
+        hub_height_m=0.023,
     ),
 }
 

@@ -39,6 +39,7 @@ def build_plant(
     home: Sequence[float] | None = None,
     gps_rate_hz: float | None = None,
     gps_realistic: bool = False,
+    aerodynamics: bool = False,
 ) -> Plant:
     """The plant, its sensor suite and its air, reset and ready to fly.
 
@@ -65,6 +66,9 @@ def build_plant(
     gps_realistic : bool
         A receiver whose position wanders (a time-correlated error,
         `simulator.sensors.GPS_REALISTIC`); False: white noise only.
+    aerodynamics : bool
+        Hub forces, blade flapping and translational lift with the airframe's
+        coefficients (`simulator.aerodynamics`); False: the hover rotor model, exactly.
 
     Returns
     -------
@@ -90,7 +94,8 @@ def build_plant(
     air = Wind(wind, rng=seed + WIND_SEED_OFFSET) if wind is not None else None
     plant = Plant(
         frame,
-        PlantConfig(physics_rate_hz=physics_rate_hz, ground_effect=ground_effect),
+        PlantConfig(physics_rate_hz=physics_rate_hz, ground_effect=ground_effect,
+                    aerodynamics=aerodynamics),
         wind=air,
         ground_effect_gain=ground_effect_gain if ground_effect else None,
         sensors=sensors,

@@ -17,6 +17,11 @@ Ground contact (report 5.3): the ground is the plane at altitude 0 (NED z = 0). 
 that reaches it stops there: no sinking, no sliding, no bounce; its attitude settles
 level on its legs (yaw kept) and it stays landed until its thrust lifts it off.
 
+Aerodynamics (``PlantConfig.aerodynamics``, off by default): hub forces, blade flapping,
+induced velocity and translational lift (:mod:`simulator.aerodynamics`) add to the rotor
+terms at every RK4 stage, from the stage's air velocity and rotor speeds; off, the step
+runs exactly the code it runs without them.
+
 Faults (:mod:`quadbase.faults`): ``Plant.inject_fault(fault)`` puts a fault in force
 from the plant's current time; ``Plant.faults`` holds them. With none in force the step
 runs exactly the code (and gives exactly the numbers) it does without fault support.
@@ -43,6 +48,7 @@ from quadbase.faults import (
 )
 from quadbase.rotations import euler_to_quat, quat_to_euler, quat_to_rotmat
 
+from .aerodynamics import AIR_DENSITY_KG_M3, RotorAerodynamics
 from .airframe import Airframe
 from .battery import Battery, BatteryState
 from .environment import GRAVITY_M_S2, Wind, WindParams
@@ -50,9 +56,7 @@ from .fault_set import FaultSet
 from .motors import MotorBank
 from .rigid_body import RigidBody
 
-__all__ = ["Plant", "PlantConfig"]
-
-AIR_DENSITY_KG_M3 = 1.225  # ISA sea level
+__all__ = ["AIR_DENSITY_KG_M3", "Plant", "PlantConfig"]
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,9 @@ class PlantConfig:
         Model the airframe's battery (an ideal supply if False or the airframe has none).
     initial_state_of_charge : float
         Battery charge at reset, 0..1.
+    aerodynamics : bool
+        Hub forces, blade flapping and translational lift with the airframe's
+        coefficients (:mod:`simulator.aerodynamics`); False: the hover rotor model.
     """
 
     physics_rate_hz: float = field(default=1000.0, metadata={"unit": "Hz"})
@@ -81,6 +88,7 @@ class PlantConfig:
     ground_effect: bool = False
     battery: bool = True
     initial_state_of_charge: float = field(default=1.0, metadata={"unit": "1"})
+    aerodynamics: bool = False
 
     def __post_init__(self) -> None:
         for name in ("physics_rate_hz", "gravity_m_s2"):
@@ -178,6 +186,10 @@ class Plant:
         self.dt_s = 1.0 / cfg.physics_rate_hz
         self.faults = FaultSet(self.n_rotors)
         self._fault_wind = False
+        self._aero = RotorAerodynamics(airframe) if cfg.aerodynamics else None
+        self._m_inv = 1.0 / airframe.mass_kg
+        if self._aero is not None:
+            self._rk4 = self._rk4_aero  # type: ignore[method-assign]
         self.reset()
 
     # State ---------------------------------------------------------------------------
@@ -445,6 +457,54 @@ class Plant:
         self._w = [c + (a - c) * e_full for a, c in zip(w0, ws)]
         self._terms_end = f1
 
+    def _rk4_aero(self, h: float) -> None:
+        """:meth:`_rk4` with the aerodynamic terms: each stage adds the increments of
+        :mod:`simulator.aerodynamics` at its own state and rotor speeds (the stage
+        states are built explicitly, with the same sums as the stage derivative)."""
+        e_half, e_full = self.motors.decay(h)
+        inv_tau = 1.0 / self.motors.tau_s
+        w0, ws = self._w, self._w_set
+        poly = self._polys(w0, ws)
+        f0 = self._terms_at(poly, 1.0, inv_tau)
+        fh = self._terms_at(poly, e_half, inv_tau)
+        f1 = self._terms_at(poly, e_full, inv_tau)
+        w_half = [c + (a - c) * e_half for a, c in zip(w0, ws)]
+        w_full = [c + (a - c) * e_full for a, c in zip(w0, ws)]
+        f = self._aero_derivative
+        s = self._s
+        h2 = 0.5 * h
+        k1 = f(s, f0, w0)
+        k2 = f(tuple([a + h2 * b for a, b in zip(s, k1)]), fh, w_half)
+        k3 = f(tuple([a + h2 * b for a, b in zip(s, k2)]), fh, w_half)
+        k4 = f(tuple([a + h * b for a, b in zip(s, k3)]), f1, w_full)
+        h6 = h / 6.0
+        out = [
+            a + h6 * (b + 2.0 * (c + d) + e)
+            for a, b, c, d, e in zip(s, k1, k2, k3, k4)
+        ]
+        self._s = self._post_rk4(out)
+        self._w = w_full
+        self._terms_end = f1
+
+    def _aero_derivative(self, s, terms, speeds):
+        """The rigid body's derivative with the rotor terms (ground effect applied) plus
+        the aerodynamic increments at state ``s`` and rotor speeds ``speeds``."""
+        aero = self._aero
+        assert aero is not None, "called only with the aerodynamics option on"
+        if self._ge is not None:
+            terms = self._ge_scale(s, terms)
+        inc, axes = aero.body_increments(s, self._wind_ned, speeds, self._eff)
+        t, tx, ty, tz, hr = terms
+        k = list(self._derivative(s, t + inc.thrust_n, tx + inc.roll_torque_n_m,
+                                  ty + inc.pitch_torque_n_m, tz + inc.yaw_torque_n_m, hr,
+                                  *self._wind_ned))
+        fx, fy = inc.force_x_n * self._m_inv, inc.force_y_n * self._m_inv
+        r00, r10, r20, r01, r11, r21 = axes
+        k[3] += r00 * fx + r01 * fy
+        k[4] += r10 * fx + r11 * fy
+        k[5] += r20 * fx + r21 * fy
+        return k
+
     def _ge_scale(self, s, terms):
         ge = self._ge
         assert ge is not None, "called only with ground effect on"
@@ -622,8 +682,9 @@ class Plant:
     def specific_force_frd_m_s2(self) -> tuple[float, float, float]:
         """What an ideal accelerometer at the centre of mass reads [m/s^2, FRD].
 
-        Non-gravitational force per mass: thrust and drag in flight; on the ground the
-        contact force balances gravity, so a landed vehicle reads ``-g`` along body z.
+        Non-gravitational force per mass: thrust and drag in flight (and the
+        aerodynamic terms when they are on); on the ground the contact force balances
+        gravity, so a landed vehicle reads ``-g`` along body z.
         """
         s = self._s
         r = quat_to_rotmat(s[6:10])
@@ -647,6 +708,11 @@ class Plant:
             lin = self.airframe.drag_linear_n_s_m[axis]
             quad = self.airframe.drag_quadratic_n_s2_m2[axis]
             out.append((-lin * vb - quad * vb * abs(vb)) / m)
+        if self._aero is not None:
+            inc, _ = self._aero.body_increments(s, self._wind_ned, self._w, self._eff)
+            thrust += inc.thrust_n
+            out[0] += inc.force_x_n / m
+            out[1] += inc.force_y_n / m
         out[2] -= thrust / m
         return (out[0], out[1], out[2])
 
