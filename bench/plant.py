@@ -3,7 +3,8 @@
     python bench/plant.py [--airframe report] [--steps 20000] [--repeats 7]
 
 Prints the median (and the best) over batches of the cost of one ``Plant.step`` (RK4,
-motors, battery) for the airframe with wind and ground effect off, the cost with
+motors, battery) for the airframe with wind and ground effect off, the same with the
+rotor aerodynamics option on (hub forces, flapping, translational lift), the cost with
 sensors, Dryden wind and ground effect on, and, when RotorPy is installed
 (``pip install '.[bench]'``), RotorPy's ``Multirotor.step`` on the same airframe in the
 same run, with the ratio.
@@ -55,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
 
     base = build_plant(frame, physics_rate_hz=1000.0)  # its sensors are not read
     us_base, best_base = _median_step_us(base, args.steps, args.repeats, sensors=False)
+    aero = build_plant(frame, physics_rate_hz=1000.0, aerodynamics=True)
+    us_aero, best_aero = _median_step_us(aero, args.steps, args.repeats, sensors=False)
     full = build_plant(
         frame, physics_rate_hz=1000.0, ground_effect=True,
         wind=WindParams(mean_wind_ned_m_s=(3.0, 1.0, 0.0), turbulence="moderate"))
@@ -63,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"airframe: {frame.name} ({frame.frame} frame), physics 1 kHz, RK4")
     print(f"plant step, wind and ground effect off:           {us_base:7.2f} us"
           f" (best batch {best_base:.2f})")
+    print(f"plant step, rotor aerodynamics on (--aero):      {us_aero:7.2f} us"
+          f" (best batch {best_aero:.2f})")
     print(f"plant step + sensors, Dryden wind, ground effect: {us_full:7.2f} us"
           f" (best batch {best_full:.2f})")
     print(f"real-time factor of the bare plant at 1 kHz:      {1e3 / us_base:7.1f} x")
