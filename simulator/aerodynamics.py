@@ -68,6 +68,8 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
+from quadbase.rotations import quat_to_rotmat
+
 from .airframe import Airframe
 
 __all__ = ["AIR_DENSITY_KG_M3", "AeroIncrements", "RotorAerodynamics", "thrust_ratio"]
@@ -252,20 +254,11 @@ class RotorAerodynamics:
         """:meth:`increments` at a rigid-body state ``s`` (:mod:`simulator.rigid_body`)
         in the wind ``(n, e, d)`` [m/s], and the NED components of the body x and y
         axes ``(r00, r10, r20, r01, r11, r21)`` (to rotate the in-plane force)."""
-        _, _, _, vx, vy, vz, qw, qx, qy, qz, p, q, r = s
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r01 = 2.0 * (qx * qy - qw * qz)
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r10 = 2.0 * (qx * qy + qw * qz)
-        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r20 = 2.0 * (qx * qz - qw * qy)
-        r21 = 2.0 * (qy * qz + qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = quat_to_rotmat(s[6:10])
         wn, we, wd = wind_ned_m_s
-        an, ae, ad = vx - wn, vy - we, vz - wd
+        an, ae, ad = s[3] - wn, s[4] - we, s[5] - wd
         air = (r00 * an + r10 * ae + r20 * ad,
                r01 * an + r11 * ae + r21 * ad,
                r02 * an + r12 * ae + r22 * ad)
-        inc = self.increments(air, (p, q, r), rotor_speeds_rad_s, efficiency)
+        inc = self.increments(air, s[10:13], rotor_speeds_rad_s, efficiency)
         return inc, (r00, r10, r20, r01, r11, r21)
