@@ -55,6 +55,11 @@ advance ratio is ``mu_i = V_i / (w_i R)``.
     Descent uses the climb-free momentum relation (the vortex-ring state is not
     modelled).
 
+(b) and (c) take the advance ratio capped at :data:`MAX_ADVANCE_RATIO` (0.5, beyond the
+uniform-inflow and first-harmonic flapping models' range; what it bounds is a rotor
+spinning down in flight, e.g. after a motor failure); a rotor below
+:data:`STOPPED_RAD_S` gives nothing.
+
 The terms add to the plain model: at zero air speed and zero body rates every increment
 is exactly 0.0 (``tau`` is exactly 1 at x = 1), so the forces and moments are the
 plain model's to the last bit; with the coefficients 0 the same holds at any speed. The
@@ -72,9 +77,21 @@ from quadbase.rotations import quat_to_rotmat
 
 from .airframe import Airframe
 
-__all__ = ["AIR_DENSITY_KG_M3", "AeroIncrements", "RotorAerodynamics", "thrust_ratio"]
+__all__ = [
+    "AIR_DENSITY_KG_M3",
+    "MAX_ADVANCE_RATIO",
+    "STOPPED_RAD_S",
+    "AeroIncrements",
+    "RotorAerodynamics",
+    "thrust_ratio",
+]
 
 AIR_DENSITY_KG_M3 = 1.225  # ISA sea level
+MAX_ADVANCE_RATIO = 0.5
+"""Advance ratio at which (b) and (c) stop growing (past the models' validity: a rotor
+spinning down in flight)."""
+STOPPED_RAD_S = 1e-3
+"""Rotors slower than this [rad/s] give no force."""
 _NEWTON_TOL = 1e-8  # on a Newton step of x (about 1): the next error is ~1e-16
 _NEWTON_MAX_ITER = 40
 
@@ -156,12 +173,14 @@ class RotorAerodynamics:
         area = math.pi * radius * radius
         self._b = b
         self._hub_force = airframe.hub_force_coeff_n_s2_m
-        self._flap_per_w = airframe.flapping_coeff_rad / radius  # a = this * V / w
+        self._radius = radius
+        self._flapping_coeff = airframe.flapping_coeff_rad
         self._flapping = airframe.flapping_coeff_rad > 0.0
         sigma_a = airframe.blade_lift_slope_solidity
         # Hover induced velocity per rotor speed, v_h / w [m/rad].
         self._vh_per_w = math.sqrt(b / (2.0 * AIR_DENSITY_KG_M3 * area))
         lambda_h = self._vh_per_w / radius
+        self._lambda_h = lambda_h
         self._inflow = sigma_a > 0.0
         self._kappa = sigma_a / (8.0 * lambda_h)
         self._edgewise_lift = 1.5 * (1.0 + self._kappa) * lambda_h * lambda_h
@@ -211,12 +230,12 @@ class RotorAerodynamics:
         """
         ub, vb, wb = air_velocity_frd_m_s
         p, q, r = body_rates_frd_rad_s
-        b, c_h, flap = self._b, self._hub_force, self._flap_per_w
-        vh_per_w = self._vh_per_w
+        b, c_h, k_f = self._b, self._hub_force, self._flapping_coeff
+        inflow, flapping = self._inflow, self._flapping
         d_thrust = fx = fy = tx = ty = tz = 0.0
         for i, (px, py, pz) in enumerate(self.hubs_frd_m):
             w = rotor_speeds_rad_s[i]
-            if w <= 0.0:
+            if w <= STOPPED_RAD_S:
                 continue
             k = 1.0 if efficiency is None else efficiency[i]
             ux = ub + q * pz - r * py
@@ -224,17 +243,19 @@ class RotorAerodynamics:
             uz = wb + p * py - q * px
             t0 = k * b * w * w
             v_sq = ux * ux + uy * uy
-            if self._inflow:
-                vh = w * vh_per_w
-                t = t0 * thrust_ratio(math.sqrt(v_sq) / vh, -uz / vh, self._kappa,
-                                      self._edgewise_lift)
+            v = math.sqrt(v_sq) if inflow or flapping else 0.0
+            mu = v / (w * self._radius)  # advance ratio, capped: a stopping rotor
+            if mu > MAX_ADVANCE_RATIO:
+                mu = MAX_ADVANCE_RATIO
+            if inflow:
+                t = t0 * thrust_ratio(mu / self._lambda_h, -uz / (w * self._vh_per_w),
+                                      self._kappa, self._edgewise_lift)
             else:
                 t = t0
             hx = -c_h * k * w * ux
             hy = -c_h * k * w * uy
-            if self._flapping and v_sq > 0.0:
-                v = math.sqrt(v_sq)
-                tilt = flap * v / w
+            if flapping and v_sq > 0.0:
+                tilt = k_f * mu
                 lateral = t * math.sin(tilt) / v
                 hx -= lateral * ux
                 hy -= lateral * uy

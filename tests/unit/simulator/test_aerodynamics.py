@@ -13,7 +13,12 @@ from helpers.airframes import CUSTOM_AIRFRAME_TOML
 from scipy.optimize import brentq
 
 from quadbase.faults import MotorFault
-from simulator.aerodynamics import AIR_DENSITY_KG_M3, RotorAerodynamics, thrust_ratio
+from simulator.aerodynamics import (
+    AIR_DENSITY_KG_M3,
+    MAX_ADVANCE_RATIO,
+    RotorAerodynamics,
+    thrust_ratio,
+)
 from simulator.airframe import PRESETS, airframe_from_dict, load_airframe
 from simulator.build import build_plant
 from simulator.environment import WindParams
@@ -271,6 +276,35 @@ def test_a_failed_rotor_has_no_aerodynamic_force():
     plant.inject_fault(MotorFault(index=1))
     plant.advance(0.02, rotor_speed_commands=w)
     assert all(math.isfinite(v) for v in plant.state)
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+@pytest.mark.parametrize("w", [1e-300, 1e-6, 0.05, 3.0])
+def test_a_rotor_spinning_down_in_fast_flight_gives_small_finite_forces(name, w):
+    """Past the advance-ratio cap the tilt and the lift stop growing: a nearly stopped
+    rotor in a 20 m/s tumble pushes no more than its hub force and its capped thrust."""
+    frame = PRESETS[name]
+    aero = RotorAerodynamics(frame)
+    for air in ((20.0, -5.0, 8.0), (20.0, 5.0, -8.0), (0.0, 0.0, -30.0)):
+        inc = aero.increments(air, (8.0, -6.0, 15.0), [w, 0.0, 0.0, 0.0])
+        assert all(math.isfinite(v) for v in inc), inc
+        assert max(abs(inc.force_x_n), abs(inc.force_y_n), abs(inc.thrust_n)) < max(
+            0.05, 100 * frame.hub_force_coeff_n_s2_m * w * 40.0)
+    assert 0.0 < MAX_ADVANCE_RATIO <= 1.0
+
+
+def test_a_motor_failing_in_a_fast_tumble_keeps_the_state_finite():
+    frame = PRESETS["quad250"]
+    plant = Plant(frame, AERO)
+    w = frame.hover_rotor_speed_rad_s
+    plant.reset(position_ned_m=(0, 0, -100.0), velocity_ned_m_s=(15.0, 0.0, 2.0),
+                body_rates_frd_rad_s=(3.0, -2.0, 20.0), rotor_speeds_rad_s=[w] * 4)
+    plant.inject_fault(MotorFault(index=2))
+    for _ in range(10):
+        plant.advance(0.2, rotor_speed_commands=[w * 1.2, w * 0.8, w, w * 1.2])
+        assert all(math.isfinite(v) for v in plant.state)
+        assert all(math.isfinite(v) for v in plant.specific_force_frd_m_s2())
+    assert plant.rotor_speeds_rad_s[2] < 1e-30  # spun down far below STOPPED_RAD_S
 
 
 def test_every_preset_documents_its_coefficients_and_files_can_set_them(tmp_path):
