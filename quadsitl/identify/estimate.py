@@ -231,17 +231,18 @@ def identify(record: FlightRecord, reference: Reference, *, base_airframe: Airfr
     Parameters
     ----------
     record : FlightRecord
-        The log (at least ``MIN_FIT_S`` of armed flight with motor commands, gyro and
-        accelerometer; velocity and attitude estimates for the drag and the climb rate).
+        The log (at least ``prepare.MIN_FIT_S`` of airborne flight with motor commands,
+        gyro and accelerometer; velocity and attitude estimates for the drag and the
+        climb rate; the battery voltage when the airframe has a battery).
     reference : Reference
         The scale: the mass or the rotor thrust at full command, d/b, and the vehicle
-        file the log was flown with (geometry, spins).
+        file the log was flown with (geometry, spins, the starting guesses).
     base_airframe : Airframe
         Where the fields a log cannot fix come from (rotor top speed and inertia, radius,
-        battery, figure of merit); its rotor count and geometry must match the log's.
+        battery, figure of merit); its rotor count must be the log's.
     holdout : float
-        Fraction of the log, at its end, kept out of the fit for the validation, in
-        [0.05, 0.5].
+        Fraction of the airborne flight, at its end, kept out of the fit for the
+        validation, in [0.05, 0.5].
 
     Returns
     -------
@@ -251,11 +252,12 @@ def identify(record: FlightRecord, reference: Reference, *, base_airframe: Airfr
     ------
     IdentificationError
         The log cannot be fitted: too short, no armed flight, a rotor count that is not
-        the base airframe's, NaN or gaps in the fitted columns, or too little
+        the airframe's, NaN motor commands or gaps in the samples, or too little
         excitation of a parameter (the message names it and says how to record a log
         that excites it: the ``sysid`` scenario, the flight controller's SYSID mode).
+    ValueError
+        ``holdout`` out of range.
     """
-    from .fit import run_identification
+    from .results import build_identification
 
-    return run_identification(record, reference, base_airframe=base_airframe,
-                              holdout=holdout)
+    return build_identification(record, reference, base_airframe, holdout)

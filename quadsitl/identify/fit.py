@@ -1,12 +1,264 @@
-"""The fit behind :func:`quadsitl.identify.estimate.identify` (work in progress)."""
+"""The equation-error fit of :func:`quadsitl.identify.estimate.identify` (the method is
+the module docstring of :mod:`.estimate`).
+
+Parameters of the nonlinear fit, in this order (:data:`PARAMETERS`): the motor time
+constant ``tau`` [s] (fitted as its logarithm), the thrust-model factor ``f``, the
+thrust-to-mass ratio ``T_max/m`` [m/s^2], the three thrust-to-inertia ratios
+``T_max/I`` [1/(m s^2)... N/(kg m^2)], and the vertical drag over the mass ``D_z`` [1/s].
+The horizontal drags and the accelerometer's x and y biases enter linearly in their own
+equations and are solved alone (:func:`fit_horizontal`).
+"""
 
 from __future__ import annotations
 
-from simulator.airframe import Airframe
+import math
+from dataclasses import dataclass
 
-from .record import FlightRecord, IdentificationError, Reference
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import butter, filtfilt, lfilter
+
+from .prepare import Prepared
+
+__all__ = ["FILTER_CUTOFF_HZ", "PARAMETERS", "FitResult", "Geometry", "HorizontalFit",
+           "fit_horizontal", "fit_rigid_body", "integrated_autocorrelation",
+           "motor_speed_fractions"]
+
+PARAMETERS = ("log_tau", "f", "thrust_over_mass", "thrust_over_ixx", "thrust_over_iyy",
+              "thrust_over_izz", "drag_z")
+EQUATIONS = ("p_dot_rad_s2", "q_dot_rad_s2", "r_dot_rad_s2", "accel_z_m_s2")
+FILTER_CUTOFF_HZ = 20.0
+"""Cut-off of the zero-phase low-pass both sides of every equation go through [Hz]."""
+_FILTER_ORDER = 4
+_EDGE_S = 0.5  # the filter's start and end transients, left out of the residuals
 
 
-def run_identification(record: FlightRecord, reference: Reference, *,
-                       base_airframe: Airframe, holdout: float = 0.25):
-    raise IdentificationError("identification is not implemented yet")
+@dataclass(frozen=True)
+class Geometry:
+    """What the fit takes as known: rotor positions and spins (the vehicle file's, ESC
+    order), d/b [m], rotor inertia [kg m^2] and top speed [rad/s] (the base
+    airframe's), and the rotor thrust at full command [N] when it is the reference (else
+    the mass [kg])."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    spin: np.ndarray
+    yaw_per_thrust_m: float
+    rotor_inertia_kg_m2: float
+    speed_max_rad_s: float
+    thrust_max_n: float | None
+    mass_kg: float | None
+
+    def thrust_max(self, thrust_over_mass: float) -> float:
+        """Rotor thrust at full command [N] for a thrust-to-mass ratio [m/s^2]."""
+        if self.thrust_max_n is not None:
+            return self.thrust_max_n
+        assert self.mass_kg is not None
+        return self.mass_kg * thrust_over_mass
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """The nonlinear fit's optimum, covariance and residuals."""
+
+    theta: np.ndarray
+    covariance: np.ndarray
+    residual_rms: dict[str, float]
+    inflation: dict[str, float]
+    condition_number: float
+    fit_rows: slice
+
+
+@dataclass(frozen=True)
+class HorizontalFit:
+    """``a = -D v + b`` per horizontal body axis: ``(D, b)`` with their covariance."""
+
+    drag_1_s: tuple[float, float]
+    bias_m_s2: tuple[float, float]
+    covariance: tuple[np.ndarray, np.ndarray]
+    residual_rms: dict[str, float]
+
+
+def motor_speed_fractions(commands: np.ndarray, voltage_ratio: np.ndarray, dt_s: float,
+                          tau_s: float, f: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rotor speed over its top speed, at the samples, and the speed set-points.
+
+    The set-point fraction is ``sqrt(f c^2 + (1 - f) c)`` times the voltage ratio; the
+    speed follows it with the first-order lag, the command held between samples
+    (exact), starting at the set-point.
+    """
+    rel = np.clip(f * commands * commands + (1.0 - f) * commands, 0.0, None)
+    u = np.sqrt(rel) * voltage_ratio[:, None]
+    e = math.exp(-dt_s / tau_s)
+    y, _ = lfilter([1.0 - e], [1.0, -e], u, axis=0, zi=e * u[:1])
+    sigma = np.vstack([u[:1], y[:-1]])
+    return sigma, u
+
+
+def _interval_mean_sq(sigma: np.ndarray, u: np.ndarray, dt_s: float,
+                      tau_s: float) -> np.ndarray:
+    """Mean of sigma(t)^2 over each interval [t_k, t_k+1] (rows 0..N-2), exactly."""
+    e = math.exp(-dt_s / tau_s)
+    uk, d = u[:-1], sigma[:-1] - u[:-1]
+    return uk * uk + (2.0 * uk * d * tau_s * (1.0 - e)
+                      + d * d * 0.5 * tau_s * (1.0 - e * e)) / dt_s
+
+
+class _Model:
+    """The equations' two sides for the fit rows, filtered, cached per (tau, f)."""
+
+    def __init__(self, prep: Prepared, geo: Geometry, rows: slice) -> None:
+        self.prep, self.geo, self.rows = prep, geo, rows
+        nyq = 0.5 / prep.dt_s
+        self.ba = butter(_FILTER_ORDER, min(FILTER_CUTOFF_HZ, 0.4 * nyq) / nyq)
+        edge = int(round(_EDGE_S / prep.dt_s))
+        n = rows.stop - rows.start
+        self.keep = slice(edge, n - 1 - edge)
+        w = prep.gyro[rows]
+        self.y = self._f(np.diff(w, axis=0) / prep.dt_s)
+        mid = 0.5 * (w[1:] + w[:-1])
+        p, q, r = mid[:, 0], mid[:, 1], mid[:, 2]
+        self.qr, self.pr, self.pq = self._f(q * r), self._f(p * r), self._f(p * q)
+        self.p_mid, self.q_mid = p, q
+        self.az = self._f(prep.accel[rows, 2] - prep.accel_bias_z[0])[:-1]
+        vb = prep.velocity_body
+        self.vz = None if vb is None else self._f(vb[rows, 2])[:-1]
+        self._cache: dict[tuple[float, float], tuple] = {}
+
+    def _f(self, x: np.ndarray) -> np.ndarray:
+        return filtfilt(*self.ba, x, axis=0)
+
+    def columns(self, tau: float, f: float) -> tuple:
+        key = (tau, f)
+        if key not in self._cache:
+            if len(self._cache) > 64:
+                self._cache.clear()
+            self._cache[key] = self._columns(tau, f)
+        return self._cache[key]
+
+    def _columns(self, tau: float, f: float) -> tuple:
+        prep, g, rows = self.prep, self.geo, self.rows
+        sigma, u = motor_speed_fractions(prep.commands[rows], prep.voltage_ratio[rows],
+                                         prep.dt_s, tau, f)
+        msq = _interval_mean_sq(sigma, u, prep.dt_s, tau)
+        omega = g.speed_max_rad_s * (sigma @ g.spin)
+        om_mid = 0.5 * (omega[1:] + omega[:-1])
+        dsig = np.diff(sigma, axis=0) / prep.dt_s
+        roll = self._f(-(msq @ g.y_m))
+        pitch = self._f(msq @ g.x_m)
+        yaw = self._f(g.yaw_per_thrust_m * (msq @ g.spin))
+        yaw_j = self._f(g.rotor_inertia_kg_m2 * g.speed_max_rad_s * (dsig @ g.spin))
+        q_om, p_om = self._f(self.q_mid * om_mid), self._f(self.p_mid * om_mid)
+        thrust = self._f((sigma * sigma).sum(axis=1))[:-1]
+        return roll, pitch, yaw, yaw_j, q_om, p_om, thrust
+
+    def residuals(self, theta: np.ndarray) -> list[np.ndarray]:
+        """Measured minus modelled, per equation (EQUATIONS), on the kept rows."""
+        tau, f, a, ax, ay, az, dz = math.exp(theta[0]), *theta[1:]
+        roll, pitch, yaw, yaw_j, q_om, p_om, thrust = self.columns(tau, f)
+        t_max = self.geo.thrust_max(a)
+        ixx, iyy, izz = t_max / ax, t_max / ay, t_max / az
+        jr = self.geo.rotor_inertia_kg_m2
+        y = self.y
+        rp = y[:, 0] - (ax * roll + (iyy - izz) / ixx * self.qr + jr / ixx * q_om)
+        rq = y[:, 1] - (ay * pitch + (izz - ixx) / iyy * self.pr - jr / iyy * p_om)
+        rr = y[:, 2] - (az * yaw + yaw_j / izz + (ixx - iyy) / izz * self.pq)
+        ra = self.az + a * thrust + (dz * self.vz if self.vz is not None else 0.0)
+        k = self.keep
+        return [rp[k], rq[k], rr[k], ra[k]]
+
+
+def integrated_autocorrelation(r: np.ndarray, max_lag: int) -> float:
+    """``1 + 2 sum rho_k`` over the lags before the autocorrelation first turns
+    negative (at least 1): how many rows one independent sample is worth."""
+    r = r - r.mean()
+    n = len(r)
+    spec = np.fft.rfft(r, 2 * n)
+    acf = np.fft.irfft(spec * np.conj(spec))[: min(max_lag, n - 1) + 1]
+    if acf[0] <= 0.0:
+        return 1.0
+    rho = acf / acf[0]
+    neg = np.flatnonzero(rho[1:] <= 0.0)
+    stop = int(neg[0]) + 1 if len(neg) else len(rho)
+    return max(1.0, 1.0 + 2.0 * float(rho[1:stop].sum()))
+
+
+def fit_rigid_body(prep: Prepared, geo: Geometry, theta0: np.ndarray) -> FitResult:
+    """Least squares over :data:`PARAMETERS` on the fit rows, each equation weighted by
+    its residual scale (two passes), with the Jacobian's covariance inflated per
+    equation for correlated residuals."""
+    rows = slice(0, prep.split)
+    model = _Model(prep, geo, rows)
+    use_vz = model.vz is not None
+    free = np.ones(len(PARAMETERS), bool)
+    free[6] = use_vz
+    theta = np.array(theta0, float)
+    lower = np.array([math.log(2e-3), -0.5, 0.0, 0.0, 0.0, 0.0, -5.0])
+    upper = np.array([math.log(1.0), 1.5, np.inf, np.inf, np.inf, np.inf, 5.0])
+    scales = np.array([np.std(r) for r in model.residuals(theta)])
+    for _ in range(2):
+        def weighted(x, scales=scales):
+            full = theta.copy()
+            full[free] = x
+            return np.concatenate([r / s for r, s in zip(model.residuals(full), scales)])
+        sol = least_squares(weighted, theta[free], bounds=(lower[free], upper[free]),
+                            x_scale="jac", method="trf")
+        theta[free] = sol.x
+        res = model.residuals(theta)
+        scales = np.array([math.sqrt(np.mean(r * r)) for r in res])
+    max_lag = int(round(2.0 / prep.dt_s))
+    infl = [integrated_autocorrelation(r, max_lag) for r in res]
+    lengths = [len(r) for r in res]
+    w = np.concatenate([np.full(n, 1.0 / math.sqrt(i)) for n, i in zip(lengths, infl)])
+    jac = sol.jac * w[:, None]
+    cov_free, cond = _covariance(jac)
+    cov = np.full((len(theta), len(theta)), 0.0)
+    cov[np.ix_(free, free)] = cov_free
+    if not use_vz:
+        cov[6, 6] = math.nan
+    return FitResult(theta, cov, dict(zip(EQUATIONS, scales)), dict(zip(EQUATIONS, infl)),
+                     cond, model.keep)
+
+
+def _covariance(jac: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(J^T J)^-1`` (unit-weighted residuals) and the condition number of the
+    column-scaled ``J`` (its parameters' correlation)."""
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0.0] = 1.0
+    js = jac / norms
+    s = np.linalg.svd(js, compute_uv=False)
+    cond = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+    info = js.T @ js
+    try:
+        inv = np.linalg.inv(info)
+    except np.linalg.LinAlgError:
+        inv = np.full(info.shape, np.inf)
+    return inv / np.outer(norms, norms), cond
+
+
+def fit_horizontal(prep: Prepared) -> HorizontalFit | None:
+    """``a_x = -D_x v_x + b_x`` and the same for y on the fit rows, filtered alike
+    (None without a velocity estimate)."""
+    vb = prep.velocity_body
+    if vb is None:
+        return None
+    n = prep.split
+    nyq = 0.5 / prep.dt_s
+    ba = butter(_FILTER_ORDER, min(FILTER_CUTOFF_HZ, 0.4 * nyq) / nyq)
+    edge = int(round(_EDGE_S / prep.dt_s))
+    keep = slice(edge, n - edge)
+    drags, biases, covs, rms = [], [], [], {}
+    for axis, name in ((0, "accel_x_m_s2"), (1, "accel_y_m_s2")):
+        a = filtfilt(*ba, prep.accel[:n, axis])[keep]
+        v = filtfilt(*ba, vb[:n, axis])[keep]
+        x = np.column_stack([-v, np.ones_like(v)])
+        coef, *_ = np.linalg.lstsq(x, a, rcond=None)
+        r = a - x @ coef
+        s2 = float(r @ r) / max(1, len(r) - 2)
+        infl = integrated_autocorrelation(r, int(round(2.0 / prep.dt_s)))
+        covs.append(np.linalg.inv(x.T @ x) * s2 * infl)
+        drags.append(float(coef[0]))
+        biases.append(float(coef[1]))
+        rms[name] = math.sqrt(s2)
+    return HorizontalFit((drags[0], drags[1]), (biases[0], biases[1]),
+                         (covs[0], covs[1]), rms)

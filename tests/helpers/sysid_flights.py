@@ -1,0 +1,85 @@
+"""In-process flights recorded as :class:`quadsitl.identify.record.FlightRecord`, the
+way a log reader would give them: what the flight controller saw and sent (the raw
+HIL_SENSOR gyro and accelerometer, its motor commands, armed state, velocity, attitude
+and altitude estimates) plus the pack voltage a power module reads, every control
+cycle from the warm-up on the ground (disarmed, at rest) to the scenario's end; the
+plant's truth rides along for the tests."""
+
+from __future__ import annotations
+
+import math
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from quadsitl.identify.record import FlightRecord
+from quadsitl.runner import RunConfig, run_scenario
+
+SCENARIOS = Path(__file__).parent / "scenarios"
+SYSID_DOUBLETS = SCENARIOS / "sysid-doublets.toml"
+"""60 s of doublets on every axis and the collective around a 10 m hover."""
+
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+class _Recorder:
+    """Wraps the flight controller's ``handle_sensor`` to keep one row per cycle."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple] = []
+        self.truth: list[tuple] = []
+
+    def built(self, plant, fc) -> None:
+        handle = fc.handle_sensor
+        n = plant.n_rotors
+        packer = struct.Struct(f"<{n}f")
+
+        def recording(msg):
+            out = handle(msg)
+            self._row(plant, fc, msg, packer.unpack(packer.pack(*out.commands)), out.armed)
+            return out
+
+        fc.handle_sensor = recording
+
+    def _row(self, plant, fc, msg, commands, armed) -> None:
+        att, alt, pos = fc.attitude, fc.altitude, fc.position
+        attitude = (att.roll_rad, att.pitch_rad, att.yaw_rad) if att is not None else _NAN3
+        altitude = alt.altitude_m if alt is not None else math.nan
+        if pos is not None and pos.valid and alt is not None:
+            velocity = (pos.vel_north_m_s, pos.vel_east_m_s, -alt.climb_rate_m_s)
+        else:
+            velocity = _NAN3
+        volts = plant.battery.voltage_v if plant.battery is not None else math.nan
+        self.rows.append((msg.time_usec * 1e-6, (msg.xgyro, msg.ygyro, msg.zgyro),
+                          (msg.xacc, msg.yacc, msg.zacc), commands, bool(armed),
+                          velocity, attitude, altitude, round(volts, 3)))
+        s = plant.state
+        self.truth.append((*s[10:13], *s[3:6], *plant.rotor_speeds_rad_s,
+                           *plant.sensors.imu.gyro_bias_rad_s,
+                           *plant.sensors.imu.accel_bias_m_s2))
+
+    def record(self, source: str, airframe: str) -> FlightRecord:
+        cols = list(zip(*self.rows))
+        truth = np.array(self.truth)
+        n = truth.shape[1] - 12
+        names = (["true_p_rad_s", "true_q_rad_s", "true_r_rad_s", "true_vn_m_s",
+                  "true_ve_m_s", "true_vd_m_s"] + [f"true_w{i}_rad_s" for i in range(n)]
+                 + [f"true_gyro_bias_{a}_rad_s" for a in "xyz"]
+                 + [f"true_accel_bias_{a}_m_s2" for a in "xyz"])
+        return FlightRecord(
+            time_s=np.array(cols[0]), gyro_frd_rad_s=np.array(cols[1]),
+            accel_frd_m_s2=np.array(cols[2]), motor_commands=np.array(cols[3]),
+            armed=np.array(cols[4]), source=source, velocity_ned_m_s=np.array(cols[5]),
+            attitude_rad=np.array(cols[6]), altitude_m=np.array(cols[7]),
+            battery_v=np.array(cols[8]), airframe=airframe,
+            truth={name: truth[:, k] for k, name in enumerate(names)})
+
+
+def record_flight(scenario: str | Path = SYSID_DOUBLETS, cfg: RunConfig | None = None,
+                  ) -> FlightRecord:
+    """Fly ``scenario`` in process and return its record (from the warm-up on)."""
+    cfg = cfg or RunConfig()
+    rec = _Recorder()
+    run_scenario(str(scenario), cfg, built=rec.built)
+    return rec.record(f"in-process {Path(str(scenario)).stem}", cfg.airframe or "report")
