@@ -256,7 +256,10 @@ def fit_horizontal(prep: Prepared) -> HorizontalFit | None:
         r = a - x @ coef
         s2 = float(r @ r) / max(1, len(r) - 2)
         infl = integrated_autocorrelation(r, int(round(2.0 / prep.dt_s)))
-        covs.append(np.linalg.inv(x.T @ x) * s2 * infl)
+        try:
+            covs.append(np.linalg.inv(x.T @ x) * s2 * infl)
+        except np.linalg.LinAlgError:  # no horizontal motion at all
+            covs.append(np.full((2, 2), np.inf))
         drags.append(float(coef[0]))
         biases.append(float(coef[1]))
         rms[name] = math.sqrt(s2)

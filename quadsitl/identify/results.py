@@ -92,9 +92,11 @@ def _check_excitation(record: FlightRecord, checks: dict[str, tuple[float, float
         if not math.isfinite(value) or not math.isnan(std) and not rel <= limit:
             shown = f"{rel:.3g}" if key == "f" else f"{100 * rel:.2g} %"
             need = f"{limit:.3g}" if key == "f" else f"{100 * limit:.2g} %"
+            spread = (f"its standard error is {shown}" if rel < 10.0
+                      else "the log does not determine it at all")
             raise IdentificationError(
-                f"{record.source}: {what} is not excited by this flight (its standard "
-                f"error is {shown}, the fit needs at most {need}): the log needs "
+                f"{record.source}: {what} is not excited by this flight ({spread}; the "
+                f"fit needs a standard error of at most {need}): the log needs "
                 f"{manoeuvre}; {RECORD_HINT}")
 
 

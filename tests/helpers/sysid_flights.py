@@ -7,6 +7,7 @@ plant's truth rides along for the tests."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 from pathlib import Path
@@ -14,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from quadsitl.identify.record import FlightRecord
-from quadsitl.runner import RunConfig, run_scenario
+from quadsitl.runner import RunConfig, run_scenario, vehicle_config_for
+from simulator.airframe import PRESETS, Airframe
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 SYSID_DOUBLETS = SCENARIOS / "sysid-doublets.toml"
@@ -83,3 +85,54 @@ def record_flight(scenario: str | Path = SYSID_DOUBLETS, cfg: RunConfig | None =
     rec = _Recorder()
     run_scenario(str(scenario), cfg, built=rec.built)
     return rec.record(f"in-process {Path(str(scenario)).stem}", cfg.airframe or "report")
+
+
+def airframe_toml(airframe) -> str:
+    """TOML text that :func:`simulator.airframe.load_airframe` reads back as
+    ``airframe``."""
+    lines = [f'name = "{airframe.name}"']
+    for f in dataclasses.fields(airframe):
+        value = getattr(airframe, f.name)
+        if f.name in ("name", "rotors", "battery"):
+            continue
+        if f.name == "inertia_kg_m2":
+            value = "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]"
+                                    for row in value) + "]"
+        elif isinstance(value, tuple):
+            value = "[" + ", ".join(repr(float(v)) for v in value) + "]"
+        elif isinstance(value, bool):
+            value = "true" if value else "false"
+        else:
+            value = repr(value)
+        lines.append(f"{f.name} = {value}")
+    for rotor in airframe.rotors:
+        lines += ["[[rotors]]", "position_frd_m = [" + ", ".join(
+            repr(float(v)) for v in rotor.position_frd_m) + "]", f"spin = {rotor.spin}"]
+    if airframe.battery is not None:
+        lines.append("[battery]")
+        lines += [f"{f.name} = {getattr(airframe.battery, f.name)!r}"
+                  for f in dataclasses.fields(airframe.battery)]
+    return "\n".join(lines) + "\n"
+
+
+def unseen_airframe(base: str = "report", mass_scale: float = 1.4,
+                    inertia_scale: float = 1.5, motor_scale: float = 1.6) -> Airframe:
+    """A preset made heavier, with more inertia and a slower motor (the issue's custom
+    airframe the flight controller is not told about)."""
+    preset = PRESETS[base]
+    return preset.scaled(mass_scale, inertia_scale).with_changes(
+        name=f"{base}-unseen",
+        motor_time_constant_s=preset.motor_time_constant_s * motor_scale)
+
+
+def unseen_run_config(folder: Path, airframe: Airframe, told: str = "report",
+                      **kw) -> RunConfig:
+    """A run of ``airframe`` (written to ``folder``) whose flight controller is told the
+    preset ``told``'s vehicle file."""
+    path = folder / f"{airframe.name}.toml"
+    path.write_text(airframe_toml(airframe), encoding="utf-8")
+    believed = vehicle_config_for(PRESETS[told])
+    overrides = {name: getattr(believed, name) for name in (
+        "mass_kg", "max_thrust_per_rotor_n", "inertia_diag_kg_m2", "motor_time_constant_s",
+        "drag_1_s", "thrust_model_factor", "yaw_moment_per_thrust_m")}
+    return RunConfig(airframe=str(path), vehicle_overrides=overrides, **kw)
