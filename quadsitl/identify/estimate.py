@@ -21,7 +21,10 @@ exactly for commands held between samples); rotor ``i`` then pulls
   ``a_z = -sum T_i / m - D_z v_z + b_az``, ``a_x = -D_x v_x + b_ax``,
   ``a_y = -D_y v_y + b_ay``, with ``v`` the body-frame velocity (from the flight
   controller's velocity and attitude estimates, still air assumed), ``D`` the linear
-  drag over the mass [1/s] and ``b_a`` the accelerometer bias.
+  drag over the mass [1/s] and ``b_a`` the accelerometer bias; plus, on x and y, the
+  rotors' hub (H-) force ``-(c_h / m) w_max sum(sigma_i) v`` (rotor drag proportional
+  to rotor speed and in-plane air speed), kept only where the log tells it from the
+  linear drag (a t-test: the coefficient over three standard errors).
 
 The gyro is differentiated by central differences; the right-hand sides are averaged
 with the matching Simpson weights (1, 4, 1)/6, which makes ``(w[k+1] - w[k-1]) / 2dt``
@@ -150,8 +153,9 @@ class Identification:
     """What a log says about its airframe (see the module docstring for the method).
 
     ``drag_1_s`` is the linear drag over the mass per body axis [1/s];
-    ``rotor_drag_n_s2_m`` the hub (H-) force per rotor per rotor speed and in-plane air
-    speed (NaN value: not fitted). ``residual_rms`` is each equation's fit residual RMS
+    ``hub_force_coeff_n_s2_m`` the hub (H-) force coefficient ``c_h`` (rotor ``i``
+    feels ``-c_h w_i v_inplane``; 0 with a NaN standard error where the log does not
+    tell it from the linear drag). ``residual_rms`` is each equation's fit residual RMS
     after the filter (``p_dot_rad_s2`` .. ``accel_z_m_s2``).
     """
 
@@ -162,7 +166,7 @@ class Identification:
     yaw_moment_per_thrust_m: Estimate
     motor_time_constant_s: Estimate
     drag_1_s: tuple[Estimate, Estimate, Estimate]
-    rotor_drag_n_s2_m: Estimate
+    hub_force_coeff_n_s2_m: Estimate
     gyro_bias_rad_s: tuple[Estimate, Estimate, Estimate]
     accel_bias_m_s2: tuple[Estimate, Estimate, Estimate]
     residual_rms: dict[str, float]
@@ -205,7 +209,7 @@ class Identification:
         rows += [("yaw_moment_per_thrust_m", self.yaw_moment_per_thrust_m),
                  ("motor_time_constant_s", self.motor_time_constant_s)]
         rows += [(f"drag_{a}_1_s", e) for a, e in zip("xyz", self.drag_1_s)]
-        rows += [("rotor_drag_n_s2_m", self.rotor_drag_n_s2_m)]
+        rows += [("hub_force_coeff_n_s2_m", self.hub_force_coeff_n_s2_m)]
         rows += [(f"gyro_bias_{a}_rad_s", e) for a, e in zip("xyz", self.gyro_bias_rad_s)]
         rows += [(f"accel_bias_{a}_m_s2", e) for a, e in zip("xyz", self.accel_bias_m_s2)]
         return [(name, e.value, e.std_error, e.unit) for name, e in rows]

@@ -71,12 +71,16 @@ class FitResult:
 
 @dataclass(frozen=True)
 class HorizontalFit:
-    """``a = -D v + b`` per horizontal body axis: ``(D, b)`` with their covariance."""
+    """``a = -D v - h S v + b`` per horizontal body axis: ``(D, b)`` per axis with their
+    covariance, and the hub-force term ``h`` [1/s per unit summed speed fraction] with
+    its standard error (NaN: not fitted)."""
 
     drag_1_s: tuple[float, float]
     bias_m_s2: tuple[float, float]
     covariance: tuple[np.ndarray, np.ndarray]
     residual_rms: dict[str, float]
+    hub_1_s: float
+    hub_std_1_s: float
 
 
 def motor_speed_fractions(commands: np.ndarray, voltage_ratio: np.ndarray, dt_s: float,
@@ -236,9 +240,15 @@ def _covariance(jac: np.ndarray) -> tuple[np.ndarray, float]:
     return inv / np.outer(norms, norms), cond
 
 
-def fit_horizontal(prep: Prepared) -> HorizontalFit | None:
-    """``a_x = -D_x v_x + b_x`` and the same for y on the fit rows, filtered alike
-    (None without a velocity estimate)."""
+def fit_horizontal(prep: Prepared, speed_sum: np.ndarray) -> HorizontalFit | None:
+    """``a_x = -D_x v_x - h S v_x + b_x`` and the same for y on the fit rows, filtered
+    alike (None without a velocity estimate).
+
+    ``S = sum sigma_i`` is the rotors' summed speed fraction (``speed_sum``, fit rows)
+    and ``h`` the hub force per unit of it over the mass, shared by both axes; it is
+    kept only where the log tells it from the linear drag (``|h|`` over 3 standard
+    errors), else the fit is redone without it (``h = 0``, standard error NaN).
+    """
     vb = prep.velocity_body
     if vb is None:
         return None
@@ -247,21 +257,39 @@ def fit_horizontal(prep: Prepared) -> HorizontalFit | None:
     ba = butter(_FILTER_ORDER, min(FILTER_CUTOFF_HZ, 0.4 * nyq) / nyq)
     edge = int(round(_EDGE_S / prep.dt_s))
     keep = slice(edge, n - edge)
-    drags, biases, covs, rms = [], [], [], {}
-    for axis, name in ((0, "accel_x_m_s2"), (1, "accel_y_m_s2")):
-        a = filtfilt(*ba, prep.accel[:n, axis])[keep]
-        v = filtfilt(*ba, vb[:n, axis])[keep]
-        x = np.column_stack([-v, np.ones_like(v)])
-        coef, *_ = np.linalg.lstsq(x, a, rcond=None)
-        r = a - x @ coef
-        s2 = float(r @ r) / max(1, len(r) - 2)
-        infl = integrated_autocorrelation(r, int(round(2.0 / prep.dt_s)))
-        try:
-            covs.append(np.linalg.inv(x.T @ x) * s2 * infl)
-        except np.linalg.LinAlgError:  # no horizontal motion at all
-            covs.append(np.full((2, 2), np.inf))
-        drags.append(float(coef[0]))
-        biases.append(float(coef[1]))
-        rms[name] = math.sqrt(s2)
-    return HorizontalFit((drags[0], drags[1]), (biases[0], biases[1]),
-                         (covs[0], covs[1]), rms)
+    a = [filtfilt(*ba, prep.accel[:n, k])[keep] for k in (0, 1)]
+    v = [filtfilt(*ba, vb[:n, k])[keep] for k in (0, 1)]
+    sv = [filtfilt(*ba, speed_sum[:n] * vb[:n, k])[keep] for k in (0, 1)]
+    zero, one = np.zeros_like(a[0]), np.ones_like(a[0])
+    x = np.vstack([np.column_stack([-v[0], one, zero, zero, -sv[0]]),
+                   np.column_stack([zero, zero, -v[1], one, -sv[1]])])
+    y = np.concatenate(a)
+    coef, cov, rms = _linear_fit(x, y, len(a[0]), prep.dt_s)
+    if not abs(coef[4]) > 3.0 * math.sqrt(cov[4, 4]):
+        coef4, cov4, rms = _linear_fit(x[:, :4], y, len(a[0]), prep.dt_s)
+        coef = np.append(coef4, 0.0)
+        cov = np.full((5, 5), 0.0)
+        cov[:4, :4] = cov4
+        cov[4, 4] = math.nan
+    return HorizontalFit((float(coef[0]), float(coef[2])), (float(coef[1]), float(coef[3])),
+                         (cov[np.ix_([0, 1], [0, 1])], cov[np.ix_([2, 3], [2, 3])]),
+                         {"accel_x_m_s2": rms[0], "accel_y_m_s2": rms[1]},
+                         float(coef[4]), math.sqrt(cov[4, 4]))
+
+
+def _linear_fit(x: np.ndarray, y: np.ndarray, n_axis: int,
+                dt_s: float) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """Least squares of the stacked x/y rows: coefficients, covariance (residual
+    variance, inflated for correlated residuals), residual RMS per axis."""
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    r = y - x @ coef
+    s2 = float(r @ r) / max(1, len(r) - x.shape[1])
+    lag = int(round(2.0 / dt_s))
+    infl = max(integrated_autocorrelation(r[:n_axis], lag),
+               integrated_autocorrelation(r[n_axis:], lag))
+    try:
+        cov = np.linalg.inv(x.T @ x) * s2 * infl
+    except np.linalg.LinAlgError:  # no horizontal motion at all
+        cov = np.full((x.shape[1], x.shape[1]), np.inf)
+    rms = (math.sqrt(float(np.mean(r[:n_axis] ** 2))), math.sqrt(float(np.mean(r[n_axis:] ** 2))))
+    return coef, cov, rms

@@ -10,6 +10,7 @@ d/b and idle command stay the reference vehicle's).
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import TYPE_CHECKING
 
 from firmware_py.config import VehicleConfig
@@ -25,10 +26,16 @@ def identified_airframe(ident: Identification, name: str | None = None) -> Airfr
     """The base airframe with the identified mass, inertia diagonal, thrust and torque
     coefficients, motor time constant, drag and ESC law.
 
-    The plant's ESC is linear in rotor speed or in thrust: a thrust-model factor of 0.5
-    or more maps to the first (``thrust_linear_esc = False``).
+    The hub-force coefficient is written where the airframe has the field and the log
+    determined it. The plant's ESC is linear in rotor speed or in thrust: a thrust-model
+    factor of 0.5 or more maps to the first (``thrust_linear_esc = False``).
     """
     base = ident.base_airframe
+    extra = {}
+    hub = ident.hub_force_coeff_n_s2_m
+    if "hub_force_coeff_n_s2_m" in {f.name for f in dataclasses.fields(base)} and \
+            math.isfinite(hub.std_error):
+        extra["hub_force_coeff_n_s2_m"] = max(0.0, hub.value)
     inertia = [list(row) for row in base.inertia_kg_m2]
     for axis, est in enumerate(ident.inertia_kg_m2):
         inertia[axis][axis] = est.value
@@ -41,6 +48,7 @@ def identified_airframe(ident: Identification, name: str | None = None) -> Airfr
         motor_time_constant_s=ident.motor_time_constant_s.value,
         drag_linear_n_s_m=ident.drag_linear_n_s_m,
         thrust_linear_esc=ident.thrust_model_factor.value < 0.5,
+        **extra,
     )
 
 

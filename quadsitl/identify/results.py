@@ -11,7 +11,14 @@ import numpy as np
 from simulator.airframe import Airframe
 
 from .estimate import Estimate, Identification, Validation
-from .fit import FitResult, Geometry, HorizontalFit, fit_horizontal, fit_rigid_body
+from .fit import (
+    FitResult,
+    Geometry,
+    HorizontalFit,
+    fit_horizontal,
+    fit_rigid_body,
+    motor_speed_fractions,
+)
 from .prepare import RECORD_HINT, Prepared, prepare
 from .record import FlightRecord, IdentificationError, Reference
 
@@ -123,7 +130,10 @@ def _estimates(prep: Prepared, fit: FitResult, horiz: HorizontalFit | None,
     e["drag_1_s"] = tuple(drags)
     e["accel_bias_m_s2"] = (*acc_xy, Estimate(*prep.accel_bias_z, "m/s^2"))
     e["gyro_bias_rad_s"] = tuple(Estimate(v, s, "rad/s") for v, s in prep.gyro_bias)
-    e["rotor_drag_n_s2_m"] = Estimate(0.0, math.nan, "N s^2/m")
+    # hub force per rotor -c_h w v: h S = c_h w_max sum(sigma) / m
+    hub = (0.0, math.nan) if horiz is None else (horiz.hub_1_s, horiz.hub_std_1_s)
+    per = value[0] / geo.speed_max_rad_s
+    e["hub_force_coeff_n_s2_m"] = Estimate(hub[0] * per, hub[1] * per, "N s^2/m")
     return e
 
 
@@ -135,7 +145,9 @@ def build_identification(record: FlightRecord, reference: Reference, base: Airfr
     geo = geometry_for(reference, base)
     prep = prepare(record, reference, base, holdout)
     fit = fit_rigid_body(prep, geo, _start(reference))
-    horiz = fit_horizontal(prep)
+    tau, f = math.exp(fit.theta[0]), float(fit.theta[1])
+    sigma, _ = motor_speed_fractions(prep.commands, prep.voltage_ratio, prep.dt_s, tau, f)
+    horiz = fit_horizontal(prep, sigma.sum(axis=1))
     est = _estimates(prep, fit, horiz, geo, base)
     scale_est = est["max_thrust_per_rotor_n"] if geo.mass_kg is not None else est["mass_kg"]
     checks = {"thrust": (scale_est.value, scale_est.std_error),

@@ -98,8 +98,10 @@ def validate(ident: Identification, prep: Prepared, conditioned: bool) -> Valida
         return Validation(window, VALIDATION_HORIZON_S, (math.nan,) * 3, (math.nan,) * 3,
                           math.nan, math.nan, False, "the held-out part is too short")
     err = np.concatenate(rate_err)
-    rms = tuple(float(v) for v in np.sqrt(np.mean(err * err, axis=0)))
-    floor = tuple(float(v) for v in prep.gyro_noise_rad_s * math.sqrt(2.0))
+    rms_v = np.sqrt(np.mean(err * err, axis=0))
+    floor_v = prep.gyro_noise_rad_s * math.sqrt(2.0)
+    rms = (float(rms_v[0]), float(rms_v[1]), float(rms_v[2]))
+    floor = (float(floor_v[0]), float(floor_v[1]), float(floor_v[2]))
     climb_rms = climb_floor = math.nan
     if climb_err:
         c, fl = np.concatenate(climb_err), np.concatenate(floor_err)

@@ -9,12 +9,12 @@ validation must pass within 1.5x the log's noise floor.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import pytest
-
 from helpers.sysid_flights import record_flight, unseen_airframe, unseen_run_config
+
 from quadsitl.identify.estimate import identify
 from quadsitl.identify.record import Reference
 from quadsitl.runner import RunConfig, vehicle_config_for
@@ -24,7 +24,7 @@ CASES = ["report", "report-plus", "quad250", "iris", "report-unseen"]
 FLOORS = {"mass": 0.02, "thrust": 0.03, "inertia": 0.10, "tau": 0.15, "drag": 0.20}
 
 
-@lru_cache(maxsize=None)
+@cache
 def _flown(case: str, folder: str):
     """(record, true airframe, base airframe) of one excitation flight."""
     if case.endswith("-unseen"):

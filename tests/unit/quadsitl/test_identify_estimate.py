@@ -30,8 +30,12 @@ def _doublets(t: np.ndarray, period_s: float, start_s: float, amplitude: float) 
 
 
 def _flight(airframe, duration_s=40.0, gyro_noise=0.0, accel_noise=0.0, excite=True,
-            seed=3, rest_s=2.0, gyro_bias=(0.01, -0.02, 0.005)):
-    """A synthetic log of ``airframe``: ``rest_s`` disarmed at rest, then a flight."""
+            seed=3, rest_s=2.0, gyro_bias=(0.01, -0.02, 0.005), hub=0.0, drift=0.0):
+    """A synthetic log of ``airframe``: ``rest_s`` disarmed at rest, then a flight.
+
+    ``hub`` adds a hub force ``-hub w_i v_inplane`` per rotor to the accelerometer's
+    reading (not to the motion: the equation-error fit sees only the reading);
+    ``drift`` tilts the attitude hold by that many radians on a slow sine (air speed)."""
     plant = Plant(airframe, PlantConfig(physics_rate_hz=1.0 / DT_S, ground=False,
                                         battery=False))
     plant.hover(100.0)
@@ -51,13 +55,19 @@ def _flight(airframe, duration_s=40.0, gyro_noise=0.0, accel_noise=0.0, excite=T
         p, q, r = plant.body_rates_frd_rad_s
         phi, theta, _ = plant.euler_rad
         vd = plant.velocity_ned_m_s[2]
-        u_roll = roll[j] - 0.02 * p - 0.05 * phi
-        u_pitch = pitch[j] - 0.02 * q - 0.05 * theta
+        tilt = drift * math.sin(2.0 * math.pi * t[j] / 10.0)
+        u_roll = roll[j] - 0.02 * p - 0.05 * (phi - tilt)
+        u_pitch = pitch[j] - 0.02 * q - 0.05 * (theta + tilt)
         u_yaw = yaw[j] - 0.05 * r
         c = [hover_c + col[j] + 0.05 * vd + u_roll * (-rot.position_frd_m[1] / arm)
              + u_pitch * (rot.position_frd_m[0] / arm) + u_yaw * rot.spin for rot in rotors]
         c = [min(1.0, max(0.05, v)) for v in c]
-        rows.append((plant.body_rates_frd_rad_s.copy(), plant.specific_force_frd_m_s2(),
+        f = np.array(plant.specific_force_frd_m_s2())
+        if hub:
+            rot = np.array(plant.state[6:10])
+            v_body = _body(rot, plant.velocity_ned_m_s)
+            f[:2] -= hub * plant.rotor_speeds_rad_s.sum() * v_body[:2] / airframe.mass_kg
+        rows.append((plant.body_rates_frd_rad_s.copy(), f,
                      c, plant.velocity_ned_m_s.copy(), plant.euler_rad.copy()))
         plant.step(DT_S, esc_commands=c)
     gyro = np.array([r[0] for r in rows]) + np.array(gyro_bias)
@@ -75,6 +85,12 @@ def _flight(airframe, duration_s=40.0, gyro_noise=0.0, accel_noise=0.0, excite=T
     time_s = np.arange(n_rest + n) * DT_S
     return FlightRecord(time_s, gyro, accel, commands, armed, "synthetic",
                         velocity_ned_m_s=velocity, attitude_rad=attitude, altitude_m=altitude)
+
+
+def _body(q_wxyz: np.ndarray, v_ned: np.ndarray) -> np.ndarray:
+    from quadbase.rotations import quat_to_rotmat
+
+    return np.array(quat_to_rotmat(tuple(q_wxyz))).T @ v_ned
 
 
 def _reference(airframe, **kw) -> Reference:
@@ -234,3 +250,19 @@ def test_nan_motor_commands_are_refused(report_ideal):
     bad = dataclasses.replace(report_ideal, motor_commands=cmds)
     with pytest.raises(IdentificationError, match="NaN motor commands"):
         identify(bad, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
+
+
+def test_a_hub_force_is_told_from_the_linear_drag_when_the_thrust_varies_in_flight():
+    af = PRESETS["report"]
+    record = _flight(af, hub=1.3e-4, drift=0.15)
+    ident = identify(record, _reference(af, max_thrust_per_rotor_n=_thrust(af)),
+                     base_airframe=af)
+    assert ident.hub_force_coeff_n_s2_m.value == pytest.approx(1.3e-4, rel=0.1)
+    for k in range(2):
+        assert ident.drag_linear_n_s_m[k] == pytest.approx(af.drag_linear_n_s_m[k], rel=0.1)
+
+
+def test_without_a_hub_force_none_is_found(report_ideal):
+    af = PRESETS["report"]
+    ident = identify(report_ideal, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
+    assert abs(ident.hub_force_coeff_n_s2_m.value) < 1e-3 * 1.3e-4  # the report rotor's
