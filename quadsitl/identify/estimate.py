@@ -26,38 +26,46 @@ exactly for commands held between samples); rotor ``i`` then pulls
   to rotor speed and in-plane air speed), kept only where the log tells it from the
   linear drag (a t-test: the coefficient over three standard errors).
 
-The gyro is differentiated by central differences; the right-hand sides are averaged
-with the matching Simpson weights (1, 4, 1)/6, which makes ``(w[k+1] - w[k-1]) / 2dt``
-and the averaged torque the same integral; then both sides go through the same
-zero-phase low-pass filter (``scipy.signal`` Butterworth, ``filtfilt``), so the filter
-changes the noise and not the equation. The parameters ``(tau, f, T_max/m, T_max/Ixx,
-T_max/Iyy, T_max/Izz, D, b_a)`` minimise the residuals, each equation weighted by its
-own residual scale, with ``scipy.optimize.least_squares`` (nonlinear in ``tau`` and
-``f``, started from the flight controller's belief). The log fixes these only up to
-one scale (see :mod:`.record`): the reference's mass or rotor thrust makes them
-absolute.
+The gyro is differentiated over each sample interval, ``(w[k+1] - w[k]) / dt``, and
+the rotor terms on the right are their exact means over the same interval (the lagged
+speed is known in closed form between samples), so both sides are the same integral;
+then both sides go through the same zero-phase low-pass filter (``scipy.signal``
+Butterworth, ``filtfilt``, 5 Hz: :data:`.fit.FILTER_CUTOFF_HZ` says why), so the
+filter changes the noise and not the equation. ``scipy.optimize.least_squares`` fits
+``(tau, f, T_max/m, T_max/Ixx, T_max/Iyy, T_max/Izz, D_z)`` to the three rotational
+equations and the accelerometer's z (nonlinear in ``tau`` and ``f``, started from the
+flight controller's belief), each equation weighted by its own residual RMS (two
+passes); ``D_x, D_y``, the x and y accelerometer biases and the hub force enter
+linearly in the x and y equations and are solved by linear least squares with the
+fitted motor lag. The log fixes all this only up to one scale (see :mod:`.record`):
+the reference's mass or rotor thrust makes it absolute.
 
-Uncertainty: standard errors from the Jacobian at the optimum, ``cov = s^2 (J^T J)^-1``
-with ``s^2`` the weighted residual variance, inflated for correlated residuals by the
-factor ``sum_k rho_k`` of the residuals' own autocorrelation (the effective number of
-independent samples is smaller than the number of rows). A fit whose parameters the
-log does not determine (poor excitation: a hover-only log) is refused with an
-:class:`~.record.IdentificationError` naming the parameter.
+Uncertainty: standard errors from the Jacobian at the optimum, ``cov = (J^T W J)^-1``
+with each equation's rows weighted by the inverse of its residual variance times its
+residuals' integrated autocorrelation ``1 + 2 sum_k rho_k`` (filtered, correlated
+residuals hold fewer independent samples than rows), then the delta method for the
+physical values. They cover the sensor noise, not a model that misses physics (wind,
+aerodynamics the model lacks). A fit whose parameters the log does not determine
+(poor excitation: a hover-only log) is refused with an
+:class:`~.record.IdentificationError` naming the parameter (limits:
+:data:`.results.EXCITATION_LIMITS`, a third of the issue's accuracy floors).
 
 IMU biases: the gyro bias is the mean gyro reading of the at-rest part (disarmed, on
-the ground); without one, of the whole log corrected by the attitude estimate's rate.
-The accelerometer's z bias comes from the hover equilibrium (on average the vehicle
-carries its weight: the mean body-z specific force is ``-g`` corrected by the
-estimated acceleration); the x and y biases are the drag fit's constants.
+the ground); without one, the mean difference between the gyro and the body rates of
+the attitude estimate's Euler-angle rates over the flight. The accelerometer's z bias
+comes from the hover equilibrium (on average the vehicle carries its weight: the mean
+body-z specific force is ``-g`` corrected by the estimated acceleration); the x and y
+biases are the drag fit's constants.
 
-Validation: on the held-out part, the plant library (:class:`simulator.plant.Plant`)
-with the identified airframe is re-initialised from the log every
-``VALIDATION_HORIZON_S`` (body rates from the gyro less its bias, velocity and attitude
-from the flight controller's estimates, rotor speeds from the model's motor lag) and
-fed the logged motor commands; its body rates and climb rate at every sample are
-compared with the log's. The noise floor is what a perfect model would show: the gyro
-noise (from the at-rest part, else from the high-pass residual of the gyro) and the
-climb rate's own high-pass residual, each combined with the error of the initial value.
+Validation (:mod:`.validate`): on the held-out part, the plant library
+(:class:`simulator.plant.Plant`) with the identified airframe is re-initialised from
+the log every ``VALIDATION_HORIZON_S`` (body rates from the gyro less its bias,
+velocity and attitude from the flight controller's estimates, rotor speeds from the
+identified motor lag) and fed the logged motor commands; its body rates and climb rate
+at every sample are compared with the log's. The floors come from the log itself: the
+gyro's white noise (at-rest std, else from sample-to-sample differences) times
+sqrt(2) (the starting value carries the same noise), and for the climb rate the same
+short-horizon prediction made with the measured accelerometer in place of the model.
 ``passed``: every RMS within ``VALIDATION_RATIO`` of its floor and a well-conditioned fit.
 """
 
@@ -142,9 +150,13 @@ class Validation:
     @property
     def ratios(self) -> dict[str, float]:
         """RMS over floor per predicted signal (``p``, ``q``, ``r``, ``climb``)."""
-        out = {name: rms / floor for name, rms, floor in
+        def ratio(rms: float, floor: float) -> float:
+            return rms / floor if floor > 0.0 else math.inf if rms > 0.0 else 0.0
+
+        out = {name: ratio(rms, floor) for name, rms, floor in
                zip("pqr", self.rate_rms_rad_s, self.rate_floor_rad_s)}
-        out["climb"] = self.climb_rate_rms_m_s / self.climb_rate_floor_m_s
+        if not math.isnan(self.climb_rate_rms_m_s):
+            out["climb"] = ratio(self.climb_rate_rms_m_s, self.climb_rate_floor_m_s)
         return out
 
 

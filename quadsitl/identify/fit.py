@@ -27,10 +27,16 @@ __all__ = ["FILTER_CUTOFF_HZ", "PARAMETERS", "FitResult", "Geometry", "Horizonta
 PARAMETERS = ("log_tau", "f", "thrust_over_mass", "thrust_over_ixx", "thrust_over_iyy",
               "thrust_over_izz", "drag_z")
 EQUATIONS = ("p_dot_rad_s2", "q_dot_rad_s2", "r_dot_rad_s2", "accel_z_m_s2")
-FILTER_CUTOFF_HZ = 20.0
-"""Cut-off of the zero-phase low-pass both sides of every equation go through [Hz]."""
+FILTER_CUTOFF_HZ = 5.0
+"""Cut-off of the zero-phase low-pass both sides of every equation go through [Hz].
+
+Low on purpose: the flight controller feeds the gyro's noise back into the motor
+commands (its rate loop's derivative most of all), so above a few hertz the regressors
+are correlated with the equation's noise, which biases an equation-error fit (on the
+quad250's log, 20 Hz gave the motor lag +2 % and the inertia -0.5 %, 5 Hz +0.3 % and
+-0.05 %); doublets carry the parameters' information well below 5 Hz."""
 _FILTER_ORDER = 4
-_EDGE_S = 0.5  # the filter's start and end transients, left out of the residuals
+_EDGE_S = 1.0  # the filter's start and end transients, left out of the residuals
 
 
 @dataclass(frozen=True)

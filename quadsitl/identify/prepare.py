@@ -64,7 +64,7 @@ def prepare(record: FlightRecord, reference: Reference, base: Airframe,
     _check_span(record, t)
     dt = float(np.median(np.diff(t)))
     grid = t[0] + dt * np.arange(int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1)
-    bias, noise = _gyro_bias(record)
+    bias, noise = _gyro_bias(record, rows)
     gyro = _linear(record.time_s, record.gyro_frd_rad_s, grid) - np.array([b for b, _ in bias])
     accel = _linear(record.time_s, record.accel_frd_m_s2, grid)
     commands = _held(record.time_s, record.motor_commands, grid)
@@ -206,8 +206,11 @@ def rotation_ned_from_body(euler: np.ndarray) -> np.ndarray:
     return r
 
 
-def _gyro_bias(record: FlightRecord) -> tuple[tuple[tuple[float, float], ...], np.ndarray]:
-    """Gyro bias ``((value, std), ...)`` per axis and the gyro's white-noise std."""
+def _gyro_bias(record: FlightRecord, flight: np.ndarray,
+               ) -> tuple[tuple[tuple[float, float], ...], np.ndarray]:
+    """Gyro bias ``((value, std), ...)`` per axis and the gyro's white-noise std: from
+    the at-rest rows, else from the attitude estimate over the ``flight`` rows (NaN
+    standard errors without either)."""
     rest = _rest_rows(record)
     g = record.gyro_frd_rad_s
     if rest is not None:
@@ -216,7 +219,24 @@ def _gyro_bias(record: FlightRecord) -> tuple[tuple[tuple[float, float], ...], n
         std = noise / math.sqrt(len(sample))
         return tuple((float(m), float(s)) for m, s in zip(sample.mean(axis=0), std)), noise
     noise = np.nanstd(np.diff(g, axis=0), axis=0) / math.sqrt(2.0)
-    return tuple((0.0, math.nan) for _ in range(3)), noise
+    euler = None if record.attitude_rad is None else record.attitude_rad[flight]
+    if euler is None or not np.isfinite(euler).all():
+        return tuple((0.0, math.nan) for _ in range(3)), noise
+    diff = g[flight] - _euler_body_rates(record.time_s[flight], euler)
+    n_eff = max(1.0, float(record.time_s[flight][-1] - record.time_s[flight][0]))
+    return tuple((float(np.mean(d)), float(np.std(d) / math.sqrt(n_eff)))
+                 for d in diff.T), noise
+
+
+def _euler_body_rates(t: np.ndarray, euler: np.ndarray) -> np.ndarray:
+    """Body rates (p, q, r) of Z-Y-X Euler angles' time derivatives [rad/s]."""
+    phi, theta = euler[:, 0], euler[:, 1]
+    d_phi, d_theta, d_psi = (np.gradient(a, t) for a in
+                             (euler[:, 0], euler[:, 1], np.unwrap(euler[:, 2])))
+    return np.column_stack([
+        d_phi - d_psi * np.sin(theta),
+        d_theta * np.cos(phi) + d_psi * np.sin(phi) * np.cos(theta),
+        -d_theta * np.sin(phi) + d_psi * np.cos(phi) * np.cos(theta)])
 
 
 def _rest_rows(record: FlightRecord) -> np.ndarray | None:

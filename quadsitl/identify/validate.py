@@ -73,6 +73,13 @@ def _accel_climb(prep: Prepared, bias: np.ndarray, k0: int, steps: int) -> np.nd
     return -v[1:]
 
 
+def _ratio(rms: float, floor: float) -> float:
+    """RMS over floor; a noise-free log (floor 0) passes only an exact prediction."""
+    if floor > 0.0:
+        return rms / floor
+    return math.inf if rms > 0.0 else 0.0
+
+
 def validate(ident: Identification, prep: Prepared, conditioned: bool) -> Validation:
     """Short-horizon predictions of the held-out rows against the log (module doc)."""
     from .estimate import VALIDATION_HORIZON_S, VALIDATION_RATIO, Validation
@@ -106,9 +113,9 @@ def validate(ident: Identification, prep: Prepared, conditioned: bool) -> Valida
     if climb_err:
         c, fl = np.concatenate(climb_err), np.concatenate(floor_err)
         climb_rms, climb_floor = float(np.sqrt(np.mean(c * c))), float(np.sqrt(np.mean(fl * fl)))
-    ratios = {name: a / b for name, a, b in zip("pqr", rms, floor)}
+    ratios = {name: _ratio(a, b) for name, a, b in zip("pqr", rms, floor)}
     if climb_err:
-        ratios["climb"] = climb_rms / climb_floor
+        ratios["climb"] = _ratio(climb_rms, climb_floor)
     worst = max(ratios, key=lambda k: ratios[k])
     ok = ratios[worst] <= VALIDATION_RATIO
     if not conditioned:

@@ -266,3 +266,13 @@ def test_without_a_hub_force_none_is_found(report_ideal):
     af = PRESETS["report"]
     ident = identify(report_ideal, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
     assert abs(ident.hub_force_coeff_n_s2_m.value) < 1e-3 * 1.3e-4  # the report rotor's
+
+
+def test_without_an_at_rest_part_the_gyro_bias_comes_from_the_attitude_estimate():
+    af = PRESETS["report"]
+    record = _flight(af, duration_s=30.0, rest_s=0.0, gyro_noise=5e-3, seed=5)
+    ident = identify(record, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
+    for k, truth in enumerate((0.01, -0.02, 0.005)):
+        est = ident.gyro_bias_rad_s[k]
+        assert est.value == pytest.approx(truth, abs=1e-3)
+        assert 0.0 < est.std_error < 1e-3
