@@ -18,11 +18,15 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import butter, filtfilt, lfilter
 
+from simulator.airframe import Airframe
+from simulator.battery import Battery
+from simulator.plant import AIR_DENSITY_KG_M3
+
 from .prepare import Prepared
 
 __all__ = ["FILTER_CUTOFF_HZ", "PARAMETERS", "FitResult", "Geometry", "HorizontalFit",
-           "fit_horizontal", "fit_rigid_body", "integrated_autocorrelation",
-           "motor_speed_fractions"]
+           "battery_voltage_ratio", "fit_horizontal", "fit_rigid_body",
+           "integrated_autocorrelation", "motor_speed_fractions"]
 
 PARAMETERS = ("log_tau", "f", "thrust_over_mass", "thrust_over_ixx", "thrust_over_iyy",
               "thrust_over_izz", "drag_z")
@@ -103,6 +107,40 @@ def motor_speed_fractions(commands: np.ndarray, voltage_ratio: np.ndarray, dt_s:
     y, _ = lfilter([1.0 - e], [1.0, -e], u, axis=0, zi=e * u[:1])
     sigma = np.vstack([u[:1], y[:-1]])
     return sigma, u
+
+
+def battery_voltage_ratio(commands: np.ndarray, dt_s: float, tau_s: float, f: float,
+                          airframe: Airframe, thrust_coeff_n_s2: float) -> np.ndarray:
+    """The pack's voltage over its full-charge voltage during each sample interval, for
+    a log without the voltage: ``airframe``'s battery (full at the log's first row)
+    discharged by the shaft power of the modelled rotor speeds, as the plant couples
+    them (momentum-theory power with the airframe's figure of merit and rotor radius,
+    thrust coefficient ``b``; the voltage at each interval's middle sets the reachable
+    speed, the speed sets the draw).
+
+    ``airframe.battery`` must not be None.
+    """
+    assert airframe.battery is not None
+    battery = Battery(airframe.battery)
+    area = math.pi * airframe.rotor_radius_m**2
+    w_max = airframe.rotor_speed_max_rad_s
+    coeff = thrust_coeff_n_s2**1.5 / (airframe.rotor_figure_of_merit
+                                      * math.sqrt(2.0 * AIR_DENSITY_KG_M3 * area)) * w_max**3
+    rel = np.clip(f * commands * commands + (1.0 - f) * commands, 0.0, None)
+    targets = np.sqrt(rel).tolist()
+    e_full = math.exp(-dt_s / tau_s)
+    e_half = math.exp(-0.5 * dt_s / tau_s)
+    sigma = [t * battery.voltage_ratio for t in targets[0]]
+    out = np.empty(len(targets))
+    for k, target in enumerate(targets):
+        ratio = battery.voltage_ratio
+        mid = [t * ratio + (s - t * ratio) * e_half for s, t in zip(sigma, target)]
+        power = coeff * sum(m * m * m for m in mid)
+        ratio = battery.terminal_voltage_v(power) / battery.full_v
+        out[k] = ratio
+        sigma = [t * ratio + (s - t * ratio) * e_full for s, t in zip(sigma, target)]
+        battery.update(dt_s, power)
+    return out
 
 
 def _interval_mean_sq(sigma: np.ndarray, u: np.ndarray, dt_s: float,

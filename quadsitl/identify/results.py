@@ -15,6 +15,7 @@ from .fit import (
     FitResult,
     Geometry,
     HorizontalFit,
+    battery_voltage_ratio,
     fit_horizontal,
     fit_rigid_body,
     motor_speed_fractions,
@@ -145,6 +146,13 @@ def build_identification(record: FlightRecord, reference: Reference, base: Airfr
     geo = geometry_for(reference, base)
     prep = prepare(record, reference, base, holdout)
     fit = fit_rigid_body(prep, geo, _start(reference))
+    if not prep.voltage_known and base.battery is not None:
+        for _ in range(2):  # the voltage the fitted rotors' power leaves, then refit
+            tau, f = math.exp(fit.theta[0]), float(fit.theta[1])
+            b = geo.thrust_max(float(fit.theta[2])) / base.rotor_speed_max_rad_s**2
+            prep.voltage_ratio = battery_voltage_ratio(prep.commands, prep.dt_s, tau, f,
+                                                       base, b)
+            fit = fit_rigid_body(prep, geo, fit.theta)
     tau, f = math.exp(fit.theta[0]), float(fit.theta[1])
     sigma, _ = motor_speed_fractions(prep.commands, prep.voltage_ratio, prep.dt_s, tau, f)
     horiz = fit_horizontal(prep, sigma.sum(axis=1))
@@ -163,7 +171,10 @@ def build_identification(record: FlightRecord, reference: Reference, base: Airfr
     if horiz is None:
         notes.append("no velocity estimate in the log: drag taken from the base airframe")
     if not prep.voltage_known:
-        notes.append("no battery voltage in the log: thrust taken as at full charge")
+        notes.append("no battery voltage in the log: " + (
+            "thrust taken as from an ideal supply" if base.battery is None else
+            "the base airframe's battery model stands in for it (full at the log's "
+            "start)"))
     t = prep.time_s
     pending = Validation((float(t[prep.split]), float(t[-1])), 0.0, (math.nan,) * 3,
                          (math.nan,) * 3, math.nan, math.nan, False, "not validated")

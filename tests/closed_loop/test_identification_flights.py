@@ -3,12 +3,15 @@ every preset and for an airframe the flight controller is not told about (mass +
 inertia x1.5, a motor 1.6x slower): the issue's floors.
 
 With the rotor-thrust reference the mass, inertia, motor time constant and drag are
-checked; with the mass reference the thrust and torque coefficients. The held-out
-validation must pass within 1.5x the log's noise floor.
+checked; with the mass reference the thrust and torque coefficients, from the same log
+without its battery voltage (as the flight controller's own log has it: the estimator
+then models the pack's sag). The held-out validation must pass within 1.5x the log's
+noise floor.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from functools import cache
 from pathlib import Path
 
@@ -63,6 +66,7 @@ def test_thrust_reference_gives_mass_inertia_motor_lag_and_drag_within_the_floor
 @pytest.mark.parametrize("case", CASES)
 def test_mass_reference_gives_thrust_and_torque_coefficients_within_the_floors(case, folder):
     record, truth, base = _flown(case, folder)
+    record = dataclasses.replace(record, battery_v=None)
     ident = identify(record, Reference(vehicle_config_for(base), mass_kg=truth.mass_kg),
                      base_airframe=base)
     assert _rel(ident.thrust_coeff_n_s2, truth.thrust_coeff_n_s2) <= FLOORS["thrust"]

@@ -11,7 +11,11 @@ import numpy as np
 import pytest
 
 from quadsitl.identify.estimate import identify
-from quadsitl.identify.fit import _interval_mean_sq, motor_speed_fractions
+from quadsitl.identify.fit import (
+    _interval_mean_sq,
+    battery_voltage_ratio,
+    motor_speed_fractions,
+)
 from quadsitl.identify.record import FlightRecord, IdentificationError, Reference
 from quadsitl.runner import vehicle_config_for
 from simulator.airframe import PRESETS
@@ -19,6 +23,11 @@ from simulator.plant import Plant, PlantConfig
 
 DT_S = 0.004
 G = 9.80665
+
+
+def _supplied(name: str):
+    """A preset on an ideal supply (the synthetic logs carry no battery voltage)."""
+    return PRESETS[name].with_changes(battery=None)
 
 
 def _doublets(t: np.ndarray, period_s: float, start_s: float, amplitude: float) -> np.ndarray:
@@ -36,8 +45,7 @@ def _flight(airframe, duration_s=40.0, gyro_noise=0.0, accel_noise=0.0, excite=T
     ``hub`` adds a hub force ``-hub w_i v_inplane`` per rotor to the accelerometer's
     reading (not to the motion: the equation-error fit sees only the reading);
     ``drift`` tilts the attitude hold by that many radians on a slow sine (air speed)."""
-    plant = Plant(airframe, PlantConfig(physics_rate_hz=1.0 / DT_S, ground=False,
-                                        battery=False))
+    plant = Plant(airframe, PlantConfig(physics_rate_hz=1.0 / DT_S, ground=False))
     plant.hover(100.0)
     rng = np.random.default_rng(seed)
     n = int(round(duration_s / DT_S))
@@ -103,7 +111,7 @@ def _thrust(airframe) -> float:
 
 @pytest.fixture(scope="module")
 def report_ideal():
-    return _flight(PRESETS["report"])
+    return _flight(_supplied("report"))
 
 
 def test_motor_lag_follows_a_step_as_the_exponential_of_its_time_constant():
@@ -134,7 +142,7 @@ def test_interval_mean_of_the_squared_speed_is_the_exact_integral():
 
 @pytest.mark.parametrize("given", ["thrust", "mass"])
 def test_ideal_sensors_recover_the_airframe_to_a_fraction_of_a_percent(report_ideal, given):
-    af = PRESETS["report"]
+    af = _supplied("report")
     ref = (_reference(af, max_thrust_per_rotor_n=_thrust(af)) if given == "thrust"
            else _reference(af, mass_kg=af.mass_kg))
     ident = identify(report_ideal, ref, base_airframe=af)
@@ -154,7 +162,7 @@ def test_ideal_sensors_recover_the_airframe_to_a_fraction_of_a_percent(report_id
 
 
 def test_a_thrust_linear_esc_is_identified_as_thr_mdl_fac_zero():
-    af = PRESETS["quad250"].with_changes(thrust_linear_esc=True)
+    af = _supplied("quad250").with_changes(thrust_linear_esc=True)
     record = _flight(af, duration_s=30.0)
     ref = Reference(dataclasses.replace(vehicle_config_for(af), thrust_model_factor=0.0),
                     max_thrust_per_rotor_n=_thrust(af))
@@ -166,7 +174,7 @@ def test_a_thrust_linear_esc_is_identified_as_thr_mdl_fac_zero():
 
 
 def test_noisy_sensors_give_errors_the_standard_errors_account_for():
-    af = PRESETS["report"]
+    af = _supplied("report")
     record = _flight(af, gyro_noise=5.4e-3, accel_noise=0.03, seed=7)
     ident = identify(record, _reference(af, max_thrust_per_rotor_n=_thrust(af)),
                      base_airframe=af)
@@ -181,7 +189,7 @@ def test_noisy_sensors_give_errors_the_standard_errors_account_for():
 
 
 def test_the_identified_airframe_and_vehicle_carry_the_estimates(report_ideal):
-    af = PRESETS["report"]
+    af = _supplied("report")
     ident = identify(report_ideal, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
     out = ident.airframe("fitted")
     assert out.name == "fitted"
@@ -198,7 +206,7 @@ def test_the_identified_airframe_and_vehicle_carry_the_estimates(report_ideal):
 
 
 def test_a_hover_only_log_is_refused_naming_what_is_not_excited():
-    af = PRESETS["report"]
+    af = _supplied("report")
     record = _flight(af, duration_s=20.0, excite=False, gyro_noise=5e-3, accel_noise=0.03)
     with pytest.raises(IdentificationError, match="not excited") as err:
         identify(record, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
@@ -214,14 +222,14 @@ def _cut(record: FlightRecord, rows) -> FlightRecord:
 
 
 def test_a_short_log_is_refused_with_the_length_it_needs(report_ideal):
-    af = PRESETS["report"]
+    af = _supplied("report")
     short = _cut(report_ideal, slice(0, int(8.0 / DT_S)))
     with pytest.raises(IdentificationError, match="at least 10 s"):
         identify(short, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
 
 
 def test_a_gap_in_the_samples_is_refused_with_its_time(report_ideal):
-    af = PRESETS["report"]
+    af = _supplied("report")
     rows = np.r_[0:5000, 5500:len(report_ideal)]
     with pytest.raises(IdentificationError, match="gap"):
         identify(_cut(report_ideal, rows), _reference(af, mass_kg=af.mass_kg),
@@ -229,7 +237,7 @@ def test_a_gap_in_the_samples_is_refused_with_its_time(report_ideal):
 
 
 def test_another_airframes_rotor_count_is_refused(report_ideal):
-    af = PRESETS["report"]
+    af = _supplied("report")
     three = dataclasses.replace(report_ideal,
                                 motor_commands=report_ideal.motor_commands[:, :3])
     with pytest.raises(IdentificationError, match="3 motor outputs"):
@@ -237,14 +245,14 @@ def test_another_airframes_rotor_count_is_refused(report_ideal):
 
 
 def test_a_log_that_never_arms_is_refused(report_ideal):
-    af = PRESETS["report"]
+    af = _supplied("report")
     idle = dataclasses.replace(report_ideal, armed=np.zeros(len(report_ideal), bool))
     with pytest.raises(IdentificationError, match="no armed flight"):
         identify(idle, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
 
 
 def test_nan_motor_commands_are_refused(report_ideal):
-    af = PRESETS["report"]
+    af = _supplied("report")
     cmds = report_ideal.motor_commands.copy()
     cmds[3000:3010, 1] = math.nan
     bad = dataclasses.replace(report_ideal, motor_commands=cmds)
@@ -253,7 +261,7 @@ def test_nan_motor_commands_are_refused(report_ideal):
 
 
 def test_a_hub_force_is_told_from_the_linear_drag_when_the_thrust_varies_in_flight():
-    af = PRESETS["report"]
+    af = _supplied("report")
     record = _flight(af, hub=1.3e-4, drift=0.15)
     ident = identify(record, _reference(af, max_thrust_per_rotor_n=_thrust(af)),
                      base_airframe=af)
@@ -263,16 +271,32 @@ def test_a_hub_force_is_told_from_the_linear_drag_when_the_thrust_varies_in_flig
 
 
 def test_without_a_hub_force_none_is_found(report_ideal):
-    af = PRESETS["report"]
+    af = _supplied("report")
     ident = identify(report_ideal, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
     assert abs(ident.hub_force_coeff_n_s2_m.value) < 1e-3 * 1.3e-4  # the report rotor's
 
 
 def test_without_an_at_rest_part_the_gyro_bias_comes_from_the_attitude_estimate():
-    af = PRESETS["report"]
+    af = _supplied("report")
     record = _flight(af, duration_s=30.0, rest_s=0.0, gyro_noise=5e-3, seed=5)
     ident = identify(record, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
     for k, truth in enumerate((0.01, -0.02, 0.005)):
         est = ident.gyro_bias_rad_s[k]
         assert est.value == pytest.approx(truth, abs=1e-3)
         assert 0.0 < est.std_error < 1e-3
+
+
+def test_the_modelled_battery_sag_is_the_plants():
+    af = PRESETS["quad250"]
+    plant = Plant(af, PlantConfig(physics_rate_hz=1.0 / DT_S, ground=False))
+    plant.hover(100.0)
+    t = np.arange(2500) * DT_S
+    commands = np.column_stack([0.5 + 0.3 * _doublets(t, 1.0, 0.5, 1.0)] * 4)
+    measured = []
+    for c in commands:
+        plant.step(DT_S, esc_commands=tuple(c))
+        measured.append(plant.battery.voltage_ratio)
+    model = battery_voltage_ratio(commands, DT_S, af.motor_time_constant_s, 1.0, af,
+                                  af.thrust_coeff_n_s2)
+    assert measured[-1] < 0.99  # it sags
+    assert np.allclose(model[200:], measured[200:], atol=2e-4)
