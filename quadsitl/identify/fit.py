@@ -17,12 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import butter, filtfilt, lfilter
+from scipy.stats import f as f_dist
 
 from simulator.airframe import Airframe
 from simulator.battery import Battery
 from simulator.plant import AIR_DENSITY_KG_M3
 
-from .prepare import Prepared
+from .prepare import Prepared, rotation_ned_from_body
 
 __all__ = ["FILTER_CUTOFF_HZ", "PARAMETERS", "FitResult", "Geometry", "HorizontalFit",
            "battery_voltage_ratio", "fit_horizontal", "fit_rigid_body",
@@ -81,9 +82,9 @@ class FitResult:
 
 @dataclass(frozen=True)
 class HorizontalFit:
-    """``a = -D v - h S v + b`` per horizontal body axis: ``(D, b)`` per axis with their
+    """``a = -D (v - w) - h S v + b`` per horizontal body axis: ``(D, b)`` per axis with their
     covariance, and the hub-force term ``h`` [1/s per unit summed speed fraction] with
-    its standard error (NaN: not fitted)."""
+    its standard error (NaN: not fitted), and the steady wind (north, east) [m/s]."""
 
     drag_1_s: tuple[float, float]
     bias_m_s2: tuple[float, float]
@@ -91,6 +92,7 @@ class HorizontalFit:
     residual_rms: dict[str, float]
     hub_1_s: float
     hub_std_1_s: float
+    wind_ne_m_s: tuple[float, float]
 
 
 def motor_speed_fractions(commands: np.ndarray, voltage_ratio: np.ndarray, dt_s: float,
@@ -285,55 +287,101 @@ def _covariance(jac: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def fit_horizontal(prep: Prepared, speed_sum: np.ndarray) -> HorizontalFit | None:
-    """``a_x = -D_x v_x - h S v_x + b_x`` and the same for y on the fit rows, filtered
-    alike (None without a velocity estimate).
+    """``a_x = -D_x (v_x - w_x) - h S v_x + b_x`` and the same for y on the fit rows,
+    filtered alike (None without a velocity and attitude estimate).
 
+    ``w`` is a steady horizontal wind (north, east; the body components through the
+    attitude estimate), fitted as the products ``D w`` so that the fit stays linear.
     ``S = sum sigma_i`` is the rotors' summed speed fraction (``speed_sum``, fit rows)
     and ``h`` the hub force per unit of it over the mass, shared by both axes; it is
     kept only where the log tells it from the linear drag (``|h|`` over 3 standard
     errors), else the fit is redone without it (``h = 0``, standard error NaN).
     """
-    vb = prep.velocity_body
-    if vb is None:
+    vb, att = prep.velocity_body, prep.attitude
+    if vb is None or att is None:
         return None
     n = prep.split
     nyq = 0.5 / prep.dt_s
     ba = butter(_FILTER_ORDER, min(FILTER_CUTOFF_HZ, 0.4 * nyq) / nyq)
     edge = int(round(_EDGE_S / prep.dt_s))
     keep = slice(edge, n - edge)
-    a = [filtfilt(*ba, prep.accel[:n, k])[keep] for k in (0, 1)]
-    v = [filtfilt(*ba, vb[:n, k])[keep] for k in (0, 1)]
-    sv = [filtfilt(*ba, speed_sum[:n] * vb[:n, k])[keep] for k in (0, 1)]
+    rot = rotation_ned_from_body(att[:n])
+
+    def lp(x: np.ndarray) -> np.ndarray:
+        return filtfilt(*ba, x)[keep]
+
+    a = [lp(prep.accel[:n, k]) for k in (0, 1)]
+    v = [lp(vb[:n, k]) for k in (0, 1)]
+    sv = [lp(speed_sum[:n] * vb[:n, k]) for k in (0, 1)]
+    wind = [(lp(rot[:, 0, k]), lp(rot[:, 1, k])) for k in (0, 1)]
     zero, one = np.zeros_like(a[0]), np.ones_like(a[0])
-    x = np.vstack([np.column_stack([-v[0], one, zero, zero, -sv[0]]),
-                   np.column_stack([zero, zero, -v[1], one, -sv[1]])])
+    x = np.vstack([
+        np.column_stack([-v[0], one, zero, zero, *wind[0], zero, zero, -sv[0]]),
+        np.column_stack([zero, zero, -v[1], one, zero, zero, *wind[1], -sv[1]])])
     y = np.concatenate(a)
-    coef, cov, rms = _linear_fit(x, y, len(a[0]), prep.dt_s)
-    if not abs(coef[4]) > 3.0 * math.sqrt(cov[4, 4]):
-        coef4, cov4, rms = _linear_fit(x[:, :4], y, len(a[0]), prep.dt_s)
-        coef = np.append(coef4, 0.0)
-        cov = np.full((5, 5), 0.0)
-        cov[:4, :4] = cov4
-        cov[4, 4] = math.nan
-    return HorizontalFit((float(coef[0]), float(coef[2])), (float(coef[1]), float(coef[3])),
+    # columns kept: drags and biases always; the wind where it explains the data (an
+    # F-test on the effective sample count), the hub force where it is significant
+    cols = [0, 1, 2, 3, 4, 5, 6, 7, 8]
+    coef, cov, rms = _linear_fit(x, y, len(a[0]), prep.dt_s, cols)
+    still = [0, 1, 2, 3, 8]
+    if not _improves(x, y, len(a[0]), prep.dt_s, still, cols):
+        cols = still
+        coef, cov, rms = _linear_fit(x, y, len(a[0]), prep.dt_s, cols)
+    if not abs(coef[8]) > 3.0 * math.sqrt(cov[8, 8]):
+        cols = [c for c in cols if c != 8]
+        coef, cov, rms = _linear_fit(x, y, len(a[0]), prep.dt_s, cols)
+    dx, dy = float(coef[0]), float(coef[2])
+    norm = dx * dx + dy * dy  # w from the products D w, both axes weighted by their D
+    wind_ne = tuple(float((coef[4 + j] * dx + coef[6 + j] * dy) / norm) if norm > 0.0
+                    else 0.0 for j in (0, 1))
+    return HorizontalFit((dx, dy), (float(coef[1]), float(coef[3])),
                          (cov[np.ix_([0, 1], [0, 1])], cov[np.ix_([2, 3], [2, 3])]),
                          {"accel_x_m_s2": rms[0], "accel_y_m_s2": rms[1]},
-                         float(coef[4]), math.sqrt(cov[4, 4]))
+                         float(coef[8]), math.sqrt(cov[8, 8]), (wind_ne[0], wind_ne[1]))
 
 
-def _linear_fit(x: np.ndarray, y: np.ndarray, n_axis: int,
-                dt_s: float) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
-    """Least squares of the stacked x/y rows: coefficients, covariance (residual
+def _linear_fit(x: np.ndarray, y: np.ndarray, n_axis: int, dt_s: float,
+                cols: list[int]) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """Least squares of the stacked x/y rows on the columns ``cols``: coefficients and
+    covariance over all columns (0 and NaN variance for those left out; residual
     variance, inflated for correlated residuals), residual RMS per axis."""
-    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
-    r = y - x @ coef
-    s2 = float(r @ r) / max(1, len(r) - x.shape[1])
+    xs = x[:, cols]
+    sub, *_ = np.linalg.lstsq(xs, y, rcond=None)
+    r = y - xs @ sub
+    s2 = float(r @ r) / max(1, len(r) - len(cols))
     lag = int(round(2.0 / dt_s))
     infl = max(integrated_autocorrelation(r[:n_axis], lag),
                integrated_autocorrelation(r[n_axis:], lag))
     try:
-        cov = np.linalg.inv(x.T @ x) * s2 * infl
+        sub_cov = np.linalg.inv(xs.T @ xs) * s2 * infl
     except np.linalg.LinAlgError:  # no horizontal motion at all
-        cov = np.full((x.shape[1], x.shape[1]), np.inf)
+        sub_cov = np.full((len(cols), len(cols)), np.inf)
+    m = x.shape[1]
+    coef, cov = np.zeros(m), np.zeros((m, m))
+    coef[cols] = sub
+    cov[np.ix_(cols, cols)] = sub_cov
+    for k in set(range(m)) - set(cols):
+        cov[k, k] = math.nan
     rms = (math.sqrt(float(np.mean(r[:n_axis] ** 2))), math.sqrt(float(np.mean(r[n_axis:] ** 2))))
     return coef, cov, rms
+
+
+def _improves(x: np.ndarray, y: np.ndarray, n_axis: int, dt_s: float, small: list[int],
+              large: list[int]) -> bool:
+    """Whether the columns ``large`` fit ``y`` significantly better than ``small`` (an
+    F-test at the 0.1 % level on the effective number of independent residuals)."""
+    def rss(cols: list[int]) -> tuple[float, np.ndarray]:
+        sub, *_ = np.linalg.lstsq(x[:, cols], y, rcond=None)
+        r = y - x[:, cols] @ sub
+        return float(r @ r), r
+    rss0, _ = rss(small)
+    rss1, r1 = rss(large)
+    lag = int(round(2.0 / dt_s))
+    infl = max(integrated_autocorrelation(r1[:n_axis], lag),
+               integrated_autocorrelation(r1[n_axis:], lag))
+    extra = len(large) - len(small)
+    dof = max(1.0, len(y) / infl - len(large))
+    if rss1 <= 0.0:
+        return rss0 > 0.0
+    stat = (rss0 - rss1) / extra / (rss1 / dof)
+    return bool(stat > f_dist.ppf(0.999, extra, dof))

@@ -170,6 +170,11 @@ def build_identification(record: FlightRecord, reference: Reference, base: Airfr
     notes = []
     if horiz is None:
         notes.append("no velocity estimate in the log: drag taken from the base airframe")
+    if horiz is not None and math.hypot(*horiz.wind_ne_m_s) > 0.5:
+        wn, we = horiz.wind_ne_m_s
+        notes.append(f"a steady wind of {math.hypot(wn, we):.1f} m/s from "
+                     f"{math.degrees(math.atan2(-we, -wn)) % 360.0:.0f} deg was fitted "
+                     "with the drag")
     if not prep.voltage_known:
         notes.append("no battery voltage in the log: " + (
             "thrust taken as from an ideal supply" if base.battery is None else

@@ -22,6 +22,7 @@ from quadsitl.identify.estimate import identify
 from quadsitl.identify.record import Reference
 from quadsitl.runner import RunConfig, vehicle_config_for
 from simulator.airframe import PRESETS
+from simulator.environment import WindParams
 
 CASES = ["report", "report-plus", "quad250", "iris", "report-unseen"]
 FLOORS = {"mass": 0.02, "thrust": 0.03, "inertia": 0.10, "tau": 0.15, "drag": 0.20}
@@ -71,4 +72,16 @@ def test_mass_reference_gives_thrust_and_torque_coefficients_within_the_floors(c
                      base_airframe=base)
     assert _rel(ident.thrust_coeff_n_s2, truth.thrust_coeff_n_s2) <= FLOORS["thrust"]
     assert _rel(ident.torque_coeff_n_m_s2, truth.torque_coeff_n_m_s2) <= FLOORS["thrust"]
+    assert ident.validation.passed, ident.validation.message
+
+
+def test_a_steady_wind_is_fitted_with_the_drag_not_mistaken_for_it():
+    truth = PRESETS["report"]
+    wind = WindParams(mean_wind_ned_m_s=(2.0, 2.0, 0.0))
+    record = record_flight(cfg=RunConfig(airframe="report", wind=wind, seed=4))
+    ident = identify(record, Reference(vehicle_config_for(truth), mass_kg=truth.mass_kg),
+                     base_airframe=truth)
+    for k in range(3):
+        assert _rel(ident.drag_linear_n_s_m[k], truth.drag_linear_n_s_m[k]) <= FLOORS["drag"]
+    assert any("wind of 2." in note or "wind of 3." in note for note in ident.notes)
     assert ident.validation.passed, ident.validation.message
