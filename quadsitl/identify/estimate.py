@@ -19,12 +19,14 @@ exactly for commands held between samples); rotor ``i`` then pulls
   ``tau_gyro = (Jr q Omega, -Jr p Omega, 0)`` with ``Omega = w_max sum s_i sigma_i``;
 * translational (the accelerometer, at the centre of mass): the specific force
   ``a_z = -sum T_i / m - D_z v_z + b_az``, ``a_x = -D_x v_x + b_ax``,
-  ``a_y = -D_y v_y + b_ay``, with ``v`` the body-frame velocity (from the flight
-  controller's velocity and attitude estimates, still air assumed), ``D`` the linear
-  drag over the mass [1/s] and ``b_a`` the accelerometer bias; plus, on x and y, the
-  rotors' hub (H-) force ``-(c_h / m) w_max sum(sigma_i) v`` (rotor drag proportional
-  to rotor speed and in-plane air speed), kept only where the log tells it from the
-  linear drag (a t-test: the coefficient over three standard errors).
+  ``a_y = -D_y v_y + b_ay``, with ``v`` the body-frame air velocity (the flight
+  controller's velocity estimate less a steady horizontal wind, turned into the body
+  frame by its attitude estimate), ``D`` the linear drag over the mass [1/s] and
+  ``b_a`` the accelerometer bias; plus, on x and y, the rotors' hub (H-) force
+  ``-(c_h / m) w_max sum(sigma_i) v`` (rotor drag proportional to rotor speed and
+  in-plane air speed). The wind is kept only where it explains the log (an F-test),
+  the hub force only where the log tells it from the linear drag (the coefficient over
+  three standard errors).
 
 The gyro is differentiated over each sample interval, ``(w[k+1] - w[k]) / dt``, and
 the rotor terms on the right are their exact means over the same interval (the lagged
@@ -35,18 +37,22 @@ filter changes the noise and not the equation. ``scipy.optimize.least_squares`` 
 ``(tau, f, T_max/m, T_max/Ixx, T_max/Iyy, T_max/Izz, D_z)`` to the three rotational
 equations and the accelerometer's z (nonlinear in ``tau`` and ``f``, started from the
 flight controller's belief), each equation weighted by its own residual RMS (two
-passes); ``D_x, D_y``, the x and y accelerometer biases and the hub force enter
-linearly in the x and y equations and are solved by linear least squares with the
-fitted motor lag. The log fixes all this only up to one scale (see :mod:`.record`):
-the reference's mass or rotor thrust makes it absolute.
+passes); ``D_x, D_y``, the x and y accelerometer biases, the wind (as the products
+``D w``) and the hub force enter linearly in the x and y equations and are solved by
+linear least squares with the fitted motor lag. The log fixes all this only up to one
+scale (see :mod:`.record`): the reference's mass or rotor thrust makes it absolute.
+A log sampled below the control rate holds snapshots of the commands: the command in
+force over a sample interval is then a blend of its two ends, whose weight the fit
+finds too (:func:`.fit.interval_commands`; 0 for a log of every control cycle).
 
 Uncertainty: standard errors from the Jacobian at the optimum, ``cov = (J^T W J)^-1``
 with each equation's rows weighted by the inverse of its residual variance times its
 residuals' integrated autocorrelation ``1 + 2 sum_k rho_k`` (filtered, correlated
 residuals hold fewer independent samples than rows), then the delta method for the
-physical values. They cover the sensor noise, not a model that misses physics (wind,
-aerodynamics the model lacks). A fit whose parameters the log does not determine
-(poor excitation: a hover-only log) is refused with an
+physical values. They cover the sensor noise, not a model that misses physics
+(gusts, aerodynamics the model lacks, a log sampled below the control rate). A fit
+whose parameters the log does not determine (poor excitation: a hover-only log) is
+refused with an
 :class:`~.record.IdentificationError` naming the parameter (limits:
 :data:`.results.EXCITATION_LIMITS`, a third of the issue's accuracy floors).
 

@@ -26,11 +26,11 @@ from simulator.plant import AIR_DENSITY_KG_M3
 from .prepare import Prepared, rotation_ned_from_body
 
 __all__ = ["FILTER_CUTOFF_HZ", "PARAMETERS", "FitResult", "Geometry", "HorizontalFit",
-           "battery_voltage_ratio", "fit_horizontal", "fit_rigid_body",
+           "battery_voltage_ratio", "fit_horizontal", "fit_rigid_body", "interval_commands",
            "integrated_autocorrelation", "motor_speed_fractions"]
 
 PARAMETERS = ("log_tau", "f", "thrust_over_mass", "thrust_over_ixx", "thrust_over_iyy",
-              "thrust_over_izz", "drag_z")
+              "thrust_over_izz", "drag_z", "command_lead")
 EQUATIONS = ("p_dot_rad_s2", "q_dot_rad_s2", "r_dot_rad_s2", "accel_z_m_s2")
 FILTER_CUTOFF_HZ = 5.0
 """Cut-off of the zero-phase low-pass both sides of every equation go through [Hz].
@@ -93,6 +93,20 @@ class HorizontalFit:
     hub_1_s: float
     hub_std_1_s: float
     wind_ne_m_s: tuple[float, float]
+
+
+def interval_commands(commands: np.ndarray, lead: float) -> np.ndarray:
+    """The command in force over each sample interval: ``(1 - lead) c[k] + lead c[k+1]``.
+
+    A log of every control cycle holds each command over its own interval (``lead =
+    0``); a log sampled more slowly holds snapshots, and the commands between two
+    snapshots are better told by both (about ``lead = 1/2`` for a snapshot at the
+    middle of what it stands for). The fit finds ``lead`` in [0, 1].
+    """
+    if lead == 0.0:
+        return commands
+    nxt = np.vstack([commands[1:], commands[-1:]])
+    return (1.0 - lead) * commands + lead * nxt
 
 
 def motor_speed_fractions(commands: np.ndarray, voltage_ratio: np.ndarray, dt_s: float,
@@ -173,23 +187,23 @@ class _Model:
         self.az = self._f(prep.accel[rows, 2] - prep.accel_bias_z[0])[:-1]
         vb = prep.velocity_body
         self.vz = None if vb is None else self._f(vb[rows, 2])[:-1]
-        self._cache: dict[tuple[float, float], tuple] = {}
+        self._cache: dict[tuple[float, float, float], tuple] = {}
 
     def _f(self, x: np.ndarray) -> np.ndarray:
         return filtfilt(*self.ba, x, axis=0)
 
-    def columns(self, tau: float, f: float) -> tuple:
-        key = (tau, f)
+    def columns(self, tau: float, f: float, lead: float) -> tuple:
+        key = (tau, f, lead)
         if key not in self._cache:
             if len(self._cache) > 64:
                 self._cache.clear()
-            self._cache[key] = self._columns(tau, f)
+            self._cache[key] = self._columns(tau, f, lead)
         return self._cache[key]
 
-    def _columns(self, tau: float, f: float) -> tuple:
+    def _columns(self, tau: float, f: float, lead: float) -> tuple:
         prep, g, rows = self.prep, self.geo, self.rows
-        sigma, u = motor_speed_fractions(prep.commands[rows], prep.voltage_ratio[rows],
-                                         prep.dt_s, tau, f)
+        commands = interval_commands(prep.commands[rows], lead)
+        sigma, u = motor_speed_fractions(commands, prep.voltage_ratio[rows], prep.dt_s, tau, f)
         msq = _interval_mean_sq(sigma, u, prep.dt_s, tau)
         omega = g.speed_max_rad_s * (sigma @ g.spin)
         om_mid = 0.5 * (omega[1:] + omega[:-1])
@@ -204,8 +218,8 @@ class _Model:
 
     def residuals(self, theta: np.ndarray) -> list[np.ndarray]:
         """Measured minus modelled, per equation (EQUATIONS), on the kept rows."""
-        tau, f, a, ax, ay, az, dz = math.exp(theta[0]), *theta[1:]
-        roll, pitch, yaw, yaw_j, q_om, p_om, thrust = self.columns(tau, f)
+        tau, f, a, ax, ay, az, dz, lead = math.exp(theta[0]), *theta[1:]
+        roll, pitch, yaw, yaw_j, q_om, p_om, thrust = self.columns(tau, f, lead)
         t_max = self.geo.thrust_max(a)
         ixx, iyy, izz = t_max / ax, t_max / ay, t_max / az
         jr = self.geo.rotor_inertia_kg_m2
@@ -243,8 +257,8 @@ def fit_rigid_body(prep: Prepared, geo: Geometry, theta0: np.ndarray) -> FitResu
     free = np.ones(len(PARAMETERS), bool)
     free[6] = use_vz
     theta = np.array(theta0, float)
-    lower = np.array([math.log(2e-3), -0.5, 0.0, 0.0, 0.0, 0.0, -5.0])
-    upper = np.array([math.log(1.0), 1.5, np.inf, np.inf, np.inf, np.inf, 5.0])
+    lower = np.array([math.log(2e-3), -0.5, 0.0, 0.0, 0.0, 0.0, -5.0, 0.0])
+    upper = np.array([math.log(1.0), 1.5, np.inf, np.inf, np.inf, np.inf, 5.0, 1.0])
     scales = np.array([np.std(r) for r in model.residuals(theta)])
     for _ in range(2):
         def weighted(x, scales=scales):

@@ -18,6 +18,7 @@ from .fit import (
     battery_voltage_ratio,
     fit_horizontal,
     fit_rigid_body,
+    interval_commands,
     motor_speed_fractions,
 )
 from .prepare import RECORD_HINT, Prepared, prepare
@@ -64,12 +65,13 @@ def _start(reference: Reference) -> np.ndarray:
     t_max = v.max_thrust_per_rotor_n
     ixx, iyy, izz = v.inertia_diag_kg_m2
     return np.array([math.log(max(v.motor_time_constant_s, 0.01)), v.thrust_model_factor,
-                     t_max / v.mass_kg, t_max / ixx, t_max / iyy, t_max / izz, v.drag_1_s])
+                     t_max / v.mass_kg, t_max / ixx, t_max / iyy, t_max / izz, v.drag_1_s,
+                     0.05])
 
 
 def _physical(theta: np.ndarray, geo: Geometry) -> np.ndarray:
     """(mass, T_max, f, Ixx, Iyy, Izz, tau, D_z) of the fit's parameters."""
-    tau, f, a, ax, ay, az, dz = math.exp(theta[0]), *theta[1:]
+    tau, f, a, ax, ay, az, dz = math.exp(theta[0]), *theta[1:7]
     t_max = geo.thrust_max(a)
     return np.array([t_max / a, t_max, f, t_max / ax, t_max / ay, t_max / az, tau, dz])
 
@@ -150,10 +152,11 @@ def build_identification(record: FlightRecord, reference: Reference, base: Airfr
         for _ in range(2):  # the voltage the fitted rotors' power leaves, then refit
             tau, f = math.exp(fit.theta[0]), float(fit.theta[1])
             b = geo.thrust_max(float(fit.theta[2])) / base.rotor_speed_max_rad_s**2
-            prep.voltage_ratio = battery_voltage_ratio(prep.commands, prep.dt_s, tau, f,
-                                                       base, b)
+            commands = interval_commands(prep.commands, float(fit.theta[7]))
+            prep.voltage_ratio = battery_voltage_ratio(commands, prep.dt_s, tau, f, base, b)
             fit = fit_rigid_body(prep, geo, fit.theta)
     tau, f = math.exp(fit.theta[0]), float(fit.theta[1])
+    prep.commands = interval_commands(prep.commands, float(fit.theta[7]))
     sigma, _ = motor_speed_fractions(prep.commands, prep.voltage_ratio, prep.dt_s, tau, f)
     horiz = fit_horizontal(prep, sigma.sum(axis=1))
     est = _estimates(prep, fit, horiz, geo, base)

@@ -300,3 +300,15 @@ def test_the_modelled_battery_sag_is_the_plants():
                                   af.thrust_coeff_n_s2)
     assert measured[-1] < 0.99  # it sags
     assert np.allclose(model[200:], measured[200:], atol=2e-4)
+
+
+def test_a_log_sampled_below_the_control_rate_is_fitted_with_its_command_timing(report_ideal):
+    af = _supplied("report")
+    slow = _cut(report_ideal, slice(0, None, 3))  # every third cycle: 83 Hz snapshots
+    ident = identify(slow, _reference(af, max_thrust_per_rotor_n=_thrust(af)),
+                     base_airframe=af)
+    assert ident.mass_kg.value == pytest.approx(af.mass_kg, rel=5e-3)
+    for k in range(3):
+        assert ident.inertia_kg_m2[k].value == pytest.approx(af.inertia_kg_m2[k][k], rel=0.03)
+    assert ident.motor_time_constant_s.value == pytest.approx(af.motor_time_constant_s,
+                                                              rel=0.05)
