@@ -177,7 +177,10 @@ class _Model:
         self.ba = butter(_FILTER_ORDER, min(FILTER_CUTOFF_HZ, 0.4 * nyq) / nyq)
         edge = int(round(_EDGE_S / prep.dt_s))
         n = rows.stop - rows.start
-        self.keep = slice(edge, n - 1 - edge)
+        # the filtered equations hold nothing above a few cut-offs: rows at 8x the
+        # cut-off carry their information (the Jacobian's size sets the fit's cost)
+        stride = max(1, int(1.0 / (8.0 * FILTER_CUTOFF_HZ * prep.dt_s)))
+        self.keep = slice(edge, n - 1 - edge, stride)
         w = prep.gyro[rows]
         self.y = self._f(np.diff(w, axis=0) / prep.dt_s)
         mid = 0.5 * (w[1:] + w[:-1])
