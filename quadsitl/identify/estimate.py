@@ -54,7 +54,7 @@ physical values. They cover the sensor noise, not a model that misses physics
 whose parameters the log does not determine (poor excitation: a hover-only log) is
 refused with an
 :class:`~.record.IdentificationError` naming the parameter (limits:
-:data:`.results.EXCITATION_LIMITS`, a third of the issue's accuracy floors).
+:data:`.assemble.EXCITATION_LIMITS`, a third of the issue's accuracy floors).
 
 IMU biases: the gyro bias is the mean gyro reading of the at-rest part (disarmed, on
 the ground); without one, the mean difference between the gyro and the body rates of
@@ -77,12 +77,16 @@ short-horizon prediction made with the measured accelerometer in place of the mo
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
-
-from firmware_py.config import VehicleConfig
 from simulator.airframe import Airframe
 
+from .assemble import build_identification
+from .identification import (
+    VALIDATION_HORIZON_S,
+    VALIDATION_RATIO,
+    Estimate,
+    Identification,
+    Validation,
+)
 from .record import FlightRecord, IdentificationError, Reference
 
 __all__ = [
@@ -94,156 +98,6 @@ __all__ = [
     "Validation",
     "identify",
 ]
-
-VALIDATION_HORIZON_S = 0.2
-"""Length of one short-horizon prediction of the validation [s]."""
-VALIDATION_RATIO = 1.5
-"""A validation passes when every prediction RMS is within this factor of its floor."""
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """One identified value and its standard error (1 sigma, same unit).
-
-    ``std_error`` is 0 for a value taken as known (the reference's scale, d/b) and NaN
-    for one not identified from this log (taken from the base airframe).
-    """
-
-    value: float
-    std_error: float
-    unit: str = ""
-
-    @property
-    def relative_std(self) -> float:
-        """``std_error / |value|`` (NaN for a zero value)."""
-        return self.std_error / abs(self.value) if self.value else math.nan
-
-
-@dataclass(frozen=True)
-class Validation:
-    """Held-out prediction errors against the log's own noise floor.
-
-    Attributes
-    ----------
-    window_s : (float, float)
-        The held-out part of the log [s, log time].
-    horizon_s : float
-        Each prediction's length before re-initialising from the log [s].
-    rate_rms_rad_s : (float, float, float)
-        RMS of the predicted minus the logged body rates p, q, r [rad/s].
-    rate_floor_rad_s : (float, float, float)
-        The same RMS a perfect model would show from the gyro's noise [rad/s].
-    climb_rate_rms_m_s : float
-        RMS of the predicted minus the logged climb rate [m/s] (NaN: no velocity).
-    climb_rate_floor_m_s : float
-        Its floor [m/s].
-    passed : bool
-        Every RMS within :data:`VALIDATION_RATIO` of its floor and the fit
-        well-conditioned.
-    message : str
-        One line: why it passed or failed.
-    """
-
-    window_s: tuple[float, float]
-    horizon_s: float
-    rate_rms_rad_s: tuple[float, float, float]
-    rate_floor_rad_s: tuple[float, float, float]
-    climb_rate_rms_m_s: float
-    climb_rate_floor_m_s: float
-    passed: bool
-    message: str = ""
-
-    @property
-    def ratios(self) -> dict[str, float]:
-        """RMS over floor per predicted signal (``p``, ``q``, ``r``, ``climb``)."""
-        def ratio(rms: float, floor: float) -> float:
-            return rms / floor if floor > 0.0 else math.inf if rms > 0.0 else 0.0
-
-        out = {name: ratio(rms, floor) for name, rms, floor in
-               zip("pqr", self.rate_rms_rad_s, self.rate_floor_rad_s)}
-        if not math.isnan(self.climb_rate_rms_m_s):
-            out["climb"] = ratio(self.climb_rate_rms_m_s, self.climb_rate_floor_m_s)
-        return out
-
-
-@dataclass(frozen=True)
-class Identification:
-    """What a log says about its airframe (see the module docstring for the method).
-
-    ``drag_1_s`` is the linear drag over the mass per body axis [1/s];
-    ``hub_force_coeff_n_s2_m`` the hub (H-) force coefficient ``c_h`` (rotor ``i``
-    feels ``-c_h w_i v_inplane``; 0 with a NaN standard error where the log does not
-    tell it from the linear drag). ``residual_rms`` is each equation's fit residual RMS
-    after the filter (``p_dot_rad_s2`` .. ``accel_z_m_s2``).
-    """
-
-    mass_kg: Estimate
-    max_thrust_per_rotor_n: Estimate
-    thrust_model_factor: Estimate
-    inertia_kg_m2: tuple[Estimate, Estimate, Estimate]
-    yaw_moment_per_thrust_m: Estimate
-    motor_time_constant_s: Estimate
-    drag_1_s: tuple[Estimate, Estimate, Estimate]
-    hub_force_coeff_n_s2_m: Estimate
-    gyro_bias_rad_s: tuple[Estimate, Estimate, Estimate]
-    accel_bias_m_s2: tuple[Estimate, Estimate, Estimate]
-    residual_rms: dict[str, float]
-    validation: Validation
-    base_airframe: Airframe
-    reference: Reference
-    fit_window_s: tuple[float, float]
-    condition_number: float
-    notes: tuple[str, ...] = field(default=())
-
-    @property
-    def passed(self) -> bool:
-        """The held-out validation passed (only then write files from it)."""
-        return self.validation.passed
-
-    @property
-    def thrust_coeff_n_s2(self) -> float:
-        """``b = T_max / w_max^2`` with the base airframe's top rotor speed [N s^2]."""
-        return self.max_thrust_per_rotor_n.value / self.base_airframe.rotor_speed_max_rad_s**2
-
-    @property
-    def torque_coeff_n_m_s2(self) -> float:
-        """``d = (d/b) b`` [N m s^2]."""
-        return self.yaw_moment_per_thrust_m.value * self.thrust_coeff_n_s2
-
-    @property
-    def drag_linear_n_s_m(self) -> tuple[float, float, float]:
-        """Linear drag per body axis [N s/m] (drag over mass times the mass)."""
-        m = self.mass_kg.value
-        return (m * self.drag_1_s[0].value, m * self.drag_1_s[1].value,
-                m * self.drag_1_s[2].value)
-
-    def table(self) -> list[tuple[str, float, float, str]]:
-        """Rows ``(name, value, std_error, unit)`` of every estimate, for reports."""
-        rows = [("mass_kg", self.mass_kg), ("max_thrust_per_rotor_n",
-                                            self.max_thrust_per_rotor_n),
-                ("thrust_model_factor", self.thrust_model_factor)]
-        rows += [(f"inertia_{a}_kg_m2", e) for a, e in zip(("xx", "yy", "zz"),
-                                                             self.inertia_kg_m2)]
-        rows += [("yaw_moment_per_thrust_m", self.yaw_moment_per_thrust_m),
-                 ("motor_time_constant_s", self.motor_time_constant_s)]
-        rows += [(f"drag_{a}_1_s", e) for a, e in zip("xyz", self.drag_1_s)]
-        rows += [("hub_force_coeff_n_s2_m", self.hub_force_coeff_n_s2_m)]
-        rows += [(f"gyro_bias_{a}_rad_s", e) for a, e in zip("xyz", self.gyro_bias_rad_s)]
-        rows += [(f"accel_bias_{a}_m_s2", e) for a, e in zip("xyz", self.accel_bias_m_s2)]
-        return [(name, e.value, e.std_error, e.unit) for name, e in rows]
-
-    def airframe(self, name: str | None = None) -> Airframe:
-        """The identified airframe (fields a log cannot fix come from the base)."""
-        from .model import identified_airframe
-
-        return identified_airframe(self, name)
-
-    def vehicle(self) -> VehicleConfig:
-        """The flight controller's vehicle file for the identified airframe (geometry,
-        spins, d/b and idle command from the reference's vehicle)."""
-        from .model import identified_vehicle
-
-        return identified_vehicle(self)
 
 
 def identify(record: FlightRecord, reference: Reference, *, base_airframe: Airframe,
@@ -280,6 +134,4 @@ def identify(record: FlightRecord, reference: Reference, *, base_airframe: Airfr
     ValueError
         ``holdout`` out of range.
     """
-    from .results import build_identification
-
     return build_identification(record, reference, base_airframe, holdout)

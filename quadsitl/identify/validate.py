@@ -19,17 +19,14 @@ estimate and the sensors disagree by without any model error.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from simulator.plant import Plant, PlantConfig
 
 from .fit import motor_speed_fractions
+from .identification import VALIDATION_HORIZON_S, VALIDATION_RATIO, Identification, Validation
 from .prepare import GRAVITY_M_S2, Prepared, rotation_ned_from_body
-
-if TYPE_CHECKING:
-    from .estimate import Identification, Validation
 
 __all__ = ["validate"]
 
@@ -82,8 +79,6 @@ def _ratio(rms: float, floor: float) -> float:
 
 def validate(ident: Identification, prep: Prepared, conditioned: bool) -> Validation:
     """Short-horizon predictions of the held-out rows against the log (module doc)."""
-    from .estimate import VALIDATION_HORIZON_S, VALIDATION_RATIO, Validation
-
     steps = max(1, int(round(VALIDATION_HORIZON_S / prep.dt_s)))
     rates0 = prep.gyro
     sigma, _ = motor_speed_fractions(prep.commands, prep.voltage_ratio, prep.dt_s,

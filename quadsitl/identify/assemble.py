@@ -10,7 +10,6 @@ import numpy as np
 
 from simulator.airframe import Airframe
 
-from .estimate import Estimate, Identification, Validation
 from .fit import (
     FitResult,
     Geometry,
@@ -21,8 +20,10 @@ from .fit import (
     interval_commands,
     motor_speed_fractions,
 )
+from .identification import Estimate, Identification, Validation
 from .prepare import RECORD_HINT, Prepared, prepare
 from .record import FlightRecord, IdentificationError, Reference
+from .validate import validate
 
 __all__ = ["EXCITATION_LIMITS", "build_identification", "geometry_for"]
 
@@ -143,8 +144,6 @@ def _estimates(prep: Prepared, fit: FitResult, horiz: HorizontalFit | None,
 def build_identification(record: FlightRecord, reference: Reference, base: Airframe,
                          holdout: float) -> Identification:
     """Prepare, fit, check the excitation, validate (see :func:`.estimate.identify`)."""
-    from .validate import validate
-
     geo = geometry_for(reference, base)
     prep = prepare(record, reference, base, holdout)
     fit = fit_rigid_body(prep, geo, _start(reference))
