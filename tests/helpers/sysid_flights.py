@@ -136,3 +136,37 @@ def unseen_run_config(folder: Path, airframe: Airframe, told: str = "report",
         "mass_kg", "max_thrust_per_rotor_n", "inertia_diag_kg_m2", "motor_time_constant_s",
         "drag_1_s", "thrust_model_factor", "yaw_moment_per_thrust_m")}
     return RunConfig(airframe=str(path), vehicle_overrides=overrides, **kw)
+
+
+def record_tlog_flight(path: Path, scenario: str | Path = SYSID_DOUBLETS,
+                       cfg: RunConfig | None = None) -> Path:
+    """Fly ``scenario`` in process with the flight controller's own tlog recorder on
+    (RAW_IMU and SERVO_OUTPUT_RAW at 50 Hz of sensor time, as ``quad-fc --tlog``
+    writes them) and return the tlog's path."""
+    from firmware_py.gcs_link import GcsLink
+    from firmware_py.tlog_recorder import TlogRecorder
+
+    wall = [1000.0]
+    made: dict[str, TlogRecorder] = {}
+
+    def built(plant, fc) -> None:
+        link = GcsLink(fc, clock=lambda: wall[0], send=lambda data, address: None)
+        recorder = TlogRecorder(path, link, wall_clock=lambda: 1.7e9 + wall[0])
+        made["recorder"] = recorder
+        handle = fc.handle_sensor
+
+        def recording(msg):
+            out = handle(msg)
+            wall[0] += 0.004
+            link.after_cycle()
+            recorder.after_cycle(msg.time_usec)
+            return out
+
+        fc.handle_sensor = recording
+
+    try:
+        run_scenario(str(scenario), cfg or RunConfig(), built=built)
+    finally:
+        if "recorder" in made:
+            made["recorder"].close()
+    return path
