@@ -210,7 +210,8 @@ def _gyro_bias(record: FlightRecord, flight: np.ndarray,
                ) -> tuple[tuple[tuple[float, float], ...], np.ndarray]:
     """Gyro bias ``((value, std), ...)`` per axis and the gyro's white-noise std: from
     the at-rest rows, else from the attitude estimate over the ``flight`` rows (NaN
-    standard errors without either)."""
+    standard errors without either), the noise then from the flight's second
+    differences."""
     rest = _rest_rows(record)
     g = record.gyro_frd_rad_s
     if rest is not None:
@@ -218,7 +219,7 @@ def _gyro_bias(record: FlightRecord, flight: np.ndarray,
         noise = sample.std(axis=0, ddof=1)
         std = noise / math.sqrt(len(sample))
         return tuple((float(m), float(s)) for m, s in zip(sample.mean(axis=0), std)), noise
-    noise = np.nanstd(np.diff(g, axis=0), axis=0) / math.sqrt(2.0)
+    noise = _white_noise_std(g[flight])
     euler = None if record.attitude_rad is None else record.attitude_rad[flight]
     if euler is None or not np.isfinite(euler).all():
         return tuple((0.0, math.nan) for _ in range(3)), noise
@@ -226,6 +227,14 @@ def _gyro_bias(record: FlightRecord, flight: np.ndarray,
     n_eff = max(1.0, float(record.time_s[flight][-1] - record.time_s[flight][0]))
     return tuple((float(np.mean(d)), float(np.std(d) / math.sqrt(n_eff)))
                  for d in diff.T), noise
+
+
+def _white_noise_std(x: np.ndarray) -> np.ndarray:
+    """Per column, the std of a signal's white noise from its second differences (which
+    a smooth motion hardly moves; var = 6 sigma^2 for white noise), robustly (MAD)."""
+    d2 = x[2:] - 2.0 * x[1:-1] + x[:-2]
+    mad = np.nanmedian(np.abs(d2 - np.nanmedian(d2, axis=0)), axis=0)
+    return 1.4826 * mad / math.sqrt(6.0)
 
 
 def _euler_body_rates(t: np.ndarray, euler: np.ndarray) -> np.ndarray:

@@ -276,7 +276,7 @@ def test_without_a_hub_force_none_is_found(report_ideal):
     assert abs(ident.hub_force_coeff_n_s2_m.value) < 1e-3 * 1.3e-4  # the report rotor's
 
 
-def test_without_an_at_rest_part_the_gyro_bias_comes_from_the_attitude_estimate():
+def test_without_an_at_rest_part_the_gyro_bias_and_noise_come_from_the_flight():
     af = _supplied("report")
     record = _flight(af, duration_s=30.0, rest_s=0.0, gyro_noise=5e-3, seed=5)
     ident = identify(record, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
@@ -284,6 +284,9 @@ def test_without_an_at_rest_part_the_gyro_bias_comes_from_the_attitude_estimate(
         est = ident.gyro_bias_rad_s[k]
         assert est.value == pytest.approx(truth, abs=1e-3)
         assert 0.0 < est.std_error < 1e-3
+        # the floor: the gyro's white noise, twice over (sample and starting value)
+        assert ident.validation.rate_floor_rad_s[k] == pytest.approx(5e-3 * math.sqrt(2.0),
+                                                                     rel=0.1)
 
 
 def test_the_modelled_battery_sag_is_the_plants():
