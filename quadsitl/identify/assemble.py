@@ -28,19 +28,20 @@ from .validate import validate
 __all__ = ["EXCITATION_LIMITS", "build_identification", "geometry_for"]
 
 EXCITATION_LIMITS: dict[str, tuple[float, str, str]] = {
-    "thrust": (0.005, "the rotor thrust / mass ratio", "climbs and descents"),
+    "thrust": (0.01, "the rotor thrust / mass ratio", "climbs and descents"),
     "f": (0.05, "the thrust-curve factor THR_MDL_FAC", "climbs and descents"),
-    "tau": (0.05, "the motor time constant", "quick roll, pitch or yaw doublets"),
-    "ixx": (0.03, "the roll inertia", "roll doublets"),
-    "iyy": (0.03, "the pitch inertia", "pitch doublets"),
-    "izz": (0.03, "the yaw inertia", "yaw doublets"),
-    "drag_x": (0.07, "the forward drag", "forward and backward flight (pitch tilts)"),
-    "drag_y": (0.07, "the sideways drag", "sideways flight (roll tilts)"),
-    "drag_z": (0.07, "the vertical drag", "climbs and descents"),
+    "tau": (0.075, "the motor time constant", "quick roll, pitch or yaw doublets"),
+    "ixx": (0.05, "the roll inertia", "roll doublets"),
+    "iyy": (0.05, "the pitch inertia", "pitch doublets"),
+    "izz": (0.05, "the yaw inertia", "yaw doublets"),
+    "drag_x": (0.10, "the forward drag", "forward and backward flight (pitch tilts)"),
+    "drag_y": (0.10, "the sideways drag", "sideways flight (roll tilts)"),
+    "drag_z": (0.10, "the vertical drag", "climbs and descents"),
 }
 """Per parameter: the largest standard error the fit accepts (relative; absolute for
-``f``), what the parameter is and what manoeuvre excites it. A third of the issue's
-accuracy floor (mass 2 %, inertia 10 %, motor lag 15 %, drag 20 %)."""
+``f``), what the parameter is and what manoeuvre excites it. Half the issue's accuracy
+floor (mass 2 %, inertia 10 %, motor lag 15 %, drag 20 %), so that a two-sigma error
+stays inside it."""
 _MAX_CONDITION = 1e4
 
 

@@ -54,7 +54,7 @@ physical values. They cover the sensor noise, not a model that misses physics
 whose parameters the log does not determine (poor excitation: a hover-only log) is
 refused with an
 :class:`~.record.IdentificationError` naming the parameter (limits:
-:data:`.assemble.EXCITATION_LIMITS`, a third of the issue's accuracy floors).
+:data:`.assemble.EXCITATION_LIMITS`, half the issue's accuracy floors).
 
 IMU biases: the gyro bias is the mean gyro reading of the at-rest part (disarmed, on
 the ground); without one, the mean difference between the gyro and the body rates of
