@@ -1,0 +1,172 @@
+"""In-process flights recorded as :class:`quadsitl.identify.record.FlightRecord`, the
+way a log reader would give them: what the flight controller saw and sent (the raw
+HIL_SENSOR gyro and accelerometer, its motor commands, armed state, velocity, attitude
+and altitude estimates) plus the pack voltage a power module reads, every control
+cycle from the warm-up on the ground (disarmed, at rest) to the scenario's end; the
+plant's truth rides along for the tests."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from quadsitl.identify.record import FlightRecord
+from quadsitl.runner import RunConfig, run_scenario, vehicle_config_for
+from simulator.airframe import PRESETS, Airframe
+
+SCENARIOS = Path(__file__).parent / "scenarios"
+SYSID_DOUBLETS = SCENARIOS / "sysid-doublets.toml"
+"""60 s of doublets on every axis and the collective around a 10 m hover."""
+
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+class _Recorder:
+    """Wraps the flight controller's ``handle_sensor`` to keep one row per cycle."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple] = []
+        self.truth: list[tuple] = []
+
+    def built(self, plant, fc) -> None:
+        handle = fc.handle_sensor
+        n = plant.n_rotors
+        packer = struct.Struct(f"<{n}f")
+
+        def recording(msg):
+            out = handle(msg)
+            self._row(plant, fc, msg, packer.unpack(packer.pack(*out.commands)), out.armed)
+            return out
+
+        fc.handle_sensor = recording
+
+    def _row(self, plant, fc, msg, commands, armed) -> None:
+        att, alt, pos = fc.attitude, fc.altitude, fc.position
+        attitude = (att.roll_rad, att.pitch_rad, att.yaw_rad) if att is not None else _NAN3
+        altitude = alt.altitude_m if alt is not None else math.nan
+        if pos is not None and pos.valid and alt is not None:
+            velocity = (pos.vel_north_m_s, pos.vel_east_m_s, -alt.climb_rate_m_s)
+        else:
+            velocity = _NAN3
+        volts = plant.battery.voltage_v if plant.battery is not None else math.nan
+        self.rows.append((msg.time_usec * 1e-6, (msg.xgyro, msg.ygyro, msg.zgyro),
+                          (msg.xacc, msg.yacc, msg.zacc), commands, bool(armed),
+                          velocity, attitude, altitude, round(volts, 3)))
+        s = plant.state
+        self.truth.append((*s[10:13], *s[3:6], *plant.rotor_speeds_rad_s,
+                           *plant.sensors.imu.gyro_bias_rad_s,
+                           *plant.sensors.imu.accel_bias_m_s2))
+
+    def record(self, source: str, airframe: str) -> FlightRecord:
+        cols = list(zip(*self.rows))
+        truth = np.array(self.truth)
+        n = truth.shape[1] - 12
+        names = (["true_p_rad_s", "true_q_rad_s", "true_r_rad_s", "true_vn_m_s",
+                  "true_ve_m_s", "true_vd_m_s"] + [f"true_w{i}_rad_s" for i in range(n)]
+                 + [f"true_gyro_bias_{a}_rad_s" for a in "xyz"]
+                 + [f"true_accel_bias_{a}_m_s2" for a in "xyz"])
+        return FlightRecord(
+            time_s=np.array(cols[0]), gyro_frd_rad_s=np.array(cols[1]),
+            accel_frd_m_s2=np.array(cols[2]), motor_commands=np.array(cols[3]),
+            armed=np.array(cols[4]), source=source, velocity_ned_m_s=np.array(cols[5]),
+            attitude_rad=np.array(cols[6]), altitude_m=np.array(cols[7]),
+            battery_v=np.array(cols[8]), airframe=airframe,
+            truth={name: truth[:, k] for k, name in enumerate(names)})
+
+
+def record_flight(scenario: str | Path = SYSID_DOUBLETS, cfg: RunConfig | None = None,
+                  ) -> FlightRecord:
+    """Fly ``scenario`` in process and return its record (from the warm-up on)."""
+    cfg = cfg or RunConfig()
+    rec = _Recorder()
+    run_scenario(str(scenario), cfg, built=rec.built)
+    return rec.record(f"in-process {Path(str(scenario)).stem}", cfg.airframe or "report")
+
+
+def airframe_toml(airframe) -> str:
+    """TOML text that :func:`simulator.airframe.load_airframe` reads back as
+    ``airframe``."""
+    lines = [f'name = "{airframe.name}"']
+    for f in dataclasses.fields(airframe):
+        value = getattr(airframe, f.name)
+        if f.name in ("name", "rotors", "battery"):
+            continue
+        if f.name == "inertia_kg_m2":
+            value = "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]"
+                                    for row in value) + "]"
+        elif isinstance(value, tuple):
+            value = "[" + ", ".join(repr(float(v)) for v in value) + "]"
+        elif isinstance(value, bool):
+            value = "true" if value else "false"
+        else:
+            value = repr(value)
+        lines.append(f"{f.name} = {value}")
+    for rotor in airframe.rotors:
+        lines += ["[[rotors]]", "position_frd_m = [" + ", ".join(
+            repr(float(v)) for v in rotor.position_frd_m) + "]", f"spin = {rotor.spin}"]
+    if airframe.battery is not None:
+        lines.append("[battery]")
+        lines += [f"{f.name} = {getattr(airframe.battery, f.name)!r}"
+                  for f in dataclasses.fields(airframe.battery)]
+    return "\n".join(lines) + "\n"
+
+
+def unseen_airframe(base: str = "report", mass_scale: float = 1.4,
+                    inertia_scale: float = 1.5, motor_scale: float = 1.6) -> Airframe:
+    """A preset made heavier, with more inertia and a slower motor (the issue's custom
+    airframe the flight controller is not told about)."""
+    preset = PRESETS[base]
+    return preset.scaled(mass_scale, inertia_scale).with_changes(
+        name=f"{base}-unseen",
+        motor_time_constant_s=preset.motor_time_constant_s * motor_scale)
+
+
+def unseen_run_config(folder: Path, airframe: Airframe, told: str = "report",
+                      **kw) -> RunConfig:
+    """A run of ``airframe`` (written to ``folder``) whose flight controller is told the
+    preset ``told``'s vehicle file."""
+    path = folder / f"{airframe.name}.toml"
+    path.write_text(airframe_toml(airframe), encoding="utf-8")
+    believed = vehicle_config_for(PRESETS[told])
+    overrides = {name: getattr(believed, name) for name in (
+        "mass_kg", "max_thrust_per_rotor_n", "inertia_diag_kg_m2", "motor_time_constant_s",
+        "drag_1_s", "thrust_model_factor", "yaw_moment_per_thrust_m")}
+    return RunConfig(airframe=str(path), vehicle_overrides=overrides, **kw)
+
+
+def record_tlog_flight(path: Path, scenario: str | Path = SYSID_DOUBLETS,
+                       cfg: RunConfig | None = None) -> Path:
+    """Fly ``scenario`` in process with the flight controller's own tlog recorder on
+    (RAW_IMU and SERVO_OUTPUT_RAW at 50 Hz of sensor time, as ``quad-fc --tlog``
+    writes them) and return the tlog's path."""
+    from firmware_py.gcs_link import GcsLink
+    from firmware_py.tlog_recorder import TlogRecorder
+
+    wall = [1000.0]
+    made: dict[str, TlogRecorder] = {}
+
+    def built(plant, fc) -> None:
+        link = GcsLink(fc, clock=lambda: wall[0], send=lambda data, address: None)
+        recorder = TlogRecorder(path, link, wall_clock=lambda: 1.7e9 + wall[0])
+        made["recorder"] = recorder
+        handle = fc.handle_sensor
+
+        def recording(msg):
+            out = handle(msg)
+            wall[0] += 0.004
+            link.after_cycle()
+            recorder.after_cycle(msg.time_usec)
+            return out
+
+        fc.handle_sensor = recording
+
+    try:
+        run_scenario(str(scenario), cfg or RunConfig(), built=built)
+    finally:
+        if "recorder" in made:
+            made["recorder"].close()
+    return path
