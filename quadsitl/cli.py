@@ -444,6 +444,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with signing on, what unsigned peers get (default read-only: "
                          "telemetry, parameter and mission reads)")
     up.set_defaults(func=_cmd_up)
+    from .identify.command import add_parser as add_identify
+
+    add_identify(sub)
     return parser
 
 
