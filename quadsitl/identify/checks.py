@@ -85,13 +85,13 @@ def check_record(record: FlightRecord, reference: Reference) -> CheckedRecord:
     src = record.source
     if len(record) < 2:
         raise IdentificationError(f"{src}: the log has {len(record)} sample(s); {RECORD_HINT}")
-    record = _rotor_columns(record, len(reference.vehicle.rotors), notes)
-    record = _drop_nan_rows(record, notes)
-    _check_rate_and_gaps(record)
     if not record.armed.any():
         raise IdentificationError(
             f"{src}: the vehicle is never armed in this log: it holds no flight to fit; "
             f"{RECORD_HINT}")
+    record = _rotor_columns(record, len(reference.vehicle.rotors), notes)
+    record = _drop_nan_rows(record, notes)
+    _check_rate_and_gaps(record)
     flying = airborne(record, reference.vehicle.idle_command)
     if not flying.any():
         raise IdentificationError(

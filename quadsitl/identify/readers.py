@@ -88,7 +88,7 @@ def read_run_folder(folder: str | Path) -> FlightRecord:
             f"{folder}: not a run folder (no {RUN_TIMESERIES}); give a folder written by "
             "`quadsitl fly --out DIR`, a `quad-fc --log-csv` file or a .tlog")
     info = _run_metrics(folder / RUN_METRICS)
-    meta = {key: info[key] for key in ("scenario", "gains", "controller", "seed", "complete",
+    meta: dict[str, Any] = {key: info[key] for key in ("scenario", "gains", "controller", "seed", "complete",
                                        "control_rate_hz") if key in info}
     airframe = info.get("airframe")
     return record_from_columns(_read_csv(csv), f"{folder} (run folder)",
@@ -164,7 +164,7 @@ def _run_metrics(path: Path) -> dict[str, Any]:
 
 def _esc_names(cols: Mapping[str, np.ndarray]) -> list[str]:
     """``esc_0``, ``esc_1``, ... as far as they go without a hole."""
-    names = []
+    names: list[str] = []
     while f"esc_{len(names)}" in cols:
         names.append(f"esc_{len(names)}")
     return names
