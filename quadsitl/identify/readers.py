@@ -31,17 +31,17 @@ from typing import Any
 
 import numpy as np
 
+from firmware_py.flight_log import SENSOR_COLUMNS
+
 from .record import FlightRecord, IdentificationError
 
 __all__ = ["ACCEL_COLUMNS", "GYRO_COLUMNS", "HOW_TO_RECORD_SENSORS", "LOG_KINDS",
            "read_fc_csv", "read_log", "read_run_folder", "record_from_columns"]
 
-GYRO_COLUMNS = ("gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s")
+GYRO_COLUMNS = SENSOR_COLUMNS[0:3]
 """The gyro's raw sample, body FRD [rad/s] (a log's sensor columns)."""
-ACCEL_COLUMNS = ("accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
+ACCEL_COLUMNS = SENSOR_COLUMNS[3:6]
 """The accelerometer's raw specific force, body FRD [m/s^2]."""
-TRUE_RATE_COLUMNS = ("true_p_rad_s", "true_q_rad_s", "true_r_rad_s")
-"""The plant's body rates [rad/s] (a simulated log's truth)."""
 RUN_TIMESERIES = "timeseries.csv"
 RUN_METRICS = "metrics.json"
 LOG_KINDS = ("run folder", "quad-fc CSV (.csv)", "tlog (.tlog)")
@@ -88,8 +88,8 @@ def read_run_folder(folder: str | Path) -> FlightRecord:
             f"{folder}: not a run folder (no {RUN_TIMESERIES}); give a folder written by "
             "`quadsitl fly --out DIR`, a `quad-fc --log-csv` file or a .tlog")
     info = _run_metrics(folder / RUN_METRICS)
-    meta: dict[str, Any] = {key: info[key] for key in ("scenario", "gains", "controller", "seed", "complete",
-                                       "control_rate_hz") if key in info}
+    keys = ("scenario", "gains", "controller", "seed", "complete", "control_rate_hz")
+    meta: dict[str, Any] = {key: info[key] for key in keys if key in info}
     airframe = info.get("airframe")
     return record_from_columns(_read_csv(csv), f"{folder} (run folder)",
                                airframe=str(airframe) if airframe else None, meta=meta)

@@ -1,9 +1,7 @@
 """Flight logs for the identification's readers, checks and command line.
 
-- :func:`fly_sensor_run`: an in-process flight written as a ``quadsitl fly`` run folder
-  (the project's writer, :func:`quadsitl.flight.write_run`) with the sensor columns
-  added from the HIL_SENSOR samples the flight controller handled, and the plant's
-  body rates.
+- :func:`fly_sensor_run`: an in-process flight of a scenario that logs its sensors
+  (``log_sensors = true``), written as a ``quadsitl fly`` run folder.
 - :func:`hover_columns`: a hand-made log of a hovering vehicle (known values in every
   column), to break on purpose: NaN rows, gaps, missing columns.
 - :func:`fake_identification`: a result with the estimator's shape and chosen values,
@@ -12,6 +10,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -19,38 +18,38 @@ from typing import Any
 
 import numpy as np
 
-from quadsitl.flight import write_run
-from quadsitl.runner import RunConfig, run_scenario
+from quadsitl.runner import RunConfig
 from quadsitl.vehicles import vehicle_config_for
 from simulator.airframe import get_airframe
 
-SENSOR_NAMES = ("gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s", "accel_x_m_s2",
-                "accel_y_m_s2", "accel_z_m_s2", "battery_v", "true_p_rad_s",
-                "true_q_rad_s", "true_r_rad_s")
 G = 9.80665
+
+
+def sensor_scenario(folder: Path, name: str = "hover", **keys: Any) -> Path:
+    """A copy of the shipped scenario ``name`` that logs its sensors
+    (``log_sensors = true``), with other top-level ``keys`` changed; its path."""
+    from importlib.resources import files
+
+    text = (files("quadbase") / "scenarios" / f"{name}.toml").read_text()
+    lines = [line for line in text.splitlines()
+             if line.split("=")[0].strip() not in keys]
+    extra = [f"{k} = {json.dumps(v)}" for k, v in {"log_sensors": True, **keys}.items()]
+    path = folder / f"{name}-sensors.toml"
+    path.write_text("\n".join(extra + lines) + "\n")
+    return path
 
 
 def fly_sensor_run(out: Path, scenario: str = "hover", airframe: str = "report",
                    **cfg: Any) -> dict[str, np.ndarray]:
-    """Fly ``scenario`` in process into the run folder ``out`` with the sensor columns;
-    return the columns written."""
-    rows: list[tuple[float, ...]] = []
+    """Fly ``scenario`` (logging its sensors) in process into the run folder ``out``
+    with the project's writer; return the columns written."""
+    from quadbase.plots import read_timeseries_csv
+    from quadsitl.flight import fly_to_folder
 
-    def observe(plant, fc, sample) -> None:
-        s = plant.state
-        volts = plant.battery.voltage_v if plant.battery is not None else math.nan
-        rows.append((sample.xgyro, sample.ygyro, sample.zgyro, sample.xacc, sample.yacc,
-                     sample.zacc, volts, s[10], s[11], s[12]))
-
-    run_cfg = RunConfig(airframe=airframe, **cfg)
-    result = run_scenario(scenario, run_cfg, observe=observe)
-    table = np.array(rows)
-    for k, name in enumerate(SENSOR_NAMES):
-        result.columns[name] = table[:, k]
-    write_run(result, out, {"scenario": result.scenario.name, "airframe": airframe,
-                            "gains": run_cfg.gains, "controller": run_cfg.controller,
-                            "seed": run_cfg.seed, "complete": True})
-    return result.columns
+    out.mkdir(parents=True, exist_ok=True)
+    path = sensor_scenario(out.parent, scenario)
+    fly_to_folder(str(path), RunConfig(airframe=airframe, **cfg), out)
+    return read_timeseries_csv(out / "timeseries.csv")
 
 
 def hover_columns(duration_s: float = 30.0, rate_hz: float = 250.0,

@@ -24,12 +24,15 @@ def test_run_folder_gives_the_samples_the_flight_controller_handled(hover_run):
     out, cols = hover_run
     rec = read_run_folder(out)
     assert len(rec) == len(cols["time_s"]) == 2500  # 10 s at 250 Hz
-    # timeseries.csv carries 10 significant digits
-    np.testing.assert_allclose(rec.gyro_frd_rad_s[:, 1], cols["gyro_y_rad_s"], rtol=1e-9,
-                               atol=1e-12)
-    np.testing.assert_allclose(rec.accel_frd_m_s2[:, 2], cols["accel_z_m_s2"], rtol=1e-9)
+    assert rec.sample_rate_hz == pytest.approx(250.0)
+    # the gyro reads the plant's body rates, off by its noise and bias only
+    err = rec.gyro_frd_rad_s - np.column_stack([rec.truth[f"true_{a}_rad_s"] for a in "pqr"])
+    assert np.abs(np.mean(err, axis=0)).max() < 0.02
+    assert np.std(err, axis=0).max() < 0.02
     assert rec.n_rotors == 4
     np.testing.assert_allclose(rec.motor_commands[:, 3], cols["esc_3"], rtol=1e-9)
+    # a quad250 (thrust-to-weight 4, quadratic ESC) hovers at sqrt(1/4) = 0.5
+    assert rec.motor_commands.mean() == pytest.approx(0.5, abs=0.05)
     assert rec.armed.all()
 
 
@@ -56,7 +59,8 @@ def test_run_folder_estimates_and_truth_in_their_places(hover_run):
                                rtol=1e-9, atol=1e-12)
     assert np.isnan(rec.velocity_ned_m_s[:, :2]).all()
     assert {"true_p_rad_s", "true_altitude_m", "north_m"} <= set(rec.truth)
-    assert rec.battery_v is not None and np.all(rec.battery_v > 10.0)  # a 3S/4S pack
+    # the flight controller had no battery reading: the column is all NaN
+    assert np.isnan(hover_run[1]["battery_v"]).all() and rec.battery_v is None
 
 
 def test_fc_csv_has_no_airframe_record(tmp_path):
@@ -66,6 +70,7 @@ def test_fc_csv_has_no_airframe_record(tmp_path):
     assert len(rec) == 1250
     assert rec.motor_commands.shape == (1250, 4)
     assert rec.altitude_m[0] == 2.0
+    assert rec.battery_v is not None and np.all(rec.battery_v == 12.0)
     assert "quad-fc CSV" in rec.source
 
 
