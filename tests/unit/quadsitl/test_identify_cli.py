@@ -3,6 +3,7 @@ stand-in with chosen values here: the estimator has its own tests)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 from pathlib import Path
@@ -12,6 +13,7 @@ import pytest
 from helpers.identify_logs import fake_identify, hover_columns, write_csv
 
 from firmware_py.config import STANDARD_GRAVITY_M_S2, VehicleConfig
+from firmware_py.fc_setup import vehicle_config
 from quadsitl.cli import main
 from quadsitl.identify import command
 from quadsitl.identify.outputs import AIRFRAME_FILE, MODEL_FILES, PARAM_FILE, VEHICLE_FILE
@@ -63,6 +65,9 @@ def test_validated_fit_writes_airframe_vehicle_params_and_report(capsys, tmp_pat
     assert airframe == calls[0].airframe("report-identified")  # every field, exactly
     vehicle = VehicleConfig.from_toml((out_dir / VEHICLE_FILE).read_text())
     assert vehicle == calls[0].vehicle()
+    # what quad-fc --vehicle FILE loads
+    fc_args = argparse.Namespace(vehicle=out_dir / VEHICLE_FILE, airframe="report")
+    assert vehicle_config(fc_args) == vehicle
     assert "mass_kg" in out and "validation" in out  # the table on the terminal
 
 
