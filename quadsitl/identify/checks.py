@@ -7,10 +7,11 @@ what is missing and how to record a log that has it) a log that
 - drives a different number of motors than the reference vehicle has rotors,
 - has NaN in the fitted columns (time, gyro, accelerometer, motor commands) on more
   than :data:`MAX_NAN_FRACTION` of its rows, or on a run of rows longer than a gap,
-- has gaps: a time step longer than :data:`GAP_PERIODS` median sample periods (it says
-  where, the first few),
+- has gaps while armed: a time step longer than :data:`GAP_PERIODS` median sample
+  periods (it says where, the first few; a gap on the ground, disarmed, is harmless),
 - samples too slowly (below :data:`MIN_SAMPLE_RATE_HZ`),
-- never arms, never leaves the ground, or flies less than :data:`MIN_FLIGHT_S`.
+- never arms, never leaves the ground, or has no flight of :data:`MIN_FLIGHT_S` at
+  least (the longest stretch airborne without a landing: the stretch the fit takes).
 
 A few NaN rows are dropped (the result's ``notes`` say which); trailing motor columns
 that stay at zero (a log with more output channels than rotors) are dropped too. What the
@@ -42,8 +43,9 @@ MAX_NAN_FRACTION = 0.01
 MIN_SAMPLE_RATE_HZ = 20.0
 """Slowest median sample rate [Hz]: the attitude dynamics (motor lag of a few tens of
 milliseconds) need samples at least this often."""
-AIRBORNE_HEIGHT_M = 0.3
-"""Height above the ground [m] above which an armed vehicle counts as flying."""
+AIRBORNE_HEIGHT_M = 0.5
+"""Height above the ground [m] above which an armed vehicle counts as flying (the
+estimator's own threshold)."""
 SPINNING_MARGIN = 0.1
 """Without an altitude estimate: a motor command this far above idle counts as flying."""
 _WHERE_MAX = 3
@@ -65,7 +67,7 @@ class CheckedRecord:
     notes : tuple of str
         What was dropped, and why (for the report).
     flight_s : float
-        Armed, airborne time [s].
+        The longest stretch of armed, airborne flight [s].
     """
 
     record: FlightRecord
@@ -98,12 +100,22 @@ def check_record(record: FlightRecord, reference: Reference) -> CheckedRecord:
             f"{src}: the vehicle never leaves the ground in this log (armed, but never "
             f"{AIRBORNE_HEIGHT_M:g} m above the ground): the fit needs the vehicle "
             f"carrying its weight; {RECORD_HINT}")
-    flight_s = float(np.diff(record.time_s)[flying[1:] & flying[:-1]].sum())
+    flight_s = _longest_flight_s(record.time_s, flying)
     if flight_s < MIN_FLIGHT_S:
         raise IdentificationError(
             f"{src}: only {flight_s:.1f} s of armed flight, {MIN_FLIGHT_S:g} s at least are "
-            f"needed (a quarter is held out for the validation); {RECORD_HINT}")
+            f"needed in one stretch (a quarter is held out for the validation); "
+            f"{RECORD_HINT}")
+    if record.meta.get("complete") is False:
+        notes.append("the run was cut short (its metrics.json says complete: false)")
     return CheckedRecord(record, tuple(notes), flight_s)
+
+
+def _longest_flight_s(time_s: np.ndarray, flying: np.ndarray) -> float:
+    """Duration [s] of the longest run of ``flying`` rows."""
+    edges = np.diff(np.concatenate(([0], flying.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return max(float(time_s[e - 1] - time_s[s]) for s, e in zip(starts, ends))
 
 
 def airborne(record: FlightRecord, idle_command: float) -> np.ndarray:
@@ -176,14 +188,15 @@ def _check_rate_and_gaps(record: FlightRecord) -> None:
             "IMU and actuator stream rates (MAVProxy: set streamrate 50)")
     steps = np.diff(record.time_s)
     period_s = float(np.median(steps))
-    gaps = np.flatnonzero(steps > GAP_PERIODS * period_s)
+    armed = record.armed[1:] | record.armed[:-1]
+    gaps = np.flatnonzero((steps > GAP_PERIODS * period_s) & armed)
     if gaps.size:
         t = record.time_s
         shown = ", ".join(f"{steps[k]:.3g} s after t = {t[k]:.3f} s"
                           for k in gaps[:_WHERE_MAX])
         more = f" and {gaps.size - _WHERE_MAX} more" if gaps.size > _WHERE_MAX else ""
         raise IdentificationError(
-            f"{src}: {gaps.size} gap(s) in the log ({shown}{more}; the sample period is "
+            f"{src}: {gaps.size} gap(s) in the armed flight ({shown}{more}; the sample period is "
             f"{period_s * 1e3:.3g} ms): the fit differentiates the gyro and needs every "
             "sample; record without dropping rows (a tlog: a link that loses no packets, "
             "or the flight controller's own log, quad-fc --log-csv)")

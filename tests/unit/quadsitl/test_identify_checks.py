@@ -66,12 +66,34 @@ def test_only_the_airborne_time_counts(reference):
     assert "only 15.0 s of armed flight" in _refused(_record(cols), reference)
 
 
+def test_only_one_stretch_of_flight_counts(reference):
+    cols = hover_columns(duration_s=40.0)
+    cols["est_altitude_m"][250 * 15: 250 * 25] = 0.0  # landed for 10 s: 15 s flights
+    assert "only 15.0 s of armed flight" in _refused(_record(cols), reference)
+
+
+def test_gap_on_the_ground_disarmed_is_harmless(reference):
+    cols = hover_columns(duration_s=40.0)
+    cols["armed"][:1000] = 0.0
+    cols["est_altitude_m"][:1000] = 0.0
+    keep = np.ones(len(cols["time_s"]), bool)
+    keep[200:400] = False  # 0.8 s missing before arming
+    checked = check_record(_record({k: v[keep] for k, v in cols.items()}), reference)
+    assert checked.flight_s == pytest.approx(36.0, abs=0.01)
+
+
+def test_run_cut_short_is_noted(reference):
+    checked = check_record(_record(meta={"complete": False}), reference)
+    assert checked.notes == ("the run was cut short (its metrics.json says complete: "
+                             "false)",)
+
+
 def test_gap_is_refused_and_located(reference):
     cols = hover_columns()
     keep = np.ones(len(cols["time_s"]), bool)
     keep[2500:2550] = False  # 0.2 s missing after t = 9.996 s
     text = _refused(_record({k: v[keep] for k, v in cols.items()}), reference)
-    assert "1 gap(s)" in text
+    assert "1 gap(s) in the armed flight" in text
     assert "0.204 s after t = 9.996 s" in text
     assert "sample period is 4 ms" in text
 
@@ -136,7 +158,7 @@ def test_never_armed_log_is_refused(reference):
 
 def test_log_that_never_leaves_the_ground_is_refused(reference):
     cols = hover_columns()
-    cols["est_altitude_m"][:] = 0.05
+    cols["est_altitude_m"][:] = 0.4
     assert "never leaves the ground" in _refused(_record(cols), reference)
 
 
