@@ -23,6 +23,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from simulator.airframe import Airframe
 
 __all__ = ["AIRFRAME_FILE", "MODEL_FILES", "PARAM_FILE", "VEHICLE_FILE", "airframe_toml",
@@ -67,6 +69,8 @@ def _key_line(f: dataclasses.Field, value: Any) -> str:
 
 
 def _toml_value(value: Any) -> str:
+    if isinstance(value, np.generic):  # a numpy scalar a computed field may hold
+        value = value.item()
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):

@@ -69,8 +69,10 @@ def _rows(ident: Any, truth: Mapping[str, float]) -> list[dict[str, Any]]:
     rows = []
     for name, value, std, unit in ident.table():
         true = truth.get(name)
-        err = (100.0 * (value - true) / true if true not in (None, 0.0) and math.isfinite(value)
-               else None)
+        # a value not identified from this log (NaN standard error) is no estimate to
+        # grade: it is the base airframe's
+        graded = true not in (None, 0.0) and math.isfinite(value) and not math.isnan(std)
+        err = 100.0 * (value - true) / true if graded else None
         rows.append({"parameter": name, "estimate": value, "std_error": std, "unit": unit,
                      "truth": true, "error_pct": err})
     return rows
