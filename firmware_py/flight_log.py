@@ -31,7 +31,10 @@ A run that records its sensors (``sensors=True``: a scenario with ``log_sensors 
 :data:`SENSOR_COLUMNS` after all others: the raw HIL_SENSOR gyro [rad/s] and specific
 force [m/s^2] (body FRD) of the sample the cycle handled, the battery voltage [V] the
 flight controller reads (its ``battery_voltage_v``; NaN where it has none) and the true
-body rates [rad/s] of the plant (NaN without truth). Other runs' columns are unchanged.
+body rates [rad/s] of the plant (NaN without truth), and, unless it is a navigation run
+(whose columns have them), :data:`VELOCITY_ESTIMATE_COLUMNS`: the flight controller's
+horizontal velocity estimate (the drag terms of an identification need the air speed).
+Other runs' columns are unchanged.
 """
 
 from __future__ import annotations
@@ -42,7 +45,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["COLUMNS", "NAVIGATION_COLUMNS", "SENSOR_COLUMNS", "SETPOINT_COLUMNS", "FlightLog"]
+__all__ = ["COLUMNS", "NAVIGATION_COLUMNS", "SENSOR_COLUMNS", "SETPOINT_COLUMNS",
+           "VELOCITY_ESTIMATE_COLUMNS", "FlightLog"]
 
 COLUMNS = (
     "time_s", "north_m", "east_m", "down_m", "true_altitude_m", "est_altitude_m",
@@ -72,6 +76,11 @@ SENSOR_COLUMNS = (
 specific force [m/s^2] (body FRD) of the sample the cycle handled, the flight
 controller's battery voltage [V] (NaN: it has no reading) and the plant's true body
 rates p, q, r [rad/s] (body FRD)."""
+
+VELOCITY_ESTIMATE_COLUMNS = ("est_vel_north_m_s", "est_vel_east_m_s")
+"""Extra columns of a run that records its sensors and is no navigation run: the flight
+controller's horizontal velocity estimate NED [m/s] (NaN while it has no valid one), as
+:data:`NAVIGATION_COLUMNS` name it."""
 
 _NAN3 = (math.nan, math.nan, math.nan)
 _NAN_STATE = (math.nan,) * 13
@@ -127,6 +136,14 @@ def _sensor_row(sample: Any, fc: Any, state: Sequence[float] | None) -> tuple[fl
     return (*imu, math.nan if volts is None else float(volts), *rates)
 
 
+def _velocity_estimate(fc: Any) -> tuple[float, float]:
+    """The flight controller's horizontal velocity estimate NED [m/s] (NaN: none valid)."""
+    pos = getattr(fc, "position", None)
+    if pos is None or not getattr(pos, "valid", True):
+        return (math.nan, math.nan)
+    return (pos.vel_north_m_s, pos.vel_east_m_s)
+
+
 class FlightLog:
     """Rows of one run.
 
@@ -143,7 +160,8 @@ class FlightLog:
         logged in it (module docstring, "Frames").
     sensors : bool
         Record :data:`SENSOR_COLUMNS` (the raw IMU samples, battery voltage and true
-        body rates; :meth:`add` then takes the cycle's ``sample``).
+        body rates; :meth:`add` then takes the cycle's ``sample``) and, without
+        ``navigation``, :data:`VELOCITY_ESTIMATE_COLUMNS`.
     """
 
     def __init__(self, every: int = 1, setpoints: bool = True,
@@ -190,7 +208,8 @@ class FlightLog:
             vel = _NAN3[:2] if state is None else (state[3], state[4])
             self.nav_rows.append((*vel, *_position_row(fc, self._shift(fc))))
         if self.sensors:
-            self.sensor_rows.append(_sensor_row(sample, fc, state))
+            row = _sensor_row(sample, fc, state)
+            self.sensor_rows.append(row if self.navigation else (*row, *_velocity_estimate(fc)))
 
     def columns(self, start: int = 0) -> dict[str, np.ndarray]:
         """The rows from row ``start`` on as named float columns (:data:`COLUMNS`, then
@@ -230,7 +249,8 @@ class FlightLog:
             for k, name in enumerate(NAVIGATION_COLUMNS):
                 cols[name] = nav[:, k]
         if self.sensors:
-            sensed = np.array(self.sensor_rows[start:], dtype=float).reshape(n, 10)
-            for k, name in enumerate(SENSOR_COLUMNS):
+            names = SENSOR_COLUMNS + (() if self.navigation else VELOCITY_ESTIMATE_COLUMNS)
+            sensed = np.array(self.sensor_rows[start:], dtype=float).reshape(n, len(names))
+            for k, name in enumerate(names):
                 cols[name] = sensed[:, k]
         return cols

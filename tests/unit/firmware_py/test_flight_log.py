@@ -13,6 +13,7 @@ from firmware_py.flight_log import (
     NAVIGATION_COLUMNS,
     SENSOR_COLUMNS,
     SETPOINT_COLUMNS,
+    VELOCITY_ESTIMATE_COLUMNS,
     FlightLog,
 )
 from quadbase.rotations import euler_to_quat
@@ -187,7 +188,8 @@ def test_sensor_columns_come_last_with_the_raw_sample_and_the_true_body_rates():
     log.add(0.0, state, FakeFC(), {"altitude": 1.0, "roll": 0.0, "pitch": 0.0, "yaw": 0.0},
             _Sample())
     c = log.columns()
-    assert list(c) == [*COLUMNS, *SETPOINT_COLUMNS, *SENSOR_COLUMNS]
+    assert list(c) == [*COLUMNS, *SETPOINT_COLUMNS, *SENSOR_COLUMNS,
+                       *VELOCITY_ESTIMATE_COLUMNS]
     assert [c[n][0] for n in SENSOR_COLUMNS[:6]] == [0.1, -0.2, 0.3, 0.5, -0.4, -9.7]
     assert [c[n][0] for n in SENSOR_COLUMNS[7:]] == [0.7, -0.8, 0.9]
 
@@ -201,6 +203,25 @@ def test_battery_voltage_is_the_flight_controllers_reading_else_nan():
     c = log.columns()
     assert np.isnan(c["battery_v"][0]) and c["battery_v"][1] == 11.1
     assert np.isnan(c["gyro_x_rad_s"][1]) and np.isnan(c["true_p_rad_s"][1])
+
+
+def test_sensor_log_has_the_horizontal_velocity_estimate_nan_while_invalid():
+    log = FlightLog(setpoints=False, sensors=True)
+    log.add(0.0, _state(), NavFC(position=_Pos(3.0, 4.0, 0.5, -0.5)), None, _Sample())
+    log.add(0.004, _state(), NavFC(position=_Pos(3.0, 4.0, 0.5, -0.5, False)), None,
+            _Sample())
+    log.add(0.008, _state(), FakeFC(), None, _Sample())
+    c = log.columns()
+    assert (c["est_vel_north_m_s"][0], c["est_vel_east_m_s"][0]) == (0.5, -0.5)
+    assert np.isnan(c["est_vel_north_m_s"][1:]).all()
+
+
+def test_navigation_sensor_log_has_each_velocity_column_once():
+    log = FlightLog(setpoints=False, navigation=True, sensors=True)
+    log.add(0.0, _state(), NavFC(position=_Pos(3.0, 4.0, 0.5, -0.5)), None, _Sample())
+    c = log.columns()
+    assert list(c) == [*COLUMNS, *NAVIGATION_COLUMNS, *SENSOR_COLUMNS]
+    assert c["est_vel_east_m_s"][0] == -0.5
 
 
 def test_without_sensors_the_columns_are_those_of_before():
