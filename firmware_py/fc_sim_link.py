@@ -219,6 +219,8 @@ class SimulatorLink:
     def _on_battery(self, msg) -> None:
         reading = self.hil.battery(msg)
         if reading is not None:
+            if reading.voltage_v is not None:
+                self.fc.battery_voltage_v = reading.voltage_v
             for link in self.links.values():
                 link.set_battery(reading.voltage_v, reading.current_a, reading.remaining)
 

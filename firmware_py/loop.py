@@ -230,6 +230,9 @@ class FlightController:
         """FENCE_* parameters (``geofence.params``) and the uploaded zones, rebuilt from
         ``missions`` when the fence list or home changes."""
         self._fence_key: tuple | None = None
+        self.battery_voltage_v: float | None = None
+        """The pack voltage of the last battery reading [V] (BATTERY_STATUS; None: none
+        yet). Logged for parameter estimation; the control path does not read it."""
         self.reset()
 
     def reset(self) -> None:

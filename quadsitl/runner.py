@@ -46,7 +46,8 @@ from quadbase.scenario import Scenario, load_scenario
 from simulator.airframe import get_airframe
 from simulator.build import build_plant
 from simulator.environment import WindParams
-from simulator.hil_fields import hil_gps, hil_sensor_fields, hil_state_quaternion
+from simulator.hil_config import ServerConfig
+from simulator.hil_fields import battery_status, hil_gps, hil_sensor_fields, hil_state_quaternion
 from simulator.plant import Plant
 
 from .param_files import apply_params, read_param_file
@@ -60,6 +61,21 @@ TRUTH_SOURCES = ("exact", "hil")
 _F32_13 = struct.Struct("<13f")  # HIL_SENSOR's float fields, xacc .. temperature
 _F32_4 = struct.Struct("<4f")
 _F32_3 = struct.Struct("<3f")
+
+
+BATTERY_RATE_HZ = ServerConfig().battery_rate_hz
+"""How often the flight controller gets a battery reading [Hz of sensor time], as the
+plant process sends BATTERY_STATUS."""
+_CELL_UNKNOWN = 0xFFFF  # BATTERY_STATUS.voltages: no such cell
+
+
+def battery_voltage_v(plant: Plant) -> float:
+    """The pack voltage [V] the flight controller reads from the plant's BATTERY_STATUS:
+    its cells' millivolts summed (`firmware_py.hil_link.battery_reading`)."""
+    assert plant.battery is not None
+    status = battery_status(plant.battery.reading(), plant.battery.spec)
+    cells = [v for v in status.voltages if v != _CELL_UNKNOWN]
+    return 1e-3 * sum(cells + [v for v in status.voltages_ext if v])
 
 
 IN_PROCESS_LAW_SETTINGS = {LawKind.MPC: MpcParams(deadline_s=0.1)}
@@ -264,6 +280,8 @@ class LockstepLoop:
             raise ValueError("physics_rate_hz must be a whole multiple of control_rate_hz")
         self.h = self.dt_s / self.n_sub
         self._last_mag = self._last_baro = None
+        self._k = 0
+        self._battery_every = max(1, round(cfg.control_rate_hz / BATTERY_RATE_HZ))
         self.pending_faults: list = []
         gps = plant.sensors.config.gps
         # the plant's local frame (its GPS home): the frame of the true north/east
@@ -320,6 +338,10 @@ class LockstepLoop:
             self._last_baro = readings.baro
         if readings.gps is not None:
             fc.handle_gps(gps_sample_from_hil_gps(hil_gps(t_us, readings.gps)))
+        if plant.battery is not None and self._k % self._battery_every == 0:
+            # the plant process sends BATTERY_STATUS before this sample's HIL_SENSOR
+            fc.battery_voltage_v = battery_voltage_v(plant)
+        self._k += 1
         out = fc.handle_sensor(msg)
         commands = out.commands
         if self.cfg.wire_precision:  # as HIL_ACTUATOR_CONTROLS carries them: float32

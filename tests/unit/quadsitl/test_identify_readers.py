@@ -53,14 +53,21 @@ def test_run_folder_hovering_vehicle_reads_its_weight_on_the_accelerometer(hover
 
 def test_run_folder_estimates_and_truth_in_their_places(hover_run):
     rec = read_log(hover_run[0])
-    # down velocity is minus the climb-rate estimate; no horizontal estimate (not a
-    # navigation run)
+    # down velocity is minus the climb-rate estimate
     np.testing.assert_allclose(rec.velocity_ned_m_s[:, 2], -hover_run[1]["est_climb_m_s"],
                                rtol=1e-9, atol=1e-12)
-    assert np.isnan(rec.velocity_ned_m_s[:, :2]).all()
+    assert np.isfinite(rec.velocity_ned_m_s[:, :2]).all()  # a sensor log has them
     assert {"true_p_rad_s", "true_altitude_m", "north_m"} <= set(rec.truth)
-    # the flight controller had no battery reading: the column is all NaN
-    assert np.isnan(hover_run[1]["battery_v"]).all() and rec.battery_v is None
+
+
+def test_run_folder_battery_voltage_is_the_flight_controllers_5_hz_reading(hover_run):
+    rec = read_log(hover_run[0])
+    v = rec.battery_v
+    # a 4S pack under load, in millivolt steps per cell, read every 0.2 s (50 samples)
+    assert 4 * 3.3 < v.min() and v.max() < 4 * 4.2
+    changes = np.flatnonzero(np.diff(v))
+    assert len(changes) >= 40 and set(np.diff(changes) % 50) == {0}
+    assert v[-1] < v[0]  # the pack discharges
 
 
 def test_fc_csv_has_no_airframe_record(tmp_path):
