@@ -317,3 +317,46 @@ def test_hover_thrust_of_an_identified_vehicle():
     v = vehicle_config_for(get_airframe("iris"))
     expected = 1.5 * STANDARD_GRAVITY_M_S2 / (4 * v.max_thrust_per_rotor_n)
     assert identified_params(v) == {"COM_HOVER_THR": pytest.approx(expected)}
+
+
+def _tlog(path: Path, seconds: float, rate_hz: float = 50.0) -> Path:
+    """A ground station's .tlog of a vehicle hovering 3 m up: RAW_IMU, SERVO_OUTPUT_RAW
+    and LOCAL_POSITION_NED at ``rate_hz``, a HEARTBEAT (armed) every second."""
+    import struct
+
+    from pymavlink.dialects.v20 import common as m
+
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    armed = m.MAV_MODE_FLAG_SAFETY_ARMED | m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    frames = []
+    for k in range(round(seconds * rate_hz)):
+        t = 100.0 + k / rate_hz
+        msgs = [m.MAVLink_raw_imu_message(round(t * 1e6), 0, 0, -1000, 0, 0, 0, 0, 0, 0),
+                m.MAVLink_servo_output_raw_message(round(t * 1e6), 0, 1500, 1500, 1500, 1500,
+                                                   *([0] * 12)),
+                m.MAVLink_local_position_ned_message(round(t * 1e3), 0, 0, -3.0, 0, 0, 0)]
+        if k % round(rate_hz) == 0:
+            msgs.insert(0, m.MAVLink_heartbeat_message(
+                m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_ARDUPILOTMEGA, armed, 2, 4, 3))
+        stamp = struct.pack(">Q", round((1.7e9 + t) * 1e6))
+        frames += [stamp + msg.pack(mav) for msg in msgs]
+    path.write_bytes(b"".join(frames))
+    return path
+
+
+def test_tlog_is_read_checked_and_identified(capsys, tmp_path, estimator):
+    calls = estimator()
+    code, out, err = _run(capsys, "identify", _tlog(tmp_path / "flight.tlog", 25.0),
+                          "--airframe", "report", "--mass-kg", 0.65)
+    assert code == command.EXIT_OK, err
+    record = calls[0].seen["record"]
+    assert "(tlog)" in record.source and record.sample_rate_hz == pytest.approx(50.0)
+    assert record.motor_commands.mean() == pytest.approx(0.5)  # 1500 us of 1000..2000
+    assert (tmp_path / "flight-identification" / AIRFRAME_FILE).is_file()
+
+
+def test_short_tlog_is_refused_with_how_long_it_flew(capsys, tmp_path, estimator):
+    code, _, err = _run(capsys, "identify", _tlog(tmp_path / "flight.tlog", 12.0),
+                        "--airframe", "report", "--mass-kg", 0.65)
+    assert code == command.EXIT_BAD_LOG
+    assert "(tlog)" in err and "s of armed flight" in err

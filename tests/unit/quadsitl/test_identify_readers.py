@@ -64,7 +64,7 @@ def test_run_folder_battery_voltage_is_the_flight_controllers_5_hz_reading(hover
     rec = read_log(hover_run[0])
     v = rec.battery_v
     # a 4S pack under load, in millivolt steps per cell, read every 0.2 s (50 samples)
-    assert 4 * 3.3 < v.min() and v.max() < 4 * 4.2
+    assert v.min() > 4 * 3.3 and v.max() < 4 * 4.2
     changes = np.flatnonzero(np.diff(v))
     assert len(changes) >= 40 and set(np.diff(changes) % 50) == {0}
     assert v[-1] < v[0]  # the pack discharges
