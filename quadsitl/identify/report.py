@@ -184,7 +184,7 @@ def plot_validation(series: Any, out_dir: Path, title: str) -> list[Path]:
     t = np.asarray(series.time_s)
     meas = np.asarray(series.rates_measured_rad_s)
     pred = np.asarray(series.rates_predicted_rad_s)
-    fig = Figure(figsize=(8, 7), dpi=100)
+    fig = Figure(figsize=(8, 7), dpi=100, layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     for k, (ax, name) in enumerate(zip(axes, ("p (roll)", "q (pitch)", "r (yaw)"))):
         ax.plot(t, meas[:, k], color="tab:blue", linewidth=1.0, label="logged (gyro)")
@@ -192,14 +192,14 @@ def plot_validation(series: Any, out_dir: Path, title: str) -> list[Path]:
                 label="predicted (identified model)")
         ax.set_ylabel(f"{name} [rad/s]")
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize="small")
+    axes[0].legend(loc="best", fontsize="small")
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{title}: body rates, held-out part")
     paths = [out_dir / RATE_PLOT]
     FigureCanvasAgg(fig).print_png(str(paths[0]))
     climb_meas = getattr(series, "climb_measured_m_s", None)
     if climb_meas is not None and np.isfinite(climb_meas).any():
-        fig = Figure(figsize=(8, 3.5), dpi=100)
+        fig = Figure(figsize=(8, 3.5), dpi=100, layout="constrained")
         ax = fig.subplots()
         ax.plot(t, climb_meas, color="tab:blue", linewidth=1.0, label="logged (estimate)")
         ax.plot(t, series.climb_predicted_m_s, color="tab:orange", linestyle="--",
@@ -207,7 +207,7 @@ def plot_validation(series: Any, out_dir: Path, title: str) -> list[Path]:
         ax.set_xlabel("time [s]")
         ax.set_ylabel("climb rate [m/s]")
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize="small")
+        ax.legend(loc="best", fontsize="small")
         fig.suptitle(f"{title}: climb rate, held-out part")
         paths.append(out_dir / CLIMB_PLOT)
         FigureCanvasAgg(fig).print_png(str(paths[1]))
