@@ -25,18 +25,23 @@ from simulator.airframe import get_airframe
 G = 9.80665
 
 
-def sensor_scenario(folder: Path, name: str = "hover", **keys: Any) -> Path:
-    """A copy of the shipped scenario ``name`` that logs its sensors
+def sensor_scenario(folder: Path, name: str | Path = "hover", **keys: Any) -> Path:
+    """A copy of the scenario ``name`` (shipped, or a file) that logs its sensors
     (``log_sensors = true``), with other top-level ``keys`` changed; its path."""
     from importlib.resources import files
 
-    text = (files("quadbase") / "scenarios" / f"{name}.toml").read_text()
+    path = Path(name)
+    if path.suffix == ".toml":
+        text = path.read_text()
+    else:
+        text = (files("quadbase") / "scenarios" / f"{name}.toml").read_text()
+    keys = {"log_sensors": True, **keys}
     lines = [line for line in text.splitlines()
              if line.split("=")[0].strip() not in keys]
-    extra = [f"{k} = {json.dumps(v)}" for k, v in {"log_sensors": True, **keys}.items()]
-    path = folder / f"{name}-sensors.toml"
-    path.write_text("\n".join(extra + lines) + "\n")
-    return path
+    out = folder / f"{path.stem}-sensors.toml"
+    out.write_text("\n".join([f"{k} = {json.dumps(v)}" for k, v in keys.items()] + lines)
+                   + "\n")
+    return out
 
 
 def fly_sensor_run(out: Path, scenario: str = "hover", airframe: str = "report",
