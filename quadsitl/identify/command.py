@@ -3,7 +3,8 @@
 Exit codes: :data:`EXIT_OK` (the fit passed its validation; the model files are
 written), :data:`EXIT_BAD_LOG` (the log cannot be used or fitted: the message says what
 is missing and how to record it; nothing is written), :data:`EXIT_USAGE` (a bad option:
-no scale reference, an unknown airframe, an unreadable vehicle file),
+no scale reference, an unknown airframe, an unreadable vehicle file, an output folder
+that cannot be written),
 :data:`EXIT_NOT_VALIDATED` (the fit failed its held-out validation: the report is
 written, saying why, and no airframe, vehicle or parameter file).
 
@@ -128,7 +129,12 @@ def run(args: argparse.Namespace) -> int:
         print("nothing written", file=sys.stderr)
         return EXIT_BAD_LOG
     out = args.out if args.out is not None else default_out_dir(Path(args.log))
-    return _write(ident, record, out, _reference_text(reference), checked.notes)
+    try:
+        return _write(ident, record, out, _reference_text(reference), checked.notes)
+    except OSError as exc:
+        print(f"quadsitl identify: error: cannot write to {out}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return EXIT_USAGE
 
 
 def _vehicle(args: argparse.Namespace, record: FlightRecord) -> tuple[Any, Any]:

@@ -310,6 +310,16 @@ def test_unknown_vehicle_exits_2(capsys, hover_csv, estimator, tmp_path, argv, m
     assert not (tmp_path / "ident").exists()
 
 
+def test_out_that_cannot_be_written_exits_2_without_traceback(capsys, tmp_path, hover_csv,
+                                                             estimator):
+    blocker = tmp_path / "ident"
+    blocker.write_text("a file, not a folder")
+    code, _, err = _run(capsys, "identify", hover_csv, "--airframe", "report", "--mass-kg",
+                        0.65, "--out", blocker)
+    assert code == command.EXIT_USAGE
+    assert f"cannot write to {blocker}" in err and "Traceback" not in err
+
+
 def test_hover_thrust_of_an_identified_vehicle():
     from quadsitl.identify.outputs import identified_params
     from quadsitl.vehicles import vehicle_config_for
