@@ -103,9 +103,10 @@ def default_out_dir(log: Path) -> Path:
 
 
 def _estimator() -> Callable[..., Any]:
-    from .estimate import identify
+    """The estimator's ``identify`` (:mod:`.estimate`), imported when a fit is due."""
+    import importlib
 
-    return identify
+    return importlib.import_module(f"{__package__}.estimate").identify
 
 
 def run(args: argparse.Namespace) -> int:
