@@ -88,11 +88,27 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: LOG/identification for a run folder, "
                         "else LOG's name with -identification)")
+    p.add_argument("--pwm-range", type=_positive, nargs=2, default=None,
+                   metavar=("MIN_US", "MAX_US"),
+                   help="a .tlog's PWM of motor command 0 and 1 [us] (MOT_PWM_MIN, "
+                        "MOT_PWM_MAX; default 1000 2000)")
     p.add_argument("--holdout", type=_holdout, default=0.25, metavar="F",
                    help="fraction of the log, at its end, held out for the validation "
                         "(default 0.25)")
     p.set_defaults(func=run)
     return p
+
+
+def _tlog_options(args: argparse.Namespace) -> dict[str, float]:
+    """What ``--pwm-range`` tells the tlog reader (refused for another kind of log)."""
+    if args.pwm_range is None:
+        return {}
+    lo, hi = args.pwm_range
+    if Path(args.log).suffix.lower() != ".tlog":
+        raise UsageError("--pwm-range: only for a .tlog (a CSV holds commands in [0, 1])")
+    if not lo < hi:
+        raise UsageError(f"--pwm-range: MIN_US must be below MAX_US, got {lo:g} {hi:g}")
+    return {"pwm_min_us": lo, "pwm_max_us": hi}
 
 
 def default_out_dir(log: Path) -> Path:
@@ -116,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     from .record import IdentificationError
 
     try:
-        record = read_log(args.log)
+        record = read_log(args.log, **_tlog_options(args))
         airframe, vehicle = _vehicle(args, record)
         reference = _reference(args, vehicle)
         checked = check_record(record, reference)

@@ -53,9 +53,10 @@ HOW_TO_RECORD_SENSORS = (
 """How to record a log with the IMU columns (for messages)."""
 
 
-def read_log(path: str | Path) -> FlightRecord:
+def read_log(path: str | Path, **tlog_options: Any) -> FlightRecord:
     """The flight record of a log, by its kind: a folder is a run folder, ``.csv`` a
-    ``quad-fc`` CSV, ``.tlog`` a MAVLink telemetry log.
+    ``quad-fc`` CSV, ``.tlog`` a MAVLink telemetry log (read by
+    :func:`.tlog_reader.read_tlog` with ``tlog_options``, e.g. ``pwm_min_us``).
 
     Raises
     ------
@@ -74,7 +75,7 @@ def read_log(path: str | Path) -> FlightRecord:
     if suffix == ".tlog":
         from .tlog_reader import read_tlog
 
-        return read_tlog(path)
+        return read_tlog(path, **tlog_options)
     raise IdentificationError(f"{path}: not a log this reads (a {', a '.join(LOG_KINDS)})")
 
 

@@ -365,6 +365,31 @@ def test_tlog_is_read_checked_and_identified(capsys, tmp_path, estimator):
     assert (tmp_path / "flight-identification" / AIRFRAME_FILE).is_file()
 
 
+def test_tlog_pwm_range_maps_the_outputs(capsys, tmp_path, estimator):
+    calls = estimator()
+    code, _, err = _run(capsys, "identify", _tlog(tmp_path / "flight.tlog", 25.0),
+                        "--airframe", "report", "--mass-kg", 0.65, "--pwm-range", 1100, 1900)
+    assert code == command.EXIT_OK, err
+    # 1500 us is half way between 1100 and 1900 us too
+    assert calls[0].seen["record"].motor_commands.mean() == pytest.approx(0.5)
+    code, _, err = _run(capsys, "identify", _tlog(tmp_path / "flight.tlog", 25.0),
+                        "--airframe", "report", "--mass-kg", 0.65, "--pwm-range", 1000, 1250)
+    assert code == command.EXIT_OK, err
+    assert calls[1].seen["record"].motor_commands.mean() == 1.0  # clipped at full command
+
+
+@pytest.mark.parametrize("log, pwm, message", [
+    ("fc.csv", ["1000", "2000"], "only for a .tlog"),
+    ("flight.tlog", ["1900", "1100"], "MIN_US must be below MAX_US"),
+])
+def test_bad_pwm_range_exits_2(capsys, tmp_path, estimator, log, pwm, message):
+    path = tmp_path / log
+    path.write_bytes(b"")
+    code, _, err = _run(capsys, "identify", path, "--airframe", "report", "--mass-kg", 0.65,
+                        "--pwm-range", *pwm)
+    assert code == command.EXIT_USAGE and message in err
+
+
 def test_short_tlog_is_refused_with_how_long_it_flew(capsys, tmp_path, estimator):
     code, _, err = _run(capsys, "identify", _tlog(tmp_path / "flight.tlog", 12.0),
                         "--airframe", "report", "--mass-kg", 0.65)
