@@ -11,13 +11,15 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from firmware_py.config import VehicleConfig
 from simulator.airframe import Airframe
 
 from .record import Reference
 
-__all__ = ["Estimate", "Identification", "VALIDATION_HORIZON_S", "VALIDATION_RATIO",
-           "Validation", "identified_airframe", "identified_vehicle"]
+__all__ = ["Estimate", "Identification", "PredictionSeries", "VALIDATION_HORIZON_S",
+           "VALIDATION_RATIO", "Validation", "identified_airframe", "identified_vehicle"]
 
 VALIDATION_HORIZON_S = 0.2
 """Length of one short-horizon prediction of the validation [s]."""
@@ -41,6 +43,23 @@ class Estimate:
     def relative_std(self) -> float:
         """``std_error / |value|`` (NaN for a zero value)."""
         return self.std_error / abs(self.value) if self.value else math.nan
+
+
+@dataclass(frozen=True)
+class PredictionSeries:
+    """The held-out samples the validation predicted, for plots (each prediction starts
+    again from the log every :data:`VALIDATION_HORIZON_S`)."""
+
+    time_s: np.ndarray
+    """(M,) sample times [s, log time]."""
+    rates_measured_rad_s: np.ndarray
+    """(M, 3) the logged body rates p, q, r (gyro, bias removed) [rad/s]."""
+    rates_predicted_rad_s: np.ndarray
+    """(M, 3) the identified plant's [rad/s]."""
+    climb_measured_m_s: np.ndarray | None
+    """(M,) the log's climb-rate estimate [m/s] (None: no velocity in the log)."""
+    climb_predicted_m_s: np.ndarray | None
+    """(M,) the identified plant's [m/s]."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +95,8 @@ class Validation:
     climb_rate_floor_m_s: float
     passed: bool
     message: str = ""
+    series: PredictionSeries | None = field(default=None, compare=False, repr=False)
+    """The predicted and logged samples behind the RMS figures (None: none predicted)."""
 
     @property
     def ratios(self) -> dict[str, float]:

@@ -25,7 +25,13 @@ import numpy as np
 from simulator.plant import Plant, PlantConfig
 
 from .fit import motor_speed_fractions
-from .identification import VALIDATION_HORIZON_S, VALIDATION_RATIO, Identification, Validation
+from .identification import (
+    VALIDATION_HORIZON_S,
+    VALIDATION_RATIO,
+    Identification,
+    PredictionSeries,
+    Validation,
+)
 from .prepare import GRAVITY_M_S2, Prepared, rotation_ned_from_body
 
 __all__ = ["validate"]
@@ -86,10 +92,12 @@ def validate(ident: Identification, prep: Prepared, conditioned: bool) -> Valida
                                      ident.thrust_model_factor.value)
     bias = np.array([e.value for e in ident.accel_bias_m_s2])
     rate_err, climb_err, floor_err = [], [], []
+    predicted: list[tuple[slice, np.ndarray, np.ndarray]] = []
     for k0 in range(prep.split, len(prep.time_s) - steps, steps):
         rates, climb = _predict(ident, prep, sigma, rates0, k0, steps)
         rows = slice(k0 + 1, k0 + steps + 1)
         rate_err.append(rates - prep.gyro[rows])
+        predicted.append((rows, rates, climb))
         ref = _accel_climb(prep, bias, k0, steps)
         if ref is not None and prep.velocity_ned is not None:
             logged = -prep.velocity_ned[rows, 2]
@@ -123,4 +131,17 @@ def validate(ident: Identification, prep: Prepared, conditioned: bool) -> Valida
                    f"floor (the limit is {VALIDATION_RATIO}x): the model misses something "
                    f"this flight does")
     return Validation(window, VALIDATION_HORIZON_S, rms, floor, climb_rms, climb_floor,
-                      ok and conditioned, message)
+                      ok and conditioned, message,
+                      series=_series(prep, predicted, bool(climb_err)))
+
+
+def _series(prep: Prepared, predicted: list[tuple[slice, np.ndarray, np.ndarray]],
+            with_climb: bool) -> PredictionSeries:
+    """The predicted and logged held-out samples, for the report's plots."""
+    rows = np.concatenate([np.arange(r.start, r.stop) for r, _, _ in predicted])
+    rates = np.concatenate([p for _, p, _ in predicted])
+    if not with_climb or prep.velocity_ned is None:
+        return PredictionSeries(prep.time_s[rows], prep.gyro[rows], rates, None, None)
+    climb = np.concatenate([c for _, _, c in predicted])
+    return PredictionSeries(prep.time_s[rows], prep.gyro[rows], rates,
+                            -prep.velocity_ned[rows, 2], climb)
