@@ -202,6 +202,31 @@ class AltitudeController:
         self.pid.reset()
         self._rate_target_m = None
 
+    def set_mass_kg(self, mass_kg: float) -> None:
+        """Fly with this mass [kg] from now on: the hover feed-forward ``m g`` and the
+        acceleration-to-force scale (the hover thrust learnt in flight, divided by g,
+        is such a mass: `firmware_py.online_estimation`).
+
+        Bumpless: the integrator takes up the change, so that the last cycle's PID
+        output gives the same collective under the new mass as under the old one (within
+        the integrator's limit); the loop then settles on the new feed-forward. A
+        non-finite or non-positive value is ignored.
+        """
+        m_old, m_new = self.mass_kg, mass_kg
+        if m_new == m_old or not (math.isfinite(m_new) and m_new > 0.0):
+            return
+        out = self.pid.output
+        ref = self.gains.reference_mass_kg
+        if self.gains.altitude_output == "force":
+            s_old = self._force_scale
+            s_new = s_old if ref is None else m_new / ref
+            shift = ((m_old - m_new) * self.g + out * s_old) / s_new - out
+            self._force_scale = s_new
+        else:
+            shift = (m_old / m_new - 1.0) * (self.g + out)
+        self.pid.shift_integral(shift)
+        self.mass_kg = m_new
+
     def update(
         self,
         sp: Setpoint,

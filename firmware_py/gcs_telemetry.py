@@ -50,7 +50,8 @@ if TYPE_CHECKING:
     from .gcs_wire import LinkStats
     from .loop import FlightController
 
-__all__ = ["BUILDERS", "DATA_STREAMS", "HomeReference", "RcStatus", "TelemetryStreamer"]
+__all__ = ["BUILDERS", "DATA_STREAMS", "ONLINE_VALUES", "HomeReference", "RcStatus",
+           "TelemetryStreamer"]
 
 M = mavlink
 
@@ -236,6 +237,7 @@ class TelemetryStreamer:
         self._t0_us: int | None = None  # sensor time of the first control cycle [us]
         self._status_seen = False
         self._battery: tuple[float | None, float | None, float | None] = (None, None, None)
+        self._named_next = 0  # which of ONLINE_VALUES NAMED_VALUE_FLOAT sends next
 
     def on_status(self, status: CommanderOutput) -> None:
         """A new commander output (the first one sets the boot time)."""
@@ -648,6 +650,20 @@ class TelemetryStreamer:
             caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid, [0] * 18)
 
 
+    def _named_value_float(self) -> Any:
+        """NAMED_VALUE_FLOAT: the online estimates (:data:`ONLINE_VALUES`), one name
+        per message in turn; none before the estimators first ran in the air."""
+        online = getattr(self.fc, "online", None)
+        if online is None or not online.learning:
+            return None
+        i = self._named_next
+        self._named_next = (i + 1) % len(ONLINE_VALUES)
+        name, read = ONLINE_VALUES[i]
+        value = float(read(online))
+        if not math.isfinite(value):
+            return None
+        return mavlink.MAVLink_named_value_float_message(self._boot_ms(), name.encode(), value)
+
     def _mission_current(self) -> Any:
         """MISSION_CURRENT from the flight controller's mission store (none without one)."""
         store = getattr(self.fc, "missions", None)
@@ -666,6 +682,15 @@ def _mav_type(n_rotors: int) -> int:
     return {6: M.MAV_TYPE_HEXAROTOR, 8: M.MAV_TYPE_OCTOROTOR, 3: M.MAV_TYPE_TRICOPTER}.get(
         n_rotors, M.MAV_TYPE_QUADROTOR)
 
+
+ONLINE_VALUES: tuple[tuple[str, Callable[[Any], float]], ...] = (
+    ("HOVER_THR", lambda o: o.hover_thrust),  # hover thrust / full thrust [-]
+    ("MASS_EST", lambda o: o.mass_kg),  # mass [kg] (held: the configured one)
+    ("THR_EST", lambda o: o.max_thrust_per_rotor_n),  # one rotor at full command [N]
+)
+"""NAMED_VALUE_FLOAT names (<= 10 characters) and what they read of
+`firmware_py.online_estimation.OnlineEstimator`; sent in turn, so each at a third of
+the message's stream rate."""
 
 BUILDERS: dict[int, Callable[[TelemetryStreamer], Any]] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: TelemetryStreamer._heartbeat,
@@ -689,4 +714,5 @@ BUILDERS: dict[int, Callable[[TelemetryStreamer], Any]] = {
     M.MAVLINK_MSG_ID_MISSION_CURRENT: TelemetryStreamer._mission_current,
     M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: TelemetryStreamer._nav_controller_output,
     M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: TelemetryStreamer._position_target_global,
+    M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: TelemetryStreamer._named_value_float,
 }

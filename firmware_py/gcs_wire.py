@@ -69,6 +69,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 2.0,  # ArduCopter's EXTENDED_STATUS group
     M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: 1.0,
+    M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 10.0,  # the online estimates in turn: ~3.3 Hz each
 }
 """Default stream rates [Hz] per message id (SET_MESSAGE_INTERVAL 0 returns to these)."""
 

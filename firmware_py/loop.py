@@ -68,6 +68,7 @@ from .messages import AltitudeEstimate, AttitudeEstimate, GpsSample
 from .mission_store import MissionStore
 from .mixer import NO_SATURATION, Mixer, MixerOutput
 from .nav_modes import NavModes
+from .online_estimation import OnlineEstimationParams, OnlineEstimator
 from .position_estimator import PositionEstimate
 from .sysid import SysIdFlight
 
@@ -80,6 +81,7 @@ _GUIDED, _TAKEOFF, _LAND = FlightMode.GUIDED, FlightMode.TAKEOFF, FlightMode.LAN
 _AUTOTUNE = FlightMode.AUTOTUNE
 _STABILIZE, _ALT_HOLD = FlightMode.STABILIZE, FlightMode.ALT_HOLD
 _ARMED, _FLYING = VehicleState.ARMED, VehicleState.FLYING
+_LANDING = VehicleState.LANDING
 _AUTO, _LOITER, _POSHOLD = FlightMode.AUTO, FlightMode.LOITER, FlightMode.POSHOLD
 _SYSTEMID = FlightMode.SYSTEMID
 _NAV_MODES = frozenset({FlightMode.LOITER, FlightMode.POSHOLD, FlightMode.AUTO,
@@ -195,6 +197,7 @@ class FlightController:
         law: str | LawKind = LawKind.PID,
         law_params: LawParams | None = None,
         law_settings: Mapping[LawKind, Any] | None = None,
+        online: OnlineEstimationParams | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.intake = SensorIntake(intake)
@@ -219,6 +222,10 @@ class FlightController:
         self.motor_out_params = MotorOutParams()
         """MOUT_* parameters: flight on after a rotor is named dead (`laws.motor_out`)."""
         self.rotor_watch = RotorLossWatch(vehicle, self.motor_out_params)
+        self.online = OnlineEstimator(vehicle, online)
+        """Hover thrust and thrust/mass estimated in flight (MOT_HOVER_LEARN, HTE_*,
+        EST_RLS_*; `firmware_py.online_estimation`); with MPC_USE_HTE the PID altitude
+        loop flies on its hover thrust."""
         self.missions = MissionStore()  # kept across reset(), as autopilots keep missions
         self._n = len(vehicle.rotors)
         self.nav = NavModes(self)
@@ -597,6 +604,7 @@ class FlightController:
             self._reported = 0
             self.motor_out = None
         self._detector_armed = status.armed
+        self._estimate_online(status, result, att, alt, dt)
         entered_guided = status.mode is _GUIDED and self._prev_mode is not _GUIDED
         if entered_guided:
             self._guided_entry_pending = not self._guided_flown
@@ -648,6 +656,28 @@ class FlightController:
         self._last_output = ActuatorOutput(result.time_us, mix.commands, True, mix)
         self._watch_failures(result, att, alt, sp, mix)
         return self._last_output
+
+    def _estimate_online(self, status: CommanderOutput, result, att, alt, dt: float) -> None:
+        """Feed the online estimators (`firmware_py.online_estimation`) the cycle's
+        IMU sample and the last commands; under MPC_USE_HTE the PID altitude loop's
+        mass follows the hover thrust (back to the configured one without it)."""
+        online = self.online
+        if att is not None and alt is not None:
+            pos = self.estimator.position
+            speed_xy = 0.0 if pos is None else math.hypot(pos.vel_north_m_s, pos.vel_east_m_s)
+            imu = result.imu
+            online.update(status.armed, status.state is _FLYING or status.state is _LANDING,
+                          alt.altitude_m - status.ground_altitude_m, alt.climb_rate_m_s,
+                          speed_xy, None if imu is None else imu.accel_frd_m_s2,
+                          att.roll_rad, att.pitch_rad, self._last_output.commands, dt)
+        vehicle = self.vehicle
+        mass = vehicle.mass_kg
+        if online.params.use_hover_estimate:
+            mass = (online.feedforward_hover_thrust() * self._n
+                    * vehicle.max_thrust_per_rotor_n / vehicle.gravity_m_s2)
+        altitude = self.controller.altitude
+        if altitude.mass_kg != mass:
+            altitude.set_mass_kg(mass)
 
     def _watch_failures(self, result, att, alt, sp: Setpoint, mix: MixerOutput) -> None:
         """Run the failure detector on this cycle; hand new detections to the commander."""

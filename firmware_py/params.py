@@ -26,6 +26,9 @@ motor_out   ``MotorOutParams`` (``fc.motor_out_params``) ``MOUT_*``
 autotune    ``AutotuneParams`` (``fc.autotune.params``) ArduCopter's ``AUTOTUNE_AXES``,
                                                      ``AUTOTUNE_AGGR``, ``AUTOTUNE_*``
 sysid       ``SysIdParams`` (``fc.sysid.params``)    ``SID_*`` (ArduCopter's SYSTEMID)
+online      ``OnlineEstimationParams``               ArduCopter's ``MOT_HOVER_LEARN``,
+            (``fc.online.params``)                   ``MOT_THST_HOVER``, PX4's ``HTE_*``,
+                                                     ``MPC_USE_HTE``; ``EST_RLS_*``
 lqr, ...    each law's params (``fc.laws.law_params``) ``LQR_*``, ``LQG_*``, ``LMPC_*``,
                                                      ``SMC_*`` (:data:`~firmware_py.laws.
                                                      registry.LAW_PARAMS`)
@@ -110,6 +113,7 @@ from .laws.registry import LAW_PARAMS
 from .laws.selector import LawParams
 from .loop import LoopParams
 from .navigator import NavigatorParams
+from .online_estimation import OnlineEstimationParams
 from .pid import PidParams
 from .position_control import PositionControlParams, position_params_for
 from .sysid import SysIdParams
@@ -290,6 +294,16 @@ ALIASES: dict[str, dict[str, str]] = {
         "t_doublet_s": "SID_T_DBL",
         "max_angle_rad": "SID_MAX_ANG",
         "alt_band_m": "SID_ALT_BAND",
+    },
+    "online": {
+        "hover_learn": "MOT_HOVER_LEARN",  # ArduCopter: 0 off, 1 learn, 2 learn and save
+        "hover_thrust_norm": "MOT_THST_HOVER",  # ArduCopter, 0..1 in [0.125, 0.6875]
+        "use_hover_estimate": "MPC_USE_HTE",  # PX4 (default 1 there, 0 here)
+        "ht_noise_1_s": "HTE_HT_NOISE",  # PX4, normalized thrust/s
+        "acc_gate": "HTE_ACC_GATE",  # PX4, standard deviations
+        "ht_err_init": "HTE_HT_ERR_INIT",  # PX4, normalized thrust
+        "vxy_thr_m_s": "HTE_VXY_THR",  # PX4, m/s
+        "vz_thr_m_s": "HTE_VZ_THR",  # PX4, m/s
     },
     "link": {
         "sysid_thismav": "SYSID_THISMAV",  # ArduPilot
@@ -594,6 +608,7 @@ _BLOCKS = (
     _Block("motor_out", MotorOutParams, "MOUT"),
     _Block("autotune", AutotuneParams, "AUTOTUNE"),
     _Block("sysid", SysIdParams, "SID"),
+    _Block("online", OnlineEstimationParams, "EST"),
     *(_Block(key, cls, prefix) for key, cls, prefix in LAW_PARAMS.values()),
 )
 _BLOCK_BY_KEY = {b.key: b for b in _BLOCKS}
@@ -1247,6 +1262,7 @@ PART_PATHS: dict[str, str] = {
     "motor_out": "motor_out_params",  # read when a rotor is named dead
     "autotune": "autotune.params",  # the AUTOTUNE mode's (read every cycle)
     "sysid": "sysid.params",  # read when SYSTEMID is entered
+    "online": "online.params",  # OnlineEstimator.params: read every cycle
 }
 """Block -> where in the flight controller its running value lives (dotted attribute
 path): read by :meth:`ParamTable.from_flight_controller`, set by

@@ -134,6 +134,13 @@ class Pid:
         """Integrator state (the I term) [out]."""
         return self._integral
 
+    def shift_integral(self, delta: float) -> None:
+        """Add ``delta`` [out] to the integrator (kept within ``integral_limit``): a
+        bumpless transfer when a feed-forward outside the PID changes by ``-delta``."""
+        if _isfinite(delta):
+            ilim = self._ilim
+            self._integral = min(max(self._integral + delta, -ilim), ilim)
+
     @property
     def output(self) -> float:
         """Last output returned by :meth:`update` [out]."""
