@@ -254,3 +254,20 @@ def test_a_new_mass_leaves_the_collective_of_the_last_cycle_unchanged(gains):
     assert alt.mass_kg == pytest.approx(1.3 * vehicle.mass_kg)
     assert after == pytest.approx(u1, rel=1e-9)
 
+
+
+# Telemetry -------------------------------------------------------------------------------
+def test_named_value_float_sends_the_estimates_in_turn_once_they_exist(fc):
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from firmware_py.gcs_link import DEFAULT_RATES_HZ, GcsLink
+    msg_id = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
+    link = GcsLink(fc, clock=lambda: 0.0)
+    assert link.build(msg_id) is None  # nothing learnt yet
+    _cycle(fc.online, n=10)
+    sent = [link.build(msg_id) for _ in range(4)]
+    assert [m.name for m in sent] == ["HOVER_THR", "MASS_EST", "THR_EST", "HOVER_THR"]
+    assert sent[0].value == pytest.approx(fc.online.hover_thrust, rel=1e-6)
+    assert sent[1].value == pytest.approx(fc.online.mass_kg, rel=1e-6)
+    assert sent[2].value == pytest.approx(fc.vehicle.max_thrust_per_rotor_n, rel=1e-6)
+    assert 2.0 <= DEFAULT_RATES_HZ[msg_id] / 3 <= 5.0  # each name at 2-5 Hz
