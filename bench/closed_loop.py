@@ -13,7 +13,8 @@ controller's cycle into its stages (one more run per repeat, with a timer on eve
 stage; the timers add a few tenths of a microsecond per stage, so the stages sum to a
 little more than the controller figure above): sensor intake, estimator, commander
 (its inputs and its update; it runs every 5th cycle, the figure is per cycle), control
-(set-points and the altitude/attitude controllers), mixer, failure detector, and the
+(set-points and the altitude/attitude controllers), mixer, failure detector, online
+estimation (hover thrust and thrust/mass, `firmware_py.online_estimation`), and the
 rest of the cycle's own code. The replay line times the controller alone: every input
 the flight controller got in one run (sensor and GPS samples, set-points, commands) is
 recorded and fed again, in order, to a copy of it as it was built, so it computes
@@ -75,6 +76,7 @@ STAGES: dict[str, tuple[tuple[type, str], ...]] = {
                 (control.Controller, "update")),
     "mixer": ((mixer.Mixer, "update"),),
     "failure detector": ((loop.FlightController, "_watch_failures"),),
+    "online estimation": ((loop.FlightController, "_estimate_online"),),
 }
 """The controller's stages: the methods whose time each one adds up."""
 

@@ -8,8 +8,8 @@ attitude and altitude estimates, and the motor commands it sent), in the air onl
     hover thrust estimator ``mc_hover_thrust_estimator``, ArduCopter's ``MOT_THST_HOVER``
     learning). One state ``h`` in a Kalman filter on the vertical acceleration: with
     ``T`` the vertical part of the normalized collective thrust (the motors' relative
-    thrusts under the configured thrust curve, lagged by the motor time constant, summed
-    over the rotors, divided by their number, times ``cos roll cos pitch``), the
+    thrusts under the configured thrust curve, summed over the rotors and lagged by the
+    motor time constant, divided by their number, times ``cos roll cos pitch``), the
     measured upward acceleration is ``a = g T / h - g``. ``h`` is modelled as a random
     walk whose rate has the 1-sigma ``HTE_HT_NOISE`` [1/s]: over a cycle of ``dt`` its
     variance grows by ``(HTE_HT_NOISE dt)^2``. A measurement whose innovation lies
@@ -26,10 +26,12 @@ attitude and altitude estimates, and the motor commands it sent), in the air onl
     ``EST_RLS_MEMORY`` seconds, of ``theta = T_max / m``: the rotors' thrust at full
     command over the mass [N/kg], from the body-z specific force of the accelerometer,
     ``-f_z = theta * sum_i r(c_i)``, with ``r`` the configured thrust curve and ``c_i``
-    the lagged motor commands. A log or a flight fixes only that ratio; one of the two
-    is held at the configured value (``EST_RLS_HOLD``): 0 the thrust (the mass is
-    estimated, :attr:`OnlineEstimator.mass_kg`), 1 the mass (the thrust at full command
-    per rotor is estimated, :attr:`OnlineEstimator.max_thrust_per_rotor_n`).
+    the motor commands (the sum lagged by the motor time constant). A log or a flight
+    fixes only that ratio; one of the two is held at the configured value
+    (``EST_RLS_HOLD``): 0 the thrust (the mass is estimated,
+    :attr:`OnlineEstimator.mass_kg`), 1 the mass (the thrust at full command per rotor
+    is estimated, :attr:`OnlineEstimator.max_thrust_per_rotor_n`). A battery that sags
+    lowers the true thrust at full command: with the thrust held, it reads as mass.
 
 "In the air" is armed, flying (the commander's FLYING or LANDING state) and at least
 1 m above the ground reference (no ground contact, little ground effect, as PX4 gates
@@ -76,7 +78,7 @@ _isfinite = math.isfinite
 
 HOVER_THRUST_SAVE_RANGE = (0.125, 0.6875)
 """ArduCopter's range of ``MOT_THST_HOVER`` (AP_MotorsMulticopter's limits)."""
-_HOVER_RANGE = (0.1, 0.9)
+_HOVER_RANGE = _H_MIN, _H_MAX = (0.1, 0.9)
 """Range of the estimate itself (PX4's limits): a vehicle heavier than ArduCopter's
 range allows (hover thrust above 0.6875) is still estimated right."""
 _VALID_VAR = 1e-3
@@ -89,7 +91,7 @@ _LPF_S = 1.0
 """Low-pass time constant of the residual and of the signed test ratio [s]."""
 _NOISE_LEARN_S = 2.0
 """Low-pass time constant of the learnt measurement-noise variance [s]."""
-_ACC_VAR_RANGE = (1e-4, 400.0)
+_ACC_VAR_RANGE = _ACC_VAR_MIN, _ACC_VAR_MAX = (1e-4, 400.0)
 """Bounds of the learnt measurement-noise variance [(m/s^2)^2]."""
 _OFFSET_RATIO = 0.2
 """|low-passed signed test ratio| beyond which the hover thrust is taken to have moved."""
@@ -245,8 +247,7 @@ class HoverThrustEstimator:
         q = p.ht_noise_1_s * dt_s
         var = self.variance + q * q
         jac = -g * thrust_up / (h * h)
-        r = self.accel_var * noise_scale
-        innov_var = jac * var * jac + r
+        innov_var = jac * var * jac + self.accel_var * noise_scale
         innov = accel_up_m_s2 - (g * thrust_up / h - g)
         gate = p.acc_gate
         ratio = innov * innov / (gate * gate * innov_var)
@@ -254,23 +255,27 @@ class HoverThrustEstimator:
         fused = ratio < 1.0
         if fused:
             gain = var * jac / innov_var
-            h = _clamp(h + gain * innov, *_HOVER_RANGE)
-            var = _clamp((1.0 - gain * jac) * var, 1e-10, 1.0)
+            h += gain * innov
+            h = _H_MIN if h < _H_MIN else (_H_MAX if h > _H_MAX else h)
+            var *= 1.0 - gain * jac
+            var = 1e-10 if var < 1e-10 else (1.0 if var > 1.0 else var)
             self.hover_thrust = h
             residual = accel_up_m_s2 - (g * thrust_up / h - g)
             self.fused += 1
-        elif abs(self._ratio_lpf) > _OFFSET_RATIO:
+        elif self._ratio_lpf > _OFFSET_RATIO or self._ratio_lpf < -_OFFSET_RATIO:
             var = min(var + _BUMP_1_S * p.ht_noise_1_s * p.ht_noise_1_s * dt_s, 1.0)
         self.variance = var
         self.test_ratio = ratio
         a = dt_s / (_LPF_S + dt_s)
         self._residual_lpf += a * (residual - self._residual_lpf)
-        signed = _clamp(ratio if innov >= 0.0 else -ratio, -1.0, 1.0)
+        signed = (ratio if ratio < 1.0 else 1.0) if innov >= 0.0 else (
+            -ratio if ratio < 1.0 else -1.0)
         self._ratio_lpf += a * (signed - self._ratio_lpf)
         a = dt_s / (_NOISE_LEARN_S + dt_s)
         unbiased = residual - self._residual_lpf
         learnt = self.accel_var + a * (unbiased * unbiased + jac * var * jac - self.accel_var)
-        self.accel_var = _clamp(learnt, *_ACC_VAR_RANGE)
+        self.accel_var = (_ACC_VAR_MIN if learnt < _ACC_VAR_MIN else
+                          (_ACC_VAR_MAX if learnt > _ACC_VAR_MAX else learnt))
         return fused
 
 
@@ -346,9 +351,11 @@ class OnlineEstimator:
         self.vehicle = vehicle
         n = len(vehicle.rotors)
         self._n = n
+        self._inv_n = 1.0 / n
         self._tmax = vehicle.max_thrust_per_rotor_n
         self._f = vehicle.thrust_model_factor
         self._tau_s = vehicle.motor_time_constant_s
+        self._lag_gain = (-1.0, 1.0)  # (dt [s], its first-order lag gain)
         self.configured_hover_thrust = vehicle.hover_thrust_n / (n * self._tmax)
         """The configured vehicle's hover thrust ``m g / (N T_max)`` [-]."""
         if params is None:
@@ -380,7 +387,7 @@ class OnlineEstimator:
         """Start again (at arming): hover thrust from ``MOT_THST_HOVER``."""
         self.hover.reset()
         self.rls.reset()
-        self._lagged = [0.0] * self._n
+        self._lagged = 0.0
         self._valid_since_s: float | None = None
         self._air_s = 0.0
         self.hover_valid = False
@@ -456,37 +463,46 @@ class OnlineEstimator:
         if not in_air or accel_frd_m_s2 is None:
             return
         p = self._params
-        excess_z = abs(climb_rate_m_s) - p.vz_thr_m_s
-        excess_xy = speed_xy_m_s - p.vxy_thr_m_s
-        if not (excess_z <= p.vz_thr_m_s and excess_xy <= p.vxy_thr_m_s
-                and _isfinite(roll_rad) and _isfinite(pitch_rad)):
+        vz_thr, vxy_thr = p.vz_thr_m_s, p.vxy_thr_m_s
+        excess_z = (climb_rate_m_s if climb_rate_m_s >= 0.0 else -climb_rate_m_s) - vz_thr
+        excess_xy = speed_xy_m_s - vxy_thr
+        if not (excess_z <= vz_thr and excess_xy <= vxy_thr and _isfinite(roll_rad)
+                and _isfinite(pitch_rad)):
             return  # beyond twice a threshold, or NaN (a NaN fails every comparison)
-        excess = max(excess_z, excess_xy, 0.0)
+        scale = 1.0 + (excess_z if excess_z > excess_xy else excess_xy)
+        if scale < 1.0:
+            scale = 1.0
         fx, fy, fz = accel_frd_m_s2
         cr, sr = math.cos(roll_rad), math.sin(roll_rad)
         cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
         tilt = cr * cp
-        accel_up = -(-sp * fx + sr * cp * fy + tilt * fz) - self.hover.g
-        scale = 1.0 + excess
-        self.hover.update(accel_up, phi / self._n * tilt, dt_s, scale * scale)
+        hover = self.hover
+        accel_up = -(-sp * fx + sr * cp * fy + tilt * fz) - hover.g
+        hover.update(accel_up, phi * self._inv_n * tilt, dt_s, scale * scale)
         self.rls.update(-fz, phi, dt_s)
         self.learning = True
         self._judge_validity(dt_s)
 
     def _lag(self, commands, dt_s: float) -> float:
-        """Advance the motor-lag model of the commands; the sum of relative thrusts."""
-        a = 1.0 if self._tau_s <= 0.0 else dt_s / (self._tau_s + dt_s)
-        if not (_isfinite(a) and 0.0 < a <= 1.0):
-            a = 1.0
-        lagged, f = self._lagged, self._f
+        """The sum of the rotors' relative thrusts under the configured thrust curve,
+        through a first-order lag of the motor time constant (the thrust the commands
+        of the last cycles give now)."""
+        cached_dt, a = self._lag_gain
+        if dt_s != cached_dt:
+            a = 1.0 if self._tau_s <= 0.0 else dt_s / (self._tau_s + dt_s)
+            if not (_isfinite(a) and 0.0 < a <= 1.0):
+                a = 1.0
+            self._lag_gain = (dt_s, a)
+        f = self._f
+        lin = 1.0 - f
         total = 0.0
-        for i, c in enumerate(commands):
-            if not _isfinite(c):
-                continue
-            c_lag = lagged[i] + a * (c - lagged[i])
-            lagged[i] = c_lag
-            total += f * c_lag * c_lag + (1.0 - f) * c_lag
-        return total
+        for c in commands:
+            total += (f * c + lin) * c
+        lagged = self._lagged
+        if total == total:  # a NaN command leaves the model as it was
+            lagged += a * (total - lagged)
+            self._lagged = lagged
+        return lagged
 
     def _judge_validity(self, dt_s: float) -> None:
         self._air_s += dt_s

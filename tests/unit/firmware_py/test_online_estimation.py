@@ -271,3 +271,18 @@ def test_named_value_float_sends_the_estimates_in_turn_once_they_exist(fc):
     assert sent[1].value == pytest.approx(fc.online.mass_kg, rel=1e-6)
     assert sent[2].value == pytest.approx(fc.vehicle.max_thrust_per_rotor_n, rel=1e-6)
     assert 2.0 <= DEFAULT_RATES_HZ[msg_id] / 3 <= 5.0  # each name at 2-5 Hz
+
+
+def test_a_stored_hover_thrust_is_what_the_parameter_table_reads_and_saves(fc, tmp_path):
+    table = ParamTable.from_flight_controller(fc)
+    assert table.set("MOT_HOVER_LEARN", 2) == (True, "")
+    table.apply_to(fc)
+    heavy = OnlineEstimator(dataclasses.replace(fc.vehicle, mass_kg=1.1 * fc.vehicle.mass_kg))
+    _cycle(fc.online, command=heavy.hover_command, n=round(8.0 / DT))
+    fc.online.update(False, False, 0.0, 0.0, 0.0, (0.0, 0.0, -G), 0.0, 0.0, (0.0,) * 4, DT)
+    table.refresh(fc)
+    assert table.get("MOT_THST_HOVER") == pytest.approx(0.55, rel=0.01)
+    table.save(tmp_path / "learnt.params")
+    fresh = ParamTable.from_flight_controller(FlightController(_vehicle()))
+    fresh.load(tmp_path / "learnt.params")
+    assert fresh.get("MOT_THST_HOVER") == pytest.approx(0.55, rel=0.01)
