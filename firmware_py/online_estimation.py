@@ -63,6 +63,7 @@ from enum import IntEnum
 from quadbase.units import param as _param
 
 from .config import VehicleConfig
+from .mixer import command_for_relative_thrust
 
 __all__ = [
     "HOVER_THRUST_SAVE_RANGE",
@@ -300,6 +301,11 @@ class ThrustMassRls:
         self._lambda_dt = (-1.0, 1.0)
         self.reset()
 
+    def set_memory(self, memory_s: float) -> None:
+        """A new forgetting time [s], from the next sample on (the estimate is kept)."""
+        self.memory_s = float(memory_s)
+        self._lambda_dt = (-1.0, 1.0)
+
     def reset(self) -> None:
         self.theta = self.theta0
         """The estimate [N/kg]."""
@@ -380,8 +386,7 @@ class OnlineEstimator:
                              f"{type(params).__name__}")
         self._params = params
         self.hover.params = params
-        self.rls.memory_s = params.rls_memory_s
-        self.rls._lambda_dt = (-1.0, 1.0)
+        self.rls.set_memory(params.rls_memory_s)
 
     def reset(self) -> None:
         """Start again (at arming): hover thrust from ``MOT_THST_HOVER``."""
@@ -406,16 +411,15 @@ class OnlineEstimator:
     @property
     def hover_command(self) -> float:
         """The motor command of the hover thrust under the configured thrust curve."""
-        h, f = self.hover.hover_thrust, self._f
-        lin = 1.0 - f
-        return 2.0 * h / (lin + math.sqrt(lin * lin + 4.0 * f * h))
+        return command_for_relative_thrust(self.hover.hover_thrust, self._f)
 
     @property
     def mass_kg(self) -> float:
         """Mass [kg]: estimated (``EST_RLS_HOLD`` 0) or the configured one."""
         if self._params.rls_hold is RlsHold.MASS:
             return self.vehicle.mass_kg
-        return self._tmax / self.rls.theta
+        theta = self.rls.theta
+        return self._tmax / theta if theta > 0.0 else math.nan  # nan: nothing to show
 
     @property
     def max_thrust_per_rotor_n(self) -> float:
