@@ -68,7 +68,7 @@ from .messages import AltitudeEstimate, AttitudeEstimate, GpsSample
 from .mission_store import MissionStore
 from .mixer import NO_SATURATION, Mixer, MixerOutput
 from .nav_modes import NavModes
-from .online_estimation import OnlineEstimationParams, OnlineEstimator
+from .online_estimation import HoverLearn, OnlineEstimationParams, OnlineEstimator
 from .position_estimator import PositionEstimate
 from .sysid import SysIdFlight
 
@@ -82,6 +82,7 @@ _AUTOTUNE = FlightMode.AUTOTUNE
 _STABILIZE, _ALT_HOLD = FlightMode.STABILIZE, FlightMode.ALT_HOLD
 _ARMED, _FLYING = VehicleState.ARMED, VehicleState.FLYING
 _LANDING = VehicleState.LANDING
+_LEARN_OFF = HoverLearn.OFF
 _AUTO, _LOITER, _POSHOLD = FlightMode.AUTO, FlightMode.LOITER, FlightMode.POSHOLD
 _SYSTEMID = FlightMode.SYSTEMID
 _NAV_MODES = frozenset({FlightMode.LOITER, FlightMode.POSHOLD, FlightMode.AUTO,
@@ -662,6 +663,11 @@ class FlightController:
         IMU sample and the last commands; under MPC_USE_HTE the PID altitude loop's
         mass follows the hover thrust (back to the configured one without it)."""
         online = self.online
+        if online.params.hover_learn is _LEARN_OFF and not online.learning:
+            if self.controller.altitude.mass_kg != self.vehicle.mass_kg or (
+                    online.params.use_hover_estimate):
+                self._fly_hover_estimate(online)
+            return
         if att is not None and alt is not None:
             pos = self.estimator.position
             speed_xy = 0.0 if pos is None else math.hypot(pos.vel_north_m_s, pos.vel_east_m_s)
@@ -670,6 +676,11 @@ class FlightController:
                           alt.altitude_m - status.ground_altitude_m, alt.climb_rate_m_s,
                           speed_xy, None if imu is None else imu.accel_frd_m_s2,
                           att.roll_rad, att.pitch_rad, self._last_output.commands, dt)
+        self._fly_hover_estimate(online)
+
+    def _fly_hover_estimate(self, online: OnlineEstimator) -> None:
+        """The PID altitude loop's mass: from the hover thrust under MPC_USE_HTE, else
+        the configured one (changed bumplessly)."""
         vehicle = self.vehicle
         mass = vehicle.mass_kg
         if online.params.use_hover_estimate:

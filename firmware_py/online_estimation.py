@@ -39,7 +39,9 @@ its estimator). Non-finite inputs are ignored. The estimators start at every arm
 the hover thrust from ``MOT_THST_HOVER`` with the 1-sigma ``HTE_HT_ERR_INIT``, the
 ratio from the configured vehicle.
 
-``MOT_HOVER_LEARN`` (ArduCopter's codes): 0 nothing is learnt; 1 both estimators run
+``MOT_HOVER_LEARN`` (ArduCopter's codes; default 0 here, 2 in ArduCopter: the
+estimators cost some microseconds per cycle, and a flight controller that does not ask
+for them runs exactly as before): 0 nothing is learnt; 1 both estimators run
 (telemetry shows them; NAMED_VALUE_FLOAT ``HOVER_THR``, ``MASS_EST``, ``THR_EST``);
 2 as 1, and at disarm a valid hover-thrust estimate is stored as ``MOT_THST_HOVER``
 (clamped to ArduCopter's range [0.125, 0.6875]; a parameter file saved then holds it,
@@ -125,7 +127,7 @@ class OnlineEstimationParams:
     Parameters
     ----------
     hover_learn : HoverLearn
-        ``MOT_HOVER_LEARN``: 0 off, 1 learn, 2 learn and store at disarm.
+        ``MOT_HOVER_LEARN``: 0 off (default), 1 learn, 2 learn and store at disarm.
     hover_thrust_norm : float
         ``MOT_THST_HOVER``: the hover thrust the estimate starts from at arming, as a
         fraction of full thrust, in ArduCopter's range [0.125, 0.6875]. The flight
@@ -149,7 +151,7 @@ class OnlineEstimationParams:
         ``EST_RLS_MEMORY``: forgetting time of the least-squares estimate [s].
     """
 
-    hover_learn: HoverLearn = _param(HoverLearn.LEARN, "-",
+    hover_learn: HoverLearn = _param(HoverLearn.OFF, "-",
                                      "hover thrust learning: 0 off, 1 learn, 2 learn and save")
     hover_thrust_norm: float = _param(0.5, "0..1", "hover thrust (learnt; start of the estimate)",
                                       lo=HOVER_THRUST_SAVE_RANGE[0], hi=HOVER_THRUST_SAVE_RANGE[1])

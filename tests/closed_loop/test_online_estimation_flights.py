@@ -20,7 +20,7 @@ from helpers.hover_truth import (
     true_max_thrust_per_rotor_n,
 )
 
-from firmware_py.online_estimation import RlsHold
+from firmware_py.online_estimation import HoverLearn, RlsHold
 from quadbase.metrics import channel_metrics
 from quadbase.scenario import parse_scenario
 from quadsitl.runner import RunConfig, run_scenario
@@ -72,6 +72,15 @@ class Record:
         return float(a[np.argmax(a[:, 1] > 0.1), 0])
 
 
+def learning(**params):
+    """A ``built`` hook: the flight controller learns (MOT_HOVER_LEARN 1) with
+    ``params`` (fields of OnlineEstimationParams)."""
+    def built(_, fc) -> None:
+        fc.online.params = dataclasses.replace(
+            fc.online.params, **{"hover_learn": HoverLearn.LEARN, **params})
+    return built
+
+
 def _rel(estimate: float, truth: float) -> float:
     return abs(estimate - truth) / truth
 
@@ -84,7 +93,7 @@ CASES = [("report", 1.0), ("report-plus", 1.0), ("quad250", 1.0), ("iris", 1.0),
 def test_the_hover_thrust_and_the_mass_are_learnt_10_s_after_take_off(airframe, mass_scale):
     record = Record()
     run_scenario(TAKEOFF, RunConfig(airframe=airframe, plant_mass_scale=mass_scale),
-                 observe=record)
+                 observe=record, built=learning())
     t = record.takeoff_s() + 10.0
     row = record.at(t)
     h, h_true, c, c_true, m, m_true = row[2:8]
@@ -98,9 +107,8 @@ def test_the_hover_thrust_and_the_mass_are_learnt_10_s_after_take_off(airframe, 
 
 def test_with_the_mass_held_the_thrust_at_full_command_is_learnt():
     record = Record()
-    run_scenario(TAKEOFF, RunConfig(airframe="iris"), observe=record, built=lambda _, fc:
-                 setattr(fc.online, "params", dataclasses.replace(
-                     fc.online.params, rls_hold=RlsHold.MASS)))
+    run_scenario(TAKEOFF, RunConfig(airframe="iris"), observe=record,
+                 built=learning(rls_hold=RlsHold.MASS))
     thrust, thrust_true = record.at(record.takeoff_s() + 10.0)[8:10]
     print(f"iris thrust at full command per rotor {thrust:.3f} N (true {thrust_true:.3f} N "
           "at the battery's voltage)")
@@ -128,7 +136,8 @@ fault = {{ kind = "battery", voltage_drop_v = 1.2 }}
 
 def test_the_hover_thrust_estimate_follows_a_battery_sag():
     record = Record()
-    result = run_scenario(SAG, RunConfig(airframe="report"), observe=record)
+    result = run_scenario(SAG, RunConfig(airframe="report"), observe=record,
+                          built=learning())
     t0 = record.rows[-1][0] - result.sim_time_s  # sensor time of the scenario's t = 0
     before = record.at(t0 + SAG_AT_S - 0.1)
     after = record.at(t0 + SAG_AT_S + 3.0)
@@ -156,10 +165,8 @@ action = "arm"
 
 
 def _step(gains: str, use: bool) -> dict:
-    def built(_, fc):
-        fc.online.params = dataclasses.replace(fc.online.params, use_hover_estimate=use)
     result = run_scenario(STEP, RunConfig(airframe="report", plant_mass_scale=1.4,
-                                          gains=gains), built=built)
+                                          gains=gains), built=learning(use_hover_estimate=use))
     return channel_metrics(result.columns, ["altitude"], "true", 0.02,
                            {"altitude": STEP_AT_S})["altitude"]
 
@@ -180,11 +187,16 @@ def test_the_learnt_hover_thrust_improves_a_heavy_vehicles_altitude_step(gains):
         assert told["steady_state_error"] > 0.03 > 3 * learnt["steady_state_error"]
 
 
-def test_with_the_default_parameters_learning_runs_but_the_loop_flies_as_configured():
+def test_learning_without_mpc_use_hte_changes_nothing_the_vehicle_does():
+    """MOT_HOVER_LEARN 1 (estimates only) flies exactly as the default (learning off)."""
     seen = []
 
     def observe(_, fc, __):
         seen.append((fc.online.learning, fc.controller.altitude.mass_kg))
-    run_scenario(TAKEOFF, RunConfig(airframe="report", plant_mass_scale=1.4),
-                 observe=observe)
+    cfg = RunConfig(airframe="report", plant_mass_scale=1.4)
+    default = run_scenario(TAKEOFF, cfg)
+    learnt = run_scenario(TAKEOFF, cfg, observe=observe, built=learning())
     assert seen[-1][0] and {mass for _, mass in seen} == {0.65}
+    assert default.columns.keys() == learnt.columns.keys()
+    for name, column in default.columns.items():
+        assert np.array_equal(column, learnt.columns[name], equal_nan=True), name

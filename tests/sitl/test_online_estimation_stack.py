@@ -1,9 +1,10 @@
 """The online estimates reach a ground station: NAMED_VALUE_FLOAT over the real stack.
 
 The plant and the flight controller run in real time on free 127.0.0.1 ports (the
-``stack`` fixture of ``conftest.py``); ``quad-gcs`` takes off and records a tlog while
-the vehicle hovers. The flight controller's vehicle is the report preset (0.65 kg,
-3.187 N per rotor at full command, hover thrust 0.5 at full battery).
+``stack`` fixture of ``conftest.py``); ``quad-gcs`` sets MOT_HOVER_LEARN 1, takes off
+and records a tlog while the vehicle hovers. The flight controller's vehicle is the
+report preset (0.65 kg, 3.187 N per rotor at full command, hover thrust 0.5 at full
+battery).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ def _named_values(path) -> dict[str, list[float]]:
 @pytest.mark.slow
 def test_a_ground_station_sees_the_learnt_hover_thrust_and_mass(stack, tmp_path):
     gcs = stack.gcs
+    assert gcs("param", "set", "MOT_HOVER_LEARN", "1").returncode == 0
     gcs.arm_when_ready(READY_S)
     assert gcs("takeoff", "4").returncode == 0
     tlog = tmp_path / "hover.tlog"

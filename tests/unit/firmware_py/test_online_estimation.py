@@ -32,6 +32,12 @@ def _vehicle():
     return vehicle_config_for(PRESETS["report"])
 
 
+def _learning(vehicle, **params):
+    """An estimator that learns (MOT_HOVER_LEARN 1 unless given)."""
+    return OnlineEstimator(vehicle, OnlineEstimationParams(
+        **{"hover_learn": HoverLearn.LEARN, **params}))
+
+
 def _fly_filter(est, h_true, seconds, rng, sigma=0.3, t0=0.0):
     """Synthetic hover: thrust wandering around the true hover thrust, the acceleration
     it gives plus white noise of ``sigma`` [m/s^2]."""
@@ -100,14 +106,14 @@ def _cycle(online, *, flying=True, height=5.0, climb=0.0, speed_xy=0.0, accel=No
 
 
 def test_nothing_is_fused_on_the_ground_or_below_one_metre():
-    online = OnlineEstimator(_vehicle())
+    online = _learning(_vehicle())
     _cycle(online, flying=False, accel=(0.0, 0.0, -12.0), n=500)
     _cycle(online, height=0.5, accel=(0.0, 0.0, -12.0), n=500)
     assert online.hover.fused == 0 and online.rls.time_s == 0.0 and not online.learning
 
 
 def test_nothing_is_fused_beyond_twice_the_vertical_speed_threshold():
-    online = OnlineEstimator(_vehicle())
+    online = _learning(_vehicle())
     vz = 2.0 * online.params.vz_thr_m_s + 0.1
     _cycle(online, climb=vz, accel=(0.0, 0.0, -12.0), n=500)
     _cycle(online, climb=-vz, accel=(0.0, 0.0, -12.0), n=500)
@@ -118,7 +124,7 @@ def test_a_fast_climb_moves_the_estimate_less_than_a_hover():
     """Above HTE_VZ_THR the measurement counts for less (drag biases it)."""
     moved = []
     for climb in (0.0, 3.9):
-        online = OnlineEstimator(_vehicle())
+        online = _learning(_vehicle())
         _cycle(online, flying=False, n=500)  # the motor-lag model settles on the ground
         _cycle(online, climb=climb, accel=(0.0, 0.0, -1.05 * G))
         moved.append(abs(online.hover_thrust - online.params.hover_thrust_norm))
@@ -126,7 +132,7 @@ def test_a_fast_climb_moves_the_estimate_less_than_a_hover():
 
 
 def test_a_nan_accelerometer_sample_or_attitude_is_ignored_in_the_cycle():
-    online = OnlineEstimator(_vehicle())
+    online = _learning(_vehicle())
     _cycle(online, accel=(0.0, 0.0, math.nan), n=10)
     online.update(True, True, 5.0, 0.0, 0.0, (0.0, 0.0, -G), math.nan, 0.0, (0.7,) * 4, DT)
     assert online.hover.fused == 0 and math.isfinite(online.hover_thrust)
@@ -137,7 +143,7 @@ def test_the_estimator_learns_a_heavier_vehicle_in_the_cycle():
     """1.2 times the configured mass hovers at 1.2 times the thrust: the cycle's
     specific force at the configured hover command is then g / 1.2."""
     vehicle = _vehicle()
-    online = OnlineEstimator(vehicle)
+    online = _learning(vehicle)
     h0 = online.configured_hover_thrust
     c = OnlineEstimator(dataclasses.replace(vehicle, mass_kg=1.2 * vehicle.mass_kg)).hover_command
     _cycle(online, command=c, n=round(10.0 / DT))  # hovering at the heavier command
@@ -164,7 +170,7 @@ def test_least_squares_recovers_thrust_over_mass_and_forgets_an_old_one():
 @pytest.mark.parametrize("hold", list(RlsHold))
 def test_the_held_quantity_is_the_configured_one_and_the_other_is_estimated(hold):
     vehicle = _vehicle()
-    online = OnlineEstimator(vehicle, OnlineEstimationParams(rls_hold=hold))
+    online = _learning(vehicle, rls_hold=hold)
     online.rls.theta = 0.8 * vehicle.max_thrust_per_rotor_n / vehicle.mass_kg
     if hold is RlsHold.THRUST:
         assert online.max_thrust_per_rotor_n == vehicle.max_thrust_per_rotor_n
@@ -207,7 +213,7 @@ def fc():
 
 def test_the_parameter_table_has_the_arducopter_and_px4_names(fc):
     table = ParamTable.from_flight_controller(fc)
-    assert table.get("MOT_HOVER_LEARN") == 1 and table.get("MPC_USE_HTE") == 0
+    assert table.get("MOT_HOVER_LEARN") == 0 and table.get("MPC_USE_HTE") == 0
     assert table.get("MOT_THST_HOVER") == pytest.approx(0.5)  # the report's T/W of 2
     assert table.get("HTE_HT_NOISE") == pytest.approx(0.0036)
     assert table.get("HTE_ACC_GATE") == 3.0 and table.get("EST_RLS_HOLD") == 0
@@ -264,6 +270,7 @@ def test_named_value_float_sends_the_estimates_in_turn_once_they_exist(fc):
     msg_id = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
     link = GcsLink(fc, clock=lambda: 0.0)
     assert link.build(msg_id) is None  # nothing learnt yet
+    fc.online.params = dataclasses.replace(fc.online.params, hover_learn=HoverLearn.LEARN)
     _cycle(fc.online, n=10)
     sent = [link.build(msg_id) for _ in range(4)]
     assert [m.name for m in sent] == ["HOVER_THR", "MASS_EST", "THR_EST", "HOVER_THR"]
