@@ -7,8 +7,10 @@ what is missing and how to record a log that has it) a log that
 - drives a different number of motors than the reference vehicle has rotors,
 - has NaN in the fitted columns (time, gyro, accelerometer, motor commands) on more
   than :data:`MAX_NAN_FRACTION` of its rows, or on a run of rows longer than a gap,
-- has gaps while armed: a time step longer than :data:`GAP_PERIODS` median sample
-  periods (it says where, the first few; a gap on the ground, disarmed, is harmless),
+- has gaps in flight: a time step longer than :data:`GAP_PERIODS` median sample
+  periods while airborne (it says where, the first few; a gap on the ground, armed or
+  not, is harmless: the fit takes the airborne flight only, and a ground station's
+  tlog often loses a few packets while it downloads parameters or arms),
 - samples too slowly (below :data:`MIN_SAMPLE_RATE_HZ`),
 - never arms, never leaves the ground, or has no flight of :data:`MIN_FLIGHT_S` at
   least (the longest stretch airborne without a landing: the stretch the fit takes).
@@ -93,8 +95,8 @@ def check_record(record: FlightRecord, reference: Reference) -> CheckedRecord:
             f"{RECORD_HINT}")
     record = _rotor_columns(record, len(reference.vehicle.rotors), notes)
     record = _drop_nan_rows(record, notes)
-    _check_rate_and_gaps(record)
     flying = airborne(record, reference.vehicle.idle_command)
+    _check_rate_and_gaps(record, flying)
     if not flying.any():
         raise IdentificationError(
             f"{src}: the vehicle never leaves the ground in this log (armed, but never "
@@ -176,7 +178,7 @@ def _drop_nan_rows(record: FlightRecord, notes: list[str]) -> FlightRecord:
     return _rows(record, ~bad)
 
 
-def _check_rate_and_gaps(record: FlightRecord) -> None:
+def _check_rate_and_gaps(record: FlightRecord, flying: np.ndarray) -> None:
     src = record.source
     if len(record) < 2:
         raise IdentificationError(f"{src}: fewer than two usable samples; {RECORD_HINT}")
@@ -188,15 +190,15 @@ def _check_rate_and_gaps(record: FlightRecord) -> None:
             "IMU and actuator stream rates (MAVProxy: set streamrate 50)")
     steps = np.diff(record.time_s)
     period_s = float(np.median(steps))
-    armed = record.armed[1:] | record.armed[:-1]
-    gaps = np.flatnonzero((steps > GAP_PERIODS * period_s) & armed)
+    in_flight = flying[1:] | flying[:-1]
+    gaps = np.flatnonzero((steps > GAP_PERIODS * period_s) & in_flight)
     if gaps.size:
         t = record.time_s
         shown = ", ".join(f"{steps[k]:.3g} s after t = {t[k]:.3f} s"
                           for k in gaps[:_WHERE_MAX])
         more = f" and {gaps.size - _WHERE_MAX} more" if gaps.size > _WHERE_MAX else ""
         raise IdentificationError(
-            f"{src}: {gaps.size} gap(s) in the armed flight ({shown}{more}; the sample period is "
+            f"{src}: {gaps.size} gap(s) in the flight ({shown}{more}; the sample period is "
             f"{period_s * 1e3:.3g} ms): the fit differentiates the gyro and needs every "
             "sample; record without dropping rows (a tlog: a link that loses no packets, "
             "or the flight controller's own log, quad-fc --log-csv)")

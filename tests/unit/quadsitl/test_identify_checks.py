@@ -82,6 +82,16 @@ def test_gap_on_the_ground_disarmed_is_harmless(reference):
     assert checked.flight_s == pytest.approx(36.0, abs=0.01)
 
 
+def test_gap_armed_on_the_ground_before_take_off_is_harmless(reference):
+    # a ground station's tlog loses packets while it arms; the fit takes the flight only
+    cols = hover_columns(duration_s=40.0)
+    cols["est_altitude_m"][:1000] = 0.0  # armed on the ground for 4 s
+    keep = np.ones(len(cols["time_s"]), bool)
+    keep[200:400] = False  # 0.8 s missing, armed, before the take-off
+    checked = check_record(_record({k: v[keep] for k, v in cols.items()}), reference)
+    assert checked.flight_s == pytest.approx(36.0, abs=0.01)
+
+
 def test_run_cut_short_is_noted(reference):
     checked = check_record(_record(meta={"complete": False}), reference)
     assert checked.notes == ("the run was cut short (its metrics.json says complete: "
@@ -93,7 +103,7 @@ def test_gap_is_refused_and_located(reference):
     keep = np.ones(len(cols["time_s"]), bool)
     keep[2500:2550] = False  # 0.2 s missing after t = 9.996 s
     text = _refused(_record({k: v[keep] for k, v in cols.items()}), reference)
-    assert "1 gap(s) in the armed flight" in text
+    assert "1 gap(s) in the flight" in text
     assert "0.204 s after t = 9.996 s" in text
     assert "sample period is 4 ms" in text
 

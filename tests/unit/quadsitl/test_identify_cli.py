@@ -250,7 +250,7 @@ def _bad_csv(tmp_path, what: str) -> Path:
 @pytest.mark.parametrize("what, message", [
     ("no actuator data", "no actuator data"),
     ("too short", "only 8.0 s of armed flight"),
-    ("gap", "1 gap(s) in the armed flight (0.404 s after t = 0.396 s"),
+    ("gap", "1 gap(s) in the flight (0.404 s after t = 0.396 s"),
     ("nan rows", "750 of 7500 rows (10.0 %) have NaN"),
     ("rotor count", "the log drives 6 motors, the reference vehicle has 4 rotors"),
     ("never armed", "never armed"),
