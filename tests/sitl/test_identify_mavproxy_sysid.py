@@ -27,6 +27,8 @@ from quadsitl.cli import main
 from simulator.airframe import get_airframe
 
 pytestmark = pytest.mark.slow
+pytest.importorskip("MAVProxy.mavproxy", reason="MAVProxy is not installed (pip install "
+                    "--no-deps 'mavproxy==1.8.*' pyserial defusedxml pynmeagps)")
 
 AIRFRAME = "report"
 MASS_KG = get_airframe(AIRFRAME).mass_kg
@@ -78,8 +80,6 @@ def _identify(tlog: Path, out: Path, scale: list[str]) -> tuple[int, dict[str, f
 
 def test_mavproxy_tlog_of_a_sysid_flight_gives_mass_and_thrust_within_5_percent(
         make_stack, tmp_path):
-    pytest.importorskip("MAVProxy.mavproxy", reason="MAVProxy is not installed (pip install "
-                        "--no-deps 'mavproxy==1.8.*' pyserial defusedxml pynmeagps)")
     stack = make_stack(tlog=tmp_path / "fc.tlog").launch()
     mav_tlog = _fly_sysid(stack, tmp_path)
     assert stack.alive() == {"sim": True, "fc": True}, stack.log_tail()
