@@ -38,7 +38,9 @@ The chirp's instantaneous frequency is ``f0 * (f1 / f0) ** (t / T)`` (equal time
 octave, so the low frequencies that fix the thrust curve and drag get as much of it as
 the high ones that fix the motor lag and inertia); the doublets add the large, slow
 attitude and climb excursions that make horizontal and vertical speed for the drag
-terms.
+terms: each half is held ``SID_T_DBL`` = 1.5 s by default, so that the 8 degree roll
+and pitch doublets build about 2 m/s of air speed each way (a chirp's tilts reverse
+too quickly to), and the collective doublet a climb and a descent.
 
 Pure core: no I/O, no clock; time comes from the samples' ``time_us``.
 """
@@ -120,7 +122,7 @@ class SysIdParams:
         "max": 600.0, "ardupilot": "SID_T_REC"})
     doublet_angle_rad: float = param(0.14, "rad", "angle doublet amplitude (roll and pitch "
                                      "set-points; yaw's for SID_AXIS 3)", lo=0.0, hi=0.6)
-    t_doublet_s: float = param(0.8, "s", "duration of each half of a doublet (and of the "
+    t_doublet_s: float = param(1.5, "s", "duration of each half of a doublet (and of the "
                                "rest after it); 0: no doublets", lo=0.0, hi=5.0)
     max_angle_rad: float = param(0.52, "rad", "abort to ALT_HOLD when roll or pitch "
                                  "exceeds this", lo=0.05, hi=1.2)

@@ -25,7 +25,7 @@ from .prepare import RECORD_HINT, Prepared, prepare
 from .record import FlightRecord, IdentificationError, Reference
 from .validate import validate
 
-__all__ = ["EXCITATION_LIMITS", "build_identification", "geometry_for"]
+__all__ = ["EXCITATION_LIMITS", "SECONDARY", "build_identification", "geometry_for"]
 
 EXCITATION_LIMITS: dict[str, tuple[float, str, str]] = {
     "thrust": (0.01, "the rotor thrust / mass ratio", "climbs and descents"),
@@ -42,6 +42,12 @@ EXCITATION_LIMITS: dict[str, tuple[float, str, str]] = {
 ``f``), what the parameter is and what manoeuvre excites it. Half the issue's accuracy
 floor (mass 2 %, inertia 10 %, motor lag 15 %, drag 20 %), so that a two-sigma error
 stays inside it."""
+SECONDARY = ("drag_x", "drag_y", "drag_z")
+"""The parameters a log may leave unexcited without failing the identification: such
+a one keeps the base airframe's value, with a NaN standard error and a note naming the
+manoeuvre that would excite it (the others, :data:`EXCITATION_LIMITS`' primary ones,
+refuse the fit). The hub force is secondary too: it is kept only where significant
+(:func:`.fit.fit_horizontal`)."""
 _MAX_CONDITION = 1e4
 
 
@@ -96,20 +102,55 @@ def _delta_method(fit: FitResult, geo: Geometry) -> tuple[np.ndarray, np.ndarray
     return value, std
 
 
-def _check_excitation(record: FlightRecord, checks: dict[str, tuple[float, float]]) -> None:
-    """Refuse a fit whose standard errors exceed :data:`EXCITATION_LIMITS`."""
+def _unexcited(key: str, value: float, std: float) -> str | None:
+    """Why ``key``'s estimate is not excited enough (None: it is, or it was not fitted)."""
+    limit = EXCITATION_LIMITS[key][0]
+    rel = std if key == "f" else std / abs(value) if value else math.inf
+    if math.isfinite(value) and (math.isnan(std) or rel <= limit):
+        return None
+    shown = f"{rel:.3g}" if key == "f" else f"{100 * rel:.2g} %"
+    need = f"{limit:.3g}" if key == "f" else f"{100 * limit:.2g} %"
+    spread = (f"its standard error is {shown}" if rel < 10.0
+              else "the log does not determine it at all")
+    return f"{spread}; the fit needs a standard error of at most {need}"
+
+
+def _check_excitation(record: FlightRecord, checks: dict[str, tuple[float, float]]
+                      ) -> list[str]:
+    """Refuse a fit whose primary parameters' standard errors exceed
+    :data:`EXCITATION_LIMITS`; the :data:`SECONDARY` ones that exceed theirs, which
+    the caller replaces by the base airframe's value."""
+    unexcited = []
     for key, (value, std) in checks.items():
-        limit, what, manoeuvre = EXCITATION_LIMITS[key]
-        rel = std if key == "f" else std / abs(value) if value else math.inf
-        if not math.isfinite(value) or not math.isnan(std) and not rel <= limit:
-            shown = f"{rel:.3g}" if key == "f" else f"{100 * rel:.2g} %"
-            need = f"{limit:.3g}" if key == "f" else f"{100 * limit:.2g} %"
-            spread = (f"its standard error is {shown}" if rel < 10.0
-                      else "the log does not determine it at all")
-            raise IdentificationError(
-                f"{record.source}: {what} is not excited by this flight ({spread}; the "
-                f"fit needs a standard error of at most {need}): the log needs "
-                f"{manoeuvre}; {RECORD_HINT}")
+        why = _unexcited(key, value, std)
+        if why is None:
+            continue
+        if key in SECONDARY:
+            unexcited.append(key)
+            continue
+        _, what, manoeuvre = EXCITATION_LIMITS[key]
+        raise IdentificationError(
+            f"{record.source}: {what} is not excited by this flight ({why}): the log "
+            f"needs {manoeuvre}; {RECORD_HINT}")
+    return unexcited
+
+
+def _keep_base_drag(est: dict, unexcited: list[str], checks: dict, base: Airframe
+                    ) -> list[str]:
+    """Replace each unexcited drag by the base airframe's (NaN standard error, the
+    same N s/m at the identified mass); the notes that say so."""
+    drags, notes = list(est["drag_1_s"]), []
+    mass = est["mass_kg"].value
+    for key in unexcited:
+        k = SECONDARY.index(key)
+        value, std = checks[key]
+        _, what, manoeuvre = EXCITATION_LIMITS[key]
+        drags[k] = Estimate(base.drag_linear_n_s_m[k] / mass, math.nan, "1/s")
+        notes.append(f"{what} not identified (not excited: {_unexcited(key, value, std)}): "
+                     f"the base airframe's {base.drag_linear_n_s_m[k]:.4g} N s/m kept; "
+                     f"{manoeuvre} would excite it")
+    est["drag_1_s"] = tuple(drags)
+    return notes
 
 
 def _estimates(prep: Prepared, fit: FitResult, horiz: HorizontalFit | None,
@@ -169,8 +210,7 @@ def build_identification(record: FlightRecord, reference: Reference, base: Airfr
         checks[key] = (e.value, e.std_error)
     for key, e in zip(("drag_x", "drag_y", "drag_z"), est["drag_1_s"]):
         checks[key] = (e.value, e.std_error)
-    _check_excitation(record, checks)
-    notes = []
+    notes = _keep_base_drag(est, _check_excitation(record, checks), checks, base)
     if horiz is None:
         notes.append("no velocity estimate in the log: drag taken from the base airframe")
     if horiz is not None and math.hypot(*horiz.wind_ne_m_s) > 0.5:

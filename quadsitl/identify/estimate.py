@@ -51,10 +51,13 @@ residuals' integrated autocorrelation ``1 + 2 sum_k rho_k`` (filtered, correlate
 residuals hold fewer independent samples than rows), then the delta method for the
 physical values. They cover the sensor noise, not a model that misses physics
 (gusts, aerodynamics the model lacks, a log sampled below the control rate). A fit
-whose parameters the log does not determine (poor excitation: a hover-only log) is
-refused with an
+whose primary parameters (the thrust/mass ratio, THR_MDL_FAC, the inertia, the motor
+lag) the log does not determine (poor excitation: a hover-only log) is refused with an
 :class:`~.record.IdentificationError` naming the parameter (limits:
-:data:`.assemble.EXCITATION_LIMITS`, half the issue's accuracy floors).
+:data:`.assemble.EXCITATION_LIMITS`, half the issue's accuracy floors); a secondary one
+(the drag on an axis, :data:`.assemble.SECONDARY`; the hub force) that it does not
+determine keeps the base airframe's value with a NaN standard error and a note saying
+which manoeuvre would excite it.
 
 IMU biases: the gyro bias is the mean gyro reading of the at-rest part (disarmed, on
 the ground); without one, the mean difference between the gyro and the body rates of

@@ -78,6 +78,10 @@ def _rows(ident: Any, truth: Mapping[str, float]) -> list[dict[str, Any]]:
     return rows
 
 
+def _finite(v: object) -> bool:
+    return isinstance(v, (int, float)) and math.isfinite(v)
+
+
 def _num(v: float | None, spec: str = ".4g") -> str:
     if v is None:
         return "-"
@@ -92,7 +96,11 @@ def _table_lines(rows: Sequence[Mapping[str, Any]], markdown: bool) -> list[str]
                                                              if has_truth else [])
     body = []
     for r in rows:
-        cells = [r["parameter"], _num(r["estimate"]), _num(r["std_error"], ".2g"), r["unit"]]
+        std = r["std_error"]
+        unfitted = isinstance(std, float) and math.isnan(std) and _finite(r["estimate"])
+        # a value kept from the base airframe (the log did not excite it: see the notes)
+        cells = [r["parameter"], _num(r["estimate"]),
+                 "not identified" if unfitted else _num(std, ".2g"), r["unit"]]
         if has_truth:
             cells += [_num(r["truth"]), _num(r["error_pct"], "+.2f")]
         body.append(cells)

@@ -22,12 +22,8 @@ from simulator.airframe import get_airframe, load_airframe
 pytest.importorskip("quadsitl.identify.estimate", reason="the estimator is not in this tree")
 
 DOUBLETS = Path(__file__).parents[1] / "helpers" / "scenarios" / "sysid-doublets.toml"
-SYSID_REFUSED = pytest.mark.xfail(
-    reason="the estimator refuses the shipped sysid flight's drag as unexcited (its "
-           "chirps build little air speed); the estimator's doublet flight passes",
-    strict=False)
-FLIGHTS = ([pytest.param("sysid", marks=SYSID_REFUSED)] if "sysid" in shipped_scenarios()
-           else []) + ([DOUBLETS] if DOUBLETS.is_file() else [])
+FLIGHTS = (["sysid"] if "sysid" in shipped_scenarios() else []) + (
+    [DOUBLETS] if DOUBLETS.is_file() else [])
 if not FLIGHTS:
     pytest.skip("no excitation flight in this tree", allow_module_level=True)
 

@@ -174,7 +174,7 @@ def test_inside_the_band_is_no_violation():
 
 
 def test_the_record_ends_after_sid_t_rec_s_and_says_so():
-    mode = SystemIdMode(SysIdParams(t_rec_s=20.0))
+    mode = SystemIdMode(SysIdParams(t_rec_s=20.0, t_doublet_s=0.8))
     mode.start(0, 5.0, 0.0)
     assert mode.step(19_996_000, 0.0, 0.0, 5.0)
     assert not mode.step(20_000_000, 0.0, 0.0, 5.0)

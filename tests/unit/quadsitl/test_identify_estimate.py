@@ -315,3 +315,23 @@ def test_a_log_sampled_below_the_control_rate_is_fitted_with_its_command_timing(
         assert ident.inertia_kg_m2[k].value == pytest.approx(af.inertia_kg_m2[k][k], rel=0.03)
     assert ident.motor_time_constant_s.value == pytest.approx(af.motor_time_constant_s,
                                                               rel=0.05)
+
+
+def test_an_unexcited_drag_keeps_the_base_value_and_says_which_manoeuvre_excites_it():
+    """A log whose vehicle held its horizontal position (its velocity estimate reads 0
+    north and east): the rigid body is identified, the horizontal drags (secondary
+    parameters) are not, and are the base airframe's."""
+    af = _supplied("report")
+    record = _flight(af, duration_s=30.0, gyro_noise=5e-3, accel_noise=0.03)
+    velocity = record.velocity_ned_m_s.copy()
+    velocity[:, :2] = 0.0
+    record = dataclasses.replace(record, velocity_ned_m_s=velocity)
+    ident = identify(record, _reference(af, mass_kg=af.mass_kg), base_airframe=af)
+    for k in range(3):
+        assert ident.inertia_kg_m2[k].value == pytest.approx(af.inertia_kg_m2[k][k], rel=0.1)
+    for k in (0, 1):
+        assert math.isnan(ident.drag_1_s[k].std_error)
+        assert ident.drag_linear_n_s_m[k] == pytest.approx(af.drag_linear_n_s_m[k])
+    notes = " ".join(ident.notes)
+    assert "forward drag not identified (not excited" in notes and "pitch tilts" in notes
+    assert "sideways drag not identified (not excited" in notes and "roll tilts" in notes
