@@ -12,11 +12,10 @@ noise floor.
 from __future__ import annotations
 
 import dataclasses
-from functools import cache
-from pathlib import Path
 
 import pytest
-from helpers.sysid_flights import record_flight, unseen_airframe, unseen_run_config
+from helpers.sysid_flights import CASES, FLOORS, fly_case, identify_with_thrust, record_flight
+from helpers.sysid_flights import rel_error as _rel
 
 from quadsitl.identify.estimate import identify
 from quadsitl.identify.record import Reference
@@ -24,37 +23,17 @@ from quadsitl.runner import RunConfig, vehicle_config_for
 from simulator.airframe import PRESETS
 from simulator.environment import WindParams
 
-CASES = ["report", "report-plus", "quad250", "iris", "report-unseen"]
-FLOORS = {"mass": 0.02, "thrust": 0.03, "inertia": 0.10, "tau": 0.15, "drag": 0.20}
-
-
-@cache
-def _flown(case: str, folder: str):
-    """(record, true airframe, base airframe) of one excitation flight."""
-    if case.endswith("-unseen"):
-        base = case.removesuffix("-unseen")
-        truth = unseen_airframe(base)
-        cfg = unseen_run_config(Path(folder), truth, told=base)
-        return record_flight(cfg=cfg), truth, PRESETS[base]
-    return record_flight(cfg=RunConfig(airframe=case)), PRESETS[case], PRESETS[case]
-
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory) -> str:
     return str(tmp_path_factory.mktemp("airframes"))
 
 
-def _rel(value: float, truth: float) -> float:
-    return abs(value / truth - 1.0)
-
-
 @pytest.mark.parametrize("case", CASES)
 def test_thrust_reference_gives_mass_inertia_motor_lag_and_drag_within_the_floors(
         case, folder):
-    record, truth, base = _flown(case, folder)
-    t_max = truth.thrust_coeff_n_s2 * truth.rotor_speed_max_rad_s**2
-    ident = identify(record, Reference(vehicle_config_for(base), max_thrust_per_rotor_n=t_max),
-                     base_airframe=base)
+    record, truth, base = fly_case(case, folder)
+    ident = identify_with_thrust(record, truth, base)
     assert _rel(ident.mass_kg.value, truth.mass_kg) <= FLOORS["mass"]
     for k in range(3):
         assert _rel(ident.inertia_kg_m2[k].value, truth.inertia_kg_m2[k][k]) <= FLOORS["inertia"]
@@ -66,7 +45,7 @@ def test_thrust_reference_gives_mass_inertia_motor_lag_and_drag_within_the_floor
 
 @pytest.mark.parametrize("case", CASES)
 def test_mass_reference_gives_thrust_and_torque_coefficients_within_the_floors(case, folder):
-    record, truth, base = _flown(case, folder)
+    record, truth, base = fly_case(case, folder)
     record = dataclasses.replace(record, battery_v=None)
     ident = identify(record, Reference(vehicle_config_for(base), mass_kg=truth.mass_kg),
                      base_airframe=base)

@@ -8,6 +8,7 @@ plant's truth rides along for the tests."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import struct
 from pathlib import Path
@@ -170,3 +171,39 @@ def record_tlog_flight(path: Path, scenario: str | Path = SYSID_DOUBLETS,
         if "recorder" in made:
             made["recorder"].close()
     return path
+
+
+CASES = ("report", "report-plus", "quad250", "iris", "report-unseen")
+"""Every preset and the unseen airframe (the report preset changed, its flight
+controller told the preset's vehicle file): the issue's identification cases."""
+FLOORS = {"mass": 0.02, "thrust": 0.03, "inertia": 0.10, "tau": 0.15, "drag": 0.20,
+          "validation": 1.5}
+"""The issue's accuracy floors (relative) and the validation's RMS over noise floor."""
+
+
+@functools.cache
+def fly_case(case: str, folder: str, scenario: str | Path = SYSID_DOUBLETS
+             ) -> tuple[FlightRecord, Airframe, Airframe]:
+    """(record, true airframe, base airframe) of ``scenario`` flown on one of
+    :data:`CASES` (the unseen airframe's file written to ``folder``)."""
+    if case.endswith("-unseen"):
+        base = case.removesuffix("-unseen")
+        truth = unseen_airframe(base)
+        cfg = unseen_run_config(Path(folder), truth, told=base)
+        return record_flight(scenario, cfg), truth, PRESETS[base]
+    return record_flight(scenario, RunConfig(airframe=case)), PRESETS[case], PRESETS[case]
+
+
+def rel_error(value: float, truth: float) -> float:
+    """``|value / truth - 1|``."""
+    return abs(value / truth - 1.0)
+
+
+def identify_with_thrust(record: FlightRecord, truth: Airframe, base: Airframe):
+    """The identification of ``record`` with the true rotor thrust as the reference."""
+    from quadsitl.identify.estimate import identify
+    from quadsitl.identify.record import Reference
+
+    t_max = truth.thrust_coeff_n_s2 * truth.rotor_speed_max_rad_s**2
+    return identify(record, Reference(vehicle_config_for(base), max_thrust_per_rotor_n=t_max),
+                    base_airframe=base)
