@@ -18,7 +18,7 @@ from quadsitl.autotune import (
 )
 from quadsitl.runner import RunConfig
 from simulator.airframe import get_airframe
-from tests.helpers.airframes import heavy_slow_airframe
+from tests.helpers.airframes import heavy_sized_airframe, heavy_slow_airframe
 
 pytestmark = pytest.mark.slow
 
@@ -47,6 +47,20 @@ def test_the_altitude_settling_target_is_beyond_the_heavy_airframes_thrust(heavy
     assert bound > TARGETS["altitude"].bounds()["settling_time_s"]
     # the same bound on the report airframe is below what its default gains reach
     assert min_settling_time_s(get_airframe("report")) < TARGETS["altitude"].settling_time_s
+
+
+def test_autotune_brings_the_altitude_step_within_the_default_figures_when_thrust_allows(
+        tmp_path):
+    """Mass +40 %, inertia x1.5, 80 ms motors sized for the weight (thrust-to-weight 2):
+    the default gains overshoot the 5 m step beyond 1.2 x 0.9 %; tuned, every altitude
+    figure is within 20 % of the default gains' on report."""
+    airframe = heavy_sized_airframe(tmp_path)
+    assert get_airframe(airframe).thrust_to_weight == pytest.approx(2.0, abs=0.01)
+    result = autotune(airframe, axes=("altitude",), evaluations_per_axis=8)
+    res = result.axes["altitude"]
+    assert not meets(res.before, "altitude"), res.before
+    assert meets(res.after, "altitude"), res.after
+    assert result.band_violations == 0
 
 
 def test_the_search_improves_a_detuned_gain_set():

@@ -41,6 +41,20 @@ drag_linear_n_s_m = [0.25, 0.25, 0.25]
 12.7 N: thrust-to-weight 1.43)."""
 
 
+HEAVY_SIZED_TOML = (HEAVY_SLOW_TOML
+                    .replace('name = "heavy-slow"', 'name = "heavy-sized"')
+                    .replace("rotor_speed_max_rad_s = 319.0", "rotor_speed_max_rad_s = 377.5"))
+"""The heavy, slow airframe with motors sized for its weight: top rotor speed x sqrt(1.4),
+thrust-to-weight 2 again as on ``report`` (the 5 m step's figures are within reach)."""
+
+
+def heavy_sized_airframe(folder) -> str:
+    """:data:`HEAVY_SIZED_TOML` written to ``folder``; its path."""
+    path = folder / "heavy-sized.toml"
+    path.write_text(HEAVY_SIZED_TOML)
+    return str(path)
+
+
 def heavy_slow_airframe(folder) -> str:
     """:data:`HEAVY_SLOW_TOML` written to ``folder``; its path."""
     path = folder / "heavy-slow.toml"
