@@ -22,10 +22,12 @@ bit 3, yaw D, is refused) in ``AUTOTUNE_ROUNDS`` rounds of:
    hold the fitted weight error. The same loop-gain rule serves an axis whose fit
    resolves no lag (yaw, where the rotors' reaction torque acts at once).
 
-A last twitch of each attitude axis with the new gains checks the overshoot: beyond
+A last twitch of each axis with the new gains checks the overshoot: beyond
 ``AUTOTUNE_AGGR`` (a fraction of the step, ArduCopter's aggressiveness) the outer P is
-lowered by 15 % (at most three times). A poor fit (less than half of the rate change
-explained) leaves the gains as they are.
+lowered by 15 % (at most three times). For the collective this is what keeps a larger
+step's overshoot down once the rate loop has its loop gain back (on a vehicle whose
+thrust is sized for its weight; with little thrust margin it slows the climb). A poor
+fit (less than half of the rate change explained) leaves the gains as they are.
 
 Safety band: tilt beyond ``AUTOTUNE_TILT`` or the altitude more than ``AUTOTUNE_HGT``
 from the start aborts: the gains of the start come back and the loop switches to
@@ -288,7 +290,7 @@ class AutotuneCore:
             return self._after_check(hold, probe)
         self._queue.pop(0)
         step = self._fit_and_place(hold, probe)
-        if (axis in self.fits and axis != "altitude"
+        if (axis in self.fits
                 and not any(a == axis for a, _ in self._queue)):
             self._queue.insert(0, (axis, -1))  # the check twitch
         return step

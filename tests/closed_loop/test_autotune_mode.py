@@ -20,7 +20,11 @@ from quadsitl.autotune import (
     step_figures,
 )
 from quadsitl.runner import RunConfig, run_scenario
-from tests.helpers.airframes import AUTOTUNE_SCENARIO_TOML, heavy_slow_airframe
+from tests.helpers.airframes import (
+    AUTOTUNE_SCENARIO_TOML,
+    heavy_sized_airframe,
+    heavy_slow_airframe,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -54,6 +58,21 @@ def test_the_autotune_mode_retunes_in_its_band_and_meets_the_figures(tmp_path, h
         figures = step_figures(tuned, axis)
         assert meets(figures, axis), (axis, figures)
         assert score(figures, TARGETS[axis]) < score(step_figures(cfg, axis), TARGETS[axis])
+
+
+def test_autotune_in_flight_meets_every_figure_when_the_thrust_allows(tmp_path):
+    """Mass +40 %, inertia x1.5, 80 ms motors sized for the weight (thrust-to-weight 2):
+    after the mode, the 5 m step and the three attitude steps are within 20 % of the
+    default gains' figures on report; the default gains miss the altitude overshoot."""
+    cfg = RunConfig(airframe=heavy_sized_airframe(tmp_path))
+    result, fc = _fly_autotune(tmp_path, cfg)
+    assert fc.autotune.core.done and fc.commander.mode is FlightMode.AUTOTUNE
+    assert np.max(np.abs(result.columns["true_altitude_m"] - 5.0)) < fc.autotune.params.height_m
+    assert not meets(step_figures(cfg, "altitude"), "altitude")
+    tuned = replace(cfg, params=tuple(gain_values(fc.controller.gains)))
+    for axis in ("roll", "pitch", "yaw", "altitude"):
+        figures = step_figures(tuned, axis)
+        assert meets(figures, axis), (axis, figures)
 
 
 def test_leaving_the_band_aborts_to_alt_hold_with_the_gains_restored(tmp_path, heavy):
