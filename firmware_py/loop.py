@@ -667,8 +667,10 @@ class FlightController:
         mass follows the hover thrust (back to the configured one without it)."""
         online = self.online
         if online.params.hover_learn is _LEARN_OFF and not online.learning:
-            if self.controller.altitude.mass_kg != self.vehicle.mass_kg or (
-                    online.params.use_hover_estimate):
+            pid = self.controller
+            if isinstance(pid, Controller) and (
+                    pid.altitude.mass_kg != self.vehicle.mass_kg
+                    or online.params.use_hover_estimate):
                 self._fly_hover_estimate(online)
             return
         if att is not None and alt is not None:
@@ -683,7 +685,10 @@ class FlightController:
 
     def _fly_hover_estimate(self, online: OnlineEstimator) -> None:
         """The PID altitude loop's mass: from the hover thrust under MPC_USE_HTE, else
-        the configured one (changed bumplessly)."""
+        the configured one (changed bumplessly). Nothing while another object stands in
+        for the PID controller (a study's or a test's law in ``controller``)."""
+        if not isinstance(self.controller, Controller):
+            return
         vehicle = self.vehicle
         mass = vehicle.mass_kg
         if online.params.use_hover_estimate:

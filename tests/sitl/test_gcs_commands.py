@@ -110,7 +110,7 @@ def test_arming_in_stabilize_without_rc_is_denied_with_the_reason(stack):
 def test_unknown_mode_name_is_a_usage_error_listing_the_modes(stack, name):
     _one_line_error(stack.gcs("mode", name), EXIT_USAGE, f"unknown mode '{name}' (this "
                     "vehicle flies: STABILIZE, ALT_HOLD, GUIDED, LAND, AUTO, LOITER, RTL, POSHOLD, "
-                    "SYSTEMID)")
+                    "AUTOTUNE, SYSTEMID)")
 
 
 def test_mode_the_vehicle_lacks_is_unsupported(stack):

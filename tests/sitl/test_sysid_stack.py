@@ -3,7 +3,8 @@
 in the air (the heartbeat says SYSTEMID), and returns to ALT_HOLD with a status text.
 
 One real-time stack for the module (``module_stack`` of ``conftest.py``); the record is
-shortened to 16 s (``SID_T_REC_S``) so that the test takes its wall time only once.
+shortened to 24 s (``SID_T_REC_S``, with ``SID_T_DBL`` 0.8 s) so that the test takes its
+wall time only once.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ def test_systemid_is_refused_on_the_ground(stack):
 
 def test_systemid_from_the_gcs_records_and_returns_to_alt_hold(stack, tmp_path):
     tlog = tmp_path / "sysid.tlog"
-    stack.gcs.ok("param", "set", "SID_T_REC_S", "16")
+    stack.gcs.ok("param", "set", "SID_T_DBL", "0.8")  # shorter doublets for a short record
+    stack.gcs.ok("param", "set", "SID_T_REC_S", "24")
     assert "Armed" in stack.gcs.arm_when_ready(READY_S, refusals=(
         "estimator not converged", "no sensor data"))
     stack.gcs.ok("takeoff", "6")
@@ -48,7 +50,7 @@ def test_systemid_from_the_gcs_records_and_returns_to_alt_hold(stack, tmp_path):
     assert 25 in modes  # the heartbeat said SYSTEMID during the record
     # (its start text may come between the two commands' recordings; the end's comes
     # with the mode change that ends the wait, in the same cycle)
-    assert "SYSTEMID done (16 s recorded), ALT_HOLD" in texts
+    assert "SYSTEMID done (24 s recorded), ALT_HOLD" in texts
     status = stack.gcs.ok("status").splitlines()
     assert abs(float(status[1].split()[1]) - 6.0) < 1.0  # held its altitude band
     stack.gcs.ok("land")
