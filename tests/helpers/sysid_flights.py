@@ -185,7 +185,14 @@ FLOORS = {"mass": 0.02, "thrust": 0.03, "inertia": 0.10, "tau": 0.15, "drag": 0.
 def fly_case(case: str, folder: str, scenario: str | Path = SYSID_DOUBLETS
              ) -> tuple[FlightRecord, Airframe, Airframe]:
     """(record, true airframe, base airframe) of ``scenario`` flown on one of
-    :data:`CASES` (the unseen airframe's file written to ``folder``)."""
+    :data:`CASES` (the unseen airframe's file written to ``folder``). A flight is flown
+    once per test process (the runs are deterministic; the tests derive from the record
+    with ``dataclasses.replace`` and never change it)."""
+    return _fly_case(case, folder, str(scenario))
+
+
+@functools.cache
+def _fly_case(case: str, folder: str, scenario: str) -> tuple[FlightRecord, Airframe, Airframe]:
     if case.endswith("-unseen"):
         base = case.removesuffix("-unseen")
         truth = unseen_airframe(base)
