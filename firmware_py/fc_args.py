@@ -12,9 +12,9 @@ from pathlib import Path
 
 from firmware_py.laws import LAW_NAMES
 from quadbase.geo import PX4_HOME_DECLINATION_DEG
+from quadbase.instances import InstanceParser, add_instance, instance_ports
 from quadbase.parent_watch import add_parent_pid, add_ready_fd
 from quadbase.process_args import (
-    OneLineErrorParser,
     add_airframe,
     add_busy_poll,
     add_home,
@@ -35,19 +35,32 @@ def build_parser() -> argparse.ArgumentParser:
     from firmware_py.scenario_driver import ProcedureParams
 
     procedure = ProcedureParams()
-    p = OneLineErrorParser(prog="quad-fc", description=DESCRIPTION)
-    p.add_argument("--sim", type=host_port, default=("127.0.0.1", 4560),
-                   help="simulator HOST:PORT (default 127.0.0.1:4560)")
+    p = InstanceParser(prog="quad-fc", description=DESCRIPTION)
+    add_instance(p, "vehicle instance I of several on one machine (PX4's multi-instance "
+                    "SITL): system id I + 1, simulator on 4560 + I, sockets 18570 + I and "
+                    "14580 + I, API telemetry to 14540 + I, GCS telemetry to 14550 for "
+                    "all; an option given explicitly wins (default 0)")
+
+    def loopback(port_of):
+        return lambda i: ("127.0.0.1", port_of(instance_ports(i)))
+
+    p.add_per_instance("--sim", type=host_port, per_instance=loopback(lambda q: q.sim_port),
+                       help="simulator HOST:PORT (default 127.0.0.1:4560 + instance)")
     p.add_argument("--hil-bind", type=host_port, default=("127.0.0.1", 0),
                    help="local HOST:PORT of the HIL socket (default 127.0.0.1, any port)")
-    p.add_argument("--gcs-bind", type=host_port, default=("127.0.0.1", 18570),
-                   help="local HOST:PORT of the ground-station link (default :18570)")
+    p.add_per_instance("--gcs-bind", type=host_port,
+                       per_instance=loopback(lambda q: q.gcs_bind_port),
+                       help="local HOST:PORT of the ground-station link (default "
+                            ":18570 + instance)")
     p.add_argument("--gcs", type=host_port, default=("127.0.0.1", 14550),
-                   help="where telemetry goes first (QGroundControl/MAVProxy, default :14550)")
-    p.add_argument("--api-bind", type=host_port, default=("127.0.0.1", 14580),
-                   help="local HOST:PORT of the API link (default :14580)")
-    p.add_argument("--api", type=host_port, default=("127.0.0.1", 14540),
-                   help="where API telemetry goes first (MAVSDK, default :14540)")
+                   help="where telemetry goes first (QGroundControl/MAVProxy, default "
+                        ":14550, for every instance)")
+    p.add_per_instance("--api-bind", type=host_port,
+                       per_instance=loopback(lambda q: q.api_bind_port),
+                       help="local HOST:PORT of the API link (default :14580 + instance)")
+    p.add_per_instance("--api", type=host_port, per_instance=loopback(lambda q: q.api_port),
+                       help="where API telemetry goes first (MAVSDK, default :14540 + "
+                            "instance)")
     p.add_argument("--no-api", action="store_true", help="no second (MAVSDK) link")
     add_airframe(p, "vehicle preset the controller is configured for (its own vehicle file "
                     "in firmware_py/vehicles: report, report-plus, quad250, iris)")
@@ -56,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", choices=["default", "report"], default="default")
     p.add_argument("--controller", choices=sorted(LAW_NAMES, key=LAW_NAMES.__getitem__),
                    default="pid", help="control law that flies (CTRL_LAW; pid uses --gains)")
-    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (1-255)")
+    p.add_per_instance("--sysid", type=int, per_instance=lambda i: instance_ports(i).sysid,
+                       help="MAVLink system id (1-255; default instance + 1)")
     p.add_argument("--autopilot", choices=["ardupilot", "px4", "generic"], default="ardupilot",
                    help="personality on the ground-station links: HEARTBEAT autopilot type, "
                         "mode numbers, parameter encoding, mission item 0 (ardupilot: "

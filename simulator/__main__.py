@@ -28,9 +28,9 @@ TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from quadbase.instances import InstanceParser, add_instance, instance_ports
     from quadbase.parent_watch import add_parent_pid, add_ready_fd
     from quadbase.process_args import (
-        OneLineErrorParser,
         add_airframe,
         add_busy_poll,
         add_home,
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .cli_args import drop_rate, fault_spec
 
-    p = OneLineErrorParser(
+    p = InstanceParser(
         prog=PROG, description="Quadrotor plant process: serves HIL_SENSOR/HIL_GPS to a "
         "flight controller and flies its HIL_ACTUATOR_CONTROLS (PX4 simulator conventions, "
         "MAVLink 2 over UDP).")
@@ -57,8 +57,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="HIL_GPS rate [Hz] (default 10)")
     p.add_argument("--physics-rate", type=positive, default=250.0, metavar="HZ",
                    help="physics rate [Hz], a whole multiple of --rate (default 250)")
-    p.add_argument("--seed", type=seed, default=1, help="sensor-noise and turbulence seed "
-                   "(default 1)")
+    add_instance(p, "vehicle instance I of several on one machine (PX4's multi-instance "
+                    "SITL): UDP port 4560 + I and seed 1 + I unless --port / --seed say "
+                    "otherwise (default 0)")
+    p.add_per_instance("--seed", type=seed, per_instance=lambda i: instance_ports(i).seed,
+                       help="sensor-noise and turbulence seed (default 1 + instance)")
     p.add_argument("--noise-free", action="store_true", help="ideal sensors (no noise, no bias)")
     p.add_argument("--wind", type=triple, default=None, metavar="N,E,D",
                    help="mean wind NED [m/s] (where the air goes)")
@@ -76,7 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bind", default="127.0.0.1", metavar="HOST",
                    help="address to bind (default 127.0.0.1, loopback only; 0.0.0.0 makes "
                         "the plant reachable from the network)")
-    p.add_argument("--port", type=port, default=4560, help="UDP port (default 4560)")
+    p.add_per_instance("--port", type=port, per_instance=lambda i: instance_ports(i).sim_port,
+                       help="UDP port (default 4560 + instance)")
     p.add_argument("--realtime", action="store_true",
                    help="pace with the wall clock instead of lockstep")
     p.add_argument("--follow-any-fc", action="store_true",
