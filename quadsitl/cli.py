@@ -263,7 +263,10 @@ def _cmd_up(args: argparse.Namespace) -> int:
 
     from .stack import Stack
 
+    from .fleet_command import fleet_plan, serve_fleet
+
     cfg = up_config(args)
+    fleet = fleet_plan(args, cfg)  # None: one vehicle, as up has always run it
     try:  # the FC reads the same sources (it inherits the environment)
         signing = load_key(cfg.signing_key_file, os.environ)
     except SigningKeyError as exc:
@@ -273,6 +276,8 @@ def _cmd_up(args: argparse.Namespace) -> int:
     previous = {s: signal.signal(s, lambda signum, frame: stopping.append(signum))
                 for s in (signal.SIGINT, signal.SIGTERM)}
     try:
+        if fleet is not None:
+            return serve_fleet(fleet, args.lockstep, signing, stopping)
         return _serve_stack(Stack(cfg), args.lockstep, signing, stopping)
     finally:
         for s, handler in previous.items():
@@ -406,7 +411,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the vehicle's true inertia over the airframe's (default 1)")
     tune.add_argument("--seed", type=seed, default=1, help="sensor-noise seed")
     tune.set_defaults(func=_cmd_autotune)
-    up = sub.add_parser("up", help="start the plant and flight-controller processes")
+    up = sub.add_parser("up", help="start the plant and flight-controller processes (of N "
+                        "vehicles with --vehicles N)")
     up.add_argument("--airframe", default="report", help="preset name or TOML file")
     up.add_argument("--gains", choices=["report", "default"], default="default")
     _add_controller(up)
@@ -443,6 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--unsigned-peers", choices=["read-only", "none"], default="read-only",
                     help="with signing on, what unsigned peers get (default read-only: "
                          "telemetry, parameter and mission reads)")
+    from .fleet_command import add_fleet_options
+
+    add_fleet_options(up)
     up.set_defaults(func=_cmd_up)
     from .identify.command import add_parser as add_identify
 

@@ -72,6 +72,7 @@ class StackConfig:
     start_timeout_s: float = 30.0  # [s, wall] for each child to say "ready" (imports, binds)
     gps_realistic: bool = False  # the plant's --gps-realistic (a wandering GPS)
     aerodynamics: bool = False  # the plant's --aero (hub forces, flapping, translational lift)
+    home: tuple[float, float, float] | None = None  # the plant's --home (lat, lon [deg], alt [m])
 
 
 NAMES = {"sim": "plant", "fc": "flight controller"}
@@ -151,6 +152,8 @@ class Stack:
             sim.append("--gps-realistic")
         if c.aerodynamics:
             sim.append("--aero")
+        if c.home is not None:
+            sim += ["--home", ",".join(repr(float(v)) for v in c.home)]
         fc = [sys.executable, "-m", "firmware_py", "--sim", f"{c.bind_host}:{c.sim_port}",
               *self._fc_vehicle_args(), "--gains", c.gains, "--controller", c.controller,
               "--sysid", str(c.sysid),
