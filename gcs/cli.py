@@ -1,9 +1,10 @@
 """``quad-gcs`` / ``python -m gcs``: the ground station's command line (shell).
 
 Common options (before the subcommand): ``--url`` (pymavlink connection string, default
-``udpin:127.0.0.1:14550``), ``--sysid``/``--compid`` (this GCS, 255/190), ``--target``
-(the vehicle's sysid; default: the first heard), ``--timeout`` (seconds to wait for the
-vehicle's heartbeat, 10), ``--tlog FILE`` (append the session's messages).
+``udpin:127.0.0.1:14550``), ``--sysid`` (the vehicle's system id, as ``quad-fc --sysid``;
+default: the first heard; ``--target`` is the same option), ``--source-system`` /
+``--compid`` (this GCS, 255/190), ``--timeout`` (seconds to wait for the vehicle's
+heartbeat, 10), ``--tlog FILE`` (append the session's messages).
 
 Subcommands: ``status``, ``watch``, ``arm``, ``disarm``, ``takeoff``, ``land``, ``mode``,
 ``wait``, ``param list|get|set|save|load``, ``failure``, ``gust``; ``stick``, ``fly``,
@@ -111,13 +112,15 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help="pymavlink connection string: udpin:HOST:PORT (listen), "
                         "udpout:HOST:PORT (talk first), tcp:HOST:PORT, or a serial device "
                         "(default %(default)s, where the SITL stack sends telemetry)")
-    p.add_argument("--sysid", type=_mav_id, default=255, metavar="ID",
+    p.add_argument("--sysid", "--target", dest="sysid", type=_mav_id, default=None,
+                   metavar="K",
+                   help="talk to vehicle K (its system id: instance + 1 of quadsitl up "
+                        "--vehicles) and to no other; default: the first autopilot heard "
+                        "(a note on stderr names it when another vehicle was heard too)")
+    p.add_argument("--source-system", type=_mav_id, default=255, metavar="ID",
                    help="this ground station's MAVLink system id, 1..255 (default %(default)s)")
     p.add_argument("--compid", type=_mav_id, default=190, metavar="ID",
                    help="this ground station's component id, 1..255 (default %(default)s)")
-    p.add_argument("--target", type=_mav_id, default=None, metavar="ID",
-                   help="the vehicle's system id (default: the first autopilot heard; a "
-                        "note on stderr names it when another vehicle was heard too)")
     p.add_argument("--timeout", type=positive_number, default=10.0, metavar="S",
                    help="seconds to wait for the vehicle's heartbeat (default %(default)g)")
     p.add_argument("--tlog", default=None, metavar="FILE",
@@ -154,6 +157,10 @@ def _add_state_commands(sub: Any, r: Any) -> None:
                 "position, battery, GPS, motors and its last messages.")
     p.add_argument("--wait", type=positive_number, default=1.5, metavar="S",
                    help="seconds of telemetry to gather first (default %(default)g)")
+    p.add_argument("--all", action="store_true",
+                   help="one line for every vehicle heard within --wait (system id, "
+                        "autopilot, mode, armed, battery, position, altitude, GPS), "
+                        "as with quadsitl up --vehicles N")
     p.set_defaults(func=r.status)
 
     p = _parser(sub, "watch", "live state, refreshing (Ctrl-C stops)",

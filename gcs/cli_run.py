@@ -22,7 +22,7 @@ from .commands import (
     parse_param_file,
     parse_param_value,
 )
-from .display import CSV_COLUMNS, csv_row, status_lines
+from .display import CSV_COLUMNS, csv_row, fleet_line, status_lines
 from .exits import EXIT_FAILED, EXIT_USAGE, CliError, TerminatedError
 from .failures import (
     FaultCommand,
@@ -33,12 +33,13 @@ from .failures import (
     gust_from_ned,
     simulator_result,
 )
-from .link import VehicleLink, open_link
+from .link import VehicleLink, is_vehicle_heartbeat, mode_table_for, open_link
 from .link_commands import REASON_WAIT_S
+from .state import TelemetryState
 
 __all__ = ["arm", "disarm", "failure", "gust", "inject_failure", "land", "mode", "param_get",
            "param_list", "param_load", "param_save", "param_set", "send_fault_command",
-           "status", "takeoff", "wait", "watch"]
+           "status", "status_all", "takeoff", "wait", "watch"]
 
 FAILURE_RESULT_WAIT_S = 2.0
 """After a failure injection acked ACCEPTED at once (no IN_PROGRESS first), how long to
@@ -61,11 +62,45 @@ def _gather(link: VehicleLink, seconds: float) -> None:
 
 # ------------------------------------------------------------------ telemetry
 def status(args: argparse.Namespace) -> int:
-    """Print one snapshot after ``args.wait`` seconds of telemetry."""
+    """Print one snapshot after ``args.wait`` seconds of telemetry (``args.all``: one
+    line per vehicle heard, `status_all`)."""
+    if getattr(args, "all", False):
+        return status_all(args)
     with open_link(args) as link:
         _gather(link, args.wait)
         print("\n".join(status_lines(link.state, time.monotonic(), system=link.target_system)))
     return 0
+
+
+def status_all(args: argparse.Namespace) -> int:
+    """One line per vehicle heard (`gcs.display.fleet_line`), in system-id order: the
+    link waits for a first vehicle (``--timeout``; ``--sysid`` names the one to wait
+    for), then gathers everyone's telemetry for ``args.wait`` seconds."""
+    states: dict[int, TelemetryState] = {}
+    with open_link(args) as link:
+        link.on_close_note = None  # every vehicle is listed: nothing to point out
+        states[link.target_system] = link.state
+        end = time.monotonic() + args.wait
+        while (left := end - time.monotonic()) > 0:
+            for msg in link.poll(min(0.1, left)):
+                _note_vehicle(states, msg, time.monotonic())
+        now = time.monotonic()
+        states[link.target_system] = link.state
+    for system in sorted(states):
+        print(fleet_line(system, states[system], now))
+    return 0
+
+
+def _note_vehicle(states: dict[int, TelemetryState], msg, now_s: float) -> None:
+    """``msg`` into the state of its vehicle: a new one from its autopilot's heartbeat,
+    then whatever its autopilot component sends."""
+    system = msg.get_srcSystem()
+    if system not in states:
+        if not is_vehicle_heartbeat(msg):
+            return
+        states[system] = TelemetryState().with_modes(mode_table_for(msg))
+    if msg.get_srcComponent() == 1:
+        states[system] = states[system].updated(msg.get_type(), msg, now_s)
 
 
 def watch(args: argparse.Namespace) -> int:

@@ -12,7 +12,7 @@ from typing import Any
 
 from .state import TelemetryState
 
-__all__ = ["CSV_COLUMNS", "csv_row", "status_lines"]
+__all__ = ["CSV_COLUMNS", "csv_row", "fleet_line", "status_lines"]
 
 CSV_COLUMNS = (
     "time_s", "heartbeat_age_s", "mode", "armed", "landed_state", "altitude_m", "climb_m_s",
@@ -82,6 +82,37 @@ def status_lines(state: TelemetryState, now_s: float, *, system: int | None = No
     lines.append("messages:" + ("" if shown else " -"))
     lines += [f"  [{t.severity_name}] {t.text}" for t in shown]
     return lines
+
+
+_AUTOPILOT_NAMES = {0: "generic", 3: "ArduPilot", 12: "PX4"}
+"""MAV_AUTOPILOT values (common.xml) by the short name ``status --all`` shows."""
+
+
+def fleet_line(system: int, state: TelemetryState, now_s: float) -> str:
+    """One vehicle of ``status --all`` in one line: system id, autopilot, mode, armed,
+    battery, latitude/longitude, altitude above home, GPS fix and heartbeat age.
+
+    Parameters
+    ----------
+    system : int
+        The vehicle's system id.
+    state : TelemetryState
+        What was heard from it.
+    now_s : float
+        Current time, for the heartbeat age [s].
+    """
+    s = state
+    autopilot = ("-" if s.autopilot is None
+                 else _AUTOPILOT_NAMES.get(s.autopilot, f"autopilot {s.autopilot}"))
+    armed = {True: "ARMED", False: "disarmed", None: "-"}[s.armed]
+    fix = "-" if s.gps_fix_type is None else _FIX_NAMES.get(s.gps_fix_type, str(s.gps_fix_type))
+    return (f"vehicle {system:3d}  {autopilot:<9}  {s.mode_text or '-':<10}  {armed:<8}  "
+            f"battery {_num(s.battery_voltage_v, '.2f', ' V')} "
+            f"{_num(s.battery_remaining_pct, '.0f', ' %')}  "
+            f"lat {_num(s.lat_deg, '.7f')} lon {_num(s.lon_deg, '.7f')}  "
+            f"alt {_num(s.altitude_m, '.2f', ' m')}  GPS {fix} "
+            f"({_num(s.gps_satellites, 'd')} sats)  "
+            f"heartbeat {_num(s.heartbeat_age_s(now_s), '.1f', ' s')} ago")
 
 
 def _mission_line(s: TelemetryState) -> str:

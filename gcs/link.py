@@ -32,7 +32,10 @@ MAV_TYPE_GCS and with an autopilot (not MAV_AUTOPILOT_INVALID), the first one he
 the one of system ``target``. Heartbeats of other ground stations and of other
 components (a camera, a gimbal, a companion computer) are never taken for the vehicle.
 Other vehicles heard later are listed in :attr:`VehicleLink.other_vehicles`. Without a
-vehicle in time :class:`LinkError` is raised with a one-line message.
+vehicle in time :class:`LinkError` is raised with a one-line message. On a listening UDP
+link that several vehicles send to (``quadsitl up --vehicles N``), everything is sent
+to the address the chosen vehicle's messages come from, and to no other
+(:class:`gcs.link_routing.SystemRouter`).
 
 With ``signing_key`` (32 bytes, `quadbase.signing`) every message sent is signed
 (MAVLink 2 signing: link id 0, time stamps from the clock, raised to the newest signed
@@ -73,12 +76,13 @@ from .exits import DEFAULT_URL  # noqa: E402
 from .link_commands import CommandError, LinkCommandsMixin, PendingCommand  # noqa: E402
 from .link_mission import GotoMixin, MissionError, MissionMixin  # noqa: E402
 from .link_params import ParamError, ParamsMixin, ParamValue  # noqa: E402
+from .link_routing import SystemRouter  # noqa: E402
 from .state import TelemetryState  # noqa: E402
 
 __all__ = ["DEFAULT_URL", "CommandError", "LinkError", "MissionError", "NoHeartbeatError",
            "ParamError",
            "ParamValue", "PendingCommand", "VehicleLink", "describe_heartbeat",
-           "is_vehicle_heartbeat", "open_link"]
+           "is_vehicle_heartbeat", "mode_table_for", "open_link"]
 
 M = mavutil.mavlink
 HEARTBEAT_PERIOD_S = 1.0
@@ -119,7 +123,7 @@ def describe_heartbeat(msg: Any) -> str:
             f"{_enum_name('MAV_AUTOPILOT', msg.autopilot, 'MAV_AUTOPILOT_')})")
 
 
-def _mode_table(msg: Any) -> ModeTable:
+def mode_table_for(msg: Any) -> ModeTable:
     """Mode names for a heartbeat: PX4's for any vehicle whose autopilot says PX4 (as
     pymavlink decides), else ArduCopter's (ours) for copters, pymavlink's else."""
     if msg.autopilot == M.MAV_AUTOPILOT_PX4:
@@ -160,6 +164,7 @@ class VehicleLink(LinkCommandsMixin, ParamsMixin, MissionMixin, GotoMixin):
         self._in_flight: list[PendingCommand] = []
         self._tlog = tlog
         self._next_heartbeat = 0.0
+        self._router = SystemRouter(conn, lambda: self.target_system)
         conn.mav.set_send_callback(self._on_send)
 
     # ------------------------------------------------------------------ connection
@@ -244,7 +249,7 @@ class VehicleLink(LinkCommandsMixin, ParamsMixin, MissionMixin, GotoMixin):
                 self.target_component = msg.get_srcComponent()
                 self.bytewise_params = msg.autopilot != M.MAV_AUTOPILOT_ARDUPILOTMEGA
                 self.description = describe_heartbeat(msg)
-                self.state = self.state.with_modes(_mode_table(msg))
+                self.state = self.state.with_modes(mode_table_for(msg))
                 self._update(msg)
                 return
             if is_vehicle_heartbeat(msg):  # another vehicle than the one asked for
@@ -257,7 +262,7 @@ class VehicleLink(LinkCommandsMixin, ParamsMixin, MissionMixin, GotoMixin):
         if note is not None and self.other_vehicles:
             others = ", ".join(str(n) for n in sorted(self.other_vehicles))
             note(f"talked to {self.description}, the first heard; also heard vehicle "
-                 f"{others} (--target selects)")
+                 f"{others} (--sysid selects)")
         if self._tlog is not None:
             self._tlog.close()
             self._tlog = None
@@ -289,6 +294,7 @@ class VehicleLink(LinkCommandsMixin, ParamsMixin, MissionMixin, GotoMixin):
             msg = self.conn.recv_match(blocking=False)
         if msg is None or msg.get_type() == "BAD_DATA":
             return None
+        self._router.heard(msg)
         self._log(msg.get_msgbuf())
         return msg
 
@@ -343,7 +349,8 @@ class VehicleLink(LinkCommandsMixin, ParamsMixin, MissionMixin, GotoMixin):
 
 def open_link(args: Any, *, tlog_path: str | Path | None = None) -> VehicleLink:
     """:meth:`VehicleLink.connect` with the CLI's common options (``args.url``,
-    ``args.sysid``, ``args.compid``, ``args.target``, ``args.timeout``, ``args.tlog``;
+    ``args.source_system``, ``args.compid``, ``args.sysid`` (the vehicle), ``args.timeout``,
+    ``args.tlog``;
     ``tlog_path`` instead of ``args.tlog`` when given; the signing key of
     ``args.signing_key_file`` or else $QUADSITL_SIGNING_KEY). A listening URL bound to
     anything but loopback is announced on stderr (everything binds 127.0.0.1 unless
@@ -357,12 +364,12 @@ def open_link(args: Any, *, tlog_path: str | Path | None = None) -> VehicleLink:
     from quadbase.signing import load_key
 
     loaded = load_key(getattr(args, "signing_key_file", None), os.environ)
-    link = VehicleLink.connect(args.url, sysid=args.sysid, compid=args.compid,
-                               target=args.target, timeout_s=args.timeout,
+    link = VehicleLink.connect(args.url, sysid=args.source_system, compid=args.compid,
+                               target=args.sysid, timeout_s=args.timeout,
                                tlog_path=tlog_path or getattr(args, "tlog", None),
                                on_listen=_stderr_note,
                                signing_key=None if loaded is None else loaded[0])
-    if args.target is None:  # the vehicle was picked: say so if it was not the only one
+    if args.sysid is None:  # the vehicle was picked: say so if it was not the only one
         link.on_close_note = _stderr_note
     return link
 

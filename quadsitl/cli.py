@@ -261,9 +261,8 @@ def _cmd_up(args: argparse.Namespace) -> int:
 
     from quadbase.signing import SigningKeyError, load_key
 
-    from .stack import Stack
-
     from .fleet_command import fleet_plan, serve_fleet
+    from .stack import Stack
 
     cfg = up_config(args)
     fleet = fleet_plan(args, cfg)  # None: one vehicle, as up has always run it
@@ -277,7 +276,7 @@ def _cmd_up(args: argparse.Namespace) -> int:
                 for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         if fleet is not None:
-            return serve_fleet(fleet, args.lockstep, signing, stopping)
+            return serve_fleet(fleet, args.lockstep, flown_by(cfg), signing, stopping)
         return _serve_stack(Stack(cfg), args.lockstep, signing, stopping)
     finally:
         for s, handler in previous.items():

@@ -81,15 +81,15 @@ def _vehicle_lines(c: StackConfig, instance: int) -> list[str]:
     ]
 
 
-def fleet_banner(configs: list[StackConfig], mode: str, signing: str | None) -> str:
+def fleet_banner(configs: list[StackConfig], mode: str, flown: str,
+                 signing: str | None) -> str:
     """What ``up`` prints once every vehicle serves: one block per vehicle (system id,
-    ports, how to connect), then the shared ground-station port's tools."""
-    from .cli import flown_by
-
+    ports, how to connect), then the shared ground-station port's tools; ``mode`` and
+    ``flown`` (``"default gains"``) say how they fly."""
     first = configs[0]
     gcs = first.gcs_port
     lines = [f"quadsitl: {len(configs)} vehicles up ({mode}, airframe {first.airframe}, "
-             f"{flown_by(first)}, bound to {first.bind_host}, signing "
+             f"{flown}, bound to {first.bind_host}, signing "
              f"{'on' if signing else 'off'}):"]
     for instance, c in enumerate(configs):
         lines += _vehicle_lines(c, instance)
@@ -106,7 +106,7 @@ def fleet_banner(configs: list[StackConfig], mode: str, signing: str | None) -> 
     return "\n".join(lines)
 
 
-def serve_fleet(configs: list[StackConfig], lockstep: bool, signing: Any,
+def serve_fleet(configs: list[StackConfig], lockstep: bool, flown: str, signing: Any,
                 stopping: list[int]) -> int:
     """Run the vehicles until SIGINT or SIGTERM (``stopping`` gets their numbers; exit
     0) or until one of their processes exits on its own (exit 1, every vehicle stopped).
@@ -126,7 +126,7 @@ def serve_fleet(configs: list[StackConfig], lockstep: bool, signing: Any,
         print(f"quadsitl: interrupted ({signal.Signals(stopping[0]).name}) while the "
               "vehicles were starting; stopped them", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED
-    print(fleet_banner(configs, "lockstep" if lockstep else "real time",
+    print(fleet_banner(configs, "lockstep" if lockstep else "real time", flown,
                        None if signing is None else signing[1]))
     pids = "; ".join(f"vehicle {s.cfg.sysid}: plant {s.procs['sim'].pid}, FC "
                      f"{s.procs['fc'].pid}" for s in fleet.stacks)

@@ -22,7 +22,13 @@ def _parse(*argv):
 def test_common_options_have_the_qgroundcontrol_defaults():
     args = _parse("status")
     assert args.url == "udpin:127.0.0.1:14550"
-    assert (args.sysid, args.compid, args.target, args.timeout) == (255, 190, None, 10.0)
+    assert (args.source_system, args.compid, args.sysid, args.timeout) == (255, 190, None, 10.0)
+    assert args.all is False
+
+
+@pytest.mark.parametrize("option", ["--sysid", "--target"])
+def test_sysid_names_the_vehicle_and_target_is_the_same_option(option):
+    assert _parse(option, "3", "status").sysid == 3
 
 
 def test_the_compose_command_line_parses():
@@ -34,6 +40,7 @@ def test_the_compose_command_line_parses():
 @pytest.mark.parametrize("argv", [
     ["takeoff", "5", "--extra"], ["takeoff", "nan"], ["takeoff", "five"],
     ["--sysid", "0", "status"], ["--sysid", "256", "status"], ["--timeout", "-1", "status"],
+    ["--source-system", "0", "status"],
     ["watch", "--count", "0"], ["watch", "--rate", "0"], ["wait", "--within", "0"],
     ["wait", "--armed", "--disarmed"], ["param"], ["param", "set", "ALT_P"], [],
     ["takeoff", "0"], ["takeoff", "-2"], ["wait", "--hold", "-1"], ["fly", "hover", "--rate", "0"],

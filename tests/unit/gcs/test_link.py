@@ -259,7 +259,7 @@ def test_the_cli_says_which_vehicle_it_picked_when_it_heard_two(port, capsys):
     out, err = capsys.readouterr()
     assert code == 0 and out.startswith("vehicle 2: ALT_HOLD")
     assert err.strip() == ("quad-gcs: note: talked to vehicle 2 (QUADROTOR, ARDUPILOTMEGA), "
-                           "the first heard; also heard vehicle 1 (--target selects)")
+                           "the first heard; also heard vehicle 1 (--sysid selects)")
 
 
 # ------------------------------------------------------------------ non-blocking commands
