@@ -13,12 +13,12 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from helpers.up_process import EXIT_S, START_S, Up, alive
 
 from quadsitl.hover_check import distinct_free_ports
 from quadsitl.stack import StackConfig
@@ -29,8 +29,6 @@ pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not Path("/proc/self/status").exists(),
                                  reason="watches the processes through /proc (Linux)")]
 
-START_S = 90.0  # [s, wall] bound on a stack's start on a loaded machine
-EXIT_S = 30.0  # [s, wall] bound on up's exit once signalled (two bounded child stops)
 
 
 def stack_config() -> StackConfig:
@@ -44,93 +42,6 @@ def _ports(cfg: StackConfig) -> list[str]:
     return ["--sim-port", str(cfg.sim_port), "--gcs-port", str(cfg.gcs_port),
             "--gcs-bind-port", str(cfg.gcs_bind_port), "--api-port", str(cfg.api_port),
             "--api-bind-port", str(cfg.api_bind_port)]
-
-
-def _alive(pid: int) -> bool:
-    """Whether process ``pid`` exists and is not a zombie."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return False
-    return fields[0] != "Z"
-
-
-class Up:
-    """One ``python -m quadsitl up`` with its output and the children it started."""
-
-    def __init__(self, ports: list[str]) -> None:
-        env = dict(os.environ, PYTHONPATH=str(ROOT))
-        self.proc = subprocess.Popen([sys.executable, "-m", "quadsitl", "up", *ports],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, cwd=ROOT, env=env)
-        self.lines: list[str] = []
-        self.children: set[int] = set()
-        self._threads = [threading.Thread(target=self._read, daemon=True),
-                         threading.Thread(target=self._watch, daemon=True)]
-        for t in self._threads:
-            t.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line)
-
-    def _watch(self) -> None:
-        pid = self.proc.pid
-        while self.proc.poll() is None:
-            try:
-                found = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-            except OSError:
-                break
-            self.children.update(int(c) for c in found)
-            time.sleep(0.005)
-
-    @property
-    def output(self) -> str:
-        return "".join(self.lines)
-
-    def wait_for(self, what: Callable[[], bool], timeout_s: float = START_S) -> None:
-        end = time.monotonic() + timeout_s
-        while not what():
-            assert self.proc.poll() is None, f"up exited early:\n{self.output}"
-            assert time.monotonic() < end, f"timed out; output so far:\n{self.output}"
-            time.sleep(0.005)
-
-    def handles_sigterm(self) -> bool:
-        """Whether ``up`` catches SIGTERM yet (Python does not by default: its own
-        code is running and its handlers are in place)."""
-        try:
-            status = Path(f"/proc/{self.proc.pid}/status").read_text()
-        except OSError:
-            return False
-        caught = next(line for line in status.splitlines() if line.startswith("SigCgt:"))
-        return bool(int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
-
-    def banner(self) -> bool:
-        return "quadsitl: stack up" in self.output
-
-    def finish(self, timeout_s: float = EXIT_S) -> int:
-        """Wait for ``up`` to exit and its output to be read; its exit status."""
-        rc = self.proc.wait(timeout=timeout_s)
-        for t in self._threads:
-            t.join(timeout=5.0)
-        return rc
-
-    def kill_all(self) -> None:
-        """SIGKILL ``up`` and the children it started, whichever still run."""
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(timeout=10)
-        for pid in self.children:
-            cmdline = Path(f"/proc/{pid}/cmdline")
-            try:
-                mine = f"--parent-pid\0{self.proc.pid}\0".encode() in cmdline.read_bytes()
-            except OSError:
-                continue
-            if mine:
-                os.kill(pid, signal.SIGKILL)
-        if self.proc.stdout is not None:
-            self.proc.stdout.close()
 
 
 def _after(delay_s: float) -> Callable[[Up], None]:
@@ -171,7 +82,7 @@ def test_sigint_at_any_moment_of_the_start_is_one_line_and_a_clean_exit(moment):
             assert out.splitlines()[-1].startswith("quadsitl: interrupted (SIGINT)"), out
             assert [line for line in out.splitlines() if line.startswith("quadsitl: ")] == [
                 out.splitlines()[-1]]
-        assert not [pid for pid in up.children if _alive(pid)], "a child outlived up"
+        assert not [pid for pid in up.children if alive(pid)], "a child outlived up"
     finally:
         up.kill_all()
 
@@ -218,7 +129,7 @@ def test_a_second_up_on_the_same_ports_says_so_in_one_line_and_leaves_the_first_
         assert (f"quad-fc: error: GCS link: UDP port {cfg.gcs_bind_port} on 127.0.0.1 is "
                 "in use (another stack running?)") in second.stderr.splitlines()
         assert first.proc.poll() is None and len(first.children) == 2
-        assert all(_alive(pid) for pid in first.children)
+        assert all(alive(pid) for pid in first.children)
         first.proc.send_signal(signal.SIGINT)
         assert first.finish() == 0, first.output
         assert "Traceback" not in first.output

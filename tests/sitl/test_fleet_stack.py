@@ -1,0 +1,170 @@
+"""``quadsitl up --vehicles 3`` in real time, as a user runs it: one MAVProxy on the
+shared ground-station port sees the three systems, ``quad-gcs status --all`` lists
+them, MAVSDK connects to each vehicle on its own API port and all three take off, hover
+and land at the same time; Ctrl-C stops every process.
+
+The base ports are free 127.0.0.1 ports with room for the three instances above each;
+the children ``up`` starts are recorded from ``/proc`` and any left at the end are
+killed (`helpers.up_process.Up`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from helpers.mavproxy import ARM_TIMEOUT_S, MavProxy
+from helpers.up_process import ROOT, Up, alive
+
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(not Path("/proc/self/status").exists(),
+                                 reason="watches the processes through /proc (Linux)")]
+
+VEHICLES = 3
+TAKEOFF_ALT_M = 2.5
+HOLD_S = 3.0
+HOLD_TOL_M = 0.6
+
+
+def _free_runs(count: int, length: int) -> list[int]:
+    """``count`` base ports, each with ``length`` consecutive UDP ports free on
+    127.0.0.1 from it, none overlapping."""
+    bases: list[int] = []
+    taken: set[int] = set()
+    while len(bases) < count:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            base = s.getsockname()[1]
+        run = set(range(base, base + length))
+        if base + length > 65535 or run & taken:
+            continue
+        socks = []
+        try:
+            for p in run:
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(sock)
+                sock.bind(("127.0.0.1", p))
+        except OSError:
+            continue
+        finally:
+            for sock in socks:
+                sock.close()
+        bases.append(base)
+        taken |= run
+    return bases
+
+
+async def _first(agen, accept, timeout_s: float, what: str):
+    async def scan():
+        async for item in agen:
+            if accept(item):
+                return item
+        return None
+    try:
+        return await asyncio.wait_for(scan(), timeout_s)
+    except asyncio.TimeoutError:
+        raise AssertionError(f"MAVSDK: no {what} within {timeout_s} s") from None
+    finally:
+        await agen.aclose()
+
+
+async def _fly(api_port: int, sysid: int) -> dict:
+    """One vehicle through MAVSDK on its API port: arm, take off, hold, land."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync, ActionError, ActionResult
+    from mavsdk.asyncio.plugins.param import ParamAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as mavsdk:
+        await mavsdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
+        system = await mavsdk.first_autopilot(timeout_s=20.0)
+        tel, action = TelemetryAsync(system), ActionAsync(system)
+        assert await ParamAsync(system).get_param_int("SYSID_THISMAV") == sysid
+        await _first(tel.subscribe_health(), lambda h: h.is_armable, ARM_TIMEOUT_S + 10,
+                     f"vehicle {sysid} armable")
+        t0 = time.monotonic()
+        while True:
+            try:
+                await action.arm()
+                break
+            except ActionError as exc:
+                if exc.result != ActionResult.COMMAND_DENIED or \
+                        time.monotonic() - t0 > ARM_TIMEOUT_S:
+                    raise
+            await asyncio.sleep(0.5)
+        await action.set_takeoff_altitude(TAKEOFF_ALT_M)
+        await action.takeoff()
+        took_off = time.monotonic()
+        await _first(tel.subscribe_position(),
+                     lambda p: p.relative_altitude_m > TAKEOFF_ALT_M - 0.3, 25.0,
+                     f"vehicle {sysid} at the take-off altitude")
+        await asyncio.sleep(1.0)
+        held: list[float] = []
+        end = time.monotonic() + HOLD_S
+        await _first(tel.subscribe_position(),
+                     lambda p: held.append(p.relative_altitude_m) or time.monotonic() > end,
+                     HOLD_S + 5.0, f"vehicle {sysid} hovering")
+        await action.land()
+        landing = time.monotonic()
+        await _first(tel.subscribe_armed(), lambda a: a is False, 40.0,
+                     f"vehicle {sysid} disarmed after landing")
+        return {"took_off": took_off, "landing": landing, "landed": time.monotonic(),
+                "held": held}
+
+
+async def _fly_all(api_ports: list[int]) -> list[dict]:
+    return list(await asyncio.gather(*(_fly(p, k + 1) for k, p in enumerate(api_ports))))
+
+
+def test_three_vehicles_are_seen_by_one_mavproxy_and_fly_together_through_mavsdk(tmp_path):
+    pytest.importorskip("mavsdk.asyncio", reason="MAVSDK-Python 4 is not installed")
+    pytest.importorskip("MAVProxy.mavproxy", reason="MAVProxy is not installed")
+    sim, gcs_bind, api_bind, api, gcs = _free_runs(5, VEHICLES)
+    up = Up(["--vehicles", str(VEHICLES), "--sim-port", str(sim), "--gcs-bind-port",
+             str(gcs_bind), "--gcs-port", str(gcs), "--api-bind-port", str(api_bind),
+             "--api-port", str(api)])
+    try:
+        up.wait_for(lambda: f"{VEHICLES} vehicles up" in up.output
+                    and "stops them all" in up.output)
+        for k in range(VEHICLES):
+            assert f"udpin://0.0.0.0:{api + k}" in up.output  # how to reach each one
+        # One MAVProxy on the shared port sees every system.
+        mp = MavProxy(gcs, tmp_path, modules="param")
+        try:
+            for k in range(VEHICLES):
+                mp.expect(rf"Detected vehicle {k + 1}:1", 30.0)
+        finally:
+            mp.close()
+        # quad-gcs lists the three.
+        listed = subprocess.run([sys.executable, "-m", "gcs", "--url", f"udpin:127.0.0.1:{gcs}",
+                                 "--timeout", "10", "status", "--all", "--wait", "2"],
+                                capture_output=True, text=True, timeout=60, cwd=ROOT)
+        print(listed.stdout, listed.stderr)
+        assert listed.returncode == 0
+        assert [line.split()[1] for line in listed.stdout.splitlines()] == ["1", "2", "3"]
+        # MAVSDK: each vehicle on its own API port; all in the air at once.
+        flights = asyncio.run(asyncio.wait_for(
+            _fly_all([api + k for k in range(VEHICLES)]), 150.0))
+        up_at = max(f["took_off"] for f in flights)
+        assert all(f["landing"] > up_at for f in flights), "not all in the air together"
+        for k, f in enumerate(flights):
+            assert f["held"] and max(abs(h - TAKEOFF_ALT_M) for h in f["held"]) < HOLD_TOL_M, \
+                (k + 1, f["held"])
+            assert all(math.isfinite(h) for h in f["held"])
+        # Ctrl-C stops them all.
+        up.proc.send_signal(signal.SIGINT)
+        assert up.finish() == 0, up.output
+        assert "quadsitl: stopped (SIGINT" in up.output
+        assert len(up.children) == 2 * VEHICLES
+        assert not [pid for pid in up.children if alive(pid)], "a child outlived up"
+    finally:
+        up.kill_all()
+        print(up.output[-4000:])
