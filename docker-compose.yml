@@ -9,6 +9,14 @@
 #   docker compose up --build
 #   QUAD_CONTROLLER=lqr docker compose up    (the control law: pid, lqr, lqg, mpc, smc)
 #
+# Several vehicles (the "fleet" profile, instead of sim and fc: the same host ports):
+#   QUAD_VEHICLES=3 docker compose --profile fleet up fleet
+# runs `quadsitl up --vehicles N` in one container: vehicle K (instance K - 1) has system
+# id K, its FC's sockets on 18570 + K - 1 (GCS) and 14580 + K - 1 (API), published on
+# the host for the first ten; every vehicle's GCS telemetry goes to the host's 14550
+# (one QGroundControl or MAVProxy there sees them all) and vehicle K's API telemetry to
+# the host's 14540 + K - 1 (one MAVSDK program per vehicle, udpin://0.0.0.0:1454x).
+#
 # Tools on the host:
 #   MAVSDK:          add_any_connection("udpin://0.0.0.0:14540")  (telemetry comes to it)
 #                    or "udpout://127.0.0.1:14580"                 (it talks first)
@@ -67,6 +75,20 @@ services:
     command: ["python", "-m", "gcs", "--url", "udpin:0.0.0.0:14550", "--timeout", "60",
               "watch"]
     expose: ["14550/udp"]
+
+  fleet:
+    <<: *image
+    profiles: [fleet]
+    command: ["python", "-m", "quadsitl", "up", "--vehicles", "${QUAD_VEHICLES:-3}",
+              "--bind", "0.0.0.0",
+              "--gcs-host", "${QUAD_GCS_HOST:-host.docker.internal}",
+              "--controller", "${QUAD_CONTROLLER:-pid}"]
+    extra_hosts: ["host.docker.internal:host-gateway"]  # Linux; Docker Desktop has it
+    stop_grace_period: 20s  # every vehicle's two processes, stopped in parallel
+    expose: ["18570-18579/udp", "14580-14589/udp"]
+    ports:  # up to ten vehicles; QUAD_VEHICLES above 10 are reachable in the network only
+      - "18570-18579:18570-18579/udp"
+      - "14580-14589:14580-14589/udp"
 
 networks:
   sitl:

@@ -154,7 +154,10 @@ class Stack:
             sim.append("--aero")
         if c.home is not None:
             sim += ["--home", ",".join(repr(float(v)) for v in c.home)]
-        fc = [sys.executable, "-m", "firmware_py", "--sim", f"{c.bind_host}:{c.sim_port}",
+        # The plant answers from the address the FC sent to; bound to every interface
+        # (0.0.0.0), it is reached, and answers, on loopback.
+        sim_host = "127.0.0.1" if c.bind_host in ("0.0.0.0", "") else c.bind_host
+        fc = [sys.executable, "-m", "firmware_py", "--sim", f"{sim_host}:{c.sim_port}",
               *self._fc_vehicle_args(), "--gains", c.gains, "--controller", c.controller,
               "--sysid", str(c.sysid),
               "--gcs-bind", f"{c.bind_host}:{c.gcs_bind_port}",

@@ -21,6 +21,12 @@ yaml = pytest.importorskip("yaml", reason="PyYAML is needed to read docker-compo
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = ROOT / "docker-compose.yml"
 SERVICES = {"sim": "simulator", "fc": "firmware_py", "gcs": "gcs"}
+"""The services of a plain ``docker compose up`` and the module each one runs."""
+PROFILED = {"fleet": "quadsitl"}
+"""Services that start only when asked for (their profile), and their modules."""
+ALL_SERVICES = {**SERVICES, **PROFILED}
+PUBLISHED_VEHICLES = 10
+"""How many vehicles of the fleet service have their sockets published on the host."""
 HOST_GATEWAY = "host.docker.internal"
 
 if sys.version_info >= (3, 11):
@@ -50,7 +56,7 @@ def _argv(compose: dict, service: str) -> list[str]:
 
 
 PARSERS = {"simulator": "simulator.__main__", "firmware_py": "firmware_py.fc_args",
-           "gcs": "gcs.cli"}
+           "gcs": "gcs.cli", "quadsitl": "quadsitl.cli"}
 """Where ``python -m PACKAGE`` gets its argument parser (``build_parser()``)."""
 
 
@@ -64,14 +70,23 @@ def _parse(module: str, args: list[str]):
         pytest.fail(f"python -m {module} rejects the compose arguments {args} (exit {exc.code})")
 
 
+def _expand(text: str) -> list[int]:
+    """``"18570"`` or a range ``"18570-18579"`` as the ports it names."""
+    first, _, last = text.partition("-")
+    return list(range(int(first), int(last or first) + 1))
+
+
 def _udp_ports(entries) -> list[tuple[int, int]]:
-    """``ports:`` entries "HOST:CONTAINER/udp" as (host, container) pairs."""
+    """``ports:`` entries "HOST:CONTAINER/udp" (or ranges of both) as (host, container)
+    pairs."""
     pairs = []
     for entry in entries:
         text, _, proto = str(entry).partition("/")
         assert proto == "udp", f"port {entry!r}: the stack speaks UDP only"
         host, _, container = text.rpartition(":")
-        pairs.append((int(host.rpartition(":")[2]), int(container)))
+        hosts, containers = _expand(host.rpartition(":")[2]), _expand(container)
+        assert len(hosts) == len(containers), f"port {entry!r}: ranges of unequal length"
+        pairs += list(zip(hosts, containers))
     return pairs
 
 
@@ -80,7 +95,7 @@ def _exposed(service: dict) -> set[int]:
     for entry in service.get("expose", []):
         port, _, proto = str(entry).partition("/")
         assert proto == "udp", f"expose {entry!r}: the stack speaks UDP only"
-        out.add(int(port))
+        out.update(_expand(port))
     return out
 
 
@@ -91,11 +106,14 @@ def _gcs_url_port(url: str) -> int:
 
 
 # Structure ------------------------------------------------------------------------------
-def test_compose_has_the_three_services(compose):
-    assert set(compose["services"]) == set(SERVICES)
+def test_compose_has_the_three_services_and_the_fleet_behind_its_profile(compose):
+    services = compose["services"]
+    assert set(services) == set(ALL_SERVICES)
+    assert {name for name, s in services.items() if not s.get("profiles")} == set(SERVICES)
+    assert services["fleet"]["profiles"] == ["fleet"]
 
 
-@pytest.mark.parametrize("service", sorted(SERVICES))
+@pytest.mark.parametrize("service", sorted(ALL_SERVICES))
 def test_service_is_built_from_the_repository(compose, service):
     build = compose["services"][service]["build"]
     context = build if isinstance(build, str) else build.get("context", ".")
@@ -182,11 +200,11 @@ def test_fc_does_not_pull_in_the_ground_station(compose):
 
 
 # Commands -------------------------------------------------------------------------------
-@pytest.mark.parametrize("service", sorted(SERVICES))
+@pytest.mark.parametrize("service", sorted(ALL_SERVICES))
 def test_command_runs_an_existing_module(compose, service):
     argv = _argv(compose, service)
-    assert argv[:3] == ["python", "-m", SERVICES[service]], argv
-    assert importlib.util.find_spec(f"{SERVICES[service]}.__main__") is not None
+    assert argv[:3] == ["python", "-m", ALL_SERVICES[service]], argv
+    assert importlib.util.find_spec(f"{ALL_SERVICES[service]}.__main__") is not None
 
 
 def test_gcs_module_is_the_quad_gcs_script():
@@ -242,3 +260,48 @@ def test_interpolation_defaults_send_gcs_telemetry_to_the_gcs_service():
     assert _interpolate("${QUAD_GCS_HOST:-gcs}:14550") == "gcs:14550"
     with pytest.raises(AssertionError):
         _interpolate("${NO_DEFAULT}")
+
+
+# The fleet --------------------------------------------------------------------------------
+def _fleet_plan(compose: dict, vehicles: int | None = None):
+    """The fleet service's parsed ``quadsitl up`` and its vehicles (``vehicles`` in
+    place of QUAD_VEHICLES's default when given)."""
+    from quadsitl.cli import up_config
+    from quadsitl.fleet_command import fleet_plan
+
+    argv = _argv(compose, "fleet")[3:]
+    if vehicles is not None:
+        argv[argv.index("--vehicles") + 1] = str(vehicles)
+    args = _parse("quadsitl", argv)
+    return args, fleet_plan(args, up_config(args))
+
+
+def test_fleet_runs_several_vehicles_bound_to_all_interfaces(compose):
+    args, plan = _fleet_plan(compose)
+    assert args.command == "up" and args.bind == "0.0.0.0"
+    assert plan is not None and 2 <= len(plan) <= PUBLISHED_VEHICLES
+    assert [c.sysid for c in plan] == list(range(1, len(plan) + 1))
+
+
+def test_fleet_sends_every_vehicles_telemetry_to_the_host(compose):
+    args, plan = _fleet_plan(compose)
+    assert args.gcs_host == HOST_GATEWAY
+    assert f"{HOST_GATEWAY}:host-gateway" in compose["services"]["fleet"]["extra_hosts"]
+    assert {c.gcs_port for c in plan} == {14550}  # one QGroundControl sees all
+    assert [c.api_port for c in plan] == [14540 + k for k in range(len(plan))]
+
+
+def test_fleet_publishes_the_sockets_of_its_first_ten_vehicles(compose):
+    _, plan = _fleet_plan(compose, PUBLISHED_VEHICLES)
+    bound = {p for c in plan for p in (c.gcs_bind_port, c.api_bind_port)}
+    service = compose["services"]["fleet"]
+    assert set(_udp_ports(service["ports"])) == {(p, p) for p in bound}
+    assert _exposed(service) == bound
+
+
+def test_fleet_and_the_single_vehicle_are_not_started_together(compose):
+    """They publish the same host ports (PX4's 18570, 14580): the fleet only when asked."""
+    services = compose["services"]
+    fleet = {h for h, _ in _udp_ports(services["fleet"]["ports"])}
+    fc = {h for h, _ in _udp_ports(services["fc"]["ports"])}
+    assert fleet & fc and services["fleet"].get("profiles")

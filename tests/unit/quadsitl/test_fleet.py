@@ -161,3 +161,11 @@ def test_bad_spawn_file_is_exit_2_before_anything_starts(tmp_path, capsys):
     assert main(["up", "--spawn", str(f)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("quadsitl: error: spawn file") and len(err.splitlines()) == 1
+
+
+def test_bound_to_every_interface_the_fc_reaches_its_plant_on_loopback():
+    """The plant answers from the address it was sent to: an FC told 0.0.0.0 would drop
+    every answer as a stranger's (the container setup, --bind 0.0.0.0)."""
+    fc = Stack(StackConfig(bind_host="0.0.0.0", sim_port=4561))._commands()["fc"]
+    assert fc[fc.index("--sim") + 1] == "127.0.0.1:4561"
+    assert fc[fc.index("--gcs-bind") + 1] == "0.0.0.0:18570"
