@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-__all__ = ["Stack", "StackConfig", "StartError", "free_udp_port"]
+__all__ = ["Stack", "StackConfig", "StartError", "free_udp_port", "free_udp_port_runs"]
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -43,6 +43,37 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind((host, 0))
         return s.getsockname()[1]
+
+
+def free_udp_port_runs(count: int, length: int, host: str = "127.0.0.1") -> list[int]:
+    """``count`` base ports, each the first of ``length`` consecutive UDP ports free on
+    ``host`` right now, no two runs overlapping (the base ports of ``quadsitl up
+    --vehicles length``)."""
+    bases: list[int] = []
+    taken: set[int] = set()
+    while len(bases) < count:
+        base = free_udp_port(host)
+        run = set(range(base, base + length))
+        if base + length > 65536 or run & taken or not _all_free(run, host):
+            continue
+        bases.append(base)
+        taken |= run
+    return bases
+
+
+def _all_free(ports: set[int], host: str) -> bool:
+    socks: list[socket.socket] = []
+    try:
+        for port in ports:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            socks.append(sock)
+            sock.bind((host, port))
+    except OSError:
+        return False
+    finally:
+        for sock in socks:
+            sock.close()
+    return True
 
 
 @dataclass

@@ -3,7 +3,8 @@ shared ground-station port sees the three systems, ``quad-gcs status --all`` lis
 them, MAVSDK connects to each vehicle on its own API port and all three take off, hover
 and land at the same time; Ctrl-C stops every process.
 
-The base ports are free 127.0.0.1 ports with room for the three instances above each;
+The base ports are free 127.0.0.1 ports with room for the three instances above each
+(`quadsitl.stack.free_udp_port_runs`);
 the children ``up`` starts are recorded from ``/proc`` and any left at the end are
 killed (`helpers.up_process.Up`).
 """
@@ -13,7 +14,6 @@ from __future__ import annotations
 import asyncio
 import math
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -23,6 +23,8 @@ import pytest
 from helpers.mavproxy import ARM_TIMEOUT_S, MavProxy
 from helpers.up_process import ROOT, Up, alive
 
+from quadsitl.stack import free_udp_port_runs
+
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not Path("/proc/self/status").exists(),
                                  reason="watches the processes through /proc (Linux)")]
@@ -31,34 +33,6 @@ VEHICLES = 3
 TAKEOFF_ALT_M = 2.5
 HOLD_S = 3.0
 HOLD_TOL_M = 0.6
-
-
-def _free_runs(count: int, length: int) -> list[int]:
-    """``count`` base ports, each with ``length`` consecutive UDP ports free on
-    127.0.0.1 from it, none overlapping."""
-    bases: list[int] = []
-    taken: set[int] = set()
-    while len(bases) < count:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = s.getsockname()[1]
-        run = set(range(base, base + length))
-        if base + length > 65535 or run & taken:
-            continue
-        socks = []
-        try:
-            for p in run:
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind(("127.0.0.1", p))
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-        bases.append(base)
-        taken |= run
-    return bases
 
 
 async def _first(agen, accept, timeout_s: float, what: str):
@@ -127,7 +101,7 @@ async def _fly_all(api_ports: list[int]) -> list[dict]:
 def test_three_vehicles_are_seen_by_one_mavproxy_and_fly_together_through_mavsdk(tmp_path):
     pytest.importorskip("mavsdk.asyncio", reason="MAVSDK-Python 4 is not installed")
     pytest.importorskip("MAVProxy.mavproxy", reason="MAVProxy is not installed")
-    sim, gcs_bind, api_bind, api, gcs = _free_runs(5, VEHICLES)
+    sim, gcs_bind, api_bind, api, gcs = free_udp_port_runs(5, VEHICLES)
     up = Up(["--vehicles", str(VEHICLES), "--sim-port", str(sim), "--gcs-bind-port",
              str(gcs_bind), "--gcs-port", str(gcs), "--api-bind-port", str(api_bind),
              "--api-port", str(api)])
