@@ -64,6 +64,7 @@ def _configs(n: int, airframe: str, work: Path) -> list[StackConfig]:
 
 def _live(c: StackConfig) -> dict:
     """The plant's latest live stats (written every 0.5 s)."""
+    assert c.stats_dir is not None
     for _ in range(40):
         try:
             return json.loads((Path(c.stats_dir) / "sim_stats.json").read_text())

@@ -131,9 +131,9 @@ def _toml_rows(text: str, p: Path) -> list[tuple[str, object, object]]:
         raise SpawnError(f"spawn file {p}: unknown key {sorted(extra)[0]!r} (expected "
                          "[[vehicle]] tables of north_m, east_m)")
     vehicles = data.get("vehicle", [])
-    if not isinstance(vehicles, list):
+    if not isinstance(vehicles, list) or not all(isinstance(t, dict) for t in vehicles):
         raise SpawnError(f"spawn file {p}: 'vehicle' must be an array of tables ([[vehicle]])")
-    rows = []
+    rows: list[tuple[str, object, object]] = []
     for k, table in enumerate(vehicles):
         where = f"vehicle {k + 1}"
         unknown = set(table) - {"north_m", "east_m"}
@@ -148,7 +148,7 @@ def _toml_rows(text: str, p: Path) -> list[tuple[str, object, object]]:
 
 
 def _csv_rows(text: str, p: Path) -> list[tuple[str, object, object]]:
-    rows = []
+    rows: list[tuple[str, object, object]] = []
     for number, cells in enumerate(csv.reader(io.StringIO(text)), start=1):
         cells = [c.strip() for c in cells]
         if not cells or not any(cells) or cells[0].startswith("#"):

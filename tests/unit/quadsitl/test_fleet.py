@@ -78,6 +78,7 @@ def test_toml_of_vehicle_tables(tmp_path):
     ("a.toml", "[[vehicle]]\nnorth_m = 'x'\neast_m = 0\n", "north_m is not a number"),
     ("a.toml", "[[vehicle]]\nnorth_m = true\neast_m = 0\n", "north_m is not a number"),
     ("a.toml", "[[vehicle]\n", "not TOML"),
+    ("a.toml", "vehicle = [1, 2]\n", "array of tables"),
 ])
 def test_bad_spawn_files_are_one_line_errors_naming_the_file(tmp_path, name, text, match):
     f = tmp_path / name
