@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 from helpers.mavproxy import ARM_TIMEOUT_S, MavProxy
+from helpers.mavsdk_streams import first as _first
 from helpers.up_process import ROOT, Up, alive
 
 from quadsitl.stack import free_udp_port_runs
@@ -33,20 +34,6 @@ VEHICLES = 3
 TAKEOFF_ALT_M = 2.5
 HOLD_S = 3.0
 HOLD_TOL_M = 0.6
-
-
-async def _first(agen, accept, timeout_s: float, what: str):
-    async def scan():
-        async for item in agen:
-            if accept(item):
-                return item
-        return None
-    try:
-        return await asyncio.wait_for(scan(), timeout_s)
-    except asyncio.TimeoutError:
-        raise AssertionError(f"MAVSDK: no {what} within {timeout_s} s") from None
-    finally:
-        await agen.aclose()
 
 
 async def _fly(api_port: int, sysid: int) -> dict:

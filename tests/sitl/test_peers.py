@@ -20,6 +20,7 @@ import time
 
 import pytest
 from helpers.mavproxy import ARM_TIMEOUT_S, MavProxy
+from helpers.mavsdk_streams import first as _first
 
 from quadsitl.stack import StackConfig
 
@@ -89,21 +90,6 @@ def test_mavproxy_sees_vehicle_fetches_params_arms_changes_mode_disarms(stack, t
 
 
 # MAVSDK --------------------------------------------------------------------------------
-async def _first(agen, accept, timeout_s: float, what: str):
-    """The first item of the async generator ``agen`` that ``accept`` takes."""
-    async def scan():
-        async for item in agen:
-            if accept(item):
-                return item
-        return None
-    try:
-        return await asyncio.wait_for(scan(), timeout_s)
-    except asyncio.TimeoutError:
-        raise AssertionError(f"MAVSDK: no {what} within {timeout_s} s") from None
-    finally:
-        await agen.aclose()
-
-
 async def _collect(agen, duration_s: float) -> list:
     """Every item of ``agen`` for ``duration_s``."""
     items: list = []
