@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 from pathlib import Path
 
 import pytest
@@ -66,3 +67,31 @@ def test_the_fleet_runs_in_lockstep_and_sigterm_stops_it():
         assert not [pid for pid in up.children if alive(pid)], "a child outlived up"
     finally:
         up.kill_all()
+
+
+def test_sigint_while_the_second_vehicle_starts_stops_what_was_started():
+    up = _up()
+    try:
+        up.wait_for(lambda: len(up.children) >= 3)  # vehicle 2's plant is starting
+        up.proc.send_signal(signal.SIGINT)
+        assert up.finish() == 130, up.output
+        assert "interrupted (SIGINT) while the vehicles were starting" in up.output
+        assert not [pid for pid in up.children if alive(pid)], "a child outlived up"
+    finally:
+        up.kill_all()
+
+
+def test_a_taken_port_of_vehicle_2_stops_vehicle_1_with_the_plants_reason():
+    sim, gcs_bind, api_bind, api, gcs = free_udp_port_runs(5, 2)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", sim + 1))
+        up = Up(["--vehicles", "2", "--sim-port", str(sim), "--gcs-bind-port", str(gcs_bind),
+                 "--gcs-port", str(gcs), "--api-bind-port", str(api_bind), "--api-port",
+                 str(api)])
+        try:
+            assert up.finish(timeout_s=120.0) == 1, up.output
+            assert f"UDP port {sim + 1} on 127.0.0.1 is in use" in up.output
+            assert "vehicles up" not in up.output
+            assert not [pid for pid in up.children if alive(pid)], "a child outlived up"
+        finally:
+            up.kill_all()
