@@ -1,7 +1,8 @@
 """``quadsitl up --vehicles 3`` in real time, as a user runs it: one MAVProxy on the
-shared ground-station port sees the three systems, ``quad-gcs status --all`` lists
-them, MAVSDK connects to each vehicle on its own API port and all three take off, hover
-and land at the same time; Ctrl-C stops every process.
+shared ground-station port sees the three systems and changes the mode of vehicle 2
+alone, ``quad-gcs status --all`` lists them, ``quad-gcs --sysid 2`` commands vehicle 2
+alone, MAVSDK connects to each vehicle on its own API port and all three take off,
+hover and land at the same time; Ctrl-C stops every process.
 
 The base ports are free 127.0.0.1 ports with room for the three instances above each
 (`quadsitl.stack.free_udp_port_runs`);
@@ -34,6 +35,16 @@ VEHICLES = 3
 TAKEOFF_ALT_M = 2.5
 HOLD_S = 3.0
 HOLD_TOL_M = 0.6
+
+
+def _quad_gcs(gcs_port: int, *args: str) -> str:
+    """``quad-gcs --url udpin:127.0.0.1:PORT ARGS``, which must succeed; its stdout."""
+    done = subprocess.run([sys.executable, "-m", "gcs", "--url", f"udpin:127.0.0.1:{gcs_port}",
+                           "--timeout", "10", *args],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    print(f"$ quad-gcs {' '.join(args)} -> {done.returncode}\n{done.stdout}{done.stderr}")
+    assert done.returncode == 0, done.stderr
+    return done.stdout
 
 
 async def _fly(api_port: int, sysid: int) -> dict:
@@ -97,20 +108,24 @@ def test_three_vehicles_are_seen_by_one_mavproxy_and_fly_together_through_mavsdk
                     and "stops them all" in up.output)
         for k in range(VEHICLES):
             assert f"udpin://0.0.0.0:{api + k}" in up.output  # how to reach each one
-        # One MAVProxy on the shared port sees every system.
-        mp = MavProxy(gcs, tmp_path, modules="param")
+        # One MAVProxy on the shared port sees every system, and commands one of them:
+        # its command reaches all three (pymavlink answers every sender), two ignore it.
+        mp = MavProxy(gcs, tmp_path, modules="param,mode")
         try:
             for k in range(VEHICLES):
                 mp.expect(rf"Detected vehicle {k + 1}:1", 30.0)
+            mp.expect(r"Set vehicle 2", 5.0, mp.send("vehicle 2"))
+            mp.expect(r"DO_SET_MODE: ACCEPTED", 10.0, mp.send("mode GUIDED"))
         finally:
             mp.close()
-        # quad-gcs lists the three.
-        listed = subprocess.run([sys.executable, "-m", "gcs", "--url", f"udpin:127.0.0.1:{gcs}",
-                                 "--timeout", "10", "status", "--all", "--wait", "2"],
-                                capture_output=True, text=True, timeout=60, cwd=ROOT)
-        print(listed.stdout, listed.stderr)
-        assert listed.returncode == 0
-        assert [line.split()[1] for line in listed.stdout.splitlines()] == ["1", "2", "3"]
+        # quad-gcs lists the three: vehicle 2 alone in GUIDED.
+        listed = _quad_gcs(gcs, "status", "--all", "--wait", "2")
+        assert [line.split()[1:4:2] for line in listed.splitlines()] == [
+            ["1", "ALT_HOLD"], ["2", "GUIDED"], ["3", "ALT_HOLD"]]
+        # quad-gcs --sysid 2 puts it back, and only it.
+        _quad_gcs(gcs, "--sysid", "2", "mode", "ALT_HOLD")
+        listed = _quad_gcs(gcs, "status", "--all", "--wait", "1.5")
+        assert [line.split()[3] for line in listed.splitlines()] == ["ALT_HOLD"] * VEHICLES
         # MAVSDK: each vehicle on its own API port; all in the air at once.
         flights = asyncio.run(asyncio.wait_for(
             _fly_all([api + k for k in range(VEHICLES)]), 150.0))
