@@ -19,8 +19,10 @@ pytestmark = [pytest.mark.slow,
                                  reason="watches the processes through /proc (Linux)")]
 
 
-def _up(*extra: str) -> Up:
-    sim, gcs_bind, api_bind, api, gcs = free_udp_port_runs(5, 2)
+def _up(*extra: str, bases: list[int] | None = None) -> Up:
+    """``quadsitl up --vehicles 2 EXTRA`` on the base ports ``bases`` (sim, GCS bind, API
+    bind, API, GCS; default: free ones)."""
+    sim, gcs_bind, api_bind, api, gcs = bases or free_udp_port_runs(5, 2)
     return Up(["--vehicles", "2", "--sim-port", str(sim), "--gcs-bind-port", str(gcs_bind),
                "--gcs-port", str(gcs), "--api-bind-port", str(api_bind), "--api-port",
                str(api), *extra])
@@ -56,41 +58,40 @@ def test_one_dead_flight_controller_stops_every_vehicle_with_a_message():
         up.kill_all()
 
 
-def test_the_fleet_runs_in_lockstep_and_sigterm_stops_it():
-    up = _up("--lockstep")
-    try:
-        up.wait_for(lambda: _serving(up))
-        assert "quadsitl: 2 vehicles up (lockstep" in up.output
-        up.proc.send_signal(signal.SIGTERM)
-        assert up.finish() == 0, up.output
-        assert "quadsitl: stopped (SIGTERM" in up.output
-        assert not [pid for pid in up.children if alive(pid)], "a child outlived up"
-    finally:
-        up.kill_all()
+CASES = {
+    # name: (up's options, when to signal, the signal, up's exit status, what it says)
+    "lockstep, SIGTERM once serving": (
+        ["--lockstep"], _serving, signal.SIGTERM, 0, "quadsitl: stopped (SIGTERM"),
+    "SIGINT while vehicle 2 starts": (
+        [], lambda up: len(up.children) >= 3, signal.SIGINT, 130,
+        "interrupted (SIGINT) while the vehicles were starting"),
+}
 
 
-def test_sigint_while_the_second_vehicle_starts_stops_what_was_started():
-    up = _up()
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_a_signal_stops_every_vehicle(case):
+    extra, moment, signum, status, said = CASES[case]
+    up = _up(*extra)
     try:
-        up.wait_for(lambda: len(up.children) >= 3)  # vehicle 2's plant is starting
-        up.proc.send_signal(signal.SIGINT)
-        assert up.finish() == 130, up.output
-        assert "interrupted (SIGINT) while the vehicles were starting" in up.output
+        up.wait_for(lambda: moment(up))
+        if "--lockstep" in extra:
+            assert "quadsitl: 2 vehicles up (lockstep" in up.output
+        up.proc.send_signal(signum)
+        assert up.finish() == status, up.output
+        assert said in up.output
         assert not [pid for pid in up.children if alive(pid)], "a child outlived up"
     finally:
         up.kill_all()
 
 
 def test_a_taken_port_of_vehicle_2_stops_vehicle_1_with_the_plants_reason():
-    sim, gcs_bind, api_bind, api, gcs = free_udp_port_runs(5, 2)
+    bases = free_udp_port_runs(5, 2)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
-        taken.bind(("127.0.0.1", sim + 1))
-        up = Up(["--vehicles", "2", "--sim-port", str(sim), "--gcs-bind-port", str(gcs_bind),
-                 "--gcs-port", str(gcs), "--api-bind-port", str(api_bind), "--api-port",
-                 str(api)])
+        taken.bind(("127.0.0.1", bases[0] + 1))
+        up = _up(bases=bases)
         try:
             assert up.finish(timeout_s=120.0) == 1, up.output
-            assert f"UDP port {sim + 1} on 127.0.0.1 is in use" in up.output
+            assert f"UDP port {bases[0] + 1} on 127.0.0.1 is in use" in up.output
             assert "vehicles up" not in up.output
             assert not [pid for pid in up.children if alive(pid)], "a child outlived up"
         finally:
