@@ -80,11 +80,17 @@ def _stop_signals() -> Iterator[None]:
 def _cmd_fly(args: argparse.Namespace) -> int:
     from quadbase.scenario import load_scenario
 
-    from .runner import RunConfig
+    from .runner import RunConfig, wind_from_speed
 
     scenario = load_scenario(args.scenario)
     gains = args.gains or scenario.gains or "default"
     cfg = RunConfig(
+        wind=wind_from_speed(args.wind_speed, args.wind_dir, args.turbulence),
+        plant_mass_scale=args.mass_scale,
+        plant_inertia_scale=args.inertia_scale,
+        motor_efficiency=args.motor_efficiency,
+        thrust_scale=args.thrust_scale,
+        noise_scale=args.noise_scale,
         gains=gains,
         controller=args.controller,
         airframe=args.airframe,
@@ -348,6 +354,57 @@ def _add_aero(parser: argparse.ArgumentParser) -> None:
                              "flapping, translational lift, with the airframe's coefficients")
 
 
+def _add_perturbations(parser: argparse.ArgumentParser) -> None:
+    """``fly``'s plant perturbations (robustness studies; the flight controller keeps
+    its configuration of the nominal airframe)."""
+    from quadbase.process_args import non_negative, positive
+    from simulator.environment import TURBULENCE_W20_KT
+
+    in_process = "in process only (--in-process)"
+    parser.add_argument("--mass-scale", type=positive, default=1.0, metavar="X",
+                        help=f"the vehicle's true mass over the airframe's (default 1; "
+                             f"{in_process})")
+    parser.add_argument("--inertia-scale", type=positive, default=1.0, metavar="X",
+                        help=f"the vehicle's true inertia over the airframe's (default 1; "
+                             f"{in_process})")
+    parser.add_argument("--motor-efficiency", type=_efficiency, default=1.0, metavar="E",
+                        help=f"motor 0's thrust and torque factor from the start, in (0, 1] "
+                             f"(a weak motor; default 1; {in_process})")
+    parser.add_argument("--thrust-scale", type=positive, default=1.0, metavar="X",
+                        help=f"the rotors' true thrust coefficient over the airframe's "
+                             f"(default 1; {in_process})")
+    parser.add_argument("--noise-scale", type=non_negative, default=1.0, metavar="K",
+                        help=f"every sensor's noise std times K (default 1; {in_process})")
+    parser.add_argument("--wind-speed", type=non_negative, default=0.0, metavar="M_S",
+                        help="mean wind speed [m/s] (default 0: the scenario's air)")
+    parser.add_argument("--wind-dir", type=_finite, default=0.0, metavar="DEG",
+                        help="where the wind comes from [deg clockwise from north, as "
+                             "weather reports give it] (default 0: a north wind)")
+    parser.add_argument("--turbulence", choices=list(TURBULENCE_W20_KT), default="none",
+                        help="Dryden turbulence level (default none)")
+
+
+def _efficiency(text: str) -> float:
+    """A motor efficiency in (0, 1]."""
+    value = _finite(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text!r}")
+    return value
+
+
+def _finite(text: str) -> float:
+    """A finite float."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     from quadbase.process_args import positive, seed
 
@@ -383,6 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a GPS whose position wanders (time-correlated error; also on "
                           "when the scenario sets gps_realistic)")
     _add_aero(fly)
+    _add_perturbations(fly)
     fly.add_argument("--in-process", action="store_true",
                      help="plant and flight controller in this process (fast; no .tlog) "
                           "instead of the plant and FC processes in lockstep")

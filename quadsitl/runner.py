@@ -39,13 +39,13 @@ from firmware_py.laws.mpc import MpcParams
 from firmware_py.loop import FlightController
 from firmware_py.scenario_driver import Phase, ProcedureParams, ScenarioDriver, mode_from_name
 from quadbase.fault_wire import Unsupported, fault_command, fault_command_faults
-from quadbase.faults import BatterySag, describe
+from quadbase.faults import BatterySag, MotorFault, describe
 from quadbase.geo import LocalProjection
 from quadbase.hil_messages import HilSensor, state_from_hil_state_quaternion
 from quadbase.scenario import Scenario, load_scenario
-from simulator.airframe import get_airframe
+from simulator.airframe import Airframe, get_airframe
 from simulator.build import build_plant
-from simulator.environment import WindParams
+from simulator.environment import TURBULENCE_W20_KT, WindParams
 from simulator.hil_config import ServerConfig
 from simulator.hil_fields import battery_status, hil_gps, hil_sensor_fields, hil_state_quaternion
 from simulator.plant import Plant
@@ -54,8 +54,9 @@ from .param_files import apply_params, read_param_file
 from .vehicles import vehicle_config_for
 
 __all__ = ["Interrupted", "LockstepLoop", "RunConfig", "RunStoppedError", "RunResult",
-           "config_for_scenario", "interrupt_name", "mode_from_name", "run_scenario",
-           "scenario_wind", "vehicle_config_for"]
+           "WEAK_MOTOR_INDEX", "config_for_scenario", "interrupt_name", "mode_from_name",
+           "plant_airframe", "run_scenario", "scenario_wind", "vehicle_config_for",
+           "wind_from_speed"]
 
 TRUTH_SOURCES = ("exact", "hil")
 _F32_13 = struct.Struct("<13f")  # HIL_SENSOR's float fields, xacc .. temperature
@@ -67,6 +68,9 @@ BATTERY_RATE_HZ = ServerConfig().battery_rate_hz
 """How often the flight controller gets a battery reading [Hz of sensor time], as the
 plant process sends BATTERY_STATUS."""
 _CELL_UNKNOWN = 0xFFFF  # BATTERY_STATUS.voltages: no such cell
+
+WEAK_MOTOR_INDEX = 0
+"""The motor (ESC output, 0-based) that ``RunConfig.motor_efficiency`` weakens."""
 
 
 def battery_voltage_v(plant: Plant) -> float:
@@ -129,6 +133,18 @@ class RunConfig:
     plant_mass_scale, plant_inertia_scale : float
         The plant's true mass and inertia relative to the airframe the flight
         controller is told about (robustness studies).
+    motor_efficiency : float
+        Thrust and reaction-torque factor of motor :data:`WEAK_MOTOR_INDEX` from the
+        start, in (0, 1] (a weak motor or a damaged propeller: a
+        :class:`quadbase.faults.MotorFault` in force before the warm-up; 1: healthy).
+        A scenario's own motor fault or ``clear`` of the motors replaces it.
+    thrust_scale : float
+        The plant's rotor thrust coefficient over the airframe's (the one the flight
+        controller is told): a propeller that gives more or less thrust per rotor speed
+        squared than its configuration says.
+    noise_scale : float
+        Every sensor's noise std times this (`simulator.sensor_suite.SensorConfig.noise_scaled`;
+        1: as configured).
     wire_precision : bool
         Round the HIL_SENSOR fields and the ESC commands to float32, as the MAVLink
         messages between the processes do (False: full float64 precision).
@@ -162,6 +178,9 @@ class RunConfig:
     vehicle_overrides: dict = field(default_factory=dict)
     plant_mass_scale: float = 1.0
     plant_inertia_scale: float = 1.0
+    motor_efficiency: float = 1.0
+    thrust_scale: float = 1.0
+    noise_scale: float = 1.0
     wire_precision: bool = True
     truth: str = "exact"
     params_file: str | None = None
@@ -179,6 +198,15 @@ class RunConfig:
         if self.controller not in LAW_NAMES:
             raise ValueError(f"controller: use one of {list(LAW_NAMES)}, "
                              f"got {self.controller!r}")
+        for name in ("plant_mass_scale", "plant_inertia_scale", "thrust_scale"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name}: must be finite and > 0, got {value!r}")
+        if not (math.isfinite(self.noise_scale) and self.noise_scale >= 0.0):
+            raise ValueError(f"noise_scale: must be finite and >= 0, got {self.noise_scale!r}")
+        if not 0.0 < self.motor_efficiency <= 1.0:
+            raise ValueError(f"motor_efficiency: must be in (0, 1], "
+                             f"got {self.motor_efficiency!r}")
 
     @property
     def procedure(self) -> ProcedureParams:
@@ -192,6 +220,51 @@ def scenario_wind(scenario: Scenario) -> WindParams | None:
     if not env.windy:
         return None
     return WindParams(mean_wind_ned_m_s=env.mean_wind_ned_m_s, turbulence=env.turbulence)
+
+
+def wind_from_speed(speed_m_s: float, from_deg: float = 0.0,
+                    turbulence: str = "none") -> WindParams | None:
+    """The plant's wind of a speed, a direction and a turbulence level.
+
+    Parameters
+    ----------
+    speed_m_s : float
+        Mean wind speed [m/s], >= 0.
+    from_deg : float
+        Where the wind comes from [deg clockwise from true north], as weather reports
+        give it: 90 is an east wind, whose air moves west.
+    turbulence : str
+        Dryden level: ``"none"``, ``"light"``, ``"moderate"`` or ``"severe"``
+        (`simulator.environment.TURBULENCE_W20_KT`).
+
+    Returns
+    -------
+    WindParams or None
+        None for 0 m/s without turbulence (still air: the scenario's own wind applies).
+    """
+    if not (math.isfinite(speed_m_s) and speed_m_s >= 0.0):
+        raise ValueError(f"wind speed: must be finite and >= 0 m/s, got {speed_m_s!r}")
+    if not math.isfinite(from_deg):
+        raise ValueError(f"wind direction: must be finite, got {from_deg!r}")
+    if turbulence not in TURBULENCE_W20_KT:
+        raise ValueError(f"turbulence: use one of {list(TURBULENCE_W20_KT)}, got {turbulence!r}")
+    if speed_m_s == 0.0 and turbulence == "none":
+        return None
+    to_rad = math.radians(from_deg + 180.0)  # the air moves away from where it comes from
+    mean = (speed_m_s * math.cos(to_rad), speed_m_s * math.sin(to_rad), 0.0)
+    return WindParams(mean_wind_ned_m_s=mean, turbulence=turbulence)  # type: ignore[arg-type]
+
+
+def plant_airframe(airframe: Airframe, cfg: RunConfig) -> Airframe:
+    """The vehicle the plant flies: ``airframe`` (what the flight controller is told)
+    with ``cfg``'s true mass, inertia and thrust coefficient."""
+    true_airframe = airframe
+    if cfg.plant_mass_scale != 1.0 or cfg.plant_inertia_scale != 1.0:
+        true_airframe = airframe.scaled(cfg.plant_mass_scale, cfg.plant_inertia_scale)
+    if cfg.thrust_scale != 1.0:
+        true_airframe = true_airframe.with_changes(
+            thrust_coeff_n_s2=true_airframe.thrust_coeff_n_s2 * cfg.thrust_scale)
+    return true_airframe
 
 
 def config_for_scenario(cfg: RunConfig, scenario: Scenario) -> RunConfig:
@@ -402,13 +475,13 @@ def run_scenario(scenario: Scenario | str, cfg: RunConfig | None = None,
         scenario = load_scenario(scenario)
     cfg = config_for_scenario(cfg, scenario)
     airframe = get_airframe(cfg.airframe or scenario.airframe or "report")
-    true_airframe = airframe
-    if cfg.plant_mass_scale != 1.0 or cfg.plant_inertia_scale != 1.0:
-        true_airframe = airframe.scaled(cfg.plant_mass_scale, cfg.plant_inertia_scale)
-    plant = build_plant(true_airframe, physics_rate_hz=cfg.physics_rate_hz, seed=cfg.seed,
-                        noise_free=cfg.noise_free, wind=cfg.wind,
+    plant = build_plant(plant_airframe(airframe, cfg), physics_rate_hz=cfg.physics_rate_hz,
+                        seed=cfg.seed, noise_free=cfg.noise_free, wind=cfg.wind,
                         ground_effect=cfg.ground_effect, aerodynamics=cfg.aerodynamics,
-                        gps_realistic=cfg.gps_realistic or scenario.gps_realistic)
+                        gps_realistic=cfg.gps_realistic or scenario.gps_realistic,
+                        noise_scale=cfg.noise_scale)
+    if cfg.motor_efficiency != 1.0:
+        plant.inject_fault(MotorFault(index=WEAK_MOTOR_INDEX, efficiency=cfg.motor_efficiency))
     fc = build_flight_controller(vehicle_config_for(airframe, **cfg.vehicle_overrides),
                                  cfg.gains,
                                  mag_declination_deg=plant.sensors.config.mag.declination_deg,

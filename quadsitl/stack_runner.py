@@ -111,6 +111,9 @@ def _check_supported(cfg: RunConfig) -> None:
         unsupported.append("vehicle_overrides")
     if cfg.plant_mass_scale != 1.0 or cfg.plant_inertia_scale != 1.0:
         unsupported.append("plant_mass_scale/plant_inertia_scale")
+    for name in ("motor_efficiency", "thrust_scale", "noise_scale"):
+        if getattr(cfg, name) != 1.0:
+            unsupported.append(name)
     w = cfg.wind
     if w is not None and w != WindParams(mean_wind_ned_m_s=w.mean_wind_ned_m_s,
                                          turbulence=w.turbulence):

@@ -40,6 +40,7 @@ def build_plant(
     gps_rate_hz: float | None = None,
     gps_realistic: bool = False,
     aerodynamics: bool = False,
+    noise_scale: float = 1.0,
 ) -> Plant:
     """The plant, its sensor suite and its air, reset and ready to fly.
 
@@ -69,6 +70,9 @@ def build_plant(
     aerodynamics : bool
         Hub forces, blade flapping and translational lift with the airframe's
         coefficients (`simulator.aerodynamics`); False: the hover rotor model, exactly.
+    noise_scale : float
+        Every sensor's noise std times this (`SensorConfig.noise_scaled`; 1: as
+        configured, exactly).
 
     Returns
     -------
@@ -90,7 +94,8 @@ def build_plant(
                            home_alt_amsl_m=alt_amsl_m)
     gps = GpsParams(**gps_options)
     baro = BaroParams(home_alt_amsl_m=gps.home_alt_amsl_m)
-    sensors = SensorSuite(SensorConfig(baro=baro, gps=gps), seed=seed, noise_free=noise_free)
+    config = SensorConfig(baro=baro, gps=gps).noise_scaled(noise_scale)
+    sensors = SensorSuite(config, seed=seed, noise_free=noise_free)
     air = Wind(wind, rng=seed + WIND_SEED_OFFSET) if wind is not None else None
     plant = Plant(
         frame,

@@ -47,6 +47,13 @@ GPS_NO_FIX_ACCURACY_M = 655.35
 
 __all__ = ["SensorConfig", "SensorReadings", "SensorSuite"]
 
+# the noise fields SensorConfig.noise_scaled multiplies (IMU, GPS)
+_IMU_NOISE_FIELDS = ("accel_noise_density_m_s2_sqrt_hz", "gyro_noise_density_rad_s_sqrt_hz",
+                     "accel_bias_random_walk_m_s3_sqrt_hz",
+                     "gyro_bias_random_walk_rad_s2_sqrt_hz")
+_GPS_NOISE_FIELDS = ("horizontal_noise_std_m", "vertical_noise_std_m",
+                     "velocity_noise_std_m_s", "wander_std_m", "wander_vertical_std_m")
+
 
 @dataclass(frozen=True)
 class SensorConfig:
@@ -74,6 +81,30 @@ class SensorConfig:
             raise ValueError(
                 f"baro.home_alt_amsl_m ({self.baro.home_alt_amsl_m}) and gps.home_alt_amsl_m "
                 f"({self.gps.home_alt_amsl_m}) must be equal")
+
+    def noise_scaled(self, k: float) -> SensorConfig:
+        """A copy whose every sensor noise std is ``k`` times this one's (k >= 0).
+
+        Scaled: the IMU's white-noise densities and bias random walks, the
+        magnetometer's and the barometer's white noise, the GPS's white position and
+        velocity noise and its wander (a receiver that reports its accuracy from its
+        noise, ``eph_m`` / ``epv_m`` None, reports the scaled figure). Not scaled: the
+        IMU's turn-on biases (an offset, not noise), rates and delays. ``k`` 1 returns
+        this config itself.
+        """
+        k = float(k)
+        if not (math.isfinite(k) and k >= 0.0):
+            raise ValueError(f"noise scale must be finite and >= 0, got {k!r}")
+        if k == 1.0:
+            return self
+        imu, mag, baro, gps = self.imu, self.mag, self.baro, self.gps
+        return replace(
+            self,
+            imu=replace(imu, **{n: k * getattr(imu, n) for n in _IMU_NOISE_FIELDS}),
+            mag=replace(mag, noise_std_gauss=k * mag.noise_std_gauss),
+            baro=replace(baro, noise_std_hpa=k * baro.noise_std_hpa),
+            gps=replace(gps, **{n: k * getattr(gps, n) for n in _GPS_NOISE_FIELDS}))
+
 
 
 @dataclass(frozen=True, slots=True)
