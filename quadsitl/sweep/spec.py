@@ -300,43 +300,77 @@ class SweepSpec:
 
     def cases(self) -> list[Case]:
         """Every case, in order (deterministic: the same specification gives the same
-        cases on every machine)."""
+        cases on every machine; about 10 us a case)."""
         columns = self._columns()
         n = self.count_cases()
+        template = {name: self.fixed.get(name, p.default) for name, p in PARAMETERS.items()}
+        per_scenario = [name for name in ("airframe", "gains") if template[name] is None]
+        derive = template["seed"] is None and "seed" not in columns
+        varying = {*columns, *per_scenario, *(["seed"] if derive else [])}
+        encode = _Encoder()
+        order = sorted(PARAMETERS)  # canonical JSON: the keys sorted
+        parts = ["" if k in varying else encode(k, template[k]) for k in order]
+        slots = [(pos, k) for pos, k in enumerate(order) if k in varying]
         cases = []
         for index in range(n):
-            values = {name: column[index] for name, column in columns.items()}
-            inputs = self._inputs(index, values)
-            cases.append(Case(index, case_id(inputs), inputs))
+            inputs = dict(template)
+            for name, column in columns.items():
+                inputs[name] = column[index]
+            if per_scenario:
+                info = self.scenarios[inputs["scenario"]]
+                for name in per_scenario:
+                    inputs[name] = getattr(info, name)
+            if derive:
+                inputs["seed"] = derived_seed(self.seed, index)
+            for pos, k in slots:
+                parts[pos] = encode(k, inputs[k])
+            text = "{" + ",".join(parts) + "}"
+            digest = hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+            cases.append(Case(index, digest, inputs))
         return cases
 
     def _columns(self) -> dict[str, list[Any]]:
-        """Per swept parameter, its value in each case."""
+        """Per swept parameter (as the inputs name them), its value in each case."""
         if self.sampling == "grid":
             rows = list(itertools.product(*(a.values or () for a in self.axes)))
-            return {a.name: [r[k] for r in rows] for k, a in enumerate(self.axes)}
-        assert self.count is not None
-        return {a.name: _sample_axis(a, self.count, self.seed, self.sampling)
-                for a in self.axes}
+            columns = {a.name: [r[k] for r in rows] for k, a in enumerate(self.axes)}
+        else:
+            assert self.count is not None
+            columns = {a.name: _sample_axis(a, self.count, self.seed, self.sampling)
+                       for a in self.axes}
+        north = columns.pop("wind_north_m_s", None)
+        east = columns.pop("wind_east_m_s", None)
+        if north is not None or east is not None or "wind_north_m_s" in self.fixed:
+            n = self.count_cases()
+            north = north or [self.fixed["wind_north_m_s"]] * n
+            east = east or [self.fixed["wind_east_m_s"]] * n
+            columns["wind_speed_m_s"] = [math.hypot(v, u) for v, u in zip(north, east)]
+            # where the air comes from: opposite to where it goes
+            columns["wind_dir_deg"] = [math.degrees(math.atan2(-u, -v)) % 360.0
+                                       for v, u in zip(north, east)]
+        return columns
 
-    def _inputs(self, index: int, values: Mapping[str, Any]) -> dict[str, Any]:
-        """The inputs of case ``index`` from its swept ``values`` and the fixed ones."""
-        given = {**self.fixed, **values}
-        if "wind_north_m_s" in given:
-            north, east = given.pop("wind_north_m_s"), given.pop("wind_east_m_s")
-            given["wind_speed_m_s"] = math.hypot(north, east)
-            given["wind_dir_deg"] = math.degrees(math.atan2(-east, -north)) % 360.0
-        scenario = self.scenarios[given["scenario"]]
-        inputs: dict[str, Any] = {}
-        for name, p in PARAMETERS.items():
-            value = given.get(name, p.default)
-            if value is None:
-                resolved: dict[str, Any] = {"airframe": scenario.airframe,
-                                            "gains": scenario.gains,
-                                            "seed": derived_seed(self.seed, index)}
-                value = resolved[name]
-            inputs[name] = float(value) if p.kind == "float" else value
-        return inputs
+
+class _Encoder:
+    """``"key":value`` of canonical JSON (as :func:`case_id` writes it), strings
+    remembered."""
+
+    def __init__(self) -> None:
+        self._text: dict[tuple[str, Any], str] = {}
+        self._key = {k: json.dumps(k) + ":" for k in PARAMETERS}
+
+    def __call__(self, key: str, value: Any) -> str:
+        kind = type(value)
+        if kind is float:
+            if not math.isfinite(value):
+                raise ValueError(f"{key}: not a finite number: {value!r}")
+            return self._key[key] + repr(value)
+        if kind is int:
+            return self._key[key] + str(value)
+        cached = self._text.get((key, value))
+        if cached is None:
+            cached = self._text[(key, value)] = self._key[key] + json.dumps(value)
+        return cached
 
 
 def case_id(inputs: Mapping[str, Any]) -> str:
