@@ -303,7 +303,8 @@ class SweepSpec:
         cases on every machine; about 10 us a case)."""
         columns = self._columns()
         n = self.count_cases()
-        template = {name: self.fixed.get(name, p.default) for name, p in PARAMETERS.items()}
+        template: dict[str, Any] = {name: self.fixed.get(name, p.default)
+                                    for name, p in PARAMETERS.items()}
         per_scenario = [name for name in ("airframe", "gains") if template[name] is None]
         derive = template["seed"] is None and "seed" not in columns
         varying = {*columns, *per_scenario, *(["seed"] if derive else [])}
