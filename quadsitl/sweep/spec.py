@@ -305,7 +305,8 @@ class SweepSpec:
         n = self.count_cases()
         template: dict[str, Any] = {name: self.fixed.get(name, p.default)
                                     for name, p in PARAMETERS.items()}
-        per_scenario = [name for name in ("airframe", "gains") if template[name] is None]
+        per_scenario = [name for name in ("airframe", "gains")
+                        if template[name] is None and name not in columns]
         derive = template["seed"] is None and "seed" not in columns
         varying = {*columns, *per_scenario, *(["seed"] if derive else [])}
         encode = _Encoder()
@@ -391,9 +392,16 @@ def derived_seed(sweep_seed: int, index: int) -> int:
 def _sample_axis(axis: _Axis, n: int, sweep_seed: int, sampling: str) -> list[Any]:
     """``n`` values of one swept parameter, drawn from the sweep seed and its name."""
     rng = np.random.default_rng([sweep_seed, zlib.crc32(axis.name.encode("ascii"))])
-    # latin-hypercube: one case per stratum of width 1 / n, in a random order
-    lhs = sampling == "latin-hypercube"
-    u = (rng.permutation(n) + rng.random(n)) / n if lhs else rng.random(n)
+    if sampling == "latin-hypercube":
+        # one case per stratum of width 1 / n, in a random order; a list's value is its
+        # stratum's, so each value has n / k cases, give or take one
+        strata = rng.permutation(n)
+        u = (strata + rng.random(n)) / n
+        if axis.values is not None:
+            k = len(axis.values)
+            return [axis.values[i] for i in (strata * k) // n]
+    else:
+        u = rng.random(n)
     if axis.values is not None:
         k = len(axis.values)
         return [axis.values[i] for i in np.minimum((u * k).astype(np.int64), k - 1)]
