@@ -102,6 +102,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         aerodynamics=args.aero,
     )
     cfg.parameter_values()  # a bad file is refused before anything flies
+    if not args.in_process:
+        _refuse_in_process_only(args)
     ratio = cfg.physics_rate_hz / cfg.control_rate_hz
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise ValueError(f"--physics-rate {args.physics_rate:g} must be a whole multiple of "
@@ -382,6 +384,20 @@ def _add_perturbations(parser: argparse.ArgumentParser) -> None:
                              "weather reports give it] (default 0: a north wind)")
     parser.add_argument("--turbulence", choices=list(TURBULENCE_W20_KT), default="none",
                         help="Dryden turbulence level (default none)")
+
+
+IN_PROCESS_ONLY = {"--mass-scale": "mass_scale", "--inertia-scale": "inertia_scale",
+                   "--motor-efficiency": "motor_efficiency", "--thrust-scale": "thrust_scale",
+                   "--noise-scale": "noise_scale"}
+"""``fly``'s perturbations the plant process has no option for (default 1 each)."""
+
+
+def _refuse_in_process_only(args: argparse.Namespace) -> None:
+    """A perturbation the stack cannot fly: one line, before anything starts."""
+    given = [flag for flag, name in IN_PROCESS_ONLY.items() if getattr(args, name) != 1.0]
+    if given:
+        raise ValueError(f"{', '.join(given)}: in process only (add --in-process): the "
+                         "plant process has no such option")
 
 
 def _efficiency(text: str) -> float:

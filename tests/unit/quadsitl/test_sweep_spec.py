@@ -292,3 +292,35 @@ def test_run_config_refuses_perturbations_out_of_their_range():
                 {"plant_mass_scale": 0.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             RunConfig(**bad)
+
+
+def test_wind_goes_through_the_stack_and_the_other_perturbations_are_refused(tmp_path):
+    from quadbase.scenario import load_scenario
+    from quadsitl.stack_runner import stack_config_for
+
+    scenario = load_scenario("hover")
+    cfg = RunConfig(wind=wind_from_speed(3.0, 90.0, "light"))
+    stack_cfg, _ = stack_config_for(scenario, cfg, tmp_path)
+    args = list(stack_cfg.sim_args)
+    north, east, down = (float(v) for v in args[args.index("--wind") + 1].split(","))
+    assert (north, east, down) == pytest.approx((0.0, -3.0, 0.0), abs=1e-12)
+    assert args[args.index("--turbulence") + 1] == "light"
+    for knob in ("motor_efficiency", "thrust_scale", "noise_scale", "plant_mass_scale"):
+        with pytest.raises(ValueError, match="not supported through the stack"):
+            stack_config_for(scenario, RunConfig(**{knob: 0.9}), tmp_path)
+
+
+def test_fly_refuses_a_perturbation_out_of_range_in_one_line(capsys, tmp_path):
+    from quadsitl.cli import main
+
+    out = str(tmp_path / "run")
+    with pytest.raises(SystemExit) as info:
+        main(["fly", "hover", "--in-process", "--motor-efficiency", "0", "--out", out])
+    assert info.value.code == 2
+    assert "--motor-efficiency: must be in (0, 1]" in capsys.readouterr().err
+    # through the stack: the plant process has no such option; nothing starts
+    assert main(["fly", "hover", "--mass-scale", "1.2", "--noise-scale", "2",
+                 "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert "--mass-scale, --noise-scale: in process only" in err and err.count("\n") == 1
+    assert not (tmp_path / "run").exists()
