@@ -32,6 +32,7 @@ __all__ = [
     "add_stats",
     "add_verbose",
     "count",
+    "finite",
     "host_port",
     "non_negative",
     "port",
@@ -83,6 +84,11 @@ def _number(text: str) -> float:
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
     return v
+
+
+def finite(text: str) -> float:
+    """Any finite number (negative too)."""
+    return _number(text)
 
 
 def positive(text: str) -> float:

@@ -359,27 +359,23 @@ def _add_aero(parser: argparse.ArgumentParser) -> None:
 def _add_perturbations(parser: argparse.ArgumentParser) -> None:
     """``fly``'s plant perturbations (robustness studies; the flight controller keeps
     its configuration of the nominal airframe)."""
-    from quadbase.process_args import non_negative, positive
+    from quadbase.process_args import finite, non_negative, positive
     from simulator.environment import TURBULENCE_W20_KT
 
-    in_process = "in process only (--in-process)"
-    parser.add_argument("--mass-scale", type=positive, default=1.0, metavar="X",
-                        help=f"the vehicle's true mass over the airframe's (default 1; "
-                             f"{in_process})")
-    parser.add_argument("--inertia-scale", type=positive, default=1.0, metavar="X",
-                        help=f"the vehicle's true inertia over the airframe's (default 1; "
-                             f"{in_process})")
-    parser.add_argument("--motor-efficiency", type=_efficiency, default=1.0, metavar="E",
-                        help=f"motor 0's thrust and torque factor from the start, in (0, 1] "
-                             f"(a weak motor; default 1; {in_process})")
-    parser.add_argument("--thrust-scale", type=positive, default=1.0, metavar="X",
-                        help=f"the rotors' true thrust coefficient over the airframe's "
-                             f"(default 1; {in_process})")
-    parser.add_argument("--noise-scale", type=non_negative, default=1.0, metavar="K",
-                        help=f"every sensor's noise std times K (default 1; {in_process})")
+    for flag, kind, metavar, what in (
+            ("--mass-scale", positive, "X", "the vehicle's true mass over the airframe's"),
+            ("--inertia-scale", positive, "X",
+             "the vehicle's true inertia over the airframe's"),
+            ("--motor-efficiency", _efficiency, "E",
+             "motor 0's thrust and torque factor from the start, in (0, 1] (a weak motor)"),
+            ("--thrust-scale", positive, "X",
+             "the rotors' true thrust coefficient over the airframe's"),
+            ("--noise-scale", non_negative, "K", "every sensor's noise std times K")):
+        parser.add_argument(flag, type=kind, default=1.0, metavar=metavar,
+                            help=f"{what} (default 1; in process only: --in-process)")
     parser.add_argument("--wind-speed", type=non_negative, default=0.0, metavar="M_S",
                         help="mean wind speed [m/s] (default 0: the scenario's air)")
-    parser.add_argument("--wind-dir", type=_finite, default=0.0, metavar="DEG",
+    parser.add_argument("--wind-dir", type=finite, default=0.0, metavar="DEG",
                         help="where the wind comes from [deg clockwise from north, as "
                              "weather reports give it] (default 0: a north wind)")
     parser.add_argument("--turbulence", choices=list(TURBULENCE_W20_KT), default="none",
@@ -402,22 +398,11 @@ def _refuse_in_process_only(args: argparse.Namespace) -> None:
 
 def _efficiency(text: str) -> float:
     """A motor efficiency in (0, 1]."""
-    value = _finite(text)
+    from quadbase.process_args import finite
+
+    value = finite(text)
     if not 0.0 < value <= 1.0:
         raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text!r}")
-    return value
-
-
-def _finite(text: str) -> float:
-    """A finite float."""
-    import math
-
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
     return value
 
 
