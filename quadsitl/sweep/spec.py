@@ -7,7 +7,7 @@ of the inputs' canonical JSON. A specification::
 
     name = "robustness"                 # default: the file's stem
     description = "what the sweep asks" # optional
-    sampling = "latin-hypercube"        # "grid" | "latin-hypercube" | "random"
+    sampling = "latin-hypercube"        # "grid" (default) | "latin-hypercube" | "random"
     count = 500                         # cases (latin-hypercube and random only)
     seed = 15                           # the sweep seed (default 0)
 
@@ -82,7 +82,7 @@ import math
 import sys
 import zlib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -247,6 +247,8 @@ class SweepSpec:
         Where the specification came from (for messages).
     spec_hash : str
         16 hex digits of the SHA-256 of the specification's canonical content.
+    text : str
+        The specification's TOML text, as read (for a copy beside the results).
     """
 
     name: str
@@ -259,6 +261,7 @@ class SweepSpec:
     source: str
     spec_hash: str
     scenarios: dict[str, _ScenarioInfo] = field(repr=False)
+    text: str = field(default="", repr=False)
 
     @property
     def swept(self) -> tuple[str, ...]:
@@ -300,7 +303,8 @@ class SweepSpec:
 
     def cases(self) -> list[Case]:
         """Every case, in order (deterministic: the same specification gives the same
-        cases on every machine; about 10 us a case)."""
+        cases on every machine; a few tens of microseconds a case: see
+        :meth:`count_cases` for the number alone)."""
         columns = self._columns()
         n = self.count_cases()
         template: dict[str, Any] = {name: self.fixed.get(name, p.default)
@@ -461,7 +465,7 @@ def parse_spec(text: str, *, source: str = "<spec>", folder: Path | None = None,
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{source}: invalid TOML: {exc}") from None
-    return _Parser(source, folder).spec(data, default_name)
+    return replace(_Parser(source, folder).spec(data, default_name), text=text)
 
 
 class _Parser:

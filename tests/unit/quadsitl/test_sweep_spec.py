@@ -324,3 +324,11 @@ def test_fly_refuses_a_perturbation_out_of_range_in_one_line(capsys, tmp_path):
     err = capsys.readouterr().err
     assert "--mass-scale, --noise-scale: in process only" in err and err.count("\n") == 1
     assert not (tmp_path / "run").exists()
+
+
+def test_a_spec_keeps_its_text_and_its_hash_follows_the_content():
+    text = LHS
+    assert spec(text).text == text
+    assert spec(text).spec_hash == spec("# a comment\n" + text).spec_hash
+    assert spec(text).spec_hash != spec(text.replace("count = 50", "count = 51")).spec_hash
+    assert load_spec("seeds").text.startswith("#")
