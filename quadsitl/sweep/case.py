@@ -31,8 +31,10 @@ the scenario asked without coming to harm: every event the scenario sent was acc
 (an arming refused, e.g. by an estimator that has not converged, fails it); the vehicle
 never tilted beyond :data:`MAX_TILT_DEG` and never met the ground descending faster
 than :data:`IMPACT_SPEED_M_S`; a set-point scenario that ends in the air ends armed,
-within :data:`FINAL_ALTITUDE_TOLERANCE_M` of its altitude set-point; a navigation
-scenario reaches all its waypoints. A failed flight does not pass.
+within :data:`FINAL_ALTITUDE_TOLERANCE_M` of its altitude set-point (unless an event
+of :data:`ENDS_OTHERWISE` lands it, changes its mode or injects a fault: then coming to
+no harm is the test); a navigation scenario reaches all its waypoints. A failed flight
+does not pass.
 """
 
 from __future__ import annotations
@@ -52,8 +54,8 @@ from ..flight import nav_plan_for
 from ..runner import RunConfig, RunResult, RunStoppedError, run_scenario, wind_from_speed
 from .spec import PARAMETERS, case_id
 
-__all__ = ["FINAL_ALTITUDE_TOLERANCE_M", "IMPACT_SPEED_M_S", "MAX_TILT_DEG", "flight_row",
-           "fly_case", "passed", "reproduce_command", "run_config"]
+__all__ = ["ENDS_OTHERWISE", "FINAL_ALTITUDE_TOLERANCE_M", "IMPACT_SPEED_M_S", "MAX_TILT_DEG",
+           "flight_row", "fly_case", "passed", "reproduce_command", "run_config"]
 
 MAX_TILT_DEG = 60.0
 """Roll or pitch beyond this [deg]: the vehicle lost control."""
@@ -64,6 +66,10 @@ GROUND_BAND_M = 0.3
 """Altitude [m] below which the descent speed is checked against IMPACT_SPEED_M_S."""
 FINAL_ALTITUDE_TOLERANCE_M = 0.5
 """Largest final altitude error [m] of a set-point scenario that ends in the air."""
+ENDS_OTHERWISE = ("land", "disarm", "mode", "mission", "fault")
+"""Event actions after which a set-point scenario need not end at its altitude
+set-point (it lands, changes mode, or meets a fault the flight controller may answer by
+landing)."""
 
 _FLAGS = {  # input -> fly option, for the inputs beyond scenario, gains, controller...
     "mass_scale": "--mass-scale", "inertia_scale": "--inertia-scale",
@@ -184,7 +190,8 @@ def passed(result: RunResult, metrics: Mapping[str, Any]) -> bool:
     low = c["true_altitude_m"] < GROUND_BAND_M
     if np.any(c["true_climb_m_s"][low] < -IMPACT_SPEED_M_S):
         return False
-    if "sp_altitude_m" in c and len(c["sp_altitude_m"]):
+    holds = not any(ev.action in ENDS_OTHERWISE for ev in result.scenario.events)
+    if holds and "sp_altitude_m" in c and len(c["sp_altitude_m"]):
         target_m = float(c["sp_altitude_m"][-1])
         if target_m > GROUND_BAND_M and (
                 c["armed"][-1] < 0.5

@@ -21,6 +21,7 @@ pytestmark = pytest.mark.slow
 
 HELD_FROM_S = 6.0  # the hover scenario's steady part: from here to its end (10 s)
 _HOVERS: dict[tuple, dict[str, np.ndarray]] = {}
+_ROWS: dict[str, dict] = {}
 
 
 def _hover(**perturbation) -> dict[str, np.ndarray]:
@@ -112,10 +113,17 @@ def test_noise_scale_multiplies_the_gyro_noise_and_raises_the_estimators_error(t
     assert rms[3.0] > 1.5 * rms[1.0]
 
 
+def _nominal_step() -> dict:
+    """The report's 5 m step as its scenario suggests it (report gains), flown once."""
+    if "step" not in _ROWS:
+        _ROWS["step"] = fly_case({"scenario": "report-altitude-step"})
+    return _ROWS["step"]
+
+
 def test_an_arming_the_noisy_estimator_refuses_is_not_passed():
     row = fly_case({"scenario": "report-altitude-step", "noise_scale": 3.0})
     assert row["status"] == "ok" and row["passed"] is False
-    nominal = fly_case({"scenario": "report-altitude-step"})
+    nominal = _nominal_step()
     assert nominal["status"] == "ok" and nominal["passed"] is True
     assert nominal["metric.altitude_true.step_size"] == pytest.approx(5.0)
 
@@ -162,3 +170,12 @@ def test_the_reproduce_command_flies_the_case_again_exactly(tmp_path, capsys):
     # and a perturbation changes the flight (the command is not a no-op on them)
     plain = fly_case({k: v for k, v in inputs.items() if k in ("scenario", "gains", "seed")})
     assert plain["metric.estimator.attitude_rms_deg"] != row["metric.estimator.attitude_rms_deg"]
+
+
+def test_a_vehicle_that_comes_down_is_not_passed():
+    # the report gains saturate the weak motor in the 5 m climb: it rolls over and
+    # falls; the flight itself runs to its end
+    row = fly_case({"scenario": "report-altitude-step", "gains": "report",
+                    "motor_efficiency": 0.7})
+    assert row["status"] == "ok" and row["passed"] is False
+    assert _nominal_step()["passed"] is True
