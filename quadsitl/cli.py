@@ -80,11 +80,17 @@ def _stop_signals() -> Iterator[None]:
 def _cmd_fly(args: argparse.Namespace) -> int:
     from quadbase.scenario import load_scenario
 
-    from .runner import RunConfig
+    from .runner import RunConfig, wind_from_speed
 
     scenario = load_scenario(args.scenario)
     gains = args.gains or scenario.gains or "default"
     cfg = RunConfig(
+        wind=wind_from_speed(args.wind_speed, args.wind_dir, args.turbulence),
+        plant_mass_scale=args.mass_scale,
+        plant_inertia_scale=args.inertia_scale,
+        motor_efficiency=args.motor_efficiency,
+        thrust_scale=args.thrust_scale,
+        noise_scale=args.noise_scale,
         gains=gains,
         controller=args.controller,
         airframe=args.airframe,
@@ -96,6 +102,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         aerodynamics=args.aero,
     )
     cfg.parameter_values()  # a bad file is refused before anything flies
+    if not args.in_process:
+        _refuse_in_process_only(args)
     ratio = cfg.physics_rate_hz / cfg.control_rate_hz
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise ValueError(f"--physics-rate {args.physics_rate:g} must be a whole multiple of "
@@ -348,6 +356,56 @@ def _add_aero(parser: argparse.ArgumentParser) -> None:
                              "flapping, translational lift, with the airframe's coefficients")
 
 
+def _add_perturbations(parser: argparse.ArgumentParser) -> None:
+    """``fly``'s plant perturbations (robustness studies; the flight controller keeps
+    its configuration of the nominal airframe)."""
+    from quadbase.process_args import finite, non_negative, positive
+    from simulator.environment import TURBULENCE_W20_KT
+
+    for flag, kind, metavar, what in (
+            ("--mass-scale", positive, "X", "the vehicle's true mass over the airframe's"),
+            ("--inertia-scale", positive, "X",
+             "the vehicle's true inertia over the airframe's"),
+            ("--motor-efficiency", _efficiency, "E",
+             "motor 0's thrust and torque factor from the start, in (0, 1] (a weak motor)"),
+            ("--thrust-scale", positive, "X",
+             "the rotors' true thrust coefficient over the airframe's"),
+            ("--noise-scale", non_negative, "K", "every sensor's noise std times K")):
+        parser.add_argument(flag, type=kind, default=1.0, metavar=metavar,
+                            help=f"{what} (default 1; in process only: --in-process)")
+    parser.add_argument("--wind-speed", type=non_negative, default=0.0, metavar="M_S",
+                        help="mean wind speed [m/s] (default 0: the scenario's air)")
+    parser.add_argument("--wind-dir", type=finite, default=0.0, metavar="DEG",
+                        help="where the wind comes from [deg clockwise from north, as "
+                             "weather reports give it] (default 0: a north wind)")
+    parser.add_argument("--turbulence", choices=list(TURBULENCE_W20_KT), default="none",
+                        help="Dryden turbulence level (default none)")
+
+
+IN_PROCESS_ONLY = {"--mass-scale": "mass_scale", "--inertia-scale": "inertia_scale",
+                   "--motor-efficiency": "motor_efficiency", "--thrust-scale": "thrust_scale",
+                   "--noise-scale": "noise_scale"}
+"""``fly``'s perturbations the plant process has no option for (default 1 each)."""
+
+
+def _refuse_in_process_only(args: argparse.Namespace) -> None:
+    """A perturbation the stack cannot fly: one line, before anything starts."""
+    given = [flag for flag, name in IN_PROCESS_ONLY.items() if getattr(args, name) != 1.0]
+    if given:
+        raise ValueError(f"{', '.join(given)}: in process only (add --in-process): the "
+                         "plant process has no such option")
+
+
+def _efficiency(text: str) -> float:
+    """A motor efficiency in (0, 1]."""
+    from quadbase.process_args import finite
+
+    value = finite(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     from quadbase.process_args import positive, seed
 
@@ -383,6 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a GPS whose position wanders (time-correlated error; also on "
                           "when the scenario sets gps_realistic)")
     _add_aero(fly)
+    _add_perturbations(fly)
     fly.add_argument("--in-process", action="store_true",
                      help="plant and flight controller in this process (fast; no .tlog) "
                           "instead of the plant and FC processes in lockstep")
