@@ -1,0 +1,321 @@
+"""A sweep's summary: success rate, every metric's statistics, worst cases, sensitivity.
+
+:func:`summarize` takes the sweep's rows (one flat dict per case, as
+:func:`quadsitl.sweep.case.fly_case` returns them and the engine completes them) and
+writes ``summary.json``, ``summary.md`` and ``plots/*.png`` into the sweep's folder.
+
+What counts
+    A case *succeeded* if its flight ran to its end (``status == "ok"``) and did not
+    fail its scenario's acceptance (``passed`` is not False). Metric statistics are over
+    every case whose flight ran to its end (a case that missed its acceptance still has
+    metrics: they are part of the distribution). A metric a case lacks (None or NaN: a
+    step never reached, a channel the scenario does not command) is *missing*.
+Per scenario
+    When the rows fly several scenarios, the statistics, worst cases and sensitivities
+    are per scenario (one scenario's settling time says nothing about another's); the
+    success rate and failures are also given over all cases.
+Inputs of a row
+    Its keys that are neither metrics (``metric.<channel>.<name>``) nor bookkeeping
+    (:data:`BOOKKEEPING`): they define the flight, and the command that re-flies a case
+    is :func:`quadsitl.sweep.case.reproduce_command` of them.
+Statistics: :mod:`quadsitl.sweep.stats` (Wilson interval of the success rate, Student t
+interval of each mean, Spearman / Kruskal-Wallis sensitivities).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .stats import (
+    CONFIDENCE,
+    finite_number,
+    level_effect,
+    metric_stats,
+    rank_correlation,
+    wilson_interval,
+)
+
+if TYPE_CHECKING:
+    from .spec import SweepSpec
+
+__all__ = ["BOOKKEEPING", "KEY_METRIC_NAMES", "METRIC_PREFIX", "NOT_REACHED_NAMES",
+           "WORST_COUNT", "case_inputs", "key_metrics", "metric_label", "metric_names",
+           "metric_unit", "scenario_groups", "succeeded", "summarize", "swept_parameters",
+           "worst_cases"]
+
+METRIC_PREFIX = "metric."
+"""Prefix of a row's metric keys: ``metric.<channel>.<name>``."""
+
+BOOKKEEPING = frozenset({"case_id", "index", "status", "error", "passed", "sim_time_s",
+                         "wall_time_s", "worker"})
+"""Row keys that are neither inputs nor metrics."""
+
+KEY_METRIC_NAMES = ("rise_time_s", "overshoot_pct", "settling_time_s", "steady_state_error")
+"""The step metrics of a commanded channel that the worst cases and plots show."""
+
+NOT_REACHED_NAMES = frozenset({"rise_time_s", "settling_time_s"})
+"""Metrics whose missing value means "not reached within the window": the worst value."""
+
+TRACKING_NAME = "tracking_rms"
+"""A channel's tracking metric: the key metric of a channel without a step."""
+
+NOT_PERTURBATIONS = frozenset({"seed", "scenario"})
+"""Inputs that vary without an order a metric could follow: no sensitivity, no scatter."""
+
+WORST_COUNT = 5
+"""Worst cases listed per key metric."""
+
+MAX_KEY_METRICS = 8
+"""Most key metrics chosen per scenario."""
+
+_SUFFIX_UNITS = (("_m_s", "m/s"), ("_pct", "%"), ("_deg", "deg"), ("_s", "s"), ("_m", "m"))
+
+
+def metric_unit(metric: str) -> str:
+    """The unit of a metric key: from its name's suffix, else its channel's unit ("" if none).
+
+    ``metric.altitude.settling_time_s`` -> "s"; ``metric.roll.steady_state_error`` ->
+    "deg" (the roll channel's unit, :data:`quadbase.metrics.METRIC_CHANNELS`).
+    """
+    from quadbase.metrics import METRIC_CHANNELS
+
+    parts = metric.split(".")
+    for suffix, unit in _SUFFIX_UNITS:
+        if parts[-1].endswith(suffix):
+            return unit
+    return METRIC_CHANNELS.get(parts[1], "") if len(parts) >= 3 else ""
+
+
+def metric_label(metric: str) -> str:
+    """A metric key for a reader: without ``metric.``, with its unit if its name lacks one.
+
+    ``metric.altitude.steady_state_error`` -> "altitude.steady_state_error [m]".
+    """
+    short = metric.removeprefix(METRIC_PREFIX)
+    unit = metric_unit(metric)
+    if not unit or any(short.endswith(suffix) for suffix, _ in _SUFFIX_UNITS):
+        return short
+    return f"{short} [{unit}]"
+
+
+def succeeded(row: dict[str, Any]) -> bool:
+    """True if the case's flight ran to its end and did not fail its acceptance."""
+    return row.get("status") == "ok" and row.get("passed") is not False
+
+
+def case_inputs(row: dict[str, Any]) -> dict[str, Any]:
+    """The inputs of a row: its keys that are neither metrics nor bookkeeping."""
+    return {k: v for k, v in row.items()
+            if k not in BOOKKEEPING and not k.startswith(METRIC_PREFIX)}
+
+
+def metric_names(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """Every metric key the rows have (``metric.<channel>.<name>``), in first-seen order."""
+    seen: dict[str, None] = {}
+    for row in rows:
+        for k in row:
+            if k.startswith(METRIC_PREFIX):
+                seen.setdefault(k, None)
+    return list(seen)
+
+
+def swept_parameters(rows: Sequence[dict[str, Any]],
+                     spec: SweepSpec | None = None) -> tuple[str, ...]:
+    """The parameters that vary: the spec's ``swept``, else the inputs taking >1 value."""
+    if spec is not None:
+        return tuple(spec.swept)
+    values: dict[str, set[str]] = {}
+    for row in rows:
+        for k, v in case_inputs(row).items():
+            values.setdefault(k, set()).add(repr(v))
+    return tuple(k for k, v in values.items() if len(v) > 1)
+
+
+def scenario_groups(rows: Sequence[dict[str, Any]]) -> dict[str | None, list[dict[str, Any]]]:
+    """Rows by their ``scenario`` input, in first-seen order (None: rows without one)."""
+    groups: dict[str | None, list[dict[str, Any]]] = {}
+    for row in rows:
+        scenario = row.get("scenario")
+        groups.setdefault(None if scenario is None else str(scenario), []).append(row)
+    return groups
+
+
+def _values(rows: Sequence[dict[str, Any]], key: str) -> list[Any]:
+    return [row.get(key) for row in rows]
+
+
+def _has_value(rows: Sequence[dict[str, Any]], key: str) -> bool:
+    return any(finite_number(row.get(key)) for row in rows)
+
+
+def key_metrics(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The metrics worth a worst-case list and a plot for these rows (one scenario).
+
+    Every channel with a step (some case has its rise time or overshoot) gives its
+    :data:`KEY_METRIC_NAMES`; a channel without one gives its tracking RMS; if no channel
+    gives any, the first metrics that have values. At most :data:`MAX_KEY_METRICS`.
+    """
+    names = metric_names(rows)
+    channels = list(dict.fromkeys(k.split(".")[1] for k in names if k.count(".") >= 2))
+    stepped, tracked = [], []
+    for c in channels:
+        prefix = f"{METRIC_PREFIX}{c}."
+        if _has_value(rows, prefix + "rise_time_s") or _has_value(rows, prefix + "overshoot_pct"):
+            stepped += [prefix + n for n in KEY_METRIC_NAMES
+                        if prefix + n in names and (_has_value(rows, prefix + n)
+                                                    or n in NOT_REACHED_NAMES)]
+        elif _has_value(rows, prefix + TRACKING_NAME):
+            tracked.append(prefix + TRACKING_NAME)
+    chosen = stepped or tracked or [k for k in names if _has_value(rows, k)]
+    return chosen[:MAX_KEY_METRICS]
+
+
+def _command(inputs: dict[str, Any]) -> str:
+    from .case import reproduce_command
+
+    return reproduce_command(inputs)
+
+
+def _case_ref(row: dict[str, Any]) -> dict[str, Any]:
+    return {"case_id": row.get("case_id"), "index": row.get("index"),
+            "command": _command(case_inputs(row))}
+
+
+def worst_cases(rows: Sequence[dict[str, Any]], metric: str,
+                count: int = WORST_COUNT) -> list[dict[str, Any]]:
+    """The ``count`` flown cases with the largest value of ``metric`` (larger is worse).
+
+    For :data:`NOT_REACHED_NAMES` a missing value (never reached) ranks worst of all,
+    listed with value None; other metrics leave missing values out. Ties keep row order.
+
+    Returns
+    -------
+    list of dict
+        ``case_id``, ``index``, ``value``, ``command`` (re-flies the case exactly).
+    """
+    flown = [r for r in rows if r.get("status") == "ok"]
+    name = metric.rsplit(".", 1)[-1]
+    ranked = [(math.inf, r) for r in flown
+              if not finite_number(r.get(metric)) and name in NOT_REACHED_NAMES]
+    ranked += sorted(((float(r[metric]), r) for r in flown if finite_number(r.get(metric))),
+                     key=lambda vr: -vr[0])
+    return [{**_case_ref(r), "value": None if v == math.inf else v} for v, r in ranked[:count]]
+
+
+def _success(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    n = len(rows)
+    k = sum(succeeded(r) for r in rows)
+    ci = wilson_interval(k, n)
+    return {"count": k, "cases": n, "rate": k / n if n else None,
+            "ci": list(ci) if ci else None, "method": "wilson"}
+
+
+def _failures(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Failed cases grouped by (status, error), most frequent first."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        if not succeeded(r):
+            status = str(r.get("status"))
+            error = str(r.get("error") or "") or ("acceptance not met" if status == "ok" else "")
+            groups.setdefault((status, error), []).append(r)
+    out = [{"status": s, "error": e, "count": len(g),
+            "case_ids": [r.get("case_id") for r in g]} for (s, e), g in groups.items()]
+    return sorted(out, key=lambda f: -f["count"])
+
+
+def _sensitivity(rows: Sequence[dict[str, Any]], metrics: Sequence[str],
+                 swept: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """``{metric: {parameter: result or None}}`` over the flown cases."""
+    flown = [r for r in rows if r.get("status") == "ok"]
+    params = [p for p in swept if p not in NOT_PERTURBATIONS
+              and len({repr(r.get(p)) for r in flown}) > 1]
+    out: dict[str, dict[str, Any]] = {}
+    for m in metrics:
+        y = _values(flown, m)
+        out[m] = {}
+        for p in params:
+            x = _values(flown, p)
+            numeric = all(finite_number(v) for v in x)
+            out[m][p] = rank_correlation(x, y) if numeric else level_effect(x, y)
+    return out
+
+
+def _group_summary(rows: Sequence[dict[str, Any]], swept: Sequence[str]) -> dict[str, Any]:
+    flown = [r for r in rows if r.get("status") == "ok"]
+    names = metric_names(flown)
+    keys = key_metrics(flown)
+    return {"cases": len(rows), "flown": len(flown), "success": _success(rows),
+            "metrics": {m: metric_stats(_values(flown, m)) for m in names},
+            "key_metrics": keys,
+            "worst": {m: worst_cases(flown, m) for m in keys},
+            "sensitivity": _sensitivity(flown, names, swept)}
+
+
+def build_summary(rows: Sequence[dict[str, Any]],
+                  spec: SweepSpec | None = None) -> dict[str, Any]:
+    """The summary dict :func:`summarize` writes (no files)."""
+    swept = swept_parameters(rows, spec)
+    groups = scenario_groups(rows)
+    return {
+        "spec": None if spec is None else {"name": spec.name, "spec_hash": spec.spec_hash,
+                                           "swept": list(spec.swept)},
+        "swept": list(swept), "cases": len(rows),
+        "status": dict(Counter(str(r.get("status")) for r in rows)),
+        "success": _success(rows), "failures": _failures(rows),
+        "failed_cases": [{**_case_ref(r), "status": r.get("status"), "error": r.get("error")}
+                         for r in rows if not succeeded(r)],
+        "confidence": CONFIDENCE,
+        "methods": {"success": "Wilson score interval", "mean": "Student t interval",
+                    "numeric sensitivity": "Spearman rank correlation",
+                    "level sensitivity": "Kruskal-Wallis epsilon squared"},
+        "scenarios": [{"scenario": s, **_group_summary(g, swept)} for s, g in groups.items()],
+    }
+
+
+def _json_safe(value: Any) -> Any:
+    """NaN and infinities as None (strict JSON), recursively."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def summarize(rows: list[dict], spec: SweepSpec | None, out_dir: Path) -> dict:
+    """Write ``summary.json``, ``summary.md`` and ``plots/*.png`` of a sweep's rows.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One row per case (see the module docstring); any number, all failed included.
+    spec : SweepSpec or None
+        The sweep's spec (its name, hash and swept parameters); None: the swept
+        parameters are the inputs that take more than one value.
+    out_dir : Path
+        The sweep's folder (created if missing).
+
+    Returns
+    -------
+    dict
+        The summary as written to ``summary.json`` (NaN as None); ``plots`` lists the
+        plot files relative to ``out_dir``.
+    """
+    from .plots import write_plots
+    from .summary_md import summary_markdown
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary = _json_safe(build_summary(rows, spec))
+    summary["plots"] = [str(p.relative_to(out_dir))
+                        for p in write_plots(rows, summary, out_dir / "plots")]
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n",
+                                          encoding="utf-8")
+    (out_dir / "summary.md").write_text(summary_markdown(summary), encoding="utf-8")
+    return summary
