@@ -30,7 +30,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .stats import finite_number
-from .summary import NOT_PERTURBATIONS, metric_label, scenario_groups
+from .summary import NOT_PERTURBATIONS, NOT_REACHED_NAMES, metric_label, scenario_groups
 
 __all__ = ["PANEL_SIZE_IN", "plot_histograms", "plot_versus_parameters", "write_plots"]
 
@@ -75,10 +75,12 @@ def plot_histograms(group: dict[str, Any], rows: Sequence[dict[str, Any]],
         for q in ("p5", "p95"):
             ax.axvline(stats[q], color="tab:gray", lw=1.0, ls="--",
                        label="p5 / p95" if q == "p5" else None)
-        missing = f", {stats['missing']} none" if stats["missing"] else ""
+        none = "not reached" if m.rsplit(".", 1)[-1] in NOT_REACHED_NAMES else "no value"
+        missing = f", {stats['missing']} {none}" if stats["missing"] else ""
         ax.set_title(f"{metric_label(m)} (n={stats['count']}{missing})", fontsize=9)
         ax.set_ylabel("cases")
-    axes.flat[0].legend(fontsize=7)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8)
     for ax in list(axes.flat)[len(keys):]:
         ax.set_visible(False)
     return fig

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from .summary import metric_label
+from .summary import NOT_REACHED_NAMES, metric_label
 
 __all__ = ["MD_FAILED", "SIGNIFICANCE", "summary_markdown"]
 
@@ -56,7 +56,8 @@ def _metric_rows(metrics: dict[str, dict[str, Any]], keys: Sequence[str]) -> lis
             continue
         ci = s["ci"]
         mean = _num(s["mean"]) + (f" [{_num(ci[0])}, {_num(ci[1])}]" if ci else "")
-        count = f"{s['count']}" + (f" ({s['missing']} none)" if s["missing"] else "")
+        none = "not reached" if m.rsplit(".", 1)[-1] in NOT_REACHED_NAMES else "none"
+        count = f"{s['count']}" + (f" ({s['missing']} {none})" if s["missing"] else "")
         rows.append([metric_label(m), count,
                      mean, _num(s["std"]), _num(s["min"]), _num(s["p5"]), _num(s["p50"]),
                      _num(s["p95"]), _num(s["max"])])
@@ -121,7 +122,8 @@ def _scenario_lines(group: dict[str, Any], several: bool) -> list[str]:
     rows = _metric_rows(group["metrics"], group["key_metrics"])
     if rows:
         lines += [f"Over the {group['flown']} cases flown to their end; the mean's interval "
-                  "is Student's t at 95 %; `(k none)`: cases without a value.", ""]
+                  "is Student's t at 95 %; `(k none)`: cases without a value (`not reached`: the"
+                  " step never got there within the scenario).", ""]
         lines += _table(["metric", "n", "mean [95 % CI]", "std", "min", "p5", "p50", "p95",
                          "max"], rows)
         lines.append("")
