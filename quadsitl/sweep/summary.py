@@ -228,20 +228,19 @@ def _failures(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return sorted(out, key=lambda f: -f["count"])
 
 
-def _sensitivity(rows: Sequence[dict[str, Any]], metrics: Sequence[str],
+def _sensitivity(rows: Sequence[dict[str, Any]], outcomes: dict[str, list[Any]],
                  swept: Sequence[str]) -> dict[str, dict[str, Any]]:
-    """``{metric: {parameter: result or None}}`` over the flown cases."""
-    flown = [r for r in rows if r.get("status") == "ok"]
+    """``{outcome: {parameter: result or None}}``: each outcome (one value per row)
+    against each swept parameter that varies over ``rows`` (a perturbation)."""
     params = [p for p in swept if p not in NOT_PERTURBATIONS
-              and len({repr(r.get(p)) for r in flown}) > 1]
+              and len({repr(r.get(p)) for r in rows}) > 1]
     out: dict[str, dict[str, Any]] = {}
-    for m in metrics:
-        y = _values(flown, m)
-        out[m] = {}
+    for name, y in outcomes.items():
+        out[name] = {}
         for p in params:
-            x = _values(flown, p)
+            x = _values(rows, p)
             numeric = all(finite_number(v) for v in x)
-            out[m][p] = rank_correlation(x, y) if numeric else level_effect(x, y)
+            out[name][p] = rank_correlation(x, y) if numeric else level_effect(x, y)
     return out
 
 
@@ -253,7 +252,7 @@ def _group_summary(rows: Sequence[dict[str, Any]], swept: Sequence[str]) -> dict
             "metrics": {m: metric_stats(_values(flown, m)) for m in names},
             "key_metrics": keys,
             "worst": {m: worst_cases(flown, m) for m in keys},
-            "sensitivity": _sensitivity(flown, names, swept)}
+            "sensitivity": _sensitivity(flown, {m: _values(flown, m) for m in names}, swept)}
 
 
 def build_summary(rows: Sequence[dict[str, Any]],
@@ -267,6 +266,8 @@ def build_summary(rows: Sequence[dict[str, Any]],
         "swept": list(swept), "cases": len(rows),
         "status": dict(Counter(str(r.get("status")) for r in rows)),
         "success": _success(rows), "failures": _failures(rows),
+        "success_sensitivity": _sensitivity(
+            rows, {"succeeded": [float(succeeded(r)) for r in rows]}, swept)["succeeded"],
         "failed_cases": [{**_case_ref(r), "status": r.get("status"), "error": r.get("error")}
                          for r in rows if not succeeded(r)],
         "confidence": CONFIDENCE,

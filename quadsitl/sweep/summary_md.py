@@ -144,6 +144,12 @@ def _failure_lines(summary: dict[str, Any]) -> list[str]:
     rows = [[str(f["count"]), f["status"], f["error"].replace("|", "\\|") or "-"]
             for f in summary["failures"]]
     lines = ["## Failures", ""] + _table(["cases", "status", "error"], rows) + [""]
+    sens = {p: r for p, r in summary["success_sensitivity"].items() if r is not None}
+    if sens:
+        lines += ["Success against each swept parameter (rho: Spearman rank correlation of "
+                  "success 1 / failure 0; eps2: Kruskal-Wallis): "
+                  + ", ".join(f"{p} {_effect(r, SIGNIFICANCE / len(sens))}"
+                              for p, r in sens.items()) + ".", ""]
     failed = summary["failed_cases"]
     for c in failed[:MD_FAILED]:
         lines.append(f"- case {c['index']} (`{c['case_id']}`, {c['status']}): `{c['command']}`")

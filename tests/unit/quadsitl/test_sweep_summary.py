@@ -235,3 +235,11 @@ def test_an_empty_sweep_is_summarized(tmp_path):
     summary = summarize([], None, tmp_path)
     assert summary["cases"] == 0 and summary["success"]["rate"] is None
     assert "no cases" in (tmp_path / "summary.md").read_text()
+
+
+def test_success_falls_with_the_parameter_that_makes_cases_fail():
+    rows = _step_rows(40)
+    for r in rows[30:]:  # the 10 heaviest vehicles fail their acceptance
+        r["passed"] = False
+    sens = build_summary(rows)["success_sensitivity"]
+    assert sens["mass_scale"]["rho"] < -0.7 and sens["mass_scale"]["p"] < 1e-4
