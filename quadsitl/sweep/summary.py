@@ -278,17 +278,6 @@ def build_summary(rows: Sequence[dict[str, Any]],
     }
 
 
-def _json_safe(value: Any) -> Any:
-    """NaN and infinities as None (strict JSON), recursively."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
-
-
 def summarize(rows: list[dict], spec: SweepSpec | None, out_dir: Path) -> dict:
     """Write ``summary.json``, ``summary.md`` and ``plots/*.png`` of a sweep's rows.
 
@@ -305,7 +294,8 @@ def summarize(rows: list[dict], spec: SweepSpec | None, out_dir: Path) -> dict:
     Returns
     -------
     dict
-        The summary as written to ``summary.json`` (NaN as None); ``plots`` lists the
+        The summary as written to ``summary.json`` (strict JSON: no value is NaN;
+        an undefined statistic is None); ``plots`` lists the
         plot files relative to ``out_dir``.
     """
     from .plots import write_plots
@@ -313,7 +303,7 @@ def summarize(rows: list[dict], spec: SweepSpec | None, out_dir: Path) -> dict:
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    summary = _json_safe(build_summary(rows, spec))
+    summary = build_summary(rows, spec)  # finite numbers or None by construction
     summary["plots"] = [str(p.relative_to(out_dir))
                         for p in write_plots(rows, summary, out_dir / "plots")]
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n",
