@@ -304,7 +304,7 @@ def summarize(rows: list[dict], spec: SweepSpec | None, out_dir: Path) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = build_summary(rows, spec)  # finite numbers or None by construction
-    summary["plots"] = [str(p.relative_to(out_dir))
+    summary["plots"] = [p.relative_to(out_dir).as_posix()
                         for p in write_plots(rows, summary, out_dir / "plots")]
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n",
                                           encoding="utf-8")
