@@ -32,10 +32,14 @@ from matplotlib.figure import Figure
 from .stats import finite_number
 from .summary import NOT_PERTURBATIONS, NOT_REACHED_NAMES, metric_label, scenario_groups
 
-__all__ = ["PANEL_SIZE_IN", "plot_histograms", "plot_versus_parameters", "write_plots"]
+__all__ = ["PANEL_SIZE_IN", "SCATTER_PANEL_SIZE_IN", "plot_histograms", "plot_versus_parameters",
+           "write_plots"]
 
 PANEL_SIZE_IN = (3.2, 2.4)
 """Width and height of one panel [in]."""
+
+SCATTER_PANEL_SIZE_IN = (2.6, 2.0)
+"""Width and height of one panel of a metric-against-parameter figure [in]."""
 
 _DPI = 80
 _MAX_COLUMNS = 4
@@ -46,8 +50,9 @@ def _slug(name: str | None) -> str:
     return re.sub(r"[^a-z0-9]+", "-", (name or "").lower()).strip("-")
 
 
-def _figure(rows: int, cols: int, title: str) -> tuple[Figure, np.ndarray]:
-    w, h = PANEL_SIZE_IN
+def _figure(rows: int, cols: int, title: str,
+            panel_in: tuple[float, float] = PANEL_SIZE_IN) -> tuple[Figure, np.ndarray]:
+    w, h = panel_in
     fig = Figure(figsize=(w * cols, h * rows + 0.5), layout="constrained")
     FigureCanvasAgg(fig)
     axes = np.atleast_2d(np.asarray(fig.subplots(rows, cols, squeeze=False)))
@@ -111,8 +116,18 @@ def _panel(ax: Any, rows: Sequence[dict[str, Any]], metric: str, param: str) -> 
                color="tab:purple", transform=edge, label="no value")
     ax.scatter(x[~ok], np.full(int(np.sum(~ok)), 0.03), s=18, marker="x", color="tab:red",
                transform=edge, label="flight failed")
+    # the edge markers are drawn in axes coordinates, which do not autoscale x
     if levels is not None:
         ax.set_xticks(range(len(levels)), levels, fontsize=8)
+        ax.set_xlim(-0.5, len(levels) - 0.5)
+    elif x.size:
+        lo, hi = float(np.min(x)), float(np.max(x))
+        pad = 0.05 * (hi - lo) if hi > lo else 0.5
+        ax.set_xlim(lo - pad, hi + pad)
+    if not np.any(ok & has):
+        ax.set_yticks([])
+        ax.text(0.5, 0.5, "no value", transform=ax.transAxes, ha="center", va="center",
+                color="tab:gray", fontsize=8)
     ax.tick_params(labelsize=8)
 
 
@@ -124,7 +139,7 @@ def plot_versus_parameters(group: dict[str, Any], rows: Sequence[dict[str, Any]]
     keys = group["key_metrics"]
     if not params or not keys:
         return None
-    fig, axes = _figure(len(keys), len(params), title)
+    fig, axes = _figure(len(keys), len(params), title, SCATTER_PANEL_SIZE_IN)
     for i, m in enumerate(keys):
         for j, p in enumerate(params):
             ax = axes[i, j]

@@ -43,8 +43,9 @@ from .stats import (
 if TYPE_CHECKING:
     from .spec import SweepSpec
 
-__all__ = ["BOOKKEEPING", "KEY_METRIC_NAMES", "METRIC_PREFIX", "NOT_REACHED_NAMES",
-           "WORST_COUNT", "case_inputs", "key_metrics", "metric_label", "metric_names",
+__all__ = ["BOOKKEEPING", "CIRCULAR_SUFFIX", "KEY_METRIC_NAMES", "METRIC_PREFIX",
+           "NOT_REACHED_NAMES", "SCENARIO_CONSTANTS", "TRUE_SUFFIX", "WORST_COUNT",
+           "build_summary", "case_inputs", "key_metrics", "metric_label", "metric_names",
            "metric_unit", "scenario_groups", "succeeded", "summarize", "swept_parameters",
            "worst_cases"]
 
@@ -61,16 +62,28 @@ KEY_METRIC_NAMES = ("rise_time_s", "overshoot_pct", "settling_time_s", "steady_s
 NOT_REACHED_NAMES = frozenset({"rise_time_s", "settling_time_s"})
 """Metrics whose missing value means "not reached within the window": the worst value."""
 
+TRUE_SUFFIX = "_true"
+"""Suffix of a channel whose metrics are of the true state (``metric.altitude_true.*``);
+key metrics are the estimate's, what the flight controller regulates."""
+
+SCENARIO_CONSTANTS = frozenset({"t_step_s", "step_size"})
+"""Metric names that describe the scenario's step, not the response (left out of
+``summary.md``'s tables; ``summary.json`` has them)."""
+
 TRACKING_NAME = "tracking_rms"
 """A channel's tracking metric: the key metric of a channel without a step."""
 
 NOT_PERTURBATIONS = frozenset({"seed", "scenario"})
 """Inputs that vary without an order a metric could follow: no sensitivity, no scatter."""
 
+CIRCULAR_SUFFIX = "_dir_deg"
+"""Inputs that are directions (0 and 360 deg are the same): a rank correlation with them
+means nothing, so they get no sensitivity (their scatter plots stay)."""
+
 WORST_COUNT = 5
 """Worst cases listed per key metric."""
 
-MAX_KEY_METRICS = 8
+MAX_KEY_METRICS = 4
 """Most key metrics chosen per scenario."""
 
 _SUFFIX_UNITS = (("_m_s", "m/s"), ("_pct", "%"), ("_deg", "deg"), ("_s", "s"), ("_m", "m"))
@@ -79,8 +92,9 @@ _SUFFIX_UNITS = (("_m_s", "m/s"), ("_pct", "%"), ("_deg", "deg"), ("_s", "s"), (
 def metric_unit(metric: str) -> str:
     """The unit of a metric key: from its name's suffix, else its channel's unit ("" if none).
 
-    ``metric.altitude.settling_time_s`` -> "s"; ``metric.roll.steady_state_error`` ->
-    "deg" (the roll channel's unit, :data:`quadbase.metrics.METRIC_CHANNELS`).
+    ``metric.altitude.settling_time_s`` -> "s"; ``metric.roll.steady_state_error`` and
+    ``metric.roll_true.steady_state_error`` -> "deg" (the roll channel's unit,
+    :data:`quadbase.metrics.METRIC_CHANNELS`).
     """
     from quadbase.metrics import METRIC_CHANNELS
 
@@ -88,7 +102,7 @@ def metric_unit(metric: str) -> str:
     for suffix, unit in _SUFFIX_UNITS:
         if parts[-1].endswith(suffix):
             return unit
-    return METRIC_CHANNELS.get(parts[1], "") if len(parts) >= 3 else ""
+    return METRIC_CHANNELS.get(parts[1].removesuffix(TRUE_SUFFIX), "") if len(parts) >= 3 else ""
 
 
 def metric_label(metric: str) -> str:
@@ -156,22 +170,29 @@ def _has_value(rows: Sequence[dict[str, Any]], key: str) -> bool:
 def key_metrics(rows: Sequence[dict[str, Any]]) -> list[str]:
     """The metrics worth a worst-case list and a plot for these rows (one scenario).
 
-    Every channel with a step (some case has its rise time or overshoot) gives its
-    :data:`KEY_METRIC_NAMES`; a channel without one gives its tracking RMS; if no channel
-    gives any, the first metrics that have values. At most :data:`MAX_KEY_METRICS`.
+    The channels are the estimate's (``metric.<channel>.*``, what the flight controller
+    regulates; the true state's ``*_true`` only if there is nothing else). One channel
+    with a step (some case has its rise time or overshoot): its
+    :data:`KEY_METRIC_NAMES`. Several (a trajectory): each one's tracking RMS. None (a
+    hold): each channel's tracking RMS and steady-state error. Else the first metrics
+    that have values. At most :data:`MAX_KEY_METRICS`.
     """
     names = metric_names(rows)
     channels = list(dict.fromkeys(k.split(".")[1] for k in names if k.count(".") >= 2))
-    stepped, tracked = [], []
-    for c in channels:
-        prefix = f"{METRIC_PREFIX}{c}."
-        if _has_value(rows, prefix + "rise_time_s") or _has_value(rows, prefix + "overshoot_pct"):
-            stepped += [prefix + n for n in KEY_METRIC_NAMES
-                        if prefix + n in names and (_has_value(rows, prefix + n)
-                                                    or n in NOT_REACHED_NAMES)]
-        elif _has_value(rows, prefix + TRACKING_NAME):
-            tracked.append(prefix + TRACKING_NAME)
-    chosen = stepped or tracked or [k for k in names if _has_value(rows, k)]
+    measured = [c for c in channels if not c.endswith(TRUE_SUFFIX)]
+    channels = measured or channels
+    stepped = [c for c in channels
+               if any(_has_value(rows, f"{METRIC_PREFIX}{c}.{n}")
+                      for n in ("rise_time_s", "overshoot_pct"))]
+    if len(stepped) == 1:
+        prefix = f"{METRIC_PREFIX}{stepped[0]}."
+        chosen = [prefix + n for n in KEY_METRIC_NAMES if prefix + n in names
+                  and (_has_value(rows, prefix + n) or n in NOT_REACHED_NAMES)]
+    else:
+        wanted = (TRACKING_NAME,) if stepped else (TRACKING_NAME, "steady_state_error")
+        chosen = [f"{METRIC_PREFIX}{c}.{n}" for c in (stepped or channels) for n in wanted
+                  if _has_value(rows, f"{METRIC_PREFIX}{c}.{n}")]
+    chosen = chosen or [k for k in names if _has_value(rows, k)]
     return chosen[:MAX_KEY_METRICS]
 
 
@@ -233,7 +254,7 @@ def _sensitivity(rows: Sequence[dict[str, Any]], outcomes: dict[str, list[Any]],
     """``{outcome: {parameter: result or None}}``: each outcome (one value per row)
     against each swept parameter that varies over ``rows`` (a perturbation)."""
     params = [p for p in swept if p not in NOT_PERTURBATIONS
-              and len({repr(r.get(p)) for r in rows}) > 1]
+              and not p.endswith(CIRCULAR_SUFFIX) and len({repr(r.get(p)) for r in rows}) > 1]
     out: dict[str, dict[str, Any]] = {}
     for name, y in outcomes.items():
         out[name] = {}

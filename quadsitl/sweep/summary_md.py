@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from .summary import NOT_REACHED_NAMES, metric_label
+from .summary import NOT_REACHED_NAMES, SCENARIO_CONSTANTS, metric_label
 
 __all__ = ["MD_FAILED", "SIGNIFICANCE", "summary_markdown"]
 
@@ -52,7 +52,7 @@ def _metric_rows(metrics: dict[str, dict[str, Any]], keys: Sequence[str]) -> lis
     rows = []
     for m in order:
         s = metrics[m]
-        if not s["count"]:
+        if not s["count"] or m.rsplit(".", 1)[-1] in SCENARIO_CONSTANTS:
             continue
         ci = s["ci"]
         mean = _num(s["mean"]) + (f" [{_num(ci[0])}, {_num(ci[1])}]" if ci else "")

@@ -146,6 +146,23 @@ def test_key_metrics_are_the_step_metrics_of_the_channel_with_a_step():
                                                    "settling_time_s", "steady_state_error")]
 
 
+def test_key_metrics_of_a_trajectory_are_its_channels_tracking_and_of_a_hold_its_errors():
+    both = [{"metric.altitude.overshoot_pct": 3.0, "metric.altitude.tracking_rms": 0.3,
+             "metric.yaw.rise_time_s": 1.0, "metric.yaw.tracking_rms": 2.0,
+             "metric.yaw_true.tracking_rms": 2.1, "status": "ok"}]
+    assert key_metrics(both) == ["metric.altitude.tracking_rms", "metric.yaw.tracking_rms"]
+    hold = [{"metric.altitude.rise_time_s": math.nan, "metric.altitude.tracking_rms": 0.02,
+             "metric.altitude.steady_state_error": 0.01, "status": "ok"}]
+    assert key_metrics(hold) == ["metric.altitude.tracking_rms",
+                                 "metric.altitude.steady_state_error"]
+
+
+def test_a_direction_gets_no_rank_correlation():
+    rows = [{**r, "wind_dir_deg": 10.0 * i} for i, r in enumerate(_step_rows(20))]
+    sens = build_summary(rows)["scenarios"][0]["sensitivity"][ALT + "rise_time_s"]
+    assert "wind_dir_deg" not in sens and "mass_scale" in sens
+
+
 def test_units_are_shown_where_the_name_lacks_one():
     assert metric_label(ALT + "steady_state_error") == "altitude.steady_state_error [m]"
     assert metric_label("metric.roll.overshoot_pct") == "roll.overshoot_pct"
