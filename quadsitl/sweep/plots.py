@@ -1,16 +1,18 @@
 """A sweep's plots: histograms of the key metrics, and each against each swept parameter.
 
 Two PNG files per scenario of the sweep (figures on matplotlib's Agg canvas: no
-display, no global pyplot state):
+display, no global pyplot state), one colour per configuration (gain set, control law,
+airframe: the summary's groups) where the sweep varies it:
 
 ``<scenario>-hist.png``
     A histogram of each key metric (:func:`quadsitl.sweep.summary.key_metrics`) over
-    the cases flown to their end, with the mean and its 95 % interval; cases without a
-    value (a step never reached) are counted in the panel's title.
+    the cases flown to their end, with each configuration's mean (line) and its 95 %
+    interval (band); cases without a value (a step never reached) are counted in the
+    panel's title.
 ``<scenario>-vs-params.png``
-    Each key metric (rows) against each swept parameter (columns) but the seed: a
+    Each key metric (rows) against each swept perturbation (columns; not the seed): a
     scatter for a numeric parameter, the levels side by side (jittered) for a named one.
-    Cases that failed their acceptance are orange; cases whose flight did not run to its
+    Cases that failed their acceptance are hollow; cases whose flight did not run to its
     end are red crosses on the panel's bottom edge; cases without a value (not reached)
     are triangles on its top edge.
 
@@ -30,7 +32,14 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .stats import finite_number
-from .summary import NOT_PERTURBATIONS, NOT_REACHED_NAMES, metric_label, scenario_groups
+from .summary import (
+    NOT_PERTURBATIONS,
+    NOT_REACHED_NAMES,
+    configuration_label,
+    key_metrics,
+    metric_label,
+    scenario_groups,
+)
 
 __all__ = ["PANEL_SIZE_IN", "SCATTER_PANEL_SIZE_IN", "plot_histograms", "plot_versus_parameters",
            "write_plots"]
@@ -42,8 +51,10 @@ SCATTER_PANEL_SIZE_IN = (2.6, 2.0)
 """Width and height of one panel of a metric-against-parameter figure [in]."""
 
 _DPI = 80
+_LEGEND_ENTRY_IN = 1.9  # width of one legend entry [in], for the entries per row
 _MAX_COLUMNS = 4
 _JITTER = 0.15  # half-width of the jitter of a named level [level spacing]
+_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
 
 
 def _slug(name: str | None) -> str:
@@ -56,39 +67,59 @@ def _figure(rows: int, cols: int, title: str,
     fig = Figure(figsize=(w * cols, h * rows + 0.5), layout="constrained")
     FigureCanvasAgg(fig)
     axes = np.atleast_2d(np.asarray(fig.subplots(rows, cols, squeeze=False)))
-    fig.suptitle(title)
+    fig.suptitle(title, fontsize=10)
     return fig, axes
 
 
-def plot_histograms(group: dict[str, Any], rows: Sequence[dict[str, Any]],
-                    title: str) -> Figure | None:
-    """Histograms of the group's key metrics (None: no key metric has a value)."""
-    flown = [r for r in rows if r.get("status") == "ok"]
-    keys = [m for m in group["key_metrics"] if group["metrics"].get(m, {}).get("count")]
+def _configurations(group_stats: Sequence[dict[str, Any]],
+                    rows: Sequence[dict[str, Any]], inputs: Sequence[str]
+                    ) -> list[tuple[dict[str, Any], list[dict[str, Any]], str]]:
+    """Each configuration of one scenario: its group statistics, its rows, its colour."""
+    out = []
+    for k, g in enumerate(group_stats):
+        mine = [r for r in rows if configuration_label(r, inputs) == g["configuration"]]
+        out.append((g, mine, _COLOURS[k % len(_COLOURS)]))
+    return out
+
+
+def plot_histograms(configs: Sequence[tuple[dict[str, Any], list[dict[str, Any]], str]],
+                    keys: Sequence[str], title: str) -> Figure | None:
+    """Histograms of one scenario's key metrics, one colour per configuration, with each
+    configuration's mean and its 95 % interval (None: no key metric has a value)."""
+    keys = [m for m in keys if any(g["metrics"].get(m, {}).get("count") for g, _, _ in configs)]
     if not keys:
         return None
     cols = min(_MAX_COLUMNS, len(keys))
     fig, axes = _figure(math.ceil(len(keys) / cols), cols, title)
     for ax, m in zip(axes.flat, keys):
-        x = np.array([float(r[m]) for r in flown if finite_number(r.get(m))])
-        stats = group["metrics"][m]
-        ax.hist(x, bins=min(30, max(5, int(math.sqrt(x.size)) + 1)), color="tab:blue",
-                alpha=0.8)
-        ax.axvline(stats["mean"], color="black", lw=1.2, label="mean")
-        if stats["ci"]:
-            ax.axvspan(*stats["ci"], color="black", alpha=0.15, label="95 % CI of the mean")
-        for q in ("p5", "p95"):
-            ax.axvline(stats[q], color="tab:gray", lw=1.0, ls="--",
-                       label="p5 / p95" if q == "p5" else None)
+        values = [np.array([float(r[m]) for r in rs if r.get("status") == "ok"
+                            and finite_number(r.get(m))]) for _, rs, _ in configs]
+        edges = np.histogram_bin_edges(np.concatenate(values), bins=_bins(values))
+        missing = 0
+        for (g, _, colour), x in zip(configs, values):
+            stats = g["metrics"].get(m)
+            if not stats or not stats["count"]:
+                continue
+            missing += stats["missing"]
+            ax.hist(x, bins=edges, color=colour, alpha=0.5, label=g["configuration"] or "cases")
+            ax.axvline(stats["mean"], color=colour, lw=1.5)
+            if stats["ci"]:
+                ax.axvspan(*stats["ci"], color=colour, alpha=0.25)
         none = "not reached" if m.rsplit(".", 1)[-1] in NOT_REACHED_NAMES else "no value"
-        missing = f", {stats['missing']} {none}" if stats["missing"] else ""
-        ax.set_title(f"{metric_label(m)} (n={stats['count']}{missing})", fontsize=9)
+        ax.set_title(metric_label(m) + (f" ({missing} {none})" if missing else ""), fontsize=9)
         ax.set_ylabel("cases")
-    handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8)
+        ax.tick_params(labelsize=8)
     for ax in list(axes.flat)[len(keys):]:
         ax.set_visible(False)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels) or 1, fontsize=8,
+               title="line: mean; band: its 95 % confidence interval", title_fontsize=8)
     return fig
+
+
+def _bins(values: Sequence[np.ndarray]) -> int:
+    n = max((x.size for x in values), default=1)
+    return min(30, max(5, int(math.sqrt(n)) + 1))
 
 
 def _positions(values: Sequence[Any]) -> tuple[np.ndarray, list[str] | None]:
@@ -101,21 +132,22 @@ def _positions(values: Sequence[Any]) -> tuple[np.ndarray, list[str] | None]:
     return index + jitter, levels
 
 
-def _panel(ax: Any, rows: Sequence[dict[str, Any]], metric: str, param: str) -> None:
+def _panel(ax: Any, rows: Sequence[dict[str, Any]], colours: Sequence[str], metric: str,
+           param: str) -> None:
     x, levels = _positions([r.get(param) for r in rows])
     ok = np.array([r.get("status") == "ok" for r in rows], dtype=bool)
     has = np.array([finite_number(r.get(metric)) for r in rows], dtype=bool)
     y = np.array([float(r[metric]) if h else np.nan for r, h in zip(rows, has)])
     missed = np.array([r.get("passed") is False for r in rows], dtype=bool)
+    c = np.array(colours)
     edge = ax.get_xaxis_transform()
-    ax.scatter(x[ok & has & ~missed], y[ok & has & ~missed], s=8, color="tab:blue",
-               label="flown")
-    ax.scatter(x[ok & has & missed], y[ok & has & missed], s=10, color="tab:orange",
-               label="acceptance failed")
+    good, bad = ok & has & ~missed, ok & has & missed
+    ax.scatter(x[good], y[good], s=9, c=c[good])
+    ax.scatter(x[bad], y[bad], s=14, facecolors="none", edgecolors=c[bad], linewidths=0.8)
     ax.scatter(x[ok & ~has], np.full(int(np.sum(ok & ~has)), 0.97), s=14, marker="^",
-               color="tab:purple", transform=edge, label="no value")
+               c=c[ok & ~has], transform=edge)
     ax.scatter(x[~ok], np.full(int(np.sum(~ok)), 0.03), s=18, marker="x", color="tab:red",
-               transform=edge, label="flight failed")
+               transform=edge)
     # the edge markers are drawn in axes coordinates, which do not autoscale x
     if levels is not None:
         ax.set_xticks(range(len(levels)), levels, fontsize=8)
@@ -131,25 +163,39 @@ def _panel(ax: Any, rows: Sequence[dict[str, Any]], metric: str, param: str) -> 
     ax.tick_params(labelsize=8)
 
 
-def plot_versus_parameters(group: dict[str, Any], rows: Sequence[dict[str, Any]],
-                           swept: Sequence[str], title: str) -> Figure | None:
-    """Key metrics (rows) against swept parameters (columns); None if either is empty."""
-    params = [p for p in swept if p not in NOT_PERTURBATIONS
-              and len({repr(r.get(p)) for r in rows}) > 1]
-    keys = group["key_metrics"]
+def _legend(fig: Figure, configs: Sequence[tuple[dict[str, Any], Any, str]]) -> None:
+    from matplotlib.lines import Line2D
+
+    def mark(label: str, **kw: Any) -> Line2D:
+        return Line2D([], [], ls="none", label=label, **kw)
+
+    handles = [mark(g["configuration"] or "flown", marker="o", color=c) for g, _, c in configs]
+    handles += [mark("hollow: acceptance failed", marker="o", mfc="none", color="black"),
+                mark("no value (top edge)", marker="^", color="black"),
+                mark("flight failed (bottom edge)", marker="x", color="tab:red")]
+    per_row = max(1, int(fig.get_figwidth() / _LEGEND_ENTRY_IN))
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), per_row),
+               fontsize=8)
+
+
+def plot_versus_parameters(configs: Sequence[tuple[dict[str, Any], list[dict[str, Any]], str]],
+                           keys: Sequence[str], params: Sequence[str],
+                           title: str) -> Figure | None:
+    """One scenario's key metrics (rows) against its swept parameters (columns), one
+    colour per configuration; None if there is no metric or parameter."""
     if not params or not keys:
         return None
+    rows = [r for _, rs, _ in configs for r in rs]
+    colours = [c for _, rs, c in configs for _ in rs]
     fig, axes = _figure(len(keys), len(params), title, SCATTER_PANEL_SIZE_IN)
     for i, m in enumerate(keys):
         for j, p in enumerate(params):
-            ax = axes[i, j]
-            _panel(ax, rows, m, p)
+            _panel(axes[i, j], rows, colours, m, p)
             if i == len(keys) - 1:
-                ax.set_xlabel(p, fontsize=9)
+                axes[i, j].set_xlabel(p, fontsize=9)
             if j == 0:
-                ax.set_ylabel(metric_label(m), fontsize=8)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8)
+                axes[i, j].set_ylabel(metric_label(m), fontsize=8)
+    _legend(fig, configs)
     return fig
 
 
@@ -166,19 +212,22 @@ def write_plots(rows: Sequence[dict[str, Any]], summary: dict[str, Any],
     plots_dir : Path
         Created if missing.
     """
-    by_scenario = scenario_groups(rows)
     written: list[Path] = []
-    for group in summary["scenarios"]:
-        name = group["scenario"]
-        group_rows = by_scenario.get(name, [])
+    inputs = summary["configuration_inputs"]
+    for name, scenario_rows in scenario_groups(rows).items():
+        configs = _configurations([g for g in summary["groups"] if g["scenario"] == name],
+                                  scenario_rows, inputs)
+        flown = [r for r in scenario_rows if r.get("status") == "ok"]
+        keys = key_metrics(flown)
+        params = [p for p in summary["swept"] if p not in NOT_PERTURBATIONS
+                  and len({repr(r.get(p)) for r in scenario_rows}) > 1]
+        label = name or "sweep"
         prefix = _slug(name) + "-" if name else ""
         figures = {
-            f"{prefix}hist.png": plot_histograms(group, group_rows, f"{name or 'sweep'}: "
-                                                 f"{group['flown']} of {group['cases']} "
-                                                 "cases flown"),
+            f"{prefix}hist.png": plot_histograms(
+                configs, keys, f"{label}: {len(flown)} of {len(scenario_rows)} cases flown"),
             f"{prefix}vs-params.png": plot_versus_parameters(
-                group, group_rows, summary["swept"], f"{name or 'sweep'}: key metrics "
-                "against the swept parameters"),
+                configs, keys, params, f"{label}: metrics vs parameters"),
         }
         for file_name, fig in figures.items():
             if fig is None:

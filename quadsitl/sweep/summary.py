@@ -10,10 +10,13 @@ What counts
     every case whose flight ran to its end (a case that missed its acceptance still has
     metrics: they are part of the distribution). A metric a case lacks (None or NaN: a
     step never reached, a channel the scenario does not command) is *missing*.
-Per scenario
-    When the rows fly several scenarios, the statistics, worst cases and sensitivities
-    are per scenario (one scenario's settling time says nothing about another's); the
-    success rate and failures are also given over all cases.
+Per scenario and configuration
+    The statistics, worst cases and sensitivities are per *group*: the cases of one
+    scenario flown with one configuration (the values of :data:`CONFIGURATION_INPUTS`,
+    where the sweep varies them). One scenario's settling time says nothing about
+    another's, and the mean of two gain sets' overshoots describes neither. The success
+    rate and failures are also given over all cases, with the sensitivity of success to
+    each swept parameter.
 Inputs of a row
     Its keys that are neither metrics (``metric.<channel>.<name>``) nor bookkeeping
     (:data:`BOOKKEEPING`): they define the flight, and the command that re-flies a case
@@ -43,10 +46,11 @@ from .stats import (
 if TYPE_CHECKING:
     from .spec import SweepSpec
 
-__all__ = ["BOOKKEEPING", "CIRCULAR_SUFFIX", "KEY_METRIC_NAMES", "METRIC_PREFIX",
-           "NOT_REACHED_NAMES", "SCENARIO_CONSTANTS", "TRUE_SUFFIX", "WORST_COUNT",
-           "build_summary", "case_inputs", "key_metrics", "metric_label", "metric_names",
-           "metric_unit", "scenario_groups", "succeeded", "summarize", "swept_parameters",
+__all__ = ["BOOKKEEPING", "CIRCULAR_SUFFIX", "CONFIGURATION_INPUTS", "KEY_METRIC_NAMES",
+           "METRIC_PREFIX", "NOT_REACHED_NAMES", "SCENARIO_CONSTANTS", "TRUE_SUFFIX",
+           "WORST_COUNT", "build_summary", "case_groups", "case_inputs", "configuration_label",
+           "key_metrics", "metric_label", "metric_names", "metric_unit", "scenario_groups",
+           "succeeded", "summarize", "swept_parameters", "varying_configuration",
            "worst_cases"]
 
 METRIC_PREFIX = "metric."
@@ -73,7 +77,11 @@ SCENARIO_CONSTANTS = frozenset({"t_step_s", "step_size"})
 TRACKING_NAME = "tracking_rms"
 """A channel's tracking metric: the key metric of a channel without a step."""
 
-NOT_PERTURBATIONS = frozenset({"seed", "scenario"})
+CONFIGURATION_INPUTS = ("gains", "controller", "airframe")
+"""Inputs that choose the vehicle and its controller (not a perturbation of them): the
+summary's groups split by them."""
+
+NOT_PERTURBATIONS = frozenset({"seed", "scenario", *CONFIGURATION_INPUTS})
 """Inputs that vary without an order a metric could follow: no sensitivity, no scatter."""
 
 CIRCULAR_SUFFIX = "_dir_deg"
@@ -156,6 +164,31 @@ def scenario_groups(rows: Sequence[dict[str, Any]]) -> dict[str | None, list[dic
     for row in rows:
         scenario = row.get("scenario")
         groups.setdefault(None if scenario is None else str(scenario), []).append(row)
+    return groups
+
+
+def varying_configuration(rows: Sequence[dict[str, Any]]) -> tuple[str, ...]:
+    """The :data:`CONFIGURATION_INPUTS` that take more than one value over ``rows``."""
+    return tuple(k for k in CONFIGURATION_INPUTS
+                 if len({repr(r.get(k)) for r in rows}) > 1)
+
+
+def configuration_label(row: dict[str, Any], inputs: Sequence[str]) -> str:
+    """``"gains report"`` (or ``"gains default, controller lqr"``); "" for no inputs."""
+    return ", ".join(f"{k} {row.get(k)}" for k in inputs)
+
+
+def case_groups(rows: Sequence[dict[str, Any]]
+                ) -> dict[tuple[str | None, str], list[dict[str, Any]]]:
+    """Rows by (scenario, configuration label), in row order within a group; scenarios
+    in first-seen order, each one's configurations sorted by label."""
+    inputs = varying_configuration(rows)
+    groups: dict[tuple[str | None, str], list[dict[str, Any]]] = {}
+    for scenario, scenario_rows in scenario_groups(rows).items():
+        mine: dict[str, list[dict[str, Any]]] = {}
+        for row in scenario_rows:
+            mine.setdefault(configuration_label(row, inputs), []).append(row)
+        groups.update({(scenario, label): mine[label] for label in sorted(mine)})
     return groups
 
 
@@ -249,12 +282,18 @@ def _failures(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return sorted(out, key=lambda f: -f["count"])
 
 
+def _perturbations(rows: Sequence[dict[str, Any]], candidates: Sequence[str],
+                   exclude: frozenset[str] = NOT_PERTURBATIONS) -> list[str]:
+    """The candidates that vary over ``rows`` and have an order or levels to test."""
+    return [p for p in dict.fromkeys(candidates) if p not in exclude
+            and not p.endswith(CIRCULAR_SUFFIX) and len({repr(r.get(p)) for r in rows}) > 1]
+
+
 def _sensitivity(rows: Sequence[dict[str, Any]], outcomes: dict[str, list[Any]],
-                 swept: Sequence[str]) -> dict[str, dict[str, Any]]:
+                 params: Sequence[str]) -> dict[str, dict[str, Any]]:
     """``{outcome: {parameter: result or None}}``: each outcome (one value per row)
-    against each swept parameter that varies over ``rows`` (a perturbation)."""
-    params = [p for p in swept if p not in NOT_PERTURBATIONS
-              and not p.endswith(CIRCULAR_SUFFIX) and len({repr(r.get(p)) for r in rows}) > 1]
+    against each parameter (Spearman if all its values are numbers, else
+    Kruskal-Wallis across its levels)."""
     out: dict[str, dict[str, Any]] = {}
     for name, y in outcomes.items():
         out[name] = {}
@@ -273,14 +312,15 @@ def _group_summary(rows: Sequence[dict[str, Any]], swept: Sequence[str]) -> dict
             "metrics": {m: metric_stats(_values(flown, m)) for m in names},
             "key_metrics": keys,
             "worst": {m: worst_cases(flown, m) for m in keys},
-            "sensitivity": _sensitivity(flown, {m: _values(flown, m) for m in names}, swept)}
+            "sensitivity": _sensitivity(flown, {m: _values(flown, m) for m in names},
+                                        _perturbations(flown, swept))}
 
 
 def build_summary(rows: Sequence[dict[str, Any]],
                   spec: SweepSpec | None = None) -> dict[str, Any]:
     """The summary dict :func:`summarize` writes (no files)."""
     swept = swept_parameters(rows, spec)
-    groups = scenario_groups(rows)
+    groups = case_groups(rows)
     return {
         "spec": None if spec is None else {"name": spec.name, "spec_hash": spec.spec_hash,
                                            "swept": list(spec.swept)},
@@ -288,14 +328,18 @@ def build_summary(rows: Sequence[dict[str, Any]],
         "status": dict(Counter(str(r.get("status")) for r in rows)),
         "success": _success(rows), "failures": _failures(rows),
         "success_sensitivity": _sensitivity(
-            rows, {"succeeded": [float(succeeded(r)) for r in rows]}, swept)["succeeded"],
+            rows, {"succeeded": [float(succeeded(r)) for r in rows]},
+            _perturbations(rows, [*varying_configuration(rows), *swept],
+                           exclude=frozenset({"seed", "scenario"})))["succeeded"],
         "failed_cases": [{**_case_ref(r), "status": r.get("status"), "error": r.get("error")}
                          for r in rows if not succeeded(r)],
         "confidence": CONFIDENCE,
         "methods": {"success": "Wilson score interval", "mean": "Student t interval",
                     "numeric sensitivity": "Spearman rank correlation",
                     "level sensitivity": "Kruskal-Wallis epsilon squared"},
-        "scenarios": [{"scenario": s, **_group_summary(g, swept)} for s, g in groups.items()],
+        "configuration_inputs": list(varying_configuration(rows)),
+        "groups": [{"scenario": s, "configuration": c, **_group_summary(g, swept)}
+                   for (s, c), g in groups.items()],
     }
 
 

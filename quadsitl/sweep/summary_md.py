@@ -114,9 +114,13 @@ def _worst_lines(worst: dict[str, list[dict[str, Any]]]) -> list[str]:
     return lines
 
 
-def _scenario_lines(group: dict[str, Any], several: bool) -> list[str]:
+def _title(group: dict[str, Any]) -> str:
     title = group["scenario"] or "all cases"
-    lines = [f"## {title}" if several else "## Metrics", ""]
+    return title + (f" ({group['configuration']})" if group["configuration"] else "")
+
+
+def _group_lines(group: dict[str, Any], several: bool) -> list[str]:
+    lines = [f"## {_title(group)}" if several else "## Metrics", ""]
     if several:
         lines += [f"Cases: {group['cases']}; succeeded {_success_line(group['success'])}.", ""]
     rows = _metric_rows(group["metrics"], group["key_metrics"])
@@ -138,6 +142,26 @@ def _scenario_lines(group: dict[str, Any], several: bool) -> list[str]:
     return lines
 
 
+def _overview_lines(groups: Sequence[dict[str, Any]]) -> list[str]:
+    """One line per group: its success rate and its first key metric."""
+    rows = []
+    for g in groups:
+        key = g["key_metrics"][0] if g["key_metrics"] else None
+        s = g["metrics"].get(key) if key else None
+        ci = s["ci"] if s else None
+        mean = "-" if not s or s["mean"] is None else _num(s["mean"]) + (
+            f" [{_num(ci[0])}, {_num(ci[1])}]" if ci else "")
+        success = g["success"]
+        rows.append([_title(g), str(g["cases"]),
+                     f"{_pct(success['rate'])} [{_pct(success['ci'][0])}, "
+                     f"{_pct(success['ci'][1])}]",
+                     metric_label(key) if key else "-", mean,
+                     _num(s["p95"]) if s else "-"])
+    return (["## Overview", ""]
+            + _table(["group", "cases", "succeeded [95 % CI]", "key metric",
+                      "mean [95 % CI]", "p95"], rows) + [""])
+
+
 def _failure_lines(summary: dict[str, Any]) -> list[str]:
     if not summary["failures"]:
         return []
@@ -147,10 +171,17 @@ def _failure_lines(summary: dict[str, Any]) -> list[str]:
     sens = {p: r for p, r in summary["success_sensitivity"].items() if r is not None}
     if sens:
         lines += ["Success against each swept parameter (rho: Spearman rank correlation of "
-                  "success 1 / failure 0; eps2: Kruskal-Wallis): "
+                  "success 1 / failure 0; eps2: Kruskal-Wallis; `*`: significant at "
+                  f"{SIGNIFICANCE:g} after Bonferroni): "
                   + ", ".join(f"{p} {_effect(r, SIGNIFICANCE / len(sens))}"
                               for p, r in sens.items()) + ".", ""]
-    failed = summary["failed_cases"]
+    return lines
+
+
+def _failed_case_lines(failed: Sequence[dict[str, Any]]) -> list[str]:
+    if not failed:
+        return []
+    lines = ["## Failed cases", "", "Each with the command that flies it again:", ""]
     for c in failed[:MD_FAILED]:
         lines.append(f"- case {c['index']} (`{c['case_id']}`, {c['status']}): `{c['command']}`")
     if len(failed) > MD_FAILED:
@@ -171,9 +202,12 @@ def summary_markdown(summary: dict[str, Any]) -> str:
               "Succeeded (flew to its end and met its scenario's acceptance): "
               f"{_success_line(summary['success'])}.", ""]
     lines += _failure_lines(summary)
-    groups = summary["scenarios"]
+    groups = summary["groups"]
+    if len(groups) > 1:
+        lines += _overview_lines(groups)
     for g in groups:
-        lines += _scenario_lines(g, len(groups) > 1)
+        lines += _group_lines(g, len(groups) > 1)
+    lines += _failed_case_lines(summary["failed_cases"])
     if summary.get("plots"):
         lines += ["## Plots", ""] + [f"- [{p}]({p})" for p in summary["plots"]] + [""]
     return "\n".join(lines).rstrip() + "\n"

@@ -159,7 +159,7 @@ def test_key_metrics_of_a_trajectory_are_its_channels_tracking_and_of_a_hold_its
 
 def test_a_direction_gets_no_rank_correlation():
     rows = [{**r, "wind_dir_deg": 10.0 * i} for i, r in enumerate(_step_rows(20))]
-    sens = build_summary(rows)["scenarios"][0]["sensitivity"][ALT + "rise_time_s"]
+    sens = build_summary(rows)["groups"][0]["sensitivity"][ALT + "rise_time_s"]
     assert "wind_dir_deg" not in sens and "mass_scale" in sens
 
 
@@ -196,7 +196,7 @@ def test_summary_files_are_written_with_statistics_sensitivity_and_plots(tmp_pat
     summary = summarize(rows, spec, tmp_path)
     assert _strict_json(tmp_path / "summary.json") == summary
     assert summary["success"]["count"] == 38 and summary["cases"] == 40
-    group = summary["scenarios"][0]
+    group = summary["groups"][0]
     assert group["metrics"][ALT + "rise_time_s"]["count"] == 39
     sens = group["sensitivity"]
     assert sens[ALT + "rise_time_s"]["mass_scale"]["rho"] == pytest.approx(1.0)
@@ -216,12 +216,30 @@ def test_metrics_are_summarized_per_scenario():
     roll = [{k: v for k, v in _row(10 + i, scenario="report-roll-step", mass_scale=1.0).items()}
             | {"metric.roll.rise_time_s": 0.2 + 0.01 * i} for i in range(10)]
     summary = build_summary(alt + roll)
-    groups = {g["scenario"]: g for g in summary["scenarios"]}
+    groups = {g["scenario"]: g for g in summary["groups"]}
+    assert [g["configuration"] for g in summary["groups"]] == ["", ""]
     assert set(groups) == {"report-altitude-step", "report-roll-step"}
     assert "metric.roll.rise_time_s" not in groups["report-altitude-step"]["metrics"]
     assert groups["report-roll-step"]["metrics"]["metric.roll.rise_time_s"]["mean"] == (
         pytest.approx(0.245))
     assert groups["report-roll-step"]["key_metrics"] == ["metric.roll.rise_time_s"]
+
+
+def test_each_gain_set_is_summarized_apart_and_success_follows_the_gain_set(tmp_path):
+    rows = _step_rows(40)
+    for r in rows[::2]:
+        r.update(gains="default", passed=False)
+        r[ALT + "overshoot_pct"] = 1.0
+    summary = summarize(rows, None, tmp_path)
+    groups = {g["configuration"]: g for g in summary["groups"]}
+    assert set(groups) == {"gains default", "gains report"}
+    assert groups["gains default"]["metrics"][ALT + "overshoot_pct"]["mean"] == 1.0
+    assert groups["gains report"]["success"]["rate"] == 1.0
+    assert summary["success_sensitivity"]["gains"]["p"] < 1e-6
+    assert "gains" not in groups["gains report"]["sensitivity"][ALT + "rise_time_s"]
+    text = (tmp_path / "summary.md").read_text()
+    assert "## report-altitude-step (gains default)" in text and "## Overview" in text
+    assert len(summary["plots"]) == 2  # per scenario, the gain sets in colours
 
 
 def test_a_sweep_whose_every_case_failed_is_summarized(tmp_path):
@@ -240,7 +258,7 @@ def test_a_sweep_whose_every_case_failed_is_summarized(tmp_path):
 def test_one_case_and_nan_metrics_are_summarized(tmp_path):
     rows = [_row(0, rise_time_s=1.1, overshoot_pct=math.nan, settling_time_s=None)]
     summary = summarize(rows, None, tmp_path)
-    stats = summary["scenarios"][0]["metrics"]
+    stats = summary["groups"][0]["metrics"]
     assert stats[ALT + "rise_time_s"]["mean"] == 1.1 and stats[ALT + "rise_time_s"]["ci"] is None
     assert stats[ALT + "overshoot_pct"]["count"] == 0
     assert summary["success"]["rate"] == 1.0
