@@ -6,9 +6,9 @@ airframe: the summary's groups) where the sweep varies it:
 
 ``<scenario>-hist.png``
     A histogram of each key metric (:func:`quadsitl.sweep.summary.key_metrics`) over
-    the cases flown to their end, with each configuration's mean (line) and its 95 %
-    interval (band); cases without a value (a step never reached) are counted in the
-    panel's title.
+    the cases that succeeded (as the summary's statistics), with each configuration's
+    mean (line) and its 95 % interval (band); cases without a value (a step never
+    reached) are counted in the panel's title.
 ``<scenario>-vs-params.png``
     Each key metric (rows) against each swept perturbation (columns; not the seed): a
     scatter for a numeric parameter, the levels side by side (jittered) for a named one.
@@ -39,6 +39,7 @@ from .summary import (
     key_metrics,
     metric_label,
     scenario_groups,
+    succeeded,
 )
 
 __all__ = ["PANEL_SIZE_IN", "SCATTER_PANEL_SIZE_IN", "plot_histograms", "plot_versus_parameters",
@@ -92,7 +93,7 @@ def plot_histograms(configs: Sequence[tuple[dict[str, Any], list[dict[str, Any]]
     cols = min(_MAX_COLUMNS, len(keys))
     fig, axes = _figure(math.ceil(len(keys) / cols), cols, title)
     for ax, m in zip(axes.flat, keys):
-        values = [np.array([float(r[m]) for r in rs if r.get("status") == "ok"
+        values = [np.array([float(r[m]) for r in rs if succeeded(r)
                             and finite_number(r.get(m))]) for _, rs, _ in configs]
         edges = np.histogram_bin_edges(np.concatenate(values), bins=_bins(values))
         missing = 0
@@ -225,7 +226,8 @@ def write_plots(rows: Sequence[dict[str, Any]], summary: dict[str, Any],
         prefix = _slug(name) + "-" if name else ""
         figures = {
             f"{prefix}hist.png": plot_histograms(
-                configs, keys, f"{label}: {len(flown)} of {len(scenario_rows)} cases flown"),
+                configs, keys, f"{label}: the {sum(map(succeeded, flown))} of "
+                f"{len(scenario_rows)} cases that succeeded"),
             f"{prefix}vs-params.png": plot_versus_parameters(
                 configs, keys, params, f"{label}: metrics vs parameters"),
         }

@@ -6,9 +6,12 @@ writes ``summary.json``, ``summary.md`` and ``plots/*.png`` into the sweep's fol
 
 What counts
     A case *succeeded* if its flight ran to its end (``status == "ok"``) and did not
-    fail its scenario's acceptance (``passed`` is not False). Metric statistics are over
-    every case whose flight ran to its end (a case that missed its acceptance still has
-    metrics: they are part of the distribution). A metric a case lacks (None or NaN: a
+    fail its scenario's acceptance (``passed`` is not False). Metric statistics and
+    sensitivities are over
+    the cases that succeeded: the performance of the flights that flew (a vehicle whose
+    arming was refused sits on the ground, and its "step response" says nothing of the
+    controller). The worst-case lists and the plots show every case flown to its end,
+    those that missed their acceptance included. A metric a case lacks (None or NaN: a
     step never reached, a channel the scenario does not command) is *missing*.
 Per scenario and configuration
     The statistics, worst cases and sensitivities are per *group*: the cases of one
@@ -305,15 +308,18 @@ def _sensitivity(rows: Sequence[dict[str, Any]], outcomes: dict[str, list[Any]],
 
 
 def _group_summary(rows: Sequence[dict[str, Any]], swept: Sequence[str]) -> dict[str, Any]:
+    """One group's statistics and sensitivities (over its cases that succeeded), key
+    metrics and worst cases (over every case flown to its end)."""
     flown = [r for r in rows if r.get("status") == "ok"]
+    good = [r for r in flown if succeeded(r)]
     names = metric_names(flown)
     keys = key_metrics(flown)
     return {"cases": len(rows), "flown": len(flown), "success": _success(rows),
-            "metrics": {m: metric_stats(_values(flown, m)) for m in names},
+            "metrics": {m: metric_stats(_values(good, m)) for m in names},
             "key_metrics": keys,
             "worst": {m: worst_cases(flown, m) for m in keys},
-            "sensitivity": _sensitivity(flown, {m: _values(flown, m) for m in names},
-                                        _perturbations(flown, swept))}
+            "sensitivity": _sensitivity(good, {m: _values(good, m) for m in names},
+                                        _perturbations(good, swept))}
 
 
 def build_summary(rows: Sequence[dict[str, Any]],

@@ -125,14 +125,17 @@ def _group_lines(group: dict[str, Any], several: bool) -> list[str]:
         lines += [f"Cases: {group['cases']}; succeeded {_success_line(group['success'])}.", ""]
     rows = _metric_rows(group["metrics"], group["key_metrics"])
     if rows:
-        lines += [f"Over the {group['flown']} cases flown to their end; the mean's interval "
-                  "is Student's t at 95 %; `(k none)`: cases without a value (`not reached`: the"
-                  " step never got there within the scenario).", ""]
+        missed = group["flown"] - group["success"]["count"]
+        lines += [f"Over the {group['success']['count']} cases that succeeded"
+                  + (f" (the {missed} flown that missed their acceptance are in the worst "
+                     "cases)" if missed else "")
+                  + "; the mean's interval is Student's t at 95 %; `(k none)`: cases without "
+                  "a value (`not reached`: the step never got there within the scenario).", ""]
         lines += _table(["metric", "n", "mean [95 % CI]", "std", "min", "p5", "p50", "p95",
                          "max"], rows)
         lines.append("")
     else:
-        lines += ["No metric values (no case flew to its end).", ""]
+        lines += ["No metric values (no case succeeded).", ""]
     sens = _sensitivity_lines(group["sensitivity"], group["key_metrics"])
     if sens:
         lines += ["### Sensitivity", ""] + sens + [""]

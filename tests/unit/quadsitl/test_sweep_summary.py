@@ -191,13 +191,16 @@ def test_a_settling_time_never_reached_ranks_worst():
 def test_summary_files_are_written_with_statistics_sensitivity_and_plots(tmp_path):
     rows = _step_rows(40)
     rows[5].update(status="failed", error="RuntimeError: take-off refused", passed=None)
-    rows[6]["passed"] = False
+    rows[6].update({"passed": False, ALT + "rise_time_s": 9.0})
     spec = SimpleNamespace(name="demo", spec_hash="0123abcd", swept=("mass_scale", "seed"))
     summary = summarize(rows, spec, tmp_path)
     assert _strict_json(tmp_path / "summary.json") == summary
     assert summary["success"]["count"] == 38 and summary["cases"] == 40
     group = summary["groups"][0]
-    assert group["metrics"][ALT + "rise_time_s"]["count"] == 39
+    # statistics of the cases that succeeded; the one that missed its acceptance is worst
+    assert group["metrics"][ALT + "rise_time_s"]["count"] == 38
+    assert group["metrics"][ALT + "rise_time_s"]["max"] < 9.0
+    assert group["worst"][ALT + "rise_time_s"][0]["index"] == 6
     sens = group["sensitivity"]
     assert sens[ALT + "rise_time_s"]["mass_scale"]["rho"] == pytest.approx(1.0)
     assert abs(sens[ALT + "overshoot_pct"]["mass_scale"]["rho"]) < 0.5
@@ -227,15 +230,16 @@ def test_metrics_are_summarized_per_scenario():
 
 def test_each_gain_set_is_summarized_apart_and_success_follows_the_gain_set(tmp_path):
     rows = _step_rows(40)
-    for r in rows[::2]:
-        r.update(gains="default", passed=False)
+    for k, r in enumerate(rows[::2]):
+        r.update(gains="default", passed=k < 4)  # 4 of the 20 succeed
         r[ALT + "overshoot_pct"] = 1.0
     summary = summarize(rows, None, tmp_path)
     groups = {g["configuration"]: g for g in summary["groups"]}
     assert set(groups) == {"gains default", "gains report"}
     assert groups["gains default"]["metrics"][ALT + "overshoot_pct"]["mean"] == 1.0
     assert groups["gains report"]["success"]["rate"] == 1.0
-    assert summary["success_sensitivity"]["gains"]["p"] < 1e-6
+    assert groups["gains default"]["success"]["rate"] == 0.2
+    assert summary["success_sensitivity"]["gains"]["p"] < 1e-4
     assert "gains" not in groups["gains report"]["sensitivity"][ALT + "rise_time_s"]
     text = (tmp_path / "summary.md").read_text()
     assert "## report-altitude-step (gains default)" in text and "## Overview" in text
