@@ -54,6 +54,7 @@ SCATTER_PANEL_SIZE_IN = (2.6, 2.0)
 _DPI = 80
 _LEGEND_ENTRY_IN = 1.9  # width of one legend entry [in], for the entries per row
 _MAX_COLUMNS = 4
+_MAX_BINS = 60
 _JITTER = 0.15  # half-width of the jitter of a named level [level spacing]
 _COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
 
@@ -95,7 +96,7 @@ def plot_histograms(configs: Sequence[tuple[dict[str, Any], list[dict[str, Any]]
     for ax, m in zip(axes.flat, keys):
         values = [np.array([float(r[m]) for r in rs if succeeded(r)
                             and finite_number(r.get(m))]) for _, rs, _ in configs]
-        edges = np.histogram_bin_edges(np.concatenate(values), bins=_bins(values))
+        edges = _bin_edges(np.concatenate(values))
         missing = 0
         for (g, _, colour), x in zip(configs, values):
             stats = g["metrics"].get(m)
@@ -118,9 +119,13 @@ def plot_histograms(configs: Sequence[tuple[dict[str, Any], list[dict[str, Any]]
     return fig
 
 
-def _bins(values: Sequence[np.ndarray]) -> int:
-    n = max((x.size for x in values), default=1)
-    return min(30, max(5, int(math.sqrt(n)) + 1))
+def _bin_edges(x: np.ndarray) -> np.ndarray:
+    """Histogram bin edges: Freedman-Diaconis (robust to a few outliers), at most
+    :data:`_MAX_BINS` bins."""
+    edges = np.histogram_bin_edges(x, bins="fd")
+    if len(edges) - 1 > _MAX_BINS or len(edges) < 3:
+        edges = np.histogram_bin_edges(x, bins=min(_MAX_BINS, max(5, int(math.sqrt(x.size)))))
+    return edges
 
 
 def _positions(values: Sequence[Any]) -> tuple[np.ndarray, list[str] | None]:
