@@ -10,8 +10,9 @@ What counts
     sensitivities are over
     the cases that succeeded: the performance of the flights that flew (a vehicle whose
     arming was refused sits on the ground, and its "step response" says nothing of the
-    controller). The worst-case lists and the plots show every case flown to its end,
-    those that missed their acceptance included. A metric a case lacks (None or NaN: a
+    controller). The worst cases are the worst of those too (every case that did not
+    succeed is listed as a failure, with its command); the scatter plots show every
+    case, failures marked. A metric a case lacks (None or NaN: a
     step never reached, a channel the scenario does not command) is *missing*.
 Per scenario and configuration
     The statistics, worst cases and sensitivities are per *group*: the cases of one
@@ -245,7 +246,8 @@ def _case_ref(row: dict[str, Any]) -> dict[str, Any]:
 
 def worst_cases(rows: Sequence[dict[str, Any]], metric: str,
                 count: int = WORST_COUNT) -> list[dict[str, Any]]:
-    """The ``count`` flown cases with the largest value of ``metric`` (larger is worse).
+    """The ``count`` cases of ``rows`` flown to their end with the largest value of
+    ``metric`` (larger is worse).
 
     For :data:`NOT_REACHED_NAMES` a missing value (never reached) ranks worst of all,
     listed with value None; other metrics leave missing values out. Ties keep row order.
@@ -308,8 +310,8 @@ def _sensitivity(rows: Sequence[dict[str, Any]], outcomes: dict[str, list[Any]],
 
 
 def _group_summary(rows: Sequence[dict[str, Any]], swept: Sequence[str]) -> dict[str, Any]:
-    """One group's statistics and sensitivities (over its cases that succeeded), key
-    metrics and worst cases (over every case flown to its end)."""
+    """One group's statistics, sensitivities and worst cases (over its cases that
+    succeeded) and key metrics (chosen from every case flown to its end)."""
     flown = [r for r in rows if r.get("status") == "ok"]
     good = [r for r in flown if succeeded(r)]
     names = metric_names(flown)
@@ -317,7 +319,7 @@ def _group_summary(rows: Sequence[dict[str, Any]], swept: Sequence[str]) -> dict
     return {"cases": len(rows), "flown": len(flown), "success": _success(rows),
             "metrics": {m: metric_stats(_values(good, m)) for m in names},
             "key_metrics": keys,
-            "worst": {m: worst_cases(flown, m) for m in keys},
+            "worst": {m: worst_cases(good, m) for m in keys},
             "sensitivity": _sensitivity(good, {m: _values(good, m) for m in names},
                                         _perturbations(good, swept))}
 

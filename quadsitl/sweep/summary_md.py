@@ -127,8 +127,8 @@ def _group_lines(group: dict[str, Any], several: bool) -> list[str]:
     if rows:
         missed = group["flown"] - group["success"]["count"]
         lines += [f"Over the {group['success']['count']} cases that succeeded"
-                  + (f" (the {missed} flown that missed their acceptance are in the worst "
-                     "cases)" if missed else "")
+                  + (f" (not the {missed} flown that missed their acceptance: see the "
+                     "failed cases)" if missed else "")
                   + "; the mean's interval is Student's t at 95 %; `(k none)`: cases without "
                   "a value (`not reached`: the step never got there within the scenario).", ""]
         lines += _table(["metric", "n", "mean [95 % CI]", "std", "min", "p5", "p50", "p95",

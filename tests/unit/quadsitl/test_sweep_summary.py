@@ -197,10 +197,12 @@ def test_summary_files_are_written_with_statistics_sensitivity_and_plots(tmp_pat
     assert _strict_json(tmp_path / "summary.json") == summary
     assert summary["success"]["count"] == 38 and summary["cases"] == 40
     group = summary["groups"][0]
-    # statistics of the cases that succeeded; the one that missed its acceptance is worst
+    # statistics and worst cases of the cases that succeeded; the one that missed its
+    # acceptance is a failed case
     assert group["metrics"][ALT + "rise_time_s"]["count"] == 38
     assert group["metrics"][ALT + "rise_time_s"]["max"] < 9.0
-    assert group["worst"][ALT + "rise_time_s"][0]["index"] == 6
+    assert [w["index"] for w in group["worst"][ALT + "rise_time_s"]][:2] == [39, 38]
+    assert [c["index"] for c in summary["failed_cases"]] == [5, 6]
     sens = group["sensitivity"]
     assert sens[ALT + "rise_time_s"]["mass_scale"]["rho"] == pytest.approx(1.0)
     assert abs(sens[ALT + "overshoot_pct"]["mass_scale"]["rho"]) < 0.5
