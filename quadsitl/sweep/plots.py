@@ -35,6 +35,7 @@ from .stats import finite_number
 from .summary import (
     NOT_PERTURBATIONS,
     NOT_REACHED_NAMES,
+    commanded_channels,
     configuration_label,
     key_metrics,
     metric_label,
@@ -224,7 +225,7 @@ def write_plots(rows: Sequence[dict[str, Any]], summary: dict[str, Any],
         configs = _configurations([g for g in summary["groups"] if g["scenario"] == name],
                                   scenario_rows, inputs)
         flown = [r for r in scenario_rows if r.get("status") == "ok"]
-        keys = key_metrics(flown)
+        keys = key_metrics(flown, commanded_channels(name))
         params = [p for p in summary["swept"] if p not in NOT_PERTURBATIONS
                   and len({repr(r.get(p)) for r in scenario_rows}) > 1]
         label = name or "sweep"

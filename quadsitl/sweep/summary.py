@@ -52,10 +52,10 @@ if TYPE_CHECKING:
 
 __all__ = ["BOOKKEEPING", "CIRCULAR_SUFFIX", "CONFIGURATION_INPUTS", "KEY_METRIC_NAMES",
            "METRIC_PREFIX", "NOT_REACHED_NAMES", "SCENARIO_CONSTANTS", "TRUE_SUFFIX",
-           "WORST_COUNT", "build_summary", "case_groups", "case_inputs", "configuration_label",
-           "key_metrics", "metric_label", "metric_names", "metric_unit", "scenario_groups",
-           "succeeded", "summarize", "swept_parameters", "varying_configuration",
-           "worst_cases"]
+           "WORST_COUNT", "build_summary", "case_groups", "case_inputs", "commanded_channels",
+           "configuration_label", "key_metrics", "metric_label", "metric_names",
+           "metric_unit", "scenario_groups", "succeeded", "summarize", "swept_parameters",
+           "varying_configuration", "worst_cases"]
 
 METRIC_PREFIX = "metric."
 """Prefix of a row's metric keys: ``metric.<channel>.<name>``."""
@@ -204,12 +204,36 @@ def _has_value(rows: Sequence[dict[str, Any]], key: str) -> bool:
     return any(finite_number(row.get(key)) for row in rows)
 
 
-def key_metrics(rows: Sequence[dict[str, Any]]) -> list[str]:
+def commanded_channels(scenario: str | None) -> tuple[str, ...] | None:
+    """The channels whose set-point the scenario changes (a step, a ramp, a take-off
+    from the ground to an altitude set-point); None if the scenario cannot be read."""
+    from quadbase.scenario import load_scenario
+
+    if scenario is None:
+        return None
+    try:
+        sc = load_scenario(scenario)
+    except (OSError, ValueError):
+        return None
+    out = []
+    for track in sc.tracks:
+        start = 0.0
+        if track.name == "altitude" and sc.start != "ground":
+            start = sc.initial_altitude_m
+        if len({start, *track.values}) > 1:
+            out.append(track.name)
+    return tuple(out)
+
+
+def key_metrics(rows: Sequence[dict[str, Any]],
+                commanded: Sequence[str] | None = None) -> list[str]:
     """The metrics worth a worst-case list and a plot for these rows (one scenario).
 
     The channels are the estimate's (``metric.<channel>.*``, what the flight controller
-    regulates; the true state's ``*_true`` only if there is nothing else). One channel
-    with a step (some case has its rise time or overshoot): its
+    regulates; the true state's ``*_true`` only if there is nothing else). A channel has
+    a step if it is among ``commanded`` (:func:`commanded_channels`), or, with
+    ``commanded`` None, if some case has its rise time or overshoot. One channel with a
+    step: its
     :data:`KEY_METRIC_NAMES`. Several (a trajectory): each one's tracking RMS. None (a
     hold): each channel's tracking RMS and steady-state error. Else the first metrics
     that have values. At most :data:`MAX_KEY_METRICS`.
@@ -218,9 +242,12 @@ def key_metrics(rows: Sequence[dict[str, Any]]) -> list[str]:
     channels = list(dict.fromkeys(k.split(".")[1] for k in names if k.count(".") >= 2))
     measured = [c for c in channels if not c.endswith(TRUE_SUFFIX)]
     channels = measured or channels
-    stepped = [c for c in channels
-               if any(_has_value(rows, f"{METRIC_PREFIX}{c}.{n}")
-                      for n in ("rise_time_s", "overshoot_pct"))]
+    if commanded is not None:
+        stepped = [c for c in channels if c in commanded]
+    else:
+        stepped = [c for c in channels
+                   if any(_has_value(rows, f"{METRIC_PREFIX}{c}.{n}")
+                          for n in ("rise_time_s", "overshoot_pct"))]
     if len(stepped) == 1:
         prefix = f"{METRIC_PREFIX}{stepped[0]}."
         chosen = [prefix + n for n in KEY_METRIC_NAMES if prefix + n in names
@@ -309,13 +336,14 @@ def _sensitivity(rows: Sequence[dict[str, Any]], outcomes: dict[str, list[Any]],
     return out
 
 
-def _group_summary(rows: Sequence[dict[str, Any]], swept: Sequence[str]) -> dict[str, Any]:
+def _group_summary(rows: Sequence[dict[str, Any]], swept: Sequence[str],
+                   scenario: str | None) -> dict[str, Any]:
     """One group's statistics, sensitivities and worst cases (over its cases that
     succeeded) and key metrics (chosen from every case flown to its end)."""
     flown = [r for r in rows if r.get("status") == "ok"]
     good = [r for r in flown if succeeded(r)]
     names = metric_names(flown)
-    keys = key_metrics(flown)
+    keys = key_metrics(flown, commanded_channels(scenario))
     return {"cases": len(rows), "flown": len(flown), "success": _success(rows),
             "metrics": {m: metric_stats(_values(good, m)) for m in names},
             "key_metrics": keys,
@@ -346,7 +374,7 @@ def build_summary(rows: Sequence[dict[str, Any]],
                     "numeric sensitivity": "Spearman rank correlation",
                     "level sensitivity": "Kruskal-Wallis epsilon squared"},
         "configuration_inputs": list(varying_configuration(rows)),
-        "groups": [{"scenario": s, "configuration": c, **_group_summary(g, swept)}
+        "groups": [{"scenario": s, "configuration": c, **_group_summary(g, swept, s)}
                    for (s, c), g in groups.items()],
     }
 

@@ -15,6 +15,7 @@ from quadsitl.sweep.stats import level_effect, metric_stats, rank_correlation, w
 from quadsitl.sweep.summary import (
     build_summary,
     case_inputs,
+    commanded_channels,
     key_metrics,
     metric_label,
     summarize,
@@ -155,6 +156,23 @@ def test_key_metrics_of_a_trajectory_are_its_channels_tracking_and_of_a_hold_its
              "metric.altitude.steady_state_error": 0.01, "status": "ok"}]
     assert key_metrics(hold) == ["metric.altitude.tracking_rms",
                                  "metric.altitude.steady_state_error"]
+
+
+@pytest.mark.parametrize(("scenario", "channels"), [
+    ("hover", ()), ("report-altitude-step", ("altitude",)), ("report-roll-step", ("roll",)),
+    ("report-trajectory", ("altitude", "roll", "pitch", "yaw")), ("no-such-scenario", None)])
+def test_the_commanded_channels_are_those_whose_set_point_the_scenario_changes(scenario,
+                                                                               channels):
+    assert commanded_channels(scenario) == channels
+
+
+def test_an_initial_offset_of_a_held_channel_is_not_its_step():
+    # a heavier vehicle starting in hover sags: its altitude metrics see an initial step
+    rows = [{"metric.altitude.overshoot_pct": 2.0, "metric.altitude.rise_time_s": 0.3,
+             "metric.roll.overshoot_pct": 1.0, "metric.roll.rise_time_s": 0.15,
+             "metric.roll.settling_time_s": 0.5, "status": "ok"}]
+    assert key_metrics(rows, commanded_channels("report-roll-step")) == [
+        "metric.roll.rise_time_s", "metric.roll.overshoot_pct", "metric.roll.settling_time_s"]
 
 
 def test_a_direction_gets_no_rank_correlation():
