@@ -10,7 +10,8 @@ test shows what the processes said.
   take an indirect parameter, a dict of `StackConfig` fields (``{"autopilot":
   "generic"}``), and check at the end that both processes are still alive.
 * ``make_stack``: a factory of stacks the test starts (``launch()``) and may stop itself,
-  to read the exit codes; those still running are stopped after the test.
+  to read the exit codes; those still running are stopped after the test
+  (``module_make_stack``: after the module).
 * ``offline_gcs``: ``quad-gcs`` on a port where no vehicle answers (for usage errors and
   for commands that need no vehicle, such as ``plot``).
 
@@ -166,14 +167,13 @@ def module_stack(request: pytest.FixtureRequest,
     yield from _running(request, tmp_path_factory.mktemp("stack"))
 
 
-@pytest.fixture
-def make_stack(tmp_path: Path) -> Iterator[Callable[..., LiveStack]]:
-    """``make_stack(**fields)``: a stack (not started) on free ports, its log in the
-    test's folder; every one made is stopped after the test."""
+def _factory(folder: Path) -> Iterator[Callable[..., LiveStack]]:
+    """A factory of stacks (not started) on free ports, their logs in ``folder``; every
+    one made is stopped after."""
     made: list[LiveStack] = []
 
     def make(**fields: Any) -> LiveStack:
-        stack = LiveStack(stack_config(**fields), tmp_path / f"stack{len(made)}.log")
+        stack = LiveStack(stack_config(**fields), folder / f"stack{len(made)}.log")
         made.append(stack)
         return stack
 
@@ -182,6 +182,21 @@ def make_stack(tmp_path: Path) -> Iterator[Callable[..., LiveStack]]:
     finally:
         for stack in made:
             stack.close()
+
+
+@pytest.fixture
+def make_stack(tmp_path: Path) -> Iterator[Callable[..., LiveStack]]:
+    """``make_stack(**fields)``: a stack (not started) on free ports, its log in the
+    test's folder; every one made is stopped after the test."""
+    yield from _factory(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def module_make_stack(tmp_path_factory: pytest.TempPathFactory
+                      ) -> Iterator[Callable[..., LiveStack]]:
+    """``make_stack`` for a module's fixtures (a flight flown once for several tests);
+    every stack made is stopped after the module."""
+    yield from _factory(tmp_path_factory.mktemp("stacks"))
 
 
 @pytest.fixture
