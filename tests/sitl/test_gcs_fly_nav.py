@@ -27,6 +27,7 @@ pytestmark = pytest.mark.slow
 M = mavutil.mavlink
 VEHICLE = 1
 ARRIVAL_M = 1.0  # a go-to arrives within 1 m; RTL lands within 1 m of home
+RTL_ALT_M = 5.0  # the mission's altitude
 
 
 def _of(msgs: list, kind: str, system: int = VEHICLE) -> list:
@@ -65,7 +66,8 @@ altitude_m = 5.0
 
 MISSION = """
 name = "mission-short"
-duration_s = 66.0  # RTL: climb to RTL_ALT 15 m, home, 5 s loiter, descend, disarm
+duration_s = 46.0  # RTL at RTL_ALT 5 m (the test sets it): home, 5 s loiter, descend,
+# disarm (39 s in process)
 start = "ground"
 input = "events"
 
@@ -128,6 +130,8 @@ def test_fly_a_mission_reaches_every_waypoint_and_lands_at_home(stack, tmp_path)
     run = tmp_path / "mission"
     scenario = tmp_path / "mission-short.toml"
     scenario.write_text(MISSION)
+    # RTL home at the mission's 5 m, not the default 15 m: no climb, a third of the descent
+    stack.gcs.ok("param", "set", "RTL_ALT", f"{RTL_ALT_M * 100:g}")
     proc = stack.gcs("fly", str(scenario), "--out", str(run), timeout_s=180.0)
     assert proc.returncode == 0, (proc.stdout, proc.stderr)
     msgs = _messages(run / "flight.tlog")
