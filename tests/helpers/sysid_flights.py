@@ -8,7 +8,6 @@ plant's truth rides along for the tests."""
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import struct
 from pathlib import Path
@@ -16,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from quadsitl.identify.record import FlightRecord
-from quadsitl.runner import RunConfig, run_scenario, vehicle_config_for
+from quadsitl.runner import RunConfig, RunResult, run_scenario, vehicle_config_for
 from simulator.airframe import PRESETS, Airframe
 
 SCENARIOS = Path(__file__).parent / "scenarios"
@@ -79,13 +78,42 @@ class _Recorder:
             truth={name: truth[:, k] for k, name in enumerate(names)})
 
 
+class ModeLog:
+    """An ``observe`` hook: the flight controller's status texts, in order, and per
+    cycle (mode, SYSTEMID active, estimated roll [rad], estimated pitch [rad])."""
+
+    def __init__(self) -> None:
+        self.texts: list[str] = []
+        self.cycles: list[tuple] = []
+        self._status = None
+
+    def __call__(self, plant, fc, sample) -> None:
+        status = fc.status
+        if status is not self._status:
+            self._status = status
+            self.texts.extend(text for _, text in status.events)
+        att = fc.attitude
+        self.cycles.append((status.mode, fc.sysid.active, att.roll_rad, att.pitch_rad))
+
+
 def record_flight(scenario: str | Path = SYSID_DOUBLETS, cfg: RunConfig | None = None,
-                  ) -> FlightRecord:
-    """Fly ``scenario`` in process and return its record (from the warm-up on)."""
-    cfg = cfg or RunConfig()
+                  tlog: Path | None = None, observe: ModeLog | None = None) -> FlightRecord:
+    """Fly ``scenario`` in process and return its record (from the warm-up on); with
+    ``tlog``, the flight controller's own tlog recorder writes there too (RAW_IMU and
+    SERVO_OUTPUT_RAW at 50 Hz of sensor time, as ``quad-fc --tlog`` writes them)."""
+    return _record_run(scenario, cfg or RunConfig(), tlog, observe)[0]
+
+
+def _record_run(scenario: str | Path, cfg: RunConfig, tlog: Path | None,
+                observe: ModeLog | None) -> tuple[FlightRecord, RunResult]:
     rec = _Recorder()
-    run_scenario(str(scenario), cfg, built=rec.built)
-    return rec.record(f"in-process {Path(str(scenario)).stem}", cfg.airframe or "report")
+    with _TlogHook(tlog) as hook:
+        def built(plant, fc) -> None:
+            rec.built(plant, fc)
+            hook.built(plant, fc)
+
+        result = run_scenario(str(scenario), cfg, built=built, observe=observe)
+    return rec.record(f"in-process {Path(str(scenario)).stem}", cfg.airframe or "report"), result
 
 
 def airframe_toml(airframe) -> str:
@@ -139,21 +167,25 @@ def unseen_run_config(folder: Path, airframe: Airframe, told: str = "report",
     return RunConfig(airframe=str(path), vehicle_overrides=overrides, **kw)
 
 
-def record_tlog_flight(path: Path, scenario: str | Path = SYSID_DOUBLETS,
-                       cfg: RunConfig | None = None) -> Path:
-    """Fly ``scenario`` in process with the flight controller's own tlog recorder on
-    (RAW_IMU and SERVO_OUTPUT_RAW at 50 Hz of sensor time, as ``quad-fc --tlog``
-    writes them) and return the tlog's path."""
-    from firmware_py.gcs_link import GcsLink
-    from firmware_py.tlog_recorder import TlogRecorder
+class _TlogHook:
+    """A ``built`` hook that puts the flight controller's tlog recorder on a GCS link
+    whose wall clock advances 4 ms a cycle (the link sends nowhere); closes the log on
+    leaving the ``with``. Without a path it does nothing."""
 
-    wall = [1000.0]
-    made: dict[str, TlogRecorder] = {}
+    def __init__(self, path: Path | None) -> None:
+        self.path = path
+        self.recorder = None
 
-    def built(plant, fc) -> None:
+    def built(self, plant, fc) -> None:
+        if self.path is None:
+            return
+        from firmware_py.gcs_link import GcsLink
+        from firmware_py.tlog_recorder import TlogRecorder
+
+        wall = [1000.0]
         link = GcsLink(fc, clock=lambda: wall[0], send=lambda data, address: None)
-        recorder = TlogRecorder(path, link, wall_clock=lambda: 1.7e9 + wall[0])
-        made["recorder"] = recorder
+        recorder = self.recorder = TlogRecorder(self.path, link,
+                                                wall_clock=lambda: 1.7e9 + wall[0])
         handle = fc.handle_sensor
 
         def recording(msg):
@@ -165,12 +197,12 @@ def record_tlog_flight(path: Path, scenario: str | Path = SYSID_DOUBLETS,
 
         fc.handle_sensor = recording
 
-    try:
-        run_scenario(str(scenario), cfg or RunConfig(), built=built)
-    finally:
-        if "recorder" in made:
-            made["recorder"].close()
-    return path
+    def __enter__(self) -> _TlogHook:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.recorder is not None:
+            self.recorder.close()
 
 
 CASES = ("report", "report-plus", "quad250", "iris", "report-unseen")
@@ -181,24 +213,56 @@ FLOORS = {"mass": 0.02, "thrust": 0.03, "inertia": 0.10, "tau": 0.15, "drag": 0.
 """The issue's accuracy floors (relative) and the validation's RMS over noise floor."""
 
 
-@functools.cache
-def fly_case(case: str, folder: str, scenario: str | Path = SYSID_DOUBLETS
-             ) -> tuple[FlightRecord, Airframe, Airframe]:
-    """(record, true airframe, base airframe) of ``scenario`` flown on one of
-    :data:`CASES` (the unseen airframe's file written to ``folder``). A flight is flown
-    once per test process (the runs are deterministic; the tests derive from the record
-    with ``dataclasses.replace`` and never change it)."""
-    return _fly_case(case, folder, str(scenario))
+@dataclasses.dataclass(frozen=True)
+class Flown:
+    """One flight of :func:`flown`."""
+
+    record: FlightRecord
+    truth: Airframe
+    base: Airframe
+    tlog: Path | None
+    """The flight controller's own tlog (None unless asked for)."""
+    columns: dict[str, np.ndarray]
+    """The runner's logged columns."""
+    modes: ModeLog
 
 
-@functools.cache
-def _fly_case(case: str, folder: str, scenario: str) -> tuple[FlightRecord, Airframe, Airframe]:
+_FLOWN: dict[tuple[str, str, str], Flown] = {}
+
+
+def flown(case: str, folder: str, scenario: str | Path = SYSID_DOUBLETS, *,
+          tlog: bool = False) -> Flown:
+    """``scenario`` flown on one of :data:`CASES` (the unseen airframe's file written to
+    ``folder``), once per test process: the runs are deterministic, and the tests derive
+    from the record with ``dataclasses.replace`` and never change it. With ``tlog``, the
+    flight controller's own tlog of the same flight is written too (a flight flown
+    without it is flown again, once, with it)."""
+    key = (case, folder, str(scenario))
+    flight = _FLOWN.get(key)
+    if flight is None or (tlog and flight.tlog is None):
+        flight = _FLOWN[key] = _fly_case(case, folder, str(scenario), tlog)
+    return flight
+
+
+def fly_case(case: str, folder: str, scenario: str | Path = SYSID_DOUBLETS, *,
+             tlog: bool = False) -> tuple[FlightRecord, Airframe, Airframe]:
+    """(record, true airframe, base airframe) of :func:`flown`'s flight."""
+    flight = flown(case, folder, scenario, tlog=tlog)
+    return flight.record, flight.truth, flight.base
+
+
+def _fly_case(case: str, folder: str, scenario: str, tlog: bool) -> Flown:
+    path = Path(folder) / f"{case}-{Path(scenario).stem}.tlog" if tlog else None
     if case.endswith("-unseen"):
-        base = case.removesuffix("-unseen")
-        truth = unseen_airframe(base)
-        cfg = unseen_run_config(Path(folder), truth, told=base)
-        return record_flight(scenario, cfg), truth, PRESETS[base]
-    return record_flight(scenario, RunConfig(airframe=case)), PRESETS[case], PRESETS[case]
+        told = case.removesuffix("-unseen")
+        base, truth = PRESETS[told], unseen_airframe(told)
+        cfg = unseen_run_config(Path(folder), truth, told=told)
+    else:
+        base = truth = PRESETS[case]
+        cfg = RunConfig(airframe=case)
+    modes = ModeLog()
+    record, result = _record_run(scenario, cfg, path, modes)
+    return Flown(record, truth, base, path, result.columns, modes)
 
 
 def rel_error(value: float, truth: float) -> float:
