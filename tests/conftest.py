@@ -42,11 +42,12 @@ _WAITING = (
     "tests/sitl/test_nothing_lost.py", "tests/sitl/test_gcs_sticks_fly.py",
     "tests/sitl/test_nav_peers.py", "tests/sitl/test_peers.py",
     "tests/sitl/test_gcs_fly_nav.py", "tests/sitl/test_nav_stack.py",
-    "tests/sitl/test_gcs_commands.py", "tests/sitl/test_identify_mavproxy_sysid.py",
-    "tests/sitl/test_sysid_stack.py", "tests/sitl/test_mission_stack.py",
-    "tests/sitl/test_faults_stack.py", "tests/sitl/test_up_signals.py",
-    "tests/sitl/test_orphans.py", "tests/sitl/test_motor_out_stack.py",
-    "tests/sitl/test_gcs_px4_stack.py", "tests/sitl/test_autotune_stack.py",
+    "tests/sitl/test_gcs_commands.py", "tests/sitl/test_fleet_stack.py",
+    "tests/sitl/test_identify_mavproxy_sysid.py", "tests/sitl/test_sysid_stack.py",
+    "tests/sitl/test_mission_stack.py", "tests/sitl/test_faults_stack.py",
+    "tests/sitl/test_up_signals.py", "tests/sitl/test_orphans.py",
+    "tests/sitl/test_motor_out_stack.py", "tests/sitl/test_gcs_px4_stack.py",
+    "tests/sitl/test_fleet_signals.py", "tests/sitl/test_autotune_stack.py",
 )
 """Files that mostly wait on real-time stacks, the longest first (measured: 0.3-3 minutes
 each on a 2-core machine)."""
