@@ -514,6 +514,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .identify.command import add_parser as add_identify
 
     add_identify(sub)
+    from .sweep.command import add_parser as add_sweep
+
+    add_sweep(sub)
     return parser
 
 

@@ -1,7 +1,8 @@
 """Where a sweep's cases run: an embedded Dask cluster, or an existing one by address.
 
 :func:`start_local`: a ``distributed.LocalCluster`` of single-threaded worker processes
-(one per core by default) on 127.0.0.1, without dashboard, its logs quiet (errors only),
+(one per core by default) on 127.0.0.1, without dashboard, its logs silent (a worker's
+death is in the rows; the logs would repeat it),
 the workers immune to the terminal's Ctrl-C (the sweep process stops them itself, with
 bounded waits). :func:`connect`: a client of a running scheduler (``dask scheduler`` and
 ``dask worker`` processes, dask-jobqueue, Kubernetes), given up after
@@ -82,7 +83,7 @@ def start_local(workers: int, fly: Callable[..., Any]) -> Cluster:
     try:
         local = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                              host="127.0.0.1", dashboard_address=None,
-                             silence_logs=logging.ERROR)
+                             silence_logs=logging.CRITICAL)
         client = Client(local, set_as_default=False)
         cluster = Cluster(client, local, local.scheduler_address)
         client.run(prepare_worker, fly, True)
@@ -107,7 +108,7 @@ def connect(address: str, fly: Callable[..., Any],
     """
     from distributed import Client
 
-    logging.getLogger("distributed").setLevel(logging.ERROR)
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
     try:
         client = Client(address, timeout=timeout_s, set_as_default=False)
     except (OSError, TimeoutError) as exc:

@@ -31,18 +31,25 @@ from .cluster import Cluster, ClusterError, connect, default_workers, start_loca
 from .journal import JOURNAL_FILE, FolderError, Journal, check_folder, read_journal, write_tables
 from .progress import Progress, format_duration
 
-__all__ = ["LIMITS", "ClusterError", "FolderError", "SizeLimits", "SweepCancelledError",
-           "SweepError", "SweepInterrupted", "SweepResult", "check_size", "run_case",
-           "run_sweep"]
+__all__ = ["LIMITS", "ClusterError", "ClusterLostError", "FolderError", "SizeLimits",
+           "SweepCancelledError", "SweepError", "SweepInterrupted", "SweepResult",
+           "check_size", "error_row", "run_case", "run_sweep"]
 
 Row = dict[str, Any]
 Fly = Callable[[dict[str, Any]], Row]
 STATUSES = ("ok", "failed", "crashed")
+CRASHED_ERROR = ("the worker process died each time it flew this case (Dask's KilledWorker, "
+                 "after distributed.scheduler.allowed-failures retries)")
 
 
 class SweepError(RuntimeError):
     """The sweep cannot run as asked (too large, an option that does not apply, the
     cluster lost); one line, raised before any flight where it can be known then."""
+
+
+class ClusterLostError(SweepError):
+    """The scheduler was lost in the middle of the sweep (the journal keeps what
+    finished)."""
 
 
 class SweepCancelledError(SweepError):
@@ -97,6 +104,9 @@ class SweepResult:
         Cases flown by this run (the others were in the journal already).
     workers : int
         Worker threads the cases ran on (1 serially).
+    where : str
+        How they ran: ``"serially"``, ``"on 2 local workers"``, ``"on 8 workers of
+        tcp://10.0.0.5:8786"``.
     wall_time_s : float
         Wall time of this run [s].
     startup_s : float
@@ -114,6 +124,7 @@ class SweepResult:
     rows: list[Row] = field(default_factory=list)
     flown: int = 0
     workers: int = 1
+    where: str = "serially"
     wall_time_s: float = 0.0
     startup_s: float = 0.0
     tables: tuple[Path, ...] = ()
@@ -277,7 +288,8 @@ def run_sweep(spec: Any, out_dir: str | Path, *, scheduler: str | None = None,
         check_size(len(cases), sum(c.case_id not in done for c in cases),
                    float(spec.estimated_case_s), max(1, threads), yes=yes,
                    ask=ask if ask is not None else _terminal_ask())
-        result = SweepResult(out, len(cases), workers=threads)
+        result = SweepResult(out, len(cases), workers=threads,
+                             where=_where(scheduler, workers, threads))
         with Journal.open(out, name=spec.name, spec_hash=spec.spec_hash,
                           restart=restart) as journal:
             _write_spec_copy(spec, out)
@@ -299,6 +311,13 @@ def run_sweep(spec: Any, out_dir: str | Path, *, scheduler: str | None = None,
     result.tables = write_tables(result.rows, out)
     result.summary = _summarize(result.rows, spec, out)
     return result
+
+
+def _where(scheduler: str | None, workers: int | None, threads: int) -> str:
+    plural = "s" if threads != 1 else ""
+    if scheduler is not None:
+        return f"on {threads} worker{plural} of {scheduler}"
+    return "serially" if workers == 0 else f"on {threads} local worker{plural}"
 
 
 def _default_fly() -> Fly:
@@ -400,18 +419,19 @@ def _fly_on_dask(pending: list[Any], cluster: Cluster,
     futures = cluster.client.map(run_case, [c.inputs for c in pending], fly=fly, key=keys,
                                  pure=False)
     try:
-        for future in as_completed(futures):
+        for future in as_completed(futures, loop=cluster.client.loop):
             case = by_key[future.key]
             if future.status == "finished":
                 row = future.result()
             elif future.status == "cancelled":
-                raise SweepError(f"the Dask scheduler at {cluster.address} cancelled the "
+                raise ClusterLostError(f"the Dask scheduler at {cluster.address} cancelled the "
                                  "sweep's cases (was it lost or restarted?): finished cases "
                                  "are in the journal; run the same command to resume")
             else:
                 exc = future.exception()
-                status = "crashed" if isinstance(exc, KilledWorker) else "failed"
-                row = error_row(case.inputs, status, exc)
+                row = (error_row(case.inputs, "crashed", CRASHED_ERROR)
+                       if isinstance(exc, KilledWorker) else
+                       error_row(case.inputs, "failed", exc))
             record(case, row)
             future.release()
     except BaseException:

@@ -76,8 +76,9 @@ class Progress:
         rate = self.flown / elapsed_s if elapsed_s > 0 and self.flown else float("nan")
         left = self.total - self.done
         eta = format_duration(left / rate) if rate == rate else "?"
+        speed = f"{rate:.2f}" if rate == rate else "-"
         return (f"{self.done}/{self.total} cases, {self.failed} failed, "
-                f"{rate:.2f} cases/s, ETA {eta}")
+                f"{speed} cases/s, ETA {eta}")
 
     def close(self) -> None:
         """Show the last state (and end the terminal line)."""
