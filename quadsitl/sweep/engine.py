@@ -170,13 +170,14 @@ def check_size(cases: int, pending: int, case_s: float, workers: int, *,
     if cases == 0:
         raise SweepError("the spec has no cases (a grid axis or a count is empty)")
     estimate_s = pending * case_s / max(1, workers)
-    what = (f"{pending} cases, about {format_duration(estimate_s)} on {workers} "
-            f"worker{'s' if workers != 1 else ''}")
+    on = (f"about {format_duration(estimate_s)} on {workers} "
+          f"worker{'s' if workers != 1 else ''}")
     if cases >= limits.refuse_cases:
-        raise SweepError(f"{cases} cases is too many ({what}); split the sweep "
-                         f"(at most {limits.refuse_cases - 1})")
+        raise SweepError(f"{cases} cases are too many ({on}): split the sweep into specs "
+                         f"of at most {limits.refuse_cases - 1} cases")
     if yes or (pending <= limits.confirm_cases and estimate_s <= limits.confirm_time_s):
         return
+    what = f"{pending} cases to fly, {on}"
     if ask is None:
         raise SweepError(f"a large sweep ({what}): pass --yes to run it")
     if not ask(f"a large sweep: {what}. Run it? [y/N] "):
