@@ -30,6 +30,14 @@ CLOSE_TIMEOUT_S = 10.0
 """Bound of each wait when the client and the embedded cluster close [s]."""
 
 
+LOCAL_CONFIG = {"distributed.scheduler.worker-saturation": 1.0}
+"""Dask settings of the embedded cluster. A worker holds only the case it flies (Dask's
+default, 1.1, gives a single-threaded worker a second one in waiting): when a case kills
+its worker, only that case counts the death (Dask's ``allowed-failures``), not the case
+that waited behind it; the cost is one scheduler round trip (about a millisecond)
+between two cases of a second or more."""
+
+
 class ClusterError(RuntimeError):
     """The cluster cannot run the sweep (no answer, workers without the project); one
     line."""
@@ -77,13 +85,17 @@ class Cluster:
 def start_local(workers: int, fly: Callable[..., Any]) -> Cluster:
     """An embedded cluster of ``workers`` single-threaded worker processes, each having
     imported ``fly``'s module."""
+    import dask
     from distributed import Client, LocalCluster
 
     local = None
     try:
-        local = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                             host="127.0.0.1", dashboard_address=None,
-                             silence_logs=logging.CRITICAL)
+        with dask.config.set(LOCAL_CONFIG):
+            local = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=None, silence_logs=logging.CRITICAL,
+                # no dashboard, and the scheduler's HTTP routes on a free port, not 8787
+                scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
         client = Client(local, set_as_default=False)
         cluster = Cluster(client, local, local.scheduler_address)
         client.run(prepare_worker, fly, True)

@@ -412,32 +412,39 @@ def _fly_on_dask(pending: list[Any], cluster: Cluster,
     """Submit every case (Dask queues them on its scheduler, in order) and record each as
     it finishes; cancel what is left when interrupted."""
     from distributed import as_completed
-    from distributed.scheduler import KilledWorker
 
     token = uuid.uuid4().hex[:8]
     keys = [f"case-{c.case_id}-{token}" for c in pending]
     by_key = dict(zip(keys, pending))
     futures = cluster.client.map(run_case, [c.inputs for c in pending], fly=fly, key=keys,
                                  pure=False)
+    finished = as_completed(futures, loop=cluster.client.loop)
     try:
-        for future in as_completed(futures, loop=cluster.client.loop):
-            case = by_key[future.key]
-            if future.status == "finished":
-                row = future.result()
-            elif future.status == "cancelled":
-                raise ClusterLostError(f"the Dask scheduler at {cluster.address} cancelled the "
-                                 "sweep's cases (was it lost or restarted?): finished cases "
-                                 "are in the journal; run the same command to resume")
-            else:
-                exc = future.exception()
-                row = (error_row(case.inputs, "crashed", CRASHED_ERROR)
-                       if isinstance(exc, KilledWorker) else
-                       error_row(case.inputs, "failed", exc))
-            record(case, row)
+        for future in finished:
+            if future.status in ("pending", "lost"):  # its result died with a worker
+                finished.add(future)  # Dask computes it again: wait for that
+                continue
+            record(by_key[future.key], _future_row(future, by_key[future.key], cluster))
             future.release()
     except BaseException:
         cluster.client.cancel(futures)
         raise
+
+
+def _future_row(future: Any, case: Any, cluster: Cluster) -> Row:
+    """The row of a done future: its result, or the row of its error."""
+    from distributed.scheduler import KilledWorker
+
+    if future.status == "finished":
+        return future.result()
+    if future.status == "cancelled":
+        raise ClusterLostError(f"the Dask scheduler at {cluster.address} cancelled the "
+                               "sweep's cases (was it lost or restarted?): finished cases "
+                               "are in the journal; run the same command to resume")
+    exc = future.exception()
+    if isinstance(exc, KilledWorker):
+        return error_row(case.inputs, "crashed", CRASHED_ERROR)
+    return error_row(case.inputs, "failed", exc)
 
 
 def _summarize(rows: list[Row], spec: Any, out: Path) -> dict[str, Any] | None:

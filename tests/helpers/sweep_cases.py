@@ -88,3 +88,10 @@ def interrupting_fly(inputs: dict[str, Any]) -> dict[str, Any]:
     if int(inputs["seed"]) == 4:
         raise KeyboardInterrupt
     return square_fly(inputs)
+
+
+def paced_fly(inputs: dict[str, Any]) -> dict[str, Any]:
+    """:func:`square_fly` after 0.05 s of wall time (a sweep long enough to stop and
+    to kill a worker in the middle of, at almost no CPU)."""
+    time.sleep(0.05)
+    return square_fly(inputs)
