@@ -275,13 +275,15 @@ def run_sweep(spec: Any, out_dir: str | Path, *, scheduler: str | None = None,
                          "cluster's own workers run the cases")
     if workers is not None and workers < 0:
         raise SweepError(f"--workers must be 0 (serial) or more, got {workers}")
-    cases = spec.cases()
-    _check_unique(cases)
     started_s = time.monotonic()
     cluster = connect(scheduler, fly_fn) if scheduler is not None else None
     try:
         threads = (1 if workers == 0 else cluster.threads() if cluster is not None
                    else workers or default_workers())
+        n = _count_cases(spec)  # no cases, or too many: refused before building them
+        check_size(n, n, float(spec.estimated_case_s), max(1, threads), yes=True)
+        cases = spec.cases()
+        _check_unique(cases)
         if not restart:
             check_folder(out, spec.name, spec.spec_hash)
         done = set() if restart else {
@@ -341,6 +343,11 @@ def _progress(cases: Sequence[Any], journal: Journal, enabled: bool) -> Progress
     return Progress(len(cases), len(journal.done),
                     sum(r.get("status") != "ok" for r in journal.done.values()),
                     enabled=enabled)
+
+
+def _count_cases(spec: Any) -> int:
+    count = getattr(spec, "count_cases", None)
+    return int(count()) if count is not None else len(spec.cases())
 
 
 def _check_unique(cases: Sequence[Any]) -> None:

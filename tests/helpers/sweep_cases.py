@@ -91,7 +91,7 @@ def interrupting_fly(inputs: dict[str, Any]) -> dict[str, Any]:
 
 
 def paced_fly(inputs: dict[str, Any]) -> dict[str, Any]:
-    """:func:`square_fly` after 0.05 s of wall time (a sweep long enough to stop and
-    to kill a worker in the middle of, at almost no CPU)."""
-    time.sleep(0.05)
+    """:func:`square_fly` after 0.03 s of wall time (a sweep long enough to stop in the
+    middle, at almost no CPU)."""
+    time.sleep(0.03)
     return square_fly(inputs)

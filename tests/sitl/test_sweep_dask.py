@@ -44,14 +44,14 @@ IGNORED = ("wall_time_s", "worker")
 """Row keys that are not a function of the inputs."""
 
 TINY_SCENARIO = """\
-name = "tiny-hold"
-description = "Hold the hover altitude for 0.5 s (the cheapest real flight)"
-duration_s = 0.5
-start = "hover"
-initial_altitude_m = 1.0
+name = "tiny-hop"
+description = "A 1 m altitude step from the ground, 1.5 s (a cheap real flight)"
+duration_s = 1.5
+start = "ground"
 input = "setpoint"
 
 [channels.altitude]
+interp = "step"
 points = [[0.0, 1.0]]
 
 [[events]]
@@ -63,10 +63,10 @@ action = "arm"
 def write_spec(folder: Path, name: str, parameters: str) -> Path:
     """A grid sweep spec over ``parameters`` (TOML lines) of the tiny scenario."""
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "tiny-hold.toml").write_text(TINY_SCENARIO)
+    (folder / "tiny-hop.toml").write_text(TINY_SCENARIO)
     path = folder / f"{name}.toml"
     path.write_text(f'name = "{name}"\nsampling = "grid"\n\n[fixed]\n'
-                    f'scenario = "tiny-hold.toml"\n\n[parameters]\n{parameters}\n')
+                    f'scenario = "tiny-hop.toml"\n\n[parameters]\n{parameters}\n')
     return path
 
 
