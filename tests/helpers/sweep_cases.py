@@ -51,6 +51,10 @@ class StandInSpec:
 
     @property
     def source(self) -> str:
+        return f"{self.name}.toml"
+
+    @property
+    def text(self) -> str:
         return f'name = "{self.name}"\ncount = {self.count}\n'
 
     def cases(self) -> list[StandInCase]:

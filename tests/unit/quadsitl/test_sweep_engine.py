@@ -46,7 +46,7 @@ def test_each_case_gives_its_row_with_id_and_index_in_case_order(tmp_path):
         assert row["metric.test.square"] == case.inputs["seed"] ** 2
         assert row["status"] == "ok" and row["worker"] == "serial"
     assert (tmp_path / "results.parquet").is_file() and (tmp_path / "results.csv").is_file()
-    assert (tmp_path / "spec.toml").read_text() == spec.source
+    assert (tmp_path / "spec.toml").read_text() == spec.text
 
 
 def test_a_case_that_raises_is_a_failed_row_and_the_sweep_goes_on(tmp_path):
@@ -178,3 +178,18 @@ def test_progress_line_counts_rate_and_eta():
     (3.2 * 86400, "3.2 days"), (float("nan"), "?")])
 def test_durations_read_as_people_say_them(seconds, text):
     assert format_duration(seconds) == text
+
+
+def test_the_folder_keeps_a_copy_of_a_shipped_spec(tmp_path):
+    from importlib import resources
+
+    class Shipped(StandInSpec):
+        text = None
+
+        @property
+        def source(self):
+            return "seeds.toml"
+
+    _serial(Shipped(2), tmp_path)
+    shipped = resources.files("quadsitl.sweep") / "specs" / "seeds.toml"
+    assert (tmp_path / "spec.toml").read_text() == shipped.read_text()
