@@ -111,6 +111,9 @@ class SweepResult:
         Wall time of this run [s].
     startup_s : float
         Of which starting or reaching the cluster [s].
+    flying_s : float
+        Of which flying the cases: from the first case given to a worker (or flown
+        serially) to the last row written [s].
     tables : tuple of Path
         ``results.parquet`` and ``results.csv`` (empty when interrupted).
     summary : dict or None
@@ -127,6 +130,7 @@ class SweepResult:
     where: str = "serially"
     wall_time_s: float = 0.0
     startup_s: float = 0.0
+    flying_s: float = 0.0
     tables: tuple[Path, ...] = ()
     summary: dict[str, Any] | None = None
     interrupted: str | None = None
@@ -417,6 +421,7 @@ def _fly_all(pending: list[Any], journal: Journal, cluster: Cluster | None, fly:
             result.flown += 1
             progress.add(full["status"])
 
+    start_s = time.monotonic()
     try:
         if cluster is None:
             for case in pending:
@@ -424,6 +429,7 @@ def _fly_all(pending: list[Any], journal: Journal, cluster: Cluster | None, fly:
         else:
             _fly_on_dask(pending, cluster, fly, record)
     finally:
+        result.flying_s = time.monotonic() - start_s
         journal.sync()
         progress.close()
 
