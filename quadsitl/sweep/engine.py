@@ -284,6 +284,9 @@ def run_sweep(spec: Any, out_dir: str | Path, *, scheduler: str | None = None,
     try:
         threads = (1 if workers == 0 else cluster.threads() if cluster is not None
                    else workers or default_workers())
+        if threads == 0 and progress:
+            sys.stderr.write(f"sweep: the scheduler at {scheduler} has no workers yet: the "
+                             "cases wait for them\n")
         n = _count_cases(spec)  # no cases, or too many: refused before building them
         check_size(n, n, float(spec.estimated_case_s), max(1, threads), yes=True)
         cases = spec.cases()
