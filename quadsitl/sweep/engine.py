@@ -110,7 +110,9 @@ class SweepResult:
     wall_time_s : float
         Wall time of this run [s].
     startup_s : float
-        Of which starting or reaching the cluster [s].
+        Of which before the first case: reaching or starting the cluster (the workers
+        spawned and the project imported in them), building the cases, reading the
+        journal [s].
     flying_s : float
         Of which flying the cases: from the first case given to a worker (or flown
         serially) to the last row written [s].
