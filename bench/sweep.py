@@ -18,6 +18,9 @@ serially in this process (``workers=0``), then on the embedded Dask cluster of
   last cases), as a fraction of a case's mean flight time (the floor is 5 %), and the
   same per case serially (the journal and the row's bookkeeping).
 
+Then the cases that did not end "ok" (a seed whose estimator does not converge in the
+warm-up is refused arming: a result of the flight, the same in both runs), and whether
+the two runs' rows are equal case by case (wall time and worker aside; exit 1 if not).
 Both runs write into a temporary folder (deleted after). The machine's load (one-minute
 average) is printed before and after: on a shared machine the other jobs take cores
 from the cluster, which lowers the speed-up; run it on a quiet machine.
@@ -82,7 +85,6 @@ def main(argv: list[str] | None = None) -> int:
     print(f"cluster: {dask_s:7.1f} s wall ({args.workers} workers), of which start-up "
           f"{dask.startup_s:.1f} s, flying {dask.flying_s:.1f} s; the cases' own "
           f"{case_time_s(dask):.1f} s; load {_load()}")
-    bad = [r for r in serial.rows + dask.rows if r["status"] != "ok"]
     speedup = serial.flying_s / dask.flying_s
     mean_case_s = case_time_s(dask) / args.cases
     overhead_s = (args.workers * dask.flying_s - case_time_s(dask)) / args.cases
@@ -94,9 +96,19 @@ def main(argv: list[str] | None = None) -> int:
           f"({overhead_s / mean_case_s:.1%} of a case's {mean_case_s:.2f} s; floor "
           f"{OVERHEAD_FLOOR:.0%}: {'met' if met else 'MISSED'}), "
           f"{serial_overhead_s * 1e3:.1f} ms serially")
-    if bad:
-        print(f"{len(bad)} cases did not end ok: {bad[0]['error']}")
-    return 0 if not bad else 1
+    for name, result in (("serial", serial), ("cluster", dask)):
+        bad = [r for r in result.rows if r["status"] != "ok"]
+        if bad:
+            print(f"{name}: {len(bad)} cases did not end ok (seeds "
+                  f"{', '.join(str(r['seed']) for r in bad)}): {bad[0]['error']}")
+    same = [_comparable(r) for r in serial.rows] == [_comparable(r) for r in dask.rows]
+    print(f"rows equal case by case (wall time and worker aside): {'yes' if same else 'NO'}")
+    return 0 if same else 1
+
+
+def _comparable(row: dict[str, Any]) -> dict[str, Any]:
+    return {k: ("nan" if v != v else v) for k, v in row.items()
+            if k not in ("wall_time_s", "worker")}
 
 
 if __name__ == "__main__":
