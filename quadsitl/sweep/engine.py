@@ -384,24 +384,8 @@ def _terminal_ask() -> Callable[[str], bool] | None:
 
 
 def _write_spec_copy(spec: Any, out: Path) -> None:
-    """``out/spec.toml``: the spec's TOML text (its ``text``, else the file or shipped
-    spec its ``source`` names)."""
-    text = getattr(spec, "text", None)
-    if text is None:
-        text = _source_text(str(spec.source))
-    (out / "spec.toml").write_text(text, encoding="utf-8")
-
-
-def _source_text(source: str) -> str:
-    from importlib import resources
-
-    shipped = resources.files("quadsitl.sweep") / "specs" / source
-    if "/" not in source and "\\" not in source and shipped.is_file():
-        return shipped.read_text(encoding="utf-8")
-    path = Path(source)
-    if path.is_file():
-        return path.read_text(encoding="utf-8")
-    return f"# the sweep's spec: {source} (its text was not kept)\n"
+    """``out/spec.toml``: the spec's TOML text as it was read."""
+    (out / "spec.toml").write_text(spec.text, encoding="utf-8")
 
 
 def _finish_row(case: Any, row: Row) -> Row:

@@ -179,17 +179,3 @@ def test_progress_line_counts_rate_and_eta():
 def test_durations_read_as_people_say_them(seconds, text):
     assert format_duration(seconds) == text
 
-
-def test_the_folder_keeps_a_copy_of_a_shipped_spec(tmp_path):
-    from importlib import resources
-
-    class Shipped(StandInSpec):
-        text = None
-
-        @property
-        def source(self):
-            return "seeds.toml"
-
-    _serial(Shipped(2), tmp_path)
-    shipped = resources.files("quadsitl.sweep") / "specs" / "seeds.toml"
-    assert (tmp_path / "spec.toml").read_text() == shipped.read_text()
