@@ -163,7 +163,8 @@ class Journal:
         case_id = row["case_id"]
         if case_id in self.done:
             return False
-        self._handle.write(json.dumps(row, allow_nan=True).encode("utf-8") + b"\n")
+        line = json.dumps(row, allow_nan=True, default=_scalar)
+        self._handle.write(line.encode("utf-8") + b"\n")
         self._handle.flush()
         self.done[case_id] = row
         self._unsynced += 1
@@ -190,6 +191,13 @@ class Journal:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _scalar(value: Any) -> Any:
+    """A JSON value for what ``json`` cannot write: a NumPy scalar's Python value, else
+    its text (a row is never lost to its type)."""
+    item = getattr(value, "item", None)
+    return item() if callable(item) else str(value)
 
 
 def _lock(handle: BinaryIO, folder: Path) -> None:

@@ -76,6 +76,15 @@ def test_a_case_is_never_written_twice(tmp_path):
     assert len(rows) == 1 and rows[0]["metric"] == 1.0
 
 
+def test_numpy_scalars_are_written_as_their_values(tmp_path):
+    import numpy as np
+
+    with Journal.open(tmp_path, name="s", spec_hash="h") as journal:
+        journal.append(_row(0, passed=np.bool_(True), x=np.float32(0.5), n=np.int64(3)))
+    row = read_journal(tmp_path / JOURNAL_FILE)[0]
+    assert (row["passed"], row["x"], row["n"]) == (True, 0.5, 3)
+
+
 def test_another_specs_folder_is_refused_unless_restarted(tmp_path):
     with Journal.open(tmp_path, name="one", spec_hash="aaaa") as journal:
         journal.append(_row(0))
