@@ -120,16 +120,15 @@ def connect(address: str, fly: Callable[..., Any],
     """
     from distributed import Client
 
+    _check_address(address)
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
     try:
         client = Client(address, timeout=timeout_s, set_as_default=False)
     except (OSError, TimeoutError) as exc:
+        why = "" if "timed out" in str(exc).lower() else f" ({_first_line(exc)})"
         raise ClusterError(f"the Dask scheduler at {address} does not answer within "
-                           f"{timeout_s:g} s ({_first_line(exc)}); start one with "
-                           "`dask scheduler` and workers with `dask worker ADDRESS`") from None
-    except (ValueError, TypeError) as exc:
-        raise ClusterError(f"--scheduler {address!r} is not a scheduler address "
-                           f"({_first_line(exc)}); e.g. tcp://HOST:8786") from None
+                           f"{timeout_s:g} s{why}: start one with `dask scheduler` and "
+                           "workers with `dask worker ADDRESS`") from None
     cluster = Cluster(client, None, address)
     try:
         client.run(prepare_worker, fly, False)
@@ -139,6 +138,20 @@ def connect(address: str, fly: Callable[..., Any],
                            f"({_first_line(exc)}): install the project on every worker "
                            "(pip install quadsitl)") from None
     return cluster
+
+
+def _check_address(address: str) -> None:
+    """Refuse what is not a scheduler address before a client is made of it (a client
+    that failed on a bad address would hold the process at its exit)."""
+    from distributed.comm import get_address_host_port, parse_address
+    from distributed.comm.registry import get_backend
+
+    try:
+        get_backend(parse_address(address)[0])
+        get_address_host_port(address)
+    except (ValueError, TypeError) as exc:
+        raise ClusterError(f"--scheduler {address!r} is not a scheduler address "
+                           f"({_first_line(exc)}); e.g. tcp://HOST:8786") from None
 
 
 def prepare_worker(fly: Callable[..., Any], ignore_sigint: bool) -> None:

@@ -104,3 +104,15 @@ def test_the_resume_command_repeats_the_options_that_matter(tmp_path, extra, tai
                                  "workers": None, "yes": False, **extra})
     out = tmp_path / "o"
     assert resume_command(args, out) == f"quadsitl sweep 'my spec.toml' --out {out}{tail}"
+
+
+@pytest.mark.parametrize(("address", "why"), [
+    ("nonsense", "missing port number"), ("tcp://127.0.0.1:port", "invalid literal"),
+    ("udp://127.0.0.1:8786", "unknown address scheme 'udp'")])
+def test_what_is_not_a_scheduler_address_is_one_line(tmp_path, capsys, no_flight, address,
+                                                     why):
+    spec = _spec(tmp_path, GRID + "seed = { start = 1, count = 2 }\n")
+    code, err = _sweep(capsys, spec, "--out", str(tmp_path / "o"), "--scheduler", address)
+    assert code == 2 and len(err.splitlines()) == 1
+    assert f"--scheduler {address!r} is not a scheduler address" in err and why in err
+    assert not (tmp_path / "o").exists()
