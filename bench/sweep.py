@@ -16,7 +16,12 @@ serially in this process (``workers=0``), then on the embedded Dask cluster of
   (``workers`` x the flying time minus the sum of the cases' own wall times, over the
   cases: scheduling, transfer of inputs and rows, the journal, and the idle tail of the
   last cases), as a fraction of a case's mean flight time (the floor is 5 %), and the
-  same per case serially (the journal and the row's bookkeeping).
+  same per case serially (the journal and the row's bookkeeping);
+* how busy the workers were (the sum of the cases' times over ``workers`` x the flying
+  time), how much longer a case took on the cluster than serially (on a shared machine
+  the workers share the cores with the other jobs: the serial run had one core to itself
+  more often), and the speed-up the cluster would have at the serial case time
+  (``workers`` x busy): what the engine gives where nothing else runs.
 
 Then the cases that did not end "ok" (a seed whose estimator does not converge in the
 warm-up is refused arming: a result of the flight, the same in both runs), and whether
@@ -91,6 +96,12 @@ def main(argv: list[str] | None = None) -> int:
     serial_overhead_s = (serial.flying_s - case_time_s(serial)) / args.cases
     print(f"speed-up: {speedup:.2f}x flying ({serial_s / dask_s:.2f}x wall, start-up "
           f"included); floor {SPEEDUP_FLOOR}x: {'met' if speedup >= SPEEDUP_FLOOR else 'MISSED'}")
+    busy = case_time_s(dask) / (args.workers * dask.flying_s)
+    slower = mean_case_s / (case_time_s(serial) / args.cases) - 1.0
+    print(f"workers busy {busy:.1%} of the flying time; a case took {slower:+.0%} longer on "
+          f"the cluster than serially (the cores shared with the machine's other load): at "
+          f"the serial case time the speed-up would be "
+          f"{args.workers * busy * case_time_s(serial) / serial.flying_s:.2f}x")
     met = overhead_s < OVERHEAD_FLOOR * mean_case_s
     print(f"engine overhead per case: {overhead_s * 1e3:.1f} ms on the cluster "
           f"({overhead_s / mean_case_s:.1%} of a case's {mean_case_s:.2f} s; floor "
