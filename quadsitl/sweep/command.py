@@ -2,8 +2,9 @@
 
 Exit codes: 0 every case has its row (failed and crashed cases included: they are
 results), 1 the sweep could not go on (the scheduler was lost; the journal keeps what
-finished), 2 bad input (a spec error, no cases, too many, a scheduler that does not
-answer, a folder holding another spec's sweep), 130 stopped by SIGINT or SIGTERM (the
+finished) or its summary failed (the tables are written), 2 bad input (a spec error, no
+cases, too many, a scheduler that does not answer, a folder holding another spec's
+sweep), 130 stopped by SIGINT or SIGTERM (the
 journal keeps every finished case; the same command resumes).
 """
 
@@ -48,8 +49,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "it stopped. At the end: OUT/results.parquet and results.csv (one row per case, "
         "in case order), the summary and the plots.",
         epilog=f"exit status: {EXIT_OK} every case has its row (failed ones included), "
-        f"{EXIT_LOST} the cluster was lost, {EXIT_USAGE} bad input (nothing flown), "
-        f"{EXIT_INTERRUPTED} stopped by SIGINT/SIGTERM (resumable)")
+        f"{EXIT_LOST} the cluster was lost or the summary failed, {EXIT_USAGE} bad input "
+        f"(nothing flown), {EXIT_INTERRUPTED} stopped by SIGINT/SIGTERM (resumable)")
     p.add_argument("spec", metavar="SPEC", help="a shipped sweep (e.g. seeds, robustness) "
                    "or a sweep spec TOML file")
     p.add_argument("--out", default=None, metavar="DIR",
@@ -119,6 +120,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"quadsitl: error: {exc}", file=sys.stderr)
             return EXIT_USAGE
     _print_result(result)
+    if result.summary_error:
+        print(f"quadsitl: error: the summary failed ({result.summary_error}); the tables "
+              "are complete", file=sys.stderr)
+        return EXIT_LOST
     return EXIT_OK
 
 

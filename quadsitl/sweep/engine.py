@@ -119,7 +119,10 @@ class SweepResult:
     tables : tuple of Path
         ``results.parquet`` and ``results.csv`` (empty when interrupted).
     summary : dict or None
-        What ``summarize`` returned (None when it is not installed or interrupted).
+        What :func:`quadsitl.sweep.summary.summarize` returned (None when interrupted,
+        or when it failed).
+    summary_error : str
+        Why the summary failed ("" when it did not).
     interrupted : str or None
         The signal that stopped the sweep.
     """
@@ -135,6 +138,7 @@ class SweepResult:
     flying_s: float = 0.0
     tables: tuple[Path, ...] = ()
     summary: dict[str, Any] | None = None
+    summary_error: str = ""
     interrupted: str | None = None
 
     def count(self, status: str) -> int:
@@ -321,7 +325,7 @@ def run_sweep(spec: Any, out_dir: str | Path, *, scheduler: str | None = None,
     if result.interrupted is not None:
         raise SweepInterrupted(result, result.interrupted)
     result.tables = write_tables(result.rows, out)
-    result.summary = _summarize(result.rows, spec, out)
+    _summarize(result.rows, spec, out, result)
     return result
 
 
@@ -463,9 +467,12 @@ def _future_row(future: Any, case: Any, cluster: Cluster) -> Row:
     return error_row(case.inputs, "failed", exc)
 
 
-def _summarize(rows: list[Row], spec: Any, out: Path) -> dict[str, Any] | None:
+def _summarize(rows: list[Row], spec: Any, out: Path, result: SweepResult) -> None:
+    """``summary.md``, ``summary.json`` and the plots; an error there is kept in
+    ``result.summary_error`` (the tables are written already: the sweep is not lost)."""
+    from .summary import summarize
+
     try:
-        from .summary import summarize  # type: ignore[import-not-found, unused-ignore]
-    except ImportError:
-        return None
-    return summarize(rows, spec, out)  # type: ignore[no-any-return, unused-ignore]
+        result.summary = summarize(rows, spec, out)
+    except Exception as exc:
+        result.summary_error = _one_line(exc)

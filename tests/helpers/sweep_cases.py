@@ -60,7 +60,7 @@ class StandInSpec:
     def cases(self) -> list[StandInCase]:
         out = []
         for i in range(self.count):
-            inputs = {"scenario": "stand-in", "seed": i + 1, **self.extra}
+            inputs = {"scenario": "hover", "seed": i + 1, **self.extra}
             out.append(StandInCase(i, case_id_of(inputs), inputs))
         return out
 

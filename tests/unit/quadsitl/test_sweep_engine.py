@@ -54,7 +54,7 @@ def test_a_case_that_raises_is_a_failed_row_and_the_sweep_goes_on(tmp_path):
     failed = [r for r in result.rows if r["status"] == "failed"]
     assert [r["seed"] for r in failed] == [3, 6]
     assert failed[0]["error"] == "ArithmeticError: seed 3 is a multiple of 3"
-    assert failed[0]["passed"] is None and failed[0]["scenario"] == "stand-in"
+    assert failed[0]["passed"] is None and failed[0]["scenario"] == "hover"
     assert result.count("ok") == 5
 
 
@@ -179,3 +179,16 @@ def test_progress_line_counts_rate_and_eta():
 def test_durations_read_as_people_say_them(seconds, text):
     assert format_duration(seconds) == text
 
+
+
+def test_a_failing_summary_leaves_the_tables_and_says_why(tmp_path, monkeypatch):
+    import quadsitl.sweep.summary as summary
+
+    def broken(rows, spec, out_dir):
+        raise KeyError("metric.x")
+
+    monkeypatch.setattr(summary, "summarize", broken)
+    result = _serial(StandInSpec(3), tmp_path)
+    assert result.complete and result.summary is None
+    assert result.summary_error == "KeyError: 'metric.x'"
+    assert (tmp_path / "results.parquet").is_file()
