@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import signal
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+from .signals import stop_signals
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -18,7 +18,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     done = 0
-    with _stop_signals():
+    with stop_signals():
         try:
             if args.open_loop:
                 open_loop_demo(out, airframe=args.airframe)
@@ -48,33 +48,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 EXIT_INTERRUPTED = 130
 """Exit code of a run stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report)."""
-
-
-@contextlib.contextmanager
-def _stop_signals() -> Iterator[None]:
-    """SIGINT and SIGTERM raise :class:`quadsitl.runner.Interrupted` (a KeyboardInterrupt
-    naming the signal) the first time; later ones are ignored, so that stopping the
-    stack and writing the partial run folder, which take a few seconds at most, are not
-    cut short. The previous handlers come back afterwards."""
-    from .runner import Interrupted
-
-    seen: list[int] = []
-
-    def on_signal(signum: int, frame: Any) -> None:
-        if not seen:
-            seen.append(signum)
-            raise Interrupted(signal.Signals(signum).name)
-
-    try:
-        previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    except ValueError:  # not the main thread: leave the signals alone
-        yield
-        return
-    try:
-        yield
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
 
 
 def _cmd_fly(args: argparse.Namespace) -> int:
@@ -125,7 +98,7 @@ def _cmd_autotune(args: argparse.Namespace) -> int:
         raise ValueError(f"--controller {args.controller}: autotune tunes the PID law's "
                          "gain set only")
     axes = [a.strip() for a in args.axes.split(",") if a.strip()]
-    with _stop_signals():
+    with stop_signals():
         result = autotune(args.airframe, gains=args.gains, axes=axes,
                           evaluations_per_axis=args.evaluations,
                           plant_mass_scale=args.plant_mass_scale,
@@ -185,7 +158,7 @@ def _fly_and_report(args: argparse.Namespace, name: str, cfg: Any, out: Path,
     from .flight import fly_to_folder
     from .runner import RunStoppedError
 
-    with _stop_signals():
+    with stop_signals():
         try:
             metrics = fly_to_folder(args.scenario, cfg, out, stack=not args.in_process,
                                     timeout_s=args.timeout)

@@ -91,7 +91,7 @@ def resume_command(args: argparse.Namespace, out: Path) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """``quadsitl sweep``: see the module's docstring for the exit codes."""
-    from quadsitl.cli import _stop_signals
+    from quadsitl.signals import stop_signals
 
     from . import engine as e
     from .spec import load_spec  # type: ignore[import-not-found, unused-ignore]
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)  # SpecError is a ValueError: quadsitl's main says it
     out = Path(args.out) if args.out else default_out_dir(spec.name)
     workers = 0 if args.serial else args.workers
-    with _stop_signals():
+    with stop_signals():
         try:
             result = e.run_sweep(spec, out, scheduler=args.scheduler, workers=workers,
                                  progress=not args.no_progress, yes=args.yes,
