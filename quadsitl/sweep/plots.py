@@ -31,8 +31,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .stats import finite_number
-from .summary import (
+from .rows import (
     NOT_PERTURBATIONS,
     NOT_REACHED_NAMES,
     commanded_channels,
@@ -42,6 +41,7 @@ from .summary import (
     scenario_groups,
     succeeded,
 )
+from .stats import finite_number
 
 __all__ = ["PANEL_SIZE_IN", "SCATTER_PANEL_SIZE_IN", "plot_histograms", "plot_versus_parameters",
            "write_plots"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from .summary import NOT_REACHED_NAMES, SCENARIO_CONSTANTS, metric_label
+from .rows import NOT_REACHED_NAMES, SCENARIO_CONSTANTS, metric_label
 
 __all__ = ["MD_FAILED", "SIGNIFICANCE", "summary_markdown"]
 
