@@ -71,6 +71,11 @@ def _vec3(name: str, value: Any) -> tuple[float, float, float]:
     return a, b, c
 
 
+# (standard deviations)^2 of the low-passed correction's noise it may have and count as
+# settled (see AttitudeFilter's notes)
+_SETTLE_NOISE_Z2 = 4.0
+
+
 @dataclass(frozen=True, slots=True)
 class AttitudeFilterParams:
     """Gains and gates of :class:`AttitudeFilter` (see field metadata).
@@ -112,8 +117,9 @@ class AttitudeFilterParams:
     init_gain_scale: float = _param(
         5.0, "1", "multiplier of the three gains before convergence (fast alignment)")
     converge_innovation_rad: float = _param(
-        math.radians(2.0), "rad", "RMS accel and mag innovation below which the filter "
-        "counts as converging")
+        math.radians(2.0), "rad", "low-passed mean accel and mag innovation (the estimate's "
+        "systematic error; the sensor noise averages out) below which the filter counts "
+        "as converging")
     converge_correction_rad_s: float = _param(
         0.005, "rad/s", "low-passed correction rate (what is left of the unlearnt gyro "
         "bias) below which the filter counts as converging")
@@ -209,10 +215,26 @@ class AttitudeFilter:
     call :meth:`reset` with a quaternion. Bias learning starts ``bias_learn_delay_s``
     later and pauses while an innovation exceeds ``bias_learn_innovation_rad``. Until
     :attr:`converged` the gains are multiplied by ``init_gain_scale``. Converged means:
-    the RMS accel and mag innovations below ``converge_innovation_rad`` and the
-    low-passed correction rate (the part of the gyro bias not yet learnt) below
-    ``converge_correction_rad_s``, both for ``converge_time_s``. It latches until the
-    next reset.
+    the low-passed MEAN accel and mag innovations (signed: the accel's as a body
+    vector) below ``converge_innovation_rad`` and the low-passed correction rate (the
+    part of the gyro bias not yet learnt) within ``converge_correction_rad_s`` plus two
+    standard deviations of its noise (its square below the threshold's plus
+    ``4 (alpha / 2) Var(c)``, with the correction's variance ``Var(c)`` measured: a
+    noisy magnetometer moves the low-passed correction more than the threshold, and so
+    does the bias estimate itself at the alignment gains), both for
+    ``converge_time_s``. It latches until the next reset.
+
+    The mean, not the mean square: at rest the innovation is the estimate's error plus
+    the sensors' noise, and only the error is systematic. A mean square counts the
+    noise as error (a magnetometer of 2 deg heading noise would never pass a 2 deg
+    threshold however right the attitude); the mean's residual noise is
+    ``sigma * sqrt(alpha / 2)`` (``alpha = dt / innovation_tau_s`` per sample: 0.05 sigma
+    at 250 Hz), and its lag only makes the criterion later than the true error (it
+    follows a decaying error from above). The means start as running averages of the
+    samples since the reset (weight ``1 / n`` until that is below ``alpha``), so an
+    initial error counts from the first sample on. ``Var(c)`` is measured from the
+    differences of successive innovations (``|dv|^2 / 2``), which see the noise but not
+    the slow decay of an initial error.
 
     The correction of one mag sample covers the time since the previous one (up to
     ``mag_dt_max_s``), so the heading loop does not depend on the mag rate.
@@ -284,7 +306,13 @@ class AttitudeFilter:
         self._set_gain_scale(self.params.init_gain_scale)
         self._conv_timer_s = 0.0
         self._cx = self._cy = self._cz = 0.0
+        # low-passed noise power of c per IMU sample [rad^2/s^2], and this sample's part
+        self._c_var = self._c_var_in = 0.0
         self._acc_innov_sq = self._mag_innov_sq = 4.0 * self._conv_sq
+        # low-passed mean innovations for convergence: accel (body vector), mag [rad]
+        self._acc_mx = self._acc_my = self._acc_mz = self._mag_m = 0.0
+        self._acc_n = self._mag_n = 0  # samples averaged so far (running mean first)
+        self._acc_px = self._acc_py = self._acc_pz = self._mag_p = 0.0  # previous samples
         self._mag_elapsed_s = 0.0
         self._learning = False
         self._since_init_s = 0.0
@@ -541,7 +569,8 @@ class AttitudeFilter:
         towards the measurement, about a horizontal axis. ``k`` is ``accel_gain_1_s``
         (times ``init_gain_scale`` before convergence), ``gps_accel_gain_1_s`` while
         GPS-aided; zero when ``|a|`` is outside the gate. Low-passes the innovation
-        ``|u x d|^2`` (not while aided: the GPS sets it then).
+        ``|u x d|^2`` (not while aided: the GPS sets it then) and, before convergence,
+        ``u x d`` itself (its mean, :meth:`_check_convergence`).
         """
         n2 = ax * ax + ay * ay + az * az
         k = self._k_acc_gps if aided else self._k_acc
@@ -552,7 +581,26 @@ class AttitudeFilter:
         vx, vy, vz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
         if not aided:
             self._acc_innov_sq += (vx * vx + vy * vy + vz * vz - self._acc_innov_sq) * alpha
+            if not self._converged:
+                self._accel_innovation_stats(vx, vy, vz, k, alpha)
         return k * vx, k * vy, k * vz
+
+    def _accel_innovation_stats(self, vx: float, vy: float, vz: float, k: float,
+                                alpha: float) -> None:
+        """Before convergence: low-pass the accel innovation ``v`` [rad, body] (its mean)
+        and add this sample's noise power of the correction ``k v`` [rad^2/s^2] to
+        ``_c_var_in``, from the difference to the previous sample (``|dv|^2 / 2``: the
+        noise's variance, not the slow change of the error)."""
+        n = self._acc_n + 1
+        self._acc_n = n
+        a = 1.0 / n if n * alpha < 1.0 else alpha
+        self._acc_mx += (vx - self._acc_mx) * a
+        self._acc_my += (vy - self._acc_my) * a
+        self._acc_mz += (vz - self._acc_mz) * a
+        if n > 1:
+            dx, dy, dz = vx - self._acc_px, vy - self._acc_py, vz - self._acc_pz
+            self._c_var_in += 0.5 * k * k * (dx * dx + dy * dy + dz * dz)
+        self._acc_px, self._acc_py, self._acc_pz = vx, vy, vz
 
     def _gps_tilt_correction(self, dt_s: float, nx: float, ny: float, nz: float, ex: float,
                              ey: float, ez: float) -> Vec3:
@@ -581,7 +629,8 @@ class AttitudeFilter:
         convergence), scaled by the time since the previous mag sample over ``dt_s``
         (at most ``mag_dt_max_s``) so the heading loop does not depend on the mag rate.
         Being about the down axis it cannot tilt the estimate. None if the field has no
-        horizontal part. Low-passes the innovation ``err^2``.
+        horizontal part. Low-passes the innovation ``err^2`` and, before convergence,
+        ``err`` itself (its mean, :meth:`_check_convergence`).
         """
         hx = nx * mx + ny * my + nz * mz
         hy = ex * mx + ey * my + ez * mz
@@ -596,7 +645,24 @@ class AttitudeFilter:
             err += _TWO_PI
         self._mag_innov_sq += (err * err - self._mag_innov_sq) * alpha
         span = span if span < self._mag_dt_max else self._mag_dt_max
-        return -self._k_mag * err * span / dt_s
+        k = self._k_mag * span / dt_s
+        if not self._converged:
+            self._mag_innovation_stats(err, k, alpha)
+        return -k * err
+
+    def _mag_innovation_stats(self, err: float, k: float, alpha: float) -> None:
+        """Before convergence: low-pass the heading innovation ``err`` [rad] (its mean)
+        and add this sample's noise power of the correction ``k err`` [rad^2/s^2] to
+        ``_c_var_in`` (``k`` [1/s] includes the span over ``dt_s``), from the difference
+        to the previous mag sample."""
+        n = self._mag_n + 1
+        self._mag_n = n
+        a = 1.0 / n if n * alpha < 1.0 else alpha
+        self._mag_m += (err - self._mag_m) * a
+        if n > 1:
+            d = err - self._mag_p
+            self._c_var_in += 0.5 * k * k * d * d
+        self._mag_p = err
 
     def _apply_correction(self, dt_s: float, w: float, x: float, y: float, z: float,
                           cx: float, cy: float, cz: float) -> None:
@@ -715,16 +781,25 @@ class AttitudeFilter:
 
     def _check_convergence(self, dt_s: float, cx: float, cy: float, cz: float,
                            alpha: float) -> None:
-        """Count time with small innovations and a settled bias; latch converged."""
+        """Count time with small mean innovations and a settled bias; latch converged.
+
+        The means are those the correction methods low-pass (see the class notes); an
+        innovation not yet seen (no accel in the gate, no mag) does not count as small.
+        """
         self._since_init_s += dt_s
         if self._since_init_s >= self.params.bias_learn_delay_s:
             self._learning = True
         self._cx += (cx - self._cx) * alpha
         self._cy += (cy - self._cy) * alpha
         self._cz += (cz - self._cz) * alpha
-        settled = self._cx * self._cx + self._cy * self._cy + self._cz * self._cz
-        if (settled < self._settle_sq and self._acc_innov_sq < self._conv_sq
-                and self._mag_innov_sq < self._conv_sq):
+        mean_sq = self._cx * self._cx + self._cy * self._cy + self._cz * self._cz
+        self._c_var += (self._c_var_in - self._c_var) * alpha
+        self._c_var_in = 0.0
+        # |LP(c)|^2 less (2 sigma)^2 of its noise, (alpha / 2) Var(c), against the threshold
+        settled = mean_sq - self._c_var * (0.5 * _SETTLE_NOISE_Z2) * alpha
+        mx, my, mz, mm = self._acc_mx, self._acc_my, self._acc_mz, self._mag_m
+        if (settled < self._settle_sq and mx * mx + my * my + mz * mz < self._conv_sq
+                and mm * mm < self._conv_sq and self._acc_n and self._mag_n):
             self._conv_timer_s += dt_s
             if self._conv_timer_s >= self.params.converge_time_s and self._learning:
                 self._converged = True

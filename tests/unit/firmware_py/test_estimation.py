@@ -123,6 +123,50 @@ def test_converges_from_20_degree_error_within_3_seconds(offset_deg):
     assert filt.converged
 
 
+# a heading noise of 3 deg RMS (per-axis field noise over the horizontal field) and an
+# accel noise of 0.6 deg: the magnetometer's noise alone is above the 2 deg threshold
+NOISY_MAG_GAUSS = MAG_NED[0] * math.radians(3.0)
+NOISY = dict(gyro_noise=0.003, accel_noise=0.1, mag_noise=NOISY_MAG_GAUSS)
+
+
+def converged_at(filt: AttitudeFilter, gyro, accel, mag) -> int | None:
+    """Feed the samples; the index of the first one after which ``filt`` is converged."""
+    for k in range(len(gyro)):
+        filt.update(DT, tuple(gyro[k].tolist()), tuple(accel[k].tolist()),
+                    tuple(mag[k].tolist()))
+        if filt.converged:
+            return k
+    return None
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_right_attitude_converges_despite_a_noisy_magnetometer(seed):
+    # a mean square of the innovations would read the 3 deg of noise as error forever
+    truth, gyro, accel, mag = static_case(rotation(4.0, -3.0, 70.0), 8.0, seed=seed, **NOISY)
+    k = converged_at(AttitudeFilter(), gyro, accel, mag)
+    assert k is not None and k * DT < 7.0
+
+
+@pytest.mark.parametrize("noise", [{}, NOISY], ids=["noise-free", "noisy"])
+@pytest.mark.parametrize("offset_deg", [(0, 0, 25), (0, 0, -30), (10, 0, 0), (0, -10, 0),
+                                        (7, 7, 20)])
+def test_a_wrong_start_is_not_converged_until_its_error_is_below_the_threshold(
+        offset_deg, noise):
+    truth_rot = rotation(3.0, 2.0, -40.0)
+    truth, gyro, accel, mag = static_case(truth_rot, 15.0, **noise)
+    filt = AttitudeFilter()
+    filt.reset(as_q_wxyz(truth_rot * rotation(*offset_deg)))
+    errors = run(filt, truth, gyro, accel, mag)
+    filt = AttitudeFilter()
+    filt.reset(as_q_wxyz(truth_rot * rotation(*offset_deg)))
+    k = converged_at(filt, gyro, accel, mag)
+    threshold_deg = math.degrees(AttitudeFilterParams().converge_innovation_rad)
+    assert k is not None
+    # the error was well above the threshold for a while before (not declared at once)
+    assert errors[: round(1.0 / DT)].max() > 3.0 * threshold_deg
+    assert errors[k:].max() < threshold_deg
+
+
 def test_constant_gyro_bias_is_estimated_and_rejected():
     bias = (0.02, -0.02, 0.02)
     truth, gyro, accel, mag = static_case(rotation(5.0, -3.0, 60.0), 40.0, bias=bias)
