@@ -30,12 +30,18 @@ CLOSE_TIMEOUT_S = 10.0
 """Bound of each wait when the client and the embedded cluster close [s]."""
 
 
-LOCAL_CONFIG = {"distributed.scheduler.worker-saturation": 1.0}
+LOCAL_CONFIG = {"distributed.scheduler.worker-saturation": 1.0,
+                "distributed.worker.profile.enabled": False,
+                "distributed.admin.system-monitor.gil.enabled": False}
 """Dask settings of the embedded cluster. A worker holds only the case it flies (Dask's
 default, 1.1, gives a single-threaded worker a second one in waiting): when a case kills
 its worker, only that case counts the death (Dask's ``allowed-failures``), not the case
 that waited behind it; the cost is one scheduler round trip (about a millisecond)
-between two cases of a second or more."""
+between two cases of a second or more. The worker's statistical profiler is off: it
+takes the interpreter lock every 10 ms to walk the stack of the case being flown (a
+deep pure-Python stack), which made each case slower on the cluster than in one
+process; so is the monitor of the interpreter lock (sampled every millisecond where
+its package is installed)."""
 
 
 class ClusterError(RuntimeError):
