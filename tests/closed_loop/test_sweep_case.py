@@ -121,7 +121,8 @@ def _nominal_step() -> dict:
 
 
 def test_an_arming_the_noisy_estimator_refuses_is_not_passed():
-    row = fly_case({"scenario": "report-altitude-step", "noise_scale": 3.0})
+    # x20 every sensor's noise: the attitude filter cannot converge in the warm-up
+    row = fly_case({"scenario": "report-altitude-step", "noise_scale": 20.0})
     assert row["status"] == "ok" and row["passed"] is False
     nominal = _nominal_step()
     assert nominal["status"] == "ok" and nominal["passed"] is True
@@ -130,7 +131,7 @@ def test_an_arming_the_noisy_estimator_refuses_is_not_passed():
 
 def test_a_flight_that_raises_is_a_failed_row():
     # a hovering start takes off after the warm-up: refused here, the run raises
-    inputs = {"scenario": "hover", "gains": "default", "noise_scale": 3.0, "seed": 4}
+    inputs = {"scenario": "hover", "gains": "default", "noise_scale": 20.0, "seed": 4}
     row = fly_case(dict(inputs))
     assert row["status"] == "failed" and row["passed"] is False
     assert row["error"].startswith("RuntimeError: could not arm") and "\n" not in row["error"]

@@ -42,14 +42,15 @@ def test_systemid_from_the_gcs_records_and_returns_to_alt_hold(stack, tmp_path):
     stack.gcs.ok("takeoff", "6")
     stack.gcs.ok("wait", "--alt", "6", "--within", "0.3", "--hold", "2", "--max", "40")
     assert "Mode SYSTEMID" in stack.gcs.ok("mode", "SYSTEMID", tlog=tlog)
-    stack.gcs.ok("wait", "--mode", "ALT_HOLD", "--max", "40", tlog=tlog)
+    # held 1 s in ALT_HOLD: the end's text, sent in the cycle of the mode change, can
+    # reach the station after the heartbeat that ends the wait
+    stack.gcs.ok("wait", "--mode", "ALT_HOLD", "--hold", "1", "--max", "40", tlog=tlog)
     messages = tlog_messages(tlog)
     modes = {m.custom_mode for m in messages
              if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1}
     texts = [m.text for m in messages if m.get_type() == "STATUSTEXT"]
     assert 25 in modes  # the heartbeat said SYSTEMID during the record
-    # (its start text may come between the two commands' recordings; the end's comes
-    # with the mode change that ends the wait, in the same cycle)
+    # (its start text may come between the two commands' recordings)
     assert "SYSTEMID done (24 s recorded), ALT_HOLD" in texts
     status = stack.gcs.ok("status").splitlines()
     assert abs(float(status[1].split()[1]) - 6.0) < 1.0  # held its altitude band
