@@ -42,7 +42,7 @@ from quadbase.fault_wire import Unsupported, fault_command, fault_command_faults
 from quadbase.faults import BatterySag, MotorFault, describe
 from quadbase.geo import LocalProjection
 from quadbase.hil_messages import HilSensor, state_from_hil_state_quaternion
-from quadbase.scenario import Scenario, load_scenario
+from quadbase.scenario import Environment, Scenario, load_scenario
 from simulator.airframe import Airframe, get_airframe
 from simulator.build import build_plant
 from simulator.environment import TURBULENCE_W20_KT, WindParams
@@ -250,9 +250,11 @@ def wind_from_speed(speed_m_s: float, from_deg: float = 0.0,
         raise ValueError(f"turbulence: use one of {list(TURBULENCE_W20_KT)}, got {turbulence!r}")
     if speed_m_s == 0.0 and turbulence == "none":
         return None
-    to_rad = math.radians(from_deg + 180.0)  # the air moves away from where it comes from
-    mean = (speed_m_s * math.cos(to_rad), speed_m_s * math.sin(to_rad), 0.0)
-    return WindParams(mean_wind_ned_m_s=mean, turbulence=turbulence)  # type: ignore[arg-type]
+    # the conversion a scenario's [environment] makes (the air moves away from where it
+    # comes from)
+    env = Environment(wind_m_s=speed_m_s, wind_from_deg=from_deg,
+                      turbulence=turbulence)  # type: ignore[arg-type]
+    return WindParams(mean_wind_ned_m_s=env.mean_wind_ned_m_s, turbulence=turbulence)  # type: ignore[arg-type]
 
 
 def plant_airframe(airframe: Airframe, cfg: RunConfig) -> Airframe:
